@@ -1,0 +1,262 @@
+"""Polynomial (black-box) SISO models and the linear-regression ARX estimator.
+
+General family (Ljung 1999, §4.2, eq. 4.33)::
+
+    A(q) y(t) = B(q)/F(q) u(t) + C(q)/D(q) e(t)
+
+with polynomials in the delay operator ``q^-1``.  MATLAB order conventions:
+
+* ARX   ``(na, nb, nk)``:           ``A y = B u + e``
+* ARMAX ``(na, nb, nc, nk)``:       ``A y = B u + C e``
+* OE    ``(nb, nf, nk)``:           ``y = B/F u + e``
+* BJ    ``(nb, nc, nd, nf, nk)``:   ``y = B/F u + C/D e``
+
+``B`` has ``nb`` free coefficients starting at ``q^-nk``; it is stored MATLAB
+style with ``nk`` leading zeros (``B = [0]*nk + [b1 ... b_nb]``).  ``A, C, D, F``
+are monic.
+
+Initial conditions: all filters (simulation, prediction, PEM residuals) start
+from **zero initial conditions**.  The ARX least-squares estimator instead
+uses only samples ``t >= max(na, nk+nb-1)`` for which the whole regressor is
+measured (no assumption on the past), as MATLAB ``arx``.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+from numpy.polynomial import polynomial as P
+from scipy.signal import lfilter
+
+from .data import IOData
+from .model import IdModel, observer_form
+
+__all__ = ["PolyModel", "arx", "arx_regressor", "stabilize", "STRUCTURES"]
+
+#: order-vector field names for each structure (MATLAB order)
+STRUCTURES = {
+    "arx": ("na", "nb", "nk"),
+    "armax": ("na", "nb", "nc", "nk"),
+    "oe": ("nb", "nf", "nk"),
+    "bj": ("nb", "nc", "nd", "nf", "nk"),
+}
+
+
+def stabilize(p: np.ndarray, radius: float = 1.0) -> np.ndarray:
+    """Reflect the roots of a monic ``q^-1`` polynomial into the unit disc.
+
+    Roots ``r`` with ``|r| > radius`` are replaced by ``1/conj(r)``; this keeps
+    ``|p(e^{jω})|`` up to a constant, i.e. the spectrum of a noise model
+    (Ljung 1999, §10.2 / MATLAB ``polystab``).
+
+    Examples
+    --------
+    >>> stabilize(np.array([1.0, -2.0])).tolist()
+    [1.0, -0.5]
+    """
+    p = np.asarray(p, dtype=float)
+    if len(p) <= 1:
+        return p.copy()
+    r = np.roots(p)
+    bad = np.abs(r) > radius
+    if not bad.any():
+        return p.copy()
+    r[bad] = 1.0 / np.conj(r[bad])
+    return np.real(np.poly(r)) * p[0]
+
+
+def _full(n: int, coef) -> np.ndarray:
+    """Monic polynomial ``[1, c1..cn]``."""
+    out = np.ones(n + 1)
+    out[1:] = coef
+    return out
+
+
+class PolyModel(IdModel):
+    """Identified SISO polynomial model ``A y = B/F u + C/D e``.
+
+    Attributes
+    ----------
+    A, B, C, D, F : ndarray
+        Polynomials in ``q^-1`` (MATLAB layout, ``B`` with ``nk`` leading zeros).
+    nk : int
+        Input delay in samples.
+
+    Examples
+    --------
+    >>> m = PolyModel("arx", (1, 1, 1), Ts=0.002, A=[1, -0.9], B=[0, 0.5])
+    >>> m.simulate([1.0, 0.0, 0.0]).round(3).tolist()
+    [0.0, 0.5, 0.45]
+    >>> [round(float(abs(p)), 3) for p in m.pole()]
+    [0.9]
+    """
+
+    def __init__(self, structure: str, orders, Ts: float, A=(1.0,), B=(0.0,), C=(1.0,),
+                 D=(1.0,), F=(1.0,), cov=None, noise_variance: Optional[float] = None,
+                 report=None):
+        structure = structure.lower()
+        if structure not in STRUCTURES:
+            raise ValueError(f"unknown polynomial structure {structure!r}")
+        if len(orders) != len(STRUCTURES[structure]):
+            raise ValueError(f"{structure} needs orders {STRUCTURES[structure]}")
+        super().__init__(orders, Ts, cov, noise_variance, report)
+        self.structure = structure
+        o = dict(zip(STRUCTURES[structure], self.orders))
+        self.na, self.nb, self.nc = o.get("na", 0), o["nb"], o.get("nc", 0)
+        self.nd, self.nf, self.nk = o.get("nd", 0), o.get("nf", 0), o["nk"]
+        self.A = np.asarray(A, dtype=float)
+        self.C = np.asarray(C, dtype=float)
+        self.D = np.asarray(D, dtype=float)
+        self.F = np.asarray(F, dtype=float)
+        self.B = np.asarray(B, dtype=float)
+        if len(self.B) != self.nk + self.nb or np.any(self.B[: self.nk] != 0):
+            raise ValueError(f"B must have nk={self.nk} leading zeros then nb={self.nb} "
+                             f"coefficients (length {self.nk + self.nb}), got {self.B.tolist()}")
+        for name, n in (("A", self.na), ("C", self.nc), ("D", self.nd), ("F", self.nf)):
+            p = getattr(self, name)
+            if len(p) != n + 1 or p[0] != 1.0:
+                raise ValueError(f"{name} must be monic of length {n + 1}")
+
+    # ------------------------------------------------------------------
+    @classmethod
+    def from_theta(cls, structure, orders, Ts, theta, **kw) -> "PolyModel":
+        """Build from the free-parameter vector ``θ = [a, b, c, d, f]``."""
+        o = dict(zip(STRUCTURES[structure], orders))
+        na, nb, nc = o.get("na", 0), o["nb"], o.get("nc", 0)
+        nd, nf, nk = o.get("nd", 0), o.get("nf", 0), o["nk"]
+        th = np.asarray(theta, dtype=float)
+        i = np.cumsum([0, na, nb, nc, nd, nf])
+        return cls(structure, orders, Ts, A=_full(na, th[i[0]:i[1]]),
+                   B=np.r_[np.zeros(nk), th[i[1]:i[2]]], C=_full(nc, th[i[2]:i[3]]),
+                   D=_full(nd, th[i[3]:i[4]]), F=_full(nf, th[i[4]:i[5]]), **kw)
+
+    def theta(self) -> np.ndarray:
+        return np.r_[self.A[1:], self.B[self.nk:], self.C[1:], self.D[1:], self.F[1:]]
+
+    def param_names(self) -> list:
+        names = [f"A[{i}]" for i in range(1, self.na + 1)]
+        names += [f"B[{self.nk + i}]" for i in range(self.nb)]
+        for P_, n in (("C", self.nc), ("D", self.nd), ("F", self.nf)):
+            names += [f"{P_}[{i}]" for i in range(1, n + 1)]
+        return names
+
+    # ------------------------------------------------------------------
+    def _G(self):
+        return self.B, P.polymul(self.A, self.F)
+
+    def simulate(self, u, x0=None) -> np.ndarray:
+        """``ŷ = B/(A F) u`` with zero initial conditions (``lfilter``)."""
+        u = np.asarray(u, dtype=float).ravel()
+        num, den = self._G()
+        return lfilter(num, den, u)
+
+    def predict(self, y, u, k: int = 1) -> np.ndarray:
+        """k-step predictor ``ŷ = W_k G u + (1 - W_k) y`` with
+        ``W_k = H̄_k H^{-1}``, ``H = C/(A D)``, ``H̄_k`` the first k impulse
+        coefficients of H (Ljung 1999, §3.2, eq. 3.31).  Zero initial conditions;
+        ``k = inf`` is the simulation."""
+        y = np.asarray(y, dtype=float).ravel()
+        u = np.asarray(u, dtype=float).ravel()
+        if np.isinf(k):
+            return self.simulate(u)
+        k = int(k)
+        AD = P.polymul(self.A, self.D)
+        Hk = lfilter(self.C, AD, np.r_[1.0, np.zeros(k - 1)])
+        num_u = P.polymul(P.polymul(Hk, self.D), self.B)
+        yu = lfilter(num_u, P.polymul(self.C, self.F), u)
+        yy = y - lfilter(P.polymul(Hk, AD), self.C, y)
+        return yu + yy
+
+    def residuals(self, y, u) -> np.ndarray:
+        """Prediction errors ``ε = D/C (A y - B/F u)`` (zero initial conditions)."""
+        y = np.asarray(y, dtype=float).ravel()
+        return y - self.predict(y, u, 1)
+
+    def ss_data(self):
+        """Innovations form of ``[G H]`` over the common denominator ``A F D``."""
+        den = P.polymul(P.polymul(self.A, self.F), self.D)
+        A, BB, C, DD = observer_form(den, [P.polymul(self.B, self.D), P.polymul(self.C, self.F)])
+        return A, BB[:, :1], C, DD[:, :1], BB[:, 1:2]
+
+    def tf_data(self):
+        """``(num, den)`` of G = B/(A F) in descending powers of z (equal length)."""
+        num, den = self._G()
+        n = max(len(num), len(den))
+        return np.r_[num, np.zeros(n - len(num))], np.r_[den, np.zeros(n - len(den))]
+
+    def noise_tf_data(self):
+        """``(num, den)`` of H = C/(A D) in descending powers of z."""
+        num, den = self.C, P.polymul(self.A, self.D)
+        n = max(len(num), len(den))
+        return np.r_[num, np.zeros(n - len(num))], np.r_[den, np.zeros(n - len(den))]
+
+    def pole(self) -> np.ndarray:
+        """Roots of ``A F`` in the z-plane."""
+        den = P.polymul(self.A, self.F)
+        return np.roots(den) if len(den) > 1 else np.array([])
+
+    def zero(self) -> np.ndarray:
+        """Zeros of G in the z-plane (roots of ``B`` after the delay)."""
+        b = np.trim_zeros(self.B, "f")
+        return np.roots(b) if len(b) > 1 else np.array([])
+
+    def freqresp(self, w) -> np.ndarray:
+        """``G(e^{jωTs}) = B/(A F)`` evaluated at ``w`` rad/s."""
+        zi = np.exp(-1j * np.atleast_1d(np.asarray(w, dtype=float)) * self.Ts)
+        num, den = self._G()
+        return P.polyval(zi, num) / P.polyval(zi, den)
+
+
+def arx_regressor(y, u, na: int, nb: int, nk: int):
+    """Regressor matrix ``Φ`` and target for ARX least squares.
+
+    Row for time ``t`` is ``[-y(t-1) .. -y(t-na), u(t-nk) .. u(t-nk-nb+1)]``;
+    rows start at ``t0 = max(na, nk+nb-1)`` so no unmeasured sample is used
+    (Ljung 1999, §7.3, eq. 7.32).
+
+    Returns
+    -------
+    Phi : ndarray, shape (N - t0, na + nb)
+    target : ndarray, shape (N - t0,)
+    """
+    y = np.asarray(y, dtype=float).ravel()
+    u = np.asarray(u, dtype=float).ravel()
+    N = len(y)
+    t0 = max(na, nk + nb - 1, 0)
+    t = np.arange(t0, N)
+    cols = [-y[t - i] for i in range(1, na + 1)] + [u[t - nk - j] for j in range(nb)]
+    Phi = np.column_stack(cols) if cols else np.zeros((len(t), 0))
+    return Phi, y[t]
+
+
+def arx(data: IOData, na: int, nb: int, nk: int = 1) -> PolyModel:
+    """ARX model by linear least squares (Ljung 1999, §7.3; Söderström & Stoica 1989, §4).
+
+    Solves ``min_θ Σ (y(t) - φ(t)ᵀθ)²`` with :func:`numpy.linalg.lstsq` on the
+    regressor of :func:`arx_regressor`.  Covariance ``σ²(ΦᵀΦ)⁻¹`` with
+    ``σ² = ε'ε/(N₀ - d)``; ``noise_variance`` is that σ², ``report['loss']``
+    is ``V = ε'ε/N₀``.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.standard_normal(2000)
+    >>> y = lfilter([0, 1.0, 0.5], [1, -1.5, 0.7], u) + 0.01 * rng.standard_normal(2000)
+    >>> m = arx(IOData(y, u, Ts=0.002), na=2, nb=2, nk=1)
+    >>> np.round(m.A, 2).tolist(), np.round(m.B, 2).tolist()
+    ([1.0, -1.5, 0.7], [0.0, 1.0, 0.5])
+    """
+    if not data.is_siso():
+        raise ValueError("polynomial models are SISO; select one channel")
+    na, nb, nk = int(na), int(nb), int(nk)
+    Phi, target = arx_regressor(data.y1, data.u1, na, nb, nk)
+    theta, *_ = np.linalg.lstsq(Phi, target, rcond=None)
+    eps = target - Phi @ theta
+    N0, d = len(target), len(theta)
+    V = float(eps @ eps / N0)
+    sigma2 = float(eps @ eps / max(N0 - d, 1))
+    cov = sigma2 * np.linalg.pinv(Phi.T @ Phi)
+    m = PolyModel.from_theta("arx", (na, nb, nk), data.Ts, theta, cov=cov,
+                             noise_variance=sigma2,
+                             report={"method": "arx-lstsq", "loss": V, "N": N0})
+    return m

@@ -1,0 +1,588 @@
+"""Finding and reading run folders (the analysis side never drives a backend).
+
+:func:`read_samples`/:func:`read_events`/:func:`load_run` read ``run.mcap`` with a
+tolerant record loop: a file whose writer was killed (no summary/footer, a truncated
+last record, a chunk that does not decompress) is read up to the damage and flagged
+``recovered=True``; everything before is kept.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import struct
+import warnings
+import zlib
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from benchctl.recording.recorder import METADATA_NAME, jsonable
+from benchctl.recording.runfolder import (
+    MANIFEST_NAME, MCAP_NAME, RESULTS_NAME, RUN_ID_RE, TRIALS_NAME,
+    read_manifest, write_json_atomic,
+)
+from benchctl.signals import EVENT_TOPIC, STATE_TOPIC
+
+try:
+    import zstandard
+except ImportError:  # pragma: no cover
+    zstandard = None
+try:
+    import lz4.frame as _lz4  # type: ignore
+except ImportError:
+    _lz4 = None
+
+__all__ = [
+    "RunNotFound", "RunData", "McapContents", "list_runs", "resolve_run", "load_run",
+    "read_samples", "read_events", "read_mcap", "write_results", "write_trials_csv",
+]
+
+_MAGIC = b"\x89MCAP0\r\n"
+_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0C
+_REC_HDR = struct.Struct("<BQ")
+_MSG_HDR = struct.Struct("<HIQQ")
+_CHUNK_HDR = struct.Struct("<QQQI")
+
+
+class RunNotFound(LookupError):
+    """No run folder matches the argument (the message lists what is there)."""
+
+
+class _Corrupt(Exception):
+    pass
+
+
+# --------------------------------------------------------------------------- MCAP
+@dataclass
+class McapContents:
+    """Raw contents of one MCAP file: messages grouped by channel."""
+    channels: dict[int, tuple[str, str, int]] = field(default_factory=dict)  # id -> topic, enc, schema
+    channel_metadata: dict[int, dict[str, str]] = field(default_factory=dict)
+    schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)  # id -> name, enc, data
+    messages: dict[int, tuple[list[int], list[bytes]]] = field(default_factory=dict)  # id -> log_times, datas
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    recovered: bool = False
+    #: why the file was recovered (``None`` if it ended with a valid footer)
+    problem: str | None = None
+
+
+def _str(buf, pos: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, pos)
+    pos += 4
+    if pos + n > len(buf):
+        raise _Corrupt("string past end of record")
+    return bytes(buf[pos:pos + n]).decode("utf-8"), pos + n
+
+
+def _map(buf, pos: int) -> tuple[dict[str, str], int]:
+    (n,) = struct.unpack_from("<I", buf, pos)
+    pos += 4
+    end = pos + n
+    out = {}
+    while pos < end:
+        k, pos = _str(buf, pos)
+        v, pos = _str(buf, pos)
+        out[k] = v
+    return out, end
+
+
+def _records(buf, pos: int, end: int, out: McapContents, in_chunk: bool) -> tuple[int, bool]:
+    """Parse records in ``buf[pos:end]`` into ``out``. Returns (stop position, footer seen).
+    Stops (without raising) at a record that runs past ``end``; raises _Corrupt on
+    malformed content."""
+    unpack_rec = _REC_HDR.unpack_from
+    unpack_msg = _MSG_HDR.unpack_from
+    messages = out.messages
+    while pos + 9 <= end:
+        op, length = unpack_rec(buf, pos)
+        body = pos + 9
+        rec_end = body + length
+        if rec_end > end:
+            if in_chunk:
+                raise _Corrupt("record runs past the end of its chunk")
+            return pos, False
+        if op == _OP_MESSAGE:
+            if length < 22:
+                raise _Corrupt("short message record")
+            cid, _seq, log_time, _pub = unpack_msg(buf, body)
+            entry = messages.get(cid)
+            if entry is None:
+                entry = messages[cid] = ([], [])
+            entry[0].append(log_time)
+            entry[1].append(bytes(buf[body + 22:rec_end]))
+        elif op == _OP_CHUNK:
+            _parse_chunk(buf, body, rec_end, out)
+        elif op == _OP_SCHEMA:
+            (sid,) = struct.unpack_from("<H", buf, body)
+            name, p = _str(buf, body + 2)
+            enc, p = _str(buf, p)
+            (n,) = struct.unpack_from("<I", buf, p)
+            out.schemas.setdefault(sid, (name, enc, bytes(buf[p + 4:p + 4 + n])))
+        elif op == _OP_CHANNEL:
+            cid, sid = struct.unpack_from("<HH", buf, body)
+            topic, p = _str(buf, body + 4)
+            enc, p = _str(buf, p)
+            meta, _ = _map(buf, p)
+            out.channels.setdefault(cid, (topic, enc, sid))
+            out.channel_metadata.setdefault(cid, meta)
+        elif op == _OP_METADATA:
+            name, p = _str(buf, body)
+            meta, _ = _map(buf, p)
+            out.metadata.setdefault(name, meta)
+        elif op == _OP_FOOTER and not in_chunk:
+            return rec_end, True
+        pos = rec_end
+    return pos, False
+
+
+def _parse_chunk(buf, body: int, rec_end: int, out: McapContents) -> None:
+    _start, _end, usize, crc = _CHUNK_HDR.unpack_from(buf, body)
+    comp, p = _str(buf, body + 28)
+    (rlen,) = struct.unpack_from("<Q", buf, p)
+    p += 8
+    if p + rlen > rec_end:
+        raise _Corrupt("chunk records run past the chunk")
+    data = buf[p:p + rlen]
+    try:
+        if comp == "zstd":
+            if zstandard is None:
+                raise _Corrupt("zstd chunk but the zstandard package is not installed")
+            data = zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=usize)
+        elif comp == "lz4":
+            if _lz4 is None:
+                raise _Corrupt("lz4 chunk but the lz4 package is not installed")
+            data = _lz4.decompress(bytes(data))
+        elif comp == "":
+            data = bytes(data)
+        else:
+            raise _Corrupt(f"unknown chunk compression {comp!r}")
+    except _Corrupt:
+        raise
+    except Exception as exc:
+        raise _Corrupt(f"chunk does not decompress: {exc}") from exc
+    if len(data) != usize or (crc and zlib.crc32(data) != crc):
+        raise _Corrupt("chunk size or CRC mismatch")
+    # Parse into a scratch object first so a corrupt chunk adds nothing half-way.
+    scratch = McapContents(channels=out.channels, schemas=out.schemas, metadata=out.metadata,
+                           channel_metadata=out.channel_metadata)
+    _chunk_records(data, scratch)
+    for cid, (lts, datas) in scratch.messages.items():
+        entry = out.messages.get(cid)
+        if entry is None:
+            out.messages[cid] = (lts, datas)
+        else:
+            entry[0].extend(lts)
+            entry[1].extend(datas)
+
+
+_REC_MSG = struct.Struct("<BQHIQQ")
+
+
+def _chunk_records(data: bytes, out: McapContents) -> None:
+    """Hot loop over a decompressed chunk: messages inline, anything else via _records."""
+    unpack = _REC_MSG.unpack_from
+    end = len(data)
+    pos = 0
+    last_cid = None
+    lts_append = datas_append = None
+    messages = out.messages
+    while pos + 31 <= end:
+        op, length, cid, _seq, log_time, _pub = unpack(data, pos)
+        rec_end = pos + 9 + length
+        if op != _OP_MESSAGE:
+            nxt, _ = _records(data, pos, min(end, rec_end), out, in_chunk=True)
+            if nxt != rec_end:
+                raise _Corrupt("record runs past the end of its chunk")
+            pos = rec_end
+            continue
+        if rec_end > end or length < 22:
+            raise _Corrupt("bad message record in chunk")
+        if cid != last_cid:
+            entry = messages.get(cid)
+            if entry is None:
+                entry = messages[cid] = ([], [])
+            lts_append, datas_append = entry[0].append, entry[1].append
+            last_cid = cid
+        lts_append(log_time)
+        datas_append(data[pos + 31:rec_end])
+        pos = rec_end
+    if pos != end:
+        nxt, _ = _records(data, pos, end, out, in_chunk=True)
+        if nxt != end:
+            raise _Corrupt("trailing bytes in chunk")
+
+
+def read_mcap(path: Path | str) -> McapContents:
+    """Read every schema, channel, message and metadata record of an MCAP file,
+    tolerating a missing summary, a truncated tail and a corrupt trailing record."""
+    path = Path(path)
+    buf = memoryview(path.read_bytes())
+    out = McapContents()
+    if len(buf) < 8 or bytes(buf[:8]) != _MAGIC:
+        if _MAGIC.startswith(bytes(buf[:8])):  # empty or cut inside the magic
+            out.recovered, out.problem = True, "file ends before the MCAP header"
+            return out
+        raise ValueError(f"{path} is not an MCAP file")
+    try:
+        pos, footer = _records(buf, 8, len(buf), out, in_chunk=False)
+    except (_Corrupt, struct.error, UnicodeDecodeError) as exc:
+        out.recovered, out.problem = True, f"corrupt record: {exc}"
+        return out
+    if not footer:
+        out.recovered = True
+        out.problem = ("truncated record at byte %d" % pos) if pos < len(buf) else "no footer"
+    elif bytes(buf[pos:pos + 8]) != _MAGIC:
+        out.recovered, out.problem = True, "no closing magic"
+    return out
+
+
+def _mcap_path(path: Path | str) -> Path:
+    path = Path(path)
+    return path / MCAP_NAME if path.is_dir() else path
+
+
+def _json_rows(datas: list[bytes]) -> list[dict]:
+    try:
+        rows = json.loads(b"[" + b",".join(datas) + b"]")
+        if all(type(r) is dict for r in rows):
+            return rows
+    except ValueError:
+        pass
+    rows, bad = [], 0
+    for d in datas:
+        try:
+            r = json.loads(d)
+        except ValueError:
+            bad += 1
+            continue
+        if type(r) is dict:
+            rows.append(r)
+        else:
+            bad += 1
+    if bad:
+        warnings.warn(f"skipped {bad} undecodable JSON messages", stacklevel=3)
+    return rows
+
+
+def _channel_ids(mc: McapContents, topic: str) -> list[int]:
+    return sorted(cid for cid, (tp, enc, _s) in mc.channels.items()
+                  if tp == topic and enc == "json" and cid in mc.messages)
+
+
+_FAST_BATCH = 10_000  # messages per vectorised parse batch (bounds memory; measured best)
+
+
+def _fast_columns(datas: list[bytes], keys: list[str]) -> tuple[dict[str, np.ndarray], list[bytes]] | None:
+    """Parse flat JSON objects whose keys are exactly ``keys`` in this order (what the
+    Recorder writes) without json.loads: keep the value bytes, let pandas' C CSV parser
+    read them. Rows with a different number of keys (a non-finite value left out) are
+    returned for the slow path. ``None`` if the layout assumption does not hold."""
+    nk = len(keys)
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    irregular: list[bytes] = []
+    for b0 in range(0, len(datas), _FAST_BATCH):
+        batch = datas[b0:b0 + _FAST_BATCH]
+        lengths = np.fromiter(map(len, batch), dtype=np.int64, count=len(batch))
+        if lengths.min() < 2:
+            return None
+        arr = np.frombuffer(b"".join(batch), dtype=np.uint8)
+        # Delimiters ':' (value starts after it) and ',' / '}' (value ends here). With
+        # keys free of these bytes they strictly alternate, colon first.
+        pos = np.flatnonzero((arr == 58) | (arr == 44) | (arr == 125))
+        if pos.size % 2:
+            return None
+        c, e = pos[0::2], pos[1::2]
+        if not ((arr[c] == 58).all() and (arr[e] != 58).all()):
+            return None
+        starts = np.zeros(len(batch), dtype=np.int64)
+        np.cumsum(lengths[:-1], out=starts[1:])
+        row = np.searchsorted(starts, c, side="right") - 1
+        per_row = np.bincount(row, minlength=len(batch))
+        regular = per_row == nk
+        if not regular.all():
+            ok = regular[row]
+            c, e = c[ok], e[ok]
+            irregular.extend(d for d, good in zip(batch, regular.tolist()) if not good)
+        if not regular.any():
+            continue
+        # bytes c+1 .. e (inclusive: the terminator) of every value, gathered
+        span = e - c
+        offs = np.cumsum(span) - span
+        idx = np.arange(int(span.sum()), dtype=np.int64) + np.repeat(c + 1 - offs, span)
+        text = arr[idx]
+        text[text == 125] = 10  # '}' -> newline
+        try:
+            df = pd.read_csv(io.BytesIO(text.tobytes()), header=None, names=keys,
+                             dtype=np.float64, na_filter=False, engine="c")
+        except (ValueError, pd.errors.ParserError):
+            return None
+        if len(df) != int(regular.sum()):
+            return None
+        for k in keys:
+            parts[k].append(df[k].to_numpy())
+    cols = {k: (np.concatenate(v) if v else np.empty(0)) for k, v in parts.items()}
+    return cols, irregular
+
+
+def _rows_to_columns(rows: list[dict], first: list[str] | None = None) -> dict[str, np.ndarray]:
+    keys: dict[str, None] = dict.fromkeys(first or [])
+    if rows:
+        keys.update(dict.fromkeys(rows[0]))
+        union = set().union(*rows)  # a message may omit a (non-finite) value
+        keys.update(dict.fromkeys(sorted(union - keys.keys())))
+    cols = {}
+    for k in keys:
+        vals = [r.get(k) for r in rows]
+        try:
+            cols[k] = np.array(vals, dtype=np.float64)  # None -> NaN
+        except (TypeError, ValueError):
+            cols[k] = np.array([v if isinstance(v, (int, float)) and not isinstance(v, bool)
+                                else np.nan for v in vals], dtype=np.float64)
+    return cols
+
+
+def _channel_columns(mc: McapContents, cid: int) -> tuple[dict[str, np.ndarray], int]:
+    datas = mc.messages[cid][1]
+    keys = None
+    sig = mc.channel_metadata.get(cid, {}).get("signals")
+    if sig:
+        try:
+            names = json.loads(sig)
+            if isinstance(names, list) and all(isinstance(x, str) for x in names):
+                keys = ["trial", "t"] + names
+        except ValueError:
+            keys = None
+    fast = _fast_columns(datas, keys) if keys and datas else None
+    if fast is None:
+        rows = _json_rows(datas)
+        return _rows_to_columns(rows, ["trial", "t"]), len(rows)
+    cols, irregular = fast
+    if irregular:
+        rows = _json_rows(irregular)
+        extra = _rows_to_columns(rows, keys)
+        n0 = len(cols["trial"])
+        for k in extra:
+            if k not in cols:
+                cols[k] = np.full(n0, np.nan)
+            cols[k] = np.concatenate([cols[k], extra[k]])
+    return cols, len(cols["trial"])
+
+
+def _samples_frame(mc: McapContents) -> pd.DataFrame:
+    columns: dict[str, list[np.ndarray]] = {"trial": [], "t": []}
+    total = 0
+    for cid in _channel_ids(mc, STATE_TOPIC):
+        cols, n = _channel_columns(mc, cid)
+        if n == 0:
+            continue
+        for k in cols:
+            if k not in columns:
+                columns[k] = [np.full(total, np.nan)] if total else []
+        for k, parts in columns.items():
+            parts.append(cols[k] if k in cols else np.full(n, np.nan))
+        total += n
+    if total == 0:
+        return pd.DataFrame({"trial": pd.Series(dtype=np.int64), "t": pd.Series(dtype=np.float64)})
+    data = {k: np.concatenate(v) for k, v in columns.items()}
+    trial = data["trial"]
+    data["trial"] = np.where(np.isfinite(trial), trial, -1).astype(np.int64)
+    df = pd.DataFrame(data)
+    trial = df["trial"].to_numpy()
+    t = df["t"].to_numpy()
+    dtr = np.diff(trial)
+    ordered = bool(np.all(dtr >= 0) and np.all((dtr > 0) | (np.diff(t) >= 0)))
+    if not ordered:
+        df = df.sort_values(["trial", "t"], kind="stable").reset_index(drop=True)
+    return df
+
+
+def _events_frame(mc: McapContents) -> pd.DataFrame:
+    trials, ts, kinds, details, lts = [], [], [], [], []
+    for cid in _channel_ids(mc, EVENT_TOPIC):
+        log_times, datas = mc.messages[cid]
+        for lt, d in zip(log_times, datas):
+            try:
+                r = json.loads(d)
+            except ValueError:
+                continue
+            if type(r) is not dict:
+                continue
+            trials.append(r.get("trial"))
+            t = r.get("t")
+            ts.append(math.nan if t is None else float(t))
+            kinds.append(r.get("kind"))
+            details.append(r.get("detail") or {})
+            lts.append(lt)
+    df = pd.DataFrame({
+        "trial": pd.array(trials, dtype="Int64"),
+        "t": np.array(ts, dtype=np.float64),
+        "kind": pd.Series(kinds, dtype=object),
+        "detail": pd.Series(details, dtype=object),
+    })
+    if len(df):
+        order = np.argsort(np.array(lts, dtype=np.int64), kind="stable")
+        df = df.iloc[order].reset_index(drop=True)
+    return df
+
+
+def read_samples(path: Path | str) -> pd.DataFrame:
+    """``/bench/state`` of a run folder or MCAP file: columns ``trial, t, <signals>``,
+    sorted by trial then t (signals a message did not carry are NaN)."""
+    return _samples_frame(read_mcap(_mcap_path(path)))
+
+
+def read_events(path: Path | str) -> pd.DataFrame:
+    """``/bench/events`` of a run folder or MCAP file: columns ``trial`` (nullable
+    Int64), ``t``, ``kind``, ``detail`` (dict), in recording order."""
+    return _events_frame(read_mcap(_mcap_path(path)))
+
+
+# --------------------------------------------------------------------------- runs
+@dataclass
+class RunData:
+    path: Path
+    manifest: dict
+    samples: pd.DataFrame
+    events: pd.DataFrame
+    #: True if run.mcap had no summary/footer (writer killed) or was cut/corrupt.
+    recovered: bool
+    #: the MCAP ``benchctl.run`` metadata record (``start_time_ns``, run id, ...), if any
+    mcap_metadata: dict = field(default_factory=dict)
+
+
+def load_run(run_dir: Path | str) -> RunData:
+    """Manifest, samples and events of one run folder. A folder without ``run.mcap``
+    (run failed before recording) gives empty frames."""
+    run_dir = Path(run_dir)
+    try:
+        manifest = read_manifest(run_dir)
+    except FileNotFoundError:
+        manifest = {}
+    mpath = run_dir / MCAP_NAME
+    if mpath.exists():
+        mc = read_mcap(mpath)
+    else:
+        mc = McapContents()
+    return RunData(path=run_dir, manifest=manifest, samples=_samples_frame(mc),
+                   events=_events_frame(mc), recovered=mc.recovered,
+                   mcap_metadata=dict(mc.metadata.get(METADATA_NAME, {})))
+
+
+def _sort_key(run_dir: Path) -> tuple:
+    m = RUN_ID_RE.match(run_dir.name)
+    stamp = None
+    if m:
+        try:
+            stamp = datetime.strptime(m.group("stamp"), "%Y%m%d-%H%M%S")
+        except ValueError:
+            stamp = None
+    start = ""
+    try:
+        start = str(read_manifest(run_dir).get("start_time") or "")
+    except (OSError, ValueError):
+        pass
+    if stamp is None:
+        try:  # e.g. a hand-named folder: fall back to the manifest, then the mtime
+            stamp = datetime.fromisoformat(start).astimezone().replace(tzinfo=None)
+        except ValueError:
+            stamp = datetime.fromtimestamp(run_dir.stat().st_mtime)
+    return (stamp, start, run_dir.name)
+
+
+def _is_run(d: Path) -> bool:
+    return (d.is_dir() and not d.name.startswith(".")
+            and ((d / MANIFEST_NAME).is_file() or (d / MCAP_NAME).is_file()))
+
+
+def list_runs(runs_root: Path | str = Path("runs")) -> list[Path]:
+    """Run folders under ``runs_root`` (folders holding a manifest or run.mcap),
+    oldest to newest (by the timestamp in the name, then the manifest start time)."""
+    runs_root = Path(runs_root)
+    if not runs_root.is_dir():
+        return []
+    return sorted((d for d in runs_root.iterdir() if _is_run(d)), key=_sort_key)
+
+
+def resolve_run(arg: str | Path, runs_root: Path | str = Path("runs")) -> Path:
+    """A run folder from a path, a run id (folder name under ``runs_root``, or a
+    unique prefix of one) or ``"latest"``. Raises :class:`RunNotFound`."""
+    runs_root = Path(runs_root)
+    s = str(arg)
+    if s != "latest":
+        p = Path(arg)
+        if p.is_file() and p.suffix == ".mcap":
+            return p.parent
+        if p.is_dir():
+            return p
+        cand = runs_root / s
+        if s and cand.is_dir():
+            return cand
+    runs = list_runs(runs_root)
+    if s == "latest":
+        if runs:
+            return runs[-1]
+        raise RunNotFound(f"no runs under {runs_root}/")
+    matches = [r for r in runs if s and "/" not in s and r.name.startswith(s)]
+    if len(matches) == 1:
+        return matches[0]
+    names = [r.name for r in runs]
+    if len(matches) > 1:
+        raise RunNotFound(f"run {s!r} is ambiguous under {runs_root}/; it matches: "
+                          + ", ".join(r.name for r in matches))
+    if not names:
+        raise RunNotFound(f"no run {s!r}: there are no runs under {runs_root}/")
+    shown = names[-20:]
+    more = f" (and {len(names) - len(shown)} older)" if len(names) > len(shown) else ""
+    raise RunNotFound(f"no run {s!r} under {runs_root}/; runs there: "
+                      + ", ".join(shown) + more + "; or use 'latest'")
+
+
+# --------------------------------------------------------------------------- outputs
+def write_results(run_dir: Path | str, results: dict) -> Path:
+    """Write ``run_dir/results.json`` atomically (indent 2, sorted keys, NaN/inf -> null)."""
+    path = Path(run_dir) / RESULTS_NAME
+    return write_json_atomic(path, _sorted(jsonable(results)))
+
+
+def _sorted(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _sorted(obj[k]) for k in sorted(obj)}
+    if isinstance(obj, list):
+        return [_sorted(v) for v in obj]
+    return obj
+
+
+def write_trials_csv(run_dir: Path | str, rows: list[dict], columns: list[str] | None = None) -> Path:
+    """Write ``run_dir/trials.csv``: one row per dict; columns in first-seen order
+    (or ``columns``). ``None`` is an empty cell, NaN is ``nan``, floats are repr()."""
+    path = Path(run_dir) / TRIALS_NAME
+    cols: dict[str, None] = dict.fromkeys(columns or [])
+    if columns is None:
+        for r in rows:
+            cols.update(dict.fromkeys(r))
+
+    def cell(v: Any) -> Any:
+        v = jsonable(v) if not isinstance(v, float) else v
+        if v is None:
+            return ""
+        if isinstance(v, (dict, list)):
+            return json.dumps(v)
+        if isinstance(v, float):
+            return repr(v)
+        return v
+
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        if cols:
+            w.writerow(list(cols))
+        for r in rows:
+            w.writerow([cell(r.get(c)) for c in cols])
+    tmp.replace(path)
+    return path

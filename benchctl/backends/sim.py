@@ -1,0 +1,284 @@
+"""The simulator backend: runs plan steps on :class:`benchctl.sim.Simulator`.
+
+The controller runs in Python at the PLC's rate (1 kHz, zero-order hold),
+vectorised over the trials of a batch; the plant is the compiled kernel.
+Independent trials (``start: random``) are batched and, with ``workers > 1``,
+spread over local processes; each trial is seeded by its own seed from the plan,
+so results do not depend on the batching or the worker count. Trials that
+continue from the previous one (``start: previous``) run as one chain.
+
+Signals are delivered to the sink in chunks of ``chunk_ms`` bench milliseconds
+so that the recorder holds everything up to the last chunk when a run is
+interrupted.
+"""
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from typing import Iterator, Mapping, Sequence
+
+import numpy as np
+
+from benchctl.control import make_controller
+from benchctl.plan import BenchSetup, ClosedLoopTrials, OpenLoopSequence, OperatorStep, TrialSpec
+from benchctl.sim import SimParams, Simulator
+from benchctl.sim.model import transport_delay_ms
+from benchctl.signals import SAMPLE_PERIOD_S
+from benchctl.sim.gas import P_ATM
+
+
+@dataclass(frozen=True)
+class Priming:
+    """How an independent trial's bench is brought up before the trial starts.
+
+    The bench starts vented (every volume at atmospheric pressure) with the
+    directional valve of the coming move energised and the exhaust valve
+    closed (5 V), as when the rig is switched on. Supply air fills the inlet
+    line and drives the motor until the exhaust line has filled up behind it and
+    the shaft stalls; the trial proper starts from that stalled, fully
+    pressurised state. This leaves every sealed chamber with a pressure that the
+    running cycle produced, which an arbitrary initial state would not (the
+    nominal model has no vane leakage to relax one). Not recorded as samples;
+    a ``primed`` event carries its duration.
+    """
+
+    max_s: float = 3.0
+    """Upper bound on the priming time [s]."""
+    still_ms: int = 50
+    """Consecutive stuck periods that end priming."""
+    min_ms: int = 100
+    """Shortest priming (the inlet line must start filling first)."""
+
+
+def _noise(rng: np.random.Generator, shape, sigma):
+    return rng.normal(0.0, sigma, shape) if sigma > 0 else np.zeros(shape)
+
+
+def simulate_trials(
+    setup: BenchSetup,
+    controller_cfg: Mapping,
+    trials: Sequence[TrialSpec],
+    params: SimParams | None = None,
+    chunk_ms: int = 1000,
+    priming: Priming = Priming(),
+    carry: Simulator | None = None,
+) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    """Simulate trials together; yield ``(trial_index, samples_chunk)`` as bench time advances.
+
+    All trials of one call run simultaneously (one row each); for chained trials
+    call once per trial with ``carry`` set to the simulator the previous trial
+    left (its state continues).
+    """
+    params = params or SimParams()
+    n = len(trials)
+    sim = carry if carry is not None else Simulator(setup, n, params)
+    rngs = [np.random.default_rng(t.seed) for t in trials]
+    sens = params.sensors
+    fresh = carry is None
+    if fresh:
+        phi0 = np.array([t.phi0_rad or 0.0 for t in trials])
+        sgn = np.array([1 if (t.move_rad or 0.0) >= 0 else -1 for t in trials])
+        sim.reset(phi0, p_init=P_ATM, dir0=sgn)
+        prime(sim, sgn, priming)
+    enc = sim.encoder()
+    phi_start = enc.copy()
+    ref = np.array([
+        t.phi_ref_rad if t.phi_ref_rad is not None else phi_start[i] + (t.move_rad or 0.0)
+        for i, t in enumerate(trials)
+    ])
+    ctrl = make_controller(controller_cfg, n)
+    ctrl.reset(np.ones(n, dtype=bool), enc)
+    delay = transport_delay_ms(setup)
+    pending: list[tuple] = []
+    n_ms = int(round(max(t.timeout_s for t in trials) / SAMPLE_PERIOD_S))
+    last = sim.state_signals()
+    torque = np.zeros(n)
+    buf: dict[str, list] = {k: [] for k in ("phi", "phi_ref", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque")}
+    t0 = 0
+    for k in range(n_ms):
+        phi_meas = enc
+        d, u, b = ctrl.step(phi_meas, ref)
+        buf["phi"].append(phi_meas)
+        buf["phi_ref"].append(ref.copy())
+        buf["u_prop"].append(u)
+        buf["dir"].append(d.astype(float))
+        buf["brake"].append(b.astype(float))
+        buf["p_supply"].append(last["p_supply"])
+        buf["p_a"].append(last["p_a"])
+        buf["p_b"].append(last["p_b"])
+        buf["p_exhaust"].append(last["p_exhaust"])
+        buf["torque"].append(torque)
+        if delay:
+            pending.append((d, u, b))
+            d, u, b = pending.pop(0) if len(pending) > delay else (np.zeros(n), np.full(n, 5.0), b * 0)
+        out = sim.step(d, u, b)
+        last = out
+        torque = out["torque"]
+        enc = sim.encoder()
+        if (k + 1) % chunk_ms == 0 or k + 1 == n_ms:
+            yield from _emit(buf, trials, t0, k + 1, rngs, sens)
+            t0 = k + 1
+            buf = {key: [] for key in buf}
+    return sim
+
+
+def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarray:
+    """Run the priming of :class:`Priming` on every row; returns the priming time per row [s]."""
+    n = sim.n
+    still = np.zeros(n, dtype=int)
+    done_at = np.full(n, np.nan)
+    u = np.full(n, 5.0)
+    for k in range(int(round(p.max_s / SAMPLE_PERIOD_S))):
+        out = sim.step(dir0, u)
+        still = np.where(out["omega"] == 0.0, still + 1, 0)
+        newly = np.isnan(done_at) & (still >= p.still_ms) & (k >= p.min_ms)
+        done_at[newly] = (k + 1) * SAMPLE_PERIOD_S
+        if not np.isnan(done_at).any():
+            break
+    return np.where(np.isnan(done_at), p.max_s, done_at)
+
+
+def _emit(buf, trials, k0, k1, rngs, sens):
+    cols = {key: np.vstack(v).T for key, v in buf.items()}  # (n, T)
+    t = np.arange(k0, k1) * SAMPLE_PERIOD_S
+    for i, spec in enumerate(trials):
+        kmax = int(round(spec.timeout_s / SAMPLE_PERIOD_S))
+        m = min(k1, kmax) - k0
+        if m <= 0:
+            continue
+        rng = rngs[i]
+        s = {"t": t[:m]}
+        for key, a in cols.items():
+            v = a[i, :m].copy()
+            if key in ("p_supply", "p_a", "p_b", "p_exhaust"):
+                v += _noise(rng, m, sens.pressure_noise_pa)
+            elif key == "torque":
+                v += _noise(rng, m, sens.torque_noise_Nm)
+            s[key] = v
+        yield spec.index, s
+
+
+def _batch_worker(setup, controller_cfg, trials, params, chunk_ms):
+    """Process-pool entry point: the whole batch's chunks as a list."""
+    return list(simulate_trials(setup, controller_cfg, trials, params, chunk_ms))
+
+
+class SimBackend:
+    """Runs plans on the simulator. ``workers`` > 1 spreads independent trials over processes."""
+
+    name = "sim"
+
+    def __init__(self, workers: int | None = 1, batch_size: int = 10, params: SimParams | None = None, chunk_ms: int = 1000):
+        self.workers = max(1, workers or (os.cpu_count() or 1))
+        self.batch_size = batch_size
+        self.params = params or SimParams()
+        self.chunk_ms = chunk_ms
+        self.setup: BenchSetup | None = None
+
+    def configure(self, setup: BenchSetup) -> None:
+        self.setup = setup
+
+    # ---------------------------------------------------------------- closed loop
+    def run_closed_loop(self, step: ClosedLoopTrials, sink, progress) -> None:
+        assert self.setup is not None, "configure() first"
+        trials = list(step.trials)
+        offsets = np.concatenate([[0.0], np.cumsum([t.timeout_s for t in trials])])
+        off = {t.index: offsets[i] for i, t in enumerate(trials)}
+
+        def deliver(idx, s, t_first):
+            if t_first == 0.0:
+                sink.event("trial_start", 0.0, idx, off[idx], phi_ref=float(s["phi_ref"][0]))
+            sink.samples(idx, s, off[idx])
+            progress(len(s["t"]) * SAMPLE_PERIOD_S)
+            spec = by_index[idx]
+            if abs(s["t"][-1] + SAMPLE_PERIOD_S - spec.timeout_s) < 0.5 * SAMPLE_PERIOD_S:
+                sink.event("trial_end", float(s["t"][-1]), idx, off[idx])
+
+        by_index = {t.index: t for t in trials}
+        chained = any(t.start == "previous" for t in trials)
+        if chained:
+            sim = None
+            for t in trials:
+                if t.start == "random":
+                    sim = None
+                gen = simulate_trials(self.setup, step.controller, [t], self.params, self.chunk_ms, carry=sim)
+                while True:
+                    try:
+                        idx, s = next(gen)
+                    except StopIteration as stop:
+                        sim = stop.value
+                        break
+                    deliver(idx, s, float(s["t"][0]))
+            return
+        batches = [trials[i:i + self.batch_size] for i in range(0, len(trials), self.batch_size)]
+        if self.workers == 1 or len(batches) == 1:
+            for b in batches:
+                for idx, s in simulate_trials(self.setup, step.controller, b, self.params, self.chunk_ms):
+                    deliver(idx, s, float(s["t"][0]))
+            return
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(batches))) as ex:
+            futs = {ex.submit(_batch_worker, self.setup, dict(step.controller), b, self.params, self.chunk_ms): i
+                    for i, b in enumerate(batches)}
+            try:
+                pending = set(futs)
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in sorted(done, key=lambda f: futs[f]):
+                        for idx, s in f.result():
+                            deliver(idx, s, float(s["t"][0]))
+            except BaseException:
+                for f in futs:
+                    f.cancel()
+                ex.shutdown(wait=False, cancel_futures=True)
+                raise
+
+    # ---------------------------------------------------------------- open loop
+    def run_open_loop(self, step: OpenLoopSequence, sink, progress) -> None:
+        assert self.setup is not None, "configure() first"
+        inputs = {k: np.asarray(v, float) for k, v in step.inputs.items()}
+        n_ms = len(next(iter(inputs.values())))
+        sim = Simulator(self.setup, 1, self.params)
+        sim.reset(np.array([step.phi0_rad]), p_init=self.setup.p_supply_pa, dir0=np.array([1]))
+        rng = np.random.default_rng(step.seed)
+        sens = self.params.sensors
+        zeros = np.zeros(n_ms)
+        dirs = inputs.get("dir", np.ones(n_ms))
+        us = inputs.get("u_prop", np.full(n_ms, 5.0))
+        brakes = inputs.get("brake", zeros)
+        tq = inputs.get("torque_drive", zeros)
+        phid = inputs.get("phi_drive", np.full(n_ms, np.nan))
+        keys = ("phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque", "torque_drive")
+        rec = {k: np.empty(n_ms) for k in keys}
+        last = sim.state_signals()
+        torque = 0.0
+        k0 = 0
+        for k in range(n_ms):
+            rec["phi"][k] = sim.encoder()[0]
+            rec["u_prop"][k] = us[k]; rec["dir"][k] = dirs[k]; rec["brake"][k] = brakes[k]; rec["torque_drive"][k] = tq[k]
+            for p in ("p_supply", "p_a", "p_b", "p_exhaust"):
+                rec[p][k] = last[p][0]
+            rec["torque"][k] = torque
+            out = sim.step(np.array([dirs[k]]), np.array([us[k]]), np.array([brakes[k]]),
+                           np.array([tq[k]]), np.array([phid[k]]))
+            last = out
+            torque = out["torque"][0]
+            if (k + 1) % self.chunk_ms == 0 or k + 1 == n_ms:
+                s = {"t": np.arange(k0, k + 1) * SAMPLE_PERIOD_S}
+                for key, a in rec.items():
+                    v = a[k0:k + 1].copy()
+                    if key in ("p_supply", "p_a", "p_b", "p_exhaust"):
+                        v += _noise(rng, len(v), sens.pressure_noise_pa)
+                    elif key == "torque":
+                        v += _noise(rng, len(v), sens.torque_noise_Nm)
+                    s[key] = v
+                sink.samples(0, s, 0.0)
+                progress(len(s["t"]) * SAMPLE_PERIOD_S)
+                k0 = k + 1
+
+    def operator(self, step: OperatorStep, sink, *, unattended: bool) -> None:
+        sink.event("operator_step", 0.0, None, message=step.message, confirmed_by="simulator (automatic)")
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,132 @@
+"""Positioning experiment (thesis ch. 5-6): closed-loop trials to random or listed set-points.
+
+Each trial moves the shaft under the protocol's controller and is judged a
+success when the angle error stays within ``positioning.tolerance_deg`` and is
+reached within ``positioning.within_s``. The thesis reports, for valves close
+to the motor (0.7 m tubes), 0.5 deg in 100 % of cases in most scenarios, and
+with 5 m tubes 1 deg within 10 s in 90 % of cases.
+
+This module has two parts: the protocol model (what a positioning YAML file
+may say) and the plan (how it drives the bench).
+"""
+from __future__ import annotations
+
+from typing import Annotated, Literal, Optional
+
+from pydantic import ConfigDict, Field, model_validator
+
+from benchctl.control import ControllerConfig
+from benchctl.protocol.common import Hint, ProtocolBase, StrictModel, cross_field_error
+
+KIND = "positioning"
+
+# ============================================================================ protocol model
+
+_DEG = Hint(unit="deg")
+
+
+class RangeDeg(StrictModel):
+    """A range of move sizes ``[min, max]`` in degrees of motor shaft angle."""
+
+    min: Annotated[float, _DEG] = Field(..., gt=0, description="smallest move [deg], > 0")
+    max: Annotated[float, _DEG] = Field(..., gt=0, description="largest move [deg], >= min")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "RangeDeg":
+        if self.max < self.min:
+            raise cross_field_error("max", f"max = {self.max:g} deg is below min = {self.min:g} deg")
+        return self
+
+
+class TrialsConfig(StrictModel):
+    """Section ``trials``: how many trials, where they start and where they go.
+
+    Give exactly one of ``move_deg`` and ``setpoints_deg``:
+
+    * ``move_deg``: each trial moves by a size drawn uniformly from
+      ``[min, max]``, in the sense given by ``direction``;
+    * ``setpoints_deg``: the set-points (absolute shaft angles) are taken from
+      the list in turn, cycling if ``count`` is larger.
+
+    ``start: random`` starts each trial at rest at a random angle with the lines
+    vented; ``start: previous`` continues from the state the previous trial
+    left, pressures included.
+    """
+
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={"oneOf": [{"required": ["move_deg"]}, {"required": ["setpoints_deg"]}]},
+    )
+
+    count: int = Field(..., ge=1, le=100_000, description="number of trials")
+    start: Literal["random", "previous"] = Field(
+        "random", description="'random': at rest at a random angle, lines vented; "
+                              "'previous': continue from where the previous trial ended")
+    move_deg: Optional[RangeDeg] = Field(
+        None, description="range of move sizes [deg]; exclusive with setpoints_deg")
+    setpoints_deg: Optional[list[float]] = Field(
+        None, min_length=1, description="explicit set-points (shaft angles) [deg], used in turn; exclusive with move_deg")
+    direction: Literal["both", "positive", "negative"] = Field(
+        "both", description="sense of the moves drawn from move_deg: 'both' (random sign), 'positive' or 'negative'")
+    timeout_s: Annotated[float, Hint(
+        unit="s", range="a trial's timeout must be greater than 0 s and at most 600 s")] = Field(
+        ..., gt=0, le=600, description="duration of each trial [s]; the trial ends after this time")
+
+    @model_validator(mode="after")
+    def _one_target(self) -> "TrialsConfig":
+        if self.move_deg is None and self.setpoints_deg is None:
+            raise cross_field_error(
+                "", "needs one of 'move_deg' (range of move sizes) or 'setpoints_deg' (list of set-points)")
+        if self.move_deg is not None and self.setpoints_deg is not None:
+            raise cross_field_error(
+                "setpoints_deg", "give either 'move_deg' or 'setpoints_deg', not both")
+        return self
+
+
+class PositioningSettings(StrictModel):
+    """Section ``positioning``: what counts as a successful trial."""
+
+    tolerance_deg: Annotated[float, Hint(
+        unit="deg",
+        below="{value} deg: the positioning tolerance must be greater than 0 deg (the encoder resolves 0.18 deg)",
+        above="{value} deg: the positioning tolerance must be at most {limit} deg",
+    )] = Field(..., gt=0, le=45, description="allowed |final error| [deg], 0 < tol <= 45 (thesis: 0.5 and 1)")
+    within_s: Annotated[float, Hint(unit="s")] = Field(
+        ..., gt=0, description="time by which the error must be within tolerance [s], at most trials.timeout_s")
+
+
+class PositioningAcceptance(StrictModel):
+    """Section ``acceptance``: the run's verdict (exit code 0 if met, 1 if not)."""
+
+    min_success_rate: Annotated[float, Hint(
+        unit="", range="a success rate is a fraction between 0 and 1 (0.9 means 90 %)")] = Field(
+        ..., ge=0, le=1, description="fraction of trials that must succeed, 0-1 (0.9 = 90 %)")
+    max_time_to_tolerance_p90_s: Optional[Annotated[float, Hint(unit="s")]] = Field(
+        None, gt=0, description="optional: 90th percentile of the time to reach tolerance must not exceed this [s]")
+    max_final_error_p95_deg: Optional[Annotated[float, Hint(unit="deg")]] = Field(
+        None, gt=0, description="optional: 95th percentile of |final error| must not exceed this [deg]")
+
+
+class ProtocolModel(ProtocolBase):
+    """A positioning protocol (``experiment: positioning``)."""
+
+    experiment: Literal["positioning"] = Field(..., description="experiment kind: positioning")
+    controller: ControllerConfig = Field(..., description="closed-loop controller; 'kind' selects which")
+    trials: TrialsConfig = Field(..., description="number, start and targets of the trials")
+    positioning: PositioningSettings = Field(..., description="success criterion of one trial")
+    acceptance: PositioningAcceptance = Field(..., description="acceptance criterion of the run")
+
+    @model_validator(mode="after")
+    def _judged_before_timeout(self) -> "ProtocolModel":
+        if self.positioning.within_s > self.trials.timeout_s:
+            raise cross_field_error(
+                "positioning.within_s",
+                f"{self.positioning.within_s:g} s is longer than trials.timeout_s = {self.trials.timeout_s:g} s: "
+                f"a trial ends before it could be judged",
+            )
+        return self
+
+
+# ============================================================================ plan
+# plan(protocol) -> benchctl.plan.Plan is added here by the lead engineer.

@@ -1,0 +1,256 @@
+"""Protocol sections shared by every experiment kind: the bench set-up, the rig and the base model.
+
+Units are in the field names (``supply_bar``, ``exhaust_m``, ``static_mNm``);
+:meth:`BenchConfig.to_setup` converts to the SI :class:`benchctl.plan.BenchSetup`
+the backends use. Every model forbids unknown keys, so a typo in a protocol is
+an error rather than a silently ignored setting.
+
+Two helpers let models give the loader physical wording for their errors:
+
+* :class:`Hint`, put in a field's ``Annotated[...]`` metadata, supplies the unit
+  and the sentence used when a value is out of range;
+* :func:`cross_field_error`, raised from a ``model_validator``, pins an error
+  that involves several fields to the one field the user should change.
+"""
+from __future__ import annotations
+
+import ipaddress
+from dataclasses import dataclass
+from typing import Annotated, Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic_core import PydanticCustomError
+
+from benchctl.plan import BenchSetup
+
+#: Absolute pressure of the standard atmosphere [Pa]; gauge pressures are relative to it.
+P_ATM_PA = 101_325.0
+#: Upper limit of the regulated supply, gauge [bar] (PHYSICS.md: supply 2-6 bar gauge).
+SUPPLY_MAX_BAR = 6.0
+#: Longest tube the bench is built for [m] (the thesis used 0.7 m and 5 m; the tube-fill experiment 1, 2, 5 m).
+TUBE_MAX_M = 20.0
+
+#: Pattern for effect names and other identifiers.
+IDENTIFIER_PATTERN = r"^[a-z][a-z0-9_]*$"
+
+
+@dataclass(frozen=True)
+class Hint:
+    """How the loader explains an out-of-range or malformed value of one field.
+
+    Put it in the field's type: ``Annotated[float, Hint(unit="m", range="...")]``.
+    Templates may use ``{value}``, ``{unit}`` and ``{limit}``.
+
+    Parameters
+    ----------
+    unit : str, optional
+        Unit printed after numbers; default: derived from the field name suffix.
+    range : str, optional
+        Sentence appended as ``"{value} {unit}: {range}"`` for any bound violation.
+    above, below : str, optional
+        Full templates for a value above the maximum / below the minimum
+        (take precedence over ``range``).
+    pattern : str, optional
+        Plain-words explanation used when a string does not match its pattern.
+    """
+
+    unit: str | None = None
+    range: str | None = None
+    above: str | None = None
+    below: str | None = None
+    pattern: str | None = None
+
+
+def cross_field_error(at: str, message: str) -> PydanticCustomError:
+    """Error for a check that spans several fields, reported at field ``at``.
+
+    ``at`` is a dotted path relative to the model that raises it (``""`` for
+    the model's own mapping). ``message`` should name the fields involved.
+    Raise the result from a ``model_validator(mode="after")``.
+    """
+    return PydanticCustomError("cross_field", "{message}", {"message": message, "at": at})
+
+
+class StrictModel(BaseModel):
+    """Base of every protocol section: unknown keys are errors."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+# ----------------------------------------------------------------------------- bench
+
+_TUBE = Hint(unit="m", range=f"tube length must be between 0 and {TUBE_MAX_M:g} m")
+_TORQUE = Hint(unit="mN·m", range="friction torque must be between 0 and 2000 mN·m")
+
+
+class TubesConfig(StrictModel):
+    """Section ``bench.tubes``: the three tubes between the valves and the motor (thesis §3.2.3).
+
+    The thesis compared valves close to the motor (0.7 m tubes) with valves
+    5 m away, outside the scanner.
+    """
+
+    inlet_a_m: Annotated[float, _TUBE] = Field(
+        0.7, ge=0, le=TUBE_MAX_M, description="length of the tube from directional valve A to motor inlet A [m]")
+    inlet_b_m: Annotated[float, _TUBE] = Field(
+        0.7, ge=0, le=TUBE_MAX_M, description="length of the tube from directional valve B to motor inlet B [m]")
+    exhaust_m: Annotated[float, _TUBE] = Field(
+        0.7, ge=0, le=TUBE_MAX_M,
+        description="length of the tube from the motor exhaust to the proportional valve [m]")
+    inner_diameter_mm: Annotated[float, Hint(
+        unit="mm", range="tube inner diameter must be between 0.5 and 10 mm (the bench's 4 mm tubes are about 2.5 mm inside)",
+    )] = Field(2.5, ge=0.5, le=10, description="inner diameter shared by the three tubes [mm] (estimate for 4 mm OD tube: 2.5)")
+
+
+def _check_kinetic_not_above_static(static: float, kinetic: float, what: str) -> None:
+    if kinetic > static:
+        raise cross_field_error(
+            "kinetic_mNm",
+            f"{kinetic:g} mN·m is above static_mNm = {static:g} mN·m: the sliding (kinetic) friction "
+            f"of the {what} cannot exceed its break-away (static) friction",
+        )
+
+
+class PronyBrakeConfig(StrictModel):
+    """Section ``bench.prony_brake``: friction torque of the Prony brake on the shaft (thesis §3.3.1).
+
+    The thesis tuned it to the torque of the NPS worm: 7.32 mN·m static,
+    5.37 mN·m kinetic (measured with a Maxon RE-max motor).
+    """
+
+    static_mNm: Annotated[float, _TORQUE] = Field(
+        7.32, ge=0, le=2000, description="break-away (static) friction torque of the brake [mN m]")
+    kinetic_mNm: Annotated[float, _TORQUE] = Field(
+        5.37, ge=0, le=2000, description="sliding (kinetic) friction torque of the brake, at most static_mNm [mN m]")
+
+    @model_validator(mode="after")
+    def _kinetic_below_static(self) -> "PronyBrakeConfig":
+        _check_kinetic_not_above_static(self.static_mNm, self.kinetic_mNm, "Prony brake")
+        return self
+
+
+class NpsLoadConfig(StrictModel):
+    """Section ``bench.nps_load``: the needle-positioning system's load, referred to the motor (thesis §3.1.1).
+
+    The NPS' torsion spring gives at most 300 N mm behind the 1:100 worm, i.e.
+    3 mN·m at the motor; the worm friction was measured at 7.32 mN·m static and
+    5.5 mN·m kinetic.
+    """
+
+    spring_preload_mNm: Annotated[float, _TORQUE] = Field(
+        3.0, ge=0, le=2000, description="torsion-spring pre-load torque at the motor [mN m]")
+    static_mNm: Annotated[float, _TORQUE] = Field(
+        7.32, ge=0, le=2000, description="break-away friction torque of the worm at the motor [mN m]")
+    kinetic_mNm: Annotated[float, _TORQUE] = Field(
+        5.5, ge=0, le=2000, description="sliding friction torque of the worm at the motor, at most static_mNm [mN m]")
+
+    @model_validator(mode="after")
+    def _kinetic_below_static(self) -> "NpsLoadConfig":
+        _check_kinetic_not_above_static(self.static_mNm, self.kinetic_mNm, "NPS load")
+        return self
+
+
+EffectName = Annotated[str, Field(pattern=IDENTIFIER_PATTERN), Hint(
+    pattern="effect names are lower-case identifiers such as 'coulomb_friction' (letters, digits, '_')")]
+
+
+class BenchConfig(StrictModel):
+    """Section ``bench``: the physical set-up for the run (supply pressure, tubes, loads, simulator effects)."""
+
+    supply_bar: Annotated[float, Hint(
+        unit="bar gauge",
+        above="{value} bar gauge is above the {limit} bar limit of the bench (the regulator and valves are rated for 6 bar gauge)",
+        below="{value} bar gauge: the supply must be above atmospheric pressure, i.e. greater than 0 bar gauge "
+              "(the bench runs at 2-6 bar gauge)",
+    )] = Field(..., gt=0, le=SUPPLY_MAX_BAR,
+               description="regulated supply pressure, GAUGE (relative to atmosphere) [bar]; 0 < p <= 6")
+    tubes: TubesConfig = Field(default_factory=TubesConfig, description="tubes between valves and motor")
+    prony_brake: PronyBrakeConfig = Field(
+        default_factory=PronyBrakeConfig, description="Prony brake friction on the shaft")
+    nps_load: Optional[NpsLoadConfig] = Field(
+        None, description="optional NPS load (spring pre-load and worm friction) at the motor; absent: no NPS attached")
+    effects: dict[EffectName, dict[str, float]] = Field(
+        default_factory=dict,
+        description="simulator effects beyond the thesis model, name -> {parameter: value} "
+                    "(e.g. coulomb_friction, torque_ripple; see PHYSICS.md); empty: thesis model",
+    )
+
+    def to_setup(self) -> BenchSetup:
+        """The set-up in SI units: absolute supply pressure [Pa], lengths [m], torques [N m].
+
+        Examples
+        --------
+        >>> s = BenchConfig(supply_bar=4.0).to_setup()
+        >>> s.p_supply_pa, s.tube_inner_diameter_m, s.prony_static_Nm
+        (501325.0, 0.0025, 0.00732)
+        """
+        nps = None
+        if self.nps_load is not None:
+            nps = {
+                "spring_preload_Nm": self.nps_load.spring_preload_mNm / 1e3,
+                "static_Nm": self.nps_load.static_mNm / 1e3,
+                "kinetic_Nm": self.nps_load.kinetic_mNm / 1e3,
+            }
+        return BenchSetup(
+            p_supply_pa=self.supply_bar * 1e5 + P_ATM_PA,
+            tube_a_m=self.tubes.inlet_a_m,
+            tube_b_m=self.tubes.inlet_b_m,
+            tube_exhaust_m=self.tubes.exhaust_m,
+            tube_inner_diameter_m=self.tubes.inner_diameter_mm / 1e3,
+            prony_static_Nm=self.prony_brake.static_mNm / 1e3,
+            prony_kinetic_Nm=self.prony_brake.kinetic_mNm / 1e3,
+            nps_load=nps,
+            effects={name: dict(params) for name, params in self.effects.items()},
+        )
+
+
+# ----------------------------------------------------------------------------- rig
+
+class RigConfig(StrictModel):
+    """Section ``rig``: how the rig backend reaches the Beckhoff PLC over ADS (defaults: local emulator)."""
+
+    ip: str = Field("127.0.0.1", description="IP address of the PLC (or of `benchctl emulate-plc`)")
+    ams_net_id: Annotated[str, Hint(
+        pattern="an AMS Net ID is six numbers 0-255 separated by dots, e.g. '5.12.34.56.1.1'")] = Field(
+        "127.0.0.1.1.1", pattern=r"^\d{1,3}(\.\d{1,3}){5}$", description="AMS Net ID of the PLC's ADS router")
+    port: int = Field(851, ge=1, le=65535, description="ADS port of the PLC runtime (TwinCAT 3: 851)")
+    timeout_s: float = Field(2.0, gt=0, le=60, description="timeout of one ADS request [s]")
+
+    @field_validator("ip")
+    @classmethod
+    def _valid_ip(cls, v: str) -> str:
+        try:
+            ipaddress.ip_address(v)
+        except ValueError:
+            raise ValueError(f"{v!r} is not a valid IP address") from None
+        return v
+
+    @field_validator("ams_net_id")
+    @classmethod
+    def _octets(cls, v: str) -> str:
+        if any(int(p) > 255 for p in v.split(".")):
+            raise ValueError(f"{v!r} is not an AMS Net ID: each of its six numbers must be 0-255")
+        return v
+
+
+# ----------------------------------------------------------------------------- base
+
+class ProtocolBase(StrictModel):
+    """Keys every protocol has, whatever its experiment kind.
+
+    An experiment module subclasses this as its ``ProtocolModel``, narrows
+    ``experiment`` to ``Literal[KIND]`` and adds its own sections.
+    """
+
+    name: Annotated[str, Hint(
+        pattern="a protocol name starts with a letter or digit and contains only letters, digits, '_', '.' and '-' "
+                "(it becomes part of the run folder name)")] = Field(
+        ..., pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=80,
+        description="short name, used in the run folder name (letters, digits, '_', '.', '-')")
+    experiment: str = Field(..., description="experiment kind; selects the remaining sections")
+    description: str = Field("", description="free text: what the protocol is for")
+    backend: Literal["sim", "rig"] = Field(
+        "sim", description="where to run: 'sim' (simulator) or 'rig' (the PLC); `benchctl run --backend` overrides")
+    seed: int = Field(0, ge=0, description="random seed; the same seed gives the same trials on both backends")
+    bench: BenchConfig = Field(..., description="physical set-up of the bench")
+    rig: Optional[RigConfig] = Field(None, description="PLC connection for the rig backend (defaults if absent)")

@@ -1,0 +1,159 @@
+"""Vane-motor chamber geometry (thesis §3.2.2, eqs. 3.1–3.5).
+
+Angles are measured at the rotor centre from the line of closest approach of
+rotor and stator ("top dead centre", where a chamber has its smallest volume), in
+the direction the shaft turns when inlet A is supplied (``dir = +1``).
+
+The functions use only numpy ufuncs so that they work on scalars and arrays and
+compile unchanged inside the numba kernel of :mod:`benchctl.sim.model`.
+"""
+from __future__ import annotations
+
+from numba import njit
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class VaneMotorGeometry:
+    """Internal dimensions and port layout of the NSK EX-203c vane motor.
+
+    The datasheet publishes no internal dimensions (PHYSICS.md); the defaults are
+    *estimates* inside the ranges PHYSICS.md gives (R 5–7 mm, d 0.7–1.5 mm,
+    L 10–20 mm), chosen so that the displacement per revolution matches the
+    rated air consumption (≈ 0.5 cm³/rev intake at supply pressure: 42 NL/min at
+    22 000 rpm and 0.25 MPa, 72 NL/min at 27 000 rpm and 0.4 MPa).
+
+    Port windows (degrees, from top dead centre) are *estimates* of a
+    reversible motor's layout: inlet A and inlet B symmetric about top dead
+    centre, the exhaust at bottom dead centre, every land between windows wider
+    than the vane pitch γ = 72° so that no chamber ever connects two ports.
+    The land between the end of inlet A and the exhaust makes the sealed
+    expansion of Fig. 3.7 (b→c); the land between the exhaust and inlet B the
+    compression (d→e).
+    """
+
+    stator_radius_m: float = 6.5e-3
+    """R, stator radius — estimate (PHYSICS.md range 5–7 mm)."""
+    eccentricity_m: float = 1.0e-3
+    """d = R − r — estimate (PHYSICS.md range 0.7–1.5 mm)."""
+    length_m: float = 14.5e-3
+    """L, axial length — estimate set from the rated air consumption."""
+    n_vanes: int = 5
+    """N_v, NSK EX-203c has five vanes (thesis §3.3.1)."""
+    inlet_a_deg: tuple[float, float] = (37.0, 57.0)
+    """Inlet A window [start, end] — estimate."""
+    exhaust_deg: tuple[float, float] = (157.0, 203.0)
+    """Exhaust window — estimate (symmetric about bottom dead centre)."""
+    inlet_b_deg: tuple[float, float] = (303.0, 323.0)
+    """Inlet B window — mirror image of inlet A."""
+    port_volume_inlet_m3: float = 0.3e-6
+    """Lumped volume of each inlet port passage and fitting (§3.2.2 Fig. 3.8) — estimate."""
+    port_volume_exhaust_m3: float = 0.4e-6
+    """Lumped volume of the exhaust port passage and fitting — estimate."""
+
+    @property
+    def rotor_radius_m(self) -> float:
+        return self.stator_radius_m - self.eccentricity_m
+
+    @property
+    def vane_pitch_rad(self) -> float:
+        """γ = 2π / N_v (thesis §3.2.2)."""
+        return TWO_PI / self.n_vanes
+
+    def windows_rad(self) -> np.ndarray:
+        """Port windows as a (3, 2) array [A, E, B] in radians."""
+        return np.radians(np.array([self.inlet_a_deg, self.exhaust_deg, self.inlet_b_deg], dtype=float))
+
+    def check(self) -> None:
+        """Raise ``ValueError`` if the layout lets a chamber bridge two ports."""
+        starts = sorted([tuple(x) for x in np.degrees(self.windows_rad())])
+        pitch = 360.0 / self.n_vanes
+        for (s0, e0), (s1, _e1) in zip(starts, starts[1:] + [(starts[0][0] + 360.0, 0.0)]):
+            if s1 - e0 <= pitch:
+                raise ValueError(
+                    f"land {e0:.1f}°..{s1:.1f}° is not wider than the vane pitch {pitch:.1f}°: "
+                    "a chamber would connect two ports"
+                )
+        if not 0 < self.eccentricity_m < self.stator_radius_m:
+            raise ValueError("eccentricity must be between 0 and the stator radius")
+
+
+@njit(cache=True)
+def stator_angle(alpha, R, d):
+    """β = α − asin(d sin α / R): stator-centre angle of the vane tip (eq. 3.1)."""
+    return alpha - np.arcsin(d * np.sin(alpha) / R)
+
+
+@njit(cache=True)
+def working_radius(alpha, R, d):
+    """x_p = √(d² sin²β + (R − d cos β)²): rotor centre to vane tip (eq. 3.2)."""
+    beta = stator_angle(alpha, R, d)
+    return np.sqrt(d * d * np.sin(beta) ** 2 + (R - d * np.cos(beta)) ** 2)
+
+
+@njit(cache=True)
+def cumulative_volume(alpha, R, d, L):
+    """V_α = L/2 (R² β − r² α − d R sin β): volume between top dead centre and α (eq. 3.3).
+
+    Valid for 0 ≤ α ≤ 2π; extended periodically with V(α + 2π) = V(α) + V(2π) so
+    that chamber volumes are differences of this function (eq. 3.4–3.5).
+    """
+    r = R - d
+    k = np.floor(alpha / TWO_PI)
+    a = alpha - k * TWO_PI
+    beta = stator_angle(a, R, d)
+    v = 0.5 * L * (R * R * beta - r * r * a - d * R * np.sin(beta))
+    return v + k * (math.pi * L * (R * R - r * r))
+
+
+@njit(cache=True)
+def vane_area_moment(alpha, R, d, L):
+    """dV_α/dα = L (x_p² − r²)/2: torque per unit pressure difference on one vane (eq. 3.17).
+
+    Force (ΔP)(x_p − r)L acting at the mid-height (x_p + r)/2 of the exposed vane;
+    equal to the derivative of eq. 3.3, so pressure work and torque agree exactly.
+    """
+    r = R - d
+    xp = working_radius(alpha, R, d)
+    return 0.5 * L * (xp * xp - r * r)
+
+
+def chamber_volumes(phi, R, d, L, n_vanes):
+    """Volumes of the N_v chambers at shaft angle φ (eq. 3.4).
+
+    Chamber k lies between vane k at θ_k = φ + kγ (trailing) and vane k+1 at
+    θ_k + γ (leading).
+    """
+    gamma = TWO_PI / n_vanes
+    theta = phi + gamma * np.arange(n_vanes)
+    return cumulative_volume(theta + gamma, R, d, L) - cumulative_volume(theta, R, d, L)
+
+
+def displacement_per_rev(g: VaneMotorGeometry) -> dict[str, float]:
+    """Filled, expanded and dead volumes per chamber and per revolution (Fig. 3.6).
+
+    ``fill`` is the chamber volume when its trailing vane leaves inlet A (the
+    chamber is sealed at supply pressure), ``expanded`` when its leading vane
+    reaches the exhaust, ``dead`` the smallest chamber volume. The intake per
+    revolution at supply pressure is ``N_v · fill``.
+    """
+    R, d, L, n = g.stator_radius_m, g.eccentricity_m, g.length_m, g.n_vanes
+    gamma = TWO_PI / n
+    wa, we, _ = g.windows_rad()
+    fill = float(cumulative_volume(wa[1] + gamma, R, d, L) - cumulative_volume(wa[1], R, d, L))
+    expanded = float(cumulative_volume(we[0], R, d, L) - cumulative_volume(we[0] - gamma, R, d, L))
+    dead = float(cumulative_volume(gamma / 2, R, d, L) - cumulative_volume(-gamma / 2, R, d, L))
+    return {
+        "fill_m3": fill,
+        "expanded_m3": expanded,
+        "dead_m3": dead,
+        "expansion_ratio": expanded / fill,
+        "intake_per_rev_m3": n * fill,
+        "total_m3": float(math.pi * L * (R * R - (R - d) ** 2)),
+    }

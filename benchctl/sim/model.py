@@ -1,0 +1,621 @@
+"""The assembled nonlinear bench model and its compiled, trial-vectorised integrator.
+
+Topology (thesis §3.2.4, Fig. 3.11; PHYSICS.md)::
+
+    supply ─► valve A (3/2 NC) ─ tube A ─► inlet-A node ┐
+    supply ─► valve B (3/2 NC) ─ tube B ─► inlet-B node ┤ 5 vane chambers ── shaft
+              exhaust node ─ tube E ─► proportional valve ─► atmosphere
+    valve A/B vent ports ─► valve end of tube E (the exhaust line)
+
+State per trial (one row of ``X``): shaft angle and speed with a stick flag,
+valve spool states, brake state, supply pressure, the five chambers (pressure,
+mass, volume, which port they are open to), the three motor port nodes
+(pressure and mass, each lumped with the chambers open to it), and per tube the
+segment pressures, masses and interface mass flows.
+
+Numerics: fixed sub-steps inside each 1 ms controller period (zero-order hold on
+the commands), at least ``min_substeps`` and more when the shaft turns fast so
+that no step moves a vane by more than ``max_step_deg``. Tube interface flows
+use symplectic Euler with the resistance implicit; orifice flows (ISO 6358)
+are limited by the linearly implicit factor 1/(1 + dt Σ aK), which keeps the
+stiff laminar region stable at any step; sealed chambers follow p Vⁿ = const
+exactly. Every mass exchange is written once with opposite signs, so the
+total mass is conserved to rounding (see ``tests/test_physics_*``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from benchctl.plan import BenchSetup
+from benchctl.sim import effects as fx
+from benchctl.sim.friction import DiscBrakeParams, MechanicsParams
+from benchctl.sim.gas import KAPPA, N_POLY, P_ATM, R_AIR, T0
+from benchctl.sim.geometry import VaneMotorGeometry, cumulative_volume, vane_area_moment
+from benchctl.sim.sensors import SensorParams
+from benchctl.sim.tubes import TubeDiscretisation, n_segments, resistance_per_length
+from benchctl.sim.valves import (
+    DM3_S_BAR,
+    DirectionalValveParams,
+    ProportionalValveParams,
+    iso6358_flow,
+    proportional_opening,
+)
+
+NV = 5
+NMAX = 24
+# ---- state layout -------------------------------------------------------------------------
+S_PHI, S_OMEGA, S_STUCK, S_UEFF, S_SA, S_SB, S_BRAKE, S_BTIMER, S_BCMD, S_PSUP, S_PHIW = range(11)
+S_MSUP_CUM, S_MEXH_CUM = 11, 12
+S_CH_P = 13
+S_CH_M = S_CH_P + NV
+S_CH_V = S_CH_M + NV
+S_CH_O = S_CH_V + NV
+S_ND_P = S_CH_O + NV  # nodes: 0 = inlet A, 1 = exhaust, 2 = inlet B (window order)
+S_ND_M = S_ND_P + 3
+S_TUBE = S_ND_M + 3  # tube t (0=A, 1=E, 2=B): p[NMAX], m[NMAX], q[NMAX]
+N_STATE = S_TUBE + 3 * 3 * NMAX
+
+# ---- outputs per ms -------------------------------------------------------------------------
+O_PHI, O_OMEGA, O_PA, O_PE, O_PB, O_PSUP, O_TORQUE, O_PHIW, O_MSUP, O_MEXH, O_TPNEU, O_UEFF = range(12)
+N_OUT = 12
+
+# ---- command columns --------------------------------------------------------------------------
+C_DIR, C_U, C_BRAKE, C_TEXT, C_PHIDRIVE = range(5)
+N_CMD = 5
+
+# ---- parameter vector ---------------------------------------------------------------------------
+_PNAMES = [
+    "stator_r", "ecc", "motor_l", "gamma",
+    "wa0", "wa1", "we0", "we1", "wb0", "wb1",
+    "vport_a", "vport_e", "vport_b",
+    "J", "f_motor", "c_visc",
+    "prony_s", "prony_k", "nps_s", "nps_k", "nps_spring",
+    "brake_delay", "brake_hold",
+    "p_set", "p_atm",
+    "c_dir", "b_dir", "t_switch",
+    "c_prop", "b_prop", "poly0", "poly1", "poly2", "tau_spool", "u_closed",
+    "tube_d", "area",
+    "nseg_a", "nseg_e", "nseg_b", "dx_a", "dx_e", "dx_b",
+    "n_poly", "kappa", "RT",
+    # effects (zero = off)
+    "fx_offset", "fx_coul_s", "fx_coul_k", "fx_str_s", "fx_str_k", "fx_str_v", "fx_visc",
+    "fx_ripple_a", "fx_ripple_ph", "fx_deadband", "fx_leak", "fx_droop_r", "fx_droop_tau", "fx_backlash",
+]
+PIDX = {n: i for i, n in enumerate(_PNAMES)}
+N_PARAM = len(_PNAMES)
+for _n, _i in PIDX.items():
+    globals()["P_" + _n.upper()] = _i
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Every physical parameter of the simulator, one dataclass per component.
+
+    Each default is documented where it is defined, with its source (thesis
+    section, datasheet, or *estimate*). Calibration replaces them with fitted
+    values; :mod:`benchctl.sim.calibration_record` lists which were set to meet
+    which figure.
+    """
+
+    geometry: VaneMotorGeometry = field(default_factory=VaneMotorGeometry)
+    mechanics: MechanicsParams = field(default_factory=MechanicsParams)
+    brake: DiscBrakeParams = field(default_factory=DiscBrakeParams)
+    directional: DirectionalValveParams = field(default_factory=DirectionalValveParams)
+    proportional: ProportionalValveParams = field(default_factory=ProportionalValveParams)
+    tubes: TubeDiscretisation = field(default_factory=TubeDiscretisation)
+    sensors: SensorParams = field(default_factory=SensorParams)
+    min_substeps: int = 20
+    """Sub-steps per 1 ms controller period (dt = 50 µs)."""
+    max_step_deg: float = 0.5
+    """Largest shaft rotation per sub-step; more sub-steps are taken at high speed."""
+
+
+def pack(setup: BenchSetup, params: SimParams | None = None) -> np.ndarray:
+    """Flatten a bench set-up and the model parameters into the kernel's parameter vector."""
+    p = params or SimParams()
+    g = p.geometry
+    g.check()
+    wa, we, wb = g.windows_rad()
+    P = np.zeros(N_PARAM)
+    def s(name, v):
+        P[PIDX[name]] = float(v)
+    s("stator_r", g.stator_radius_m); s("ecc", g.eccentricity_m); s("motor_l", g.length_m)
+    s("gamma", 2 * math.pi / g.n_vanes)
+    if g.n_vanes != NV:
+        raise ValueError("the compiled model is built for 5 vanes")
+    s("wa0", wa[0]); s("wa1", wa[1]); s("we0", we[0]); s("we1", we[1]); s("wb0", wb[0]); s("wb1", wb[1])
+    s("vport_a", g.port_volume_inlet_m3); s("vport_b", g.port_volume_inlet_m3)
+    s("vport_e", g.port_volume_exhaust_m3)
+    m = p.mechanics
+    s("J", m.inertia_kgm2); s("f_motor", m.dry_friction_Nm); s("c_visc", m.viscous_Nm_s)
+    s("prony_s", setup.prony_static_Nm); s("prony_k", setup.prony_kinetic_Nm)
+    nps = setup.nps_load or {}
+    s("nps_s", nps.get("static_Nm", 0.0)); s("nps_k", nps.get("kinetic_Nm", 0.0))
+    s("nps_spring", nps.get("spring_preload_Nm", 0.0))
+    s("brake_delay", p.brake.delay_s); s("brake_hold", p.brake.holding_Nm)
+    s("p_set", setup.p_supply_pa); s("p_atm", P_ATM)
+    dv = p.directional
+    s("c_dir", dv.conductance_dm3_s_bar * DM3_S_BAR); s("b_dir", dv.critical_ratio); s("t_switch", dv.switching_time_s)
+    pv = p.proportional
+    s("c_prop", pv.conductance_dm3_s_bar * DM3_S_BAR); s("b_prop", pv.critical_ratio)
+    s("poly0", pv.poly[0]); s("poly1", pv.poly[1]); s("poly2", pv.poly[2])
+    s("tau_spool", pv.spool_time_constant_s); s("u_closed", pv.u_closed_V)
+    D = setup.tube_inner_diameter_m
+    s("tube_d", D); s("area", 0.25 * math.pi * D * D)
+    for key, L in (("a", setup.tube_a_m), ("e", setup.tube_exhaust_m), ("b", setup.tube_b_m)):
+        n = n_segments(L, p.tubes)
+        s("nseg_" + key, n)
+        s("dx_" + key, max(L, p.tubes.min_length_m) / n)
+    s("n_poly", N_POLY); s("kappa", KAPPA); s("RT", R_AIR * T0)
+    eff = fx.resolve_effects(setup.effects)
+    if "torque_offset" in eff:
+        s("fx_offset", eff["torque_offset"].torque_Nm)
+    if "coulomb_friction" in eff:
+        e = eff["coulomb_friction"]; s("fx_coul_s", e.static_Nm); s("fx_coul_k", e.kinetic_Nm)
+    if "stribeck_friction" in eff:
+        e = eff["stribeck_friction"]
+        s("fx_str_s", e.static_Nm); s("fx_str_k", e.kinetic_Nm); s("fx_str_v", e.stribeck_speed_rad_s)
+    if "viscous_friction" in eff:
+        s("fx_visc", eff["viscous_friction"].coefficient_Nm_s)
+    if "torque_ripple" in eff:
+        e = eff["torque_ripple"]; s("fx_ripple_a", e.amplitude_Nm); s("fx_ripple_ph", math.radians(e.phase_deg))
+    if "valve_deadband" in eff:
+        s("fx_deadband", eff["valve_deadband"].threshold_V)
+    if "vane_leakage" in eff:
+        s("fx_leak", eff["vane_leakage"].conductance_kg_s_Pa)
+    if "supply_droop" in eff:
+        e = eff["supply_droop"]; s("fx_droop_r", e.resistance_Pa_s_kg); s("fx_droop_tau", e.time_constant_s)
+    if "backlash" in eff:
+        s("fx_backlash", math.radians(eff["backlash"].gap_deg))
+    return P
+
+
+def transport_delay_ms(setup: BenchSetup) -> int:
+    """Extra command delay of the ``transport_delay`` effect, in whole controller periods."""
+    eff = fx.resolve_effects(setup.effects)
+    if "transport_delay" not in eff:
+        return 0
+    return int(round(eff["transport_delay"].delay_s / 1e-3))
+
+
+# =====================================================================================
+# compiled kernel
+# =====================================================================================
+_jit = nb.njit(cache=True, fastmath=False, nogil=True)
+
+_iso = iso6358_flow
+_popen = proportional_opening
+_cumv = cumulative_volume
+_vam = vane_area_moment
+_rt = resistance_per_length
+
+
+@_jit
+def _port_of(theta, gamma, wa0, wa1, we0, we1, wb0, wb1):
+    """Port a chamber spanning [theta, theta+gamma] is open to: 0 A, 1 E, 2 B, -1 sealed."""
+    a = theta % (2.0 * math.pi)
+    b = a + gamma
+    for j in range(3):
+        if j == 0:
+            w0, w1 = wa0, wa1
+        elif j == 1:
+            w0, w1 = we0, we1
+        else:
+            w0, w1 = wb0, wb1
+        # overlap of [a, b] with [w0, w1] or [w0+2pi, w1+2pi]
+        if b > w0 and a < w1:
+            return j
+        if b > w0 + 2.0 * math.pi and a < w1 + 2.0 * math.pi:
+            return j
+    return -1
+
+
+NTAB = 7200
+"""Points per revolution of the geometry table (0.05°)."""
+
+
+def geometry_table(g: VaneMotorGeometry) -> np.ndarray:
+    """Eq. (3.3) V_α and eq. (3.17) dV_α/dα tabulated over one revolution, shape (2, NTAB + 1).
+
+    The kernel interpolates linearly in this table instead of evaluating
+    asin/sin/sqrt for ten vane positions per sub-step; the relative error is
+    below 1e-6 of the chamber volume (checked in the tests).
+    """
+    a = np.linspace(0.0, 2 * math.pi, NTAB + 1)
+    R, d, L = g.stator_radius_m, g.eccentricity_m, g.length_m
+    return np.vstack([cumulative_volume(a, R, d, L), vane_area_moment(a, R, d, L)])
+
+
+@_jit
+def _tab(G, alpha, vtot):
+    """Interpolate (V_α, dV_α/dα) at any angle, with V(α + 2π) = V(α) + V(2π)."""
+    x = alpha * (NTAB / (2.0 * math.pi))
+    k = math.floor(x / NTAB)
+    x -= k * NTAB
+    i = int(x)
+    if i >= NTAB:
+        i = NTAB - 1
+    w = x - i
+    v = G[0, i] + w * (G[0, i + 1] - G[0, i]) + k * vtot
+    m = G[1, i] + w * (G[1, i + 1] - G[1, i])
+    return v, m
+
+
+@_jit
+def _chamber_geometry(phi, P, G, V, dVdphi, port):
+    g = P[P_GAMMA]
+    vtot = G[0, NTAB]
+    for k in range(NV):
+        th = phi + g * k
+        v0, m0 = _tab(G, th, vtot)
+        v1, m1 = _tab(G, th + g, vtot)
+        V[k] = v1 - v0
+        dVdphi[k] = m1 - m0
+        port[k] = _port_of(th, g, P[P_WA0], P[P_WA1], P[P_WE0], P[P_WE1], P[P_WB0], P[P_WB1])
+
+
+@_jit
+def init_state(X, P, G, phi0, p_init, dir0):
+    """Shaft at rest at ``phi0``, every volume at ``p_init`` [Pa abs], proportional valve closed.
+
+    ``dir0`` (+1, -1 or 0) is the directional valve energised at the start. A
+    bench that has been holding position sits with one side energised and the
+    exhaust closed, so every line is at supply pressure (``p_init = p_supply``);
+    a bench that was vented sits at atmospheric pressure.
+    """
+    X[:] = 0.0
+    if dir0 > 0:
+        X[S_SA] = 1.0
+    elif dir0 < 0:
+        X[S_SB] = 1.0
+    X[S_PHI] = phi0
+    X[S_STUCK] = 1.0
+    X[S_UEFF] = P[P_U_CLOSED]
+    X[S_PSUP] = P[P_P_SET]
+    X[S_PHIW] = phi0
+    RT = P[P_RT]
+    pa = p_init
+    V = np.zeros(NV); dV = np.zeros(NV); port = np.zeros(NV, np.int64)
+    _chamber_geometry(phi0, P, G, V, dV, port)
+    vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
+    for j in range(3):
+        X[S_ND_P + j] = pa
+        X[S_ND_M + j] = pa * vport[j] / RT
+    for k in range(NV):
+        X[S_CH_P + k] = pa
+        X[S_CH_V + k] = V[k]
+        X[S_CH_M + k] = pa * V[k] / RT
+        X[S_CH_O + k] = port[k]
+        if port[k] >= 0:
+            X[S_ND_M + port[k]] += pa * V[k] / RT
+    area = P[P_AREA]
+    nsegs = (P[P_NSEG_A], P[P_NSEG_E], P[P_NSEG_B])
+    dxs = (P[P_DX_A], P[P_DX_E], P[P_DX_B])
+    for t in range(3):
+        base = S_TUBE + t * 3 * NMAX
+        for i in range(int(nsegs[t])):
+            X[base + i] = pa
+            X[base + NMAX + i] = pa * area * dxs[t] / RT
+
+
+@_jit
+def _friction_levels(P, omega, brake_on):
+    """Total break-away and sliding dry-friction torque at speed ``omega``."""
+    Ts = P[P_F_MOTOR] + P[P_PRONY_S] + P[P_NPS_S] + P[P_FX_COUL_S] + P[P_FX_STR_S]
+    Tk = P[P_F_MOTOR] + P[P_PRONY_K] + P[P_NPS_K] + P[P_FX_COUL_K] + P[P_FX_STR_K]
+    if P[P_FX_STR_V] > 0.0:
+        x = omega / P[P_FX_STR_V]
+        Tk += (P[P_FX_STR_S] - P[P_FX_STR_K]) * math.exp(-x * x)
+    if brake_on:
+        Ts += P[P_BRAKE_HOLD]
+        Tk += 0.8 * P[P_BRAKE_HOLD]
+    return Ts, Tk
+
+
+@_jit
+def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out):
+    RT = P[P_RT]; n = P[P_N_POLY]; kap = P[P_KAPPA]
+    area = P[P_AREA]; D = P[P_TUBE_D]
+    # --- valves -------------------------------------------------------------------------
+    dirc = cmd[C_DIR]
+    tgt_a = 1.0 if dirc > 0.5 else 0.0
+    tgt_b = 1.0 if dirc < -0.5 else 0.0
+    rate = dt / P[P_T_SWITCH]
+    for idx, tgt in ((S_SA, tgt_a), (S_SB, tgt_b)):
+        s = X[idx]
+        if s < tgt:
+            s = min(tgt, s + rate)
+        elif s > tgt:
+            s = max(tgt, s - rate)
+        X[idx] = s
+    X[S_UEFF] += (1.0 - math.exp(-dt / P[P_TAU_SPOOL])) * (cmd[C_U] - X[S_UEFF])
+    u = X[S_UEFF]
+    db = P[P_FX_DEADBAND]
+    if db > 0.0:
+        uc = P[P_U_CLOSED]
+        u = uc + max(0.0, u - uc - db) * (10.0 - uc) / (10.0 - uc - db)
+    open_frac = _popen(u, P[P_POLY0], P[P_POLY1], P[P_POLY2], P[P_U_CLOSED])
+    # brake with its delay
+    bc = 1.0 if cmd[C_BRAKE] > 0.5 else 0.0
+    if bc != X[S_BCMD]:
+        X[S_BCMD] = bc
+        X[S_BTIMER] = 0.0
+    else:
+        X[S_BTIMER] += dt
+    if X[S_BTIMER] >= P[P_BRAKE_DELAY]:
+        X[S_BRAKE] = X[S_BCMD]
+    brake_on = X[S_BRAKE] > 0.5
+
+    # --- effective chamber pressures and pneumatic torque ----------------------------------
+    pch = np.empty(NV)
+    for k in range(NV):
+        o = port[k]
+        pch[k] = X[S_ND_P + o] if o >= 0 else X[S_CH_P + k]
+    Tp = 0.0
+    for k in range(NV):
+        Tp += pch[k] * dV[k]
+    phi = X[S_PHI]
+    omega = X[S_OMEGA]
+    Text = cmd[C_TEXT] + P[P_FX_OFFSET] - P[P_NPS_SPRING]
+    if P[P_FX_RIPPLE_A] != 0.0:
+        Text += P[P_FX_RIPPLE_A] * math.sin(NV * phi + P[P_FX_RIPPLE_PH])
+    Tdrive = Tp + Text
+    Ts, Tk = _friction_levels(P, omega, brake_on)
+    c = P[P_C_VISC] + P[P_FX_VISC]
+    J = P[P_J]
+    phid = cmd[C_PHIDRIVE]
+    if not math.isnan(phid):
+        # shaft positioned by an external drive (torque-angle experiment): held still there
+        w_new = 0.0
+        stuck = True
+        X[S_PHI] = phid
+    else:
+        stuck = X[S_STUCK] > 0.5
+        # --- Karnopp step with true stick (benchctl.sim.friction.karnopp_step) ---
+        if stuck:
+            if abs(Tdrive) <= Ts:
+                w_new = 0.0
+            else:
+                sg = 1.0 if Tdrive > 0.0 else -1.0
+                w_new = dt * (Tdrive - sg * Tk) / J / (1.0 + dt * c / J)
+                if w_new * sg <= 0.0:
+                    w_new = 0.0
+                else:
+                    stuck = False
+        else:
+            sg = 1.0 if omega > 0.0 else -1.0
+            w_new = (omega + dt * (Tdrive - sg * Tk) / J) / (1.0 + dt * c / J)
+            if w_new * sg <= 0.0:
+                if abs(Tdrive) <= Ts:
+                    w_new = 0.0
+                    stuck = True
+                else:
+                    sg2 = 1.0 if Tdrive > 0.0 else -1.0
+                    w_new = dt * (Tdrive - sg2 * Tk) / J / (1.0 + dt * c / J)
+                    if w_new * sg2 <= 0.0:
+                        w_new = 0.0
+                        stuck = True
+        X[S_PHI] = phi + dt * w_new
+    X[S_OMEGA] = w_new
+    X[S_STUCK] = 1.0 if stuck else 0.0
+    # load cell: the Prony brake's share of the friction reaction
+    if stuck:
+        out[O_TORQUE] = Tdrive * P[P_PRONY_S] / Ts if Ts > 0.0 else 0.0
+    else:
+        out[O_TORQUE] = P[P_PRONY_K] * (1.0 if w_new > 0.0 else -1.0)
+    out[O_TPNEU] = Tp
+
+    # --- tubes, valves, flows ---------------------------------------------------------------
+    nsegs = (int(P[P_NSEG_A]), int(P[P_NSEG_E]), int(P[P_NSEG_B]))
+    dxs = (P[P_DX_A], P[P_DX_E], P[P_DX_B])
+    psup = X[S_PSUP]
+    patm = P[P_P_ATM]
+    # valve-end segments: 0 of each tube
+    bA = S_TUBE
+    bE = S_TUBE + 3 * NMAX
+    bB = S_TUBE + 6 * NMAX
+    pA0 = X[bA]; pE0 = X[bE]; pB0 = X[bB]
+    vA0 = area * dxs[0]; vE0 = area * dxs[1]; vB0 = area * dxs[2]
+    aA = kap * RT / vA0; aE = kap * RT / vE0; aB = kap * RT / vB0
+    cdir = P[P_C_DIR]; bdir = P[P_B_DIR]
+    # orifice flows (positive in the direction named) and slopes |dm/dΔp|
+    h = 1.0
+    f_sa = _iso(psup, pA0, cdir * X[S_SA], bdir)
+    k_sa = abs(_iso(psup, pA0 + h, cdir * X[S_SA], bdir) - f_sa) / h
+    f_sb = _iso(psup, pB0, cdir * X[S_SB], bdir)
+    k_sb = abs(_iso(psup, pB0 + h, cdir * X[S_SB], bdir) - f_sb) / h
+    f_ve_a = _iso(pA0, pE0, cdir * (1.0 - X[S_SA]), bdir)
+    k_ve_a = abs(_iso(pA0, pE0 + h, cdir * (1.0 - X[S_SA]), bdir) - f_ve_a) / h
+    f_ve_b = _iso(pB0, pE0, cdir * (1.0 - X[S_SB]), bdir)
+    k_ve_b = abs(_iso(pB0, pE0 + h, cdir * (1.0 - X[S_SB]), bdir) - f_ve_b) / h
+    cp = P[P_C_PROP] * open_frac
+    f_ex = _iso(pE0, patm, cp, P[P_B_PROP])
+    k_ex = abs(_iso(pE0 + h, patm, cp, P[P_B_PROP]) - f_ex) / h
+    KA = k_sa + k_ve_a
+    KB = k_sb + k_ve_b
+    KE = k_ve_a + k_ve_b + k_ex
+    f_sa /= 1.0 + dt * aA * KA
+    f_sb /= 1.0 + dt * aB * KB
+    f_ve_a /= 1.0 + dt * (aA * KA + aE * KE)
+    f_ve_b /= 1.0 + dt * (aB * KB + aE * KE)
+    f_ex /= 1.0 + dt * aE * KE
+    # supply droop: regulator/line sag with flow (effect)
+    msup = f_sa + f_sb
+    if P[P_FX_DROOP_R] > 0.0:
+        tau = P[P_FX_DROOP_TAU]
+        target = P[P_P_SET] - P[P_FX_DROOP_R] * msup
+        X[S_PSUP] += (1.0 - math.exp(-dt / tau)) * (target - X[S_PSUP])
+    X[S_MSUP_CUM] += dt * msup
+    X[S_MEXH_CUM] += dt * f_ex
+    # external mass inflow into the valve-end segment of each tube
+    ext_in = (f_sa - f_ve_a, f_ve_a + f_ve_b - f_ex, f_sb - f_ve_b)
+    node_in = np.zeros(3)
+    for t in range(3):
+        base = S_TUBE + t * 3 * NMAX
+        ns = nsegs[t]
+        dx = dxs[t]
+        vseg = area * dx
+        # interface flows: i -> i+1 for i < ns-1, and ns-1 -> motor node
+        for i in range(ns):
+            pl = X[base + i]
+            if i < ns - 1:
+                pr = X[base + i + 1]
+                lx = dx
+            else:
+                pr = X[S_ND_P + t]
+                lx = 0.5 * dx
+            q = X[base + 2 * NMAX + i]
+            rho = 0.5 * (pl + pr) / RT
+            Rt = _rt(q, rho, D)
+            q = (q + dt * area * (pl - pr) / lx) / (1.0 + dt * Rt / rho)
+            X[base + 2 * NMAX + i] = q
+        for i in range(ns):
+            qin = X[base + 2 * NMAX + i - 1] if i > 0 else ext_in[t]
+            dm = dt * (qin - X[base + 2 * NMAX + i])
+            X[base + NMAX + i] += dm
+            X[base + i] += kap * RT * dm / vseg
+            if X[base + i] < 1.0:
+                X[base + i] = 1.0
+        node_in[t] = X[base + 2 * NMAX + ns - 1]
+
+    # --- vane leakage between neighbouring chambers (effect) ---------------------------------
+    leak_node = np.zeros(3)
+    leak_ch = np.zeros(NV)
+    gl = P[P_FX_LEAK]
+    if gl > 0.0:
+        for k in range(NV):
+            km = (k - 1) % NV  # chamber behind vane k
+            ql = gl * (pch[km] - pch[k])
+            if port[km] >= 0:
+                leak_node[port[km]] -= ql
+            else:
+                leak_ch[km] -= ql
+            if port[k] >= 0:
+                leak_node[port[k]] += ql
+            else:
+                leak_ch[k] += ql
+
+    # --- chambers and motor nodes with the new angle -------------------------------------------
+    _chamber_geometry(X[S_PHI], P, G, Vn, dVn, portn)
+    vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
+    for j in range(3):
+        veo = vport[j]
+        ven = vport[j]
+        for k in range(NV):
+            if port[k] == j:
+                veo += V[k]
+                ven += Vn[k]
+        dm = dt * (node_in[j] + leak_node[j])
+        X[S_ND_M + j] += dm
+        X[S_ND_P + j] = X[S_ND_P + j] * (veo / ven) ** n + n * RT * dm / ven
+        if X[S_ND_P + j] < 1.0:
+            X[S_ND_P + j] = 1.0
+    for k in range(NV):
+        if port[k] < 0:
+            dm = dt * leak_ch[k]
+            X[S_CH_M + k] += dm
+            X[S_CH_P + k] = X[S_CH_P + k] * (V[k] / Vn[k]) ** n + n * RT * dm / Vn[k]
+    # connectivity changes: chambers leaving a port take their share; chambers reaching one mix in
+    for k in range(NV):
+        o_old = port[k]
+        o_new = portn[k]
+        if o_old == o_new:
+            continue
+        if o_old >= 0:
+            ve = vport[o_old]
+            for kk in range(NV):
+                if port[kk] == o_old:
+                    ve += Vn[kk]
+            share = X[S_ND_M + o_old] * Vn[k] / ve
+            X[S_CH_M + k] = share
+            X[S_ND_M + o_old] -= share
+            X[S_CH_P + k] = X[S_ND_P + o_old]
+            port[k] = -1
+        if o_new >= 0:
+            ve = vport[o_new]
+            for kk in range(NV):
+                if port[kk] == o_new:
+                    ve += Vn[kk]
+            X[S_ND_P + o_new] = (X[S_ND_P + o_new] * ve + X[S_CH_P + k] * Vn[k]) / (ve + Vn[k])
+            X[S_ND_M + o_new] += X[S_CH_M + k]
+            port[k] = o_new
+    for k in range(NV):
+        X[S_CH_V + k] = Vn[k]
+        X[S_CH_O + k] = portn[k]
+        V[k] = Vn[k]
+        dV[k] = dVn[k]
+        port[k] = portn[k]
+
+
+@_jit
+def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out):
+    V = np.empty(NV); dV = np.empty(NV); port = np.empty(NV, np.int64)
+    Vn = np.empty(NV); dVn = np.empty(NV); portn = np.empty(NV, np.int64)
+    _chamber_geometry(X[S_PHI], P, G, V, dV, port)
+    for k in range(NV):
+        port[k] = int(X[S_CH_O + k])
+    nsub = min_sub
+    need = int(math.ceil(abs(X[S_OMEGA]) * 1e-3 / max_step_rad))
+    if need > nsub:
+        nsub = need
+    if nsub > 4000:
+        nsub = 4000
+    dt = 1e-3 / nsub
+    for _ in range(nsub):
+        _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out)
+    # encoder wheel behind the coupling play (backlash effect)
+    gap = P[P_FX_BACKLASH]
+    if gap > 0.0:
+        lo = X[S_PHI] - 0.5 * gap
+        hi = X[S_PHI] + 0.5 * gap
+        if X[S_PHIW] < lo:
+            X[S_PHIW] = lo
+        elif X[S_PHIW] > hi:
+            X[S_PHIW] = hi
+    else:
+        X[S_PHIW] = X[S_PHI]
+    out[O_PHI] = X[S_PHI]
+    out[O_OMEGA] = X[S_OMEGA]
+    out[O_PA] = X[S_ND_P + 0]
+    out[O_PE] = X[S_ND_P + 1]
+    out[O_PB] = X[S_ND_P + 2]
+    out[O_PSUP] = X[S_PSUP]
+    out[O_PHIW] = X[S_PHIW]
+    out[O_MSUP] = X[S_MSUP_CUM]
+    out[O_MEXH] = X[S_MEXH_CUM]
+    out[O_UEFF] = X[S_UEFF]
+
+
+@_jit
+def advance_ms(X, P, G, cmd, min_sub, max_step_rad, out):
+    """Advance every trial (rows of ``X``) by one 1 ms controller period.
+
+    ``P`` is (n_trials, N_PARAM) so that trials may differ in set-up; ``G`` the
+    shared geometry table; ``cmd`` is (n_trials, N_CMD), held constant over the
+    period (zero-order hold); ``out`` (n_trials, N_OUT) receives the signals at
+    the end of the period. Trials run one after another in this call (the GIL is
+    released); spreading over cores is done across processes.
+    """
+    for i in range(X.shape[0]):
+        _advance_one(X[i], P[i], G, cmd[i], min_sub, max_step_rad, out[i])
+
+
+@_jit
+def total_mass(X, P):
+    """Air mass held by one trial's state (chambers, port nodes, tube segments) [kg]."""
+    m = 0.0
+    for j in range(3):
+        m += X[S_ND_M + j]
+    for k in range(NV):
+        if X[S_CH_O + k] < 0:
+            m += X[S_CH_M + k]
+    nsegs = (int(P[P_NSEG_A]), int(P[P_NSEG_E]), int(P[P_NSEG_B]))
+    for t in range(3):
+        base = S_TUBE + t * 3 * NMAX
+        for i in range(nsegs[t]):
+            m += X[base + NMAX + i]
+    return m

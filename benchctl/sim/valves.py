@@ -1,0 +1,124 @@
+"""Valves: ISO 6358 orifice flow, the Festo 3/2 directional valves and the Camozzi proportional valve.
+
+References
+----------
+ISO 6358-1:2013, *Pneumatic fluid power — Determination of flow-rate
+characteristics of components using compressible fluids*: sonic conductance C,
+critical pressure ratio b, and the laminar linearisation close to equal pressures.
+Thesis §3.2.4 and §3.3.1 for the valve topology and datasheet figures.
+"""
+from __future__ import annotations
+
+from numba import njit
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from benchctl.sim.gas import RHO0, T0
+
+DM3_S_BAR = 1e-3 / 1e5
+"""Unit of sonic conductance in datasheets, dm³/(s·bar), in m³/(s·Pa)."""
+
+
+@dataclass(frozen=True)
+class DirectionalValveParams:
+    """Festo MHE3-MS1H-3/2G-M7-K, 3/2 normally closed (thesis §3.3.1).
+
+    Energised: supply → inlet tube. De-energised: inlet tube → vent port, which
+    is piped to the exhaust line (PHYSICS.md topology), so the unused inlet sits
+    at exhaust pressure.
+    """
+
+    conductance_dm3_s_bar: float = 0.8
+    """C, estimate from the nominal 200 NL/min (PHYSICS.md)."""
+    critical_ratio: float = 0.3
+    """b — estimate (PHYSICS.md)."""
+    switching_time_s: float = 3e-3
+    """Datasheet response time; modelled as a linear ramp of the spool over this time."""
+
+
+@dataclass(frozen=True)
+class ProportionalValveParams:
+    """Camozzi LRWA 0–10 V flow-control valve on the exhaust (thesis §3.3.1, §4.2.4).
+
+    Closed at and below 5 V; above 5 V it opens to atmosphere with a conductance
+    that is a third-order polynomial of the normalised command
+    x = (u − 5 V)/5 V (the datasheet's third-order voltage–flow relation, §4.2.4):
+    C(u) = C_max (a₁x + a₂x² + a₃x³)/(a₁ + a₂ + a₃).
+    """
+
+    conductance_dm3_s_bar: float = 2.3
+    """C_max fully open — estimate from the nominal 610 NL/min (PHYSICS.md)."""
+    critical_ratio: float = 0.3
+    """b — estimate (PHYSICS.md)."""
+    poly: tuple[float, float, float] = (0.1, 0.3, 0.6)
+    """(a₁, a₂, a₃) of the opening characteristic — estimate of the datasheet curve's shape."""
+    spool_time_constant_s: float = 10e-3
+    """First-order spool lag — estimate (PHYSICS.md: ~10 ms)."""
+    u_closed_V: float = 5.0
+    """Command at which the valve is closed (§3.3.1)."""
+
+
+LAMINAR_RATIO = 0.999
+"""Pressure ratio above which the ISO 6358 curve is replaced by its laminar linearisation."""
+
+
+@njit(cache=True)
+def iso6358_flow(p_up, p_dn, C, b):
+    """Mass flow through an orifice from ``p_up`` to ``p_dn`` [kg/s], signed (ISO 6358).
+
+    Choked (p_dn/p_up ≤ b): ṁ = C p_up ρ₀ √(T₀/T_up);
+    subsonic: ṁ = C p_up ρ₀ √(T₀/T_up) √(1 − ((r − b)/(1 − b))²);
+    for r > 0.999 the curve is continued linearly to zero at r = 1 so the flow is
+    smooth in the pressure difference. Upstream temperature is T₀ (isothermal
+    supply assumption, thesis §3.2.2). Flow reverses sign when ``p_dn > p_up``.
+    ``C`` in m³/(s·Pa).
+    """
+    sgn = 1.0
+    hi, lo = p_up, p_dn
+    if p_dn > p_up:
+        sgn = -1.0
+        hi, lo = p_dn, p_up
+    if hi <= 0.0 or C <= 0.0:
+        return 0.0
+    r = lo / hi
+    base = C * hi * RHO0
+    if r <= b:
+        phi = 1.0
+    elif r < LAMINAR_RATIO:
+        x = (r - b) / (1.0 - b)
+        phi = math.sqrt(1.0 - x * x)
+    else:
+        x = (LAMINAR_RATIO - b) / (1.0 - b)
+        phi = math.sqrt(1.0 - x * x) * (1.0 - r) / (1.0 - LAMINAR_RATIO)
+    return sgn * base * phi
+
+
+def iso6358_flow_and_slope(p_up, p_dn, C, b):
+    """Flow (as :func:`iso6358_flow`) and its derivative with respect to ``p_dn`` [kg/(s Pa)].
+
+    The derivative is used for the linearly implicit update of the downstream
+    node (the orifice stiffness near equal pressures is far above 1/dt).
+    """
+    h = 1e-3 + 1e-7 * abs(p_up)
+    f0 = iso6358_flow(p_up, p_dn, C, b)
+    f1 = iso6358_flow(p_up, p_dn + h, C, b)
+    return f0, (f1 - f0) / h
+
+
+@njit(cache=True)
+def proportional_opening(u_V, poly0, poly1, poly2, u_closed_V=5.0):
+    """Normalised conductance 0…1 of the proportional valve at command ``u_V`` (third order)."""
+    x = (u_V - u_closed_V) / (10.0 - u_closed_V)
+    if x <= 0.0:
+        return 0.0
+    if x > 1.0:
+        x = 1.0
+    return (poly0 * x + poly1 * x * x + poly2 * x * x * x) / (poly0 + poly1 + poly2)
+
+
+def normal_litres_per_min(mdot_kg_s):
+    """Mass flow [kg/s] → NL/min at the ISO 6358 reference density."""
+    return np.asarray(mdot_kg_s) / RHO0 * 1000.0 * 60.0

@@ -1,0 +1,52 @@
+# Positioning with the valves 5 m away from the motor (outside the scanner), thesis ch. 5-6.
+# Thesis result for this set-up: 1 deg within 10 s in 90 % of the cases.
+#
+# Check this file without running it:  benchctl validate protocols/positioning_5m.yaml
+# Run it:                               benchctl run protocols/positioning_5m.yaml [--backend rig] [--set trials.count=20]
+# Editor support (completion, hover):   python -m benchctl.protocol.schema protocol.schema.json
+
+name: positioning_5m
+experiment: positioning          # experiment kind: selects the sections below
+description: >
+  PID positioning to random set-points with 5 m tubes between the valves and the
+  motor; success means within 1 deg of the set-point after 10 s.
+backend: sim                     # sim | rig  (benchctl run --backend overrides)
+seed: 0                          # same seed -> same start angles and moves on both backends
+
+# Physical set-up. Units are in the key names; supply_bar is GAUGE pressure (max 6 bar).
+bench:
+  supply_bar: 4.0
+  tubes:                         # valve A -> inlet A, valve B -> inlet B, exhaust -> proportional valve
+    inlet_a_m: 5.0
+    inlet_b_m: 5.0
+    exhaust_m: 5.0
+    inner_diameter_mm: 2.5       # 4 mm OD tube, inner diameter estimated
+  prony_brake:                   # tuned to the NPS worm torque (thesis 3.3.1)
+    static_mNm: 7.32
+    kinetic_mNm: 5.37
+  effects: {}                    # simulator effects beyond the thesis model; empty = thesis model
+
+# Closed-loop controller, run at 1 kHz (in Python on the simulator, in the PLC on the rig).
+# Placeholder gains: to be retuned.
+controller:
+  kind: pid
+  kp_V_per_deg: 0.5
+  ki_V_per_deg_s: 0.0
+  kd_V_s_per_deg: 0.005
+
+# The trials: start at rest at a random angle, move by 5..360 deg either way.
+trials:
+  count: 50
+  start: random
+  move_deg: {min: 5.0, max: 360.0}
+  direction: both
+  timeout_s: 15.0                # each trial lasts this long
+
+# A trial succeeds when |error| <= tolerance_deg is reached within within_s (<= trials.timeout_s).
+positioning:
+  tolerance_deg: 1.0
+  within_s: 10.0
+
+# Verdict of the run: benchctl run exits 0 when met, 1 when not.
+acceptance:
+  min_success_rate: 0.9          # thesis: 90 % of the cases
