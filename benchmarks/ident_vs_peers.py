@@ -8,8 +8,10 @@ one is reported and skipped.
 
 Order conventions: SIPPY's delay ``theta`` puts the first B coefficient at
 ``q^-(theta+1)``, i.e. ``theta = nk - 1`` (checked empirically with sippy-unipi
-1.0.1), and SIPPY's OE/BJ orders are ``[nb, nf, theta]`` / ``[na?..]`` as in
-its documentation; for BJ SIPPY wants ``[nb, nc, nd, nf, theta]``.
+1.0.1).  SIPPY order vectors: ARX ``[na, nb, theta]``, ARMAX
+``[na, nb, nc, theta]``, OE ``[nb, nf, theta]``, BJ ``[nb, nc, nd, nf, theta]``.
+SIPPY's θ printed here holds only the G parameters (its noise polynomials are
+not compared); polynomial fits use zero initial state for both libraries.
 """
 from __future__ import annotations
 
@@ -70,7 +72,8 @@ def poly_case(title, structure, orders, est, val, truth, sippy_kw):
     t0 = time.perf_counter()
     m = fn(est, *orders)
     dt = time.perf_counter() - t0
-    _row("analysis.ident", m.theta(), compare(m, val)["fit_sim_pct"], dt)
+    # zero initial state, as lfilter on the SIPPY transfer function below
+    _row("analysis.ident", m.theta(), compare(m, val, initial="zero")["fit_sim_pct"], dt)
     print(f"  {'':<14s} std={np.round(np.sqrt(np.diag(m.cov)), 4).tolist()}")
     if sippy_id is not None:
         t0 = time.perf_counter()

@@ -11,11 +11,15 @@ may say) and the plan (how it drives the bench).
 """
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, Optional
+
+import numpy as np
 
 from pydantic import ConfigDict, Field, model_validator
 
 from benchctl.control import ControllerConfig
+from benchctl.plan import ClosedLoopTrials, Plan, TrialSpec
 from benchctl.protocol.common import Hint, ProtocolBase, StrictModel, cross_field_error
 
 KIND = "positioning"
@@ -129,4 +133,41 @@ class ProtocolModel(ProtocolBase):
 
 
 # ============================================================================ plan
-# plan(protocol) -> benchctl.plan.Plan is added here by the lead engineer.
+
+
+def plan(protocol: ProtocolModel) -> Plan:
+    """The trials of a positioning campaign, drawn from the protocol's seed.
+
+    Pure: the same protocol gives the same plan on every backend. Each trial
+    gets its own seed (``numpy.random.SeedSequence(seed).spawn``) for the
+    backend's per-trial randomness (sensor noise), so results do not depend on
+    how trials are batched or distributed.
+
+    Examples
+    --------
+    >>> from benchctl.protocol import load_protocol
+    >>> p = plan(load_protocol("protocols/positioning_5m.yaml").model)
+    >>> p.n_trials() == 50 and p.steps[0].trials[0].start == "random"
+    True
+    """
+    tr = protocol.trials
+    rng = np.random.default_rng(np.random.SeedSequence([protocol.seed, 0x5e7]))
+    seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(protocol.seed).spawn(tr.count)]
+    specs = []
+    for i in range(tr.count):
+        phi0 = float(rng.uniform(0.0, 2.0 * math.pi))
+        if tr.setpoints_deg is not None:
+            ref = math.radians(tr.setpoints_deg[i % len(tr.setpoints_deg)])
+            move = None
+            sign = 1.0
+        else:
+            size = float(rng.uniform(tr.move_deg.min, tr.move_deg.max))
+            sign = {"positive": 1.0, "negative": -1.0}.get(tr.direction) or float(rng.choice([-1.0, 1.0]))
+            move = math.radians(size) * sign
+            ref = None
+        start = tr.start if i > 0 else "random"
+        specs.append(TrialSpec(index=i, start=start, timeout_s=tr.timeout_s, phi0_rad=phi0,
+                               phi_ref_rad=ref, move_rad=move, seed=seeds[i]))
+    controller = protocol.controller.model_dump(mode="json")
+    return Plan(experiment=KIND, setup=protocol.bench.to_setup(),
+                steps=(ClosedLoopTrials(trials=tuple(specs), controller=controller),))

@@ -1,0 +1,291 @@
+"""``benchctl`` command line (typer).
+
+Exit codes (ARCHITECTURE.md): 0 acceptance met / success, 1 acceptance failed,
+2 bad input (protocol, options, data), 3 run did not complete (interrupted,
+backend fault). Bad input never prints a traceback.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from benchctl import __version__
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Protocols, simulator, recording and analysis for the pneumatic vane-motor servo bench.",
+    pretty_exceptions_enable=False,
+)
+console = Console(stderr=False, highlight=False)
+err = Console(stderr=True, highlight=False)
+
+RUNS_ROOT = Path(os.environ.get("BENCHCTL_RUNS", "runs"))
+
+
+def _bad_input(msg: str) -> typer.Exit:
+    err.print(msg, markup=False)
+    return typer.Exit(2)
+
+
+def _load(path: Path, overrides: list[str]):
+    from benchctl.protocol import ProtocolError, load_protocol
+
+    try:
+        return load_protocol(path, overrides)
+    except ProtocolError as e:
+        for p in e.problems:
+            err.print(str(p), markup=False)
+        raise typer.Exit(2)
+
+
+@app.command()
+def version():
+    """Print the benchctl version."""
+    console.print(__version__)
+
+
+@app.command()
+def validate(files: List[Path] = typer.Argument(..., help="protocol YAML files")):
+    """Check protocol files without running anything (exit 0 valid, 2 invalid)."""
+    from benchctl.protocol import validate_files
+
+    problems = validate_files(files)
+    for p in problems:
+        err.print(str(p), markup=False)
+    if problems:
+        raise typer.Exit(2)
+    for f in files:
+        console.print(f"{f}: ok", markup=False)
+
+
+@app.command()
+def schema(out: Optional[Path] = typer.Option(None, "--out", help="write to this file instead of stdout")):
+    """Print the JSON Schema (draft-07) of protocol files, for YAML editors."""
+    from benchctl.protocol import json_schema
+
+    text = json.dumps(json_schema(), indent=2)
+    if out:
+        out.write_text(text + "\n")
+    else:
+        sys.stdout.write(text + "\n")
+
+
+@app.command()
+def run(
+    protocol: Path = typer.Argument(..., help="protocol YAML file"),
+    backend: Optional[str] = typer.Option(None, "--backend", help="sim | rig (default: the protocol's backend)"),
+    set_: List[str] = typer.Option([], "--set", help="override a protocol key, e.g. --set trials.count=20"),
+    seed: Optional[int] = typer.Option(None, "--seed", help="override the protocol's seed"),
+    out: Path = typer.Option(RUNS_ROOT, "--out", help="folder the run folder is written into"),
+    workers: Optional[int] = typer.Option(None, "--workers", help="simulator processes (default: all cores)"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar (for CI)"),
+    yes: bool = typer.Option(False, "--yes", "-y", help="unattended: never prompt an operator"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="print the plan and stop"),
+):
+    """Run a protocol, write a run folder, print the summary (exit 0 met, 1 not met, 2 bad input, 3 incomplete)."""
+    overrides = list(set_)
+    if seed is not None:
+        overrides.append(f"seed={seed}")
+    if backend is not None:
+        if backend not in ("sim", "rig"):
+            raise _bad_input(f"--backend {backend}: choose sim or rig")
+        overrides.append(f"backend={backend}")
+    if workers is not None and workers < 1:
+        raise _bad_input(f"--workers {workers}: must be at least 1")
+    loaded = _load(protocol, overrides)
+    model = loaded.model
+    from benchctl import experiments
+
+    plan = experiments.get(model.experiment).plan(model)
+    if dry_run:
+        _print_plan(plan)
+        return
+    from benchctl.runner import execute
+
+    opts = {}
+    if model.backend == "sim":
+        opts = {"workers": workers}
+    elif model.rig is not None:
+        opts = {"rig": model.rig.model_dump()}
+    total = plan.simulated_seconds()
+    argv = ["benchctl"] + sys.argv[1:]
+    if quiet or not sys.stdout.isatty() and os.environ.get("CI"):
+        outcome = execute(plan, protocol=loaded.data, protocol_path=str(protocol), backend=model.backend,
+                          backend_options=opts, runs_root=out, seed=model.seed, argv=argv, unattended=yes or quiet)
+    else:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                      TextColumn("{task.completed:.0f}/{task.total:.0f} bench s"),
+                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=err) as prog:
+            task = prog.add_task(f"{model.name} on {model.backend}", total=max(total, 1e-9))
+            outcome = execute(plan, protocol=loaded.data, protocol_path=str(protocol), backend=model.backend,
+                              backend_options=opts, runs_root=out, seed=model.seed, argv=argv,
+                              progress=lambda dt: prog.advance(task, dt), unattended=yes)
+    from analysis.pipeline import analyse_run
+
+    results = None
+    try:
+        results = analyse_run(outcome.run_dir)
+    except Exception as e:  # analysis must not hide that the run itself is on disk
+        err.print(f"analysis failed: {type(e).__name__}: {e}", markup=False)
+    _print_summary(outcome, results)
+    if outcome.status != "complete":
+        err.print(f"run {outcome.status}: {outcome.reason}; {outcome.samples} samples kept in {outcome.run_dir}",
+                  markup=False)
+        raise typer.Exit(3)
+    if results is None:
+        raise typer.Exit(3)
+    passed = (results.get("acceptance") or {}).get("passed")
+    raise typer.Exit(0 if passed else 1)
+
+
+def _print_plan(plan) -> None:
+    t = Table(title=f"plan: {plan.experiment}")
+    t.add_column("step")
+    t.add_column("what")
+    for i, s in enumerate(plan.steps):
+        if hasattr(s, "trials"):
+            t.add_row(str(i), f"{len(s.trials)} closed-loop trials, {sum(x.timeout_s for x in s.trials):.1f} bench s, controller {s.controller.get('kind')}")
+        elif hasattr(s, "inputs"):
+            n = len(next(iter(s.inputs.values()))) if s.inputs else 0
+            t.add_row(str(i), f"open-loop sequence '{s.name}', {n} samples ({', '.join(s.inputs)})")
+        else:
+            t.add_row(str(i), f"operator: {s.message}")
+    console.print(t)
+    console.print(f"set-up: {plan.setup}", markup=False)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v):
+        return f"[{v[0]:.3g}, {v[1]:.3g}]"
+    if isinstance(v, dict):
+        return ", ".join(f"{k} {_fmt(x)}" for k, x in v.items() if not isinstance(x, (dict, list)))
+    return str(v)
+
+
+def _print_summary(outcome, results) -> None:
+    t = Table(title=f"run {outcome.run_dir.name}")
+    t.add_column("figure")
+    t.add_column("value")
+    t.add_row("status", outcome.status)
+    t.add_row("samples", str(outcome.samples))
+    t.add_row("wall time", f"{outcome.wall_s:.1f} s")
+    if results:
+        for key in ("trials", "success_rate", "success_ci95", "time_to_tolerance_s", "final_error_deg"):
+            if key in results:
+                t.add_row(key, _fmt(results[key]))
+        for key, v in results.items():
+            if key in ("trials", "success_rate", "success_ci95", "time_to_tolerance_s", "final_error_deg"):
+                continue
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                t.add_row(key, _fmt(v))
+        acc = results.get("acceptance") or {}
+        for c in acc.get("criteria", []):
+            t.add_row(f"criterion {c.get('name')}", f"{_fmt(c.get('value'))} {c.get('op')} {c.get('threshold')}: "
+                      f"{'pass' if c.get('passed') else 'FAIL'}")
+        if acc:
+            t.add_row("acceptance", "[green]passed[/green]" if acc.get("passed") else "[red]failed[/red]")
+    console.print(t)
+    console.print(f"run folder: {outcome.run_dir}", markup=False)
+
+
+@app.command("list")
+def list_(runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder")):
+    """List the runs in runs/."""
+    from analysis.runs import list_runs
+    from benchctl.recording import read_manifest
+
+    t = Table(title=str(runs))
+    for c in ("run", "experiment", "backend", "status", "start", "verdict"):
+        t.add_column(c)
+    for d in list_runs(runs):
+        try:
+            m = read_manifest(d)
+        except Exception:
+            t.add_row(d.name, "?", "?", "unreadable manifest", "", "")
+            continue
+        verdict = ""
+        rp = d / "results.json"
+        if rp.exists():
+            try:
+                acc = json.loads(rp.read_text()).get("acceptance") or {}
+                verdict = "passed" if acc.get("passed") else ("failed" if acc else "")
+            except Exception:
+                verdict = "?"
+        t.add_row(d.name, str((m.get("protocol") or {}).get("experiment", "")), str(m.get("backend", "")),
+                  str(m.get("status", "")), str(m.get("start_time", "")), verdict)
+    console.print(t)
+
+
+def _resolve(run: str, runs: Path) -> Path:
+    from analysis.runs import RunNotFound, resolve_run
+
+    try:
+        return resolve_run(run, runs)
+    except RunNotFound as e:
+        raise _bad_input(str(e))
+
+
+@app.command()
+def show(run: str = typer.Argument("latest", help="run folder, run id or 'latest'"),
+         runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder")):
+    """Print one run's manifest and results."""
+    d = _resolve(run, runs)
+    from benchctl.recording import read_manifest
+
+    out = {"manifest": read_manifest(d)}
+    rp = d / "results.json"
+    out["results"] = json.loads(rp.read_text()) if rp.exists() else None
+    sys.stdout.write(json.dumps(out, indent=2) + "\n")
+
+
+@app.command()
+def report(
+    run: List[str] = typer.Argument(None, help="runs (folders, ids or 'latest'); default: the latest"),
+    out: Optional[Path] = typer.Option(None, "--out", help="output file (default: report.<fmt> in the run folder)"),
+    fmt: str = typer.Option("html", "--format", help="html | md | json"),
+    runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
+):
+    """Render a report of one run, or of several runs side by side."""
+    if fmt not in ("html", "md", "json"):
+        raise _bad_input(f"--format {fmt}: choose html, md or json")
+    dirs = [_resolve(r, runs) for r in (run or ["latest"])]
+    from analysis.pipeline import analyse_run
+    from analysis.report import render, write_report
+
+    for d in dirs:
+        if not (d / "results.json").exists():
+            try:
+                analyse_run(d)
+            except Exception as e:
+                err.print(f"{d.name}: could not analyse: {type(e).__name__}: {e}", markup=False)
+    if fmt == "json" and out is None:
+        sys.stdout.write(render(dirs, "json") + "\n")
+        return
+    target = out or (dirs[-1] / f"report.{fmt}")
+    write_report(dirs, target, fmt)
+    console.print(f"report: {target}", markup=False)
+
+
+from benchctl.commands import register_all as _register_all  # noqa: E402
+
+_register_all()
+
+
+def main() -> None:  # pragma: no cover
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

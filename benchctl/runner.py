@@ -1,0 +1,137 @@
+"""Execute a plan on a backend and record it: the RunEngine of benchctl.
+
+Data flow: protocol → :func:`plan` → backend → :class:`~benchctl.recording.Recorder`
+→ run folder. Analysis happens afterwards, on the run folder only.
+
+Whatever happens, the run folder is left readable: the recorder is closed (or,
+on a hard kill, its last flushed chunk survives), and ``manifest.json`` says
+``complete``, ``aborted`` (interrupted or a backend fault) or ``failed`` (a bug).
+"""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+import traceback
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from benchctl.backends import Backend, BackendFault, get_backend
+from benchctl.plan import ClosedLoopTrials, OpenLoopSequence, OperatorStep, Plan
+from benchctl.recording import Recorder, finish_manifest, new_run_dir, start_manifest
+
+EXIT_OK, EXIT_ACCEPTANCE, EXIT_BAD_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
+
+
+@dataclass
+class RunOutcome:
+    run_dir: Path
+    status: str  # complete | aborted | failed
+    reason: str | None = None
+    samples: int = 0
+    wall_s: float = 0.0
+
+
+class _RecorderSink:
+    """Adapts the recorder to the backends' :class:`~benchctl.backends.Sink`."""
+
+    def __init__(self, rec: Recorder):
+        self.rec = rec
+        self.samples_written = 0
+
+    def samples(self, trial, samples, t_offset_s):
+        self.samples_written += self.rec.write_samples(trial, samples, t_offset_s)
+
+    def event(self, kind, t=0.0, trial=None, t_offset_s=0.0, **detail):
+        self.rec.write_event(kind, t, trial, t_offset_s, **detail)
+
+
+@contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (CI timeouts, ``kill``) ends a run like Ctrl-C: recorded, marked aborted."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+    try:
+        old = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not in the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def execute(
+    plan: Plan,
+    *,
+    protocol: dict,
+    protocol_path: str | None,
+    backend: Backend | str = "sim",
+    backend_options: dict | None = None,
+    runs_root: Path = Path("runs"),
+    seed: int = 0,
+    argv: list[str] | None = None,
+    progress: Callable[[float], None] | None = None,
+    unattended: bool = False,
+) -> RunOutcome:
+    """Run ``plan`` on ``backend`` and write a run folder under ``runs_root``."""
+    bk = get_backend(backend, **(backend_options or {})) if isinstance(backend, str) else backend
+    run_dir = new_run_dir(Path(runs_root), protocol.get("name", plan.experiment))
+    start_manifest(run_dir, protocol=protocol, protocol_path=protocol_path, backend=bk.name,
+                   seed=seed, argv=argv)
+    prog = progress or (lambda dt: None)
+    t0 = time.monotonic()
+    outcome = RunOutcome(run_dir, "failed")
+    rec = Recorder(run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": protocol.get("name", "")})
+    sink = _RecorderSink(rec)
+    try:
+        with _sigterm_as_interrupt():
+            bk.configure(plan.setup)
+            sink.event("run_start", experiment=plan.experiment, backend=bk.name)
+            for step in plan.steps:
+                if isinstance(step, ClosedLoopTrials):
+                    bk.run_closed_loop(step, sink, prog)
+                elif isinstance(step, OpenLoopSequence):
+                    bk.run_open_loop(step, sink, prog)
+                elif isinstance(step, OperatorStep):
+                    bk.operator(step, sink, unattended=unattended)
+                else:  # pragma: no cover
+                    raise TypeError(f"unknown plan step {step!r}")
+            sink.event("run_end")
+        outcome.status = "complete"
+    except KeyboardInterrupt as e:
+        outcome.status = "aborted"
+        outcome.reason = "interrupted" + (f" ({e})" if str(e) else " (Ctrl-C)")
+        _safe_event(sink, "interrupted", reason=outcome.reason)
+    except BackendFault as e:
+        outcome.status = "aborted"
+        outcome.reason = f"backend fault: {e}"
+        _safe_event(sink, "fault", reason=str(e))
+    except Exception as e:  # a bug: keep the data, say what happened
+        outcome.status = "failed"
+        outcome.reason = f"{type(e).__name__}: {e}"
+        _safe_event(sink, "error", reason=outcome.reason, traceback=traceback.format_exc())
+        print(traceback.format_exc(), file=sys.stderr)
+    finally:
+        try:
+            bk.close()
+        except Exception:
+            pass
+        rec.close()
+        outcome.samples = sink.samples_written
+        outcome.wall_s = time.monotonic() - t0
+        extra = {"samples": outcome.samples, "wall_s": round(outcome.wall_s, 3)}
+        if outcome.reason:
+            extra["reason"] = outcome.reason
+        finish_manifest(run_dir, outcome.status, **extra)
+    return outcome
+
+
+def _safe_event(sink, kind, **detail):
+    try:
+        sink.event(kind, **detail)
+    except Exception:
+        pass
