@@ -80,13 +80,25 @@ class OpenLoopSequence:
     """Apply a sampled input sequence (1 kHz, zero-order hold) open loop.
 
     ``inputs`` maps command names (``u_prop``, ``dir``, ``brake``,
-    ``torque_drive``, ``phi_drive``) to arrays of equal length.
+    ``torque_drive``, ``phi_drive``) to arrays of equal length. ``phi_drive``
+    (NaN where free) positions the shaft by hand or by an external drive.
+
+    ``initial``: ``"primed"`` starts from a pressurised, stalled bench (see
+    :class:`benchctl.backends.sim.Priming`), ``"vented"`` from every volume at
+    atmospheric pressure, ``"continue"`` from the state the previous sequence
+    left. ``trial`` numbers the sequence in the recording; ``setup``, when
+    given, replaces the run's set-up for this sequence (e.g. another Prony
+    brake setting).
     """
 
     name: str
     inputs: Mapping[str, np.ndarray]
     phi0_rad: float = 0.0
     seed: int = 0
+    trial: int = 0
+    initial: Literal["primed", "vented", "continue"] = "primed"
+    dir0: int = 1
+    setup: "BenchSetup | None" = None
     kind: Literal["open_loop"] = "open_loop"
 
 

@@ -176,6 +176,8 @@ class SimBackend:
         self.params = params or SimParams()
         self.chunk_ms = chunk_ms
         self.setup: BenchSetup | None = None
+        self._last_open: Simulator | None = None
+        self._open_offset = 0.0
 
     def configure(self, setup: BenchSetup) -> None:
         self.setup = setup
@@ -239,8 +241,16 @@ class SimBackend:
         assert self.setup is not None, "configure() first"
         inputs = {k: np.asarray(v, float) for k, v in step.inputs.items()}
         n_ms = len(next(iter(inputs.values())))
-        sim = Simulator(self.setup, 1, self.params)
-        sim.reset(np.array([step.phi0_rad]), p_init=self.setup.p_supply_pa, dir0=np.array([1]))
+        setup = step.setup or self.setup
+        if step.initial == "continue" and self._last_open is not None and step.setup is None:
+            sim = self._last_open
+        else:
+            sim = Simulator(setup, 1, self.params)
+            sim.reset(np.array([step.phi0_rad]), p_init=P_ATM, dir0=np.array([step.dir0]))
+            if step.initial != "vented":
+                t_prime = prime(sim, np.array([step.dir0]))
+                sink.event("primed", 0.0, step.trial, duration_s=float(t_prime[0]))
+        self._last_open = sim
         rng = np.random.default_rng(step.seed)
         sens = self.params.sensors
         zeros = np.zeros(n_ms)
@@ -249,7 +259,8 @@ class SimBackend:
         brakes = inputs.get("brake", zeros)
         tq = inputs.get("torque_drive", zeros)
         phid = inputs.get("phi_drive", np.full(n_ms, np.nan))
-        keys = ("phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque", "torque_drive")
+        keys = ("phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque", "torque_drive",
+                "p_a_valve", "p_b_valve", "p_exhaust_valve")
         rec = {k: np.empty(n_ms) for k in keys}
         last = sim.state_signals()
         torque = 0.0
@@ -257,7 +268,7 @@ class SimBackend:
         for k in range(n_ms):
             rec["phi"][k] = sim.encoder()[0]
             rec["u_prop"][k] = us[k]; rec["dir"][k] = dirs[k]; rec["brake"][k] = brakes[k]; rec["torque_drive"][k] = tq[k]
-            for p in ("p_supply", "p_a", "p_b", "p_exhaust"):
+            for p in ("p_supply", "p_a", "p_b", "p_exhaust", "p_a_valve", "p_b_valve", "p_exhaust_valve"):
                 rec[p][k] = last[p][0]
             rec["torque"][k] = torque
             out = sim.step(np.array([dirs[k]]), np.array([us[k]]), np.array([brakes[k]]),
@@ -268,14 +279,15 @@ class SimBackend:
                 s = {"t": np.arange(k0, k + 1) * SAMPLE_PERIOD_S}
                 for key, a in rec.items():
                     v = a[k0:k + 1].copy()
-                    if key in ("p_supply", "p_a", "p_b", "p_exhaust"):
+                    if key.startswith("p_"):
                         v += _noise(rng, len(v), sens.pressure_noise_pa)
                     elif key == "torque":
                         v += _noise(rng, len(v), sens.torque_noise_Nm)
                     s[key] = v
-                sink.samples(0, s, 0.0)
+                sink.samples(step.trial, s, self._open_offset)
                 progress(len(s["t"]) * SAMPLE_PERIOD_S)
                 k0 = k + 1
+        self._open_offset += n_ms * SAMPLE_PERIOD_S
 
     def operator(self, step: OperatorStep, sink, *, unattended: bool) -> None:
         sink.event("operator_step", 0.0, None, message=step.message, confirmed_by="simulator (automatic)")

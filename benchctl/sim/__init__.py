@@ -104,6 +104,9 @@ class Simulator:
             "torque_pneumatic": o[:, _m.O_TPNEU].copy(),
             "m_supply_cum": o[:, _m.O_MSUP].copy(),
             "m_exhaust_cum": o[:, _m.O_MEXH].copy(),
+            "p_a_valve": o[:, _m.O_PA_VALVE].copy(),
+            "p_b_valve": o[:, _m.O_PB_VALVE].copy(),
+            "p_exhaust_valve": o[:, _m.O_PE_VALVE].copy(),
         }
 
     def encoder(self) -> np.ndarray:
@@ -119,6 +122,9 @@ class Simulator:
             "p_exhaust": X[:, _m.S_ND_P + 1].copy(),
             "p_b": X[:, _m.S_ND_P + 2].copy(),
             "p_supply": X[:, _m.S_PSUP].copy(),
+            "p_a_valve": X[:, _m.S_TUBE].copy(),
+            "p_exhaust_valve": X[:, _m.S_TUBE + 3 * _m.NMAX].copy(),
+            "p_b_valve": X[:, _m.S_TUBE + 6 * _m.NMAX].copy(),
         }
 
     def total_mass(self) -> np.ndarray:

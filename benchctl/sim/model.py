@@ -61,7 +61,8 @@ N_STATE = S_TUBE + 3 * 3 * NMAX
 
 # ---- outputs per ms -------------------------------------------------------------------------
 O_PHI, O_OMEGA, O_PA, O_PE, O_PB, O_PSUP, O_TORQUE, O_PHIW, O_MSUP, O_MEXH, O_TPNEU, O_UEFF = range(12)
-N_OUT = 12
+O_PA_VALVE, O_PE_VALVE, O_PB_VALVE = 12, 13, 14
+N_OUT = 15
 
 # ---- command columns --------------------------------------------------------------------------
 C_DIR, C_U, C_BRAKE, C_TEXT, C_PHIDRIVE = range(5)
@@ -588,6 +589,9 @@ def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out):
     out[O_MSUP] = X[S_MSUP_CUM]
     out[O_MEXH] = X[S_MEXH_CUM]
     out[O_UEFF] = X[S_UEFF]
+    out[O_PA_VALVE] = X[S_TUBE]
+    out[O_PE_VALVE] = X[S_TUBE + 3 * NMAX]
+    out[O_PB_VALVE] = X[S_TUBE + 6 * NMAX]
 
 
 @_jit
