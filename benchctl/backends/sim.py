@@ -33,23 +33,37 @@ from benchctl.sim.gas import P_ATM
 class Priming:
     """How an independent trial's bench is brought up before the trial starts.
 
-    The bench starts vented (every volume at atmospheric pressure) with the
-    directional valve of the coming move energised and the exhaust valve
-    closed (5 V), as when the rig is switched on. Supply air fills the inlet
-    line and drives the motor until the exhaust line has filled up behind it and
-    the shaft stalls; the trial proper starts from that stalled, fully
-    pressurised state. This leaves every sealed chamber with a pressure that the
-    running cycle produced, which an arbitrary initial state would not (the
-    nominal model has no vane leakage to relax one). Not recorded as samples;
-    a ``primed`` event carries its duration.
+    1. *Fill*: the bench starts vented (every volume at atmospheric pressure)
+       with the directional valve of the coming move energised and the exhaust
+       closed (5 V), as when the rig is switched on. Supply air fills the inlet
+       line and drives the motor until the exhaust line has filled behind it and
+       the shaft stalls.
+    2. *Run-in*: the exhaust is opened (``run_in_u_V``) until the shaft has turned
+       by more than a vane pitch (``run_in_deg``), then closed again and the
+       bench left to settle for ``hold_s``. A stall at the end of the fill leaves
+       the chamber sealed between exhaust and downstream inlet at supply
+       pressure, a state no running motor leaves behind (in service it holds
+       compressed exhaust air); the nominal model has no vane leakage to relax
+       it, so the run-in brings every chamber into the running cycle, as the end
+       of a previous move would.
+
+    Not recorded as samples; a ``primed`` event carries its duration.
     """
 
-    max_s: float = 3.0
-    """Upper bound on the priming time [s]."""
+    fill_max_s: float = 3.0
+    """Upper bound on the fill [s]."""
     still_ms: int = 50
-    """Consecutive stuck periods that end priming."""
+    """Consecutive stuck periods that end the fill."""
     min_ms: int = 100
-    """Shortest priming (the inlet line must start filling first)."""
+    """Shortest fill (the inlet line must start filling first)."""
+    run_in_u_V: float = 6.0
+    """Exhaust command during the run-in [V]."""
+    run_in_deg: float = 90.0
+    """Rotation of the run-in (more than the vane pitch of 72°)."""
+    run_in_max_s: float = 1.5
+    """Upper bound on the run-in [s]."""
+    hold_s: float = 0.4
+    """Settling with the exhaust closed after the run-in [s]."""
 
 
 def _noise(rng: np.random.Generator, shape, sigma):
@@ -125,19 +139,35 @@ def simulate_trials(
 
 
 def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarray:
-    """Run the priming of :class:`Priming` on every row; returns the priming time per row [s]."""
+    """Run the :class:`Priming` sequence on every row; returns its duration per row [s]."""
     n = sim.n
     still = np.zeros(n, dtype=int)
-    done_at = np.full(n, np.nan)
-    u = np.full(n, 5.0)
-    for k in range(int(round(p.max_s / SAMPLE_PERIOD_S))):
+    filled = np.zeros(n, dtype=bool)
+    moved = np.zeros(n, dtype=bool)
+    start = np.zeros(n)
+    t_done = np.zeros(n)
+    k_hold = int(round(p.hold_s / SAMPLE_PERIOD_S))
+    hold_left = np.full(n, k_hold)
+    rot = math.radians(p.run_in_deg)
+    k_fill_max = int(round(p.fill_max_s / SAMPLE_PERIOD_S))
+    k_run_max = int(round(p.run_in_max_s / SAMPLE_PERIOD_S))
+    k_run = np.zeros(n, dtype=int)
+    for k in range(k_fill_max + k_run_max + k_hold + 1):
+        running = filled & ~moved
+        u = np.where(running, p.run_in_u_V, 5.0)
         out = sim.step(dir0, u)
         still = np.where(out["omega"] == 0.0, still + 1, 0)
-        newly = np.isnan(done_at) & (still >= p.still_ms) & (k >= p.min_ms)
-        done_at[newly] = (k + 1) * SAMPLE_PERIOD_S
-        if not np.isnan(done_at).any():
+        newly = ~filled & (((still >= p.still_ms) & (k >= p.min_ms)) | (k >= k_fill_max))
+        start = np.where(newly, out["phi_wheel"], start)
+        filled |= newly
+        k_run = np.where(running, k_run + 1, k_run)
+        moved |= running & ((np.abs(out["phi_wheel"] - start) >= rot) | (k_run >= k_run_max))
+        holding = moved & (hold_left > 0)
+        hold_left = np.where(holding, hold_left - 1, hold_left)
+        t_done = np.where(holding & (hold_left == 0), (k + 1) * SAMPLE_PERIOD_S, t_done)
+        if np.all(moved & (hold_left == 0)):
             break
-    return np.where(np.isnan(done_at), p.max_s, done_at)
+    return t_done
 
 
 def _emit(buf, trials, k0, k1, rngs, sens):

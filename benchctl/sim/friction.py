@@ -23,8 +23,10 @@ class MechanicsParams:
     """Rotor and vanes — estimate (PHYSICS.md: ~1e-7)."""
     dry_friction_Nm: float = 1.0e-3
     """f of eq. (3.15): vane-tip and bearing friction of the motor — estimate."""
-    viscous_Nm_s: float = 2.0e-6
-    """c of eq. (3.15) — estimate, set by the free-running speed at 0.25 MPa (see calibration table)."""
+    viscous_Nm_s: float = 1.05e-5
+    """c of eq. (3.15) — estimate, set to meet the datasheet free-running speeds (22 000 rpm at
+    0.25 MPa, 27 000 rpm at 0.4 MPa) in ``protocols/torque_speed.yaml``; was 2e-6 N m s, which
+    ran at ≈ 45 000 rpm (see :mod:`benchctl.sim.calibration_record`)."""
 
     @property
     def inertia_kgm2(self) -> float:

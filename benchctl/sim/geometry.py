@@ -42,8 +42,10 @@ class VaneMotorGeometry:
     """R, stator radius — estimate (PHYSICS.md range 5–7 mm)."""
     eccentricity_m: float = 1.0e-3
     """d = R − r — estimate (PHYSICS.md range 0.7–1.5 mm)."""
-    length_m: float = 14.5e-3
-    """L, axial length — estimate set from the rated air consumption."""
+    length_m: float = 16.5e-3
+    """L, axial length — estimate, set to meet the datasheet air consumption (42 NL/min at
+    0.25 MPa, 72 NL/min at 0.4 MPa, free running) in ``protocols/torque_speed.yaml``; was 14.5 mm
+    (see :mod:`benchctl.sim.calibration_record`)."""
     n_vanes: int = 5
     """N_v, NSK EX-203c has five vanes (thesis §3.3.1)."""
     inlet_a_deg: tuple[float, float] = (37.0, 57.0)
