@@ -86,6 +86,7 @@ def run(
     seed: Optional[int] = typer.Option(None, "--seed", help="override the protocol's seed"),
     out: Path = typer.Option(RUNS_ROOT, "--out", help="folder the run folder is written into"),
     workers: Optional[int] = typer.Option(None, "--workers", help="simulator processes (default: all cores)"),
+    executor: Optional[str] = typer.Option(None, "--executor", help="local | dask (default: dask if DASK_SCHEDULER_ADDRESS is set, else local; dask without an address starts a LocalCluster)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar (for CI)"),
     yes: bool = typer.Option(False, "--yes", "-y", help="unattended: never prompt an operator"),
     dry_run: bool = typer.Option(False, "--dry-run", help="print the plan and stop"),
@@ -100,6 +101,8 @@ def run(
         overrides.append(f"backend={backend}")
     if workers is not None and workers < 1:
         raise _bad_input(f"--workers {workers}: must be at least 1")
+    if executor is not None and executor not in ("local", "dask"):
+        raise _bad_input(f"--executor {executor}: choose local or dask")
     loaded = _load(protocol, overrides)
     model = loaded.model
     from benchctl import experiments
@@ -112,7 +115,7 @@ def run(
 
     opts = {}
     if model.backend == "sim":
-        opts = {"workers": workers}
+        opts = {"workers": workers, "executor": executor}
     elif model.rig is not None:
         opts = {"rig": model.rig.model_dump()}
     total = plan.simulated_seconds()
@@ -270,6 +273,11 @@ def report(
                 analyse_run(d)
             except Exception as e:
                 err.print(f"{d.name}: could not analyse: {type(e).__name__}: {e}", markup=False)
+    if fmt == "json":  # the metrics also go to benchmark.json (github-action-benchmark), next to the report
+        from analysis.metrics import write_benchmark_json
+
+        bench = write_benchmark_json(dirs, out.parent if out is not None else dirs[-1])
+        err.print(f"metrics: {bench}", markup=False)
     if fmt == "json" and out is None:
         sys.stdout.write(render(dirs, "json") + "\n")
         return

@@ -15,15 +15,16 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
+from benchctl.backends.executors import make_executor, resolve_kind
 from benchctl.control import make_controller
 from benchctl.plan import BenchSetup, ClosedLoopTrials, OpenLoopSequence, OperatorStep, TrialSpec
 from benchctl.sim import SimParams, Simulator
+from benchctl.sim import model as _m
 from benchctl.sim.model import transport_delay_ms
 from benchctl.signals import SAMPLE_PERIOD_S
 from benchctl.sim.gas import P_ATM
@@ -78,6 +79,7 @@ def simulate_trials(
     chunk_ms: int = 1000,
     priming: Priming = Priming(),
     carry: Simulator | None = None,
+    sim_factory=Simulator,
 ) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
     """Simulate trials together; yield ``(trial_index, samples_chunk)`` as bench time advances.
 
@@ -87,7 +89,7 @@ def simulate_trials(
     """
     params = params or SimParams()
     n = len(trials)
-    sim = carry if carry is not None else Simulator(setup, n, params)
+    sim = carry if carry is not None else sim_factory(setup, n, params)
     rngs = [np.random.default_rng(t.seed) for t in trials]
     sens = params.sensors
     fresh = carry is None
@@ -155,7 +157,10 @@ def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarra
     for k in range(k_fill_max + k_run_max + k_hold + 1):
         running = filled & ~moved
         u = np.where(running, p.run_in_u_V, 5.0)
-        out = sim.step(dir0, u)
+        done = moved & (hold_left == 0)
+        # a primed row is left alone: its state must not depend on how long the
+        # other rows of the batch take (results independent of the batching)
+        out = sim.step(dir0, u) if not done.any() else _step_rows(sim, ~done, dir0, u)
         still = np.where(out["omega"] == 0.0, still + 1, 0)
         newly = ~filled & (((still >= p.still_ms) & (k >= p.min_ms)) | (k >= k_fill_max))
         start = np.where(newly, out["phi_wheel"], start)
@@ -168,6 +173,27 @@ def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarra
         if np.all(moved & (hold_left == 0)):
             break
     return t_done
+
+
+def _step_rows(sim, active: np.ndarray, dir0, u: np.ndarray) -> dict[str, np.ndarray]:
+    """Advance only the ``active`` rows by one period (the others keep their state).
+
+    Returns ``omega`` and ``phi_wheel`` for every row (the inactive rows' current values).
+    """
+    idx = np.flatnonzero(active)
+    dir0 = np.broadcast_to(np.asarray(dir0, float), (sim.n,))
+    if not isinstance(sim, Simulator):
+        return sim.step_rows(idx, dir0[idx], u[idx])
+    X = sim.X[idx]
+    cmd = np.zeros((len(idx), _m.N_CMD))
+    cmd[:, _m.C_DIR] = dir0[idx]
+    cmd[:, _m.C_U] = u[idx]
+    cmd[:, _m.C_PHIDRIVE] = np.nan
+    out = sim._out[idx]
+    _m.advance_ms(X, sim.P[idx], sim.G, cmd, sim.params.min_substeps, sim._max_step, out)
+    sim.X[idx] = X
+    sim._out[idx] = out
+    return {"omega": sim._out[:, _m.O_OMEGA].copy(), "phi_wheel": sim._out[:, _m.O_PHIW].copy()}
 
 
 def _emit(buf, trials, k0, k1, rngs, sens):
@@ -196,11 +222,18 @@ def _batch_worker(setup, controller_cfg, trials, params, chunk_ms):
 
 
 class SimBackend:
-    """Runs plans on the simulator. ``workers`` > 1 spreads independent trials over processes."""
+    """Runs plans on the simulator.
+
+    ``workers`` > 1 spreads batches of independent trials over local processes
+    (``executor="local"``) or a Dask cluster (``executor="dask"``; the default
+    when ``DASK_SCHEDULER_ADDRESS`` is set). See :mod:`benchctl.backends.executors`.
+    """
 
     name = "sim"
 
-    def __init__(self, workers: int | None = 1, batch_size: int = 10, params: SimParams | None = None, chunk_ms: int = 1000):
+    def __init__(self, workers: int | None = 1, batch_size: int = 10, params: SimParams | None = None,
+                 chunk_ms: int = 1000, executor: str | None = None):
+        self.executor = resolve_kind(executor)
         self.workers = max(1, workers or (os.cpu_count() or 1))
         self.batch_size = batch_size
         self.params = params or SimParams()
@@ -245,26 +278,19 @@ class SimBackend:
                     deliver(idx, s, float(s["t"][0]))
             return
         batches = [trials[i:i + self.batch_size] for i in range(0, len(trials), self.batch_size)]
-        if self.workers == 1 or len(batches) == 1:
-            for b in batches:
+        if self.executor == "local" and (self.workers == 1 or len(batches) == 1):
+            for b in batches:  # in this process, streaming chunk by chunk
                 for idx, s in simulate_trials(self.setup, step.controller, b, self.params, self.chunk_ms):
                     deliver(idx, s, float(s["t"][0]))
             return
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(batches))) as ex:
-            futs = {ex.submit(_batch_worker, self.setup, dict(step.controller), b, self.params, self.chunk_ms): i
-                    for i, b in enumerate(batches)}
-            try:
-                pending = set(futs)
-                while pending:
-                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in sorted(done, key=lambda f: futs[f]):
-                        for idx, s in f.result():
-                            deliver(idx, s, float(s["t"][0]))
-            except BaseException:
-                for f in futs:
-                    f.cancel()
-                ex.shutdown(wait=False, cancel_futures=True)
-                raise
+        ex = make_executor(self.executor, min(self.workers, len(batches)))
+        try:  # workers return samples; this process alone writes them
+            args = [(self.setup, dict(step.controller), b, self.params, self.chunk_ms) for b in batches]
+            for _pos, chunks in ex.map(_batch_worker, args):
+                for idx, s in chunks:
+                    deliver(idx, s, float(s["t"][0]))
+        finally:
+            ex.close()
 
     # ---------------------------------------------------------------- open loop
     def run_open_loop(self, step: OpenLoopSequence, sink, progress) -> None:
@@ -290,9 +316,20 @@ class SimBackend:
         tq = inputs.get("torque_drive", zeros)
         phid = inputs.get("phi_drive", np.full(n_ms, np.nan))
         keys = ("phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque", "torque_drive",
-                "p_a_valve", "p_b_valve", "p_exhaust_valve")
+                "p_a_valve", "p_b_valve", "p_exhaust_valve", "m_supply_cum")
         rec = {k: np.empty(n_ms) for k in keys}
         last = sim.state_signals()
+        # supply air delivered since the sequence started (a flow-meter totaliser), kg
+        m_sup0 = float(sim.X[0, _m.S_MSUP_CUM])
+        last["m_supply_cum"] = np.array([m_sup0])
+        # transport_delay effect: the valve commands take effect ``delay`` periods late;
+        # before that the valves hold the state the sequence started from
+        delay = transport_delay_ms(setup)
+        if delay:
+            pad = lambda a, v: np.concatenate([np.full(delay, v, float), a])[:n_ms]  # noqa: E731
+            dirs_eff, us_eff, brakes_eff = pad(dirs, step.dir0), pad(us, 5.0), pad(brakes, 0.0)
+        else:
+            dirs_eff, us_eff, brakes_eff = dirs, us, brakes
         torque = 0.0
         k0 = 0
         for k in range(n_ms):
@@ -300,8 +337,9 @@ class SimBackend:
             rec["u_prop"][k] = us[k]; rec["dir"][k] = dirs[k]; rec["brake"][k] = brakes[k]; rec["torque_drive"][k] = tq[k]
             for p in ("p_supply", "p_a", "p_b", "p_exhaust", "p_a_valve", "p_b_valve", "p_exhaust_valve"):
                 rec[p][k] = last[p][0]
+            rec["m_supply_cum"][k] = last["m_supply_cum"][0] - m_sup0
             rec["torque"][k] = torque
-            out = sim.step(np.array([dirs[k]]), np.array([us[k]]), np.array([brakes[k]]),
+            out = sim.step(np.array([dirs_eff[k]]), np.array([us_eff[k]]), np.array([brakes_eff[k]]),
                            np.array([tq[k]]), np.array([phid[k]]))
             last = out
             torque = out["torque"][0]

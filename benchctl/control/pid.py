@@ -42,6 +42,8 @@ class PidConfig(BaseModel):
     kd_V_s_per_deg: float = Field(0.0, ge=0, le=10, description="derivative gain [V s/deg]")
     derivative_filter_hz: float = Field(50.0, gt=0, le=500, description="first-order filter on the derivative [Hz]")
     integral_limit_V: float = Field(1.0, ge=0, le=5, description="anti-windup clamp on the integral term [V]")
+    integral_zone_deg: float = Field(
+        1e9, gt=0, description="integrate only while |error| is below this [deg]; the integrator is cleared outside (conditional integration)")
     u_open_V: float = Field(0.0, ge=0, le=5, description="offset above 5 V applied while moving [V]")
     u_max_V: float = Field(10.0, gt=5, le=10, description="upper limit of the valve command [V]")
     hysteresis_deg: float = Field(0.1, ge=0, le=10, description="band of the PID output, in degrees of error, before the directional valves switch side")
@@ -92,7 +94,7 @@ class PidController:
         self._i[mask] = 0.0
         self._d[mask] = 0.0
         self._dir[mask] = 0
-        self._phi_prev[mask] = np.nan if phi_meas is None else phi_meas[mask]
+        self._phi_prev[mask] = np.nan if phi_meas is None else np.degrees(phi_meas[mask])
 
     def step(self, phi_meas: np.ndarray, phi_ref: np.ndarray):
         """One 1 ms controller tick. Returns ``(dir, u_prop_V, brake)`` arrays."""
@@ -109,7 +111,9 @@ class PidController:
 
         inside = np.abs(e_deg) < c.deadband_deg
         if c.ki_V_per_deg_s > 0:
+            zone = np.abs(e_deg) < c.integral_zone_deg
             self._i = np.where(inside, self._i, self._i + c.ki_V_per_deg_s * e_deg * self.dt)
+            self._i = np.where(zone, self._i, 0.0)
             np.clip(self._i, -c.integral_limit_V, c.integral_limit_V, out=self._i)
         v = c.kp_V_per_deg * e_deg + self._i + c.kd_V_s_per_deg * self._d
 

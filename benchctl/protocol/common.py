@@ -175,6 +175,28 @@ class BenchConfig(StrictModel):
                     "(e.g. coulomb_friction, torque_ripple; see PHYSICS.md); empty: thesis model",
     )
 
+    @field_validator("effects")
+    @classmethod
+    def _known_effects(cls, v: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+        """Every effect name and parameter must exist in :mod:`benchctl.sim.effects` (did-you-mean otherwise)."""
+        from benchctl.sim import effects as fx
+
+        for name, params in v.items():
+            try:
+                fx.resolve_effects({name: {}})
+            except ValueError as exc:
+                raise cross_field_error(name, str(exc)) from None
+            for key in params:
+                try:
+                    fx.resolve_effects({name: {key: params[key]}})
+                except ValueError as exc:
+                    import difflib
+
+                    close = difflib.get_close_matches(key, fx.effect_parameters(name), n=1)
+                    hint = f" (did you mean '{close[0]}'?)" if close else ""
+                    raise cross_field_error(f"{name}.{key}", f"{exc}{hint}") from None
+        return v
+
     def to_setup(self) -> BenchSetup:
         """The set-up in SI units: absolute supply pressure [Pa], lengths [m], torques [N m].
 

@@ -58,6 +58,19 @@ class VaneMotorGeometry:
     """Lumped volume of each inlet port passage and fitting (§3.2.2 Fig. 3.8) — estimate."""
     port_volume_exhaust_m3: float = 0.4e-6
     """Lumped volume of the exhaust port passage and fitting — estimate."""
+    clearance_leakage_kg_s_Pa: float = 2e-11
+    """Flow conductance across each vane tip and the rotor ends of a new motor — estimate.
+
+    The thesis model assumes zero losses (eq. 3.14). With perfectly sealing
+    vanes the chamber sealed between the exhaust and the downstream inlet keeps
+    whatever pressure it had when it was sealed, across every stop; a chamber
+    sealed at supply pressure there leaves the motor with less net torque than
+    the Prony brake's break-away at some angles, for ever. No real vane motor
+    does that: the clearances bleed a sealed chamber towards its neighbours in
+    tens of milliseconds (here τ ≈ V_chamber/(2 n R T g) ≈ 20 ms) while costing
+    about 1 NL/min at 4 bar, 2 % of the rated consumption. The
+    ``vane_leakage`` effect adds wear leakage on top of this.
+    """
 
     @property
     def rotor_radius_m(self) -> float:

@@ -166,8 +166,10 @@ def pack(setup: BenchSetup, params: SimParams | None = None) -> np.ndarray:
         e = eff["torque_ripple"]; s("fx_ripple_a", e.amplitude_Nm); s("fx_ripple_ph", math.radians(e.phase_deg))
     if "valve_deadband" in eff:
         s("fx_deadband", eff["valve_deadband"].threshold_V)
+    leak = g.clearance_leakage_kg_s_Pa
     if "vane_leakage" in eff:
-        s("fx_leak", eff["vane_leakage"].conductance_kg_s_Pa)
+        leak += eff["vane_leakage"].conductance_kg_s_Pa
+    s("fx_leak", leak)
     if "supply_droop" in eff:
         e = eff["supply_droop"]; s("fx_droop_r", e.resistance_Pa_s_kg); s("fx_droop_tau", e.time_constant_s)
     if "backlash" in eff:

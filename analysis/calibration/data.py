@@ -1,0 +1,154 @@
+"""Data preparation and checks: which kind of data a run holds, its set-up, and the split.
+
+Two kinds (issue 5): **mechanics-only** (``torque_drive`` varies, the valves are
+idle: ``dir`` = 0) and **full bench** (valve commands ``dir``/``u_prop`` in, ``phi``
+and the port pressures out). Imported data with gaps, NaNs, clipped sensors or
+too little excitation raise :class:`CalibrationDataError` naming what is missing
+(the CLI turns it into exit code 2).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from benchctl.plan import BenchSetup
+from benchctl.protocol.common import BenchConfig
+
+DT = 1e-3
+Q_ENCODER = 2 * math.pi / 2000
+DEFAULT_BENCH = {"supply_bar": 4.0}
+
+
+class CalibrationDataError(ValueError):
+    """The run cannot be calibrated; the message says what is missing."""
+
+
+@dataclass
+class Prepared:
+    kind: str                       # "mechanics" | "bench"
+    setup: BenchSetup
+    bench_config: dict
+    trials: list[pd.DataFrame]      # one contiguous segment per trial, sorted by t
+    notes: list[str] = field(default_factory=list)
+
+
+def _bench_of(manifest: dict, notes: list[str]) -> tuple[BenchSetup, dict]:
+    bench = ((manifest or {}).get("protocol") or {}).get("bench")
+    if not isinstance(bench, dict):
+        notes.append("the run has no bench set-up in its manifest: documented defaults used "
+                     "(4 bar gauge supply, 0.7 m tubes of 2.5 mm, default Prony brake)")
+        bench = dict(DEFAULT_BENCH)
+    bench = dict(bench)
+    if bench.get("effects"):
+        # the effects a simulated run was made with are what calibration must find: never given to the model
+        notes.append("the set-up lists simulator effects; calibration ignores them (it starts from the thesis model)")
+    bench["effects"] = {}
+    try:
+        cfg = BenchConfig.model_validate(bench)
+    except Exception as exc:
+        raise CalibrationDataError(f"the bench set-up in the manifest is not valid: {exc}") from None
+    return cfg.to_setup(), cfg.model_dump(mode="json")
+
+
+def _check_signal(df: pd.DataFrame, name: str, trial, problems: list[str]) -> None:
+    a = df[name].to_numpy(float)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        problems.append(f"trial {trial}: signal '{name}' has {int(bad.sum())} NaN/inf samples "
+                        f"(first at t = {df['t'].to_numpy()[np.argmax(bad)]:.3f} s)")
+        return
+    if len(a) > 100:
+        for side, v in (("upper", a.max()), ("lower", a.min())):
+            at = np.isclose(a, v, rtol=0, atol=1e-12 + 1e-9 * abs(v))
+            run = _longest_run(at)
+            if run >= 50 and name != "phi" and np.ptp(a) > 0:
+                problems.append(f"trial {trial}: signal '{name}' sits at its {side} limit {v:g} for {run} "
+                                "consecutive samples: the sensor looks clipped")
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    if not mask.any():
+        return 0
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return int((np.nonzero(d == -1)[0] - np.nonzero(d == 1)[0]).max())
+
+
+def prepare(run, kind: str | None = None) -> Prepared:
+    """Check a ``RunData``-like run and cut it into per-trial segments.
+
+    Raises
+    ------
+    CalibrationDataError
+        With every problem found (missing signals, NaNs, gaps, clipping, no excitation).
+    """
+    notes: list[str] = []
+    df = getattr(run, "samples", None)
+    if df is None or len(df) == 0:
+        raise CalibrationDataError("the run has no samples")
+    for need in ("t", "phi"):
+        if need not in df.columns:
+            raise CalibrationDataError(f"the run has no '{need}' signal; calibration needs the shaft angle 'phi' "
+                                       "and the time 't'")
+    has_drive = "torque_drive" in df.columns and np.nanstd(df["torque_drive"].to_numpy(float)) > 0
+    if kind is None:
+        valves_idle = "dir" not in df.columns or np.nanmax(np.abs(df["dir"].to_numpy(float))) < 0.5
+        kind = "mechanics" if has_drive and valves_idle else "bench"
+    if kind == "mechanics":
+        need = ["torque_drive"]
+    else:
+        need = ["dir", "u_prop", "p_a", "p_b"]
+    missing = [c for c in need if c not in df.columns]
+    if missing:
+        what = ("mechanics-only data needs the drive torque 'torque_drive'" if kind == "mechanics" else
+                "full-bench data needs the valve commands 'dir', 'u_prop' and the port pressures 'p_a', 'p_b'")
+        raise CalibrationDataError(f"missing signal(s) {', '.join(missing)}: {what}")
+    setup, cfgd = _bench_of(getattr(run, "manifest", {}) or {}, notes)
+    problems: list[str] = []
+    trials = []
+    groups = df.groupby("trial", sort=True) if "trial" in df.columns else [(0, df)]
+    for tr, g in groups:
+        g = g.sort_values("t", kind="stable").reset_index(drop=True)
+        t = g["t"].to_numpy(float)
+        if len(t) < 2:
+            continue
+        dt = np.diff(t)
+        gaps = np.nonzero(dt > 1.5 * DT)[0]
+        if len(gaps):
+            problems.append(f"trial {tr}: {len(gaps)} gap(s) in time (the largest {dt.max() * 1e3:.1f} ms at "
+                            f"t = {t[gaps[np.argmax(dt[gaps])]]:.3f} s); calibration replays 1 kHz records without gaps")
+        if np.any(dt < 0.5 * DT):
+            problems.append(f"trial {tr}: samples closer than 1 ms or repeated (t not increasing by 1 ms)")
+        for name in ["phi"] + need + [c for c in ("p_exhaust", "p_supply") if c in g.columns and kind == "bench"]:
+            _check_signal(g, name, tr, problems)
+        trials.append(g)
+    if problems:
+        raise CalibrationDataError("the data cannot be calibrated:\n  " + "\n  ".join(problems))
+    n_total = sum(len(g) for g in trials)
+    if n_total < 3000:
+        raise CalibrationDataError(f"only {n_total} samples ({n_total * DT:.1f} s): calibration needs at least 3 s "
+                                   "of 1 kHz data (an estimation and a validation part)")
+    # excitation
+    phi = np.concatenate([g["phi"].to_numpy(float) for g in trials])
+    moves = sum(int(np.count_nonzero(np.diff(g["phi"].to_numpy(float)))) for g in trials)
+    if moves < 200:
+        raise CalibrationDataError(f"too little excitation: the shaft angle changes in only {moves} samples "
+                                   f"(range {math.degrees(np.ptp(phi)):.2f}°); the shaft must move")
+    if kind == "mechanics":
+        T = np.concatenate([g["torque_drive"].to_numpy(float) for g in trials])
+        signs = 0
+        for g in trials:
+            d = np.diff(g["phi"].to_numpy(float))
+            sg = np.sign(d[d != 0])
+            signs += int(np.count_nonzero(np.diff(sg)))
+        if np.ptp(T) <= 0 or signs < 4:
+            raise CalibrationDataError("too little excitation: mechanics-only calibration needs the shaft driven in "
+                                       f"both directions several times (direction reversals seen: {signs})")
+    else:
+        u = np.concatenate([g["u_prop"].to_numpy(float) for g in trials])
+        if np.count_nonzero(u > 5.05) < 200:
+            raise CalibrationDataError("too little excitation: the exhaust valve command 'u_prop' is above 5 V "
+                                       "(open) in fewer than 200 samples; the valves must be exercised")
+    return Prepared(kind, setup, cfgd, trials, notes)

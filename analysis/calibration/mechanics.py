@@ -1,0 +1,499 @@
+"""Mechanics model of eq. (3.15) and its fit on mechanics-only data (drive torque in, angle out).
+
+J φ̈ = T_drive − f S(φ̇) − c φ̇ (+ the mechanical effects of the library), with
+the shaft integrated with true stick (the same Karnopp scheme as
+:mod:`benchctl.sim.friction` / the compiled kernel): a shaft at rest stays at
+rest while |T| ≤ break-away, so stick phases are predicted as stick, not fitted
+as slow motion.
+
+Formulation: **multiple shooting** on short windows. The record is cut into
+windows of ``window_ms``; each window is simulated from the measured angle at its
+start. A window that starts at rest (encoder still for ``rest_ms``) starts
+stuck with zero speed; one that starts in motion gets its initial speed as a
+nuisance parameter (fitted with the model, never reported). The residual is the
+predicted encoder-wheel angle minus the measured one (+ half a count, the mean
+of the floor quantiser). Because windows are independent, the Jacobian columns
+of all initial speeds come from **one** perturbed simulation row.
+
+Parameter vector of the kernel (one row per candidate / Jacobian column), see
+:data:`KP`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+from scipy import sparse
+from scipy.optimize import least_squares
+
+_KNAMES = ["J", "c", "f", "offset", "coul_s", "coul_k", "str_s", "str_k", "str_v", "visc",
+           "rip_s", "rip_c", "backlash", "prony_s", "prony_k", "nps_s", "nps_k", "nps_spring"]
+KP = {n: i for i, n in enumerate(_KNAMES)}
+NKP = len(_KNAMES)
+NV = 5
+
+
+@nb.njit(cache=True, nogil=True)
+def _simulate(P, Tin, wstart, wlen, wheel0, sdir0, omega0, stuck0, nsub, out):
+    """Simulate every window for every parameter row.
+
+    P (R, NKP); Tin (N,) drive torque per 1 ms sample (ZOH); windows w start at
+    sample ``wstart[w]`` and predict samples wstart+1 .. wstart+wlen; ``wheel0``
+    the wheel angle at the start, ``sdir0`` the side of the coupling play (sign of
+    the last motion); ``omega0`` (R, W) the initial speed; ``out`` (R, N) gets the
+    predicted wheel angle (NaN where not predicted).
+    """
+    R = P.shape[0]
+    W = wstart.shape[0]
+    dt = 1e-3 / nsub
+    for r in range(R):
+        J = P[r, 0]; c = P[r, 1] + P[r, 9]; f = P[r, 2]
+        Ts = f + P[r, 4] + P[r, 6] + P[r, 13] + P[r, 15]
+        Tk0 = f + P[r, 5] + P[r, 7] + P[r, 14] + P[r, 16]
+        dstr = P[r, 6] - P[r, 7]
+        vs = P[r, 8]
+        gap = P[r, 12]
+        off = P[r, 3] - P[r, 17]
+        rs = P[r, 10]; rc = P[r, 11]
+        for w in range(W):
+            s0 = wstart[w]
+            wheel = wheel0[w]
+            phi = wheel + sdir0[w] * 0.5 * gap
+            omega = omega0[r, w]
+            stuck = stuck0[w] > 0.5 and omega == 0.0
+            for k in range(wlen[w]):
+                Td_in = Tin[s0 + k] + off
+                for _ in range(nsub):
+                    Td = Td_in
+                    if rs != 0.0 or rc != 0.0:
+                        Td += rs * math.sin(NV * phi) + rc * math.cos(NV * phi)
+                    Tk = Tk0
+                    if vs > 0.0:
+                        x = omega / vs
+                        Tk += dstr * math.exp(-x * x)
+                    if stuck:
+                        if abs(Td) <= Ts:
+                            wn = 0.0
+                        else:
+                            sg = 1.0 if Td > 0.0 else -1.0
+                            wn = dt * (Td - sg * Tk) / J / (1.0 + dt * c / J)
+                            if wn * sg <= 0.0:
+                                wn = 0.0
+                            else:
+                                stuck = False
+                    else:
+                        sg = 1.0 if omega > 0.0 else -1.0
+                        wn = (omega + dt * (Td - sg * Tk) / J) / (1.0 + dt * c / J)
+                        if wn * sg <= 0.0:
+                            if abs(Td) <= Ts:
+                                wn = 0.0
+                                stuck = True
+                            else:
+                                sg2 = 1.0 if Td > 0.0 else -1.0
+                                wn = dt * (Td - sg2 * Tk) / J / (1.0 + dt * c / J)
+                                if wn * sg2 <= 0.0:
+                                    wn = 0.0
+                                    stuck = True
+                    phi += dt * wn
+                    omega = wn
+                if gap > 0.0:
+                    lo = phi - 0.5 * gap
+                    hi = phi + 0.5 * gap
+                    if wheel < lo:
+                        wheel = lo
+                    elif wheel > hi:
+                        wheel = hi
+                else:
+                    wheel = phi
+                out[r, s0 + k + 1] = wheel
+
+
+# ------------------------------------------------------------------ parameter spaces
+@dataclass(frozen=True)
+class FitParam:
+    """One fitted parameter: its report name, kernel slot(s), bounds and typical size."""
+
+    name: str
+    lo: float
+    hi: float
+    typ: float
+
+
+NOMINAL = (FitParam("J", 1e-7, 1e-3, 1e-5), FitParam("c", 0.0, 1e-2, 1e-5), FitParam("f", 0.0, 0.05, 1e-3))
+
+#: mechanical effects on mechanics-only data: fitted parameters (report name = library parameter)
+MECH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
+    "torque_offset": (FitParam("torque_Nm", -0.05, 0.05, 1e-3),),
+    # the kinetic level of extra dry friction is the same term as f (not separable): fit the static excess
+    "coulomb_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3),),
+    "stribeck_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3), FitParam("stribeck_speed_rad_s", 0.05, 200.0, 5.0)),
+    "torque_ripple": (FitParam("sin_Nm", -0.05, 0.05, 1e-3), FitParam("cos_Nm", -0.05, 0.05, 1e-3)),
+    "backlash": (FitParam("gap_deg", 0.0, 20.0, 0.5),),
+}
+#: effects that are the same term as a nominal parameter on this kind of data
+MECH_ABSORBED = {"viscous_friction": "c"}
+#: effects that need the pneumatics (not visible on mechanics-only data)
+MECH_NOT_APPLICABLE = ("valve_deadband", "transport_delay", "vane_leakage", "supply_droop")
+
+
+def nominal_values() -> np.ndarray:
+    """J, c, f of the documented nominal model (:class:`benchctl.sim.friction.MechanicsParams`)."""
+    from benchctl.sim.friction import MechanicsParams
+
+    m = MechanicsParams()
+    return np.array([m.inertia_kgm2, m.viscous_Nm_s, m.dry_friction_Nm])
+
+
+def effect_guess(name: str) -> list[float]:
+    return {"stribeck_friction": [2e-3, 5.0], "backlash": [0.5]}.get(
+        name, [0.0] * len(MECH_EFFECTS[name]))
+
+
+def kernel_rows(theta: np.ndarray, effects: tuple[str, ...], setup_friction: dict) -> np.ndarray:
+    """Kernel parameter rows from fit vectors ``theta`` (R, p) = [J, c, f, effect params...]."""
+    theta = np.atleast_2d(theta)
+    R = theta.shape[0]
+    P = np.zeros((R, NKP))
+    P[:, KP["J"]] = theta[:, 0]
+    P[:, KP["c"]] = theta[:, 1]
+    P[:, KP["f"]] = theta[:, 2]
+    for k, v in setup_friction.items():
+        P[:, KP[k]] = v
+    j = 3
+    for e in effects:
+        if e == "torque_offset":
+            P[:, KP["offset"]] = theta[:, j]
+        elif e == "coulomb_friction":
+            P[:, KP["coul_s"]] += theta[:, j]
+        elif e == "stribeck_friction":
+            P[:, KP["str_s"]] += theta[:, j]
+            P[:, KP["str_v"]] = theta[:, j + 1]
+        elif e == "torque_ripple":
+            P[:, KP["rip_s"]] = theta[:, j]
+            P[:, KP["rip_c"]] = theta[:, j + 1]
+        elif e == "backlash":
+            P[:, KP["backlash"]] = np.radians(theta[:, j])
+        j += len(MECH_EFFECTS[e])
+    return P
+
+
+def effect_report(name: str, values: np.ndarray, se: np.ndarray) -> dict:
+    """An effect's fitted parameters under the library's parameter names (with 1σ)."""
+    if name == "torque_ripple":
+        a, b = values
+        amp = math.hypot(a, b)
+        ph = math.degrees(math.atan2(b, a))
+        # A sin(5φ + ph) = A cos(ph) sin 5φ + A sin(ph) cos 5φ
+        s_amp = math.hypot(a * se[0], b * se[1]) / amp if amp > 0 else float(np.hypot(*se))
+        s_ph = math.degrees(math.hypot(b * se[0], a * se[1]) / amp ** 2) if amp > 0 else float("nan")
+        return {"amplitude_Nm": {"value": amp, "se": s_amp}, "phase_deg": {"value": ph, "se": s_ph}}
+    if name == "coulomb_friction":
+        return {"static_Nm": {"value": float(values[0]), "se": float(se[0])},
+                "kinetic_Nm": {"value": 0.0, "se": None, "note": "not separable from f (kinetic part counted in f)"}}
+    if name == "stribeck_friction":
+        return {"static_Nm": {"value": float(values[0]), "se": float(se[0])},
+                "kinetic_Nm": {"value": 0.0, "se": None, "note": "not separable from f (kinetic level counted in f)"},
+                "stribeck_speed_rad_s": {"value": float(values[1]), "se": float(se[1])}}
+    names = [p.name for p in MECH_EFFECTS[name]]
+    return {n: {"value": float(v), "se": float(s)} for n, v, s in zip(names, values, se)}
+
+
+# ------------------------------------------------------------------ windows and the fit
+@dataclass
+class Windows:
+    """Shooting windows over one or more contiguous segments of a record."""
+
+    start: np.ndarray      # sample index of the window start (input index)
+    length: np.ndarray     # samples predicted
+    wheel0: np.ndarray     # initial wheel angle [rad] (measured + half a count)
+    sdir0: np.ndarray      # side of the coupling play at the start (sign of the last motion)
+    rest: np.ndarray       # True: starts at rest (speed 0, stuck, not fitted)
+    omega_guess: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.start)
+
+    def take(self, mask) -> "Windows":
+        return Windows(*(getattr(self, f)[mask] for f in ("start", "length", "wheel0", "sdir0", "rest", "omega_guess")))
+
+
+def make_windows(phi: np.ndarray, seg_bounds: list[tuple[int, int]], q: float, window_ms: int = 250,
+                 rest_ms: int = 40) -> Windows:
+    """Cut segments [a, b) into shooting windows; a window starts at rest if the encoder was still
+    over the previous ``rest_ms`` samples (and the next few)."""
+    st, ln, w0, sd, rest, og = [], [], [], [], [], []
+    dphi = np.diff(phi, prepend=phi[0])
+    for a, b in seg_bounds:
+        s = a
+        while s < b - 20:
+            L = min(window_ms, b - 1 - s)
+            if L < 20:
+                break
+            lo = max(a, s - rest_ms)
+            still = (s - lo >= rest_ms and np.all(phi[lo:s + 3] == phi[s])) or (s == a and np.all(phi[a:a + rest_ms] == phi[a]))
+            moves = np.nonzero(dphi[a:s + 1])[0]
+            sdir = float(np.sign(dphi[a + moves[-1]])) if len(moves) else 0.0
+            k0, k1 = max(a, s - 10), min(b - 1, s + 10)
+            om = (phi[k1] - phi[k0]) / ((k1 - k0) * 1e-3) if k1 > k0 else 0.0
+            st.append(s); ln.append(L); w0.append(phi[s] + 0.5 * q); sd.append(sdir)
+            rest.append(bool(still)); og.append(0.0 if still else om)
+            s += L
+    return Windows(np.array(st, np.int64), np.array(ln, np.int64), np.array(w0), np.array(sd),
+                   np.array(rest, bool), np.array(og))
+
+
+@dataclass
+class MechData:
+    t: np.ndarray
+    torque: np.ndarray
+    phi: np.ndarray
+    q: float
+    setup_friction: dict
+    est: Windows
+    val: Windows
+    nsub: int = 10
+
+
+def _predict(md: MechData, P: np.ndarray, win: Windows, omega: np.ndarray) -> np.ndarray:
+    out = np.full((P.shape[0], len(md.phi)), np.nan)
+    _simulate(P, md.torque, win.start, win.length, win.wheel0, win.sdir0,
+              np.ascontiguousarray(omega), win.rest.astype(np.float64), md.nsub, out)
+    return out
+
+
+def _mask(md: MechData, win: Windows) -> np.ndarray:
+    m = np.zeros(len(md.phi), bool)
+    for s, L in zip(win.start, win.length):
+        m[s + 1:s + L + 1] = True
+    return m
+
+
+def _win_index(md: MechData, win: Windows) -> np.ndarray:
+    idx = np.full(len(md.phi), -1)
+    for w, (s, L) in enumerate(zip(win.start, win.length)):
+        idx[s + 1:s + L + 1] = w
+    return idx
+
+
+@dataclass
+class MechFit:
+    effects: tuple[str, ...]
+    theta: np.ndarray
+    se: np.ndarray
+    names: list[str]
+    omega_est: np.ndarray
+    resid_est: np.ndarray      # full length, NaN outside estimation windows
+    resid_val: np.ndarray      # full length, NaN outside validation windows
+    pred_val: np.ndarray
+    n_params: int
+    cost: float
+
+
+def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None = None,
+        max_nfev: int = 40) -> MechFit:
+    """Bounded least squares of [J, c, f, effect params] + free initial speeds on the estimation windows."""
+    specs = list(NOMINAL) + [p for e in effects for p in MECH_EFFECTS[e]]
+    p = len(specs)
+    lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
+    typ = np.array([s.typ for s in specs])
+    if theta0 is None:
+        theta0 = np.concatenate([nominal_values(), [g for e in effects for g in effect_guess(e)]])
+    theta0 = np.clip(theta0, lo + 1e-12 * typ, hi)
+    win = md.est
+    free = np.nonzero(~win.rest)[0]
+    m = _mask(md, win)
+    widx = _win_index(md, win)[m]
+    y = md.phi[m] + 0.5 * md.q
+    zs = np.concatenate([typ, np.full(len(free), 1.0)])
+    z_lo = np.concatenate([lo, np.full(len(free), -1e4)])
+    z_hi = np.concatenate([hi, np.full(len(free), 1e4)])
+    z0 = np.concatenate([theta0, win.omega_guess[free]])
+    free_pos = np.full(win.n, -1)
+    free_pos[free] = np.arange(len(free))
+    cache = {}
+
+    def rows(z, with_jac):
+        th = z[:p]
+        om = np.zeros(win.n)
+        om[free] = z[p:]
+        h = 1e-2 * typ
+        ths = [th]
+        if with_jac:
+            for i in range(p):
+                tt = th.copy()
+                step = h[i] if th[i] + h[i] <= hi[i] else -h[i]
+                tt[i] += step
+                ths.append(tt)
+        oms = [om] * len(ths)
+        if with_jac and len(free):
+            om2 = om.copy(); om2[free] += 1e-2
+            ths.append(th); oms.append(om2)
+        P = kernel_rows(np.array(ths), effects, md.setup_friction)
+        out = _predict(md, P, win, np.array(oms))[:, m] - y
+        return out, ths
+
+    def fun(z):
+        key = z.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = rows(z, False)[0][0]
+        return cache[key]
+
+    def jac(z):
+        out, ths = rows(z, True)
+        r0 = out[0]
+        nr = len(r0)
+        dense = np.empty((nr, p))
+        for i in range(p):
+            dense[:, i] = (out[1 + i] - r0) / (ths[1 + i][i] - z[i])
+        ri = np.repeat(np.arange(nr), p)
+        ci = np.tile(np.arange(p), nr)
+        vals = [dense.ravel()]
+        if len(free):
+            d = (out[-1] - r0) / 1e-2
+            cols = free_pos[widx]
+            ok = np.nonzero(cols >= 0)[0]
+            ri = np.concatenate([ri, ok]); ci = np.concatenate([ci, p + cols[ok]])
+            vals.append(d[ok])
+        return sparse.csr_matrix((np.concatenate(vals), (ri, ci)), shape=(nr, len(z)))
+
+    res = least_squares(fun, z0, jac=jac, bounds=(z_lo, z_hi), x_scale=zs, max_nfev=max_nfev,
+                        method="trf", tr_solver="lsmr", xtol=1e-6, ftol=1e-8)
+    z = res.x
+    Jm = jac(z)
+    r = fun(z)
+    dof = max(1, len(r) - len(z))
+    s2 = float(r @ r) / dof
+    try:
+        JtJ = (Jm.T @ Jm).toarray()
+        cov = np.linalg.pinv(JtJ) * s2
+        se = np.sqrt(np.clip(np.diag(cov)[:p], 0, None))
+    except np.linalg.LinAlgError:
+        se = np.full(p, np.nan)
+    th = z[:p]
+    om = np.zeros(win.n); om[free] = z[p:]
+    P = kernel_rows(th, effects, md.setup_friction)
+    full = _predict(md, P, win, om[None])[0]
+    resid_est = full - (md.phi + 0.5 * md.q)
+    vres, vpred = validate(md, th, effects)
+    return MechFit(effects, th, se, [s.name for s in specs], om, resid_est, vres, vpred, p, float(r @ r))
+
+
+def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Validation residual with the model fixed; only the initial speeds of windows that start in
+    motion are fitted (they are state, not model)."""
+    win = md.val
+    free = np.nonzero(~win.rest)[0]
+    m = _mask(md, win)
+    widx = _win_index(md, win)[m]
+    y = md.phi[m] + 0.5 * md.q
+    P = kernel_rows(theta, effects, md.setup_friction)
+    free_pos = np.full(win.n, -1); free_pos[free] = np.arange(len(free))
+
+    def sim(oms):
+        return _predict(md, np.repeat(P, len(oms), 0), win, np.array(oms))[:, m] - y
+
+    om = np.zeros(win.n); om[free] = win.omega_guess[free]
+    if len(free):
+        def fun(x):
+            o = om.copy(); o[free] = x
+            return sim([o])[0]
+
+        def jac(x):
+            o = om.copy(); o[free] = x
+            o2 = o.copy(); o2[free] += 1e-2
+            out = sim([o, o2])
+            d = (out[1] - out[0]) / 1e-2
+            cols = free_pos[widx]; ok = np.nonzero(cols >= 0)[0]
+            return sparse.csr_matrix((d[ok], (ok, cols[ok])), shape=(len(d), len(free)))
+        res = least_squares(fun, om[free], jac=jac, max_nfev=20, method="trf", tr_solver="lsmr")
+        om[free] = res.x
+    pred = _predict(md, P, win, om[None])[0]
+    return pred - (md.phi + 0.5 * md.q), pred
+
+
+# ------------------------------------------------------------------ adapter for the round loop
+FORMULATION = ("multiple shooting: windows of {w} ms re-initialised from the measured angle; a window that "
+               "starts at rest starts stuck (true-stick Karnopp model, so stick phases are predicted as stick), "
+               "one that starts in motion gets its initial speed as a nuisance parameter; "
+               "estimation on the first {e:.0%} of the record, validation on the rest")
+
+
+class MechanicsProblem:
+    """Mechanics-only calibration problem: (3.15) + mechanical effects on drive-torque data."""
+
+    kind = "mechanics"
+    outputs = ("phi",)
+
+    def __init__(self, prep, window_ms: int = 250, est_fraction: float = 2 / 3):
+        segs, T, phi, t = [], [], [], []
+        n0 = 0
+        for g in prep.trials:
+            n = len(g)
+            T.append(g["torque_drive"].to_numpy(float)); phi.append(g["phi"].to_numpy(float))
+            t.append(g["t"].to_numpy(float))
+            segs.append((n0, n0 + n)); n0 += n
+        T = np.concatenate(T); phi = np.concatenate(phi)
+        from analysis.calibration.data import Q_ENCODER
+        wins = make_windows(phi, segs, Q_ENCODER, window_ms)
+        cut = int(round(est_fraction * n0))
+        s = prep.setup
+        nps = s.nps_load or {}
+        fr = {"prony_s": s.prony_static_Nm, "prony_k": s.prony_kinetic_Nm, "nps_s": nps.get("static_Nm", 0.0),
+              "nps_k": nps.get("kinetic_Nm", 0.0), "nps_spring": nps.get("spring_preload_Nm", 0.0)}
+        self.md = MechData(np.concatenate(t), T, phi, Q_ENCODER, fr, wins.take(wins.start < cut),
+                           wins.take(wins.start >= cut))
+        self.formulation = FORMULATION.format(w=window_ms, e=est_fraction)
+        self.notes = []
+        if s.prony_static_Nm or s.prony_kinetic_Nm or nps:
+            self.notes.append("the Prony brake / NPS load of the set-up is part of the model (known, not fitted)")
+        if self.md.est.n < 5 or self.md.val.n < 3:
+            from analysis.calibration.data import CalibrationDataError
+            raise CalibrationDataError("too little data for an estimation and a validation part")
+
+    def candidates(self) -> list[str]:
+        return list(MECH_EFFECTS)
+
+    def not_applicable(self) -> dict[str, str]:
+        out = {e: "acts on the pneumatics: not visible on mechanics-only data" for e in MECH_NOT_APPLICABLE}
+        out.update({e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}"
+                    for e, p in MECH_ABSORBED.items()})
+        return out
+
+    def fit(self, effects: tuple[str, ...], start=None) -> dict:
+        theta0 = None
+        if start is not None:
+            theta0 = np.concatenate([start["theta"][:3 + sum(len(MECH_EFFECTS[e]) for e in start["effects"])],
+                                     [g for e in effects[len(start["effects"]):] for g in effect_guess(e)]])
+        f = fit(self.md, tuple(effects), theta0)
+        th, se = f.theta, f.se
+        params = {"J": {"value": th[0], "se": se[0], "unit": "kg m2"},
+                  "c": {"value": th[1], "se": se[1], "unit": "N m s"},
+                  "f": {"value": th[2], "se": se[2], "unit": "N m"}}
+        eff = {}
+        j = 3
+        for e in effects:
+            k = len(MECH_EFFECTS[e])
+            eff[e] = effect_report(e, th[j:j + k], se[j:j + k])
+            j += k
+        vm = np.isfinite(f.resid_val)
+        y = self.md.phi + 0.5 * self.md.q
+        # fit % on the angle increment within each window (the absolute angle would flatter the fit)
+        start_val = np.full(len(y), np.nan)
+        for s, L in zip(self.md.val.start, self.md.val.length):
+            start_val[s + 1:s + L + 1] = y[s]
+        return {"effects": tuple(effects), "theta": th, "params": params, "effect_params": eff,
+                "n_params": f.n_params,
+                "resid_val": {"phi": f.resid_val[vm]}, "y_val": {"phi": (y - start_val)[vm]},
+                "resid_est_full": {"phi": f.resid_est}, "resid_val_full": {"phi": f.resid_val}}
+
+    def regressors(self, fitres) -> dict:
+        """Signals on the validation samples for the diagnosis (speed from the model prediction)."""
+        md = self.md
+        m = np.isfinite(fitres["resid_val_full"]["phi"])
+        sm = np.convolve(md.phi, np.ones(21) / 21, mode="same")
+        om = np.gradient(sm, 1e-3)
+        return {"mask": m, "omega": om[m], "phi": md.phi[m], "input": {"torque_drive": md.torque[m]}}

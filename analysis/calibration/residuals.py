@@ -1,0 +1,147 @@
+"""Residual diagnostics: where the structure in a validation residual points.
+
+All tests are computed on the *speed residual* ε = d e/dt of the validation
+residual e (smoothed over 20 ms, inside shooting windows), which is local in
+time (the angle residual itself integrates everything since the window start).
+Bounds are 99 % bounds for zero correlation, 2.576/√N_eff with N_eff the
+sample count divided by the residual's integrated correlation time.
+
+* linear: mean; correlation with sign(φ̇), φ̇, a low-speed indicator
+  exp(−(φ̇/2 rad/s)²)·sign(φ̇); with sin/cos(5φ) (period 72°); cross-correlation
+  with each input over lags 0..100 ms; with Δp = p_a − p_b and a flow proxy
+  (bench data); the dominant frequency of the spectrum;
+* higher order (S. A. Billings & W. S. F. Voon, "Correlation based model
+  validity tests for non-linear models", Int. J. Control 44(1):235-244, 1986):
+  φ_εε(τ) = δ(τ), φ_uε(τ) = 0, φ_{u²'ε}(τ) = 0, φ_{u²'ε²}(τ) = 0,
+  φ_{ε(εu)}(τ) = 0, with u²' = u² − mean(u²); bound 1.96/√N (95 %).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import signal
+
+SIGNATURES = {
+    "mean": ["torque_offset"],
+    "sign_speed": ["coulomb_friction", "torque_offset"],
+    "speed": ["viscous_friction"],
+    "low_speed": ["stribeck_friction", "coulomb_friction"],
+    "ripple_72deg": ["torque_ripple"],
+    "input_lag": ["transport_delay", "valve_deadband"],
+    "pressure_difference": ["vane_leakage"],
+    "flow": ["supply_droop", "vane_leakage"],
+    "reversal": ["backlash"],
+}
+
+
+def correlation_time(e: np.ndarray, max_lag: int = 2000) -> float:
+    """Integrated correlation time (samples) of ``e``: 1 + 2 Σ ρ_k up to the first ρ_k < 0.05."""
+    e = np.asarray(e, float)
+    e = e[np.isfinite(e)] - np.nanmean(e)
+    n = len(e)
+    if n < 10 or e @ e == 0:
+        return 1.0
+    L = min(max_lag, n // 4)
+    f = np.fft.rfft(e, 2 * n)
+    ac = np.fft.irfft(f * np.conj(f))[:L + 1]
+    ac /= ac[0]
+    below = np.nonzero(ac[1:] < 0.05)[0]
+    k = below[0] + 1 if len(below) else L
+    return float(max(1.0, 1.0 + 2.0 * ac[1:k].sum()))
+
+
+def _corr(a, b) -> float:
+    a = a - a.mean(); b = b - b.mean()
+    d = math.sqrt((a @ a) * (b @ b))
+    return float(a @ b / d) if d > 0 else 0.0
+
+
+def _nccf(a, b, lags) -> np.ndarray:
+    """Normalised cross-correlation E[a(t) b(t−τ)] for τ in lags (both demeaned)."""
+    a = a - a.mean(); b = b - b.mean()
+    n = len(a)
+    d = math.sqrt((a @ a) * (b @ b))
+    if d == 0:
+        return np.zeros(len(lags))
+    return np.array([(a[tau:] @ b[:n - tau]) / d if tau >= 0 else (a[:n + tau] @ b[-tau:]) / d for tau in lags])
+
+
+def billings_voon(eps: np.ndarray, u: np.ndarray, max_lag: int = 20) -> dict:
+    """The five higher-order correlation tests; each: max |φ| over the lags, bound, passed."""
+    eps = eps - eps.mean()
+    u = u - u.mean()
+    n = len(eps)
+    bound = 1.96 / math.sqrt(n)
+    u2 = u ** 2 - np.mean(u ** 2)
+    lags = np.arange(0, max_lag + 1)
+    tests = {
+        "phi_ee": _nccf(eps, eps, lags)[1:],
+        "phi_ue": _nccf(eps, u, np.arange(-max_lag, max_lag + 1)),
+        "phi_u2e": _nccf(eps, u2, np.arange(-max_lag, max_lag + 1)),
+        "phi_u2e2": _nccf(eps ** 2 - np.mean(eps ** 2), u2, np.arange(-max_lag, max_lag + 1)),
+        "phi_e_eu": _nccf(eps, np.concatenate([[0.0], (eps * u)[:-1]]), lags),
+    }
+    return {k: {"max_abs": float(np.max(np.abs(v))), "bound": bound, "passed": bool(np.max(np.abs(v)) <= bound)}
+            for k, v in tests.items()}
+
+
+def diagnose(resid_full: np.ndarray, reg: dict, decimate: int = 10) -> dict:
+    """Structure in a validation residual (angle, full length with NaN outside windows)."""
+    m = reg["mask"]
+    e = resid_full[m]
+    # speed residual inside windows: derivative of the smoothed residual, window edges dropped
+    es = np.convolve(np.nan_to_num(resid_full), np.ones(21) / 21, mode="same")
+    de_full = np.gradient(es, 1e-3)
+    ok_full = m & np.roll(m, 15) & np.roll(m, -15)
+    de = de_full[m]
+    ok = ok_full[m]
+    de, om, ph = de[ok], reg["omega"][ok], reg["phi"][ok]
+    n = len(de)
+    tau = correlation_time(de)
+    neff = max(10.0, n / tau)
+    bound = 2.576 / math.sqrt(neff)
+    out: dict = {"n": int(n), "n_eff": float(neff), "bound": float(bound),
+                 "resid_mean_deg": float(np.degrees(np.mean(e))), "resid_rms_deg": float(np.degrees(np.sqrt(np.mean(e ** 2))))}
+    tests = {}
+    moving = np.abs(om) > 0.5
+    tests["mean"] = _corr(de, np.ones_like(de) + 1e-12 * np.arange(n)) if False else float(np.mean(de) / (np.std(de) + 1e-300))
+    tests["sign_speed"] = _corr(de, np.sign(om))
+    tests["speed"] = _corr(de, om)
+    tests["low_speed"] = _corr(de, np.exp(-(om / 2.0) ** 2) * np.sign(om))
+    r72 = math.hypot(_corr(de[moving], np.sin(5 * ph[moving])), _corr(de[moving], np.cos(5 * ph[moving]))) if moving.sum() > 50 else 0.0
+    tests["ripple_72deg"] = r72
+    dsign = np.abs(np.diff(np.sign(om), prepend=np.sign(om[:1])))
+    rev = np.convolve((dsign > 0).astype(float), np.ones(50), mode="same") > 0
+    tests["reversal"] = _corr(np.abs(de), rev.astype(float))
+    lags = np.arange(0, 101, 5)
+    best = {"value": 0.0}
+    for name, u in reg.get("input", {}).items():
+        uu = u[ok]
+        c = _nccf(de, uu, lags)
+        i = int(np.argmax(np.abs(c)))
+        if abs(c[i]) > abs(best["value"]):
+            best = {"value": float(c[i]), "input": name, "lag_ms": int(lags[i])}
+    tests["input_lag"] = best["value"]
+    if "dp" in reg:
+        tests["pressure_difference"] = _corr(de, reg["dp"][ok])
+    if "flow" in reg:
+        tests["flow"] = _corr(de, reg["flow"][ok])
+    f, pxx = signal.welch(np.nan_to_num(de), fs=1000.0, nperseg=min(1024, n))
+    out["spectrum_peak_hz"] = float(f[1 + int(np.argmax(pxx[1:]))]) if len(f) > 1 else None
+    flagged = [k for k, v in tests.items() if abs(v) > bound]
+    out["tests"] = {k: {"value": float(v), "flagged": abs(v) > bound} for k, v in tests.items()}
+    out["input_lag"] = best
+    if reg.get("input"):
+        name, u = next(iter(reg["input"].items()))
+        step = max(1, int(decimate))
+        out["billings_voon"] = billings_voon(de[::step], u[ok][::step])
+        out["billings_voon_input"] = name
+    hints = []
+    for k in sorted(flagged, key=lambda k: -abs(tests[k])):
+        for e in SIGNATURES.get(k, []):
+            if e not in hints:
+                hints.append(e)
+    out["flagged"] = flagged
+    out["suggests"] = hints
+    return out

@@ -1,0 +1,103 @@
+"""Effect candidates, ranking by BIC on the validation part, and the round loop.
+
+Score of a fitted model on the validation part (Schwarz's BIC with an effective
+sample count): ``S = Σ_o N_eff,o ln(SSE_o / N_o) + k ln(N_eff)``, where
+``N_eff,o`` is the validation sample count of output o divided by the nominal
+residual's integrated correlation time (shooting residuals are strongly
+correlated within a window; counting every millisecond as independent would
+make any tiny improvement "significant") and k the number of fitted model
+parameters. A candidate is **added** only if it lowers the score by more than
+``DELTA_MIN`` (10: "very strong" on Kass & Raftery's scale) *and* lowers the
+validation error by at least ``MIN_IMPROVEMENT_PCT``. Otherwise the model is
+reported as adequate ("no significant deficiency").
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from analysis.calibration.residuals import correlation_time
+
+DELTA_MIN = 10.0
+MIN_IMPROVEMENT_PCT = 5.0
+MAX_ROUNDS = 3
+
+
+def error_summary(fr: dict) -> dict:
+    rms, fit = {}, {}
+    for o, e in fr["resid_val"].items():
+        y = fr["y_val"][o]
+        rms[o] = float(np.sqrt(np.mean(e ** 2)))
+        d = np.linalg.norm(y - y.mean())
+        fit[o] = float(100.0 * (1.0 - np.linalg.norm(e) / d)) if d > 0 else float("nan")
+    return {"rms": rms, "fit_pct": fit}
+
+
+class Scorer:
+    def __init__(self, nominal: dict):
+        self.tau = {o: correlation_time(np.diff(e)) if len(e) > 10 else 1.0 for o, e in nominal["resid_val"].items()}
+        # the correlation time of the residual itself (not its increments) is what makes samples dependent
+        self.tau = {o: correlation_time(e) for o, e in nominal["resid_val"].items()}
+        self.scale = {o: float(np.sqrt(np.mean(e ** 2))) or 1.0 for o, e in nominal["resid_val"].items()}
+
+    def n_eff(self, o, n):
+        return max(10.0, n / self.tau[o])
+
+    def score(self, fr: dict) -> float:
+        s = 0.0
+        ntot = 0.0
+        for o, e in fr["resid_val"].items():
+            n = len(e)
+            ne = self.n_eff(o, n)
+            s += ne * math.log(max(float(e @ e) / n, 1e-300))
+            ntot += ne
+        return s + fr["n_params"] * math.log(ntot)
+
+    def combined_rms(self, fr: dict) -> float:
+        """Validation error over all outputs, each normalised by the nominal model's RMS."""
+        return float(np.sqrt(np.mean([np.mean(e ** 2) / self.scale[o] ** 2 for o, e in fr["resid_val"].items()])))
+
+
+def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_ROUNDS, log=None) -> dict:
+    """Fit the nominal model, then add the most significant effect per round while one is significant."""
+    log = log or (lambda msg: None)
+    log("fitting the nominal model")
+    nominal = problem.fit(())
+    sc = Scorer(nominal)
+    cands = problem.candidates()
+    skipped = dict(problem.not_applicable())
+    if allowed is not None:
+        for a in allowed:
+            if a not in cands and a not in skipped:
+                skipped[a] = "not a candidate on this kind of data"
+        cands = [c for c in cands if c in allowed]
+    current = nominal
+    s_cur = sc.score(nominal)
+    added: list[str] = []
+    rounds = []
+    for r in range(max_rounds):
+        rows = []
+        for e in cands:
+            if e in added:
+                continue
+            log(f"round {r + 1}: candidate {e}")
+            fr = problem.fit(tuple(added + [e]), start=current)
+            s = sc.score(fr)
+            rows.append({"effect": e, "fit": fr, "score": s, "delta_score": s - s_cur,
+                         "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr) / sc.combined_rms(current))})
+        if not rows:
+            break
+        rows.sort(key=lambda x: x["score"])
+        best = rows[0]
+        sig = best["delta_score"] < -DELTA_MIN and best["improvement_pct"] >= MIN_IMPROVEMENT_PCT
+        for x in rows:
+            x["significant"] = bool(x["delta_score"] < -DELTA_MIN and x["improvement_pct"] >= MIN_IMPROVEMENT_PCT)
+        rounds.append({"round": r + 1, "base": list(added), "candidates": rows, "added": best["effect"] if sig else None})
+        if not sig:
+            break
+        added.append(best["effect"])
+        current = best["fit"]
+        s_cur = best["score"]
+    return {"nominal": nominal, "final": current, "added": added, "rounds": rounds, "scorer": sc,
+            "skipped": skipped, "nominal_score": sc.score(nominal)}

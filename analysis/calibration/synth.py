@@ -1,0 +1,189 @@
+"""Synthetic runs for tests and the detection benchmark: the simulator with one library effect on.
+
+Mechanics-only data: the shaft driven by a measured torque with the air
+disconnected, simulated with the simulator's shaft model (Karnopp true stick at
+the kernel's 50 µs sub-step, the effects as the kernel applies them, the
+encoder quantiser, load-cell noise on the recorded drive torque); see
+:func:`mechanics_run` for why not the compiled kernel.
+
+Full-bench data: open-loop valve sequences (``dir``, ``u_prop``) from the primed
+state, the ``transport_delay`` effect applied to the commands as the simulator
+backend does, pressure noise and encoder quantisation as the backend adds them.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from benchctl.backends.sim import prime
+from benchctl.protocol.common import BenchConfig
+from benchctl.sim import SimParams, Simulator
+from benchctl.sim.gas import P_ATM
+from benchctl.sim.model import transport_delay_ms
+from benchctl.sim.effects import resolve_effects
+from benchctl.sim.friction import karnopp_step
+from benchctl.sim.sensors import quantise_angle
+
+
+@dataclass
+class SynthRun:
+    """A ``RunData``-like in-memory run (``path``, ``manifest``, ``samples``, ``events``)."""
+
+    path: Path
+    manifest: dict
+    samples: pd.DataFrame
+    events: pd.DataFrame = field(default_factory=pd.DataFrame)
+    recovered: bool = False
+
+
+def mechanics_torque(seed: int, duration_s: float = 30.0, level_Nm=(9e-3, 25e-3), rest_Nm=3e-3) -> np.ndarray:
+    """Drive-torque pulses (15-33 ms, random sign and level above break-away) separated by rests below it (stick)."""
+    rng = np.random.default_rng(seed)
+    n = int(duration_s * 1000)
+    T = np.zeros(n)
+    k = 200
+    while k < n:
+        level = rng.uniform(*level_Nm)
+        L = int(rng.integers(15, max(20, int(0.3e-3 / level * 1000))))  # impulse <= 0.3 mN m s
+        T[k:k + L] = rng.choice([-1, 1]) * level
+        k += L
+        R = int(rng.integers(150, 400))
+        T[k:k + R] = rng.uniform(-rest_Nm, rest_Nm)
+        k += R
+    return T
+
+
+def bench_config(kind: str, effects: dict | None = None, **kw) -> BenchConfig:
+    return BenchConfig(supply_bar=kw.pop("supply_bar", 4.0), effects=effects or {}, **kw)
+
+
+def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: int = 20) -> np.ndarray:
+    """Encoder record of the shaft driven by ``T`` (1 ms ZOH): the simulator's shaft model
+    (:func:`benchctl.sim.friction.karnopp_step`, 50 µs sub-steps) with the effects applied exactly as
+    the compiled kernel applies them (``benchctl.sim.model._substep`` / ``_advance_one``)."""
+    eff = resolve_effects(setup.effects)
+    m = params.mechanics
+    J, c0, f = m.inertia_kgm2, m.viscous_Nm_s, m.dry_friction_Nm
+    nps = setup.nps_load or {}
+    Ts = f + setup.prony_static_Nm + nps.get("static_Nm", 0.0)
+    Tk0 = f + setup.prony_kinetic_Nm + nps.get("kinetic_Nm", 0.0)
+    off = -nps.get("spring_preload_Nm", 0.0)
+    c = c0
+    vs = dstr = 0.0
+    rip_a = rip_ph = gap = 0.0
+    if "torque_offset" in eff:
+        off += eff["torque_offset"].torque_Nm
+    if "coulomb_friction" in eff:
+        Ts += eff["coulomb_friction"].static_Nm; Tk0 += eff["coulomb_friction"].kinetic_Nm
+    if "stribeck_friction" in eff:
+        e = eff["stribeck_friction"]
+        Ts += e.static_Nm; Tk0 += e.kinetic_Nm; vs = e.stribeck_speed_rad_s; dstr = e.static_Nm - e.kinetic_Nm
+    if "viscous_friction" in eff:
+        c += eff["viscous_friction"].coefficient_Nm_s
+    if "torque_ripple" in eff:
+        rip_a = eff["torque_ripple"].amplitude_Nm; rip_ph = np.radians(eff["torque_ripple"].phase_deg)
+    if "backlash" in eff:
+        gap = np.radians(eff["backlash"].gap_deg)
+    dt = 1e-3 / nsub
+    phi, wheel, omega, stuck = phi0, phi0, 0.0, True
+    out = np.empty(len(T))
+    cpr = params.sensors.encoder_counts_per_rev
+    for k in range(len(T)):
+        out[k] = quantise_angle(wheel, cpr)
+        for _ in range(nsub):
+            Td = T[k] + off + (rip_a * np.sin(5 * phi + rip_ph) if rip_a else 0.0)
+            Tk = Tk0 + (dstr * np.exp(-(omega / vs) ** 2) if vs > 0 else 0.0)
+            omega, stuck = karnopp_step(omega, stuck, Td, Ts, Tk, c, J, dt)
+            phi += dt * omega
+        if gap > 0:
+            wheel = min(max(wheel, phi - 0.5 * gap), phi + 0.5 * gap)
+        else:
+            wheel = phi
+    return out
+
+
+def mechanics_run(effects: dict | None = None, seed: int = 1, duration_s: float = 30.0,
+                  torque_noise_Nm: float | None = None, **kw) -> SynthRun:
+    """Mechanics-only run: drive torque in (with load-cell noise), encoder angle out, valves idle.
+
+    The compiled kernel always integrates the vane chambers (a vented motor still pumps and its
+    sealed chambers act as air springs, ~5 mN m rms in such a test), so the shaft is simulated with
+    the simulator's shaft model alone (:func:`_shaft_record`), as on a rig with the air disconnected.
+    """
+    cfg = bench_config("mechanics", effects, **kw)
+    setup = cfg.to_setup()
+    params = SimParams()
+    T = mechanics_torque(seed, duration_s)
+    n = len(T)
+    rng = np.random.default_rng(seed + 1000)
+    phi0 = rng.uniform(0, 2 * np.pi)
+    phi = _shaft_record(T, setup, params, phi0)
+    sens = params.sensors
+    sig = sens.torque_noise_Nm if torque_noise_Nm is None else torque_noise_Nm
+    noise = rng.normal(0, sens.pressure_noise_pa, (3, n))
+    df = pd.DataFrame({
+        "trial": np.zeros(n, np.int64), "t": np.arange(n) * 1e-3, "phi": phi,
+        "u_prop": np.full(n, 10.0), "dir": np.zeros(n), "brake": np.zeros(n),
+        "p_supply": setup.p_supply_pa + noise[0], "p_a": P_ATM + noise[1], "p_b": P_ATM + noise[2],
+        "torque_drive": T + rng.normal(0, sig, n),
+    })
+    manifest = {"run_id": f"synth-mech-{seed}", "status": "complete", "backend": "sim",
+                "protocol": {"experiment": "synthetic_mechanics", "bench": cfg.model_dump(mode="json")}}
+    return SynthRun(Path("."), manifest, df)
+
+
+def bench_inputs(seed: int, n_trials: int, trial_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per trial: direction (alternating), and a random staircase of exhaust commands 5-8 V."""
+    rng = np.random.default_rng(seed)
+    n = int(trial_s * 1000)
+    U = np.full((n_trials, n), 5.0)
+    D = np.zeros((n_trials, n))
+    dirs = np.array([1 if i % 2 == 0 else -1 for i in range(n_trials)])
+    for i in range(n_trials):
+        k = 50
+        while k < n:
+            L = int(rng.integers(40, 200))
+            U[i, k:k + L] = rng.choice([5.0, rng.uniform(5.2, 8.5)], p=[0.3, 0.7])
+            k += L
+        D[i] = dirs[i]
+    return D, U, dirs
+
+
+def bench_run(effects: dict | None = None, seed: int = 1, n_trials: int = 8, trial_s: float = 1.5,
+              **kw) -> SynthRun:
+    cfg = bench_config("bench", effects, **kw)
+    setup = cfg.to_setup()
+    params = SimParams()
+    D, U, dirs = bench_inputs(seed, n_trials, trial_s)
+    n = D.shape[1]
+    rng = np.random.default_rng(seed + 1000)
+    phi0 = rng.uniform(0, 2 * np.pi, n_trials)
+    sim = Simulator(setup, n_trials, params)
+    sim.reset(phi0, p_init=P_ATM, dir0=dirs)
+    prime(sim, dirs)
+    delay = transport_delay_ms(setup)
+    rec = {k: np.empty((n_trials, n)) for k in ("phi", "p_supply", "p_a", "p_b", "p_exhaust")}
+    last = sim.state_signals()
+    for k in range(n):
+        rec["phi"][:, k] = sim.encoder()
+        for s in ("p_supply", "p_a", "p_b", "p_exhaust"):
+            rec[s][:, k] = last[s]
+        j = k - delay
+        d = D[:, j] if j >= 0 else np.zeros(n_trials)
+        u = U[:, j] if j >= 0 else np.full(n_trials, 5.0)
+        last = sim.step(d, u)
+    sig = params.sensors.pressure_noise_pa
+    frames = []
+    for i in range(n_trials):
+        cols = {"trial": np.full(n, i, np.int64), "t": np.arange(n) * 1e-3, "phi": rec["phi"][i],
+                "u_prop": U[i], "dir": D[i], "brake": np.zeros(n)}
+        for s in ("p_supply", "p_a", "p_b", "p_exhaust"):
+            cols[s] = rec[s][i] + rng.normal(0, sig, n)
+        frames.append(pd.DataFrame(cols))
+    manifest = {"run_id": f"synth-bench-{seed}", "status": "complete", "backend": "sim",
+                "protocol": {"experiment": "synthetic_bench", "bench": cfg.model_dump(mode="json")}}
+    return SynthRun(Path("."), manifest, pd.concat(frames, ignore_index=True))

@@ -1,0 +1,147 @@
+"""Tube pressure dynamics (thesis §4.2.3 / §4.3.3, Fig. 4.9) against the theory of §3.2.3.
+
+For each tube: the near end (``p_a_valve``) and far end (``p_a``) pressures
+around the release at the inlet. A response *starts* when it has completed
+``threshold`` of its own pressure step (linear interpolation between samples);
+``delay_ms`` is far-end start minus near-end start, compared with the acoustic
+delay L/c; ``t90_ms`` is the time from the release command until the far end
+has completed 90 % of its drop; ``attenuation`` is the far end's steepest
+pressure fall relative to the near end's, shown beside ψ of eq. (3.19) (laminar
+resistance at the initial pressure; note a closed far end reflects and so
+doubles an incident pressure step). The fill (supply on) is measured the same way
+(``fill_delay_ms``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from analysis import stats
+from analysis.experiments import _thesis as H
+
+KIND = "tube_fill"
+FIGURES = ("figures/tube_fill.png",)
+SPEED_OF_SOUND = math.sqrt(1.4 * 287.05 * 293.15)
+THESIS_REFERENCE = ("Thesis §3.2.3: the far end follows after the acoustic delay L/c and attenuated by "
+                    "ψ = exp(−R_t R T L/(2 P c)); §4.3.3 (Fig. 4.9, 5 m): delay and attenuation grow with length.")
+
+
+def onset(t, p, p_from: float, p_to: float, frac: float, t_min: float = -math.inf) -> float:
+    """First time after ``t_min`` at which ``p`` has gone ``frac`` of the way from ``p_from`` to ``p_to``."""
+    thr = p_from + frac * (p_to - p_from)
+    s = np.sign(p_to - p_from)
+    ok = (s * (p - thr) >= 0) & (t >= t_min)
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        return math.nan
+    i = idx[0]
+    if i == 0 or t[i - 1] < t_min:
+        return float(t[i])
+    p0, p1 = p[i - 1], p[i]
+    w = (thr - p0) / (p1 - p0) if p1 != p0 else 1.0
+    return float(t[i - 1] + w * (t[i] - t[i - 1]))
+
+
+def tube_metrics(t, near, far, *, t_fill: float, t_release: float, frac: float, length_m: float,
+                 diameter_m: float) -> dict[str, float]:
+    pre = (t >= t_release - 0.02) & (t < t_release)
+    p0n, p0f = float(np.mean(near[pre])), float(np.mean(far[pre]))
+    tail = t >= t[-1] - 0.02
+    p1n, p1f = float(np.mean(near[tail])), float(np.mean(far[tail]))
+    tn = onset(t, near, p0n, p1n, frac, t_release)
+    tf = onset(t, far, p0f, p1f, frac, t_release)
+    t90 = onset(t, far, p0f, p1f, 0.9, t_release)
+    rel = t >= t_release
+    dn = np.diff(near[rel]) / np.diff(t[rel])
+    df = np.diff(far[rel]) / np.diff(t[rel])
+    att = float(np.min(df) / np.min(dn)) if np.min(dn) < 0 else math.nan
+    # fill
+    pre_fill = (t >= t_fill - 0.02) & (t < t_fill)
+    q0n, q0f = float(np.mean(near[pre_fill])), float(np.mean(far[pre_fill]))
+    fn = onset(t, near, q0n, p0n, frac, t_fill)
+    ff = onset(t, far, q0f, p0f, frac, t_fill)
+    theory = length_m / SPEED_OF_SOUND
+    Rt = 32.0 * 1.81e-5 / diameter_m ** 2
+    psi = math.exp(-Rt * 287.05 * 293.15 * length_m / (2.0 * p0n * SPEED_OF_SOUND)) if p0n > 0 else math.nan
+    delay = (tf - tn) * 1e3
+    return {"length_m": length_m, "delay_ms": delay, "delay_theory_ms": theory * 1e3,
+            "delay_rel_error": delay / (theory * 1e3) - 1.0,
+            "t90_ms": (t90 - t_release) * 1e3, "near_t90_ms": (onset(t, near, p0n, p1n, 0.9, t_release) - t_release) * 1e3,
+            "attenuation": att, "attenuation_theory_psi": psi,
+            "fill_delay_ms": (ff - fn) * 1e3, "p_initial_bar": (p0n - 101325.0) / 1e5}
+
+
+def analyse(run, *, figures: bool = True) -> dict[str, Any]:
+    proto = (run.manifest or {}).get("protocol") or {}
+    cfg = {"lengths_m": [1.0, 2.0, 5.0], "brake_ms": 50, "pressurise_ms": 400, "release_ms": 300, "threshold": 0.05,
+           **(proto.get("tube_fill") or {})}
+    acc = {"delay_tolerance": 0.15, "check_lengths_m": [5.0], "delay_increases_with_length": True,
+           **(proto.get("acceptance") or {})}
+    D = float(((proto.get("bench") or {}).get("tubes") or {}).get("inner_diameter_mm", 2.5)) / 1e3
+    tr = H.trials(run.samples)
+    t_fill = cfg["brake_ms"] * 1e-3
+    t_rel = (cfg["brake_ms"] + cfg["pressurise_ms"]) * 1e-3
+    tubes, traces, notes = [], [], []
+    for i, L in enumerate(cfg["lengths_m"]):
+        c = tr.get(i)
+        if c is None or "p_a_valve" not in c:
+            notes.append(f"tube {L:g} m: no record with near-end pressure p_a_valve")
+            continue
+        m = tube_metrics(c["t"], c["p_a_valve"], c["p_a"], t_fill=t_fill, t_release=t_rel,
+                         frac=float(cfg["threshold"]), length_m=float(L), diameter_m=D)
+        tubes.append(m)
+        traces.append((L, c))
+    crit = []
+    for L in acc["check_lengths_m"]:
+        m = next((x for x in tubes if abs(x["length_m"] - L) < 1e-9), None)
+        th = L / SPEED_OF_SOUND * 1e3
+        crit.append(H.criterion(f"delay_{L:g}m_ms", m["delay_ms"] if m else math.nan, "within",
+                                [th * (1 - acc["delay_tolerance"]), th * (1 + acc["delay_tolerance"])], "ms"))
+    if acc["delay_increases_with_length"] and len(tubes) > 1:
+        srt = sorted(tubes, key=lambda x: x["length_m"])
+        inc = all(b["delay_ms"] > a["delay_ms"] for a, b in zip(srt, srt[1:]))
+        crit.append(H.criterion("delay_increases_with_length", bool(inc), "is", True))
+    results = {"experiment": KIND, "protocol": proto.get("name"), "tubes": tubes,
+               "speed_of_sound_m_s": SPEED_OF_SOUND, "acceptance": H.acceptance(crit),
+               "thesis_reference": THESIS_REFERENCE, "notes": notes}
+    results = stats.json_safe(results)
+    written = _plot(run.path, traces, t_rel, results) if figures and traces else []
+    return {"results": results, "rows": [stats.json_safe(x) for x in tubes], "figures": written}
+
+
+def _plot(run_path, traces, t_rel, r) -> list[str]:
+    from analysis import figures as F
+
+    fig, axes = F.new_figure(len(traces), 1, figsize=(7.5, 2.4 * len(traces)), squeeze=False, sharex=True)
+    with F.styled():
+        for ax, (L, c), m in zip(axes[:, 0], traces, r["tubes"]):
+            sel = (c["t"] >= t_rel - 0.01) & (c["t"] <= t_rel + 0.12)
+            tt = (c["t"][sel] - t_rel) * 1e3
+            ax.plot(tt, (c["p_a_valve"][sel] - 101325.0) / 1e5, color=F.COLORS["reference"], label="near end (valve)")
+            ax.plot(tt, (c["p_a"][sel] - 101325.0) / 1e5, color=F.COLORS["data"], label="far end (motor)")
+            ax.axvline(m["delay_theory_ms"], color=F.COLORS["limit"], ls="--", lw=0.8, label="L/c after release")
+            ax.set_ylabel("p [bar gauge]")
+            ax.set_title(f"L = {L:g} m: delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), "
+                         f"t90 {m['t90_ms']:.0f} ms, attenuation {m['attenuation']:.2f}")
+            ax.legend(loc="upper right")
+        axes[-1, 0].set_xlabel("time since release at the inlet [ms]")
+    return [H.save(F, fig, run_path, FIGURES[0])]
+
+
+def render_section_html(ctx) -> str:
+    return _section(ctx)
+
+
+def render_section_md(ctx) -> str:
+    return _section(ctx)
+
+
+def _section(ctx) -> str:
+    r = ctx.results or {}
+    rows = [[f"{m['length_m']:g} m tube",
+             f"delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), t90 {m['t90_ms']:.0f} ms, "
+             f"attenuation {m['attenuation']:.2f} (ψ {m['attenuation_theory_psi']:.2f}), fill delay {m['fill_delay_ms']:.1f} ms"]
+            for m in r.get("tubes") or []]
+    return H.section(ctx, "Pressure dynamics of the tubes (§4.2.3)", rows, KIND, FIGURES)

@@ -1,0 +1,129 @@
+"""Where batches of independent trials run: local processes or a Dask cluster.
+
+An executor maps a picklable function over a list of argument tuples and
+yields ``(position, result)`` as results arrive. The caller (one process: the
+recorder stays single-writer) delivers the results; workers only compute and
+return samples. Leaving the iteration early — Ctrl-C, a fault, ``close()`` —
+cancels the work that has not finished.
+
+* ``local``: :class:`concurrent.futures.ProcessPoolExecutor` with ``workers``
+  processes (no pool at all for one worker: runs in the calling process).
+* ``dask``: a ``dask.distributed`` cluster, the scheduler at
+  ``DASK_SCHEDULER_ADDRESS`` (or ``address=``) when set, otherwise a
+  ``LocalCluster`` of ``workers`` single-threaded worker processes started for
+  the run and closed after it.
+
+:func:`resolve_kind` picks ``dask`` when no kind is given and
+``DASK_SCHEDULER_ADDRESS`` is set, ``local`` otherwise.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any, Callable, Iterator, Sequence
+
+KINDS = ("local", "dask")
+ENV_ADDRESS = "DASK_SCHEDULER_ADDRESS"
+
+
+def resolve_kind(kind: str | None) -> str:
+    """``kind`` if given; else ``dask`` when ``DASK_SCHEDULER_ADDRESS`` is set; else ``local``."""
+    if kind is None or kind == "":
+        return "dask" if os.environ.get(ENV_ADDRESS) else "local"
+    if kind not in KINDS:
+        raise ValueError(f"unknown executor {kind!r} (choose {' or '.join(KINDS)})")
+    return kind
+
+
+class LocalExecutor:
+    """Local worker processes (or the calling process for ``workers == 1``)."""
+
+    kind = "local"
+
+    def __init__(self, workers: int = 1):
+        self.workers = max(1, int(workers))
+
+    def map(self, fn: Callable, args: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+        if self.workers == 1 or len(args) <= 1:
+            for i, a in enumerate(args):
+                yield i, fn(*a)
+            return
+        ex = ProcessPoolExecutor(max_workers=min(self.workers, len(args)))
+        futs = {ex.submit(fn, *a): i for i, a in enumerate(args)}
+        ok = False
+        try:
+            pending = set(futs)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in sorted(done, key=lambda f: futs[f]):
+                    yield futs[f], f.result()
+            ok = True
+        finally:
+            if not ok:
+                for f in futs:
+                    f.cancel()
+            ex.shutdown(wait=ok, cancel_futures=not ok)
+
+    def close(self) -> None:
+        pass
+
+
+class DaskExecutor:
+    """A ``dask.distributed`` cluster: the scheduler at ``address``, or a fresh ``LocalCluster``."""
+
+    kind = "dask"
+
+    def __init__(self, workers: int = 1, address: str | None = None):
+        self.workers = max(1, int(workers))
+        self.address = address or os.environ.get(ENV_ADDRESS) or None
+        self._client = None
+        self._cluster = None
+
+    def _connect(self):
+        if self._client is None:
+            try:
+                from dask.distributed import Client, LocalCluster
+            except ImportError as e:  # pragma: no cover - optional dependency
+                raise RuntimeError("--executor dask needs dask[distributed] (pip install 'dask[distributed]')") from e
+            if self.address:
+                self._client = Client(self.address)
+            else:
+                self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                             dashboard_address=None)
+                self._client = Client(self._cluster)
+        return self._client
+
+    def map(self, fn: Callable, args: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+        from dask.distributed import as_completed
+
+        client = self._connect()
+        futs = [client.submit(fn, *a, pure=False) for a in args]
+        pos = {f.key: i for i, f in enumerate(futs)}
+        ok = False
+        try:
+            for f in as_completed(futs):
+                yield pos[f.key], f.result()
+            ok = True
+        finally:
+            if not ok:
+                try:
+                    client.cancel(futs)
+                except Exception:
+                    pass
+
+    def close(self) -> None:
+        for obj in (self._client, self._cluster):
+            if obj is not None:
+                try:
+                    obj.close()
+                except Exception:
+                    pass
+        self._client = self._cluster = None
+
+
+def make_executor(kind: str | None = None, workers: int = 1, address: str | None = None):
+    """An executor of the resolved ``kind`` (see :func:`resolve_kind`)."""
+    k = resolve_kind(kind)
+    if k == "dask":
+        return DaskExecutor(workers, address)
+    return LocalExecutor(workers)

@@ -1,0 +1,602 @@
+"""The rig backend: runs plan steps on the bench PLC (Beckhoff TwinCAT) over ADS with ``pyads``.
+
+On the rig the 1 kHz loop runs in the PLC. This backend implements the host
+side of ``docs/plc-contract.md`` (symbols in :mod:`benchctl.backends.plc_contract`):
+
+* before a run: the PLC is in RUN, its task runs (heartbeat advances), its
+  contract version is ours, and the set-up and every input are inside the
+  bench's limits; a latched PLC fault is reset (and the run refused if it
+  cannot be);
+* per step: set-up and controller parameters are written and latched
+  (``CONFIGURE``), each trial's parameters written and the trial started
+  (``START_TRIAL`` / ``START_OPEN_LOOP``, a sequence-number handshake); open-loop
+  inputs are streamed into the PLC's input ring ahead of its read index;
+* while a trial runs, one poll every ``poll_s``: a sum write (host heartbeat,
+  read acknowledgement) and sum reads (status; the log blocks holding the new
+  samples). Every logged sample carries its global index, checked on arrival,
+  so a sample lost or read twice is a fault, never a silent gap;
+* on any fault (ADS error or timeout, PLC error code or FAULT state, PLC leaves
+  RUN, PLC heartbeat stale, a limit exceeded in the logged data, Ctrl-C) the
+  backend writes ``bHostSafe := TRUE`` (the PLC's safe state: both directional
+  valves off, proportional valve 5 V, brake engaged) where the link allows,
+  records a ``safe_state`` event and raises :class:`~benchctl.backends.BackendFault`
+  (Ctrl-C: re-raises ``KeyboardInterrupt``). If benchctl dies, the PLC watchdog
+  on ``nHostHeartbeat`` does the same on its own.
+
+Connection settings, first found wins: keyword arguments, the protocol's
+``rig:`` section (``rig=`` dict: ``ip``, ``ams_net_id``, ``port``, ``timeout_s``,
+``tcp_port``), the environment (``BENCHCTL_RIG_IP``, ``BENCHCTL_RIG_AMS_NET_ID``,
+``BENCHCTL_RIG_PORT``, ``BENCHCTL_RIG_TCP_PORT``, ``BENCHCTL_RIG_TIMEOUT_S``), the
+defaults (127.0.0.1, 127.0.0.1.1.1, AMS port 851, TCP port 48898, 2 s). ``port``
+is the AMS port of the PLC runtime; ``tcp_port`` the ADS router's TCP port
+(only the emulator uses another one).
+"""
+from __future__ import annotations
+
+import getpass
+import ipaddress
+import math
+import os
+import sys
+import time
+from datetime import datetime, timezone
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from benchctl.backends import BackendFault
+from benchctl.backends import plc_contract as K
+from benchctl.backends.plc_contract import Command, State
+from benchctl.plan import BenchSetup, ClosedLoopTrials, OpenLoopSequence, OperatorStep, Plan
+from benchctl.signals import SAMPLE_PERIOD_S
+
+P_ATM_PA = 101_325.0
+_OL_DEFAULTS = {"u_prop": 5.0, "dir": 1.0, "brake": 0.0, "torque_drive": 0.0, "phi_drive": np.nan}
+_OL_PAD = (K.SAFE_U_PROP_V, K.SAFE_DIR, K.SAFE_BRAKE, 0.0, np.nan)
+
+
+class _Fault(Exception):
+    """A condition that must end the step in the safe state."""
+
+
+class _Link(Exception):
+    """The ADS link failed (error, timeout, connection lost)."""
+
+
+def settings(options: Mapping[str, Any] | None = None, rig: Mapping[str, Any] | None = None) -> dict:
+    """Resolve the connection settings (keyword options > ``rig:`` section > environment > defaults)."""
+    options, rig = dict(options or {}), dict(rig or {})
+    env = {"ip": "BENCHCTL_RIG_IP", "ams_net_id": "BENCHCTL_RIG_AMS_NET_ID", "port": "BENCHCTL_RIG_PORT",
+           "tcp_port": "BENCHCTL_RIG_TCP_PORT", "timeout_s": "BENCHCTL_RIG_TIMEOUT_S"}
+    defaults = {"ip": "127.0.0.1", "ams_net_id": "127.0.0.1.1.1", "port": K.PLC_AMS_PORT,
+                "tcp_port": K.ADS_TCP_PORT, "timeout_s": 2.0}
+    out = {}
+    for key, d in defaults.items():
+        v = options.get(key)
+        if v is None:
+            v = rig.get(key)
+        if v is None:
+            v = os.environ.get(env[key]) or None
+        out[key] = d if v is None else v
+    try:
+        out["port"], out["tcp_port"], out["timeout_s"] = int(out["port"]), int(out["tcp_port"]), float(out["timeout_s"])
+        ipaddress.ip_address(out["ip"])
+    except ValueError as e:
+        raise BackendFault(f"rig connection settings: {e}") from None
+    parts = str(out["ams_net_id"]).split(".")
+    if len(parts) != 6 or not all(p.isdigit() and int(p) <= 255 for p in parts):
+        raise BackendFault(f"rig connection settings: {out['ams_net_id']!r} is not an AMS Net ID")
+    if not (0 < out["timeout_s"] <= 60):
+        raise BackendFault(f"rig connection settings: timeout_s {out['timeout_s']} must be in (0, 60] s")
+    return out
+
+
+def check_setup(setup: BenchSetup) -> None:
+    """The set-up inside the bench's limits (raises BackendFault)."""
+    bar = (setup.p_supply_pa - P_ATM_PA) / 1e5
+    if not (0 < bar <= K.SUPPLY_MAX_BAR + 1e-9):
+        raise BackendFault(f"supply {bar:g} bar gauge is outside 0-{K.SUPPLY_MAX_BAR:g} bar: refused before anything moved")
+
+
+def check_pid(controller: Mapping[str, Any]):
+    from benchctl.control.pid import PidConfig
+
+    if controller.get("kind", "pid") != "pid":
+        raise BackendFault(f"the PLC implements the PID controller only, not {controller.get('kind')!r}")
+    try:
+        cfg = PidConfig.model_validate(dict(controller))
+    except Exception as e:
+        raise BackendFault(f"controller parameters outside their limits: {e}") from None
+    if cfg.u_max_V > K.U_MAX_V:
+        raise BackendFault(f"u_max_V {cfg.u_max_V} V above the valve's {K.U_MAX_V} V")
+    return cfg
+
+
+def ol_matrix(inputs: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Open-loop inputs as an ``(n, 5)`` array in :data:`plc_contract.OL_COLUMNS` order, limits checked."""
+    arrs = {k: np.asarray(v, float) for k, v in inputs.items()}
+    unknown = set(arrs) - set(K.OL_COLUMNS)
+    if unknown:
+        raise BackendFault(f"open-loop inputs {sorted(unknown)} are not in the PLC contract")
+    n = len(next(iter(arrs.values()))) if arrs else 0
+    m = np.empty((n, K.N_OL_COLS))
+    for j, name in enumerate(K.OL_COLUMNS):
+        m[:, j] = arrs.get(name, np.full(n, _OL_DEFAULTS[name]))
+    u, d, b, tq = m[:, 0], m[:, 1], m[:, 2], m[:, 3]
+    if not np.all(np.isfinite(u)) or u.min(initial=5) < K.U_MIN_V or u.max(initial=5) > K.U_MAX_V:
+        raise BackendFault(f"open-loop u_prop outside {K.U_MIN_V:g}-{K.U_MAX_V:g} V: refused before anything moved")
+    if not np.all(np.isin(d, (-1, 0, 1))) or not np.all(np.isin(b, (0, 1))) or not np.all(np.isfinite(tq)):
+        raise BackendFault("open-loop dir must be -1/0/1, brake 0/1, torque_drive finite: refused")
+    return m
+
+
+class RigBackend:
+    """Runs plans on the bench PLC over ADS (see the module docstring and ``docs/plc-contract.md``)."""
+
+    name = "rig"
+
+    def __init__(self, rig: Mapping[str, Any] | None = None, *, ip: str | None = None, ams_net_id: str | None = None,
+                 port: int | None = None, tcp_port: int | None = None, timeout_s: float | None = None,
+                 poll_s: float = 0.02, watchdog_ms: int = K.WATCHDOG_MS_DEFAULT, heartbeat_stale_s: float | None = None,
+                 stall_s: float = 10.0, confirm: Callable[[str], bool] | None = None, **_ignored):
+        self.cfg = settings(dict(ip=ip, ams_net_id=ams_net_id, port=port, tcp_port=tcp_port, timeout_s=timeout_s), rig)
+        self.poll_s, self.watchdog_ms = poll_s, int(watchdog_ms)
+        self.heartbeat_stale_s = heartbeat_stale_s or max(1.0, self.cfg["timeout_s"])
+        self.stall_s = stall_s
+        self.confirm = confirm
+        self.conn = None
+        self.setup: BenchSetup | None = None
+        self._seq = 0
+        self._hb = 0
+        self._R = 0
+        self._plc_hb: int | None = None
+        self._plc_hb_t = 0.0
+        self._state_t = 0.0
+        self._pid = None
+        self._ol_prev = False
+        self._open_offset = 0.0
+        self._safe_done = False
+        self._cur = None
+        self.stats = {"samples": 0, "sum_reads": 0, "read_s": 0.0, "bytes": 0}
+
+    # ------------------------------------------------------------------ plan hook
+    @staticmethod
+    def check_plan(plan: Plan, *, unattended: bool) -> None:
+        """Refuse, before anything moves, a plan that needs a person when nobody can answer."""
+        ops = [s for s in plan.steps if isinstance(s, OperatorStep)]
+        if ops and _unattended(unattended):
+            raise BackendFault(_unattended_msg(ops[0]))
+        for s in plan.steps:
+            if isinstance(s, ClosedLoopTrials):
+                check_pid(s.controller)
+            elif isinstance(s, OpenLoopSequence):
+                ol_matrix(s.inputs)
+                if s.setup is not None:
+                    check_setup(s.setup)
+        check_setup(plan.setup)
+
+    # ------------------------------------------------------------------ ADS plumbing
+    def _ads(self, fn, *a, **kw):
+        import pyads
+
+        try:
+            return fn(*a, **kw)
+        except pyads.ADSError as e:
+            raise _Link(f"ADS error {getattr(e, 'err_code', '?')}: {getattr(e, 'msg', e)}") from None
+        except (OSError, RuntimeError) as e:
+            raise _Link(f"{type(e).__name__}: {e}") from None
+
+    def _read(self, names: list[str]) -> dict:
+        res = self._ads(self.conn.read_list_by_name, names)
+        for n in names:
+            if isinstance(res.get(n), str):
+                raise _Link(f"reading {n}: {res[n]}")
+        return res
+
+    def _write(self, values: dict[str, Any]) -> None:
+        res = self._ads(self.conn.write_list_by_name, values)
+        bad = {k: v for k, v in (res or {}).items() if v not in ("no error", None, 0)}
+        if bad:
+            raise _Link(f"writing {sorted(bad)}: {next(iter(bad.values()))}")
+
+    def _wr(self, **short) -> None:
+        self._write({K.SYM[k].path: v for k, v in short.items()})
+
+    def _connect(self) -> None:
+        import pyads
+
+        c = self.cfg
+        host = c["ip"] if c["tcp_port"] == K.ADS_TCP_PORT else f"{c['ip']}:{c['tcp_port']}"
+        self.conn = pyads.Connection(c["ams_net_id"], c["port"], host)
+        self._ads(self.conn.open)
+        self._ads(self.conn.set_timeout, int(c["timeout_s"] * 1000))
+
+    def _where(self) -> str:
+        c = self.cfg
+        return f"{c['ip']}:{c['tcp_port']} AMS {c['ams_net_id']}:{c['port']}"
+
+    # ------------------------------------------------------------------ status, heartbeat, checks
+    def _status(self) -> dict:
+        names = [K.SYM[n].path for n in K.STATUS_NAMES]
+        r = self._read(names)
+        return {n: r[K.SYM[n].path] for n in K.STATUS_NAMES}
+
+    def _poll(self, check: bool = True) -> dict:
+        import pyads
+
+        self._hb = (self._hb + 1) & 0xFFFFFFFF
+        self._wr(nHostHeartbeat=self._hb, nReadIdx=self._R)
+        st = self._status()
+        now = time.monotonic()
+        if st["nPlcHeartbeat"] != self._plc_hb:
+            self._plc_hb, self._plc_hb_t = st["nPlcHeartbeat"], now
+        elif now - self._plc_hb_t > self.heartbeat_stale_s:
+            raise _Fault(f"PLC heartbeat stale: nPlcHeartbeat stuck at {self._plc_hb} for "
+                         f"{now - self._plc_hb_t:.2f} s (PLC task not running)")
+        if now - self._state_t > 0.25:
+            self._state_t = now
+            ads_state = self._ads(self.conn.read_state)[0]
+            if ads_state != pyads.ADSSTATE_RUN:
+                raise _Fault(f"PLC left RUN (ADS state {_ads_state_name(ads_state)})")
+        if check and (st["nError"] or st["nState"] == State.FAULT):
+            raise _Fault(K.error_text(st["nError"]) + f" (PLC state {_state_name(st['nState'])})")
+        return st
+
+    def _command(self, cmd: Command, check: bool = True) -> dict:
+        self._seq = (self._seq + 1) & 0xFFFFFFFF or 1
+        self._wr(nCommand=int(cmd), nCommandSeq=self._seq)
+        t_end = time.monotonic() + max(2.0, 4 * self.cfg["timeout_s"])
+        while True:
+            st = self._poll(check=False)
+            if st["nCommandAck"] == self._seq:
+                if st["nCommandResult"]:
+                    raise _Fault(f"PLC refused {cmd.name}: {K.error_text(st['nCommandResult'])}")
+                if check and (st["nError"] or st["nState"] == State.FAULT):
+                    raise _Fault(K.error_text(st["nError"]))
+                return st
+            if time.monotonic() > t_end:
+                raise _Fault(f"PLC did not acknowledge {cmd.name} within {t_end - time.monotonic() + max(2.0, 4 * self.cfg['timeout_s']):.1f} s")
+            time.sleep(0.002)
+
+    # ------------------------------------------------------------------ safe state and guarding
+    def _go_safe(self, sink, reason: str, attempts: int = 3) -> bool:
+        ok, err = False, None
+        if self.conn is not None:
+            for _ in range(attempts):
+                try:
+                    self._wr(bHostSafe=True)
+                    ok = True
+                    break
+                except Exception as e:  # noqa: BLE001 - whatever the link does, try again, then report
+                    err = e
+        self._safe_done = True
+        detail = {"reason": reason, "written": ok, "outputs": {"dir": K.SAFE_DIR, "u_prop": K.SAFE_U_PROP_V,
+                                                             "brake": K.SAFE_BRAKE}}
+        if not ok:
+            detail["error"] = str(err) if err else "not connected"
+        try:
+            sink.event("safe_state", **detail)
+        except Exception:
+            pass
+        return ok
+
+    def _drain(self) -> None:
+        """After the safe state: fetch what the PLC logged before the fault (best effort, link permitting)."""
+        trial, deliver = self._cur
+        self._cur = None
+        try:
+            rows = self._read_new(self._status(), limit=K.LOG_CAPACITY)
+            if rows is not None:
+                deliver(rows[rows[:, K.LOG_COL["trial"]] == trial])
+        except Exception:
+            pass
+
+    def _guard(self, sink, fn):
+        try:
+            return fn()
+        except KeyboardInterrupt:
+            self._go_safe(sink, "interrupted (Ctrl-C)", attempts=2)
+            raise
+        except (_Fault, _Link) as e:
+            kind = "ADS link lost" if isinstance(e, _Link) else "fault"
+            ok = self._go_safe(sink, f"{kind}: {e}")
+            if ok and self._cur is not None:
+                self._drain()
+            tail = ("safe state commanded" if ok else
+                    f"safe state could not be written ({self._where()} unreachable); the PLC watchdog forces it "
+                    f"after {self.watchdog_ms} ms without heartbeat")
+            raise BackendFault(f"{kind} ({self._where()}): {e}; {tail}") from None
+
+    # ------------------------------------------------------------------ Backend protocol
+    def configure(self, setup: BenchSetup) -> None:
+        check_setup(setup)
+        self.setup = setup
+        if self.conn is None:
+            try:
+                self._connect()
+            except _Link as e:
+                raise BackendFault(f"cannot reach the PLC at {self._where()}: {e}") from None
+        self._guard(_NullSink(), self._preflight)
+
+    def _preflight(self) -> None:
+        import pyads
+
+        ads_state = self._ads(self.conn.read_state)[0]
+        if ads_state != pyads.ADSSTATE_RUN:
+            raise _Fault(f"PLC is not in RUN (ADS state {_ads_state_name(ads_state)}); start the PLC first")
+        ver = self._ads(self.conn.read_by_name, K.SYM["nContractVersion"].path, pyads.PLCTYPE_UDINT)
+        if ver != K.CONTRACT_VERSION:
+            raise _Fault(f"PLC implements contract version {ver}, benchctl needs {K.CONTRACT_VERSION}: "
+                         f"load the matching PLC program (plc/)")
+        st = self._status()
+        self._seq = st["nCommandAck"]
+        hb0 = st["nPlcHeartbeat"]
+        time.sleep(0.05)
+        if self._status()["nPlcHeartbeat"] == hb0:
+            raise _Fault("PLC heartbeat does not advance: its task is not running")
+        self._wr(nWatchdogMs=self.watchdog_ms, bHostSafe=False, nHostHeartbeat=self._hb)
+        st = self._poll(check=False)
+        if st["nError"] or st["nState"] == State.FAULT:
+            self._command(Command.RESET_FAULT, check=False)
+            st = self._poll(check=False)
+            if st["nError"] or st["nState"] == State.FAULT:
+                raise _Fault(f"PLC fault could not be reset: {K.error_text(st['nError'])}")
+        if st["nState"] != State.IDLE:
+            self._command(Command.STOP)
+        self._command(Command.RESET_LOG)
+        self._R = 0
+        self._safe_done = False
+
+    def _apply_config(self, setup: BenchSetup, pid) -> None:
+        import dataclasses
+        import json
+
+        check_setup(setup)
+        self._wr(fSupplyBar=(setup.p_supply_pa - P_ATM_PA) / 1e5, sSetupJson=json.dumps(dataclasses.asdict(setup)),
+                 fPidKp=pid.kp_V_per_deg, fPidKi=pid.ki_V_per_deg_s, fPidKd=pid.kd_V_s_per_deg,
+                 fPidDFilterHz=pid.derivative_filter_hz, fPidILimitV=pid.integral_limit_V, fPidUOpenV=pid.u_open_V,
+                 fPidUMaxV=pid.u_max_V, fPidHystDeg=pid.hysteresis_deg, fPidDeadbandDeg=pid.deadband_deg)
+        self._command(Command.CONFIGURE)
+
+    # ------------------------------------------------------------------ reading the log
+    def _read_new(self, st: dict, limit: int = 2000) -> np.ndarray | None:
+        W, R = st["nWriteIdx"], self._R
+        if W - R > K.LOG_CAPACITY:
+            raise _Fault(f"PLC log overrun: {W - R} unread samples exceed the ring's {K.LOG_CAPACITY}")
+        if W < R:
+            raise _Fault(f"PLC write index went back from {R} to {W} (log reset behind benchctl's back)")
+        n = min(W - R, limit)
+        if n <= 0:
+            return None
+        b0, b1 = R // K.BLOCK_LEN, (R + n - 1) // K.BLOCK_LEN
+        names = [K.log_block(b % K.LOG_BLOCKS) for b in range(b0, b1 + 1)]
+        t = time.perf_counter()
+        res = self._read(names)
+        self.stats["read_s"] += time.perf_counter() - t
+        self.stats["sum_reads"] += 1
+        rows = np.concatenate([np.asarray(res[nm], float).reshape(K.BLOCK_LEN, K.N_LOG_COLS) for nm in names])
+        self.stats["bytes"] += rows.nbytes
+        i0 = R - b0 * K.BLOCK_LEN
+        rows = rows[i0:i0 + n]
+        idx = rows[:, 0]
+        if not np.array_equal(idx, np.arange(R, R + n, dtype=float)):
+            bad = int(np.argmax(idx != np.arange(R, R + n)))
+            raise _Fault(f"PLC log sample index mismatch at {R + bad}: found {idx[bad]:.0f} (samples lost or lapped)")
+        self._R = R + n
+        self.stats["samples"] += n
+        return rows
+
+    def _check_limits(self, rows: np.ndarray) -> None:
+        c = K.LOG_COL
+        u = rows[:, c["u_prop"]]
+        if np.any(u < K.U_MIN_V - 1e-9) or np.any(u > K.U_MAX_V + 1e-9):
+            raise _Fault(f"limit exceeded: u_prop {float(u.max()):.3g} V outside {K.U_MIN_V:g}-{K.U_MAX_V:g} V")
+        ps = (np.nanmax(rows[:, c["p_supply"]]) - P_ATM_PA) / 1e5
+        if ps > K.SUPPLY_TRIP_BAR:
+            raise _Fault(f"limit exceeded: supply {ps:.2f} bar gauge above {K.SUPPLY_TRIP_BAR:g} bar")
+
+    def _collect(self, n_total: int, trial: int, deliver: Callable[[np.ndarray], None], on_poll=None) -> None:
+        got = 0
+        self._cur = (trial, deliver)
+        t_progress = time.monotonic()
+        while got < n_total:
+            st = self._poll()
+            if on_poll:
+                on_poll(st)
+            rows = self._read_new(st, limit=min(2000, n_total - got))
+            if rows is not None:
+                if np.any(rows[:, K.LOG_COL["trial"]] != trial):
+                    raise _Fault(f"PLC logged trial {rows[0, K.LOG_COL['trial']]:.0f}, expected {trial}")
+                self._check_limits(rows)
+                deliver(rows)
+                got += len(rows)
+                t_progress = time.monotonic()
+                if len(rows) >= 1000:
+                    continue
+            elif time.monotonic() - t_progress > self.stall_s:
+                raise _Fault(f"PLC logged no sample for {self.stall_s:g} s (state {_state_name(st['nState'])})")
+            time.sleep(self.poll_s)
+        self._cur = None
+
+    @staticmethod
+    def _signals(rows: np.ndarray, names) -> dict[str, np.ndarray]:
+        s = {"t": rows[:, K.LOG_COL["t"]].copy()}
+        for n in names:
+            s[n] = rows[:, K.LOG_COL[n]].copy()
+        return s
+
+    # ------------------------------------------------------------------ closed loop
+    def run_closed_loop(self, step: ClosedLoopTrials, sink, progress) -> None:
+        assert self.setup is not None, "configure() first"
+        self._guard(sink, lambda: self._closed(step, sink, progress))
+
+    def _closed(self, step: ClosedLoopTrials, sink, progress) -> None:
+        self._pid = check_pid(step.controller)
+        self._apply_config(self.setup, self._pid)
+        offset = 0.0
+        for spec in step.trials:
+            n = int(round(spec.timeout_s / SAMPLE_PERIOD_S))
+            move = spec.move_rad or 0.0
+            absolute = spec.phi_ref_rad is not None
+            self._wr(nTrialIndex=spec.index, nTrialSamples=n,
+                     nStartMode=K.START_RANDOM if spec.start == "random" else K.START_PREVIOUS,
+                     fPhi0Rad=float(spec.phi0_rad or 0.0), nRefMode=K.REF_ABSOLUTE if absolute else K.REF_RELATIVE,
+                     fPhiRefRad=float(spec.phi_ref_rad or 0.0), fMoveRad=float(move),
+                     nDir0=1 if move >= 0 else -1, nSeed=int(spec.seed) & 0xFFFFFFFF)
+            self._command(Command.START_TRIAL)
+            first = [True]
+            off = offset
+
+            def deliver(rows, idx=spec.index, off=off):
+                s = self._signals(rows, K.CLOSED_LOOP_SIGNALS)
+                if first[0]:
+                    sink.event("trial_start", 0.0, idx, off, phi_ref=float(s["phi_ref"][0]))
+                    first[0] = False
+                sink.samples(idx, s, off)
+                progress(len(rows) * SAMPLE_PERIOD_S)
+                self._last_t = float(s["t"][-1])
+
+            self._collect(n, spec.index, deliver)
+            sink.event("trial_end", self._last_t, spec.index, off)
+            offset += spec.timeout_s
+        self._stats_event(sink)
+
+    # ------------------------------------------------------------------ open loop
+    def run_open_loop(self, step: OpenLoopSequence, sink, progress) -> None:
+        assert self.setup is not None, "configure() first"
+        m = ol_matrix(step.inputs)
+        self._guard(sink, lambda: self._open(step, m, sink, progress))
+
+    def _open(self, step: OpenLoopSequence, m: np.ndarray, sink, progress) -> None:
+        from benchctl.control.pid import PidConfig
+
+        n = len(m)
+        setup = step.setup or self.setup
+        self._apply_config(setup, self._pid or PidConfig(kp_V_per_deg=0.0))
+        if step.initial == "continue" and self._ol_prev and step.setup is None:
+            initial = K.OL_CONTINUE
+        else:
+            initial = K.OL_VENTED if step.initial == "vented" else K.OL_PRIMED
+        self._wr(nTrialIndex=step.trial, nOlLength=n, nOlInitial=initial, fPhi0Rad=float(step.phi0_rad),
+                 nDir0=1 if step.dir0 >= 0 else -1, nSeed=int(step.seed) & 0xFFFFFFFF, nOlInWriteIdx=0)
+        written = [0]
+
+        def top_up(read_idx: int) -> None:
+            w = written[0]
+            blocks = {}
+            while w < n and w + K.BLOCK_LEN - read_idx <= K.OL_CAPACITY and len(blocks) < 8:
+                blk = np.tile(np.array(_OL_PAD), (K.BLOCK_LEN, 1))
+                chunk = m[w:w + K.BLOCK_LEN]
+                blk[:len(chunk)] = chunk
+                blocks[K.ol_block((w // K.BLOCK_LEN) % K.OL_BLOCKS)] = blk.ravel().tolist()
+                w += len(chunk)
+            if blocks:
+                self._write(blocks)
+                self._wr(nOlInWriteIdx=w)  # after the data, in its own write
+                written[0] = w
+
+        while written[0] < min(n, K.OL_CAPACITY):
+            top_up(0)
+        self._command(Command.START_OPEN_LOOP)
+        first = [True]
+
+        def deliver(rows):
+            if first[0]:
+                if initial == K.OL_PRIMED:
+                    st = self._status()
+                    sink.event("primed", 0.0, step.trial, duration_s=float(st["fPrimingS"]))
+                first[0] = False
+            s = self._signals(rows, K.OPEN_LOOP_SIGNALS)
+            sink.samples(step.trial, s, self._open_offset)
+            progress(len(rows) * SAMPLE_PERIOD_S)
+
+        self._collect(n, step.trial, deliver, on_poll=lambda st: top_up(st["nOlReadIdx"]))
+        self._ol_prev = True
+        self._open_offset += n * SAMPLE_PERIOD_S
+        self._stats_event(sink)
+
+    # ------------------------------------------------------------------ operator
+    def operator(self, step: OperatorStep, sink, *, unattended: bool) -> None:
+        if _unattended(unattended) and self.confirm is None:
+            raise BackendFault(_unattended_msg(step))
+        if self.conn is not None:
+            self._guard(sink, lambda: self._command(Command.STOP))  # safe outputs while a person works on the rig
+        sink.event("operator_prompt", message=step.message)
+        ask = self.confirm or _ask
+        try:
+            ok = ask(step.message)
+        except (EOFError, OSError):
+            ok = False
+        if not ok:
+            raise BackendFault(f"operator did not confirm the manual step: {step.message}")
+        sink.event("operator_step", 0.0, None, message=step.message, confirmed_by="operator",
+                   user=_user(), confirmed_at=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+
+    # ------------------------------------------------------------------ end
+    def _stats_event(self, sink) -> None:
+        s = self.stats
+        rate = s["samples"] / s["read_s"] if s["read_s"] > 0 else float("nan")
+        sink.event("rig_stats", samples=s["samples"], sum_reads=s["sum_reads"], read_s=round(s["read_s"], 4),
+                   bytes=s["bytes"], samples_per_s_read=round(rate, 1) if math.isfinite(rate) else None)
+
+    def close(self) -> None:
+        if self.conn is None:
+            return
+        try:
+            if not self._safe_done:
+                self._command(Command.STOP, check=False)  # trials done: outputs to the safe state, IDLE
+        except Exception:
+            try:
+                self._wr(bHostSafe=True)
+            except Exception:
+                pass
+        finally:
+            try:
+                self.conn.close()
+            except Exception:
+                pass
+            self.conn = None
+
+
+class _NullSink:
+    def samples(self, *a, **k):
+        pass
+
+    def event(self, *a, **k):
+        pass
+
+
+def _unattended(flag: bool) -> bool:
+    return bool(flag) or bool(os.environ.get("CI")) or not (sys.stdin and sys.stdin.isatty())
+
+
+def _unattended_msg(step: OperatorStep) -> str:
+    return (f"this protocol needs a person at the rig ({step.message!r}); an unattended run (--yes, --quiet, CI "
+            f"or no terminal) cannot confirm it, so nothing was moved: run it at the rig without --yes")
+
+
+def _ask(message: str) -> bool:
+    import typer
+
+    return typer.confirm(f"\nOPERATOR, at the rig: {message}\nDone", default=False)
+
+
+def _user() -> str:
+    try:
+        return getpass.getuser()
+    except Exception:
+        return "?"
+
+
+def _state_name(v: int) -> str:
+    try:
+        return State(v).name
+    except ValueError:
+        return str(v)
+
+
+def _ads_state_name(v: int) -> str:
+    import pyads
+
+    names = {getattr(pyads, n): n[9:] for n in dir(pyads) if n.startswith("ADSSTATE_")}
+    return names.get(v, str(v))

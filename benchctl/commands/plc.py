@@ -1,0 +1,45 @@
+"""``benchctl emulate-plc``: the bench PLC's ADS contract on loopback, backed by the simulator."""
+from __future__ import annotations
+
+from typing import List, Optional
+
+import typer
+
+from benchctl.cli import app, err
+
+
+@app.command("emulate-plc")
+def emulate_plc(
+    port: int = typer.Option(48898, "--port", help="TCP port to serve ADS on (127.0.0.1 only; standard ADS: 48898)"),
+    ams_port: int = typer.Option(851, "--ams-port", help="AMS port of the emulated PLC runtime (rig.port)"),
+    speed: float = typer.Option(1.0, "--speed", help="pace of the 1 kHz PLC cycle relative to real time"),
+    fast: bool = typer.Option(False, "--fast", help="as fast as the simulator runs, with back-pressure on the log"),
+    record: Optional[str] = typer.Option(None, "--record", help="append every control write and safe-state change here (JSON lines)"),
+    fault: List[str] = typer.Option([], "--fault", help="testing: inject KIND[=ARG]@SECONDS of logged bench time "
+                                                       "(kill, freeze=S, error=CODE, stale, stop)"),
+):
+    """Serve the PLC contract (docs/plc-contract.md) over ADS on 127.0.0.1, backed by the simulator (Ctrl-C stops)."""
+    from benchctl.backends.plc_emulator import PlcEmulator, parse_fault
+
+    if not 1 <= port <= 65535:
+        err.print(f"--port {port}: must be 1-65535", markup=False)
+        raise typer.Exit(2)
+    if not fast and speed <= 0:
+        err.print(f"--speed {speed}: must be > 0 (or use --fast)", markup=False)
+        raise typer.Exit(2)
+    try:
+        faults = [parse_fault(f) for f in fault]
+    except ValueError as e:
+        err.print(f"--fault: {e}", markup=False)
+        raise typer.Exit(2)
+    try:
+        emu = PlcEmulator(port=port, ams_port=ams_port, speed=0.0 if fast else speed, record=record, faults=faults)
+    except OSError as e:
+        err.print(f"cannot serve on 127.0.0.1:{port}: {e}", markup=False)
+        raise typer.Exit(2)
+    pace = "as fast as possible" if fast else f"{speed:g}x real time"
+    err.print(f"emulated PLC on 127.0.0.1:{port} (AMS port {ams_port}), {pace}; Ctrl-C stops", markup=False)
+    try:
+        emu.serve_forever()
+    except KeyboardInterrupt:
+        pass

@@ -1,0 +1,87 @@
+"""ISO 6358 valve flow and the lumped tube (thesis §3.2.3; PHYSICS.md)."""
+import math
+
+import numpy as np
+import pytest
+
+from benchctl.plan import BenchSetup
+from benchctl.sim import Simulator
+from benchctl.sim import model as M
+from benchctl.sim.gas import P_ATM, RHO0, SPEED_OF_SOUND
+from benchctl.sim.tubes import delay_s, resistance_per_length
+from benchctl.sim.valves import DM3_S_BAR, iso6358_flow, proportional_opening
+
+C = 0.8 * DM3_S_BAR
+
+
+def test_choked_flow_is_C_p_rho0_and_independent_of_downstream_pressure():
+    p = 5e5
+    assert iso6358_flow(p, 1e5, C, 0.3) == pytest.approx(C * p * RHO0)
+    assert iso6358_flow(p, 1.4e5, C, 0.3) == pytest.approx(C * p * RHO0)
+
+
+def test_flow_is_continuous_and_reverses_sign_with_the_pressure_difference():
+    p = np.linspace(3e5, 7e5, 4001)
+    f = np.array([iso6358_flow(5e5, x, C, 0.3) for x in p])
+    assert f[0] > 0 > f[-1]
+    assert np.all(np.diff(f) < 0)  # more back-pressure, less flow, everywhere
+    # the laminar continuation meets the ISO curve at r = 0.999 without a step
+    r = 0.999
+    below = iso6358_flow(5e5, 5e5 * (r - 1e-9), C, 0.3)
+    above = iso6358_flow(5e5, 5e5 * (r + 1e-9), C, 0.3)
+    assert above == pytest.approx(below, rel=1e-5)
+    assert iso6358_flow(5e5, 5e5, C, 0.3) == 0.0
+    assert iso6358_flow(4e5, 5e5, C, 0.3) == pytest.approx(-iso6358_flow(5e5, 4e5, C, 0.3))
+
+
+def test_proportional_valve_is_closed_at_and_below_5V_and_fully_open_at_10V():
+    for u in (0.0, 3.0, 5.0):
+        assert proportional_opening(u, 0.1, 0.3, 0.6, 5.0) == 0.0
+    assert proportional_opening(10.0, 0.1, 0.3, 0.6, 5.0) == pytest.approx(1.0)
+    x = np.linspace(5.0, 10.0, 50)
+    g = np.array([proportional_opening(u, 0.1, 0.3, 0.6, 5.0) for u in x])
+    assert np.all(np.diff(g) > 0)
+
+
+def test_tube_resistance_is_laminar_32mu_over_D2_at_low_reynolds_and_grows_when_turbulent():
+    D = 2.5e-3
+    lam = resistance_per_length(1e-7, 1.2, D)
+    assert lam == pytest.approx(32 * 1.81e-5 / D**2)
+    assert resistance_per_length(1e-3, 5.0, D) > 2 * lam
+
+
+def _closed_bench(L=5.0):
+    s = BenchSetup(4e5 + P_ATM, L, L, L, 2.5e-3, 7.32e-3, 5.37e-3)
+    sim = Simulator(s, 1)
+    sim.reset(np.array([0.1]), P_ATM, np.array([0]))
+    return sim
+
+
+def test_a_closed_bench_conserves_its_air_mass_while_pressures_slosh():
+    # inlet valve energised for 30 ms (mass enters), then both vented and exhaust closed:
+    # from then on nothing leaves the bench, so the total mass must stay constant
+    sim = _closed_bench()
+    for _ in range(30):
+        sim.step(np.array([1]), np.array([5.0]))
+    for _ in range(5):  # the 3/2 valve takes 3 ms to close
+        sim.step(np.array([0]), np.array([5.0]))
+    m0 = sim.total_mass()[0]
+    for _ in range(200):
+        sim.step(np.array([0]), np.array([5.0]))
+    m1 = sim.total_mass()[0]
+    assert m1 == pytest.approx(m0, rel=1e-9)
+
+
+def test_far_end_of_a_5m_tube_responds_after_about_L_over_c():
+    sim = _closed_bench(5.0)
+    sim.X[0, M.S_STUCK] = 1.0
+    t_resp = None
+    p0 = sim.signals()["p_a"][0] if False else P_ATM
+    for k in range(60):
+        out = sim.step(np.array([1]), np.array([5.0]), phi_drive=np.array([0.1]))
+        if t_resp is None and out["p_a"][0] > p0 + 0.05e5:
+            t_resp = (k + 1) * 1e-3
+    assert t_resp is not None
+    assert t_resp == pytest.approx(delay_s(5.0), rel=0.25)
+    assert delay_s(5.0) == pytest.approx(5.0 / SPEED_OF_SOUND)
+    assert 5.0 / SPEED_OF_SOUND == pytest.approx(14.6e-3, rel=0.02)  # thesis §3.2.3

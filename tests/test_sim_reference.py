@@ -1,0 +1,66 @@
+"""The compiled kernel against the solve_ivp reference integration of the same equations.
+
+Tolerances, and why:
+
+* exhaust closed (5 V), vented start, the motor runs up as the inlet line fills
+  and is reversed after 150 ms (≈ 3500° travelled in 0.3 s, up to ~300 rad/s):
+  the kernel's fixed 50 µs step and its port-edge/stick events snapped to
+  sub-steps make a phase error that grows with distance — measured 7° of
+  3490° (0.2 %); asserted: 0.5 % of the distance travelled. Pressures: the
+  port nodes are small volumes switched at every port edge, so a small phase
+  error gives large instantaneous differences (measured max ≈ 11 % of supply,
+  RMS ≤ 2.1 %); asserted RMS ≤ 3 % of supply at the ports and ≤ 1.5 % at the
+  valve ends, and the final pressures within 10 %.
+* throttled exhaust (6 V): the kernel's linearly implicit flow limiter divides
+  every flow at a node by the *sum* of all orifice slopes at that node; the
+  idle inlet's vent orifice sits in its laminar region (slope ≈ 7e-7 kg/(s Pa)),
+  so the exhaust flow is cut by 1 + dt·aE·KE ≈ 4.7 at dt = 50 µs. The exhaust
+  line then drains several times too slowly (after 30 ms at 6 V: kernel 4.47 bar,
+  reference 3.82 bar). Marked xfail (strict) until the kernel limits each flow
+  by its own slope; with that change the kernel converges on the reference.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchctl.plan import BenchSetup
+from benchctl.sim import Simulator
+from benchctl.sim.gas import P_ATM
+from benchctl.sim.reference import ReferenceSimulator
+
+SETUP = BenchSetup(4.0e5 + P_ATM, 0.7, 0.7, 0.7, 2.5e-3, 7.32e-3, 5.37e-3)
+
+
+def _run(sim, dirs, us, p_init):
+    sim.reset(np.array([0.3]), p_init, np.array([1]))
+    out = [sim.step(np.array([dirs[i]]), np.array([us[i]])) for i in range(len(us))]
+    return {k: np.array([o[k][0] for o in out]) for k in out[0]}
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_kernel_matches_reference_exhaust_closed():
+    dirs = np.r_[np.ones(150), -np.ones(150)]
+    us = np.full(300, 5.0)
+    k = _run(Simulator(SETUP, 1), dirs, us, P_ATM)
+    r = _run(ReferenceSimulator(SETUP, 1), dirs, us, P_ATM)
+    travelled = np.abs(np.diff(r["phi_true"])).sum()
+    assert travelled > np.radians(1000)  # it really ran
+    dphi = np.abs(k["phi_true"] - r["phi_true"]).max()
+    assert dphi <= 0.005 * travelled, np.degrees(dphi)
+    ps = SETUP.p_supply_pa
+    for key, tol in (("p_a", 0.03), ("p_b", 0.03), ("p_exhaust", 0.03),
+                     ("p_a_valve", 0.015), ("p_b_valve", 0.015), ("p_exhaust_valve", 0.015)):
+        rms = np.sqrt(np.mean((k[key] - r[key]) ** 2)) / ps
+        assert rms <= tol, (key, rms)
+        assert abs(k[key][-1] - r[key][-1]) <= 0.10 * r[key][-1], key
+
+
+@pytest.mark.xfail(strict=True, reason="kernel flow limiter damps the exhaust flow (see module docstring)")
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_kernel_matches_reference_throttled_exhaust():
+    us = np.r_[np.full(20, 5.0), np.full(30, 6.0)]
+    dirs = np.ones(len(us))
+    k = _run(Simulator(SETUP, 1), dirs, us, SETUP.p_supply_pa)
+    r = _run(ReferenceSimulator(SETUP, 1), dirs, us, SETUP.p_supply_pa)
+    assert abs(k["p_exhaust"][-1] - r["p_exhaust"][-1]) <= 0.03 * SETUP.p_supply_pa
