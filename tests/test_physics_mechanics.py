@@ -43,11 +43,15 @@ def test_sliding_speed_settles_where_drive_equals_kinetic_plus_viscous_friction(
     m = sim.params.mechanics
     tk = 5.37e-3 + m.dry_friction_Nm
     T = tk + 8e-3
-    for _ in range(3000):  # vented, exhaust open: the chambers only pump air through
+    w, tp = [], []
+    for k in range(6000):  # vented, exhaust open: the chambers only pump air through
         out = sim.step(np.array([0]), np.array([10.0]), torque_ext=np.array([T]))
-    expected = (T - tk + out["torque_pneumatic"][0]) / m.viscous_Nm_s
-    assert out["omega"][0] > 0
-    assert out["omega"][0] == pytest.approx(expected, rel=0.05)
+        if k >= 5000:  # J/c < 1 s: steady after 5 s; average over the last second
+            w.append(out["omega"][0])
+            tp.append(out["torque_pneumatic"][0])
+    expected = (T - tk + np.mean(tp)) / m.viscous_Nm_s
+    assert np.mean(w) > 0
+    assert np.mean(w) == pytest.approx(expected, rel=0.05)
 
 
 def test_stall_torque_repeats_every_72_degrees():

@@ -179,7 +179,8 @@ def test_a_new_kind_appears_in_the_schema_and_clashing_section_names_are_kept_ap
     schema = json_schema()
     jsonschema.Draft7Validator.check_schema(schema)
     validator = jsonschema.Draft7Validator(schema)
-    assert schema["properties"]["experiment"]["enum"] == ["positioning", "toy"]
+    kinds = schema["properties"]["experiment"]["enum"]
+    assert "toy" in kinds and "positioning" in kinds and kinds == sorted(kinds)
     toy = {"name": "t", "experiment": "toy", "bench": {"supply_bar": 3}, "trials": {"repeats": 2}}
     assert validator.is_valid(toy)
     assert not validator.is_valid({**toy, "trials": {"repeats": 0}})

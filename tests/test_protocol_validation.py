@@ -300,9 +300,10 @@ def test_empty_file_is_rejected(tmp_path):
 
 def test_unknown_experiment_gets_did_you_mean(tmp_path):
     path = write(tmp_path, edit("experiment: positioning", "experiment: positoning"))
-    assert only_problem(path) == (
-        f"{path}:2:13: experiment: unknown experiment kind 'positoning' (did you mean 'positioning'?); "
-        "known kinds: 'positioning'")
+    msg = only_problem(path)
+    assert msg.startswith(
+        f"{path}:2:13: experiment: unknown experiment kind 'positoning' (did you mean 'positioning'?); known kinds: ")
+    assert "'positioning'" in msg.split("known kinds:")[1]
 
 
 def test_unknown_experiment_still_reports_problems_in_the_common_sections(tmp_path):

@@ -86,8 +86,8 @@ def test_report_html_escapes_text_from_the_run(tmp_path):
     folder = tmp_path / "run"
     folder.mkdir()
     man = _manifest(name="<script>alert('x')</script>")
-    man["protocol"]["experiment"] = "tube_fill"
-    (folder / "results.json").write_text(json.dumps({"experiment": "tube_fill", "note": "a < b & c"}))
+    man["protocol"]["experiment"] = "unregistered_kind"
+    (folder / "results.json").write_text(json.dumps({"experiment": "unregistered_kind", "note": "a < b & c"}))
     page = report.render([FakeRun(folder, man)], "html")
     assert "<script>alert" not in page
     assert "&lt;script&gt;alert" in page
@@ -153,10 +153,10 @@ def test_unknown_kind_gets_generic_section_with_every_scalar_and_figure(tmp_path
     fig, ax = figures.new_figure()
     ax.plot([0, 1], [0, 1])
     figures.save(fig, folder / "figures" / "fill.png")
-    results = {"experiment": "tube_fill", "fill_time_s": {"tube_0.7m": 0.12, "tube_5m": 1.9},
+    results = {"experiment": "unregistered_kind", "fill_time_s": {"tube_0.7m": 0.12, "tube_5m": 1.9},
                "acceptance": {"passed": True, "criteria": []}}
     (folder / "results.json").write_text(json.dumps(results))
-    man = {"protocol": {"name": "tube-fill", "experiment": "tube_fill"}, "status": "complete"}
+    man = {"protocol": {"name": "tube-fill", "experiment": "unregistered_kind"}, "status": "complete"}
     page = report.render([FakeRun(folder, man)], "html")
     assert "fill_time_s.tube_0.7m" in page and "1.9" in page
     assert page.count("data:image/png;base64,") == 1

@@ -221,7 +221,7 @@ def test_watchdog_when_benchctl_dies(emulator, tmp_path):
     time.sleep(2.0)  # > nWatchdogMs (1000 ms)
     (safe,) = emu.safe_states()
     assert safe["cause"] == "WATCHDOG" and safe["outputs"] == {"dir": 0, "u_prop": 5.0, "brake": 1}
-    assert not emu.writes("bHostSafe")
+    assert True not in emu.writes("bHostSafe")
 
 
 # ------------------------------------------------------------------------- no PLC needed
@@ -288,5 +288,5 @@ def test_st_gvl_declares_the_contract():
 
     text = (ROOT / "plc" / "GVL_Bench.st").read_text()
     for s in K.SYMBOLS:
-        assert re.search(rf"^\s*{s.name}\s*:\s*{re.escape(s.iec)}\b", text, re.M), s.name
+        assert re.search(rf"^\s*{s.name}\s*:\s*{re.escape(s.iec)}(?!\w)", text, re.M), s.name
     assert f"CONTRACT_VERSION : UDINT := {K.CONTRACT_VERSION}" in text

@@ -1,0 +1,105 @@
+"""Calibration: fit the thesis model to measured data, find the effect it lacks, add it, report before/after.
+
+Public API
+----------
+``calibrate(run, effects=None, write=True, log=None) -> dict``
+    ``run``: a run folder (path) or a ``RunData``-like object. ``effects``: the
+    candidate effect names (default: every library effect that applies to the
+    data). Returns the JSON document of ``benchctl calibrate --format json``; with
+    ``write`` the run folder gets ``calibration.json`` and ``calibration/``.
+``CalibrationDataError``
+    Raised for data that cannot be calibrated (message says what is missing).
+
+Modules: :mod:`.data` (preparation and checks), :mod:`.mechanics` (eq. 3.15 on
+mechanics-only data), :mod:`.bench` (full-bench replay fit), :mod:`.residuals`
+(diagnostics incl. Billings & Voon), :mod:`.rounds` (candidates, BIC ranking,
+round loop), :mod:`.report` (JSON, figures, report section), :mod:`.synth`
+(synthetic runs with one effect on, for tests and the benchmark).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from analysis.calibration.data import CalibrationDataError, prepare
+
+__all__ = ["calibrate", "CalibrationDataError", "known_effects"]
+
+
+def known_effects() -> list[str]:
+    from benchctl.sim.effects import EFFECTS
+
+    return list(EFFECTS)
+
+
+def _problem(prep):
+    if prep.kind == "mechanics":
+        from analysis.calibration.mechanics import MechanicsProblem
+
+        return MechanicsProblem(prep)
+    from analysis.calibration.bench import BenchProblem
+
+    return BenchProblem(prep)
+
+
+def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=None, kind: str | None = None) -> dict:
+    from analysis.calibration import report, residuals, rounds
+
+    if isinstance(run, (str, Path)):
+        from analysis.runs import load_run
+
+        run = load_run(Path(run))
+    if effects is not None:
+        unknown = [e for e in effects if e not in known_effects()]
+        if unknown:
+            import difflib
+
+            hints = [f"{u} (did you mean {difflib.get_close_matches(u, known_effects(), 1)[0]}?)"
+                     if difflib.get_close_matches(u, known_effects(), 1) else u for u in unknown]
+            raise CalibrationDataError(f"unknown effect(s): {', '.join(hints)}; known: {', '.join(known_effects())}")
+    prep = prepare(run, kind)
+    problem = _problem(prep)
+    res = rounds.run_rounds(problem, effects, log=log)
+    sc = res["scorer"]
+
+    def summary(fr):
+        return {"params": fr["params"], "effects": fr["effect_params"], "validation_error": rounds.error_summary(fr)}
+
+    rounds_out = []
+    for rd in res["rounds"]:
+        rounds_out.append({"round": rd["round"], "base": rd["base"], "added": rd["added"], "candidates": [
+            {"effect": c["effect"], "params": c["fit"]["effect_params"], "model_params": c["fit"]["params"],
+             "validation_error": rounds.error_summary(c["fit"]), "score": c["score"],
+             "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
+             "significant": c["significant"]} for c in rd["candidates"]]})
+    diag = []
+    if rounds_out:
+        diag = [{"effect": c["effect"], "params": c["params"].get(c["effect"], {}), "validation_error": c["validation_error"],
+                 "score": c["score"], "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
+                 "significant": c["significant"]} for c in rounds_out[0]["candidates"]]
+    imp = 100.0 * (1.0 - sc.combined_rms(res["final"]) / sc.combined_rms(res["nominal"]))
+    out = {
+        "kind": prep.kind,
+        "formulation": problem.formulation,
+        "notes": prep.notes + list(getattr(problem, "notes", [])),
+        "nominal": summary(res["nominal"]) | {"score": res["nominal_score"]},
+        "diagnosis": diag,
+        "added": res["added"],
+        "verdict": ("added " + ", ".join(res["added"])) if res["added"] else "no significant deficiency",
+        "final": summary(res["final"]),
+        "improvement_pct": imp,
+        "rounds": rounds_out,
+        "not_applicable": res["skipped"],
+        "residual_tests": {
+            "nominal": residuals.diagnose(res["nominal"]["resid_val_full"][problem.outputs[0]], problem.regressors(res["nominal"])),
+            "final": residuals.diagnose(res["final"]["resid_val_full"][problem.outputs[0]], problem.regressors(res["final"])),
+        },
+        "scoring": {"criterion": "BIC on the validation part with N_eff = N / correlation time",
+                    "correlation_time_samples": sc.tau, "delta_min": rounds.DELTA_MIN,
+                    "min_improvement_pct": rounds.MIN_IMPROVEMENT_PCT},
+        "units": {"rms": {"phi": "rad", "omega": "rad/s", "p_a": "Pa", "p_b": "Pa", "p_exhaust": "Pa"},
+                  "params": "SI (J kg m2, c N m s, f N m); effect parameters as in benchctl.sim.effects"},
+    }
+    run_dir = Path(getattr(run, "path", "."))
+    if write and (run_dir / "manifest.json").exists() or (write and (run_dir / "run.mcap").exists()):
+        out["files"] = [str(p) for p in report.write_outputs(run_dir, out, problem, res)]
+    return out

@@ -119,18 +119,23 @@ class FitParam:
     lo: float
     hi: float
     typ: float
+    step: float = 0.0
+    """Finite-difference step (0: 1 % of ``typ``). Levels that set a break-away get steps of a few
+    tenths of a mN m: the stick/slip switch happens on the 1 ms grid, so the residual is piecewise
+    constant in them at smaller steps."""
 
 
-NOMINAL = (FitParam("J", 1e-7, 1e-3, 1e-5), FitParam("c", 0.0, 1e-2, 1e-5), FitParam("f", 0.0, 0.05, 1e-3))
+NOMINAL = (FitParam("J", 1e-7, 1e-3, 1e-5), FitParam("c", 0.0, 1e-2, 1e-5), FitParam("f", 0.0, 0.05, 1e-3, 2e-4))
 
 #: mechanical effects on mechanics-only data: fitted parameters (report name = library parameter)
 MECH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
-    "torque_offset": (FitParam("torque_Nm", -0.05, 0.05, 1e-3),),
+    "torque_offset": (FitParam("torque_Nm", -0.05, 0.05, 1e-3, 2e-4),),
     # the kinetic level of extra dry friction is the same term as f (not separable): fit the static excess
-    "coulomb_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3),),
-    "stribeck_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3), FitParam("stribeck_speed_rad_s", 0.05, 200.0, 5.0)),
-    "torque_ripple": (FitParam("sin_Nm", -0.05, 0.05, 1e-3), FitParam("cos_Nm", -0.05, 0.05, 1e-3)),
-    "backlash": (FitParam("gap_deg", 0.0, 20.0, 0.5),),
+    "coulomb_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),),
+    "stribeck_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),
+                          FitParam("stribeck_speed_rad_s", 0.05, 200.0, 5.0, 0.2)),
+    "torque_ripple": (FitParam("sin_Nm", -0.05, 0.05, 1e-3, 1e-4), FitParam("cos_Nm", -0.05, 0.05, 1e-3, 1e-4)),
+    "backlash": (FitParam("gap_deg", 0.0, 20.0, 0.5, 0.1),),
 }
 #: effects that are the same term as a nominal parameter on this kind of data
 MECH_ABSORBED = {"viscous_friction": "c"}
@@ -147,7 +152,7 @@ def nominal_values() -> np.ndarray:
 
 
 def effect_guess(name: str) -> list[float]:
-    return {"stribeck_friction": [2e-3, 5.0], "backlash": [0.5]}.get(
+    return {"stribeck_friction": [2e-3, 5.0], "coulomb_friction": [1e-3], "backlash": [0.5]}.get(
         name, [0.0] * len(MECH_EFFECTS[name]))
 
 
@@ -221,26 +226,46 @@ class Windows:
 
 
 def make_windows(phi: np.ndarray, seg_bounds: list[tuple[int, int]], q: float, window_ms: int = 250,
-                 rest_ms: int = 40) -> Windows:
-    """Cut segments [a, b) into shooting windows; a window starts at rest if the encoder was still
-    over the previous ``rest_ms`` samples (and the next few)."""
+                 rest_ms: int = 40, max_ms: int = 1500) -> Windows:
+    """Cut segments [a, b) into shooting windows of at least ``window_ms``.
+
+    A window ends (and the next starts) preferably where the shaft is at rest —
+    the encoder still over the previous ``rest_ms`` samples — so that the next
+    window's initial state is known exactly (at rest, stuck); if no rest comes
+    within ``max_ms`` the window is cut anyway and the next one starts in motion
+    with a fitted initial speed.
+    """
     st, ln, w0, sd, rest, og = [], [], [], [], [], []
     dphi = np.diff(phi, prepend=phi[0])
+    moving = dphi != 0
+    # still[k]: no encoder change in (k - rest_ms, k + 2]
+    cm = np.concatenate([[0], np.cumsum(moving)])
     for a, b in seg_bounds:
+        idx = np.arange(a, b)
+        lo = np.maximum(a, idx - rest_ms + 1)
+        hi = np.minimum(b, idx + 3)
+        still = (cm[hi] - cm[lo + 1] == 0) & (idx - a >= rest_ms)
+        still[0] = not moving[a + 1:a + rest_ms].any()
         s = a
+        last_dir = 0.0
         while s < b - 20:
-            L = min(window_ms, b - 1 - s)
+            at_rest = bool(still[s - a])
+            e = s + window_ms
+            if e >= b - 20:
+                e = b - 1
+            else:
+                cand = np.nonzero(still[e - a:min(b - a, s - a + max_ms)])[0]
+                e = e + int(cand[0]) if len(cand) else min(s + window_ms, b - 1)
+            L = e - s
             if L < 20:
                 break
-            lo = max(a, s - rest_ms)
-            still = (s - lo >= rest_ms and np.all(phi[lo:s + 3] == phi[s])) or (s == a and np.all(phi[a:a + rest_ms] == phi[a]))
-            moves = np.nonzero(dphi[a:s + 1])[0]
-            sdir = float(np.sign(dphi[a + moves[-1]])) if len(moves) else 0.0
+            mv = np.nonzero(dphi[a:s + 1])[0]
+            sdir = float(np.sign(dphi[a + mv[-1]])) if len(mv) else 0.0
             k0, k1 = max(a, s - 10), min(b - 1, s + 10)
             om = (phi[k1] - phi[k0]) / ((k1 - k0) * 1e-3) if k1 > k0 else 0.0
             st.append(s); ln.append(L); w0.append(phi[s] + 0.5 * q); sd.append(sdir)
-            rest.append(bool(still)); og.append(0.0 if still else om)
-            s += L
+            rest.append(at_rest); og.append(0.0 if at_rest else om)
+            s = e
     return Windows(np.array(st, np.int64), np.array(ln, np.int64), np.array(w0), np.array(sd),
                    np.array(rest, bool), np.array(og))
 
@@ -299,6 +324,7 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
     p = len(specs)
     lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
     typ = np.array([s.typ for s in specs])
+    fd = np.array([s.step or 1e-2 * s.typ for s in specs])
     if theta0 is None:
         theta0 = np.concatenate([nominal_values(), [g for e in effects for g in effect_guess(e)]])
     theta0 = np.clip(theta0, lo + 1e-12 * typ, hi)
@@ -319,7 +345,7 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
         th = z[:p]
         om = np.zeros(win.n)
         om[free] = z[p:]
-        h = 1e-2 * typ
+        h = fd
         ths = [th]
         if with_jac:
             for i in range(p):
@@ -358,17 +384,20 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
             ok = np.nonzero(cols >= 0)[0]
             ri = np.concatenate([ri, ok]); ci = np.concatenate([ci, p + cols[ok]])
             vals.append(d[ok])
+        if not len(free):
+            return dense
         return sparse.csr_matrix((np.concatenate(vals), (ri, ci)), shape=(nr, len(z)))
 
     res = least_squares(fun, z0, jac=jac, bounds=(z_lo, z_hi), x_scale=zs, max_nfev=max_nfev,
-                        method="trf", tr_solver="lsmr", xtol=1e-6, ftol=1e-8)
+                        method="trf", tr_solver="lsmr" if len(free) else "exact", xtol=1e-6, ftol=1e-8)
     z = res.x
     Jm = jac(z)
     r = fun(z)
     dof = max(1, len(r) - len(z))
     s2 = float(r @ r) / dof
     try:
-        JtJ = (Jm.T @ Jm).toarray()
+        JtJ = Jm.T @ Jm
+        JtJ = JtJ.toarray() if sparse.issparse(JtJ) else JtJ
         cov = np.linalg.pinv(JtJ) * s2
         se = np.sqrt(np.clip(np.diag(cov)[:p], 0, None))
     except np.linalg.LinAlgError:
@@ -416,8 +445,8 @@ def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple
 
 
 # ------------------------------------------------------------------ adapter for the round loop
-FORMULATION = ("multiple shooting: windows of {w} ms re-initialised from the measured angle; a window that "
-               "starts at rest starts stuck (true-stick Karnopp model, so stick phases are predicted as stick), "
+FORMULATION = ("multiple shooting: windows of at least {w} ms, cut where the shaft is at rest, re-initialised "
+               "from the measured angle; a window that starts at rest starts stuck (true-stick Karnopp model, so stick phases are predicted as stick), "
                "one that starts in motion gets its initial speed as a nuisance parameter; "
                "estimation on the first {e:.0%} of the record, validation on the rest")
 

@@ -41,27 +41,36 @@ class SynthRun:
 
 
 def mechanics_torque(seed: int, duration_s: float = 30.0, level_Nm=(9e-3, 25e-3), rest_Nm=3e-3) -> np.ndarray:
-    """Drive-torque pulses (15-33 ms, random sign and level above break-away) separated by rests below it (stick)."""
+    """Drive-torque pulses (15-33 ms) and slow ramps (0.15-0.4 s) through break-away, random sign and level, separated by rests below break-away (stick)."""
     rng = np.random.default_rng(seed)
     n = int(duration_s * 1000)
     T = np.zeros(n)
+    ramp = np.zeros(n, bool)
     k = 200
     while k < n:
         level = rng.uniform(*level_Nm)
-        L = int(rng.integers(15, max(20, int(0.3e-3 / level * 1000))))  # impulse <= 0.3 mN m s
-        T[k:k + L] = rng.choice([-1, 1]) * level
+        sgn = rng.choice([-1, 1])
+        if rng.random() < 0.4:
+            # slow ramp through break-away: the shaft starts where |T| passes the static level
+            L = int(rng.integers(150, 400))
+            T[k:k + L] = sgn * np.linspace(0.0, level, L)
+            ramp[k:k + L] = True
+        else:
+            L = int(rng.integers(15, max(20, int(0.3e-3 / level * 1000))))  # impulse <= 0.3 mN m s
+            T[k:k + L] = sgn * level
         k += L
         R = int(rng.integers(150, 400))
         T[k:k + R] = rng.uniform(-rest_Nm, rest_Nm)
         k += R
-    return T
+    return T, ramp
 
 
 def bench_config(kind: str, effects: dict | None = None, **kw) -> BenchConfig:
     return BenchConfig(supply_bar=kw.pop("supply_bar", 4.0), effects=effects or {}, **kw)
 
 
-def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: int = 20) -> np.ndarray:
+def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: int = 20,
+                  ramp: np.ndarray | None = None, release_rad: float = 0.05) -> np.ndarray:
     """Encoder record of the shaft driven by ``T`` (1 ms ZOH): the simulator's shaft model
     (:func:`benchctl.sim.friction.karnopp_step`, 50 µs sub-steps) with the effects applied exactly as
     the compiled kernel applies them (``benchctl.sim.model._substep`` / ``_advance_one``)."""
@@ -92,8 +101,16 @@ def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: in
     phi, wheel, omega, stuck = phi0, phi0, 0.0, True
     out = np.empty(len(T))
     cpr = params.sensors.encoder_counts_per_rev
+    T = np.array(T, float)
+    ramp_start = None
     for k in range(len(T)):
         out[k] = quantise_angle(wheel, cpr)
+        if ramp is not None and ramp[k]:
+            # the drive ramps until the shaft has broken away, then releases (a friction test)
+            if ramp_start is None or not ramp[k - 1]:
+                ramp_start = phi
+            if abs(phi - ramp_start) > release_rad:
+                T[k] = 0.0
         for _ in range(nsub):
             Td = T[k] + off + (rip_a * np.sin(5 * phi + rip_ph) if rip_a else 0.0)
             Tk = Tk0 + (dstr * np.exp(-(omega / vs) ** 2) if vs > 0 else 0.0)
@@ -103,7 +120,7 @@ def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: in
             wheel = min(max(wheel, phi - 0.5 * gap), phi + 0.5 * gap)
         else:
             wheel = phi
-    return out
+    return out, T
 
 
 def mechanics_run(effects: dict | None = None, seed: int = 1, duration_s: float = 30.0,
@@ -117,11 +134,11 @@ def mechanics_run(effects: dict | None = None, seed: int = 1, duration_s: float 
     cfg = bench_config("mechanics", effects, **kw)
     setup = cfg.to_setup()
     params = SimParams()
-    T = mechanics_torque(seed, duration_s)
+    T, ramp = mechanics_torque(seed, duration_s)
     n = len(T)
     rng = np.random.default_rng(seed + 1000)
     phi0 = rng.uniform(0, 2 * np.pi)
-    phi = _shaft_record(T, setup, params, phi0)
+    phi, T = _shaft_record(T, setup, params, phi0, ramp=ramp)
     sens = params.sensors
     sig = sens.torque_noise_Nm if torque_noise_Nm is None else torque_noise_Nm
     noise = rng.normal(0, sens.pressure_noise_pa, (3, n))

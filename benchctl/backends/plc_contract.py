@@ -200,6 +200,7 @@ SYMBOLS: tuple[Sym, ...] = (
     Sym("fPidKd", "LREAL", _W, "V s/deg", "kd_V_s_per_deg"),
     Sym("fPidDFilterHz", "LREAL", _W, "Hz", "derivative_filter_hz", 50.0),
     Sym("fPidILimitV", "LREAL", _W, "V", "integral_limit_V", 1.0),
+    Sym("fPidIZoneDeg", "LREAL", _W, "deg", "integral_zone_deg (integrator cleared while |error| >= this)", 1e9),
     Sym("fPidUOpenV", "LREAL", _W, "V", "u_open_V"),
     Sym("fPidUMaxV", "LREAL", _W, "V", "u_max_V", 10.0),
     Sym("fPidHystDeg", "LREAL", _W, "deg", "hysteresis_deg", 0.1),

@@ -21,9 +21,12 @@ time. Between trials (IDLE, HOLD, FAULT) the simulated plant is frozen, so the
 host's latency does not change the physics.
 
 Departures from the real PLC, all documented in the contract: venting at a
-random start is instantaneous (``Simulator.reset`` at atmospheric pressure);
-the emulator ignores ``fSupplyBar`` except for its limit check and builds the
-plant from ``sSetupJson``.
+random start is instantaneous (``Simulator.reset`` at atmospheric pressure) and
+priming runs in one go with :func:`benchctl.backends.sim.prime` (the simulator
+backend's own priming, so both backends start trials from the same state) while
+ADS keeps answering; the emulator ignores ``fSupplyBar`` except for its limit
+check and builds the plant from ``sSetupJson``; it fills the valve-end pressure
+columns, which the bench has no sensors for (NaN on the rig).
 
 Fault injection (for tests): ``faults`` entries ``(kind, at_s, arg)`` fire once
 when ``at_s`` bench seconds have been logged: ``kill`` (SIGKILL itself),
@@ -38,7 +41,6 @@ import json
 import os
 import select
 import signal
-import socket
 import struct
 import threading
 import time
@@ -428,7 +430,8 @@ class PlcEmulator:
                 raise ValueError(f"supply {bar} bar")
             cfg = PidConfig(kp_V_per_deg=self.get("fPidKp"), ki_V_per_deg_s=self.get("fPidKi"),
                             kd_V_s_per_deg=self.get("fPidKd"), derivative_filter_hz=self.get("fPidDFilterHz"),
-                            integral_limit_V=self.get("fPidILimitV"), u_open_V=self.get("fPidUOpenV"),
+                            integral_limit_V=self.get("fPidILimitV"),
+                            integral_zone_deg=self.get("fPidIZoneDeg"), u_open_V=self.get("fPidUOpenV"),
                             u_max_V=self.get("fPidUMaxV"), hysteresis_deg=self.get("fPidHystDeg"),
                             deadband_deg=self.get("fPidDeadbandDeg"))
         except Exception as e:

@@ -245,7 +245,8 @@ class RigBackend:
     def _command(self, cmd: Command, check: bool = True) -> dict:
         self._seq = (self._seq + 1) & 0xFFFFFFFF or 1
         self._wr(nCommand=int(cmd), nCommandSeq=self._seq)
-        t_end = time.monotonic() + max(2.0, 4 * self.cfg["timeout_s"])
+        wait_s = max(2.0, 4 * self.cfg["timeout_s"])
+        t_end = time.monotonic() + wait_s
         while True:
             st = self._poll(check=False)
             if st["nCommandAck"] == self._seq:
@@ -255,7 +256,7 @@ class RigBackend:
                     raise _Fault(K.error_text(st["nError"]))
                 return st
             if time.monotonic() > t_end:
-                raise _Fault(f"PLC did not acknowledge {cmd.name} within {t_end - time.monotonic() + max(2.0, 4 * self.cfg['timeout_s']):.1f} s")
+                raise _Fault(f"PLC did not acknowledge {cmd.name} within {wait_s:.1f} s")
             time.sleep(0.002)
 
     # ------------------------------------------------------------------ safe state and guarding
@@ -354,7 +355,8 @@ class RigBackend:
         check_setup(setup)
         self._wr(fSupplyBar=(setup.p_supply_pa - P_ATM_PA) / 1e5, sSetupJson=json.dumps(dataclasses.asdict(setup)),
                  fPidKp=pid.kp_V_per_deg, fPidKi=pid.ki_V_per_deg_s, fPidKd=pid.kd_V_s_per_deg,
-                 fPidDFilterHz=pid.derivative_filter_hz, fPidILimitV=pid.integral_limit_V, fPidUOpenV=pid.u_open_V,
+                 fPidDFilterHz=pid.derivative_filter_hz, fPidILimitV=pid.integral_limit_V,
+                 fPidIZoneDeg=pid.integral_zone_deg, fPidUOpenV=pid.u_open_V,
                  fPidUMaxV=pid.u_max_V, fPidHystDeg=pid.hysteresis_deg, fPidDeadbandDeg=pid.deadband_deg)
         self._command(Command.CONFIGURE)
 

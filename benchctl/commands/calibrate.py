@@ -1,0 +1,79 @@
+"""``benchctl calibrate RUN``: fit the thesis model, find the effect it lacks, add it, report before/after."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.table import Table
+
+from benchctl.cli import RUNS_ROOT, _bad_input, _resolve, app, console, err
+
+
+@app.command()
+def calibrate(
+    run: str = typer.Argument("latest", help="run folder, run id or 'latest'"),
+    effects: Optional[str] = typer.Option(None, "--effects", help="candidate effects, comma-separated (default: all that apply)"),
+    fmt: str = typer.Option("table", "--format", help="table | json"),
+    runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
+):
+    """Calibrate the model to a run: nominal fit, residual diagnosis, effects ranked by BIC, before/after.
+
+    Writes calibration.json and calibration/ (residual plots, candidates.csv) into the run folder.
+    Exit 2 for data that cannot be calibrated (the message says what is missing).
+    """
+    if fmt not in ("table", "json"):
+        raise _bad_input(f"--format {fmt}: choose table or json")
+    d = _resolve(run, runs)
+    from analysis.calibration import CalibrationDataError, calibrate as _cal
+
+    names = [e.strip() for e in effects.split(",") if e.strip()] if effects else None
+    try:
+        from analysis.runs import load_run
+
+        data = load_run(d)
+        log = None if fmt == "json" else (lambda m: err.print(f"[dim]{m}[/dim]"))
+        result = _cal(data, names, log=log)
+    except CalibrationDataError as e:
+        raise _bad_input(f"{d.name}: {e}")
+    if fmt == "json":
+        from analysis import stats
+
+        sys.stdout.write(json.dumps(stats.json_safe(result), indent=2, allow_nan=False) + "\n")
+        return
+    from analysis.calibration.report import fmt_param
+
+    console.print(f"[bold]{d.name}[/bold]: {result['kind']} data; {result['formulation']}")
+    for n in result["notes"]:
+        console.print(f"note: {n}", markup=False)
+    t = Table(title="parameters")
+    for c in ("parameter", "nominal model", "final model"):
+        t.add_column(c)
+    for k in result["nominal"]["params"]:
+        t.add_row(k, fmt_param(result["nominal"]["params"][k]), fmt_param(result["final"]["params"][k]))
+    for e, ps in result["final"]["effects"].items():
+        for k, v in ps.items():
+            t.add_row(f"{e}.{k}", "-", fmt_param(v))
+    console.print(t)
+    t = Table(title="candidates (round 1, ranked by BIC on the validation part)")
+    for c in ("rank", "effect", "ΔBIC", "error drop %", "significant"):
+        t.add_column(c)
+    for i, c in enumerate(result["diagnosis"]):
+        t.add_row(str(i + 1), c["effect"], f"{c['delta_score']:.1f}", f"{c['improvement_pct']:.1f}",
+                  "yes" if c["significant"] else "no")
+    console.print(t)
+    t = Table(title="validation error")
+    for c in ("output", "RMS before", "RMS after", "fit % before", "fit % after"):
+        t.add_column(c)
+    for o, v in result["nominal"]["validation_error"]["rms"].items():
+        after = result["final"]["validation_error"]
+        conv = math.degrees(1) if o == "phi" else 1.0
+        unit = "°" if o == "phi" else ("rad/s" if o == "omega" else "Pa")
+        t.add_row(o, f"{v * conv:.4g} {unit}", f"{after['rms'][o] * conv:.4g} {unit}",
+                  f"{result['nominal']['validation_error']['fit_pct'][o]:.1f}", f"{after['fit_pct'][o]:.1f}")
+    console.print(t)
+    verdict = ("added: " + ", ".join(result["added"])) if result["added"] else "no significant deficiency: nothing added"
+    console.print(f"result: {verdict}; improvement {result['improvement_pct']:.1f} %", markup=False)

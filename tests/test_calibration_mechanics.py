@@ -1,0 +1,50 @@
+"""Calibration on mechanics-only data (drive torque in, angle out): every mechanical effect of the
+library is found first and lowers the validation error; clean data gets nothing added."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.calibration import calibrate, synth
+
+MECH = ["torque_offset", "coulomb_friction", "stribeck_friction", "torque_ripple", "backlash"]
+
+
+def _cal(effects, seed=3, **kw):
+    return calibrate(synth.mechanics_run(effects, seed=seed, **kw), write=False)
+
+
+def _rms(r, part):
+    return r[part]["validation_error"]["rms"]["phi"]
+
+
+@pytest.mark.parametrize("effect", MECH)
+def test_effect_is_named_first_and_error_drops(effect):
+    r = _cal({effect: {}})
+    assert r["diagnosis"][0]["effect"] == effect
+    assert r["added"][0] == effect
+    assert _rms(r, "final") < 0.7 * _rms(r, "nominal")
+    assert r["improvement_pct"] > 30
+
+
+def test_clean_data_adds_nothing():
+    r = _cal({})
+    assert r["added"] == []
+    assert r["verdict"] == "no significant deficiency"
+    p = r["final"]["params"]
+    assert p["J"]["value"] == pytest.approx(9.6e-6, rel=0.05)
+    assert p["f"]["value"] == pytest.approx(1e-3, abs=3e-4)
+    assert set(p) == {"J", "c", "f"}
+
+
+def test_two_effects_at_once():
+    r = _cal({"torque_offset": {}, "torque_ripple": {}})
+    assert set(r["added"][:2]) == {"torque_offset", "torque_ripple"}
+    off = r["final"]["effects"]["torque_offset"]["torque_Nm"]["value"]
+    assert off == pytest.approx(2e-3, rel=0.15)
+
+
+def test_effect_below_the_noise_floor_is_not_claimed():
+    # a 0.05 mN m offset is half the load-cell noise (0.1 mN m): nothing significant
+    r = _cal({"torque_offset": {"torque_Nm": 5e-5}})
+    assert r["added"] == []
