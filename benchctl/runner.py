@@ -89,6 +89,9 @@ def execute(
     sink = _RecorderSink(rec)
     try:
         with _sigterm_as_interrupt():
+            check = getattr(bk, "check_plan", None)
+            if check is not None:  # e.g. the rig refuses operator steps when unattended, before anything moves
+                check(plan, unattended=unattended)
             bk.configure(plan.setup)
             sink.event("run_start", experiment=plan.experiment, backend=bk.name)
             for step in plan.steps:

@@ -498,6 +498,14 @@ class MechanicsProblem:
             theta0 = np.concatenate([start["theta"][:3 + sum(len(MECH_EFFECTS[e]) for e in start["effects"])],
                                      [g for e in effects[len(start["effects"]):] for g in effect_guess(e)]])
         f = fit(self.md, tuple(effects), theta0)
+        if "stribeck_friction" in effects[len(start["effects"]) if start else 0:]:
+            # the Stribeck speed makes the cost multi-modal: try a slow and a fast start as well
+            j = 3 + sum(len(MECH_EFFECTS[e]) for e in effects[:effects.index("stribeck_friction")])
+            for vs in (1.0, 20.0):
+                t0 = f.theta.copy(); t0[j + 1] = vs
+                g = fit(self.md, tuple(effects), t0)
+                if g.cost < f.cost:
+                    f = g
         th, se = f.theta, f.se
         params = {"J": {"value": th[0], "se": se[0], "unit": "kg m2"},
                   "c": {"value": th[1], "se": se[1], "unit": "N m s"},

@@ -89,6 +89,7 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         if not rows:
             break
         rows.sort(key=lambda x: x["score"])
+        rows = _prefer_nested(rows, sc)
         best = rows[0]
         sig = best["delta_score"] < -DELTA_MIN and best["improvement_pct"] >= MIN_IMPROVEMENT_PCT
         for x in rows:
@@ -101,3 +102,23 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         s_cur = best["score"]
     return {"nominal": nominal, "final": current, "added": added, "rounds": rounds, "scorer": sc,
             "skipped": skipped, "nominal_score": sc.score(nominal)}
+
+
+#: (general, special case, test on the general fit that says the data cannot tell them apart)
+NESTED = [("stribeck_friction", "coulomb_friction",
+           lambda p: (p.get("stribeck_speed_rad_s") or {}).get("value", 1e9) < 1.0)]
+
+
+def _prefer_nested(rows: list[dict], sc) -> list[dict]:
+    """Coulomb friction is Stribeck friction with v_s → 0. When the best Stribeck fit has v_s below
+    1 rad/s (a jump, at the speed resolution of the encoder) and the Coulomb candidate scores within
+    one parameter's penalty of it, the simpler Coulomb model is ranked first."""
+    names = [r["effect"] for r in rows]
+    for big, small, same in NESTED:
+        if names and names[0] == big and small in names:
+            b = rows[0]; s = rows[names.index(small)]
+            pen = math.log(sum(sc.n_eff(o, len(e)) for o, e in b["fit"]["resid_val"].items()))
+            if same(b["fit"]["effect_params"].get(big, {})) and s["score"] - b["score"] < 2 * pen:
+                rows.remove(s)
+                rows.insert(0, s)
+    return rows
