@@ -359,6 +359,7 @@ def _run_body(view: RunView, fmt: str, base_dir: Path | None) -> str:
         out.append(ctx.paragraph(f"No results: {view.results_error}.", css="missing"))
         for p in view.figures:
             out.append(ctx.figure(p.name))
+        out.append(_calibration_section(ctx))
         return "".join(out)
 
     out.append(ctx.heading("Key figures", 3))
@@ -371,7 +372,19 @@ def _run_body(view: RunView, fmt: str, base_dir: Path | None) -> str:
         out.append(ctx.paragraph(f"(section renderer for {view.kind!r} failed: {type(exc).__name__}: {exc}; "
                                  "showing the generic section)", css="missing"))
         out.append(generic_section(ctx))
+    out.append(_calibration_section(ctx))
     return "".join(out)
+
+
+def _calibration_section(ctx: SectionContext) -> str:
+    """The calibration section of a run folder holding calibration.json (``benchctl calibrate``)."""
+    if not (Path(ctx.run.path) / "calibration.json").is_file():
+        return ""
+    try:
+        from analysis.calibration.report import render_section
+        return render_section(ctx)
+    except Exception as exc:  # never lose the report
+        return ctx.paragraph(f"(calibration section failed: {type(exc).__name__}: {exc})", css="missing")
 
 
 def _verdict(ctx: SectionContext) -> str:

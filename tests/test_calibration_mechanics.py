@@ -45,6 +45,7 @@ def test_two_effects_at_once():
 
 
 def test_effect_below_the_noise_floor_is_not_claimed():
-    # a 0.05 mN m offset is half the load-cell noise (0.1 mN m): nothing significant
-    r = _cal({"torque_offset": {"torque_Nm": 5e-5}})
+    # 0.01 mN m (0.5 % of the default 2 mN m; a tenth of the load-cell noise): not claimed.
+    # Detection starts between 0.025 and 0.05 mN m (docs/calibration.md).
+    r = _cal({"torque_offset": {"torque_Nm": 1e-5}})
     assert r["added"] == []

@@ -53,7 +53,7 @@ def mechanics_torque(seed: int, duration_s: float = 30.0, level_Nm=(9e-3, 25e-3)
         if rng.random() < 0.4:
             # slow ramp through break-away: the shaft starts where |T| passes the static level
             L = int(rng.integers(150, 400))
-            T[k:k + L] = sgn * np.linspace(0.0, level, L)
+            T[k:k + L] = (sgn * np.linspace(0.0, level, L))[:len(T[k:k + L])]
             ramp[k:k + L] = True
         else:
             L = int(rng.integers(15, max(20, int(0.3e-3 / level * 1000))))  # impulse <= 0.3 mN m s

@@ -284,12 +284,14 @@ class SimBackend:
                     deliver(idx, s, float(s["t"][0]))
             return
         ex = make_executor(self.executor, min(self.workers, len(batches)))
+        args = [(self.setup, dict(step.controller), b, self.params, self.chunk_ms) for b in batches]
+        results = ex.map(_batch_worker, args)
         try:  # workers return samples; this process alone writes them
-            args = [(self.setup, dict(step.controller), b, self.params, self.chunk_ms) for b in batches]
-            for _pos, chunks in ex.map(_batch_worker, args):
+            for _pos, chunks in results:
                 for idx, s in chunks:
                     deliver(idx, s, float(s["t"][0]))
-        finally:
+        finally:  # on Ctrl-C / a fault: cancel what has not finished
+            results.close()
             ex.close()
 
     # ---------------------------------------------------------------- open loop

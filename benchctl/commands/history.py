@@ -26,7 +26,8 @@ def history(
         raise typer.Exit(2)
     rows = _history(runs, protocol, metric)
     t = Table(title=f"{metric} — {protocol or 'all protocols'} ({len(rows)} runs)")
-    for c in ("run", "protocol", "status", metric, "95 % CI"):
+    t.add_column("run", no_wrap=True, min_width=max([len(r["run"]) for r in rows] + [3]))
+    for c in ("protocol", "status", metric, "95 % CI"):
         t.add_column(c)
     for r in rows:
         v = "—" if r["value"] is None else f"{r['value']:.4g}"

@@ -1,0 +1,80 @@
+"""benchctl calibrate on a run folder: JSON contract, files, report section, bad data → exit 2."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from analysis.calibration import CalibrationDataError, calibrate, synth
+from analysis.calibration.data import prepare
+from benchctl.cli import app
+from benchctl.recording import Recorder
+from benchctl.recording.runfolder import write_manifest
+
+
+def _write_run(tmp_path, run, name="run1"):
+    d = tmp_path / name
+    d.mkdir()
+    write_manifest(d, run.manifest | {"run_id": name})
+    df = run.samples
+    with Recorder(d / "run.mcap") as rec:
+        for tr, g in df.groupby("trial"):
+            rec.write_samples(int(tr), {k: g[k].to_numpy() for k in g.columns if k != "trial"})
+    return d
+
+
+def test_cli_json_files_and_report(tmp_path):
+    d = _write_run(tmp_path, synth.mechanics_run({"torque_offset": {}}, seed=4, duration_s=20))
+    res = CliRunner().invoke(app, ["calibrate", str(d), "--format", "json",
+                                   "--effects", "torque_offset,torque_ripple"])
+    assert res.exit_code == 0, res.output
+    r = json.loads(res.stdout)
+    for k in ("nominal", "diagnosis", "added", "final", "improvement_pct", "formulation"):
+        assert k in r
+    assert set(r["nominal"]["validation_error"]) == {"rms", "fit_pct"}
+    assert r["added"] == ["torque_offset"]
+    assert [c["effect"] for c in r["diagnosis"]] == ["torque_offset", "torque_ripple"]
+    assert {"effect", "params", "validation_error", "score"} <= set(r["diagnosis"][0])
+    assert (d / "calibration.json").is_file()
+    assert (d / "calibration" / "residuals_nominal.png").is_file()
+    assert (d / "calibration" / "candidates.csv").is_file()
+    from analysis.report import render
+    md = render([d], "md")
+    assert "### Calibration" in md and "torque_offset" in md
+
+
+def _bad(run, msg):
+    with pytest.raises(CalibrationDataError, match=msg):
+        prepare(run)
+
+
+def test_bad_data_is_refused_with_a_reason(tmp_path):
+    base = synth.mechanics_run({}, seed=5, duration_s=8)
+    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples.loc[100:120, "phi"] = np.nan
+    _bad(r, "NaN")
+    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.drop(index=range(2000, 2300))
+    _bad(r, "gap")
+    r = synth.mechanics_run({}, seed=5, duration_s=8)
+    r.samples["torque_drive"] = np.clip(r.samples["torque_drive"], -0.005, 0.005)
+    _bad(r, "clipped")
+    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples["torque_drive"] *= 0.05
+    r.samples["phi"] = r.samples["phi"].iloc[0]
+    _bad(r, "excitation")
+    r = synth.mechanics_run({}, seed=5, duration_s=2)
+    _bad(r, "at least 3 s")
+    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.drop(columns=["torque_drive", "p_a"])
+    r.samples["dir"] = 1.0
+    _bad(r, "missing signal")
+    d = _write_run(tmp_path, base)
+    import pandas as pd
+    res = CliRunner().invoke(app, ["calibrate", str(d), "--effects", "warp_drive"])
+    assert res.exit_code == 2 and "unknown effect" in res.output
+
+
+def test_imported_run_without_setup_uses_defaults():
+    r = synth.mechanics_run({}, seed=6, duration_s=8)
+    r.manifest = {}
+    p = prepare(r)
+    assert any("defaults" in n for n in p.notes)

@@ -1,0 +1,97 @@
+"""Trials fanned out over executors give identical samples, trial by trial; Ctrl-C aborts cleanly."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchctl import experiments
+from benchctl.backends.executors import make_executor, resolve_kind
+from benchctl.backends.sim import SimBackend
+from benchctl.protocol import load_protocol
+
+
+def _plan(n=3, timeout=1.0):
+    m = load_protocol("protocols/positioning_0.7m.yaml",
+                      [f"trials.count={n}", f"trials.timeout_s={timeout}", f"positioning.within_s={timeout}"]).model
+    return experiments.get(m.experiment).plan(m), m
+
+
+class _Collect:
+    def __init__(self):
+        self.chunks = {}
+
+    def samples(self, trial, samples, t_offset_s):
+        self.chunks.setdefault(trial, []).append({k: np.asarray(v).copy() for k, v in samples.items()})
+
+    def event(self, *a, **k):
+        pass
+
+    def per_trial(self):
+        return {i: {k: np.concatenate([c[k] for c in cs]) for k in cs[0]} for i, cs in self.chunks.items()}
+
+
+def _run(plan, **kw):
+    bk = SimBackend(**kw)
+    bk.configure(plan.setup)
+    sink = _Collect()
+    bk.run_closed_loop(plan.steps[0], sink, lambda dt: None)
+    return sink.per_trial()
+
+
+def _assert_same(a, b):
+    assert sorted(a) == sorted(b)
+    for i in a:
+        assert sorted(a[i]) == sorted(b[i])
+        for k in a[i]:
+            np.testing.assert_array_equal(a[i][k], b[i][k], err_msg=f"trial {i} signal {k}")
+
+
+@pytest.fixture(scope="module")
+def reference():
+    plan, _ = _plan()
+    # one process, every trial in one batch
+    return plan, _run(plan, workers=1, batch_size=3)
+
+
+def test_local_batching_and_workers_identical(reference):
+    plan, ref = reference
+    _assert_same(ref, _run(plan, workers=1, batch_size=1))       # batch composition does not matter
+    _assert_same(ref, _run(plan, workers=2, batch_size=1))       # two local processes
+
+
+def test_dask_localcluster_identical(reference, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.delenv("DASK_SCHEDULER_ADDRESS", raising=False)
+    plan, ref = reference
+    _assert_same(ref, _run(plan, workers=2, batch_size=2, executor="dask"))
+
+
+def test_executor_selection(monkeypatch):
+    monkeypatch.delenv("DASK_SCHEDULER_ADDRESS", raising=False)
+    assert resolve_kind(None) == "local"
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:8786")
+    assert resolve_kind(None) == "dask"
+    assert resolve_kind("local") == "local"
+    with pytest.raises(ValueError):
+        make_executor("mpi")
+
+
+def test_interrupt_leaves_run_aborted_and_readable(tmp_path):
+    from analysis.runs import load_run
+    from benchctl.recording import read_manifest
+    from benchctl.runner import execute
+
+    plan, m = _plan(n=4)
+    calls = []
+
+    def progress(dt):
+        calls.append(dt)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+
+    out = execute(plan, protocol=m.model_dump(mode="json"), protocol_path=None,
+                  backend=SimBackend(workers=2, batch_size=1), runs_root=tmp_path, progress=progress)
+    assert out.status == "aborted"
+    assert read_manifest(out.run_dir)["status"] == "aborted"
+    run = load_run(out.run_dir)
+    assert len(run.samples) > 0
