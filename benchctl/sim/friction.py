@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from numba import njit
+
 
 @dataclass(frozen=True)
 class MechanicsParams:
@@ -43,6 +45,7 @@ class DiscBrakeParams:
     """Holding torque — estimate, 'far above motor stall torque' (≈ 0.03 N m)."""
 
 
+@njit(cache=True)
 def karnopp_step(omega, stuck, T_drive, T_static, T_kinetic, c, J, dt):
     """Advance the shaft speed by one step with true stick.
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from benchctl.plan import BenchSetup
 from benchctl.sim import effects as fx
-from benchctl.sim.friction import DiscBrakeParams, MechanicsParams
+from benchctl.sim.friction import DiscBrakeParams, MechanicsParams, karnopp_step
 from benchctl.sim.gas import KAPPA, N_POLY, P_ATM, R_AIR, T0
 from benchctl.sim.geometry import VaneMotorGeometry, cumulative_volume, vane_area_moment
 from benchctl.sim.sensors import SensorParams
@@ -377,31 +377,7 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out):
         stuck = True
         X[S_PHI] = phid
     else:
-        stuck = X[S_STUCK] > 0.5
-        # --- Karnopp step with true stick (benchctl.sim.friction.karnopp_step) ---
-        if stuck:
-            if abs(Tdrive) <= Ts:
-                w_new = 0.0
-            else:
-                sg = 1.0 if Tdrive > 0.0 else -1.0
-                w_new = dt * (Tdrive - sg * Tk) / J / (1.0 + dt * c / J)
-                if w_new * sg <= 0.0:
-                    w_new = 0.0
-                else:
-                    stuck = False
-        else:
-            sg = 1.0 if omega > 0.0 else -1.0
-            w_new = (omega + dt * (Tdrive - sg * Tk) / J) / (1.0 + dt * c / J)
-            if w_new * sg <= 0.0:
-                if abs(Tdrive) <= Ts:
-                    w_new = 0.0
-                    stuck = True
-                else:
-                    sg2 = 1.0 if Tdrive > 0.0 else -1.0
-                    w_new = dt * (Tdrive - sg2 * Tk) / J / (1.0 + dt * c / J)
-                    if w_new * sg2 <= 0.0:
-                        w_new = 0.0
-                        stuck = True
+        w_new, stuck = karnopp_step(omega, X[S_STUCK] > 0.5, Tdrive, Ts, Tk, c, J, dt)
         X[S_PHI] = phi + dt * w_new
     X[S_OMEGA] = w_new
     X[S_STUCK] = 1.0 if stuck else 0.0
