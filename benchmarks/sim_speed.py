@@ -79,11 +79,19 @@ def kernel_rtf(plan, workers: int, executor: str = "local", batch_size: int = 10
     bk.configure(plan.setup)
     sink = NullSink()
     step = plan.steps[0]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     bk.run_closed_loop(step, sink, lambda dt: None)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu() - c0
     bench = sum(t.timeout_s for t in step.trials)
-    return bench / wall, wall, sink.final
+    return bench / wall, wall, sink.final, bench / cpu
+
+
+def _cpu():
+    """CPU seconds of this process and its finished children (local worker processes)."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
 def main(argv=None) -> int:
@@ -108,10 +116,14 @@ def main(argv=None) -> int:
     list(simulate_trials(warm.setup, warm.steps[0].controller, warm.steps[0].trials))
 
     print(f"kernel: {trials} trials x {timeout:g} s of positioning_5m", flush=True)
-    rtf1, wall1, final1 = kernel_rtf(plan, 1, batch_size=a.batch_size)
-    print(f"  single process: {wall1:8.2f} s wall  ->  {rtf1:8.2f}x real time", flush=True)
-    rtfn, walln, finaln = kernel_rtf(plan, a.workers, a.executor, batch_size=a.batch_size)
-    print(f"  {a.workers} workers ({a.executor}): {walln:8.2f} s wall  ->  {rtfn:8.2f}x real time", flush=True)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"  (load average {load:.2f} on {os.cpu_count()} cores: wall-clock figures suffer when the machine is shared;"
+          " the *_cpu figures are per CPU second)", flush=True)
+    rtf1, wall1, final1, cpu1 = kernel_rtf(plan, 1, batch_size=a.batch_size)
+    print(f"  single process: {wall1:8.2f} s wall  ->  {rtf1:8.2f}x real time ({cpu1:.2f}x per CPU second)", flush=True)
+    rtfn, walln, finaln, cpun = kernel_rtf(plan, a.workers, a.executor, batch_size=a.batch_size)
+    print(f"  {a.workers} workers ({a.executor}): {walln:8.2f} s wall  ->  {rtfn:8.2f}x real time "
+          f"({cpun:.2f}x per CPU second, local workers only)", flush=True)
     same = all(final1[i] == finaln[i] for i in final1)
     print(f"  final angles identical single vs {a.workers} workers: {same}", flush=True)
 
@@ -122,20 +134,23 @@ def main(argv=None) -> int:
     print(f"reference (solve_ivp BDF): {ref_trials} trial(s) x {ref_timeout:g} s", flush=True)
     fin_ref, fin_ker = {}, {}
     RefC, KerC = counting(ReferenceSimulator), counting(Simulator)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     for t in rtrials:
         for idx, s in simulate_trials(rplan.setup, ctrl, [t], sim_factory=RefC):
             fin_ref[idx] = float(s["phi"][-1])
-    wall_ref = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    wall_ref, cpu_ref = time.perf_counter() - t0, _cpu() - c0
+    t0, c0 = time.perf_counter(), _cpu()
     for t in rtrials:
         for idx, s in simulate_trials(rplan.setup, ctrl, [t], sim_factory=KerC):
             fin_ker[idx] = float(s["phi"][-1])
-    wall_ker = time.perf_counter() - t0
+    wall_ker, cpu_ker = time.perf_counter() - t0, _cpu() - c0
     rtf_ref = ref_trials * ref_timeout / wall_ref
     # per simulated millisecond, priming included (the same trials, one at a time, both integrators)
     sim_rtf_ref = RefC.ms * 1e-3 / wall_ref
     sim_rtf_ker = KerC.ms * 1e-3 / wall_ker
+    cpu_rtf_ref = RefC.ms * 1e-3 / cpu_ref
+    cpu_rtf_ker = KerC.ms * 1e-3 / cpu_ker
+    priming_share = 1.0 - ref_trials * ref_timeout / (KerC.ms * 1e-3)
     diffs = [abs(math.degrees(fin_ker[i] - fin_ref[i])) for i in fin_ref]
     print(f"  {wall_ref:8.2f} s wall  ->  {rtf_ref:8.4f}x real time", flush=True)
     for i in fin_ref:
@@ -143,7 +158,9 @@ def main(argv=None) -> int:
               f"{math.degrees(fin_ref[i]):10.3f} deg (encoder readings), diff {diffs[list(fin_ref).index(i)]:.3f} deg")
     speedup = rtf1 / rtf_ref
     print(f"  per simulated second incl. priming, same trials one at a time: reference {sim_rtf_ref:.4f}x, "
-          f"kernel {sim_rtf_ker:.2f}x -> {sim_rtf_ker / sim_rtf_ref:.0f}x", flush=True)
+          f"kernel {sim_rtf_ker:.2f}x -> {sim_rtf_ker / sim_rtf_ref:.0f}x; per CPU second: reference "
+          f"{cpu_rtf_ref:.4f}x, kernel {cpu_rtf_ker:.2f}x -> {cpu_rtf_ker / cpu_rtf_ref:.0f}x "
+          f"(priming is {100 * priming_share:.0f} % of these trials' simulated time)", flush=True)
     print(f"speed-up of the kernel (campaign, one process) over solve_ivp: {speedup:.0f}x", flush=True)
     out = {
         "realtime_factor": rtfn,
@@ -151,6 +168,11 @@ def main(argv=None) -> int:
         "reference_realtime_factor": rtf_ref,
         "speedup_vs_solve_ivp": speedup,
         "speedup_vs_solve_ivp_same_trials": sim_rtf_ker / sim_rtf_ref,
+        "speedup_vs_solve_ivp_cpu": cpu_rtf_ker / cpu_rtf_ref,
+        "realtime_factor_single_cpu": cpu1,
+        "realtime_factor_cpu": cpun,
+        "reference_realtime_factor_cpu": cpu_rtf_ref,
+        "load_average": load,
         "final_angle_max_diff_deg": max(diffs) if diffs else None,
         "final_angle_tolerance_deg": 0.05,
         "final_angles_identical_across_workers": same,

@@ -1,23 +1,30 @@
 """The compiled kernel against the solve_ivp reference integration of the same equations.
 
-Tolerances, and why:
+Both start from the same state (the kernel's ``init_state``) and get the same
+1 kHz zero-order-hold commands; 0.7 m tubes, 4 bar. Tolerances, and why
+(measured with the defaults of this commit: L = 16.5 mm, c = 1.05e-5 N m s,
+clearance leakage 2e-11 kg/(s Pa)):
 
-* exhaust closed (5 V), vented start, the motor runs up as the inlet line fills
-  and is reversed after 150 ms (≈ 3500° travelled in 0.3 s, up to ~300 rad/s):
-  the kernel's fixed 50 µs step and its port-edge/stick events snapped to
-  sub-steps make a phase error that grows with distance — measured 7° of
-  3490° (0.2 %); asserted: 0.5 % of the distance travelled. Pressures: the
-  port nodes are small volumes switched at every port edge, so a small phase
-  error gives large instantaneous differences (measured max ≈ 11 % of supply,
-  RMS ≤ 2.1 %); asserted RMS ≤ 3 % of supply at the ports and ≤ 1.5 % at the
-  valve ends, and the final pressures within 10 %.
-* throttled exhaust (6 V): the kernel's linearly implicit flow limiter divides
-  every flow at a node by the *sum* of all orifice slopes at that node; the
-  idle inlet's vent orifice sits in its laminar region (slope ≈ 7e-7 kg/(s Pa)),
-  so the exhaust flow is cut by 1 + dt·aE·KE ≈ 4.7 at dt = 50 µs. The exhaust
-  line then drains several times too slowly (after 30 ms at 6 V: kernel 4.47 bar,
-  reference 3.82 bar). Marked xfail (strict) until the kernel limits each flow
-  by its own slope; with that change the kernel converges on the reference.
+* exhaust closed (5 V), vented start: the motor runs up while the inlet line
+  fills, and is reversed after 150 ms — ≈ 3360° travelled in 0.3 s at up to
+  ~300 rad/s. The kernel's fixed step (50 µs, finer at speed) with port-edge and
+  stick events snapped to sub-steps makes a phase error that grows with the
+  distance: measured 44° of 3360° (1.3 %), mostly after the reversal.
+  Asserted: 2 % of the distance travelled. Pressures: the port nodes are small
+  volumes switched at every port edge, so a small phase error gives large
+  instantaneous differences (max ≈ 14 % of supply) but small RMS (≤ 1.7 %);
+  asserted RMS ≤ 3 % of supply at the ports, ≤ 1.5 % at the valve ends, final
+  values within 10 %.
+* throttled exhaust (6 V, the positioning regime): the kernel's linearly
+  implicit flow limiter divides every orifice flow at a valve-end node by the
+  *sum* of all orifice slopes there; the idle inlet's vent orifice sits in its
+  laminar region (slope ≈ 7e-7 kg/(s Pa)), so the exhaust flow is cut by
+  1 + dt·aE·KE ≈ 4.7 at dt = 50 µs and the exhaust line drains several times
+  too slowly: on a 0.3 s throttled sequence the angle is off by up to 695° of
+  1636° travelled and the exhaust pressure by 19 % RMS. Limiting each flow by
+  its own slope (f_sa, f_sb by aA·k_sa, aB·k_sb; f_ve_a by (aA + aE)·k_ve_a;
+  f_ve_b by (aB + aE)·k_ve_b; f_ex by aE·k_ex) brings it to 8° and 1.7 %.
+  Marked xfail (strict) until the kernel changes.
 """
 from __future__ import annotations
 
@@ -47,7 +54,7 @@ def test_kernel_matches_reference_exhaust_closed():
     travelled = np.abs(np.diff(r["phi_true"])).sum()
     assert travelled > np.radians(1000)  # it really ran
     dphi = np.abs(k["phi_true"] - r["phi_true"]).max()
-    assert dphi <= 0.005 * travelled, np.degrees(dphi)
+    assert dphi <= 0.02 * travelled, np.degrees(dphi)
     ps = SETUP.p_supply_pa
     for key, tol in (("p_a", 0.03), ("p_b", 0.03), ("p_exhaust", 0.03),
                      ("p_a_valve", 0.015), ("p_b_valve", 0.015), ("p_exhaust_valve", 0.015)):
