@@ -468,7 +468,8 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out):
     if gl > 0.0:
         for k in range(NV):
             km = (k - 1) % NV  # chamber behind vane k
-            ql = gl * (pch[km] - pch[k])
+            # linearly implicit limiter (as for the orifices): stable for any chamber size
+            ql = gl * (pch[km] - pch[k]) / (1.0 + dt * gl * n * RT * (1.0 / V[km] + 1.0 / V[k]))
             if port[km] >= 0:
                 leak_node[port[km]] -= ql
             else:
