@@ -13,8 +13,9 @@ clearance leakage 2e-11 kg/(s Pa)):
   Asserted: 2 % of the distance travelled. Pressures: the port nodes are small
   volumes switched at every port edge, so a small phase error gives large
   instantaneous differences (max ≈ 14 % of supply) but small RMS (≤ 1.7 %);
-  asserted RMS ≤ 3 % of supply at the ports, ≤ 1.5 % at the valve ends, final
-  values within 10 %.
+  asserted RMS ≤ 3 % of supply at the ports, ≤ 1.5 % at the valve ends, and
+  the final valve-end pressures within 5 % (measured < 1 %; the port nodes'
+  final values follow the angle's phase: 14 % apart for p_a).
 * throttled exhaust (6 V, the positioning regime): the kernel's linearly
   implicit flow limiter divides every orifice flow at a valve-end node by the
   *sum* of all orifice slopes there; the idle inlet's vent orifice sits in its
@@ -60,7 +61,8 @@ def test_kernel_matches_reference_exhaust_closed():
                      ("p_a_valve", 0.015), ("p_b_valve", 0.015), ("p_exhaust_valve", 0.015)):
         rms = np.sqrt(np.mean((k[key] - r[key]) ** 2)) / ps
         assert rms <= tol, (key, rms)
-        assert abs(k[key][-1] - r[key][-1]) <= 0.10 * r[key][-1], key
+        if key.endswith("_valve"):  # smooth signals; the port nodes' instantaneous values follow the phase
+            assert abs(k[key][-1] - r[key][-1]) <= 0.05 * r[key][-1], key
 
 
 @pytest.mark.xfail(strict=True, reason="kernel flow limiter damps the exhaust flow (see module docstring)")

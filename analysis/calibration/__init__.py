@@ -41,7 +41,8 @@ def _problem(prep):
     return BenchProblem(prep)
 
 
-def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=None, kind: str | None = None) -> dict:
+def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=None, kind: str | None = None,
+              max_rounds: int | None = None) -> dict:
     from analysis.calibration import report, residuals, rounds
 
     if isinstance(run, (str, Path)):
@@ -58,17 +59,18 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
             raise CalibrationDataError(f"unknown effect(s): {', '.join(hints)}; known: {', '.join(known_effects())}")
     prep = prepare(run, kind)
     problem = _problem(prep)
-    res = rounds.run_rounds(problem, effects, log=log)
+    res = rounds.run_rounds(problem, effects, log=log, **({} if max_rounds is None else {"max_rounds": max_rounds}))
     sc = res["scorer"]
+    err_summary = getattr(problem, "error_summary", rounds.error_summary)
 
     def summary(fr):
-        return {"params": fr["params"], "effects": fr["effect_params"], "validation_error": rounds.error_summary(fr)}
+        return {"params": fr["params"], "effects": fr["effect_params"], "validation_error": err_summary(fr)}
 
     rounds_out = []
     for rd in res["rounds"]:
         rounds_out.append({"round": rd["round"], "base": rd["base"], "added": rd["added"], "candidates": [
             {"effect": c["effect"], "params": c["fit"]["effect_params"], "model_params": c["fit"]["params"],
-             "validation_error": rounds.error_summary(c["fit"]), "score": c["score"],
+             "validation_error": err_summary(c["fit"]), "score": c["score"],
              "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
              "significant": c["significant"]} for c in rd["candidates"]]})
     diag = []
@@ -96,8 +98,10 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
         "scoring": {"criterion": "BIC on the validation part with N_eff = N / correlation time",
                     "correlation_time_samples": sc.tau, "delta_min": rounds.DELTA_MIN,
                     "min_improvement_pct": rounds.MIN_IMPROVEMENT_PCT},
-        "units": {"rms": {"phi": "rad", "omega": "rad/s", "p_a": "Pa", "p_b": "Pa", "p_exhaust": "Pa"},
-                  "params": "SI (J kg m2, c N m s, f N m); effect parameters as in benchctl.sim.effects"},
+        "units": {"rms": getattr(problem, "units", None) or {"phi": "rad", "omega": "rad/s", "p_a": "Pa", "p_b": "Pa",
+                                                               "p_exhaust": "Pa"},
+                  "params": ("SI (J kg m2, c N m s, f N m; valve conductances c_dir, c_prop in dm3/(s bar)); "
+                             "effect parameters as in benchctl.sim.effects")},
     }
     run_dir = Path(getattr(run, "path", "."))
     if write and (run_dir / "manifest.json").exists() or (write and (run_dir / "run.mcap").exists()):

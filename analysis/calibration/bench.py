@@ -1,21 +1,426 @@
-"""Full-bench calibration (valve commands in; angle and port pressures out) — not finished.
+"""Full-bench calibration: valve commands in (``dir``, ``u_prop``, ``brake``), angle and port pressures out.
 
-Planned formulation (see docs/calibration.md): replay every trial from its
-primed, at-rest start through :class:`benchctl.sim.Simulator` (rows = trials ×
-finite-difference columns), fit the valve conductances and the dry friction,
-and score the shaft speed over 20 ms blocks (the angle itself drifts in free
-run) together with the port pressures. Until it is written, full-bench data is
-refused with a clear message instead of a wrong answer.
+Formulation: **multiple shooting** through the nominal simulator
+(:class:`benchctl.sim.Simulator`, the compiled kernel itself). The record is cut
+into windows of ``window_ms``; each window is re-initialised from the measured
+state at its first sample (:func:`benchctl.sim.replay.init_from_measurement`:
+encoder angle + half a count, speed from the encoder difference over ±5 ms, port
+pressures averaged over ±2 ms, tube segments at the motor-end pressure, valve
+spools from the command history) and the measured commands are replayed with a
+1 ms zero-order hold. The first ``burn_ms`` of every window (tube and spool
+transients of the approximate initial state) are not scored. Residuals: mean
+shaft speed over 20 ms blocks (Δφ/20 ms; the angle itself drifts in free run)
+and the three port pressures at every sample, each weighted by its noise level
+(speed: encoder quantisation of a difference, q/√6 over 20 ms; pressures:
+``SimParams().sensors.pressure_noise_pa``). Many rows at once: one row per
+(parameter set × window), so the finite-difference Jacobian of all parameters
+is one simulator call. Bounded ``scipy.optimize.least_squares`` (trf), standard
+errors from the Jacobian at the optimum (white-noise assumption: optimistic).
+Estimation on windows of the first 2/3 of the record, validation on the rest.
+
+Fitted nominal parameters (thesis §3.2 values are the start): motor dry
+friction ``f`` and viscous ``c`` (eq. 3.15) and the sonic conductances of the
+directional (``c_dir``) and proportional (``c_prop``) valves (ISO 6358).
 """
 from __future__ import annotations
 
-from analysis.calibration.data import CalibrationDataError
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import lfilter
+
+from analysis.calibration.data import DT, Q_ENCODER, CalibrationDataError
+from analysis.calibration.mechanics import FitParam
+from benchctl.sim import Simulator
+from benchctl.sim import model as _m
+from benchctl.sim.model import SimParams
+from benchctl.sim.replay import init_from_measurement
+
+BLOCK = 20
+P_OUT = ("p_a", "p_b", "p_exhaust")
+
+NOMINAL = (FitParam("f", 0.0, 0.05, 1e-3, 2e-4), FitParam("c", 0.0, 1e-3, 1e-5, 1e-6),
+           FitParam("c_dir", 0.05, 5.0, 0.8, 0.01), FitParam("c_prop", 0.1, 10.0, 2.3, 0.02))
+UNITS = {"f": "N m", "c": "N m s", "c_dir": "dm3/(s bar)", "c_prop": "dm3/(s bar)"}
+
+#: effect → fitted parameters (report name = the library's parameter name unless noted)
+BENCH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
+    "valve_deadband": (FitParam("threshold_V", 0.0, 2.0, 0.3, 0.02),),
+    "transport_delay": (FitParam("delay_s", 0.0, 0.03, 5e-3, 1e-3),),
+    "vane_leakage": (FitParam("conductance_kg_s_Pa", 0.0, 1e-8, 2e-10, 2e-11),),
+    "supply_droop": (FitParam("resistance_Pa_s_kg", 0.0, 2e9, 1e8, 5e6),
+                     FitParam("time_constant_s", 1e-3, 0.5, 0.02, 2e-3)),
+    "torque_offset": (FitParam("torque_Nm", -0.05, 0.05, 1e-3, 2e-4),),
+    "coulomb_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),),
+    "stribeck_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),
+                          FitParam("stribeck_speed_rad_s", 0.05, 200.0, 5.0, 0.2)),
+    "torque_ripple": (FitParam("sin_Nm", -0.05, 0.05, 1e-3, 1e-4), FitParam("cos_Nm", -0.05, 0.05, 1e-3, 1e-4)),
+    "backlash": (FitParam("gap_deg", 0.0, 20.0, 0.5, 0.1),),
+}
+#: starting points tried for an added effect's parameters (the best, by estimation cost, starts the fit)
+STARTS = {
+    "valve_deadband": [[0.1], [0.3], [0.6]],
+    "transport_delay": [[2e-3], [5e-3], [10e-3]],
+    "vane_leakage": [[5e-11], [2e-10], [8e-10]],
+    "supply_droop": [[3e7, 0.02], [1e8, 0.02], [3e8, 0.05]],
+    "torque_offset": [[-2e-3], [1e-3], [2e-3]],
+    "coulomb_friction": [[1e-3], [3e-3]],
+    "stribeck_friction": [[3e-3, 2.0], [3e-3, 20.0]],
+    "torque_ripple": [[1e-3, 0.0], [0.0, 1e-3], [-1e-3, 0.0], [0.0, -1e-3]],
+    "backlash": [[0.3], [1.0]],
+}
+ABSORBED = {"viscous_friction": "c"}
+
+
+@dataclass
+class Windows:
+    start: np.ndarray      # sample index of the window's initial state
+    length: int            # samples simulated (predictions at start+1 .. start+length)
+
+    @property
+    def n(self):
+        return len(self.start)
+
+
+@dataclass
+class BenchData:
+    phi: np.ndarray
+    dir: np.ndarray
+    u: np.ndarray
+    brake: np.ndarray
+    p: dict                  # output name → measured pressure [Pa]
+    seg_first: np.ndarray    # first sample of the segment each sample belongs to
+    est: Windows
+    val: Windows
+    burn: int
+
+
+class BenchModel:
+    """Replays windows of a record through the simulator for many parameter vectors at once."""
+
+    def __init__(self, bd: BenchData, setup, params: SimParams | None = None):
+        self.bd = bd
+        self.setup = dataclasses.replace(setup, effects={})
+        self.params = params or SimParams()
+        self.sig_p = self.params.sensors.pressure_noise_pa
+        self.sig_w = Q_ENCODER / math.sqrt(6.0) / (BLOCK * DT)   # block speed noise [rad/s]
+
+    # ---------------------------------------------------------------- parameters
+    def specs(self, effects):
+        return list(NOMINAL) + [p for e in effects for p in BENCH_EFFECTS[e]]
+
+    def row(self, th: np.ndarray, effects) -> tuple[np.ndarray, float]:
+        """Kernel parameter row (via ``dataclasses.replace`` on the SimParams components and
+        ``BenchSetup.effects``) and the command delay [ms] of one fit vector."""
+        p = self.params
+        par = dataclasses.replace(
+            p, mechanics=dataclasses.replace(p.mechanics, dry_friction_Nm=th[0], viscous_Nm_s=th[1]),
+            directional=dataclasses.replace(p.directional, conductance_dm3_s_bar=th[2]),
+            proportional=dataclasses.replace(p.proportional, conductance_dm3_s_bar=th[3]))
+        eff, delay = {}, 0.0
+        j = len(NOMINAL)
+        for e in effects:
+            v = th[j:j + len(BENCH_EFFECTS[e])]
+            j += len(v)
+            if e == "transport_delay":
+                delay = float(v[0]) * 1e3
+            elif e == "coulomb_friction":
+                eff[e] = {"static_Nm": v[0], "kinetic_Nm": 0.0}
+            elif e == "stribeck_friction":
+                eff[e] = {"static_Nm": v[0], "kinetic_Nm": 0.0, "stribeck_speed_rad_s": v[1]}
+            elif e == "torque_ripple":
+                eff[e] = {"amplitude_Nm": math.hypot(v[0], v[1]), "phase_deg": math.degrees(math.atan2(v[1], v[0]))}
+            else:
+                eff[e] = dict(zip([q.name for q in BENCH_EFFECTS[e]], map(float, v)))
+        P = _m.pack(dataclasses.replace(self.setup, effects=eff), par)
+        return P, delay
+
+    # ---------------------------------------------------------------- commands seen by the valves
+    def _delayed(self, d_ms: float):
+        bd = self.bd
+        n = len(bd.u)
+        idx = np.arange(n)
+        n0 = int(math.floor(d_ms)); a = d_ms - n0
+        i0 = idx - n0; i1 = i0 - 1
+        # before a segment's first sample the valves hold its first command state (exhaust closed)
+        u0 = np.where(i0 >= bd.seg_first, bd.u[np.clip(i0, 0, None)], 5.0)
+        u1 = np.where(i1 >= bd.seg_first, bd.u[np.clip(i1, 0, None)], 5.0)
+        u = (1 - a) * u0 + a * u1
+        ir = idx - int(round(d_ms))
+        ok = ir >= bd.seg_first
+        dr = np.where(ok, bd.dir[np.clip(ir, 0, None)], bd.dir[bd.seg_first])
+        br = np.where(ok, bd.brake[np.clip(ir, 0, None)], 0.0)
+        return u, dr, br
+
+    def simulate(self, thetas: np.ndarray, effects, win: Windows):
+        """Predicted wheel angle and pressures, each (R, W, L), for parameter rows ``thetas`` (R, p)."""
+        bd = self.bd
+        R, W, L = len(thetas), win.n, win.length
+        rows = [self.row(th, effects) for th in thetas]
+        sim = Simulator(self.setup, R * W, self.params)
+        sim.P = np.repeat(np.array([r[0] for r in rows]), W, axis=0)
+        s = win.start
+        # measured initial state per window
+        k0, k1 = np.maximum(s - 5, bd.seg_first[s]), s + 5
+        om = (bd.phi[k1] - bd.phi[k0]) / ((k1 - k0) * DT)
+        pm = {o: np.array([bd.p[o][max(a - 2, f):a + 3].mean() for a, f in zip(s, bd.seg_first[s])]) for o in P_OUT}
+        # sign of the last motion (side of the coupling play, sealed chambers)
+        last = np.zeros(W)
+        for w, a in enumerate(s):
+            f = bd.seg_first[a]
+            dd = np.diff(bd.phi[max(f, a - 500):a + 1])
+            nz = np.nonzero(dd)[0]
+            last[w] = np.sign(dd[nz[-1]]) if len(nz) else 0.0
+        wheel0 = bd.phi[s] + 0.5 * Q_ENCODER
+        U = np.empty((R * W, L)); D = np.empty((R * W, L)); B = np.empty((R * W, L))
+        ue0 = np.empty(R * W); sa0 = np.empty(R * W); sb0 = np.empty(R * W); br0 = np.empty(R * W)
+        phi0 = np.empty(R * W)
+        for r, (P, d_ms) in enumerate(rows):
+            u, dr, br = self._delayed(d_ms)
+            a = math.exp(-1e-3 / P[_m.P_TAU_SPOOL])
+            ueff = lfilter([1 - a], [1, -a], u - 5.0) + 5.0       # spool position after each sample
+            rate = 1e-3 / P[_m.P_T_SWITCH]
+            sl = slice(r * W, (r + 1) * W)
+            ue0[sl] = np.where(s > bd.seg_first[s], ueff[s - 1], 5.0)
+            # directional spools: ramp towards the command of the last few samples
+            ta = np.zeros(W); tb = np.zeros(W)
+            for j in range(8, 0, -1):
+                kk = np.maximum(s - j, bd.seg_first[s])
+                ta = np.clip(ta + np.where(dr[kk] > 0.5, rate, -rate), 0, 1) if j < 8 else (dr[kk] > 0.5) * 1.0
+                tb = np.clip(tb + np.where(dr[kk] < -0.5, rate, -rate), 0, 1) if j < 8 else (dr[kk] < -0.5) * 1.0
+            sa0[sl] = ta; sb0[sl] = tb
+            br0[sl] = br[s - 1]
+            idx = s[:, None] + np.arange(L)[None, :]
+            U[sl] = u[idx]; D[sl] = dr[idx]; B[sl] = br[idx]
+            phi0[sl] = wheel0 + last * 0.5 * P[_m.P_FX_BACKLASH]
+        tile = lambda a: np.tile(a, R)  # noqa: E731
+        init_from_measurement(sim, phi0, tile(om), tile(pm["p_a"]), tile(pm["p_exhaust"]), tile(pm["p_b"]),
+                              sa0, sb0, ue0, br0, phi_wheel=tile(wheel0), direction=tile(last))
+        out = {k: np.empty((R * W, L)) for k in ("phi_wheel",) + P_OUT}
+        for k in range(L):
+            o = sim.step(D[:, k], U[:, k], B[:, k])
+            for key in out:
+                out[key][:, k] = o[key]
+        return {k: v.reshape(R, W, L) for k, v in out.items()}
+
+    # ---------------------------------------------------------------- residuals
+    def measured(self, win: Windows):
+        bd = self.bd
+        idx = win.start[:, None] + 1 + np.arange(win.length)[None, :]
+        y = {o: bd.p[o][idx] for o in P_OUT}
+        y["phi_wheel"] = bd.phi[idx] + 0.5 * Q_ENCODER
+        return y
+
+    def residuals(self, pred, win: Windows, y=None):
+        """Per output (R, W, n): block speed 'omega' [rad/s], pressures [Pa], and the report-only angle 'phi'."""
+        y = y or self.measured(win)
+        b = self.bd.burn
+        edges = np.arange(b, win.length + 1, BLOCK)
+        e = pred["phi_wheel"][..., edges - 1] - y["phi_wheel"][edges - 1]
+        out = {"omega": np.diff(e, axis=-1) / (BLOCK * DT)}
+        for o in P_OUT:
+            out[o] = pred[o][..., b:] - y[o][:, b:]
+        ea = pred["phi_wheel"][..., b - 1:] - y["phi_wheel"][:, b - 1:]
+        out["phi"] = ea[..., 1:] - ea[..., :1]
+        return out
+
+    def weighted(self, res):
+        parts = [res["omega"].reshape(len(res["omega"]), -1) / self.sig_w]
+        parts += [res[o].reshape(len(res[o]), -1) / self.sig_p for o in P_OUT]
+        return np.concatenate(parts, axis=1)
 
 
 class BenchProblem:
     kind = "bench"
+    outputs = ("phi", "omega") + P_OUT
+    units = {"phi": "rad (angle error within a window, report only)", "omega": "rad/s (mean speed over 20 ms blocks)",
+             "p_a": "Pa", "p_b": "Pa", "p_exhaust": "Pa"}
 
-    def __init__(self, prep):
-        raise CalibrationDataError(
-            "full-bench calibration (valve commands in, angle and pressures out) is not implemented yet; "
-            "calibrate mechanics-only data (a run with 'torque_drive' and idle valves) instead")
+    def __init__(self, prep, window_ms: int = 300, burn_ms: int = 20, est_fraction: float = 2 / 3,
+                 max_est: int = 24, max_val: int = 20, max_nfev: int = 12, cand_nfev: int = 6):
+        missing = [c for c in P_OUT if c not in prep.trials[0].columns]
+        if missing:
+            raise CalibrationDataError(
+                f"missing signal(s) {', '.join(missing)}: full-bench calibration needs the three port pressures "
+                "'p_a', 'p_b' and 'p_exhaust' (motor end) besides 'phi', 'dir' and 'u_prop'")
+        cols = {k: [] for k in ("phi", "dir", "u_prop", "brake") + P_OUT}
+        first, starts, n0 = [], [], 0
+        for g in prep.trials:
+            n = len(g)
+            for k in cols:
+                cols[k].append(g[k].to_numpy(float) if k in g.columns else np.zeros(n))
+            first.append(np.full(n, n0))
+            # windows start 50 ms into the segment and leave 10 ms at its end
+            starts.append(np.arange(n0 + 50, n0 + n - window_ms - 10, window_ms))
+            n0 += n
+        c = {k: np.concatenate(v) for k, v in cols.items()}
+        starts = np.concatenate(starts).astype(np.int64)
+        if len(starts) < 6:
+            raise CalibrationDataError(f"too little data: {len(starts)} windows of {window_ms} ms; full-bench "
+                                       "calibration needs at least 6 (about 2 s of record)")
+        cut = int(round(est_fraction * n0))
+        est, val = starts[starts < cut], starts[starts >= cut]
+        if len(est) > max_est:
+            est = est[np.round(np.linspace(0, len(est) - 1, max_est)).astype(int)]
+        if len(val) > max_val:
+            val = val[np.round(np.linspace(0, len(val) - 1, max_val)).astype(int)]
+        self.bd = BenchData(c["phi"], c["dir"], c["u_prop"], c["brake"], {o: c[o] for o in P_OUT},
+                            np.concatenate(first), Windows(est, window_ms), Windows(val, window_ms), burn_ms)
+        # excitation within the windows: the shaft must turn and the exhaust valve must open
+        for name, w in (("estimation", est), ("validation", val)):
+            moving = sum(int(np.ptp(self.bd.phi[a:a + window_ms]) > 10 * Q_ENCODER) for a in w)
+            if moving < 2:
+                raise CalibrationDataError(f"too little excitation: the shaft turns in only {moving} of the "
+                                           f"{len(w)} {name} windows; full-bench calibration needs motion")
+        self.model = BenchModel(self.bd, prep.setup)
+        self.max_nfev, self.cand_nfev = max_nfev, cand_nfev
+        self.formulation = (
+            f"multiple shooting through the nominal simulator: windows of {window_ms} ms, each re-initialised from "
+            "the measured state (encoder angle, speed from the encoder, port pressures; tube segments at the "
+            "motor-end pressure; valve spools from the command history), measured commands replayed (1 ms ZOH); "
+            f"first {burn_ms} ms of each window not scored; residuals: mean speed over 20 ms blocks and the three "
+            "port pressures, weighted by their noise levels; bounded least squares (trf) of f, c, c_dir, c_prop "
+            f"(+ effect parameters), standard errors from the Jacobian; estimation on {len(est)} windows of the "
+            f"first {est_fraction:.0%} of the record, validation on {len(val)} windows of the rest")
+        self.notes = ["full-bench data: the valve commands are replayed through the simulator; p_supply is not "
+                      "used (a real rig may not measure it)"]
+        self._y = {}
+
+    # ---------------------------------------------------------------- round-loop interface
+    def candidates(self) -> list[str]:
+        return list(BENCH_EFFECTS)
+
+    def not_applicable(self) -> dict[str, str]:
+        return {e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}" for e, p in ABSORBED.items()}
+
+    def _cost_rows(self, thetas, effects, win):
+        key = id(win)
+        if key not in self._y:
+            self._y[key] = self.model.measured(win)
+        pred = self.model.simulate(np.atleast_2d(thetas), effects, win)
+        return self.model.residuals(pred, win, self._y[key])
+
+    def fit(self, effects: tuple[str, ...], start=None) -> dict:
+        effects = tuple(effects)
+        specs = self.model.specs(effects)
+        p = len(specs)
+        lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
+        typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
+        nb = len(NOMINAL)
+        if start is None:
+            th0 = np.array([self.model.params.mechanics.dry_friction_Nm, self.model.params.mechanics.viscous_Nm_s,
+                            self.model.params.directional.conductance_dm3_s_bar,
+                            self.model.params.proportional.conductance_dm3_s_bar])
+            base_eff, base_th = (), th0
+        else:
+            base_eff = tuple(start["effects"]); base_th = start["theta"]
+        new = effects[len(base_eff):]
+        win = self.bd.est
+        # starting points for the new effect parameters: the best of a few, by estimation cost (one call)
+        combos = [[]]
+        for e in new:
+            combos = [c + s for c in combos for s in STARTS[e]]
+        cands = np.array([np.concatenate([base_th, c]) for c in combos])
+        cands = np.clip(cands, lo, hi)
+        if len(cands) > 1:
+            W = self.model.weighted(self._cost_rows(cands, effects, win))
+            th0 = cands[int(np.argmin(np.sum(W ** 2, axis=1)))]
+        else:
+            th0 = cands[0]
+        cache = {}
+
+        def fun(th):
+            k = th.tobytes()
+            if k not in cache:
+                cache.clear()
+                cache[k] = self.model.weighted(self._cost_rows(th[None], effects, win))[0]
+            return cache[k]
+
+        def jac(th):
+            steps = np.where(th + h <= hi, h, -h)
+            T = np.vstack([th] + [th + np.eye(p)[i] * steps[i] for i in range(p)])
+            Wr = self.model.weighted(self._cost_rows(T, effects, win))
+            cache.clear(); cache[th.tobytes()] = Wr[0]
+            return ((Wr[1:] - Wr[0]) / steps[:, None]).T
+
+        res = least_squares(fun, th0, jac=jac, bounds=(lo, hi), x_scale=typ, method="trf",
+                            max_nfev=self.max_nfev if not new and start is None else self.cand_nfev,
+                            xtol=1e-4, ftol=1e-6)
+        th = res.x
+        Jm = jac(th)
+        r = fun(th)
+        s2 = float(r @ r) / max(1, len(r) - p)
+        cov = np.linalg.pinv(Jm.T @ Jm) * s2
+        se = np.sqrt(np.clip(np.diag(cov), 0, None))
+        return self._result(effects, th, se, p)
+
+    def _result(self, effects, th, se, p) -> dict:
+        resv = self._cost_rows(th[None], effects, self.bd.val)
+        rese = self._cost_rows(th[None], effects, self.bd.est)
+        y = self._y[id(self.bd.val)]
+        b = self.bd.burn
+        edges = np.arange(b, self.bd.val.length + 1, BLOCK)
+        yw = y["phi_wheel"]
+        yv = {"omega": (np.diff(yw[:, edges - 1], axis=-1) / (BLOCK * DT)).ravel()}
+        for o in P_OUT:
+            yv[o] = y[o][:, b:].ravel()
+        scored = ("omega",) + P_OUT
+        params = {n.name: {"value": float(v), "se": float(s), "unit": UNITS[n.name]}
+                  for n, v, s in zip(NOMINAL, th, se)}
+        eff = {}
+        j = len(NOMINAL)
+        for e in effects:
+            k = len(BENCH_EFFECTS[e])
+            eff[e] = effect_report(e, th[j:j + k], se[j:j + k])
+            j += k
+        return {"effects": tuple(effects), "theta": th, "params": params, "effect_params": eff, "n_params": p,
+                "resid_val": {o: resv[o][0].ravel() for o in scored}, "y_val": yv,
+                "phi_val": resv["phi"][0].ravel(),
+                "resid_val_full": self._full(resv, self.bd.val), "resid_est_full": self._full(rese, self.bd.est)}
+
+    def _full(self, res, win: Windows) -> dict:
+        n = len(self.bd.phi)
+        b = self.bd.burn
+        out = {}
+        edges = np.arange(b, win.length + 1, BLOCK)
+        for o in self.outputs:
+            a = np.full(n, np.nan)
+            for w, s in enumerate(win.start):
+                if o == "omega":
+                    a[s + edges[1:]] = res[o][0, w]
+                else:
+                    a[s + 1 + b:s + 1 + win.length] = res[o][0, w]
+            out[o] = a
+        return out
+
+    def error_summary(self, fr: dict) -> dict:
+        from analysis.calibration.rounds import error_summary
+        es = error_summary(fr)
+        e = fr["phi_val"]
+        es["rms"] = {"phi": float(np.sqrt(np.mean(e ** 2)))} | es["rms"]
+        es["fit_pct"] = {"phi": float("nan")} | es["fit_pct"]
+        return es
+
+    def regressors(self, fitres) -> dict:
+        bd = self.bd
+        m = np.isfinite(fitres["resid_val_full"]["phi"])
+        sm = np.convolve(bd.phi, np.ones(21) / 21, mode="same")
+        om = np.gradient(sm, DT)
+        dp = bd.p["p_a"] - bd.p["p_b"]
+        flow = np.clip(bd.u - 5.0, 0, None) * np.sqrt(np.clip(bd.p["p_exhaust"] - _m.P_ATM, 0, None))
+        return {"mask": m, "omega": om[m], "phi": bd.phi[m], "dp": dp[m], "flow": flow[m],
+                "input": {"u_prop": bd.u[m], "dir": bd.dir[m]}}
+
+
+def effect_report(name: str, values, se) -> dict:
+    if name == "torque_ripple":
+        from analysis.calibration.mechanics import effect_report as mech_report
+        return mech_report(name, np.asarray(values), np.asarray(se))
+    names = [p.name for p in BENCH_EFFECTS[name]]
+    out = {n: {"value": float(v), "se": float(s)} for n, v, s in zip(names, values, se)}
+    if name in ("coulomb_friction", "stribeck_friction"):
+        out["kinetic_Nm"] = {"value": 0.0, "se": None, "note": "not separable from f (kinetic level counted in f)"}
+    return out

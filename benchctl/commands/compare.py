@@ -51,7 +51,8 @@ def compare(
             "regressions": [ch.name for ch in res.regressions]}, indent=2) + "\n")
     else:
         t = Table(title=f"{baseline} -> {current}")
-        for col in ("metric", "baseline", "current", "change", "verdict", "confidence"):
+        t.add_column("metric", no_wrap=True)
+        for col in ("baseline", "current", "change", "verdict", "confidence"):
             t.add_column(col)
         for row in as_rows(res):
             style = {"regression": "red", "improvement": "green"}.get(row[4])

@@ -236,7 +236,9 @@ class RigConfig(StrictModel):
         pattern="an AMS Net ID is six numbers 0-255 separated by dots, e.g. '5.12.34.56.1.1'")] = Field(
         "127.0.0.1.1.1", pattern=r"^\d{1,3}(\.\d{1,3}){5}$", description="AMS Net ID of the PLC's ADS router")
     port: int = Field(851, ge=1, le=65535, description="ADS port of the PLC runtime (TwinCAT 3: 851)")
-    tcp_port: int = Field(48898, ge=1, le=65535, description="TCP port of the ADS router (48898; `benchctl emulate-plc --port`)")
+    tcp_port: Optional[int] = Field(
+        None, ge=1, le=65535,
+        description="TCP port of the ADS router; default $BENCHCTL_RIG_TCP_PORT or 48898 (`benchctl emulate-plc --port`)")
     timeout_s: float = Field(2.0, gt=0, le=60, description="timeout of one ADS request [s]")
 
     @field_validator("ip")

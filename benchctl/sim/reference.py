@@ -103,10 +103,16 @@ class _Trial:
                 b.append((w0 - (k + 1) * self.gamma) % TWO_PI)
                 b.append((w1 - k * self.gamma) % TWO_PI)
         self.edges = np.unique(np.array(b))
+        from scipy.optimize._numdiff import group_columns
+
         self._sparsity = self._jac_sparsity()
+        self._groups = group_columns(self._sparsity)
+        self._jac_cache = None
+        self._jac_fresh_needed = False
         self._atol = self._atol_vector()
         self.t = 0.0
         self.rhs_calls = 0
+        self.first_step = 1e-4
 
     # ------------------------------------------------------------------ set-up
     def _atol_vector(self):
@@ -384,6 +390,25 @@ class _Trial:
             if abs(Td) > Ts:
                 self._start_slip(y, Td)
 
+    def _jac(self, t, y):
+        """Sparse finite-difference Jacobian, reused across periods while Newton converges.
+
+        The Jacobian only steers the Newton iterations of the implicit method
+        (the error control does not use it), so a recent one serves until the
+        solver asks twice within one call, which means its iteration failed.
+        """
+        from scipy.optimize._numdiff import approx_derivative
+
+        if self._jac_cache is not None and not self._jac_fresh_needed:
+            self._jac_fresh_needed = True
+            return self._jac_cache
+        f0 = self.rhs(t, y)
+        J = approx_derivative(lambda z: self.rhs(t, z), y, method="2-point", f0=f0,
+                              sparsity=(self._sparsity, self._groups))
+        self._jac_cache = J.tocsc()
+        self._jac_fresh_needed = True
+        return self._jac_cache
+
     def _integrate(self, t0, t1):
         y = self.y
         t = t0
@@ -394,9 +419,11 @@ class _Trial:
                 raise RuntimeError("reference integrator: too many events in one period")
             self._check_breakaway(y)
             names, evs = zip(*self._events())
+            implicit = self.method in ("BDF", "Radau")
+            self._jac_fresh_needed = False
             sol = solve_ivp(self.rhs, (t, t1), y, method=self.method, events=list(evs), rtol=self.rtol,
-                            atol=self._atol, jac_sparsity=self._sparsity if self.method in ("BDF", "Radau") else None,
-                            first_step=min(1e-4, t1 - t))
+                            atol=self._atol, jac=self._jac if implicit else None,
+                            first_step=min(self.first_step, t1 - t))
             if sol.status == -1:
                 raise RuntimeError(f"reference integrator failed: {sol.message}")
             if sol.status == 0:
