@@ -219,7 +219,7 @@ class BenchModel:
         y = y or self.measured(win)
         b = self.bd.burn
         edges = np.arange(b, win.length + 1, BLOCK)
-        e = pred["phi_wheel"][..., edges - 1] - y["phi_wheel"][edges - 1]
+        e = pred["phi_wheel"][..., edges - 1] - y["phi_wheel"][:, edges - 1]
         out = {"omega": np.diff(e, axis=-1) / (BLOCK * DT)}
         for o in P_OUT:
             out[o] = pred[o][..., b:] - y[o][:, b:]

@@ -2,7 +2,7 @@
 simulator backend (``SimBackend.run_open_loop``: primed start, pressure-sensor noise, encoder
 quantisation, the ``transport_delay`` effect applied to the commands) with library effects switched on.
 
-Excitation: a random staircase of exhaust commands ``u_prop`` in 5.5–7 V (dwell 60–250 ms,
+Excitation: a random staircase of exhaust commands ``u_prop`` in 5.2–6.2 V (0–600 rad/s free-running; faster shafts cost sub-steps) (dwell 60–250 ms,
 a closed-valve dwell now and then so the shaft stops and restarts) with a direction reversal
 every 2–5 s; 0.7 m tubes.
 """
@@ -17,6 +17,9 @@ from analysis.calibration.synth import SynthRun
 from benchctl.protocol.common import BenchConfig
 
 
+U_LO, U_HI = 5.2, 6.2
+
+
 def bench_inputs(seed: int, duration_s: float) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(seed)
     n = int(round(duration_s * 1000))
@@ -25,7 +28,7 @@ def bench_inputs(seed: int, duration_s: float) -> dict[str, np.ndarray]:
     k = 100
     while k < n:
         L = int(rng.integers(60, 250))
-        u[k:k + L] = 5.0 if rng.random() < 0.15 else rng.uniform(5.5, 7.0)
+        u[k:k + L] = 5.0 if rng.random() < 0.15 else rng.uniform(U_LO, U_HI)
         k += L
     k, s = 0, 1.0
     while k < n:

@@ -64,7 +64,8 @@ def _check_signal(df: pd.DataFrame, name: str, trial, problems: list[str]) -> No
         for side, v in (("upper", a.max()), ("lower", a.min())):
             at = np.isclose(a, v, rtol=0, atol=1e-12 + 1e-9 * abs(v))
             run = _longest_run(at)
-            if run >= 50 and name != "phi" and np.ptp(a) > 0:
+            # commands (dir, u_prop, brake) are set, not sensed: holding a level is not clipping
+            if run >= 50 and name not in ("phi", "dir", "u_prop", "brake") and np.ptp(a) > 0:
                 problems.append(f"trial {trial}: signal '{name}' sits at its {side} limit {v:g} for {run} "
                                 "consecutive samples: the sensor looks clipped")
 

@@ -39,6 +39,26 @@ def settled_points(t, phi, torque, *, pressurise_ms: int, dwell_ms: int, settle_
     return np.array(ang), np.array(tq)
 
 
+def amplitude_spectrum(angle_deg, torque, *, pad: int = 32):
+    """Zero-padded Hann amplitude spectrum of ``torque(angle)`` on a uniform angle grid.
+
+    Samples are sorted and resampled onto a uniform grid at the median angle step
+    (encoder counts make the raw steps uneven). Returns ``(f_cycles_per_deg,
+    spectrum, grid_signal, step_deg)``.
+    """
+    a = np.asarray(angle_deg, float)
+    y = np.asarray(torque, float)
+    order = np.argsort(a)
+    a, y = a[order], y[order]
+    step = float(np.median(np.diff(a)))
+    grid = np.arange(a[0], a[-1] + 0.5 * step, step)
+    yg = np.interp(grid, a, y)
+    yg = yg - yg.mean()
+    nfft = int(2 ** math.ceil(math.log2(yg.size * pad)))
+    spec = np.abs(np.fft.rfft(yg * np.hanning(yg.size), nfft))
+    return np.fft.rfftfreq(nfft, d=step), spec, yg, step
+
+
 def detect_period(angle_deg, torque, *, pad: int = 32) -> dict[str, float]:
     """Period of ``torque(angle)`` [deg] from the amplitude spectrum (and the autocorrelation).
 
@@ -52,19 +72,8 @@ def detect_period(angle_deg, torque, *, pad: int = 32) -> dict[str, float]:
     >>> round(detect_period(a, 1 + np.sin(np.radians(5 * a)))["period_deg"], 1)
     72.0
     """
-    a = np.asarray(angle_deg, float)
-    y = np.asarray(torque, float)
-    order = np.argsort(a)
-    a, y = a[order], y[order]
-    step = float(np.median(np.diff(a)))
-    grid = np.arange(a[0], a[-1] + 0.5 * step, step)
-    yg = np.interp(grid, a, y)
-    yg = yg - yg.mean()
+    f, spec, yg, step = amplitude_spectrum(angle_deg, torque, pad=pad)  # f in cycles per degree
     n = yg.size
-    w = np.hanning(n)
-    nfft = int(2 ** math.ceil(math.log2(n * pad)))
-    spec = np.abs(np.fft.rfft(yg * w, nfft))
-    f = np.fft.rfftfreq(nfft, d=step)  # cycles per degree
     band = (f >= 1.0 / 360.0 * 0.999) & (f <= 0.25 / step)
     idx = np.flatnonzero(band)
     k = idx[np.argmax(spec[idx])]
@@ -186,9 +195,8 @@ def _plot(run_path, deg, tq, r) -> list[str]:
         ax1.set_ylabel("torque [mN·m]")
         ax1.set_title(f"Torque against angle; dotted: sharpest drop per period (spacing {r['drop_spacing_deg']:.1f}°)")
         ax1.legend()
-        y = tq - tq.mean()
-        spec = np.abs(np.fft.rfft(y * np.hanning(y.size), 32 * y.size))
-        f = np.fft.rfftfreq(32 * y.size, d=float(np.median(np.diff(deg)))) * 360.0
+        f, spec, _, _ = amplitude_spectrum(deg, tq)
+        f = f * 360.0  # cycles per revolution
         m = f <= 30
         ax2.plot(f[m], spec[m] / spec[m].max(), color=F.COLORS["data"])
         ax2.axvline(r["spectrum_peak_cycles_per_rev"], color=F.COLORS["limit"], lw=0.8,

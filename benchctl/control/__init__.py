@@ -2,6 +2,14 @@
 
 ``ControllerConfig`` is the discriminated union (on ``kind``) that protocols use;
 ``make_controller`` builds the vectorised implementation for the simulator.
+
+========  ===============================  =========================================
+kind      module                           thesis
+========  ===============================  =========================================
+pid       :mod:`benchctl.control.pid`      §5.2.1 PID
+state_feedback :mod:`benchctl.control.state_feedback`  §5.2.2 state feedback + observer
+brake     :mod:`benchctl.control.brake`    §5.2.3 brake control (+ brake-pulse re-approach)
+========  ===============================  =========================================
 """
 from __future__ import annotations
 
@@ -9,16 +17,24 @@ from typing import Annotated, Union
 
 from pydantic import Field
 
+from benchctl.control.brake import BrakeConfig, BrakeController
 from benchctl.control.pid import PidConfig, PidController
+from benchctl.control.state_feedback import StateFeedbackConfig, StateFeedbackController
 
-ControllerConfig = Annotated[Union[PidConfig], Field(discriminator="kind")]
+ControllerConfig = Annotated[Union[PidConfig, StateFeedbackConfig, BrakeConfig], Field(discriminator="kind")]
+
+_CONFIGS = {"pid": PidConfig, "state_feedback": StateFeedbackConfig, "brake": BrakeConfig}
+_IMPLS = {PidConfig: PidController, StateFeedbackConfig: StateFeedbackController, BrakeConfig: BrakeController}
 
 
 def make_controller(cfg, n: int):
-    """Vectorised controller for ``n`` simultaneous trials from a validated config."""
+    """Vectorised controller for ``n`` simultaneous trials from a validated config (or its dict)."""
     if isinstance(cfg, dict):
         kind = cfg.get("kind", "pid")
-        cfg = {"pid": PidConfig}[kind].model_validate(cfg)
-    if isinstance(cfg, PidConfig):
-        return PidController(cfg, n)
-    raise ValueError(f"unknown controller kind {getattr(cfg, 'kind', cfg)!r}")
+        if kind not in _CONFIGS:
+            raise ValueError(f"unknown controller kind {kind!r}")
+        cfg = _CONFIGS[kind].model_validate(cfg)
+    impl = _IMPLS.get(type(cfg))
+    if impl is None:
+        raise ValueError(f"unknown controller kind {getattr(cfg, 'kind', cfg)!r}")
+    return impl(cfg, n)
