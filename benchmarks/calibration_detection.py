@@ -1,8 +1,8 @@
 """Regenerate the detection table of docs/calibration.md.
 
-Each case: a synthetic run with one (or two) library effects switched on at the library's default
+Each case: a synthetic run (mechanics-only, then full bench) with one (or two) library effects switched on at the library's default
 size (plus load-cell noise and encoder quantisation), calibrated with the nominal model and every
-applicable candidate. Usage: ``python benchmarks/calibration_detection.py [--write]``.
+applicable candidate. Usage: ``python benchmarks/calibration_detection.py [--write] [--bench-only | --mechanics-only]``.
 """
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from analysis.calibration import calibrate, synth
+from analysis.calibration.bench_synth import bench_run
 
 CASES = [
     ("mechanics", {}),
@@ -27,6 +28,20 @@ CASES = [
     ("mechanics", {"torque_offset": {"torque_Nm": 2.5e-5}}),
     ("mechanics", {"torque_offset": {"torque_Nm": 1e-5}}),
 ]
+#: full-bench cases: open-loop valve sequences from the simulator backend (20 s, 0.7 m tubes)
+BENCH_CASES = [
+    ("bench", {}),
+    ("bench", {"valve_deadband": {}}),
+    ("bench", {"transport_delay": {}}),
+    ("bench", {"vane_leakage": {}}),
+    ("bench", {"supply_droop": {}}),
+    ("bench", {"torque_offset": {}}),
+    ("bench", {"coulomb_friction": {}}),
+    ("bench", {"stribeck_friction": {}}),
+    ("bench", {"torque_ripple": {}}),
+    ("bench", {"backlash": {}}),
+]
+BENCH_BEGIN, BENCH_END = "<!-- bench-table:begin -->", "<!-- bench-table:end -->"
 DOC = Path(__file__).resolve().parents[1] / "docs" / "calibration.md"
 BEGIN, END = "<!-- detection-table:begin -->", "<!-- detection-table:end -->"
 
@@ -52,7 +67,48 @@ def row(kind, eff, seed=3):
             f"{time.process_time() - t:.0f} s |")
 
 
+def bench_row(eff, seed=3, max_rounds=2):
+    run = bench_run(eff, seed=seed, duration_s=20)
+    t = time.process_time()
+    r = calibrate(run, write=False, max_rounds=max_rounds)
+    v0, v1 = r["nominal"]["validation_error"]["rms"], r["final"]["validation_error"]["rms"]
+    name = " + ".join(eff) or "none (clean)"
+    want = list(eff)
+    if not want:
+        ok = "yes (nothing added)" if not r["added"] else "FALSE ALARM"
+    elif set(want) <= set(r["added"][:len(want)]):
+        ok = "yes"
+    else:
+        ok = "no"
+    err = (f"ω {v0['omega']:.2f} → {v1['omega']:.2f} rad/s; p_a {v0['p_a'] * 1e-5:.3f} → {v1['p_a'] * 1e-5:.3f} bar; "
+           f"p_ex {v0['p_exhaust'] * 1e-5:.3f} → {v1['p_exhaust'] * 1e-5:.3f} bar; φ {math.degrees(v0['phi']):.1f}° → "
+           f"{math.degrees(v1['phi']):.1f}°")
+    return (f"| bench | {name} | {ok} | {', '.join(r['added']) or '-'} | "
+            f"{r['diagnosis'][0]['effect'] if r['diagnosis'] else '-'} | {err} | {time.process_time() - t:.0f} s |")
+
+
+def _replace(text, begin, end, lines):
+    table = begin + "\n" + "\n".join(lines) + "\n" + end
+    if begin not in text:
+        return text + "\n" + table + "\n"
+    return re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda m: table, text, flags=re.S)
+
+
 def main(argv):
+    if "--bench-only" not in argv:
+        main_mechanics(argv)
+    if "--mechanics-only" in argv:
+        return
+    lines = ["| data | effect in the data (default size) | detected | added | ranked first | "
+             "validation RMS before → after | CPU |", "|---|---|---|---|---|---|---|"]
+    for kind, eff in BENCH_CASES:
+        lines.append(bench_row(eff))
+        print(lines[-1], flush=True)
+    if "--write" in argv:
+        DOC.write_text(_replace(DOC.read_text(), BENCH_BEGIN, BENCH_END, lines))
+
+
+def main_mechanics(argv):
     lines = ["| data | effect in the data (default size unless given, SI) | detected | added | ranked first | "
              "validation RMS before → after | CPU |", "|---|---|---|---|---|---|---|"]
     for kind, eff in CASES:

@@ -44,8 +44,5 @@ def test_two_effects_at_once():
     assert off == pytest.approx(2e-3, rel=0.15)
 
 
-def test_effect_below_the_noise_floor_is_not_claimed():
-    # 0.01 mN m (0.5 % of the default 2 mN m; a tenth of the load-cell noise): not claimed.
-    # Detection starts between 0.025 and 0.05 mN m (docs/calibration.md).
-    r = _cal({"torque_offset": {"torque_Nm": 1e-5}})
-    assert r["added"] == []
+# The near-noise-floor cases (torque offsets of 0.05, 0.025 and 0.01 mN m) run in
+# benchmarks/calibration_detection.py (CPU); their outcome is the detection table of docs/calibration.md.

@@ -40,6 +40,14 @@ from benchctl.sim.model import SimParams
 from benchctl.sim.replay import init_from_measurement
 
 BLOCK = 20
+PBLOCK = 10
+
+
+def _blocks(a: np.ndarray) -> np.ndarray:
+    """Means over consecutive PBLOCK-sample blocks of the last axis (the vane-passing pulsation,
+    5 × the shaft speed, is phase-sensitive to any angle drift; its block mean is not)."""
+    n = a.shape[-1] // PBLOCK * PBLOCK
+    return a[..., :n].reshape(a.shape[:-1] + (n // PBLOCK, PBLOCK)).mean(-1)
 P_OUT = ("p_a", "p_b", "p_exhaust")
 
 NOMINAL = (FitParam("f", 0.0, 0.05, 1e-3, 2e-4), FitParam("c", 0.0, 1e-3, 1e-5, 1e-6),
@@ -222,14 +230,14 @@ class BenchModel:
         e = pred["phi_wheel"][..., edges - 1] - y["phi_wheel"][:, edges - 1]
         out = {"omega": np.diff(e, axis=-1) / (BLOCK * DT)}
         for o in P_OUT:
-            out[o] = pred[o][..., b:] - y[o][:, b:]
+            out[o] = _blocks(pred[o][..., b:] - y[o][:, b:])
         ea = pred["phi_wheel"][..., b - 1:] - y["phi_wheel"][:, b - 1:]
         out["phi"] = ea[..., 1:] - ea[..., :1]
         return out
 
     def weighted(self, res):
         parts = [res["omega"].reshape(len(res["omega"]), -1) / self.sig_w]
-        parts += [res[o].reshape(len(res[o]), -1) / self.sig_p for o in P_OUT]
+        parts += [res[o].reshape(len(res[o]), -1) / (self.sig_p / math.sqrt(PBLOCK)) for o in P_OUT]
         return np.concatenate(parts, axis=1)
 
 
@@ -239,8 +247,8 @@ class BenchProblem:
     units = {"phi": "rad (angle error within a window, report only)", "omega": "rad/s (mean speed over 20 ms blocks)",
              "p_a": "Pa", "p_b": "Pa", "p_exhaust": "Pa"}
 
-    def __init__(self, prep, window_ms: int = 300, burn_ms: int = 20, est_fraction: float = 2 / 3,
-                 max_est: int = 24, max_val: int = 20, max_nfev: int = 12, cand_nfev: int = 6):
+    def __init__(self, prep, window_ms: int = 200, burn_ms: int = 20, est_fraction: float = 2 / 3,
+                 max_est: int = 30, max_val: int = 24, max_nfev: int = 10, cand_nfev: int = 8):
         missing = [c for c in P_OUT if c not in prep.trials[0].columns]
         if missing:
             raise CalibrationDataError(
@@ -282,7 +290,7 @@ class BenchProblem:
             "the measured state (encoder angle, speed from the encoder, port pressures; tube segments at the "
             "motor-end pressure; valve spools from the command history), measured commands replayed (1 ms ZOH); "
             f"first {burn_ms} ms of each window not scored; residuals: mean speed over 20 ms blocks and the three "
-            "port pressures, weighted by their noise levels; bounded least squares (trf) of f, c, c_dir, c_prop "
+            f"port pressures as {PBLOCK} ms block means, weighted by their noise levels; bounded least squares (trf) of f, c, c_dir, c_prop "
             f"(+ effect parameters), standard errors from the Jacobian; estimation on {len(est)} windows of the "
             f"first {est_fraction:.0%} of the record, validation on {len(val)} windows of the rest")
         self.notes = ["full-bench data: the valve commands are replayed through the simulator; p_supply is not "
@@ -310,20 +318,23 @@ class BenchProblem:
         lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
         typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
         nb = len(NOMINAL)
+        thesis = np.array([self.model.params.mechanics.dry_friction_Nm, self.model.params.mechanics.viscous_Nm_s,
+                           self.model.params.directional.conductance_dm3_s_bar,
+                           self.model.params.proportional.conductance_dm3_s_bar])
         if start is None:
-            th0 = np.array([self.model.params.mechanics.dry_friction_Nm, self.model.params.mechanics.viscous_Nm_s,
-                            self.model.params.directional.conductance_dm3_s_bar,
-                            self.model.params.proportional.conductance_dm3_s_bar])
-            base_eff, base_th = (), th0
+            base_eff, bases = (), [thesis]
         else:
-            base_eff = tuple(start["effects"]); base_th = start["theta"]
+            base_eff = tuple(start["effects"])
+            # the current fit has bent the nominal parameters to mimic the missing effect: also start the
+            # new effect from the thesis values of the nominal parameters
+            bases = [start["theta"], np.concatenate([thesis, start["theta"][nb:]])]
         new = effects[len(base_eff):]
         win = self.bd.est
         # starting points for the new effect parameters: the best of a few, by estimation cost (one call)
         combos = [[]]
         for e in new:
             combos = [c + s for c in combos for s in STARTS[e]]
-        cands = np.array([np.concatenate([base_th, c]) for c in combos])
+        cands = np.array([np.concatenate([b, c]) for b in bases for c in combos])
         cands = np.clip(cands, lo, hi)
         if len(cands) > 1:
             W = self.model.weighted(self._cost_rows(cands, effects, win))
@@ -366,7 +377,7 @@ class BenchProblem:
         yw = y["phi_wheel"]
         yv = {"omega": (np.diff(yw[:, edges - 1], axis=-1) / (BLOCK * DT)).ravel()}
         for o in P_OUT:
-            yv[o] = y[o][:, b:].ravel()
+            yv[o] = _blocks(y[o][:, b:]).ravel()
         scored = ("omega",) + P_OUT
         params = {n.name: {"value": float(v), "se": float(s), "unit": UNITS[n.name]}
                   for n, v, s in zip(NOMINAL, th, se)}
@@ -391,8 +402,10 @@ class BenchProblem:
             for w, s in enumerate(win.start):
                 if o == "omega":
                     a[s + edges[1:]] = res[o][0, w]
-                else:
+                elif o == "phi":
                     a[s + 1 + b:s + 1 + win.length] = res[o][0, w]
+                else:
+                    a[s + b + PBLOCK * np.arange(1, res[o].shape[-1] + 1)] = res[o][0, w]
             out[o] = a
         return out
 

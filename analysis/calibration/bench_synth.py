@@ -2,7 +2,7 @@
 simulator backend (``SimBackend.run_open_loop``: primed start, pressure-sensor noise, encoder
 quantisation, the ``transport_delay`` effect applied to the commands) with library effects switched on.
 
-Excitation: a random staircase of exhaust commands ``u_prop`` in 5.2–6.2 V (0–600 rad/s free-running; faster shafts cost sub-steps) (dwell 60–250 ms,
+Excitation: a random staircase of exhaust commands ``u_prop`` in 5.2–5.8 V (0–350 rad/s free-running; faster shafts cost sub-steps) (dwell 60–250 ms,
 a closed-valve dwell now and then so the shaft stops and restarts) with a direction reversal
 every 2–5 s; 0.7 m tubes.
 """
@@ -17,7 +17,7 @@ from analysis.calibration.synth import SynthRun
 from benchctl.protocol.common import BenchConfig
 
 
-U_LO, U_HI = 5.2, 6.2
+U_LO, U_HI = 5.2, 5.8
 
 
 def bench_inputs(seed: int, duration_s: float) -> dict[str, np.ndarray]:

@@ -70,10 +70,13 @@ def calibrate(
         t.add_column(c)
     for o, v in result["nominal"]["validation_error"]["rms"].items():
         after = result["final"]["validation_error"]
-        conv = math.degrees(1) if o == "phi" else 1.0
-        unit = "°" if o == "phi" else ("rad/s" if o == "omega" else "Pa")
+        conv, unit = (math.degrees(1), "°") if o == "phi" else ((1.0, "rad/s") if o == "omega" else (1e-5, "bar"))
         t.add_row(o, f"{v * conv:.4g} {unit}", f"{after['rms'][o] * conv:.4g} {unit}",
-                  f"{result['nominal']['validation_error']['fit_pct'][o]:.1f}", f"{after['fit_pct'][o]:.1f}")
+                  _pct(result['nominal']['validation_error']['fit_pct'][o]), _pct(after['fit_pct'][o]))
     console.print(t)
     verdict = ("added: " + ", ".join(result["added"])) if result["added"] else "no significant deficiency: nothing added"
     console.print(f"result: {verdict}; improvement {result['improvement_pct']:.1f} %", markup=False)
+
+
+def _pct(v) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1f}"

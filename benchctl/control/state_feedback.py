@@ -1,7 +1,254 @@
-"""placeholder"""
-from typing import Literal
-from pydantic import BaseModel
+"""State-feedback positioning controller with a Kalman observer and integral action (thesis §5.2.2).
+
+Design (done once, when the controller is built)
+------------------------------------------------
+1. **Model.** The linear model identified by ``benchctl identify`` (file named by
+   ``model_file``, else the newest ``runs/*/model.json``): valve command [V] →
+   shaft angle [rad], identified on the speed around a turning operating point
+   and saved with the integrator. It is brought to the 1 kHz loop rate: a model
+   sampled at Ts ≠ 1 ms is converted to continuous time by the matrix logarithm
+   and re-discretised with a zero-order hold (``control.c2d``).
+2. **Delay.** ``input_delay_ms`` (default: the tube's transport delay L/c that the
+   protocol's set-up implies is *not* assumed — give it explicitly, 15 ms for
+   5 m tubes) is appended to the model as a chain of unit delays on the input,
+   so the observer *predicts* the shaft state at the time the command will act:
+   state feedback on the predicted state is the state-space form of a Smith
+   predictor (Åström & Hägglund 2006, §7.8) and keeps the designed damping
+   despite the dead time.
+3. **Integral action.** The model is augmented with ``x_i[k+1] = x_i[k] + T·(r − y)``
+   and the gain K = [K_x, K_i] comes from ``control.dlqr`` (weights ``q_angle``,
+   ``q_speed``, ``q_integral``, ``r_input``) or ``control.place`` (``poles_hz``,
+   mapped to z = exp(−2π f T)).
+4. **Observer.** Steady-state Kalman gain from ``control.dlqe`` with process noise
+   ``process_noise`` on the input and the encoder's quantisation noise
+   (q²/12, q = 0.18°) as the measurement noise.
+
+Mapping onto the valves (as :mod:`benchctl.control.pid`)
+-------------------------------------------------------
+The control signal v [V] (signed) chooses the side by its sign (hysteresis
+``hysteresis_deg`` converted with the position gain) and opens the exhaust by
+|v|: u = 5 V + ``u_open_V`` + |v|, saturated at ``u_max_V``; inside
+``deadband_deg`` the exhaust is closed and the integrator frozen. The
+integrator only runs inside ``integral_zone_deg`` and is clamped to
+``integral_limit_V``; the observer is fed the *applied* (saturated) command so
+it does not wind up.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from benchctl.signals import SAMPLE_PERIOD_S
+
+U_CLOSED_V = 5.0
+ENCODER_Q_RAD = 2 * math.pi / 2000
+
+
+def latest_model_file(runs_root: str | Path | None = None) -> Optional[Path]:
+    """Newest ``model.json`` under the runs folder (``$BENCHCTL_RUNS`` or ``runs``), or None."""
+    import os
+
+    root = Path(runs_root or os.environ.get("BENCHCTL_RUNS", "runs"))
+    if not root.is_dir():
+        return None
+    files = sorted(root.glob("*/model.json"), key=lambda p: p.stat().st_mtime)
+    return files[-1] if files else None
+
+
 class StateFeedbackConfig(BaseModel):
+    """Protocol section ``controller:`` for ``kind: state_feedback``."""
+
+    model_config = ConfigDict(extra="forbid")
+
     kind: Literal["state_feedback"] = "state_feedback"
+    model_file: Optional[str] = Field(
+        None, description="identified model (model.json from benchctl identify); default: the newest runs/*/model.json")
+    design: Literal["lqr", "place"] = Field("lqr", description="gain design: 'lqr' (dlqr) or 'place' (pole placement)")
+    q_angle: float = Field(1.0, ge=0, description="LQR weight on the angle [1/rad^2]")
+    q_speed: float = Field(0.0, ge=0, description="LQR weight on the other model states")
+    q_integral: float = Field(10.0, ge=0, description="LQR weight on the integral of the error")
+    r_input: float = Field(1.0, gt=0, description="LQR weight on the valve command [1/V^2]")
+    poles_hz: Optional[list[float]] = Field(
+        None, description="closed-loop poles for design: place, as bandwidths [Hz] (one per augmented state)")
+    process_noise: float = Field(1.0, gt=0, description="Kalman: input-noise variance [V^2]")
+    input_delay_ms: int = Field(0, ge=0, le=200, description="input dead time compensated by prediction [ms]")
+    integral_zone_deg: float = Field(5.0, gt=0, description="integrate only while |error| is below this [deg]")
+    integral_limit_V: float = Field(0.3, ge=0, le=5, description="clamp on the integral term [V]")
+    u_open_V: float = Field(0.0, ge=0, le=5, description="offset above 5 V applied while moving [V]")
+    u_max_V: float = Field(5.7, gt=5, le=10, description="upper limit of the valve command [V]")
+    hysteresis_deg: float = Field(0.1, ge=0, le=10, description="side-switching band, in degrees of error")
+    deadband_deg: float = Field(0.3, ge=0, le=10, description="|error| below which the exhaust is closed")
+
+    @field_validator("model_file")
+    @classmethod
+    def _exists(cls, v):
+        if v is not None and not Path(v).is_file():
+            raise ValueError(f"model file {v!r} not found (write one with: benchctl identify RUN --save {v})")
+        return v
+
+    @model_validator(mode="after")
+    def _check(self) -> "StateFeedbackConfig":
+        if self.model_file is None and latest_model_file() is None:
+            raise ValueError("state feedback needs an identified model: give model_file, "
+                             "or run an identification protocol and 'benchctl identify' first")
+        if U_CLOSED_V + self.u_open_V > self.u_max_V:
+            raise ValueError(f"u_open_V={self.u_open_V} puts the moving command above u_max_V={self.u_max_V}")
+        if self.design == "place":
+            if not self.poles_hz:
+                raise ValueError("design: place needs poles_hz")
+            if any(p <= 0 for p in self.poles_hz):
+                raise ValueError("poles_hz must be positive bandwidths [Hz]")
+        return self
+
+
+def _to_1khz(sys, dt: float):
+    """Discrete model at the loop period ``dt`` (ZOH), from a model sampled at any Ts."""
+    import control
+    from scipy.linalg import logm
+
+    Ts = float(sys.dt) if sys.dt not in (None, True) else dt
+    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (sys.A, sys.B, sys.C, sys.D))
+    if abs(Ts - dt) < 1e-12:
+        return A, B, C, D
+    n, m = A.shape[0], B.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    M[n:, n:] = np.eye(m)
+    L = np.real(logm(M)) / Ts
+    csys = control.ss(L[:n, :n], L[:n, n:], C, D)
+    d = control.c2d(csys, dt, method="zoh")
+    return (np.asarray(d.A), np.asarray(d.B), np.asarray(d.C), np.asarray(d.D))
+
+
+def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
+    """Gains of the controller: ``{"A","B","C","K","Ki","L"}`` of the delay-augmented 1 kHz model."""
+    import control
+    from analysis.ident import load_model
+
+    path = cfg.model_file or latest_model_file()
+    model = load_model(path)
+    A, B, C, D = _to_1khz(model.to_ss(), dt)
+    # output in rad (the identified models are saved in the units of the 'phi' column, rad)
+    n = A.shape[0]
+    d = cfg.input_delay_ms
+    if d:
+        # x+ = A x + B z_d ; z_1+ = u ; z_j+ = z_{j-1}
+        Aa = np.zeros((n + d, n + d))
+        Aa[:n, :n] = A
+        Aa[:n, n + d - 1:n + d] = B
+        for j in range(1, d):
+            Aa[n + j, n + j - 1] = 1.0
+        Ba = np.zeros((n + d, 1))
+        Ba[n, 0] = 1.0
+        Ca = np.hstack([C, np.zeros((1, d))])
+        A, B, C = Aa, Ba, Ca
+    N = A.shape[0]
+    # integral augmentation: xi+ = xi - dt*C x  (r enters separately)
+    Ai = np.block([[A, np.zeros((N, 1))], [-dt * C, np.ones((1, 1))]])
+    Bi = np.vstack([B, [[0.0]]])
+    if cfg.design == "lqr":
+        Q = np.eye(N + 1) * cfg.q_speed
+        # weight the angle output and the integral
+        Q += cfg.q_angle * (np.vstack([C.T, [[0.0]]]) @ np.hstack([C, [[0.0]]]))
+        Q[-1, -1] = cfg.q_integral
+        Q += 1e-9 * np.eye(N + 1)
+        K, _, _ = control.dlqr(Ai, Bi, Q, np.array([[cfg.r_input]]))
+    else:
+        poles = list(cfg.poles_hz)
+        if len(poles) < N + 1:
+            poles = poles + [poles[-1] * (1.0 + 0.05 * (i + 1)) for i in range(N + 1 - len(poles))]
+        zp = [math.exp(-2 * math.pi * f * dt) for f in poles[:N + 1]]
+        zp = [z * (1 - 1e-3 * i) for i, z in enumerate(zp)]  # distinct for place
+        K = control.place(Ai, Bi, zp)
+    K = np.asarray(K, float).reshape(1, -1)
+    Rn = ENCODER_Q_RAD ** 2 / 12.0
+    Lk, _, _ = control.dlqe(A, B, C, np.array([[cfg.process_noise]]), np.array([[Rn]]))
+    return {"A": A, "B": B, "C": C, "K": K[:, :N], "Ki": float(K[0, N]), "L": np.asarray(Lk, float)}
+
+
 class StateFeedbackController:
-    def __init__(self, cfg, n): raise NotImplementedError
+    """Vectorised observer-based state feedback with integral action (1 kHz).
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> from analysis.ident.polynomial import PolyModel
+    >>> from analysis.ident.io import save_model
+    >>> f = os.path.join(tempfile.mkdtemp(), "model.json")
+    >>> _ = save_model(f, PolyModel("arx", (2, 1, 1), 0.001, A=[1, -1.9, 0.9], B=[0, 0.001]))
+    >>> c = StateFeedbackController(StateFeedbackConfig(model_file=f), n=1)
+    >>> d, u, b = c.step(np.array([0.0]), np.radians([30.0]))
+    >>> int(d[0]), bool(u[0] > 5.0), int(b[0])
+    (1, True, 0)
+    """
+
+    def __init__(self, cfg: StateFeedbackConfig, n: int, dt_s: float = SAMPLE_PERIOD_S):
+        self.cfg = cfg
+        self.n = n
+        self.dt = dt_s
+        g = design(cfg, dt_s)
+        self.A, self.B, self.C = g["A"], g["B"], g["C"]
+        self.K, self.Ki, self.L = g["K"], g["Ki"], g["L"]
+        # angle gain [V/rad] of the law, used to express the hysteresis band in volts
+        self._kp = float(abs(self.K @ np.linalg.pinv(self.C)).sum()) if self.C.any() else 1.0
+        N = self.A.shape[0]
+        self._x = np.zeros((n, N))
+        self._xi = np.zeros(n)
+        self._u_prev = np.zeros(n)
+        self._dir = np.zeros(n, dtype=np.int8)
+        self._init = np.zeros(n, dtype=bool)
+
+    def reset(self, mask: np.ndarray, phi_meas: np.ndarray | None = None) -> None:
+        mask = np.asarray(mask, bool)
+        self._x[mask] = 0.0
+        self._xi[mask] = 0.0
+        self._u_prev[mask] = 0.0
+        self._dir[mask] = 0
+        self._init[mask] = False
+        if phi_meas is not None:
+            self._set_angle(mask, phi_meas)
+
+    def _set_angle(self, mask, phi):
+        # put the observer on the measured angle: the least-norm state with C x = phi
+        Cp = np.linalg.pinv(self.C)  # (N, 1)
+        self._x[mask] = (Cp @ np.asarray(phi, float)[mask][None, :]).T
+        self._init[mask] = True
+
+    def step(self, phi_meas: np.ndarray, phi_ref: np.ndarray):
+        c = self.cfg
+        phi = np.asarray(phi_meas, float)
+        if (~self._init).any():
+            self._set_angle(~self._init, phi)
+        # observer update with the measurement, then the control law on the estimate
+        y_hat = (self._x @ self.C.T)[:, 0]
+        self._x += (self.L @ (phi - y_hat)[None, :]).T
+        e = phi_ref - phi
+        e_deg = np.degrees(e)
+        inside = np.abs(e_deg) < c.deadband_deg
+        zone = np.abs(e_deg) < c.integral_zone_deg
+        Ki = self.Ki
+        # integral of the error, in the units of the augmented state (rad s)
+        self._xi = np.where(inside, self._xi, self._xi + self.dt * e)
+        self._xi = np.where(zone, self._xi, 0.0)
+        if Ki != 0:
+            lim = c.integral_limit_V / abs(Ki)
+            np.clip(self._xi, -lim, lim, out=self._xi)
+        # error coordinates: the integrating plant needs no feed-forward; shift the angle by r
+        x_err = self._x - (np.linalg.pinv(self.C) @ phi_ref[None, :]).T
+        v = -(x_err @ self.K.T)[:, 0] - Ki * self._xi  # u = -K [x - x_r; x_i] (dlqr convention)
+        v = np.where(np.isfinite(v), v, 0.0)
+        band = self._kp * math.radians(c.hysteresis_deg)
+        new_dir = np.where(v > band, 1, np.where(v < -band, -1, self._dir)).astype(np.int8)
+        new_dir = np.where(new_dir == 0, np.where(e >= 0, 1, -1), new_dir).astype(np.int8)
+        self._dir = new_dir
+        u = np.minimum(U_CLOSED_V + c.u_open_V + np.abs(v), c.u_max_V)
+        u = np.where(inside, U_CLOSED_V, u)
+        # the model's input is the signed valve opening actually applied
+        applied = np.where(inside, 0.0, new_dir * (u - U_CLOSED_V))
+        self._x = (self._x @ self.A.T) + (self.B @ applied[None, :]).T
+        return new_dir.copy(), u, np.zeros(self.n, dtype=np.int8)
