@@ -27,12 +27,17 @@ bench:
   effects: {}                    # simulator effects beyond the thesis model; empty = thesis model
 
 # Closed-loop controller, run at 1 kHz (in Python on the simulator, in the PLC on the rig).
-# Placeholder gains: to be retuned.
+# PID tuned on the simulator (benchctl.control.pid, thesis 5.2.1): the exhaust opening is
+# kept small (u_max_V 5.7 V: ~200 rad/s at most) so that the stored energy at arrival is
+# small; the derivative term flips the side (reversal = the brake of this valve topology)
+# when the shaft comes in; inside 0.3 deg the exhaust closes and both ports go to supply.
 controller:
   kind: pid
-  kp_V_per_deg: 0.5
+  kp_V_per_deg: 0.1
   ki_V_per_deg_s: 0.0
-  kd_V_s_per_deg: 0.005
+  kd_V_s_per_deg: 0.0007
+  deadband_deg: 0.3
+  u_max_V: 5.7
 
 # The trials: start at rest at a random angle, move by 5..360 deg either way.
 trials:

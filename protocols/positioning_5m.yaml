@@ -27,12 +27,20 @@ bench:
   effects: {}                    # simulator effects beyond the thesis model; empty = thesis model
 
 # Closed-loop controller, run at 1 kHz (in Python on the simulator, in the PLC on the rig).
-# Placeholder gains: to be retuned.
+# PID tuned on the simulator (benchctl.control.pid, thesis 5.2.1). With 5 m tubes the
+# exhaust side holds 2 x 25 cm3: a shaft that breaks away keeps sliding for degrees, so the
+# gains are low (kp 0.02 V/deg), u_open_V 0.1 V brings the opening to the break-away level
+# near the target, u_max_V 5.3 V limits the speed (~40 rad/s), and the dead band (0.9 deg)
+# holds the first landing inside the 1 deg tolerance.
 controller:
   kind: pid
-  kp_V_per_deg: 0.5
+  kp_V_per_deg: 0.02
   ki_V_per_deg_s: 0.0
-  kd_V_s_per_deg: 0.005
+  kd_V_s_per_deg: 0.001
+  u_open_V: 0.1
+  u_max_V: 5.3
+  hysteresis_deg: 0.1
+  deadband_deg: 0.9
 
 # The trials: start at rest at a random angle, move by 5..360 deg either way.
 trials:

@@ -1,4 +1,4 @@
-"""Brake positioning controller (thesis §5.2.3), with brake-pulse re-approach.
+"""Brake positioning controller (thesis §5.2.3), with creep-and-catch re-approach.
 
 Physics that shapes it
 ----------------------
@@ -19,15 +19,15 @@ Physics that shapes it
   ``stop_margin_deg``: the margin makes the coarse stop fall short, so the
   correction goes on in the same direction with the pneumatic torque already
   built up.
-* Re-approach (stopped out of ``tolerance_deg``): under the brake the side
-  toward the set-point is supplied and the exhaust opened (``u_pulse_V``) for
-  ``pressurise_ms``, so the pneumatic torque T sits near stall. The brake is
-  then released for a window τ; since release and engagement share the same
-  delay, the shaft runs free for exactly τ with acceleration
-  α = (T − T_friction)/J and travels ½ α τ². τ = sqrt(2·|e|·pulse_fraction/α̂) with
-  α̂ the running estimate, updated after each pulse from the travel measured
-  (α̂ ← 2·travel/τ²). Stick-slip of the pneumatic loop (slips of several
-  degrees at 5 m) never enters: the shaft only moves while the brake is off.
+* Re-approach (stopped out of ``tolerance_deg``): the brake's 15 ms delay and the
+  gap between static and sliding friction (7.32 vs 5.37 mN m) make a brake-only
+  step from rest at least ½·(ΔT/J)·(15 ms)² ≈ 1.3°. Instead the brake is released
+  and the side toward the set-point supplied with the exhaust throttled to
+  ``u_creep_V``; at the first encoder count of motion the *other* side is
+  supplied for ``catch_ms`` (the reversal stops a shaft that has just broken away
+  within a few tenths of a degree on 0.7 m tubes; on 5 m the catch arrives one
+  transport delay late) and the brake is commanded ``brake_after_ms`` after the
+  break-away to hold what was reached.
 * Done: inside tolerance the brake stays engaged and the exhaust is closed.
 
 Vectorised over ``n`` trials; one 1 ms tick per :meth:`BrakeController.step`.
@@ -43,8 +43,9 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from benchctl.signals import SAMPLE_PERIOD_S
 
 U_CLOSED_V = 5.0
+ENCODER_Q = 2 * math.pi / 2000
 
-APPROACH, SETTLE, PRESSURISE, PULSE, DONE = 0, 1, 2, 3, 4
+APPROACH, SETTLE, CREEP, DONE = 0, 1, 2, 3
 
 
 class BrakeConfig(BaseModel):
@@ -53,7 +54,7 @@ class BrakeConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     kind: Literal["brake"] = "brake"
-    tolerance_deg: float = Field(0.25, gt=0, le=10, description="|error| at which the controller stops correcting [deg]")
+    tolerance_deg: float = Field(0.5, gt=0, le=10, description="|error| at which the controller stops correcting [deg]")
     u_fast_V: float = Field(5.3, gt=5, le=10, description="exhaust command while far from the set-point [V]")
     u_slow_V: float = Field(5.2, gt=5, le=10, description="exhaust command within approach_deg [V]")
     approach_deg: float = Field(30.0, ge=0, description="distance below which u_slow_V is used [deg]")
@@ -61,12 +62,11 @@ class BrakeConfig(BaseModel):
     brake_decel_rad_s2: float = Field(4.0e4, gt=0, description="deceleration once engaged [rad/s^2]")
     speed_window_ms: int = Field(5, ge=1, le=100, description="window of the encoder speed estimate [ms]")
     stop_margin_deg: float = Field(2.0, ge=0, le=90, description="aim the coarse stop this far short of the set-point [deg]")
-    settle_ms: int = Field(25, ge=1, le=2000, description="wait after commanding the brake before judging the stop [ms]")
-    pressurise_ms: int = Field(60, ge=0, le=5000, description="torque build-up under the brake before a pulse [ms]")
-    u_pulse_V: float = Field(10.0, gt=5, le=10, description="exhaust command while pressurising and pulsing [V]")
-    accel_guess_rad_s2: float = Field(3000.0, gt=0, description="initial estimate of the free acceleration in a pulse [rad/s^2]")
-    pulse_fraction: float = Field(0.7, gt=0, le=1.5, description="fraction of the remaining distance a pulse aims at")
-    pulse_max_ms: int = Field(20, ge=1, le=500, description="longest brake release of a pulse [ms]")
+    settle_ms: int = Field(30, ge=1, le=2000, description="wait after commanding the brake before judging the stop [ms]")
+    u_creep_V: float = Field(6.0, gt=5, le=10, description="exhaust command of a re-approach from rest [V]")
+    catch_ms: int = Field(0, ge=0, le=500, description="re-approach: supply the other side this long once the shaft breaks away [ms]")
+    brake_after_ms: int = Field(0, ge=0, le=500, description="re-approach: command the brake this long after the break-away [ms]")
+    reapproach_timeout_ms: int = Field(3000, ge=10, le=60000, description="restart a re-approach that has not broken away after this [ms]")
 
     @model_validator(mode="after")
     def _slow_below_fast(self) -> "BrakeConfig":
@@ -94,15 +94,12 @@ class BrakeController:
         self.cfg = cfg
         self.n = n
         self.dt = dt_s
-        w = cfg.speed_window_ms
-        self._hist = np.zeros((w + 1, n))
-        self._k = 0
+        self._hist = np.zeros((cfg.speed_window_ms + 1, n))
         self._mode = np.zeros(n, dtype=np.int8)
         self._timer = np.zeros(n, dtype=int)
         self._dir = np.ones(n, dtype=np.int8)
-        self._alpha = np.full(n, cfg.accel_guess_rad_s2)
-        self._tau = np.zeros(n, dtype=int)
-        self._e_before = np.zeros(n)
+        self._t_break = np.full(n, -1)
+        self._phi_start = np.zeros(n)
         self._primed = np.zeros(n, dtype=bool)
         self.reset(np.ones(n, dtype=bool))
 
@@ -110,14 +107,14 @@ class BrakeController:
         mask = np.asarray(mask, bool)
         self._mode[mask] = APPROACH
         self._timer[mask] = 0
-        self._alpha[mask] = self.cfg.accel_guess_rad_s2
-        self._tau[mask] = 0
+        self._t_break[mask] = -1
         self._primed[mask] = False
         if phi_meas is not None:
             self._hist[:, mask] = phi_meas[mask]
             self._primed[mask] = True
 
     def step(self, phi_meas: np.ndarray, phi_ref: np.ndarray):
+        """One 1 ms tick. Returns ``(dir, u_prop_V, brake)`` arrays."""
         c = self.cfg
         phi = np.asarray(phi_meas, float)
         fresh = ~self._primed
@@ -134,83 +131,57 @@ class BrakeController:
         tol = math.radians(c.tolerance_deg)
         mode = self._mode
         self._timer += 1
-
         dir_out = self._dir.copy()
         u = np.full(self.n, U_CLOSED_V)
         brake = np.zeros(self.n, dtype=np.int8)
 
-        # ---- coarse approach
+        # ---- coarse approach: fire the brake at the predicted stopping distance
         ap = mode == APPROACH
         if ap.any():
-            toward = omega * sgn  # speed toward the set-point (>0 approaching)
-            v = np.maximum(toward, 0.0)
+            v = np.maximum(omega * sgn, 0.0)  # speed toward the set-point
             d_stop = v * (c.brake_delay_s + 0.5 * self.dt) + v * v / (2 * c.brake_decel_rad_s2)
-            margin = math.radians(c.stop_margin_deg)
-            fire = ap & ((ae <= d_stop + margin) | (ae <= tol))
+            fire = ap & ((ae <= d_stop + math.radians(c.stop_margin_deg)) | (ae <= tol))
             drive = ap & ~fire
-            dir_out = np.where(drive, sgn, dir_out)
-            u = np.where(drive, np.where(ae > math.radians(c.approach_deg), c.u_fast_V, c.u_slow_V), u)
             self._dir = np.where(drive, sgn, self._dir).astype(np.int8)
+            dir_out = np.where(ap, self._dir, dir_out)
+            u = np.where(drive, np.where(ae > math.radians(c.approach_deg), c.u_fast_V, c.u_slow_V), u)
             brake = np.where(fire, 1, brake)
-            u = np.where(fire, c.u_pulse_V, u)
-            dir_out = np.where(fire, self._dir, dir_out)
             mode[fire] = SETTLE
             self._timer[fire] = 0
-        # ---- pulse running: brake released for tau ms
-        pu = mode == PULSE
-        if pu.any():
-            end = pu & (self._timer >= self._tau)
-            brake = np.where(pu & ~end, 0, brake)
-            brake = np.where(end, 1, brake)
-            u = np.where(pu, c.u_pulse_V, u)
-            mode[end] = SETTLE
-            self._timer[end] = 0
+        # ---- re-approach from rest: creep until the shaft breaks away, then catch it
+        cr = mode == CREEP
+        if cr.any():
+            moved = cr & ((phi - self._phi_start) * self._dir > 0.5 * ENCODER_Q)
+            self._t_break = np.where(moved & (self._t_break < 0), self._timer, self._t_break)
+            since = np.where(self._t_break >= 0, self._timer - self._t_break, -1)
+            creeping = cr & (self._t_break < 0)
+            catching = cr & (since >= 0) & (since < c.catch_ms)
+            dir_out = np.where(creeping, self._dir, np.where(catching, -self._dir, dir_out))
+            u = np.where(creeping, c.u_creep_V, u)
+            brake = np.where(cr & (since >= c.brake_after_ms), 1, brake)
+            stop = cr & (((since >= c.catch_ms) & (since >= c.brake_after_ms)) | (self._timer >= c.reapproach_timeout_ms))
+            mode[stop] = SETTLE
+            self._timer[stop] = 0
         # ---- settle under the brake, then judge
-        st = mode == SETTLE
+        st = (mode == SETTLE) & ~cr
         if st.any():
             brake = np.where(st, 1, brake)
-            u = np.where(st, c.u_pulse_V, u)
             judge = st & (self._timer >= c.settle_ms)
-            if judge.any():
-                # learn the pulse acceleration from the travel of the last pulse
-                had = judge & (self._tau > 0)
-                travel = np.abs(self._e_before - e) * (np.sign(self._e_before) == np.sign(e)) \
-                    + np.where(np.sign(self._e_before) != np.sign(e), np.abs(self._e_before) + ae, 0.0)
-                tau_s = self._tau * self.dt
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    a_meas = np.where(tau_s > 0, 2.0 * travel / np.maximum(tau_s, 1e-9) ** 2, self._alpha)
-                lo = 0.05 * c.accel_guess_rad_s2
-                a_new = np.where(travel < 1e-4, self._alpha * 0.5, np.clip(a_meas, lo, 20 * c.accel_guess_rad_s2))
-                self._alpha = np.where(had, a_new, self._alpha)
-                ok = judge & (ae <= tol)
-                mode[ok] = DONE
-                redo = judge & ~ok
-                same = redo & (sgn == self._dir)
+            ok = judge & (ae <= tol)
+            mode[ok] = DONE
+            redo = judge & ~ok
+            if redo.any():
                 self._dir = np.where(redo, sgn, self._dir).astype(np.int8)
-                mode[redo] = PRESSURISE
-                # same side: the torque is already there, a short wait suffices
-                self._timer[redo] = np.where(same[redo], max(0, c.pressurise_ms - c.settle_ms), 0)
-        # ---- build the torque under the brake
-        pr = mode == PRESSURISE
-        if pr.any():
-            brake = np.where(pr, 1, brake)
-            u = np.where(pr, c.u_pulse_V, u)
-            dir_out = np.where(pr, self._dir, dir_out)
-            go = pr & (self._timer >= c.pressurise_ms)
-            if go.any():
-                tau = np.sqrt(2.0 * ae * c.pulse_fraction / self._alpha) / self.dt
-                self._tau = np.where(go, np.clip(np.round(tau), 1, c.pulse_max_ms), self._tau).astype(int)
-                self._e_before = np.where(go, e, self._e_before)
-                mode[go] = PULSE
-                self._timer[go] = 0
-                brake = np.where(go, 0, brake)
-        # ---- done: hold
+                mode[redo] = CREEP
+                self._timer[redo] = 0
+                self._t_break[redo] = -1
+                self._phi_start = np.where(redo, phi, self._phi_start)
+                brake = np.where(redo, 0, brake)
+                dir_out = np.where(redo, self._dir, dir_out)
+                u = np.where(redo, c.u_creep_V, u)
+        # ---- done: hold on the brake with the exhaust closed
         dn = mode == DONE
         brake = np.where(dn, 1, brake)
         u = np.where(dn, U_CLOSED_V, u)
-        reopen = dn & (ae > 2 * tol)
-        mode[reopen] = SETTLE
-        self._timer[reopen] = 0
-        dir_out = np.where(mode == APPROACH, dir_out, self._dir)
         self._mode = mode
         return dir_out.astype(np.int8), u, brake.astype(np.int8)

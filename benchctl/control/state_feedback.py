@@ -8,9 +8,9 @@ Design (done once, when the controller is built)
    and saved with the integrator. It is brought to the 1 kHz loop rate: a model
    sampled at Ts ≠ 1 ms is converted to continuous time by the matrix logarithm
    and re-discretised with a zero-order hold (``control.c2d``).
-2. **Delay.** ``input_delay_ms`` (default: the tube's transport delay L/c that the
-   protocol's set-up implies is *not* assumed — give it explicitly, 15 ms for
-   5 m tubes) is appended to the model as a chain of unit delays on the input,
+2. **Delay.** ``input_delay_ms`` (default 0; ``null`` takes the model's identified
+   delay — on the simulator the 0.7 m model shows ≈ 30 ms, mostly the valve's low-opening
+   dead zone rather than a dead time, and compensating it degrades the loop) is appended to the model as a chain of unit delays on the input,
    so the observer *predicts* the shaft state at the time the command will act:
    state feedback on the predicted state is the state-space form of a Smith
    predictor (Åström & Hägglund 2006, §7.8) and keeps the designed damping
@@ -75,7 +75,8 @@ class StateFeedbackConfig(BaseModel):
     poles_hz: Optional[list[float]] = Field(
         None, description="closed-loop poles for design: place, as bandwidths [Hz] (one per augmented state)")
     process_noise: float = Field(1.0, gt=0, description="Kalman: input-noise variance [V^2]")
-    input_delay_ms: int = Field(0, ge=0, le=200, description="input dead time compensated by prediction [ms]")
+    input_delay_ms: Optional[int] = Field(
+        0, ge=0, le=200, description="input dead time compensated by prediction [ms]; null: the model's identified delay")
     integral_zone_deg: float = Field(5.0, gt=0, description="integrate only while |error| is below this [deg]")
     integral_limit_V: float = Field(0.3, ge=0, le=5, description="clamp on the integral term [V]")
     u_open_V: float = Field(0.0, ge=0, le=5, description="offset above 5 V applied while moving [V]")
@@ -105,24 +106,22 @@ class StateFeedbackConfig(BaseModel):
         return self
 
 
-def _to_1khz(sys, dt: float):
-    """Discrete model at the loop period ``dt`` (ZOH), from a model sampled at any Ts."""
-    import control
-    from scipy.linalg import logm
+def _to_1khz(model, dt: float):
+    """Discrete model at the loop period ``dt`` (ZOH) and its pure delay [samples of dt].
 
-    Ts = float(sys.dt) if sys.dt not in (None, True) else dt
-    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (sys.A, sys.B, sys.C, sys.D))
-    if abs(Ts - dt) < 1e-12:
-        return A, B, C, D
-    n, m = A.shape[0], B.shape[1]
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
-    M[n:, n:] = np.eye(m)
-    L = np.real(logm(M)) / Ts
-    csys = control.ss(L[:n, :n], L[:n, n:], C, D)
-    d = control.c2d(csys, dt, method="zoh")
-    return (np.asarray(d.A), np.asarray(d.B), np.asarray(d.C), np.asarray(d.D))
+    Uses :func:`analysis.ident.convert.d2c` (ZOH inverse; a polynomial model's
+    ``nk - 1`` pure delay comes back as ``input_delay``), then ``control.c2d``.
+    """
+    import control
+    from analysis.ident.convert import d2c
+
+    if abs(model.Ts - dt) < 1e-12:
+        sys = model.to_ss()
+        return (np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C), np.asarray(sys.D)), 0
+    cm = d2c(model)
+    d = control.c2d(control.ss(cm.A, cm.B, cm.C, cm.D), dt, method="zoh")
+    delay = int(round(float(getattr(cm, "input_delay", 0.0) or 0.0) / dt))
+    return (np.asarray(d.A), np.asarray(d.B), np.asarray(d.C), np.asarray(d.D)), delay
 
 
 def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
@@ -132,10 +131,10 @@ def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
 
     path = cfg.model_file or latest_model_file()
     model = load_model(path)
-    A, B, C, D = _to_1khz(model.to_ss(), dt)
+    (A, B, C, D), model_delay = _to_1khz(model, dt)
     # output in rad (the identified models are saved in the units of the 'phi' column, rad)
     n = A.shape[0]
-    d = cfg.input_delay_ms
+    d = cfg.input_delay_ms if cfg.input_delay_ms is not None else model_delay
     if d:
         # x+ = A x + B z_d ; z_1+ = u ; z_j+ = z_{j-1}
         Aa = np.zeros((n + d, n + d))
@@ -195,8 +194,15 @@ class StateFeedbackController:
         self.A, self.B, self.C = g["A"], g["B"], g["C"]
         self.K, self.Ki, self.L = g["K"], g["Ki"], g["L"]
         # angle gain [V/rad] of the law, used to express the hysteresis band in volts
-        self._kp = float(abs(self.K @ np.linalg.pinv(self.C)).sum()) if self.C.any() else 1.0
+        self._kp = None
         N = self.A.shape[0]
+        # equilibrium state per unit angle: (A - I) x_r + B u_r = 0, C x_r = 1 (u_r = 0 for an
+        # integrating plant); the reference and the observer's initial state lie along it
+        M = np.block([[self.A - np.eye(N), self.B], [self.C, np.zeros((1, 1))]])
+        rhs = np.zeros(N + 1)
+        rhs[-1] = 1.0
+        sol = np.linalg.lstsq(M, rhs, rcond=None)[0]
+        self._nx = sol[:N]
         self._x = np.zeros((n, N))
         self._xi = np.zeros(n)
         self._u_prev = np.zeros(n)
@@ -214,9 +220,8 @@ class StateFeedbackController:
             self._set_angle(mask, phi_meas)
 
     def _set_angle(self, mask, phi):
-        # put the observer on the measured angle: the least-norm state with C x = phi
-        Cp = np.linalg.pinv(self.C)  # (N, 1)
-        self._x[mask] = (Cp @ np.asarray(phi, float)[mask][None, :]).T
+        # put the observer at rest on the measured angle (the equilibrium state with C x = phi)
+        self._x[mask] = np.outer(np.asarray(phi, float)[mask], self._nx)
         self._init[mask] = True
 
     def step(self, phi_meas: np.ndarray, phi_ref: np.ndarray):
@@ -239,9 +244,11 @@ class StateFeedbackController:
             lim = c.integral_limit_V / abs(Ki)
             np.clip(self._xi, -lim, lim, out=self._xi)
         # error coordinates: the integrating plant needs no feed-forward; shift the angle by r
-        x_err = self._x - (np.linalg.pinv(self.C) @ phi_ref[None, :]).T
+        x_err = self._x - np.outer(phi_ref, self._nx)
         v = -(x_err @ self.K.T)[:, 0] - Ki * self._xi  # u = -K [x - x_r; x_i] (dlqr convention)
         v = np.where(np.isfinite(v), v, 0.0)
+        if self._kp is None:
+            self._kp = abs(float((self.K @ self._nx)[0]))
         band = self._kp * math.radians(c.hysteresis_deg)
         new_dir = np.where(v > band, 1, np.where(v < -band, -1, self._dir)).astype(np.int8)
         new_dir = np.where(new_dir == 0, np.where(e >= 0, 1, -1), new_dir).astype(np.int8)

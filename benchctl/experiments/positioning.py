@@ -112,6 +112,31 @@ class PositioningAcceptance(StrictModel):
         None, gt=0, description="optional: 95th percentile of |final error| must not exceed this [deg]")
 
 
+class PronySetting(StrictModel):
+    """One Prony brake setting of a sweep."""
+
+    static_mNm: float = Field(..., ge=0, le=1000, description="break-away torque [mN m]")
+    kinetic_mNm: float = Field(..., ge=0, le=1000, description="sliding torque [mN m]")
+
+
+class SweepConfig(StrictModel):
+    """Section ``sweep`` (optional): the scenarios of a campaign.
+
+    The product of the lists given expands into scenarios (an absent list keeps
+    the protocol's own value). Each scenario is run as its own run folder, with
+    its own ``results.json``, under one campaign folder (``benchctl campaign``);
+    ``benchctl run`` ignores the sweep and runs the protocol as written.
+    """
+
+    tube_length_m: Optional[list[Annotated[float, Field(gt=0, le=20)]]] = Field(
+        None, min_length=1, description="tube lengths [m], applied to the three tubes")
+    supply_bar: Optional[list[Annotated[float, Field(gt=0, le=6)]]] = Field(
+        None, min_length=1, description="supply pressures [bar gauge]")
+    prony_brake: Optional[list[PronySetting]] = Field(None, min_length=1, description="Prony brake settings")
+    controller: Optional[list[ControllerConfig]] = Field(
+        None, min_length=1, description="controllers (each a full controller section)")
+
+
 class ProtocolModel(ProtocolBase):
     """A positioning protocol (``experiment: positioning``)."""
 
@@ -120,6 +145,7 @@ class ProtocolModel(ProtocolBase):
     trials: TrialsConfig = Field(..., description="number, start and targets of the trials")
     positioning: PositioningSettings = Field(..., description="success criterion of one trial")
     acceptance: PositioningAcceptance = Field(..., description="acceptance criterion of the run")
+    sweep: Optional[SweepConfig] = Field(None, description="optional: scenarios of a campaign (benchctl campaign)")
 
     @model_validator(mode="after")
     def _judged_before_timeout(self) -> "ProtocolModel":
@@ -130,6 +156,65 @@ class ProtocolModel(ProtocolBase):
                 f"a trial ends before it could be judged",
             )
         return self
+
+
+# ============================================================================ scenarios
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}".replace(".", "p")
+
+
+def scenarios(protocol: ProtocolModel) -> list[tuple[str, ProtocolModel]]:
+    """Expand ``protocol.sweep`` into ``[(scenario_name, protocol_without_sweep), ...]``.
+
+    Order: tube length, supply, Prony setting, controller (the last varies
+    fastest). Without a sweep: one scenario, the protocol itself.
+
+    Examples
+    --------
+    >>> from benchctl.protocol import load_protocol
+    >>> m = load_protocol("protocols/positioning_5m.yaml").model
+    >>> m = m.model_copy(update={"sweep": SweepConfig(tube_length_m=[0.7, 5.0], supply_bar=[3.0, 4.0])})
+    >>> [name for name, _ in scenarios(m)]
+    ['L0p7m-3bar', 'L0p7m-4bar', 'L5m-3bar', 'L5m-4bar']
+    """
+    import itertools
+
+    sw = protocol.sweep
+    base = protocol.model_copy(update={"sweep": None})
+    if sw is None:
+        return [(protocol.name, base)]
+    axes = []
+    if sw.tube_length_m:
+        axes.append([("L" + _fmt(v) + "m", ("tube", v)) for v in sw.tube_length_m])
+    if sw.supply_bar:
+        axes.append([(_fmt(v) + "bar", ("supply", v)) for v in sw.supply_bar])
+    if sw.prony_brake:
+        axes.append([("prony" + _fmt(p.static_mNm), ("prony", p)) for p in sw.prony_brake])
+    if sw.controller:
+        kinds = [c.kind for c in sw.controller]
+        axes.append([(c.kind if kinds.count(c.kind) == 1 else f"{c.kind}{i}", ("controller", c))
+                     for i, c in enumerate(sw.controller)])
+    out = []
+    for combo in itertools.product(*axes):
+        bench = base.bench.model_copy(deep=True)
+        ctrl = base.controller
+        for _, (what, v) in combo:
+            if what == "tube":
+                bench = bench.model_copy(update={"tubes": bench.tubes.model_copy(
+                    update={"inlet_a_m": v, "inlet_b_m": v, "exhaust_m": v})})
+            elif what == "supply":
+                bench = bench.model_copy(update={"supply_bar": v})
+            elif what == "prony":
+                bench = bench.model_copy(update={"prony_brake": bench.prony_brake.model_copy(
+                    update={"static_mNm": v.static_mNm, "kinetic_mNm": v.kinetic_mNm})})
+            else:
+                ctrl = v
+        name = "-".join(label for label, _ in combo)
+        out.append((name, base.model_copy(update={"bench": bench, "controller": ctrl,
+                                                  "name": f"{protocol.name}-{name}"})))
+    return out
 
 
 # ============================================================================ plan
