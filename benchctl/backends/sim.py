@@ -64,7 +64,9 @@ class Priming:
     run_in_max_s: float = 1.5
     """Upper bound on the run-in [s]."""
     hold_s: float = 0.4
-    """Settling with the exhaust closed after the run-in [s]."""
+    """Shortest settling with the exhaust closed after the run-in [s]."""
+    hold_max_s: float = 3.0
+    """Longest settling: the run-in ends only once the shaft has been still ``still_ms`` [s]."""
 
 
 def _noise(rng: np.random.Generator, shape, sigma):
@@ -141,59 +143,44 @@ def simulate_trials(
 
 
 def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarray:
-    """Run the :class:`Priming` sequence on every row; returns its duration per row [s]."""
+    """Run the :class:`Priming` sequence on every row; returns its duration per row [s].
+
+    Every row ends at rest (stuck for ``still_ms``) unless a bound is hit: with
+    5 m tubes closing the exhaust does not stop a spinning motor at once (the
+    exhaust line has to refill first), so the settling waits for standstill.
+    """
     n = sim.n
     still = np.zeros(n, dtype=int)
     filled = np.zeros(n, dtype=bool)
     moved = np.zeros(n, dtype=bool)
+    settled = np.zeros(n, dtype=bool)
     start = np.zeros(n)
     t_done = np.zeros(n)
-    k_hold = int(round(p.hold_s / SAMPLE_PERIOD_S))
-    hold_left = np.full(n, k_hold)
     rot = math.radians(p.run_in_deg)
     k_fill_max = int(round(p.fill_max_s / SAMPLE_PERIOD_S))
     k_run_max = int(round(p.run_in_max_s / SAMPLE_PERIOD_S))
+    k_hold_min = int(round(p.hold_s / SAMPLE_PERIOD_S))
+    k_hold_max = int(round(p.hold_max_s / SAMPLE_PERIOD_S))
     k_run = np.zeros(n, dtype=int)
-    for k in range(k_fill_max + k_run_max + k_hold + 1):
+    k_hold = np.zeros(n, dtype=int)
+    for k in range(k_fill_max + k_run_max + k_hold_max + 1):
         running = filled & ~moved
         u = np.where(running, p.run_in_u_V, 5.0)
-        done = moved & (hold_left == 0)
-        # a primed row is left alone: its state must not depend on how long the
-        # other rows of the batch take (results independent of the batching)
-        out = sim.step(dir0, u) if not done.any() else _step_rows(sim, ~done, dir0, u)
+        out = sim.step(dir0, u)
         still = np.where(out["omega"] == 0.0, still + 1, 0)
         newly = ~filled & (((still >= p.still_ms) & (k >= p.min_ms)) | (k >= k_fill_max))
         start = np.where(newly, out["phi_wheel"], start)
         filled |= newly
         k_run = np.where(running, k_run + 1, k_run)
         moved |= running & ((np.abs(out["phi_wheel"] - start) >= rot) | (k_run >= k_run_max))
-        holding = moved & (hold_left > 0)
-        hold_left = np.where(holding, hold_left - 1, hold_left)
-        t_done = np.where(holding & (hold_left == 0), (k + 1) * SAMPLE_PERIOD_S, t_done)
-        if np.all(moved & (hold_left == 0)):
+        holding = moved & ~settled & ~running
+        k_hold = np.where(holding, k_hold + 1, k_hold)
+        done = holding & (((k_hold >= k_hold_min) & (still >= p.still_ms)) | (k_hold >= k_hold_max))
+        t_done = np.where(done, (k + 1) * SAMPLE_PERIOD_S, t_done)
+        settled |= done
+        if settled.all():
             break
     return t_done
-
-
-def _step_rows(sim, active: np.ndarray, dir0, u: np.ndarray) -> dict[str, np.ndarray]:
-    """Advance only the ``active`` rows by one period (the others keep their state).
-
-    Returns ``omega`` and ``phi_wheel`` for every row (the inactive rows' current values).
-    """
-    idx = np.flatnonzero(active)
-    dir0 = np.broadcast_to(np.asarray(dir0, float), (sim.n,))
-    if not isinstance(sim, Simulator):
-        return sim.step_rows(idx, dir0[idx], u[idx])
-    X = sim.X[idx]
-    cmd = np.zeros((len(idx), _m.N_CMD))
-    cmd[:, _m.C_DIR] = dir0[idx]
-    cmd[:, _m.C_U] = u[idx]
-    cmd[:, _m.C_PHIDRIVE] = np.nan
-    out = sim._out[idx]
-    _m.advance_ms(X, sim.P[idx], sim.G, cmd, sim.params.min_substeps, sim._max_step, out)
-    sim.X[idx] = X
-    sim._out[idx] = out
-    return {"omega": sim._out[:, _m.O_OMEGA].copy(), "phi_wheel": sim._out[:, _m.O_PHIW].copy()}
 
 
 def _emit(buf, trials, k0, k1, rngs, sens):
