@@ -17,8 +17,9 @@ Numerics: fixed sub-steps inside each 1 ms controller period (zero-order hold on
 the commands), at least ``min_substeps`` and more when the shaft turns fast so
 that no step moves a vane by more than ``max_step_deg``. Tube interface flows
 use symplectic Euler with the resistance implicit; orifice flows (ISO 6358)
-are limited by the linearly implicit factor 1/(1 + dt Σ aK), which keeps the
-stiff laminar region stable at any step; sealed chambers follow p Vⁿ = const
+are integrated linearly implicitly, which keeps the
+stiff laminar region stable at any step (a linearly implicit solve of the three
+valve-end nodes); sealed chambers follow p Vⁿ = const
 exactly. Every mass exchange is written once with opposite signs, so the
 total mass is conserved to rounding (see ``tests/test_physics_*``).
 """
@@ -414,30 +415,11 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out):
     cp = P[P_C_PROP] * open_frac
     f_ex = _iso(pE0, patm, cp, P[P_B_PROP])
     k_ex = abs(_iso(pE0 + h, patm, cp, P[P_B_PROP]) - f_ex) / h
-    KA = k_sa + k_ve_a
-    KB = k_sb + k_ve_b
-    KE = k_ve_a + k_ve_b + k_ex
-    f_sa /= 1.0 + dt * aA * KA
-    f_sb /= 1.0 + dt * aB * KB
-    f_ve_a /= 1.0 + dt * (aA * KA + aE * KE)
-    f_ve_b /= 1.0 + dt * (aB * KB + aE * KE)
-    f_ex /= 1.0 + dt * aE * KE
-    # supply droop: regulator/line sag with flow (effect)
-    msup = f_sa + f_sb
-    if P[P_FX_DROOP_R] > 0.0:
-        tau = P[P_FX_DROOP_TAU]
-        target = P[P_P_SET] - P[P_FX_DROOP_R] * msup
-        X[S_PSUP] += (1.0 - math.exp(-dt / tau)) * (target - X[S_PSUP])
-    X[S_MSUP_CUM] += dt * msup
-    X[S_MEXH_CUM] += dt * f_ex
-    # external mass inflow into the valve-end segment of each tube
-    ext_in = (f_sa - f_ve_a, f_ve_a + f_ve_b - f_ex, f_sb - f_ve_b)
-    node_in = np.zeros(3)
+    # interface flows of every tube first (symplectic Euler: momentum from the old pressures)
     for t in range(3):
         base = S_TUBE + t * 3 * NMAX
         ns = nsegs[t]
         dx = dxs[t]
-        vseg = area * dx
         # interface flows: i -> i+1 for i < ns-1, and ns-1 -> motor node
         for i in range(ns):
             pl = X[base + i]
@@ -452,6 +434,52 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out):
             Rt = _rt(q, rho, D)
             q = (q + dt * area * (pl - pr) / lx) / (1.0 + dt * Rt / rho)
             X[base + 2 * NMAX + i] = q
+    # Linearly implicit (Rosenbrock-Euler) step of the three valve-end nodes A0, E0, B0 and
+    # the five orifices between them, the supply and the atmosphere: solve
+    # (I - dt diag(a) dm/dp) dp = dt a (m_dot(p) - q0), then use the linearised flows
+    # f + (df/dp) dp on both sides of each orifice, so mass stays exactly conserved and the
+    # stiff laminar region (|df/dp| dt a >> 1) is stable without cutting the flows.
+    q0A = X[bA + 2 * NMAX]
+    q0E = X[bE + 2 * NMAX]
+    q0B = X[bB + 2 * NMAX]
+    ka = dt * aA
+    ke = dt * aE
+    kb = dt * aB
+    m11 = 1.0 + ka * (k_sa + k_ve_a)
+    m12 = -ka * k_ve_a
+    m21 = -ke * k_ve_a
+    m22 = 1.0 + ke * (k_ve_a + k_ve_b + k_ex)
+    m23 = -ke * k_ve_b
+    m32 = -kb * k_ve_b
+    m33 = 1.0 + kb * (k_sb + k_ve_b)
+    r1 = ka * (f_sa - f_ve_a - q0A)
+    r2 = ke * (f_ve_a + f_ve_b - f_ex - q0E)
+    r3 = kb * (f_sb - f_ve_b - q0B)
+    # tridiagonal-like 3x3 (m13 = m31 = 0): eliminate A and B into E
+    den = m22 - m21 * m12 / m11 - m23 * m32 / m33
+    dpE = (r2 - m21 * r1 / m11 - m23 * r3 / m33) / den
+    dpA = (r1 - m12 * dpE) / m11
+    dpB = (r3 - m32 * dpE) / m33
+    f_sa -= k_sa * dpA
+    f_sb -= k_sb * dpB
+    f_ve_a += k_ve_a * (dpA - dpE)
+    f_ve_b += k_ve_b * (dpB - dpE)
+    f_ex += k_ex * dpE
+    # supply droop: regulator/line sag with flow (effect)
+    msup = f_sa + f_sb
+    if P[P_FX_DROOP_R] > 0.0:
+        tau = P[P_FX_DROOP_TAU]
+        target = P[P_P_SET] - P[P_FX_DROOP_R] * msup
+        X[S_PSUP] += (1.0 - math.exp(-dt / tau)) * (target - X[S_PSUP])
+    X[S_MSUP_CUM] += dt * msup
+    X[S_MEXH_CUM] += dt * f_ex
+    # external mass inflow into the valve-end segment of each tube
+    ext_in = (f_sa - f_ve_a, f_ve_a + f_ve_b - f_ex, f_sb - f_ve_b)
+    node_in = np.zeros(3)
+    for t in range(3):
+        base = S_TUBE + t * 3 * NMAX
+        ns = nsegs[t]
+        vseg = area * dxs[t]
         for i in range(ns):
             qin = X[base + 2 * NMAX + i - 1] if i > 0 else ext_in[t]
             dm = dt * (qin - X[base + 2 * NMAX + i])
