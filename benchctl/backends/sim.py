@@ -34,23 +34,26 @@ from benchctl.sim.gas import P_ATM
 class Priming:
     """How an independent trial's bench is brought up before the trial starts.
 
-    1. *Fill*: the bench starts vented (every volume at atmospheric pressure)
-       with the directional valve of the coming move energised and the exhaust
-       closed (5 V), as when the rig is switched on. Supply air fills the inlet
-       line and drives the motor until the exhaust line has filled behind it and
-       the shaft stalls.
+    1. *Fill*: with ``start="pressurised"`` (default) the bench has been holding:
+       every volume at supply pressure, the directional valve of the coming
+       move energised, the exhaust closed (5 V); the fill is then only a short
+       settling. With ``start="vented"`` every volume starts at atmospheric
+       pressure, as when the rig is switched on: supply air fills the inlet line
+       and drives the motor (tens of revolutions with 5 m tubes) until the
+       exhaust line has filled behind it and the shaft stalls.
     2. *Run-in*: the exhaust is opened (``run_in_u_V``) until the shaft has turned
        by more than a vane pitch (``run_in_deg``), then closed again and the
-       bench left to settle for ``hold_s``. A stall at the end of the fill leaves
-       the chamber sealed between exhaust and downstream inlet at supply
-       pressure, a state no running motor leaves behind (in service it holds
-       compressed exhaust air); the nominal model has no vane leakage to relax
-       it, so the run-in brings every chamber into the running cycle, as the end
-       of a previous move would.
+       bench left to settle until the shaft has stood still for ``still_ms``.
+       A chamber sealed between exhaust and downstream inlet at supply pressure
+       is a state no running motor leaves behind (in service it holds
+       compressed exhaust air); the run-in brings every chamber into the running
+       cycle, as the end of a previous move would.
 
     Not recorded as samples; a ``primed`` event carries its duration.
     """
 
+    start: str = "pressurised"
+    """``"pressurised"`` (a bench that was holding) or ``"vented"`` (switched on)."""
     fill_max_s: float = 3.0
     """Upper bound on the fill [s]."""
     still_ms: int = 50
@@ -98,7 +101,7 @@ def simulate_trials(
     if fresh:
         phi0 = np.array([t.phi0_rad or 0.0 for t in trials])
         sgn = np.array([1 if (t.move_rad or 0.0) >= 0 else -1 for t in trials])
-        sim.reset(phi0, p_init=P_ATM, dir0=sgn)
+        sim.reset(phi0, p_init=priming_pressure(setup, priming), dir0=sgn)
         prime(sim, sgn, priming)
     enc = sim.encoder()
     phi_start = enc.copy()
@@ -142,6 +145,13 @@ def simulate_trials(
     return sim
 
 
+def priming_pressure(setup: BenchSetup, p: Priming) -> float:
+    """Initial pressure of every volume for a priming that starts ``p.start``."""
+    if p.start not in ("pressurised", "vented"):
+        raise ValueError(f"Priming.start must be 'pressurised' or 'vented', not {p.start!r}")
+    return setup.p_supply_pa if p.start == "pressurised" else P_ATM
+
+
 def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarray:
     """Run the :class:`Priming` sequence on every row; returns its duration per row [s].
 
@@ -166,7 +176,8 @@ def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarra
     for k in range(k_fill_max + k_run_max + k_hold_max + 1):
         running = filled & ~moved
         u = np.where(running, p.run_in_u_V, 5.0)
-        out = sim.step(dir0, u)
+        # rows that are done keep their state, so a trial's priming does not depend on its batch
+        out = sim.step(dir0, u) if not settled.any() else _step_rows(sim, ~settled, dir0, u)
         still = np.where(out["omega"] == 0.0, still + 1, 0)
         newly = ~filled & (((still >= p.still_ms) & (k >= p.min_ms)) | (k >= k_fill_max))
         start = np.where(newly, out["phi_wheel"], start)
@@ -181,6 +192,27 @@ def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarra
         if settled.all():
             break
     return t_done
+
+
+def _step_rows(sim, active: np.ndarray, dir0, u: np.ndarray) -> dict[str, np.ndarray]:
+    """Advance only the ``active`` rows by one period (the others keep their state).
+
+    Returns ``omega`` and ``phi_wheel`` for every row (the inactive rows' current values).
+    """
+    idx = np.flatnonzero(active)
+    dir0 = np.broadcast_to(np.asarray(dir0, float), (sim.n,))
+    if not isinstance(sim, Simulator):
+        return sim.step_rows(idx, dir0[idx], u[idx])
+    X = sim.X[idx]
+    cmd = np.zeros((len(idx), _m.N_CMD))
+    cmd[:, _m.C_DIR] = dir0[idx]
+    cmd[:, _m.C_U] = u[idx]
+    cmd[:, _m.C_PHIDRIVE] = np.nan
+    out = sim._out[idx]
+    _m.advance_ms(X, sim.P[idx], sim.G, cmd, sim.params.min_substeps, sim._max_step, out)
+    sim.X[idx] = X
+    sim._out[idx] = out
+    return {"omega": sim._out[:, _m.O_OMEGA].copy(), "phi_wheel": sim._out[:, _m.O_PHIW].copy()}
 
 
 def _emit(buf, trials, k0, k1, rngs, sens):
@@ -291,7 +323,9 @@ class SimBackend:
             sim = self._last_open
         else:
             sim = Simulator(setup, 1, self.params)
-            sim.reset(np.array([step.phi0_rad]), p_init=P_ATM, dir0=np.array([step.dir0]))
+            vented = step.initial == "vented"
+            sim.reset(np.array([step.phi0_rad]), p_init=P_ATM if vented else priming_pressure(setup, Priming()),
+                      dir0=np.array([step.dir0]))
             if step.initial != "vented":
                 t_prime = prime(sim, np.array([step.dir0]))
                 sink.event("primed", 0.0, step.trial, duration_s=float(t_prime[0]))
