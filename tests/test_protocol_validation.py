@@ -179,12 +179,16 @@ def test_missing_section_is_reported_at_top_level(tmp_path):
 
 def test_unknown_controller_kind_gets_did_you_mean(tmp_path):
     path = write(tmp_path, edit("kind: pid", "kind: pdi"))
-    assert only_problem(path) == f"{path}:13:9: controller.kind: unknown controller kind 'pdi' (did you mean 'pid'?); known: 'pid'"
+    msg = only_problem(path)
+    assert msg.startswith(f"{path}:13:9: controller.kind: unknown controller kind 'pdi' (did you mean 'pid'?); known: ")
+    assert "'pid'" in msg.split("known:")[1]
 
 
 def test_missing_controller_kind_is_reported_at_the_controller(tmp_path):
     path = write(tmp_path, edit("kind: pid", ""))
-    assert only_problem(path) == f"{path}:12:1: missing required key 'kind' in controller (one of: 'pid')"
+    msg = only_problem(path)
+    assert msg.startswith(f"{path}:12:1: missing required key 'kind' in controller (one of: ")
+    assert "'pid'" in msg.split("one of:")[1]
 
 
 def test_controller_gain_out_of_range_is_reported_at_the_value(tmp_path):

@@ -129,8 +129,11 @@ def test_end_to_end_run_over_ads(emulator, tmp_path):
     assert m["status"] == "complete" and m["backend"] == "rig" and m["samples"] == 2000
     d = _run_dir(tmp_path)
     assert (d / "run.mcap").exists() and (d / "results.json").exists() and (d / "trials.csv").exists()
-    # the controller parameters went over ADS, then CONFIGURE, two trials, STOP
-    assert emu.writes("fPidKp") == [0.5] and emu.writes("fPidKd") == [0.005]
+    # the protocol's controller parameters went over ADS, then CONFIGURE, two trials, STOP
+    from benchctl.protocol import load_protocol
+
+    pid = load_protocol(ROOT / "protocols/positioning_5m.yaml").model.controller
+    assert emu.writes("fPidKp") == [pid.kp_V_per_deg] and emu.writes("fPidKd") == [pid.kd_V_s_per_deg]
     cmds = [e["command"] for e in emu.events() if e["kind"] == "command"]
     assert cmds.count("START_TRIAL") == 2 and "CONFIGURE" in cmds and cmds[-1] == "STOP"
     stats = [e for e in _events(tmp_path) if e["kind"] == "rig_stats"]
