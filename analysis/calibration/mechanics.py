@@ -24,6 +24,8 @@ import math
 from dataclasses import dataclass
 
 import numba as nb
+
+from benchctl.sim.friction import karnopp_step
 import numpy as np
 from scipy import sparse
 from scipy.optimize import least_squares
@@ -73,29 +75,7 @@ def _simulate(P, Tin, wstart, wlen, wheel0, sdir0, omega0, stuck0, nsub, out):
                     if vs > 0.0:
                         x = omega / vs
                         Tk += dstr * math.exp(-x * x)
-                    if stuck:
-                        if abs(Td) <= Ts:
-                            wn = 0.0
-                        else:
-                            sg = 1.0 if Td > 0.0 else -1.0
-                            wn = dt * (Td - sg * Tk) / J / (1.0 + dt * c / J)
-                            if wn * sg <= 0.0:
-                                wn = 0.0
-                            else:
-                                stuck = False
-                    else:
-                        sg = 1.0 if omega > 0.0 else -1.0
-                        wn = (omega + dt * (Td - sg * Tk) / J) / (1.0 + dt * c / J)
-                        if wn * sg <= 0.0:
-                            if abs(Td) <= Ts:
-                                wn = 0.0
-                                stuck = True
-                            else:
-                                sg2 = 1.0 if Td > 0.0 else -1.0
-                                wn = dt * (Td - sg2 * Tk) / J / (1.0 + dt * c / J)
-                                if wn * sg2 <= 0.0:
-                                    wn = 0.0
-                                    stuck = True
+                    wn, stuck = karnopp_step(omega, stuck, Td, Ts, Tk, c, J, dt)
                     phi += dt * wn
                     omega = wn
                 if gap > 0.0:
