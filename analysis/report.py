@@ -312,6 +312,14 @@ class SectionContext:
                     f"<figcaption>{html.escape(caption)}</figcaption></figure>\n")
         return f"![{_md_cell(caption)}]({_link(p, self.base_dir)})\n\n"
 
+    def notes_and_figures(self, notes: Sequence[str] | None, first: Sequence[str | Path] = ()) -> str:
+        """The results' notes, then the ``first`` figures in order, then every other figure of the run."""
+        out = [self.paragraph("Note: " + n) for n in (notes or [])]
+        names = [Path(f).name for f in first]
+        out += [self.figure(n) for n in names]
+        out += [self.figure(p.name) for p in self.figures if p.name not in names]
+        return "".join(out)
+
 
 def _link(p: Path, base_dir: Path | None) -> str:
     if base_dir is not None:

@@ -72,12 +72,5 @@ def section(ctx, title: str, rows: list[list[str]], kind: str, figures: Iterable
                               for t in trows], header=["figure", "source", "target", "this run", "result"]))
     if r.get("thesis_reference"):
         out.append(ctx.paragraph(r["thesis_reference"]))
-    for note in r.get("notes") or []:
-        out.append(ctx.paragraph("Note: " + note))
-    names = [Path(f).name for f in figures]
-    for name in names:
-        out.append(ctx.figure(name))
-    for p in ctx.figures:
-        if p.name not in names:
-            out.append(ctx.figure(p.name))
+    out.append(ctx.notes_and_figures(r.get("notes"), figures))
     return "".join(out)

@@ -439,14 +439,7 @@ def _section(ctx) -> str:
     ]
     out.append(ctx.table(rows, header=["key figure", "value"]))
     out.append(ctx.paragraph(r.get("thesis_reference") or THESIS_REFERENCE))
-    for note in r.get("notes") or []:
-        out.append(ctx.paragraph("Note: " + note))
-    names = [Path(f).name for f in FIGURES]
-    for name in names:
-        out.append(ctx.figure(name))
-    for p in ctx.figures:
-        if p.name not in names:
-            out.append(ctx.figure(p.name))
+    out.append(ctx.notes_and_figures(r.get("notes"), FIGURES))
     return "".join(out)
 
 
