@@ -255,7 +255,7 @@ def show(run: str = typer.Argument("latest", help="run folder, run id or 'latest
 
 @app.command()
 def report(
-    run: List[str] = typer.Argument(None, help="runs (folders, ids or 'latest'); default: the latest"),
+    run: List[str] = typer.Argument(None, help="runs (folders, ids, 'latest' or a campaign folder); default: the latest"),
     out: Optional[Path] = typer.Option(None, "--out", help="output file (default: report.<fmt> in the run folder)"),
     fmt: str = typer.Option("html", "--format", help="html | md | json"),
     runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
@@ -263,7 +263,13 @@ def report(
     """Render a report of one run, or of several runs side by side."""
     if fmt not in ("html", "md", "json"):
         raise _bad_input(f"--format {fmt}: choose html, md or json")
-    dirs = [_resolve(r, runs) for r in (run or ["latest"])]
+    dirs = []
+    for r in run or ["latest"]:
+        camp = Path(r)
+        if (camp / "campaign.json").is_file():  # a campaign folder: its scenarios side by side
+            dirs += sorted(d for d in camp.iterdir() if (d / "manifest.json").is_file())
+        else:
+            dirs.append(_resolve(r, runs))
     from analysis.pipeline import analyse_run
     from analysis.report import render, write_report
 
