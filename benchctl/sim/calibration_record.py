@@ -31,7 +31,7 @@ CALIBRATION: list[dict[str, object]] = [
         "unit": "m",
         "figure": "free-running air consumption 42 NL/min at 0.25 MPa, 72 NL/min at 0.4 MPa (NSK EX-203c)",
         "protocol": "protocols/torque_speed.yaml (free_running)",
-        "achieved": "38.1 NL/min (−9 %) and 75.0 NL/min (+4 %), protocols/torque_speed.yaml seed 0 (with the 2e-11 clearance leakage)",
+        "achieved": "38.3 NL/min (−9 %) and 75.2 NL/min (+4 %), protocols/torque_speed.yaml seed 0 (with the 2e-11 clearance leakage and the implicit valve-node solve)",
     },
     {
         "parameter": "MechanicsParams.viscous_Nm_s",
@@ -41,7 +41,20 @@ CALIBRATION: list[dict[str, object]] = [
         "unit": "N m s",
         "figure": "free-running speed 22 000 rpm at 0.25 MPa, 27 000 rpm at 0.4 MPa (NSK EX-203c)",
         "protocol": "protocols/torque_speed.yaml (free_running)",
-        "achieved": "19 980 rpm (−9 %) and 29 120 rpm (+8 %); the old value gave ≈ 45 000 and 58 000 rpm",
+        "achieved": "20 090 rpm (−9 %) and 29 220 rpm (+8 %); the old value gave ≈ 45 000 and 58 000 rpm",
+    },
+    {
+        "parameter": "VaneMotorGeometry.clearance_leakage_kg_s_Pa",
+        "module": "benchctl.sim.geometry",
+        "old": 0.0,
+        "new": 2e-11,
+        "unit": "kg/(s Pa)",
+        "figure": "positioning at all (0.7 m: 0.5° in ≥ 95 %; 5 m: 1° within 10 s): without clearance leakage a chamber "
+                  "sealed at supply pressure between exhaust and downstream inlet locks the shaft below the Prony "
+                  "break-away at some angles for ever",
+        "protocol": "protocols/positioning_0.7m.yaml, protocols/positioning_5m.yaml",
+        "achieved": "0.7 m: 50/50 at 0.5° (Wilson [0.93, 1]); 5 m: 50/50 at 1° within 10 s ([0.93, 1]) with the "
+                    "protocols' PID gains; ≈ 1 NL/min of the rated 42 NL/min",
     },
     {
         "parameter": "(none)",
