@@ -1,10 +1,10 @@
 (* GVL_Bench: the ADS contract between benchctl and the bench PLC (docs/plc-contract.md).
-   Contract version 1. Reference source (TwinCAT 3, IEC 61131-3); benchctl's
+   Contract version 2 (2: nCtrlKind and the brake controller's parameters). Reference source (TwinCAT 3, IEC 61131-3); benchctl's
    tests check that every symbol of benchctl/backends/plc_contract.py is declared here.
    Units: SI unless the name says otherwise; pressures in the log are absolute Pa. *)
 {attribute 'qualified_only'}
 VAR_GLOBAL CONSTANT
-    CONTRACT_VERSION : UDINT := 1;
+    CONTRACT_VERSION : UDINT := 2;
     BLOCK_LEN        : UDINT := 100;   (* samples per log / input block *)
     LOG_BLOCKS       : UDINT := 50;    (* log ring: 50 x 100 = 5 s *)
     N_LOG_COLS       : UDINT := 17;
@@ -56,6 +56,24 @@ VAR_GLOBAL
     fPidUMaxV         : LREAL := 10.0;  (* V *)
     fPidHystDeg       : LREAL := 0.1;   (* deg *)
     fPidDeadbandDeg   : LREAL;          (* deg *)
+
+    (* ---- controller selector, latched by CONFIGURE: 0 PID (FB_Pid), 1 brake (FB_Brake) *)
+    nCtrlKind         : INT := 0;
+
+    (* ---- brake controller parameters (benchctl.control.brake.BrakeConfig), latched by CONFIGURE *)
+    fBrkTolDeg        : LREAL := 0.5;     (* deg, tolerance_deg *)
+    fBrkUFastV        : LREAL := 5.3;     (* V, u_fast_V *)
+    fBrkUSlowV        : LREAL := 5.2;     (* V, u_slow_V *)
+    fBrkApproachDeg   : LREAL := 30.0;    (* deg, approach_deg *)
+    fBrkDelayS        : LREAL := 0.015;   (* s, brake_delay_s *)
+    fBrkDecelRadS2    : LREAL := 4.0E4;   (* rad/s^2, brake_decel_rad_s2 *)
+    nBrkSpeedWinMs    : UDINT := 5;       (* ms, speed_window_ms 1..100 *)
+    fBrkStopMarginDeg : LREAL := 2.0;     (* deg, stop_margin_deg *)
+    nBrkSettleMs      : UDINT := 30;      (* ms, settle_ms *)
+    fBrkUCreepV       : LREAL := 6.0;     (* V, u_creep_V *)
+    nBrkCatchMs       : UDINT;            (* ms, catch_ms *)
+    nBrkAfterMs       : UDINT;            (* ms, brake_after_ms *)
+    nBrkReapproachMs  : UDINT := 3000;    (* ms, reapproach_timeout_ms *)
 
     (* ---- trial / sequence, read at START_TRIAL / START_OPEN_LOOP *)
     nTrialIndex       : DINT;

@@ -1,6 +1,7 @@
 (* MAIN: the bench program, 1 ms task (docs/plc-contract.md). Reference source.
    Order every cycle: heartbeat -> inputs -> safety (E-stop, bHostSafe, watchdog, supply trip) ->
-   command handshake -> state machine (priming, closed loop, open loop) -> logger -> outputs.
+   command handshake -> state machine (priming, closed loop with the controller selected by nCtrlKind:
+   FB_Pid or FB_Brake, open loop) -> logger -> outputs.
    The safe state (F_SafeOutputs) is: both directional valves off, proportional valve 5 V (closed),
    brake engaged. Outputs are written from one place only (the end of this program). *)
 PROGRAM MAIN
@@ -19,6 +20,8 @@ VAR
     nTorqueDriveRaw AT %Q* : INT;
 
     fbPid     : FB_Pid;
+    fbBrake   : FB_Brake;
+    nCtrlKindL : INT;      (* nCtrlKind latched by CONFIGURE *)
     fbLog     : FB_RingLogger;
     fbWd      : FB_Watchdog;
     nSeenSeq  : UDINT;
@@ -88,14 +91,31 @@ IF GVL_Bench.nCommandSeq <> nSeenSeq THEN
         ELSIF GVL_Bench.nCommand = E_BenchCommand.RESET_LOG THEN
             GVL_Bench.nWriteIdx := 0; GVL_Bench.nReadIdx := 0;
         ELSIF GVL_Bench.nCommand = E_BenchCommand.CONFIGURE THEN
-            IF GVL_Bench.fSupplyBar <= 0 OR GVL_Bench.fSupplyBar > SUPPLY_MAX_BAR
-               OR GVL_Bench.fPidKp < 0 OR GVL_Bench.fPidKi < 0 OR GVL_Bench.fPidKd < 0
+            IF GVL_Bench.fSupplyBar <= 0 OR GVL_Bench.fSupplyBar > SUPPLY_MAX_BAR THEN
+                e := E_BenchError.LIMIT_REJECTED;
+            ELSIF GVL_Bench.nCtrlKind = 0 AND (   (* PidConfig limits *)
+               GVL_Bench.fPidKp < 0 OR GVL_Bench.fPidKi < 0 OR GVL_Bench.fPidKd < 0
                OR GVL_Bench.fPidUMaxV > 10.0 OR GVL_Bench.fPidUMaxV <= 5.0
                OR 5.0 + GVL_Bench.fPidUOpenV > GVL_Bench.fPidUMaxV OR GVL_Bench.fPidDFilterHz <= 0
-               OR GVL_Bench.fPidIZoneDeg <= 0 THEN
+               OR GVL_Bench.fPidIZoneDeg <= 0) THEN
+                e := E_BenchError.LIMIT_REJECTED;
+            ELSIF GVL_Bench.nCtrlKind < 0 OR GVL_Bench.nCtrlKind > 1 THEN
+                e := E_BenchError.LIMIT_REJECTED;      (* unknown controller kind *)
+            ELSIF GVL_Bench.nCtrlKind = 1 AND (    (* BrakeConfig limits *)
+                  GVL_Bench.fBrkTolDeg <= 0 OR GVL_Bench.fBrkTolDeg > 10
+                  OR GVL_Bench.fBrkUFastV <= 5.0 OR GVL_Bench.fBrkUFastV > 10.0
+                  OR GVL_Bench.fBrkUSlowV <= 5.0 OR GVL_Bench.fBrkUSlowV > GVL_Bench.fBrkUFastV
+                  OR GVL_Bench.fBrkUCreepV <= 5.0 OR GVL_Bench.fBrkUCreepV > 10.0
+                  OR GVL_Bench.fBrkApproachDeg < 0 OR GVL_Bench.fBrkDelayS < 0 OR GVL_Bench.fBrkDelayS > 0.2
+                  OR GVL_Bench.fBrkDecelRadS2 <= 0 OR GVL_Bench.nBrkSpeedWinMs < 1 OR GVL_Bench.nBrkSpeedWinMs > 100
+                  OR GVL_Bench.fBrkStopMarginDeg < 0 OR GVL_Bench.fBrkStopMarginDeg > 90
+                  OR GVL_Bench.nBrkSettleMs < 1 OR GVL_Bench.nBrkSettleMs > 2000
+                  OR GVL_Bench.nBrkCatchMs > 500 OR GVL_Bench.nBrkAfterMs > 500
+                  OR GVL_Bench.nBrkReapproachMs < 10 OR GVL_Bench.nBrkReapproachMs > 60000) THEN
                 e := E_BenchError.LIMIT_REJECTED;
             ELSE
                 fSupplyBarL := GVL_Bench.fSupplyBar;   (* to the supply regulator / check, if fitted *)
+                nCtrlKindL := GVL_Bench.nCtrlKind;
                 bConfigured := TRUE;
             END_IF
         ELSIF NOT bConfigured THEN
@@ -139,7 +159,16 @@ E_BenchState.PRIMING:   (* supply the side of the coming move, exhaust closed, u
     nPrimeK := nPrimeK + 1;
 
 E_BenchState.RUNNING, E_BenchState.OPEN_LOOP:
-    IF GVL_Bench.nState = E_BenchState.RUNNING THEN
+    IF GVL_Bench.nState = E_BenchState.RUNNING AND nCtrlKindL = 1 THEN
+        fbBrake(bReset := FALSE, fPhiMeas := fPhi, fPhiRef := fRef,
+                fTolDeg := GVL_Bench.fBrkTolDeg, fUFastV := GVL_Bench.fBrkUFastV, fUSlowV := GVL_Bench.fBrkUSlowV,
+                fApproachDeg := GVL_Bench.fBrkApproachDeg, fDelayS := GVL_Bench.fBrkDelayS,
+                fDecelRadS2 := GVL_Bench.fBrkDecelRadS2, nSpeedWinMs := GVL_Bench.nBrkSpeedWinMs,
+                fStopMarginDeg := GVL_Bench.fBrkStopMarginDeg, nSettleMs := GVL_Bench.nBrkSettleMs,
+                fUCreepV := GVL_Bench.fBrkUCreepV, nCatchMs := GVL_Bench.nBrkCatchMs,
+                nBrakeAfterMs := GVL_Bench.nBrkAfterMs, nReapproachMs := GVL_Bench.nBrkReapproachMs);
+        nDir := fbBrake.nDir; fU := fbBrake.fUProp; bBrk := fbBrake.bBrake; fTqDrive := 0;
+    ELSIF GVL_Bench.nState = E_BenchState.RUNNING THEN
         fbPid(bReset := FALSE, fPhiMeas := fPhi, fPhiRef := fRef,
               fKp := GVL_Bench.fPidKp, fKi := GVL_Bench.fPidKi, fKd := GVL_Bench.fPidKd,
               fFilterHz := GVL_Bench.fPidDFilterHz, fILimitV := GVL_Bench.fPidILimitV, fIZoneDeg := GVL_Bench.fPidIZoneDeg,
@@ -179,9 +208,10 @@ bBrake := bBrk;
 GVL_Bench.nOutDir := nDir;  GVL_Bench.fOutUProp := fU;  GVL_Bench.bOutBrake := bBrk;
 GVL_Bench.bSafe := nDir = 0 AND fU = SAFE_U_PROP_V AND bBrk;
 
-(* F_BeginLogging (action of MAIN): reset the PID on the current angle, take the set-point,
+(* F_BeginLogging (action of MAIN): reset the selected controller on the current angle, take the set-point,
    mark the trial's first sample and enter RUNNING / OPEN_LOOP:
-       fbPid(bReset := TRUE, fPhiMeas := fPhi);
+       IF nCtrlKindL = 1 THEN fbBrake(bReset := TRUE, fPhiMeas := fPhi, nSpeedWinMs := GVL_Bench.nBrkSpeedWinMs);
+       ELSE fbPid(bReset := TRUE, fPhiMeas := fPhi); END_IF
        IF GVL_Bench.nRefMode = 0 THEN fRef := GVL_Bench.fPhiRefRad; ELSE fRef := fPhi + GVL_Bench.fMoveRad; END_IF
        GVL_Bench.nTrialFirstSample := GVL_Bench.nWriteIdx;
        IF bClosed THEN GVL_Bench.nState := E_BenchState.RUNNING; ELSE GVL_Bench.nState := E_BenchState.OPEN_LOOP; END_IF

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 #: Bumped whenever a symbol, type, code or semantics below changes.
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2  # 2: nCtrlKind selector and the brake controller's parameters (fBrk*/nBrk*)
 
 #: The standard ADS/AMS TCP port of a TwinCAT router.
 ADS_TCP_PORT = 48898
@@ -147,6 +147,10 @@ SAFE_DIR, SAFE_U_PROP_V, SAFE_BRAKE = 0, 5.0, 1
 #: open loop (nOlInitial) 0 primed, 1 vented, 2 continue.
 START_RANDOM, START_PREVIOUS = 0, 1
 OL_PRIMED, OL_VENTED, OL_CONTINUE = 0, 1, 2
+#: Controller kinds (nCtrlKind, latched by CONFIGURE): the ``kind`` of the protocol's ``controller:`` section.
+CTRL_PID, CTRL_BRAKE = 0, 1
+CTRL_KIND = {"pid": CTRL_PID, "brake": CTRL_BRAKE}
+CTRL_KIND_NAME = {v: k for k, v in CTRL_KIND.items()}
 #: Reference modes (nRefMode): 0 absolute fPhiRefRad, 1 fMoveRad relative to the angle after priming.
 REF_ABSOLUTE, REF_RELATIVE = 0, 1
 
@@ -205,6 +209,22 @@ SYMBOLS: tuple[Sym, ...] = (
     Sym("fPidUMaxV", "LREAL", _W, "V", "u_max_V", 10.0),
     Sym("fPidHystDeg", "LREAL", _W, "deg", "hysteresis_deg", 0.1),
     Sym("fPidDeadbandDeg", "LREAL", _W, "deg", "deadband_deg"),
+    # controller selector (latched by CONFIGURE)
+    Sym("nCtrlKind", "INT", _W, "-", "closed-loop controller: 0 PID (FB_Pid), 1 brake (FB_Brake)", CTRL_PID),
+    # brake controller (latched by CONFIGURE), benchctl.control.brake.BrakeConfig
+    Sym("fBrkTolDeg", "LREAL", _W, "deg", "tolerance_deg", 0.5),
+    Sym("fBrkUFastV", "LREAL", _W, "V", "u_fast_V", 5.3),
+    Sym("fBrkUSlowV", "LREAL", _W, "V", "u_slow_V", 5.2),
+    Sym("fBrkApproachDeg", "LREAL", _W, "deg", "approach_deg", 30.0),
+    Sym("fBrkDelayS", "LREAL", _W, "s", "brake_delay_s", 0.015),
+    Sym("fBrkDecelRadS2", "LREAL", _W, "rad/s^2", "brake_decel_rad_s2", 4.0e4),
+    Sym("nBrkSpeedWinMs", "UDINT", _W, "ms", "speed_window_ms (1..100)", 5),
+    Sym("fBrkStopMarginDeg", "LREAL", _W, "deg", "stop_margin_deg", 2.0),
+    Sym("nBrkSettleMs", "UDINT", _W, "ms", "settle_ms", 30),
+    Sym("fBrkUCreepV", "LREAL", _W, "V", "u_creep_V", 6.0),
+    Sym("nBrkCatchMs", "UDINT", _W, "ms", "catch_ms"),
+    Sym("nBrkAfterMs", "UDINT", _W, "ms", "brake_after_ms"),
+    Sym("nBrkReapproachMs", "UDINT", _W, "ms", "reapproach_timeout_ms", 3000),
     # trial (read at START_TRIAL / START_OPEN_LOOP)
     Sym("nTrialIndex", "DINT", _W, "-", "trial / sequence index, logged in column 'trial'"),
     Sym("nTrialSamples", "UDINT", _W, "samples", "samples to log (timeout / 1 ms, or open-loop length)"),
@@ -224,3 +244,20 @@ SYM = {s.name: s for s in SYMBOLS}
 #: Read every poll, in one sum read.
 STATUS_NAMES = ("nState", "nError", "nPlcHeartbeat", "nCommandAck", "nCommandResult", "nWriteIdx",
                 "nTrialFirstSample", "fPrimingS", "nOlReadIdx", "nOutDir", "fOutUProp", "bOutBrake", "bSafe")
+
+
+#: BrakeConfig field -> contract symbol (benchctl.control.brake.BrakeConfig).
+BRAKE_FIELDS = {
+    "tolerance_deg": "fBrkTolDeg", "u_fast_V": "fBrkUFastV", "u_slow_V": "fBrkUSlowV",
+    "approach_deg": "fBrkApproachDeg", "brake_delay_s": "fBrkDelayS", "brake_decel_rad_s2": "fBrkDecelRadS2",
+    "speed_window_ms": "nBrkSpeedWinMs", "stop_margin_deg": "fBrkStopMarginDeg", "settle_ms": "nBrkSettleMs",
+    "u_creep_V": "fBrkUCreepV", "catch_ms": "nBrkCatchMs", "brake_after_ms": "nBrkAfterMs",
+    "reapproach_timeout_ms": "nBrkReapproachMs",
+}
+#: PidConfig field -> contract symbol (benchctl.control.pid.PidConfig).
+PID_FIELDS = {
+    "kp_V_per_deg": "fPidKp", "ki_V_per_deg_s": "fPidKi", "kd_V_s_per_deg": "fPidKd",
+    "derivative_filter_hz": "fPidDFilterHz", "integral_limit_V": "fPidILimitV",
+    "integral_zone_deg": "fPidIZoneDeg", "u_open_V": "fPidUOpenV", "u_max_V": "fPidUMaxV",
+    "hysteresis_deg": "fPidHystDeg", "deadband_deg": "fPidDeadbandDeg",
+}

@@ -1,11 +1,12 @@
 """A PLC emulator: the bench PLC's ADS contract served on loopback, backed by the simulator.
 
 ``benchctl emulate-plc`` runs it. It implements ``docs/plc-contract.md`` the way the
-Structured Text under ``plc/`` does (state machine, command handshake, PID FB,
+Structured Text under ``plc/`` does (state machine, command handshake, PID and brake FBs,
 ring-buffer logger, open-loop input ring, watchdog, safe state), over real ADS
 (``pyads.testserver`` on 127.0.0.1), so the rig backend is exercised end to end
 without hardware. The plant is :class:`benchctl.sim.Simulator` (one row), the
-controller :func:`benchctl.control.make_controller` built from the parameters
+controller :func:`benchctl.control.make_controller` of the kind selected by
+``nCtrlKind`` (PID or brake), built from the parameters
 benchctl *wrote over ADS* (not from the protocol), so a wrong or missing
 parameter mapping shows up as a different result.
 
@@ -21,8 +22,9 @@ time. Between trials (IDLE, HOLD, FAULT) the simulated plant is frozen, so the
 host's latency does not change the physics.
 
 Departures from the real PLC, all documented in the contract: venting at a
-random start is instantaneous (``Simulator.reset`` at atmospheric pressure) and
-priming runs in one go with :func:`benchctl.backends.sim.prime` (the simulator
+random start is instantaneous (``Simulator.reset`` in the simulator backend's
+:class:`~benchctl.backends.sim.Priming` start state: the pressurised bench, or atmospheric
+pressure for a vented open-loop start) and priming runs in one go with :func:`benchctl.backends.sim.prime` (the simulator
 backend's own priming, so both backends start trials from the same state) while
 ADS keeps answering; the emulator ignores ``fSupplyBar`` except for its limit
 check and builds the plant from ``sSetupJson``; it fills the valve-end pressure
@@ -192,7 +194,7 @@ class PlcEmulator:
         self.error = Error.NONE
         self.out = (K.SAFE_DIR, K.SAFE_U_PROP_V, K.SAFE_BRAKE)
         self.setup: BenchSetup | None = None
-        self.pid_cfg = None
+        self.ctrl_cfg = None
         self.sim: Simulator | None = None
         self.W = 0
         self.log = np.zeros((K.LOG_BLOCKS, K.BLOCK_LEN, K.N_LOG_COLS))
@@ -412,7 +414,7 @@ class PlcEmulator:
             return Error.NONE
         if cmd == Command.CONFIGURE:
             return self._configure()
-        if self.setup is None or self.pid_cfg is None:
+        if self.setup is None or self.ctrl_cfg is None:
             return Error.NOT_CONFIGURED
         if cmd == Command.START_TRIAL:
             return self._start(closed=True)
@@ -421,6 +423,8 @@ class PlcEmulator:
         return Error.BAD_COMMAND
 
     def _configure(self) -> Error:
+        """Latch the set-up and the controller selected by ``nCtrlKind``, built from the symbols as written."""
+        from benchctl.control.brake import BrakeConfig
         from benchctl.control.pid import PidConfig
 
         try:
@@ -428,18 +432,20 @@ class PlcEmulator:
             bar = self.get("fSupplyBar")
             if not (0 < bar <= K.SUPPLY_MAX_BAR) or abs((setup.p_supply_pa - P_ATM) / 1e5 - bar) > 1e-6:
                 raise ValueError(f"supply {bar} bar")
-            cfg = PidConfig(kp_V_per_deg=self.get("fPidKp"), ki_V_per_deg_s=self.get("fPidKi"),
-                            kd_V_s_per_deg=self.get("fPidKd"), derivative_filter_hz=self.get("fPidDFilterHz"),
-                            integral_limit_V=self.get("fPidILimitV"),
-                            integral_zone_deg=self.get("fPidIZoneDeg"), u_open_V=self.get("fPidUOpenV"),
-                            u_max_V=self.get("fPidUMaxV"), hysteresis_deg=self.get("fPidHystDeg"),
-                            deadband_deg=self.get("fPidDeadbandDeg"))
+            kind = self.get("nCtrlKind")
+            if kind == K.CTRL_PID:
+                cfg = PidConfig(**{f: self.get(n) for f, n in K.PID_FIELDS.items()})
+            elif kind == K.CTRL_BRAKE:
+                cfg = BrakeConfig(**{f: self.get(n) for f, n in K.BRAKE_FIELDS.items()})
+            else:
+                raise ValueError(f"nCtrlKind {kind} is not a controller of contract version {K.CONTRACT_VERSION}")
         except Exception as e:
             self.record("configure_rejected", why=str(e)[:300])
             return Error.LIMIT_REJECTED
         if setup != self.setup:
             self.sim = None
-        self.setup, self.pid_cfg = setup, cfg
+        self.setup, self.ctrl_cfg = setup, cfg
+        self.record("configured", controller=cfg.kind, params=cfg.model_dump())
         return Error.NONE
 
     def _start(self, closed: bool) -> Error:
@@ -455,7 +461,7 @@ class PlcEmulator:
         if not fresh and self.sim is None:
             return Error.BAD_COMMAND
         if closed:
-            self.ctrl = make_controller(self.pid_cfg.model_dump(), 1)
+            self.ctrl = make_controller(self.ctrl_cfg, 1)  # the same class the simulator backend runs
             self.delay = transport_delay_ms(self.setup)
         else:
             self.delay = 0
@@ -473,11 +479,13 @@ class PlcEmulator:
 
     def _prime(self, job) -> None:
         """Vent (instantly), preset the angle, prime as the simulator backend does; the plant is frozen meanwhile."""
-        from benchctl.backends.sim import prime
+        from benchctl.backends.sim import Priming, prime, priming_pressure
 
         setup, phi0, dir0, vented = job
         sim = Simulator(setup, 1, self.params)
-        sim.reset(np.array([phi0]), p_init=P_ATM, dir0=np.array([dir0]))
+        # the simulator backend's start state: vented, or the pressurised bench its Priming assumes
+        p_init = P_ATM if vented else priming_pressure(setup, Priming())
+        sim.reset(np.array([phi0]), p_init=p_init, dir0=np.array([dir0]))
         t_prime = 0.0 if vented else float(prime(sim, np.array([dir0]))[0])
         with self.lock:
             if self.state == State.PRIMING:

@@ -7,8 +7,8 @@ side of ``docs/plc-contract.md`` (symbols in :mod:`benchctl.backends.plc_contrac
   contract version is ours, and the set-up and every input are inside the
   bench's limits; a latched PLC fault is reset (and the run refused if it
   cannot be);
-* per step: set-up and controller parameters are written and latched
-  (``CONFIGURE``), each trial's parameters written and the trial started
+* per step: set-up, controller kind (``nCtrlKind``: PID or brake) and that
+  controller's parameters are written and latched (``CONFIGURE``), each trial's parameters written and the trial started
   (``START_TRIAL`` / ``START_OPEN_LOOP``, a sequence-number handshake); open-loop
   inputs are streamed into the PLC's input ring ahead of its read index;
 * while a trial runs, one poll every ``poll_s``: a sum write (host heartbeat,
@@ -98,18 +98,43 @@ def check_setup(setup: BenchSetup) -> None:
         raise BackendFault(f"supply {bar:g} bar gauge is outside 0-{K.SUPPLY_MAX_BAR:g} bar: refused before anything moved")
 
 
-def check_pid(controller: Mapping[str, Any]):
+def check_controller(controller: Mapping[str, Any]):
+    """The protocol's controller as a validated config of a kind the PLC implements (raises BackendFault)."""
+    from benchctl.control.brake import BrakeConfig
     from benchctl.control.pid import PidConfig
 
-    if controller.get("kind", "pid") != "pid":
-        raise BackendFault(f"the PLC implements the PID controller only, not {controller.get('kind')!r}")
+    kind = controller.get("kind", "pid")
+    model = {"pid": PidConfig, "brake": BrakeConfig}.get(kind)
+    if model is None:
+        raise BackendFault(f"the PLC implements the {' and '.join(K.CTRL_KIND)} controllers (contract version "
+                           f"{K.CONTRACT_VERSION}), not {kind!r}")
     try:
-        cfg = PidConfig.model_validate(dict(controller))
+        cfg = model.model_validate(dict(controller))
     except Exception as e:
         raise BackendFault(f"controller parameters outside their limits: {e}") from None
-    if cfg.u_max_V > K.U_MAX_V:
-        raise BackendFault(f"u_max_V {cfg.u_max_V} V above the valve's {K.U_MAX_V} V")
+    mapped = K.PID_FIELDS if kind == "pid" else K.BRAKE_FIELDS
+    extra = [f for f in type(cfg).model_fields if f != "kind" and f not in mapped
+             and getattr(cfg, f) != type(cfg).model_fields[f].default]
+    if extra:  # a parameter the PLC has no symbol for would be silently dropped: refuse instead
+        raise BackendFault(f"{kind} parameters {extra} are not in PLC contract version {K.CONTRACT_VERSION}")
+    for name in ("u_max_V", "u_fast_V", "u_slow_V", "u_creep_V"):
+        v = getattr(cfg, name, None)
+        if v is not None and v > K.U_MAX_V:
+            raise BackendFault(f"{name} {v} V above the valve's {K.U_MAX_V} V")
     return cfg
+
+
+check_pid = check_controller  # the name of contract version 1
+
+
+def controller_symbols(cfg) -> dict[str, Any]:
+    """``nCtrlKind`` and the parameter symbols of ``cfg`` (PidConfig or BrakeConfig), as written at CONFIGURE."""
+    fields = K.PID_FIELDS if cfg.kind == "pid" else K.BRAKE_FIELDS
+    out: dict[str, Any] = {"nCtrlKind": K.CTRL_KIND[cfg.kind]}
+    for f, name in fields.items():
+        v = getattr(cfg, f)
+        out[name] = int(v) if K.SYM[name].iec in ("UDINT", "DINT", "INT") else float(v)
+    return out
 
 
 def ol_matrix(inputs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -168,7 +193,7 @@ class RigBackend:
             raise BackendFault(_unattended_msg(ops[0]))
         for s in plan.steps:
             if isinstance(s, ClosedLoopTrials):
-                check_pid(s.controller)
+                check_controller(s.controller)
             elif isinstance(s, OpenLoopSequence):
                 ol_matrix(s.inputs)
                 if s.setup is not None:
@@ -348,16 +373,14 @@ class RigBackend:
         self._R = 0
         self._safe_done = False
 
-    def _apply_config(self, setup: BenchSetup, pid) -> None:
+    def _apply_config(self, setup: BenchSetup, ctrl) -> None:
+        """Set-up, controller kind and that controller's parameters in one sum write, then CONFIGURE."""
         import dataclasses
         import json
 
         check_setup(setup)
         self._wr(fSupplyBar=(setup.p_supply_pa - P_ATM_PA) / 1e5, sSetupJson=json.dumps(dataclasses.asdict(setup)),
-                 fPidKp=pid.kp_V_per_deg, fPidKi=pid.ki_V_per_deg_s, fPidKd=pid.kd_V_s_per_deg,
-                 fPidDFilterHz=pid.derivative_filter_hz, fPidILimitV=pid.integral_limit_V,
-                 fPidIZoneDeg=pid.integral_zone_deg, fPidUOpenV=pid.u_open_V,
-                 fPidUMaxV=pid.u_max_V, fPidHystDeg=pid.hysteresis_deg, fPidDeadbandDeg=pid.deadband_deg)
+                 **controller_symbols(ctrl))
         self._command(Command.CONFIGURE)
 
     # ------------------------------------------------------------------ reading the log
@@ -433,7 +456,7 @@ class RigBackend:
         self._guard(sink, lambda: self._closed(step, sink, progress))
 
     def _closed(self, step: ClosedLoopTrials, sink, progress) -> None:
-        self._pid = check_pid(step.controller)
+        self._pid = check_controller(step.controller)
         self._apply_config(self.setup, self._pid)
         offset = 0.0
         for spec in step.trials:

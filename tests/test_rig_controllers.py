@@ -1,0 +1,137 @@
+"""Controllers other than the PID on the rig path (issue 6): the brake controller over real ADS.
+
+The emulated PLC (``benchctl emulate-plc``) runs the controller class selected by the
+``nCtrlKind`` benchctl wrote, built from the parameters read back over ADS; the run
+must give the same trajectories as the simulator backend for the same plan.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyads")
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCHCTL = [sys.executable, "-c", "from benchctl.cli import main; main()"]
+BRAKE = str(ROOT / "protocols" / "positioning_5m_brake.yaml")
+SHORT = ("--set", "trials.count=2", "--set", "trials.timeout_s=1.5", "--set", "positioning.within_s=1.5")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Emulator:
+    def __init__(self, tmp: Path, *args: str):
+        self.port = _free_port()
+        self.record = tmp / f"emu-{self.port}.jsonl"
+        self.proc = subprocess.Popen(
+            BENCHCTL + ["emulate-plc", "--port", str(self.port), "--record", str(self.record), *args],
+            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end:
+            if self.record.exists() and '"start"' in self.record.read_text():
+                return
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"emulator exited: {self.proc.stderr.read().decode()}")
+            time.sleep(0.05)
+        raise RuntimeError("emulator did not start")
+
+    def events(self) -> list[dict]:
+        return [json.loads(line) for line in self.record.read_text().splitlines() if line.strip()]
+
+    def writes(self, name: str) -> list:
+        return [e["value"] for e in self.events() if e["kind"] == "write" and e["name"] == name]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+@pytest.fixture
+def emulator(tmp_path):
+    started = []
+
+    def start(*args):
+        e = Emulator(tmp_path, *args)
+        started.append(e)
+        return e
+
+    yield start
+    for e in started:
+        e.stop()
+
+
+def _run(backend: str, out: Path, env=None):
+    argv = BENCHCTL + ["run", BRAKE, "--backend", backend, "-q", "--out", str(out), *SHORT]
+    return subprocess.run(argv, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True,
+                          timeout=120)
+
+
+def _run_dir(out: Path) -> Path:
+    (d,) = [p for p in out.iterdir() if p.is_dir()]
+    return d
+
+
+def test_brake_controller_on_the_rig_matches_the_simulator(emulator, tmp_path):
+    from analysis.runs import load_run
+    from benchctl.backends import plc_contract as K
+    from benchctl.protocol import load_protocol
+
+    emu = emulator("--fast")
+    r = _run("rig", tmp_path / "rig", env={"BENCHCTL_RIG_TCP_PORT": str(emu.port), "PYTHONUNBUFFERED": "1"})
+    assert r.returncode in (0, 1), r.stdout + r.stderr  # completed (the verdict is the protocol's business)
+    m = json.loads((_run_dir(tmp_path / "rig") / "manifest.json").read_text())
+    assert m["status"] == "complete" and m["backend"] == "rig" and m["samples"] == 3000
+
+    # the kind selector and every BrakeConfig parameter went over ADS, then CONFIGURE
+    cfg = load_protocol(BRAKE).model.controller
+    assert emu.writes("nCtrlKind") == [K.CTRL_BRAKE]
+    for field, sym in K.BRAKE_FIELDS.items():
+        assert emu.writes(sym) == [getattr(cfg, field)], sym
+    (conf,) = [e for e in emu.events() if e["kind"] == "configured"]
+    assert conf["controller"] == "brake" and conf["params"] == cfg.model_dump()
+    assert not [e for e in emu.events() if e["kind"] == "safe_state"]
+
+    rig = load_run(_run_dir(tmp_path / "rig")).samples
+    assert rig["brake"].max() == 1.0  # the brake was engaged at some point
+
+    # same plan on the simulator backend: identical controller trajectories
+    r = _run("sim", tmp_path / "sim")
+    assert r.returncode in (0, 1), r.stdout + r.stderr
+    sim = load_run(_run_dir(tmp_path / "sim")).samples
+    assert len(sim) == len(rig) == 3000
+    for col in ("trial", "t", "phi", "dir", "u_prop", "brake"):
+        np.testing.assert_array_equal(rig[col].to_numpy(float), sim[col].to_numpy(float), err_msg=col)
+
+
+def test_controller_kinds_the_plc_implements():
+    from benchctl.backends import BackendFault
+    from benchctl.backends import plc_contract as K
+    from benchctl.backends.rig import check_controller, controller_symbols
+
+    cfg = check_controller({"kind": "brake", "tolerance_deg": 0.5, "speed_window_ms": 7})
+    sym = controller_symbols(cfg)
+    assert sym["nCtrlKind"] == K.CTRL_BRAKE and sym["nBrkSpeedWinMs"] == 7 and isinstance(sym["nBrkSpeedWinMs"], int)
+    assert set(sym) == {"nCtrlKind", *K.BRAKE_FIELDS.values()}
+    assert controller_symbols(check_controller({"kind": "pid", "kp_V_per_deg": 0.5}))["nCtrlKind"] == K.CTRL_PID
+    with pytest.raises(BackendFault, match="not 'state_feedback'"):
+        check_controller({"kind": "state_feedback"})
+    with pytest.raises(BackendFault, match="limits"):
+        check_controller({"kind": "brake", "u_slow_V": 6.0, "u_fast_V": 5.5})
