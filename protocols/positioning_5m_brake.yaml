@@ -31,13 +31,20 @@ bench:
 # stopping distance (speed x brake delay + v^2/2a) reaches the remaining distance, aimed
 # 2 deg short; fine approach: supply the side towards the set-point with the exhaust just open
 # and engage at the first encoder count of motion; repeat until inside the tolerance.
+# settle_ms 20 (default 30): the brake engages 15 ms after the command and stops the shaft within
+# ~1 ms, so the stop can be judged at 20 ms. Near the set-point the re-approach steps from rest
+# (1.3-8 deg, set by the stiction gap and the torque held under the brake) are wider than the
+# 1 deg band, so landing is a random walk; shorter cycles give more tries before 3 s (issue 6:
+# 598/600 vs 593/600 on the same trials, seeds 0-3). On the rig settle_ms must stay above the
+# measured brake delay + ~3 ms.
 controller:
   kind: brake
   tolerance_deg: 0.5
+  settle_ms: 20
 
 # The trials: start at rest at a random angle, move by 5..360 deg either way.
 trials:
-  count: 50
+  count: 100
   start: random
   move_deg: {min: 5.0, max: 360.0}
   direction: both

@@ -30,6 +30,18 @@ Physics that shapes it
   break-away to hold what was reached.
 * Done: inside tolerance the brake stays engaged and the exhaust is closed.
 
+Measured limits on 5 m (issue 6, simulator, 4 bar)
+-------------------------------------------------
+* The coarse stop comes at 25–35 rad/s (the exhaust throttle hardly limits the speed:
+  the 5 m lines are reservoirs), so 15 ms of brake delay is ≈ 30° of travel and the
+  stop scatters over about −10…+18° (median |error| ≈ 6°) despite the margin.
+* A re-approach step from rest is never shorter than ≈ 1.3° (stiction gap over the
+  brake delay) and is typically 2–4°: when the pneumatic torque held under the brake
+  points toward the new direction, releasing the brake lets it act at once (3–8°
+  steps). Steps are wider than the 1° band, so landing is a random walk; the failures
+  are walks still out of the band at 3 s, e.g. a 2-cycle ±1° with 2° steps.
+  A short ``settle_ms`` (≥ brake delay + a few ms) gives more tries within the deadline.
+
 Vectorised over ``n`` trials; one 1 ms tick per :meth:`BrakeController.step`.
 """
 from __future__ import annotations
@@ -66,9 +78,6 @@ class BrakeConfig(BaseModel):
     u_creep_V: float = Field(6.0, gt=5, le=10, description="exhaust command of a re-approach from rest [V]")
     catch_ms: int = Field(0, ge=0, le=500, description="re-approach: supply the other side this long once the shaft breaks away [ms]")
     brake_after_ms: int = Field(0, ge=0, le=500, description="re-approach: command the brake this long after the break-away [ms]")
-    breakaway_accel_rad_s2: float = Field(0.0, ge=0, description="re-approach: shaft acceleration just after break-away, (static - kinetic friction)/J; > 0 times the brake to the remaining error, 0 = brake brake_after_ms after break-away [rad/s^2]")
-    min_step_deg: float = Field(0.0, ge=0, le=90, description="re-approach: shortest step from rest; out of tolerance but nearer than this, step away from the set-point first [deg]")
-    settle_oppose: bool = Field(False, description="settle: supply the side opposite to the next re-approach while the brake holds")
     reapproach_timeout_ms: int = Field(3000, ge=10, le=60000, description="restart a re-approach that has not broken away after this [ms]")
 
     @model_validator(mode="after")
@@ -104,7 +113,6 @@ class BrakeController:
         self._t_break = np.full(n, -1)
         self._phi_start = np.zeros(n)
         self._primed = np.zeros(n, dtype=bool)
-        self._t_brake = np.zeros(n, dtype=int)
         self.reset(np.ones(n, dtype=bool))
 
     def reset(self, mask: np.ndarray, phi_meas: np.ndarray | None = None) -> None:
@@ -162,35 +170,20 @@ class BrakeController:
             catching = cr & (since >= 0) & (since < c.catch_ms)
             dir_out = np.where(creeping, self._dir, np.where(catching, -self._dir, dir_out))
             u = np.where(creeping, c.u_creep_V, u)
-            brake = np.where(cr & (since >= self._t_brake), 1, brake)
-            stop = cr & (((since >= c.catch_ms) & (since >= self._t_brake)) | (self._timer >= c.reapproach_timeout_ms))
+            brake = np.where(cr & (since >= c.brake_after_ms), 1, brake)
+            stop = cr & (((since >= c.catch_ms) & (since >= c.brake_after_ms)) | (self._timer >= c.reapproach_timeout_ms))
             mode[stop] = SETTLE
             self._timer[stop] = 0
         # ---- settle under the brake, then judge
         st = (mode == SETTLE) & ~cr
         if st.any():
             brake = np.where(st, 1, brake)
-            # direction of the next re-approach: toward the set-point, or away when nearer than one step
-            back = ae < math.radians(c.min_step_deg)
-            nxt = np.where(back, -sgn, sgn).astype(np.int8)
-            if c.settle_oppose:
-                dir_out = np.where(st, -nxt, dir_out)
             judge = st & (self._timer >= c.settle_ms)
             ok = judge & (ae <= tol)
             mode[ok] = DONE
             redo = judge & ~ok
             if redo.any():
-                self._dir = np.where(redo, nxt, self._dir).astype(np.int8)
-                if c.breakaway_accel_rad_s2 > 0:
-                    # brake so that the shaft, accelerating at a_b from break-away (detected one
-                    # count in), stops after the remaining error: x = a_b/2 (t_0 + t_b + t_d)^2
-                    a_b = c.breakaway_accel_rad_s2
-                    x = np.where(back, 0.0, ae)
-                    t_b = np.sqrt(2 * x / a_b) - math.sqrt(2 * ENCODER_Q / a_b) - c.brake_delay_s
-                    t_b_ms = np.maximum(np.round(t_b / self.dt), c.brake_after_ms).astype(int)
-                else:
-                    t_b_ms = np.full(self.n, c.brake_after_ms)
-                self._t_brake = np.where(redo, t_b_ms, self._t_brake)
+                self._dir = np.where(redo, sgn, self._dir).astype(np.int8)
                 mode[redo] = CREEP
                 self._timer[redo] = 0
                 self._t_break[redo] = -1
