@@ -21,61 +21,11 @@ import pytest
 pytest.importorskip("pyads")
 
 ROOT = Path(__file__).resolve().parents[1]
-BENCHCTL = [sys.executable, "-c", "from benchctl.cli import main; main()"]
+from emulator_fixture import BENCHCTL, Emulator, _free_port, emulator  # noqa: F401  (fixture)
 BRAKE = str(ROOT / "protocols" / "positioning_5m_brake.yaml")
 SHORT = ("--set", "trials.count=2", "--set", "trials.timeout_s=1.5", "--set", "positioning.within_s=1.5")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Emulator:
-    def __init__(self, tmp: Path, *args: str):
-        self.port = _free_port()
-        self.record = tmp / f"emu-{self.port}.jsonl"
-        self.proc = subprocess.Popen(
-            BENCHCTL + ["emulate-plc", "--port", str(self.port), "--record", str(self.record), *args],
-            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        t_end = time.monotonic() + 30
-        while time.monotonic() < t_end:
-            if self.record.exists() and '"start"' in self.record.read_text():
-                return
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"emulator exited: {self.proc.stderr.read().decode()}")
-            time.sleep(0.05)
-        raise RuntimeError("emulator did not start")
-
-    def events(self) -> list[dict]:
-        return [json.loads(line) for line in self.record.read_text().splitlines() if line.strip()]
-
-    def writes(self, name: str) -> list:
-        return [e["value"] for e in self.events() if e["kind"] == "write" and e["name"] == name]
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-
-
-@pytest.fixture
-def emulator(tmp_path):
-    started = []
-
-    def start(*args):
-        e = Emulator(tmp_path, *args)
-        started.append(e)
-        return e
-
-    yield start
-    for e in started:
-        e.stop()
 
 
 def _run(backend: str, out: Path, env=None):
