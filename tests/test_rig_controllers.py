@@ -8,11 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import socket
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +17,7 @@ import pytest
 pytest.importorskip("pyads")
 
 ROOT = Path(__file__).resolve().parents[1]
-from emulator_fixture import BENCHCTL, Emulator, _free_port, emulator  # noqa: F401  (fixture)
+from emulator_fixture import BENCHCTL, Emulator, emulator  # noqa: F401  (fixture)
 BRAKE = str(ROOT / "protocols" / "positioning_5m_brake.yaml")
 SHORT = ("--set", "trials.count=2", "--set", "trials.timeout_s=1.5", "--set", "positioning.within_s=1.5")
 
