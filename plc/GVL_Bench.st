@@ -1,10 +1,10 @@
 (* GVL_Bench: the ADS contract between benchctl and the bench PLC (docs/plc-contract.md).
-   Contract version 2 (2: nCtrlKind and the brake controller's parameters). Reference source (TwinCAT 3, IEC 61131-3); benchctl's
+   Contract version 3 (2: nCtrlKind and the brake controller's parameters; 3: state feedback, nCtrlKind 2, aSf*/fSf*/nSfStates). Reference source (TwinCAT 3, IEC 61131-3); benchctl's
    tests check that every symbol of benchctl/backends/plc_contract.py is declared here.
    Units: SI unless the name says otherwise; pressures in the log are absolute Pa. *)
 {attribute 'qualified_only'}
 VAR_GLOBAL CONSTANT
-    CONTRACT_VERSION : UDINT := 2;
+    CONTRACT_VERSION : UDINT := 3;
     BLOCK_LEN        : UDINT := 100;   (* samples per log / input block *)
     LOG_BLOCKS       : UDINT := 50;    (* log ring: 50 x 100 = 5 s *)
     N_LOG_COLS       : UDINT := 17;
@@ -57,7 +57,7 @@ VAR_GLOBAL
     fPidHystDeg       : LREAL := 0.1;   (* deg *)
     fPidDeadbandDeg   : LREAL;          (* deg *)
 
-    (* ---- controller selector, latched by CONFIGURE: 0 PID (FB_Pid), 1 brake (FB_Brake) *)
+    (* ---- controller selector, latched by CONFIGURE: 0 PID (FB_Pid), 1 brake (FB_Brake), 2 state feedback (FB_StateFeedback) *)
     nCtrlKind         : INT := 0;
 
     (* ---- brake controller parameters (benchctl.control.brake.BrakeConfig), latched by CONFIGURE *)
@@ -74,6 +74,23 @@ VAR_GLOBAL
     nBrkCatchMs       : UDINT;            (* ms, catch_ms *)
     nBrkAfterMs       : UDINT;            (* ms, brake_after_ms *)
     nBrkReapproachMs  : UDINT := 3000;    (* ms, reapproach_timeout_ms *)
+
+    (* ---- state-feedback controller (benchctl.control.state_feedback), latched by CONFIGURE: designed by
+       benchctl on the host (runtime_gains); N = nSfStates, entries beyond N are 0 and ignored *)
+    nSfStates         : UDINT;                        (* N, 1..8 *)
+    aSfA              : ARRAY [0..7,0..7] OF LREAL;   (* observer / model A, N x N *)
+    aSfB              : ARRAY [0..7] OF LREAL;        (* model B, N x 1 *)
+    aSfC              : ARRAY [0..7] OF LREAL;        (* model C, 1 x N (angle, rad) *)
+    aSfL              : ARRAY [0..7] OF LREAL;        (* Kalman gain L, N x 1 *)
+    aSfK              : ARRAY [0..7] OF LREAL;        (* state gain K_x, 1 x N *)
+    aSfNx             : ARRAY [0..7] OF LREAL;        (* equilibrium state per unit angle *)
+    fSfKi             : LREAL;                        (* V/(rad s), integral gain *)
+    fSfIZoneDeg       : LREAL := 5.0;     (* deg, integral_zone_deg *)
+    fSfILimitV        : LREAL := 0.3;     (* V, integral_limit_V *)
+    fSfUOpenV         : LREAL;            (* V, u_open_V *)
+    fSfUMaxV          : LREAL := 5.7;     (* V, u_max_V *)
+    fSfHystDeg        : LREAL := 0.1;     (* deg, hysteresis_deg *)
+    fSfDeadbandDeg    : LREAL := 0.3;     (* deg, deadband_deg *)
 
     (* ---- trial / sequence, read at START_TRIAL / START_OPEN_LOOP *)
     nTrialIndex       : DINT;

@@ -1,7 +1,7 @@
 (* MAIN: the bench program, 1 ms task (docs/plc-contract.md). Reference source.
    Order every cycle: heartbeat -> inputs -> safety (E-stop, bHostSafe, watchdog, supply trip) ->
    command handshake -> state machine (priming, closed loop with the controller selected by nCtrlKind:
-   FB_Pid or FB_Brake, open loop) -> logger -> outputs.
+   FB_Pid, FB_Brake or FB_StateFeedback, open loop) -> logger -> outputs.
    The safe state (F_SafeOutputs) is: both directional valves off, proportional valve 5 V (closed),
    brake engaged. Outputs are written from one place only (the end of this program). *)
 PROGRAM MAIN
@@ -21,6 +21,7 @@ VAR
 
     fbPid     : FB_Pid;
     fbBrake   : FB_Brake;
+    fbSf      : FB_StateFeedback;
     nCtrlKindL : INT;      (* nCtrlKind latched by CONFIGURE *)
     fbLog     : FB_RingLogger;
     fbWd      : FB_Watchdog;
@@ -99,7 +100,7 @@ IF GVL_Bench.nCommandSeq <> nSeenSeq THEN
                OR 5.0 + GVL_Bench.fPidUOpenV > GVL_Bench.fPidUMaxV OR GVL_Bench.fPidDFilterHz <= 0
                OR GVL_Bench.fPidIZoneDeg <= 0) THEN
                 e := E_BenchError.LIMIT_REJECTED;
-            ELSIF GVL_Bench.nCtrlKind < 0 OR GVL_Bench.nCtrlKind > 1 THEN
+            ELSIF GVL_Bench.nCtrlKind < 0 OR GVL_Bench.nCtrlKind > 2 THEN
                 e := E_BenchError.LIMIT_REJECTED;      (* unknown controller kind *)
             ELSIF GVL_Bench.nCtrlKind = 1 AND (    (* BrakeConfig limits *)
                   GVL_Bench.fBrkTolDeg <= 0 OR GVL_Bench.fBrkTolDeg > 10
@@ -112,6 +113,14 @@ IF GVL_Bench.nCommandSeq <> nSeenSeq THEN
                   OR GVL_Bench.nBrkSettleMs < 1 OR GVL_Bench.nBrkSettleMs > 2000
                   OR GVL_Bench.nBrkCatchMs > 500 OR GVL_Bench.nBrkAfterMs > 500
                   OR GVL_Bench.nBrkReapproachMs < 10 OR GVL_Bench.nBrkReapproachMs > 60000) THEN
+                e := E_BenchError.LIMIT_REJECTED;
+            ELSIF GVL_Bench.nCtrlKind = 2 AND (    (* state feedback: sizes and StateFeedbackConfig limits *)
+                  GVL_Bench.nSfStates < 1 OR GVL_Bench.nSfStates > 8
+                  OR GVL_Bench.fSfIZoneDeg <= 0 OR GVL_Bench.fSfILimitV < 0 OR GVL_Bench.fSfILimitV > 5
+                  OR GVL_Bench.fSfUOpenV < 0 OR GVL_Bench.fSfUOpenV > 5
+                  OR GVL_Bench.fSfUMaxV <= 5.0 OR GVL_Bench.fSfUMaxV > 10.0 OR 5.0 + GVL_Bench.fSfUOpenV > GVL_Bench.fSfUMaxV
+                  OR GVL_Bench.fSfHystDeg < 0 OR GVL_Bench.fSfHystDeg > 10
+                  OR GVL_Bench.fSfDeadbandDeg < 0 OR GVL_Bench.fSfDeadbandDeg > 10) THEN
                 e := E_BenchError.LIMIT_REJECTED;
             ELSE
                 fSupplyBarL := GVL_Bench.fSupplyBar;   (* to the supply regulator / check, if fitted *)
@@ -168,6 +177,13 @@ E_BenchState.RUNNING, E_BenchState.OPEN_LOOP:
                 fUCreepV := GVL_Bench.fBrkUCreepV, nCatchMs := GVL_Bench.nBrkCatchMs,
                 nBrakeAfterMs := GVL_Bench.nBrkAfterMs, nReapproachMs := GVL_Bench.nBrkReapproachMs);
         nDir := fbBrake.nDir; fU := fbBrake.fUProp; bBrk := fbBrake.bBrake; fTqDrive := 0;
+    ELSIF GVL_Bench.nState = E_BenchState.RUNNING AND nCtrlKindL = 2 THEN
+        fbSf(bReset := FALSE, fPhiMeas := fPhi, fPhiRef := fRef, nStates := GVL_Bench.nSfStates,
+             aA := GVL_Bench.aSfA, aB := GVL_Bench.aSfB, aC := GVL_Bench.aSfC, aL := GVL_Bench.aSfL,
+             aK := GVL_Bench.aSfK, aNx := GVL_Bench.aSfNx, fKi := GVL_Bench.fSfKi,
+             fIZoneDeg := GVL_Bench.fSfIZoneDeg, fILimitV := GVL_Bench.fSfILimitV, fUOpenV := GVL_Bench.fSfUOpenV,
+             fUMaxV := GVL_Bench.fSfUMaxV, fHystDeg := GVL_Bench.fSfHystDeg, fDeadbandDeg := GVL_Bench.fSfDeadbandDeg);
+        nDir := fbSf.nDir; fU := fbSf.fUProp; bBrk := fbSf.bBrake; fTqDrive := 0;
     ELSIF GVL_Bench.nState = E_BenchState.RUNNING THEN
         fbPid(bReset := FALSE, fPhiMeas := fPhi, fPhiRef := fRef,
               fKp := GVL_Bench.fPidKp, fKi := GVL_Bench.fPidKi, fKd := GVL_Bench.fPidKd,
@@ -211,6 +227,7 @@ GVL_Bench.bSafe := nDir = 0 AND fU = SAFE_U_PROP_V AND bBrk;
 (* F_BeginLogging (action of MAIN): reset the selected controller on the current angle, take the set-point,
    mark the trial's first sample and enter RUNNING / OPEN_LOOP:
        IF nCtrlKindL = 1 THEN fbBrake(bReset := TRUE, fPhiMeas := fPhi, nSpeedWinMs := GVL_Bench.nBrkSpeedWinMs);
+       ELSIF nCtrlKindL = 2 THEN fbSf(bReset := TRUE, fPhiMeas := fPhi, nStates := GVL_Bench.nSfStates, aNx := GVL_Bench.aSfNx);
        ELSE fbPid(bReset := TRUE, fPhiMeas := fPhi); END_IF
        IF GVL_Bench.nRefMode = 0 THEN fRef := GVL_Bench.fPhiRefRad; ELSE fRef := fPhi + GVL_Bench.fMoveRad; END_IF
        GVL_Bench.nTrialFirstSample := GVL_Bench.nWriteIdx;

@@ -1,4 +1,4 @@
-"""Controllers other than the PID on the rig path (issue 6): the brake controller over real ADS.
+"""Controllers other than the PID on the rig path (issue 6): the brake and state-feedback controllers over real ADS.
 
 The emulated PLC (``benchctl emulate-plc``) runs the controller class selected by the
 ``nCtrlKind`` benchctl wrote, built from the parameters read back over ADS; the run
@@ -77,7 +77,88 @@ def test_controller_kinds_the_plc_implements():
     assert sym["nCtrlKind"] == K.CTRL_BRAKE and sym["nBrkSpeedWinMs"] == 7 and isinstance(sym["nBrkSpeedWinMs"], int)
     assert set(sym) == {"nCtrlKind", *K.BRAKE_FIELDS.values()}
     assert controller_symbols(check_controller({"kind": "pid", "kp_V_per_deg": 0.5}))["nCtrlKind"] == K.CTRL_PID
-    with pytest.raises(BackendFault, match="not 'state_feedback'"):
-        check_controller({"kind": "state_feedback"})
+    with pytest.raises(BackendFault, match="not 'lqg'"):
+        check_controller({"kind": "lqg"})
     with pytest.raises(BackendFault, match="limits"):
         check_controller({"kind": "brake", "u_slow_V": 6.0, "u_fast_V": 5.5})
+
+
+def _sf_protocol(tmp_path: Path) -> tuple[str, str]:
+    """The 0.7 m positioning protocol with a state-feedback controller designed from a synthetic model."""
+    import yaml
+
+    from analysis.ident.io import save_model
+    from analysis.ident.polynomial import PolyModel
+
+    f = tmp_path / "model.json"
+    a = 0.98  # angle = integral of a first-order speed response, ~600 rad/s per V (Ts = 2 ms)
+    save_model(f, PolyModel("arx", (2, 1, 1), 0.002, A=[1, -(1 + a), a], B=[0, 600 * (1 - a) * 0.002]))
+    doc = yaml.safe_load((ROOT / "protocols" / "positioning_0.7m.yaml").read_text())
+    doc["controller"] = {"kind": "state_feedback", "model_file": str(f), "q_angle": 30.0}
+    p = tmp_path / "positioning_sf.yaml"
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return str(p), str(f)
+
+
+def test_state_feedback_on_the_rig_matches_the_simulator(emulator, tmp_path):
+    from analysis.runs import load_run
+    from benchctl.backends import plc_contract as K
+    from benchctl.control.state_feedback import runtime_gains
+    from benchctl.protocol import load_protocol
+
+    proto, _ = _sf_protocol(tmp_path)
+    emu = emulator("--fast")
+
+    def run(backend, out, env=None):
+        argv = BENCHCTL + ["run", proto, "--backend", backend, "-q", "--out", str(out), *SHORT]
+        return subprocess.run(argv, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True,
+                              timeout=120)
+
+    r = run("rig", tmp_path / "rig", env={"BENCHCTL_RIG_TCP_PORT": str(emu.port), "PYTHONUNBUFFERED": "1"})
+    assert r.returncode in (0, 1), r.stdout + r.stderr
+    m = json.loads((_run_dir(tmp_path / "rig") / "manifest.json").read_text())
+    assert m["status"] == "complete" and m["backend"] == "rig" and m["samples"] == 3000
+
+    # the kind, the run-time scalars and the host-designed matrices went over ADS, then CONFIGURE
+    cfg = load_protocol(proto).model.controller
+    g = runtime_gains(cfg)
+    N = g["A"].shape[0]
+    assert emu.writes("nCtrlKind") == [K.CTRL_STATE_FEEDBACK] and emu.writes("nSfStates") == [N]
+    for field, sym in K.SF_FIELDS.items():
+        assert emu.writes(sym) == [getattr(cfg, field)], sym
+    assert emu.writes("fSfKi") == [g["Ki"]]
+    (a,) = emu.writes("aSfA")
+    np.testing.assert_array_equal(np.reshape(a, (K.SF_MAX_STATES, K.SF_MAX_STATES))[:N, :N], g["A"])
+    for sym, key in K.SF_MATRICES.items():
+        if key != "A":
+            (v,) = emu.writes(sym)
+            np.testing.assert_array_equal(np.asarray(v)[:N], np.ravel(g[key]), err_msg=sym)
+            assert not np.any(np.asarray(v)[N:]), sym
+    (conf,) = [e for e in emu.events() if e["kind"] == "configured"]
+    assert conf["controller"] == "state_feedback"
+    assert not [e for e in emu.events() if e["kind"] == "safe_state"]
+
+    rig = load_run(_run_dir(tmp_path / "rig")).samples
+    r = run("sim", tmp_path / "sim")
+    assert r.returncode in (0, 1), r.stdout + r.stderr
+    sim = load_run(_run_dir(tmp_path / "sim")).samples
+    assert len(sim) == len(rig) == 3000
+    for col in ("trial", "t", "phi", "dir", "brake"):
+        np.testing.assert_array_equal(rig[col].to_numpy(float), sim[col].to_numpy(float), err_msg=col)
+    # the simulator steps both trials in one matrix product, the PLC one: the command agrees to
+    # rounding (~1e-13 V), never enough to change a valve side or an encoder count above
+    np.testing.assert_allclose(rig["u_prop"].to_numpy(float), sim["u_prop"].to_numpy(float), rtol=0, atol=1e-9)
+
+
+def test_state_feedback_symbols(tmp_path):
+    from benchctl.backends import BackendFault
+    from benchctl.backends import plc_contract as K
+    from benchctl.backends.rig import check_controller, controller_symbols
+
+    _, f = _sf_protocol(tmp_path)
+    sym = controller_symbols(check_controller({"kind": "state_feedback", "model_file": f, "deadband_deg": 0.2}))
+    assert sym["nCtrlKind"] == K.CTRL_STATE_FEEDBACK and sym["fSfDeadbandDeg"] == 0.2
+    assert set(sym) == {"nCtrlKind", "nSfStates", "fSfKi", *K.SF_FIELDS.values(), *K.SF_MATRICES}
+    assert len(sym["aSfA"]) == K.SF_MAX_STATES ** 2 and len(sym["aSfB"]) == K.SF_MAX_STATES
+    with pytest.raises(BackendFault, match="at most 8"):  # 2 model states + 10 delay states
+        check_controller({"kind": "state_feedback", "model_file": f, "input_delay_ms": 10})

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 #: Bumped whenever a symbol, type, code or semantics below changes.
-CONTRACT_VERSION = 2  # 2: nCtrlKind selector and the brake controller's parameters (fBrk*/nBrk*)
+CONTRACT_VERSION = 3  # 2: nCtrlKind selector and the brake controller's parameters (fBrk*/nBrk*)
+#                       3: state-feedback controller (nCtrlKind 2): host-designed matrices aSf*, nSfStates, fSf*
 
 #: The standard ADS/AMS TCP port of a TwinCAT router.
 ADS_TCP_PORT = 48898
@@ -148,8 +149,10 @@ SAFE_DIR, SAFE_U_PROP_V, SAFE_BRAKE = 0, 5.0, 1
 START_RANDOM, START_PREVIOUS = 0, 1
 OL_PRIMED, OL_VENTED, OL_CONTINUE = 0, 1, 2
 #: Controller kinds (nCtrlKind, latched by CONFIGURE): the ``kind`` of the protocol's ``controller:`` section.
-CTRL_PID, CTRL_BRAKE = 0, 1
-CTRL_KIND = {"pid": CTRL_PID, "brake": CTRL_BRAKE}
+CTRL_PID, CTRL_BRAKE, CTRL_STATE_FEEDBACK = 0, 1, 2
+CTRL_KIND = {"pid": CTRL_PID, "brake": CTRL_BRAKE, "state_feedback": CTRL_STATE_FEEDBACK}
+#: Largest observer state (model + input-delay states) the state-feedback symbols hold.
+SF_MAX_STATES = 8
 CTRL_KIND_NAME = {v: k for k, v in CTRL_KIND.items()}
 #: Reference modes (nRefMode): 0 absolute fPhiRefRad, 1 fMoveRad relative to the angle after priming.
 REF_ABSOLUTE, REF_RELATIVE = 0, 1
@@ -210,7 +213,8 @@ SYMBOLS: tuple[Sym, ...] = (
     Sym("fPidHystDeg", "LREAL", _W, "deg", "hysteresis_deg", 0.1),
     Sym("fPidDeadbandDeg", "LREAL", _W, "deg", "deadband_deg"),
     # controller selector (latched by CONFIGURE)
-    Sym("nCtrlKind", "INT", _W, "-", "closed-loop controller: 0 PID (FB_Pid), 1 brake (FB_Brake)", CTRL_PID),
+    Sym("nCtrlKind", "INT", _W, "-", "closed-loop controller: 0 PID (FB_Pid), 1 brake (FB_Brake), "
+        "2 state feedback (FB_StateFeedback)", CTRL_PID),
     # brake controller (latched by CONFIGURE), benchctl.control.brake.BrakeConfig
     Sym("fBrkTolDeg", "LREAL", _W, "deg", "tolerance_deg", 0.5),
     Sym("fBrkUFastV", "LREAL", _W, "V", "u_fast_V", 5.3),
@@ -225,6 +229,22 @@ SYMBOLS: tuple[Sym, ...] = (
     Sym("nBrkCatchMs", "UDINT", _W, "ms", "catch_ms"),
     Sym("nBrkAfterMs", "UDINT", _W, "ms", "brake_after_ms"),
     Sym("nBrkReapproachMs", "UDINT", _W, "ms", "reapproach_timeout_ms", 3000),
+    # state-feedback controller (latched by CONFIGURE), benchctl.control.state_feedback: designed on the
+    # host (runtime_gains); N = nSfStates, entries beyond N are written as 0 and ignored
+    Sym("nSfStates", "UDINT", _W, "-", "N, observer states (1..8)"),
+    Sym("aSfA", "ARRAY [0..7,0..7] OF LREAL", _W, "-", "observer / model A (N x N, row i, column j at [i, j])"),
+    Sym("aSfB", "ARRAY [0..7] OF LREAL", _W, "rad/V", "model B (N x 1)"),
+    Sym("aSfC", "ARRAY [0..7] OF LREAL", _W, "-", "model C (1 x N), output angle [rad]"),
+    Sym("aSfL", "ARRAY [0..7] OF LREAL", _W, "-", "Kalman gain L (N x 1)"),
+    Sym("aSfK", "ARRAY [0..7] OF LREAL", _W, "V", "state gain K_x (1 x N)"),
+    Sym("aSfNx", "ARRAY [0..7] OF LREAL", _W, "1/rad", "equilibrium state per unit angle n_x (N)"),
+    Sym("fSfKi", "LREAL", _W, "V/(rad s)", "integral gain K_i"),
+    Sym("fSfIZoneDeg", "LREAL", _W, "deg", "integral_zone_deg", 5.0),
+    Sym("fSfILimitV", "LREAL", _W, "V", "integral_limit_V", 0.3),
+    Sym("fSfUOpenV", "LREAL", _W, "V", "u_open_V"),
+    Sym("fSfUMaxV", "LREAL", _W, "V", "u_max_V", 5.7),
+    Sym("fSfHystDeg", "LREAL", _W, "deg", "hysteresis_deg", 0.1),
+    Sym("fSfDeadbandDeg", "LREAL", _W, "deg", "deadband_deg", 0.3),
     # trial (read at START_TRIAL / START_OPEN_LOOP)
     Sym("nTrialIndex", "DINT", _W, "-", "trial / sequence index, logged in column 'trial'"),
     Sym("nTrialSamples", "UDINT", _W, "samples", "samples to log (timeout / 1 ms, or open-loop length)"),
@@ -261,3 +281,21 @@ PID_FIELDS = {
     "integral_zone_deg": "fPidIZoneDeg", "u_open_V": "fPidUOpenV", "u_max_V": "fPidUMaxV",
     "hysteresis_deg": "fPidHystDeg", "deadband_deg": "fPidDeadbandDeg",
 }
+#: StateFeedbackConfig run-time field -> contract symbol (benchctl.control.state_feedback).
+SF_FIELDS = {
+    "integral_zone_deg": "fSfIZoneDeg", "integral_limit_V": "fSfILimitV", "u_open_V": "fSfUOpenV",
+    "u_max_V": "fSfUMaxV", "hysteresis_deg": "fSfHystDeg", "deadband_deg": "fSfDeadbandDeg",
+}
+#: StateFeedbackConfig fields used only by the host-side design; they reach the PLC as the matrices.
+SF_DESIGN_FIELDS = ("model_file", "design", "q_angle", "q_speed", "q_integral", "r_input", "poles_hz",
+                    "process_noise", "input_delay_ms")
+#: Matrix symbol -> key of benchctl.control.state_feedback.runtime_gains (flattened row-major).
+SF_MATRICES = {"aSfA": "A", "aSfB": "B", "aSfC": "C", "aSfL": "L", "aSfK": "K", "aSfNx": "nx"}
+
+
+def array_shape(iec: str) -> tuple[int, ...] | None:
+    """``(8, 8)`` for ``ARRAY [0..7,0..7] OF LREAL``; None for a scalar type."""
+    if not iec.startswith("ARRAY"):
+        return None
+    dims = iec[iec.index("[") + 1:iec.index("]")].split(",")
+    return tuple(int(d.split("..")[1]) - int(d.split("..")[0]) + 1 for d in dims)

@@ -6,7 +6,7 @@ ring-buffer logger, open-loop input ring, watchdog, safe state), over real ADS
 (``pyads.testserver`` on 127.0.0.1), so the rig backend is exercised end to end
 without hardware. The plant is :class:`benchctl.sim.Simulator` (one row), the
 controller :func:`benchctl.control.make_controller` of the kind selected by
-``nCtrlKind`` (PID or brake), built from the parameters
+``nCtrlKind`` (PID, brake, or state feedback rebuilt from the designed matrices), built from the parameters
 benchctl *wrote over ADS* (not from the protocol), so a wrong or missing
 parameter mapping shows up as a different result.
 
@@ -195,6 +195,7 @@ class PlcEmulator:
         self.out = (K.SAFE_DIR, K.SAFE_U_PROP_V, K.SAFE_BRAKE)
         self.setup: BenchSetup | None = None
         self.ctrl_cfg = None
+        self.ctrl_gains = None
         self.sim: Simulator | None = None
         self.W = 0
         self.log = np.zeros((K.LOG_BLOCKS, K.BLOCK_LEN, K.N_LOG_COLS))
@@ -206,6 +207,8 @@ class PlcEmulator:
             if s.iec.startswith("STRING"):
                 n = int(s.iec[7:-1]) + 1
                 self._add(s.path, b"\0" * n, C.ADST_STRING, s.iec)
+            elif K.array_shape(s.iec):
+                self._add(s.path, np.zeros(K.array_shape(s.iec)).tobytes(), C.ADST_REAL64, s.iec)
             else:
                 at, fmt = _TYPES[s.iec]
                 self._add(s.path, struct.pack(fmt, s.default), at, s.iec)
@@ -229,6 +232,8 @@ class PlcEmulator:
         raw = self._vars[s.path].value
         if s.iec.startswith("STRING"):
             return raw.split(b"\0", 1)[0].decode("utf-8", "replace")
+        if K.array_shape(s.iec):
+            return np.frombuffer(raw, dtype="<f8").reshape(K.array_shape(s.iec)).copy()
         return struct.unpack(_TYPES[s.iec][1], raw)[0]
 
     def set(self, name: str, value) -> None:
@@ -250,6 +255,8 @@ class PlcEmulator:
             val = self.get(name)
             if name == "sSetupJson":
                 val = f"<{len(val)} chars>"
+            elif isinstance(val, np.ndarray):
+                val = val.ravel().tolist()
             self.record("write", name=name, value=val)
 
     def record(self, kind: str, **data) -> None:
@@ -437,6 +444,8 @@ class PlcEmulator:
                 cfg = PidConfig(**{f: self.get(n) for f, n in K.PID_FIELDS.items()})
             elif kind == K.CTRL_BRAKE:
                 cfg = BrakeConfig(**{f: self.get(n) for f, n in K.BRAKE_FIELDS.items()})
+            elif kind == K.CTRL_STATE_FEEDBACK:
+                cfg, gains = self._state_feedback()
             else:
                 raise ValueError(f"nCtrlKind {kind} is not a controller of contract version {K.CONTRACT_VERSION}")
         except Exception as e:
@@ -445,8 +454,34 @@ class PlcEmulator:
         if setup != self.setup:
             self.sim = None
         self.setup, self.ctrl_cfg = setup, cfg
+        self.ctrl_gains = gains if kind == K.CTRL_STATE_FEEDBACK else None
         self.record("configured", controller=cfg.kind, params=cfg.model_dump())
         return Error.NONE
+
+    def _state_feedback(self):
+        """StateFeedbackConfig (run-time scalars) and the designed matrices, as written (FB_StateFeedback's inputs).
+
+        The design fields stay at their defaults: the design was done on the host, and only its
+        result (``aSf*``, ``fSfKi``) is on the PLC. Limits as FB_StateFeedback checks at CONFIGURE.
+        """
+        from benchctl.control.state_feedback import StateFeedbackConfig
+
+        N = self.get("nSfStates")
+        if not 1 <= N <= K.SF_MAX_STATES:
+            raise ValueError(f"nSfStates {N} outside 1..{K.SF_MAX_STATES}")
+        p = {f: self.get(n) for f, n in K.SF_FIELDS.items()}
+        if not (p["integral_zone_deg"] > 0 and 0 <= p["integral_limit_V"] <= 5 and 0 <= p["u_open_V"] <= 5
+                and 5 < p["u_max_V"] <= K.U_MAX_V and 5 + p["u_open_V"] <= p["u_max_V"]
+                and 0 <= p["hysteresis_deg"] <= 10 and 0 <= p["deadband_deg"] <= 10):
+            raise ValueError(f"state-feedback parameters outside their limits: {p}")
+        g = {"A": self.get("aSfA")[:N, :N], "Ki": self.get("fSfKi")}
+        for name, key in K.SF_MATRICES.items():
+            if key != "A":
+                v = self.get(name)[:N]
+                g[key] = v.reshape(N, 1) if key in ("B", "L") else (v.reshape(1, N) if key in ("C", "K") else v)
+        if not all(np.isfinite(np.asarray(v, float)).all() for v in g.values()):
+            raise ValueError("non-finite state-feedback gains")
+        return StateFeedbackConfig.model_construct(**p), g
 
     def _start(self, closed: bool) -> Error:
         from benchctl.control import make_controller
@@ -461,7 +496,11 @@ class PlcEmulator:
         if not fresh and self.sim is None:
             return Error.BAD_COMMAND
         if closed:
-            self.ctrl = make_controller(self.ctrl_cfg, 1)  # the same class the simulator backend runs
+            if self.ctrl_gains is not None:  # state feedback: rebuilt from the matrices read back over ADS
+                from benchctl.control.state_feedback import StateFeedbackController
+                self.ctrl = StateFeedbackController(self.ctrl_cfg, 1, gains=self.ctrl_gains)
+            else:
+                self.ctrl = make_controller(self.ctrl_cfg, 1)  # the same class the simulator backend runs
             self.delay = transport_delay_ms(self.setup)
         else:
             self.delay = 0

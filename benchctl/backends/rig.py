@@ -7,7 +7,7 @@ side of ``docs/plc-contract.md`` (symbols in :mod:`benchctl.backends.plc_contrac
   contract version is ours, and the set-up and every input are inside the
   bench's limits; a latched PLC fault is reset (and the run refused if it
   cannot be);
-* per step: set-up, controller kind (``nCtrlKind``: PID or brake) and that
+* per step: set-up, controller kind (``nCtrlKind``: PID, brake or state feedback) and that
   controller's parameters are written and latched (``CONFIGURE``), each trial's parameters written and the trial started
   (``START_TRIAL`` / ``START_OPEN_LOOP``, a sequence-number handshake); open-loop
   inputs are streamed into the PLC's input ring ahead of its read index;
@@ -102,18 +102,20 @@ def check_controller(controller: Mapping[str, Any]):
     """The protocol's controller as a validated config of a kind the PLC implements (raises BackendFault)."""
     from benchctl.control.brake import BrakeConfig
     from benchctl.control.pid import PidConfig
+    from benchctl.control.state_feedback import StateFeedbackConfig
 
     kind = controller.get("kind", "pid")
-    model = {"pid": PidConfig, "brake": BrakeConfig}.get(kind)
+    model = {"pid": PidConfig, "brake": BrakeConfig, "state_feedback": StateFeedbackConfig}.get(kind)
     if model is None:
-        raise BackendFault(f"the PLC implements the {' and '.join(K.CTRL_KIND)} controllers (contract version "
+        raise BackendFault(f"the PLC implements the {', '.join(K.CTRL_KIND)} controllers (contract version "
                            f"{K.CONTRACT_VERSION}), not {kind!r}")
     try:
         cfg = model.model_validate(dict(controller))
     except Exception as e:
         raise BackendFault(f"controller parameters outside their limits: {e}") from None
-    mapped = K.PID_FIELDS if kind == "pid" else K.BRAKE_FIELDS
-    extra = [f for f in type(cfg).model_fields if f != "kind" and f not in mapped
+    mapped = _FIELDS[kind]
+    host_side = K.SF_DESIGN_FIELDS if kind == "state_feedback" else ()
+    extra = [f for f in type(cfg).model_fields if f != "kind" and f not in mapped and f not in host_side
              and getattr(cfg, f) != type(cfg).model_fields[f].default]
     if extra:  # a parameter the PLC has no symbol for would be silently dropped: refuse instead
         raise BackendFault(f"{kind} parameters {extra} are not in PLC contract version {K.CONTRACT_VERSION}")
@@ -121,19 +123,56 @@ def check_controller(controller: Mapping[str, Any]):
         v = getattr(cfg, name, None)
         if v is not None and v > K.U_MAX_V:
             raise BackendFault(f"{name} {v} V above the valve's {K.U_MAX_V} V")
+    if kind == "state_feedback":
+        _sf_gains(cfg)  # designs it: a model too large for the PLC's arrays is refused here
     return cfg
+
+
+_FIELDS = {"pid": K.PID_FIELDS, "brake": K.BRAKE_FIELDS, "state_feedback": K.SF_FIELDS}
+
+
+def _sf_gains(cfg) -> dict:
+    """The host-side state-feedback design (:func:`runtime_gains`), checked against the PLC's array sizes."""
+    from benchctl.control.state_feedback import runtime_gains
+
+    try:
+        g = runtime_gains(cfg)
+    except Exception as e:
+        raise BackendFault(f"state-feedback design failed: {e}") from None
+    N = g["A"].shape[0]
+    if not 1 <= N <= K.SF_MAX_STATES:
+        raise BackendFault(f"state-feedback model has {N} states (model + input_delay_ms); the PLC holds at most "
+                           f"{K.SF_MAX_STATES} (contract version {K.CONTRACT_VERSION})")
+    if not all(np.isfinite(np.asarray(g[k], float)).all() for k in (*K.SF_MATRICES.values(), "Ki")):
+        raise BackendFault("state-feedback design gave non-finite gains: refused")
+    return g
 
 
 check_pid = check_controller  # the name of contract version 1
 
 
 def controller_symbols(cfg) -> dict[str, Any]:
-    """``nCtrlKind`` and the parameter symbols of ``cfg`` (PidConfig or BrakeConfig), as written at CONFIGURE."""
-    fields = K.PID_FIELDS if cfg.kind == "pid" else K.BRAKE_FIELDS
+    """``nCtrlKind`` and the parameter symbols of ``cfg`` (PidConfig, BrakeConfig or StateFeedbackConfig),
+    as written at CONFIGURE; state feedback also gets its host-designed matrices (``aSf*``, ``nSfStates``, ``fSfKi``)."""
+    fields = _FIELDS[cfg.kind]
     out: dict[str, Any] = {"nCtrlKind": K.CTRL_KIND[cfg.kind]}
     for f, name in fields.items():
         v = getattr(cfg, f)
         out[name] = int(v) if K.SYM[name].iec in ("UDINT", "DINT", "INT") else float(v)
+    if cfg.kind == "state_feedback":
+        g = _sf_gains(cfg)
+        N = g["A"].shape[0]
+        out["nSfStates"] = int(N)
+        out["fSfKi"] = float(g["Ki"])
+        for name, key in K.SF_MATRICES.items():
+            shape = K.array_shape(K.SYM[name].iec)
+            a = np.zeros(shape)
+            m = np.asarray(g[key], float)
+            if len(shape) == 2:
+                a[:N, :N] = m
+            else:
+                a[:N] = m.reshape(N)
+            out[name] = [float(x) for x in a.ravel()]
     return out
 
 

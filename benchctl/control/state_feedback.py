@@ -170,6 +170,28 @@ def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
     return {"A": A, "B": B, "C": C, "K": K[:, :N], "Ki": float(K[0, N]), "L": np.asarray(Lk, float)}
 
 
+def equilibrium_direction(A, B, C) -> np.ndarray:
+    """Equilibrium state per unit angle: (A - I) x_r + B u_r = 0, C x_r = 1 (u_r = 0 for an
+    integrating plant); the reference and the observer's initial state lie along it."""
+    N = A.shape[0]
+    M = np.block([[A - np.eye(N), B], [C, np.zeros((1, 1))]])
+    rhs = np.zeros(N + 1)
+    rhs[-1] = 1.0
+    sol = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    return sol[:N]
+
+
+def runtime_gains(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
+    """Everything the run-time update uses: :func:`design` plus ``nx`` (:func:`equilibrium_direction`).
+
+    The rig path writes these to the PLC (contract version 3); ``StateFeedbackController(cfg, n,
+    gains=...)`` rebuilds the controller from them without the model file.
+    """
+    g = design(cfg, dt)
+    g["nx"] = equilibrium_direction(g["A"], g["B"], g["C"])
+    return g
+
+
 class StateFeedbackController:
     """Vectorised observer-based state feedback with integral action (1 kHz).
 
@@ -184,25 +206,26 @@ class StateFeedbackController:
     >>> d, u, b = c.step(np.array([0.0]), np.radians([30.0]))
     >>> int(d[0]), bool(u[0] > 5.0), int(b[0])
     (1, True, 0)
+
+    ``gains`` (the dict of :func:`runtime_gains`: A, B, C, K, Ki, L and optionally nx) builds the
+    controller from already designed matrices instead of designing it from ``cfg.model_file``;
+    only the run-time scalars of ``cfg`` are used then.
     """
 
-    def __init__(self, cfg: StateFeedbackConfig, n: int, dt_s: float = SAMPLE_PERIOD_S):
+    def __init__(self, cfg: StateFeedbackConfig, n: int, dt_s: float = SAMPLE_PERIOD_S,
+                 gains: Optional[dict] = None):
         self.cfg = cfg
         self.n = n
         self.dt = dt_s
-        g = design(cfg, dt_s)
-        self.A, self.B, self.C = g["A"], g["B"], g["C"]
-        self.K, self.Ki, self.L = g["K"], g["Ki"], g["L"]
+        g = design(cfg, dt_s) if gains is None else gains
+        self.A, self.B, self.C = (np.ascontiguousarray(g[k], dtype=float) for k in ("A", "B", "C"))
+        self.K, self.L = np.ascontiguousarray(g["K"], dtype=float), np.ascontiguousarray(g["L"], dtype=float)
+        self.Ki = float(g["Ki"])
         # angle gain [V/rad] of the law, used to express the hysteresis band in volts
         self._kp = None
         N = self.A.shape[0]
-        # equilibrium state per unit angle: (A - I) x_r + B u_r = 0, C x_r = 1 (u_r = 0 for an
-        # integrating plant); the reference and the observer's initial state lie along it
-        M = np.block([[self.A - np.eye(N), self.B], [self.C, np.zeros((1, 1))]])
-        rhs = np.zeros(N + 1)
-        rhs[-1] = 1.0
-        sol = np.linalg.lstsq(M, rhs, rcond=None)[0]
-        self._nx = sol[:N]
+        self._nx = (equilibrium_direction(self.A, self.B, self.C) if g.get("nx") is None
+                    else np.ascontiguousarray(g["nx"], dtype=float).reshape(N))
         self._x = np.zeros((n, N))
         self._xi = np.zeros(n)
         self._u_prev = np.zeros(n)
