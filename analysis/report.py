@@ -11,7 +11,8 @@ the same content with figures as relative links. JSON is for machines:
 
 Sections are pluggable: for a run of experiment kind ``K`` the report calls
 ``render_section_<fmt>(ctx)`` of the module registered for ``K`` in
-:mod:`analysis.experiments` if it has one, else :func:`generic_section`. ``ctx``
+:mod:`analysis.experiments` if it has one, then its format-independent
+``render_section(ctx)``, else :func:`generic_section`. ``ctx``
 is a :class:`SectionContext`; a renderer builds its section only through the
 context's helpers (``heading``, ``paragraph``, ``table``, ``figure``), so one
 function serves both HTML and Markdown and escaping is done in one place.
@@ -351,9 +352,10 @@ def _section_renderer(kind: str | None, fmt: str):
             mod = experiments.get(kind)
         except Exception:
             mod = None
-        fn = getattr(mod, f"render_section_{fmt}", None) if mod is not None else None
-        if callable(fn):
-            return fn
+        for name in (f"render_section_{fmt}", "render_section"):  # format-specific first
+            fn = getattr(mod, name, None) if mod is not None else None
+            if callable(fn):
+                return fn
     return generic_section
 
 

@@ -172,7 +172,7 @@ def test_kind_specific_section_that_crashes_falls_back_to_generic(tmp_path, monk
     def broken(ctx):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(positioning, "render_section_html", broken)
+    monkeypatch.setattr(positioning, "render_section", broken)
     page = report.render([FakeRun(folder, {"protocol": {"experiment": "positioning"}})], "html")
     assert "boom" in page and "<td>x</td>" in page
 

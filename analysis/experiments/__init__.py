@@ -8,7 +8,7 @@ Optional hooks a module may define (looked up by name, all optional):
 
 ``analyse_and_write(run)``
     Analyse and write ``results.json`` / ``trials.csv`` / figures.
-``render_section_html(ctx)``, ``render_section_md(ctx)``
+``render_section(ctx)`` (or per format ``render_section_html`` / ``render_section_md``)
     The run's section in a report (see :mod:`analysis.report`); the generic
     section is used when absent.
 """

@@ -83,15 +83,9 @@ def _plot(run_path, c, sel, r) -> list[str]:
     return [H.save(F, fig, run_path, FIGURES[0])]
 
 
-def render_section_html(ctx) -> str:
-    return _section(ctx)
 
-
-def render_section_md(ctx) -> str:
-    return _section(ctx)
-
-
-def _section(ctx) -> str:
+def render_section(ctx) -> str:
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
     r = ctx.results or {}
     g = lambda k, d=3: "–" if r.get(k) is None else f"{r[k]:.{d}f}"  # noqa: E731
     rows = [["max / RMS difference", f"{g('max_difference_bar')} / {g('rms_difference_bar')} bar "

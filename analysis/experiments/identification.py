@@ -637,7 +637,8 @@ def models_table_rows(models: Sequence[Mapping], chosen: int | None) -> list[lis
 MODEL_HEADER = ["model", "orders", "fit sim %", "fit 1-step %", "AIC", "white", "independent", "bandwidth Hz"]
 
 
-def _section(ctx) -> str:
+def render_section(ctx) -> str:
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
     r = ctx.results or {}
     out = [ctx.heading("Identification", 3)]
     if not r.get("models"):
@@ -665,11 +666,3 @@ def _section(ctx) -> str:
     for name in ("data.png", "bode.png", "compare.png", "resid.png"):
         out.append(ctx.figure(name))
     return "".join(out)
-
-
-def render_section_html(ctx) -> str:
-    return _section(ctx)
-
-
-def render_section_md(ctx) -> str:
-    return _section(ctx)

@@ -56,7 +56,8 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
     return {"results": stats.json_safe(results), "figures": written}
 
 
-def _section(ctx) -> str:
+def render_section(ctx) -> str:
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
     r = ctx.results or {}
     out = [ctx.heading("Imported data", 3)]
     out.append(ctx.paragraph(f"{r.get('samples')} samples from {r.get('source_file')}; median sample rate "
@@ -67,11 +68,3 @@ def _section(ctx) -> str:
                          header=["signal", "samples", "NaN", "min", "mean", "max"]))
     out.append(ctx.figure("signals.png"))
     return "".join(out)
-
-
-def render_section_html(ctx) -> str:
-    return _section(ctx)
-
-
-def render_section_md(ctx) -> str:
-    return _section(ctx)

@@ -14,7 +14,7 @@ Public API
 ``trial_metrics(t, phi, phi_ref, tolerance_rad, within_s)``  pure, one trial
 ``analyse(run, *, figures=True)``                            results + rows + figures
 ``analyse_and_write(run)``                                   also writes results.json, trials.csv
-``render_section_html(ctx)`` / ``render_section_md(ctx)``    report section
+``render_section(ctx)``                                 report section
 """
 from __future__ import annotations
 
@@ -417,7 +417,8 @@ def _num(x, unit: str = "", digits: int = 3) -> str:
     return f"{x:.{digits}g}{(' ' + unit) if unit else ''}"
 
 
-def _section(ctx) -> str:
+def render_section(ctx) -> str:
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
     r = ctx.results
     out = [ctx.heading("Positioning", 3)]
     if r is None:
@@ -441,13 +442,3 @@ def _section(ctx) -> str:
     out.append(ctx.paragraph(r.get("thesis_reference") or THESIS_REFERENCE))
     out.append(ctx.notes_and_figures(r.get("notes"), FIGURES))
     return "".join(out)
-
-
-def render_section_html(ctx) -> str:
-    """Positioning section of an HTML report (``ctx``: :class:`analysis.report.SectionContext`)."""
-    return _section(ctx)
-
-
-def render_section_md(ctx) -> str:
-    """Positioning section of a Markdown report."""
-    return _section(ctx)

@@ -208,15 +208,9 @@ def _plot(run_path, deg, tq, r) -> list[str]:
     return out
 
 
-def render_section_html(ctx) -> str:
-    return _section(ctx)
 
-
-def render_section_md(ctx) -> str:
-    return _section(ctx)
-
-
-def _section(ctx) -> str:
+def render_section(ctx) -> str:
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
     r = ctx.results or {}
     f = lambda v, k=1e3, d=1: "–" if v is None else f"{v * k:.{d}f}"  # noqa: E731
     rows = [["detected period (spectrum / autocorrelation)",

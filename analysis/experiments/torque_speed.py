@@ -154,15 +154,8 @@ def _plot(run_path, rows, r) -> list[str]:
     return out
 
 
-def render_section_html(ctx) -> str:
-    return _section(ctx)
-
-
-def render_section_md(ctx) -> str:
-    return _section(ctx)
-
-
-def _section(ctx) -> str:
+def render_section(ctx) -> str:
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
     r = ctx.results or {}
     rows = []
     for f in r.get("fits") or []:

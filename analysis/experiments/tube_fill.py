@@ -130,15 +130,8 @@ def _plot(run_path, traces, t_rel, r) -> list[str]:
     return [H.save(F, fig, run_path, FIGURES[0])]
 
 
-def render_section_html(ctx) -> str:
-    return _section(ctx)
-
-
-def render_section_md(ctx) -> str:
-    return _section(ctx)
-
-
-def _section(ctx) -> str:
+def render_section(ctx) -> str:
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
     r = ctx.results or {}
     rows = [[f"{m['length_m']:g} m tube",
              f"delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), t90 {m['t90_ms']:.0f} ms, "
