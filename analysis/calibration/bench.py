@@ -33,7 +33,7 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
 from analysis.calibration.data import DT, Q_ENCODER, CalibrationDataError
-from analysis.calibration.mechanics import FitParam
+from analysis.calibration.mechanics import MECH_EFFECTS, FitParam
 from benchctl.sim import Simulator
 from benchctl.sim import model as _m
 from benchctl.sim.model import SimParams
@@ -61,12 +61,7 @@ BENCH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
     "vane_leakage": (FitParam("conductance_kg_s_Pa", 0.0, 1e-8, 2e-10, 2e-11),),
     "supply_droop": (FitParam("resistance_Pa_s_kg", 0.0, 2e9, 1e8, 5e6),
                      FitParam("time_constant_s", 1e-3, 0.5, 0.02, 2e-3)),
-    "torque_offset": (FitParam("torque_Nm", -0.05, 0.05, 1e-3, 2e-4),),
-    "coulomb_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),),
-    "stribeck_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),
-                          FitParam("stribeck_speed_rad_s", 0.05, 200.0, 5.0, 0.2)),
-    "torque_ripple": (FitParam("sin_Nm", -0.05, 0.05, 1e-3, 1e-4), FitParam("cos_Nm", -0.05, 0.05, 1e-3, 1e-4)),
-    "backlash": (FitParam("gap_deg", 0.0, 20.0, 0.5, 0.1),),
+    **MECH_EFFECTS,  # the mechanical effects are fitted with the same parameters as on mechanics-only data
 }
 #: starting points tried for an added effect's parameters (the best, by estimation cost, starts the fit)
 STARTS = {

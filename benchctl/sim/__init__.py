@@ -19,7 +19,18 @@ from benchctl.sim import model as _m
 from benchctl.sim.model import SimParams
 from benchctl.sim.sensors import quantise_angle
 
-__all__ = ["Simulator", "SimParams"]
+__all__ = ["Simulator", "SimParams", "fill_commands"]
+
+
+def fill_commands(cmd: np.ndarray, dir, u_prop, brake=None, torque_ext=None, phi_drive=None) -> np.ndarray:
+    """Write one period's commands into the (n, N_CMD) array ``cmd``; ``None`` means none
+    (brake released, no external torque, shaft free)."""
+    cmd[:, _m.C_DIR] = dir
+    cmd[:, _m.C_U] = u_prop
+    cmd[:, _m.C_BRAKE] = 0.0 if brake is None else brake
+    cmd[:, _m.C_TEXT] = 0.0 if torque_ext is None else torque_ext
+    cmd[:, _m.C_PHIDRIVE] = np.nan if phi_drive is None else phi_drive
+    return cmd
 
 
 class Simulator:
@@ -80,12 +91,7 @@ class Simulator:
 
     def step(self, dir, u_prop, brake=None, torque_ext=None, phi_drive=None) -> dict[str, np.ndarray]:
         """Advance one 1 ms period with the commands held; returns true (noise-free) signals."""
-        c = self._cmd
-        c[:, _m.C_DIR] = dir
-        c[:, _m.C_U] = u_prop
-        c[:, _m.C_BRAKE] = 0.0 if brake is None else brake
-        c[:, _m.C_TEXT] = 0.0 if torque_ext is None else torque_ext
-        c[:, _m.C_PHIDRIVE] = np.nan if phi_drive is None else phi_drive
+        c = fill_commands(self._cmd, dir, u_prop, brake, torque_ext, phi_drive)
         _m.advance_ms(self.X, self.P, self.G, c, self.params.min_substeps, self._max_step, self._out)
         return self.signals()
 

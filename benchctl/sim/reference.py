@@ -43,6 +43,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from benchctl.plan import BenchSetup
+from benchctl.sim import fill_commands
 from benchctl.sim import model as _m
 from benchctl.sim.geometry import cumulative_volume, vane_area_moment
 from benchctl.sim.model import SimParams
@@ -571,12 +572,7 @@ class ReferenceSimulator:
             self.trials[i].reset(phi0[i], p_init[i], dir0[i])
 
     def step(self, dir, u_prop, brake=None, torque_ext=None, phi_drive=None) -> dict[str, np.ndarray]:
-        c = self._cmd
-        c[:, _m.C_DIR] = dir
-        c[:, _m.C_U] = u_prop
-        c[:, _m.C_BRAKE] = 0.0 if brake is None else brake
-        c[:, _m.C_TEXT] = 0.0 if torque_ext is None else torque_ext
-        c[:, _m.C_PHIDRIVE] = np.nan if phi_drive is None else phi_drive
+        c = fill_commands(self._cmd, dir, u_prop, brake, torque_ext, phi_drive)
         for i, tr in enumerate(self.trials):
             tr.step(c[i].copy())
         return self.signals()
