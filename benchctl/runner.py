@@ -35,33 +35,60 @@ class RunOutcome:
 
 
 class _RecorderSink:
-    """Adapts the recorder to the backends' :class:`~benchctl.backends.Sink`."""
+    """Adapts the recorder to the backends' :class:`~benchctl.backends.Sink`.
+
+    A recorder write is never cut in half by Ctrl-C or SIGTERM: while a write is in
+    progress the signal is only noted, and the interrupt is raised when the write
+    has finished (see :func:`_interrupts_between_writes`), so the MCAP file stays
+    well-formed and ``close()`` can finish it.
+    """
 
     def __init__(self, rec: Recorder):
         self.rec = rec
         self.samples_written = 0
+        self.writing = False
+        self.pending: str | None = None
+
+    def _guarded(self, fn, *a, **kw):
+        self.writing = True
+        try:
+            return fn(*a, **kw)
+        finally:
+            self.writing = False
+            if self.pending is not None:
+                reason, self.pending = self.pending, None
+                raise KeyboardInterrupt(reason)
 
     def samples(self, trial, samples, t_offset_s):
-        self.samples_written += self.rec.write_samples(trial, samples, t_offset_s)
+        self.samples_written += self._guarded(self.rec.write_samples, trial, samples, t_offset_s)
 
     def event(self, kind, t=0.0, trial=None, t_offset_s=0.0, **detail):
-        self.rec.write_event(kind, t, trial, t_offset_s, **detail)
+        self._guarded(self.rec.write_event, kind, t, trial, t_offset_s, **detail)
 
 
 @contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM (CI timeouts, ``kill``) ends a run like Ctrl-C: recorded, marked aborted."""
+def _interrupts_between_writes(sink: _RecorderSink):
+    """Ctrl-C and SIGTERM (CI timeouts, ``kill``) end a run: recorded, marked aborted.
+
+    The interrupt is raised at once, unless the sink is in the middle of a
+    recorder write; then it is raised as soon as that write is done.
+    """
     def handler(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+        reason = "Ctrl-C" if signum == signal.SIGINT else f"signal {signum}"
+        if sink.writing:
+            sink.pending = reason
+            return
+        raise KeyboardInterrupt(reason)
     try:
-        old = signal.signal(signal.SIGTERM, handler)
+        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not in the main thread
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def execute(
@@ -88,7 +115,7 @@ def execute(
     rec = Recorder(run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": protocol.get("name", "")})
     sink = _RecorderSink(rec)
     try:
-        with _sigterm_as_interrupt():
+        with _interrupts_between_writes(sink):
             check = getattr(bk, "check_plan", None)
             if check is not None:  # e.g. the rig refuses operator steps when unattended, before anything moves
                 check(plan, unattended=unattended)
@@ -107,7 +134,7 @@ def execute(
         outcome.status = "complete"
     except KeyboardInterrupt as e:
         outcome.status = "aborted"
-        outcome.reason = "interrupted" + (f" ({e})" if str(e) else " (Ctrl-C)")
+        outcome.reason = f"interrupted ({e or 'Ctrl-C'})"
         _safe_event(sink, "interrupted", reason=outcome.reason)
     except BackendFault as e:
         outcome.status = "aborted"
