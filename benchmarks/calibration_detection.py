@@ -40,8 +40,13 @@ BENCH_CASES = [
     ("bench", {"stribeck_friction": {}}),
     ("bench", {"torque_ripple": {}}),
     ("bench", {"backlash": {}}),
-    # size scan of the effect not detected at its default size
-    ("bench", {"torque_ripple": {"amplitude_Nm": 8e-3}}),
+    # two effects at once: one of each subsystem
+    ("bench", {"valve_deadband": {}, "coulomb_friction": {}}),
+    # size scans towards the noise floor: a mechanical and a pneumatic effect
+    ("bench", {"torque_ripple": {"amplitude_Nm": 1e-3}}),
+    ("bench", {"torque_ripple": {"amplitude_Nm": 0.5e-3}}),
+    ("bench", {"torque_ripple": {"amplitude_Nm": 0.25e-3}}),
+    ("bench", {"transport_delay": {"delay_s": 2e-3}}),
 ]
 BENCH_BEGIN, BENCH_END = "<!-- bench-table:begin -->", "<!-- bench-table:end -->"
 DOC = Path(__file__).resolve().parents[1] / "docs" / "calibration.md"
@@ -69,7 +74,8 @@ def row(kind, eff, seed=3):
             f"{time.process_time() - t:.0f} s |")
 
 
-def bench_row(eff, seed=3, max_rounds=2):
+def bench_row(eff, seed=3, max_rounds=None):
+    max_rounds = max_rounds or (3 if len(eff) > 1 else 2)
     run = bench_run(eff, seed=seed, duration_s=20)
     t = time.process_time()
     r = calibrate(run, write=False, max_rounds=max_rounds)
@@ -87,7 +93,9 @@ def bench_row(eff, seed=3, max_rounds=2):
            f"p_ex {v0['p_exhaust'] * 1e-5:.3f} → {v1['p_exhaust'] * 1e-5:.3f} bar; φ {math.degrees(v0['phi']):.1f}° → "
            f"{math.degrees(v1['phi']):.1f}°; φ_rest {math.degrees(v0['phi_rest']):.2f}° → "
            f"{math.degrees(v1['phi_rest']):.2f}°; t_break {v0['t_break'] * 1e3:.1f} → {v1['t_break'] * 1e3:.1f} ms; "
-           f"total {r['improvement_pct']:.1f} %")
+           + (f"shaft φ {math.degrees(v0['phi_shaft']):.2f}° → {math.degrees(v1['phi_shaft']):.2f}°, ω "
+              f"{v0['omega_shaft']:.2f} → {v1['omega_shaft']:.2f} rad/s; " if "phi_shaft" in v0 else "shaft: no windows; ")
+           + f"total {r['improvement_pct']:.1f} %")
     return (f"| bench | {name} | {ok} | {', '.join(r['added']) or '-'} | "
             f"{r['diagnosis'][0]['effect'] if r['diagnosis'] else '-'} | {err} | {time.process_time() - t:.0f} s |")
 

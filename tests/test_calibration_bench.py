@@ -1,7 +1,8 @@
 """Full-bench calibration (valve commands in; angle and port pressures out) on open-loop sequences
 from the simulator backend: clean data gets nothing added; pneumatic effects are named first and lower
-the validation error; clean data gets no mechanical effect either. The candidate sets are small and
-one round only (CPU); the full candidate set is run by ``benchmarks/calibration_detection.py``."""
+the validation error of the shooting windows; mechanical effects are named first and lower the error of
+the shaft driven by the measured pressures. The candidate sets are one subsystem's and one round only
+(CPU); the full candidate set is run by ``benchmarks/calibration_detection.py``."""
 from __future__ import annotations
 
 import pytest
@@ -11,6 +12,7 @@ from analysis.calibration.bench_synth import bench_run
 from analysis.calibration.data import prepare
 
 CANDS = ["valve_deadband", "transport_delay", "vane_leakage", "supply_droop"]
+MECH = ["torque_offset", "coulomb_friction", "stribeck_friction", "torque_ripple", "backlash"]
 
 
 def _cal(effects):
@@ -45,11 +47,27 @@ def test_bench_data_without_pressures_is_refused():
         prepare(run)
 
 
-# mechanical effects on full-bench data: the excitation's slow moves (stops, reversals, ramps through
-# break-away) put them into the break-away times and rest angles. Their detection is not robust on the
-# current kernel (docs/calibration.md, "Known weak spots"); what is asserted is that clean data gets no
-# mechanical effect (a false alarm is as wrong as a miss; Stribeck friction was the false alarm before)
+# mechanical effects on full-bench data: judged on the shaft driven by the measured port pressures
+# (analysis.calibration.full_bench), where a stall is predicted from the torque that was there
 def test_clean_bench_data_adds_no_mechanical_effect():
-    r = calibrate(bench_run({}, seed=3, duration_s=20), ["coulomb_friction", "stribeck_friction", "backlash"],
-                  write=False, max_rounds=1)
+    r = calibrate(bench_run({}, seed=3, duration_s=20), MECH, write=False, max_rounds=1)
     assert r["added"] == []
+    assert r["nominal"]["params"]["f"]["value"] == pytest.approx(1e-3, rel=0.1)   # the thesis' f is in the data
+
+
+#: (effect, fitted parameter, true value, tolerance): the library's default sizes
+TRUTH = [("torque_offset", "torque_Nm", 2e-3, 0.3e-3), ("coulomb_friction", "static_Nm", 1e-3, 0.4e-3),
+         ("stribeck_friction", "static_Nm", 4e-3, 1.5e-3), ("torque_ripple", "amplitude_Nm", 2e-3, 0.4e-3),
+         ("backlash", "gap_deg", 1.0, 0.3)]
+
+
+@pytest.mark.parametrize("effect,param,true,tol", TRUTH)
+def test_mechanical_effect_is_named_first_on_bench_data_with_its_size(effect, param, true, tol):
+    r = calibrate(bench_run({effect: {}}, seed=3, duration_s=20), MECH, write=False, max_rounds=1)
+    assert r["diagnosis"][0]["effect"] == effect
+    assert r["added"] == [effect]
+    assert r["diagnosis"][0]["windows_better"] > r["diagnosis"][0]["windows_worse"]
+    assert r["final"]["effects"][effect][param]["value"] == pytest.approx(true, abs=tol)
+    before = r["nominal"]["validation_error"]["rms"]["phi_shaft"]
+    after = r["final"]["validation_error"]["rms"]["phi_shaft"]
+    assert after < 0.5 * before

@@ -24,6 +24,9 @@ from analysis.calibration.data import CalibrationDataError, prepare
 
 __all__ = ["calibrate", "CalibrationDataError", "known_effects"]
 
+#: per-candidate checks besides the score a problem may report (:meth:`.full_bench.FullBenchProblem.consistent`)
+CONSISTENCY_KEYS = ("windows_better", "windows_worse", "windows", "size", "resolution", "size_unit")
+
 
 def known_effects() -> list[str]:
     from benchctl.sim.effects import EFFECTS
@@ -36,9 +39,9 @@ def _problem(prep):
         from analysis.calibration.mechanics import MechanicsProblem
 
         return MechanicsProblem(prep)
-    from analysis.calibration.bench import BenchProblem
+    from analysis.calibration.full_bench import FullBenchProblem
 
-    return BenchProblem(prep)
+    return FullBenchProblem(prep)
 
 
 def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=None, kind: str | None = None,
@@ -72,12 +75,15 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
             {"effect": c["effect"], "params": c["fit"]["effect_params"], "model_params": c["fit"]["params"],
              "validation_error": err_summary(c["fit"]), "score": c["score"],
              "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
-             "significant": c["significant"]} for c in rd["candidates"]]})
+             "significant": c["significant"],
+             **{k: c[k] for k in CONSISTENCY_KEYS if k in c}} for c in rd["candidates"]]})
     diag = []
     if rounds_out:
         diag = [{"effect": c["effect"], "params": c["params"].get(c["effect"], {}), "validation_error": c["validation_error"],
                  "score": c["score"], "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
-                 "significant": c["significant"]} for c in rounds_out[0]["candidates"]]
+                 "significant": c["significant"],
+                 **{k: c[k] for k in CONSISTENCY_KEYS if k in c}}
+                for c in rounds_out[0]["candidates"]]
     imp = 100.0 * (1.0 - sc.combined_rms(res["final"]) / sc.combined_rms(res["nominal"]))
     out = {
         "kind": prep.kind,

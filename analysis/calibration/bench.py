@@ -433,8 +433,15 @@ class BenchProblem:
         pred = self.model.simulate(np.atleast_2d(thetas), effects, win)
         return self.model.residuals(pred, win, self._y[key])
 
-    def fit(self, effects: tuple[str, ...], start=None) -> dict:
+    def fit(self, effects: tuple[str, ...], start=None, fixed: dict[int, float] | None = None) -> dict:
+        """Fit the nominal parameters and those of ``effects`` on the estimation windows.
+
+        ``start``: the current fit (its ``effects`` a prefix of ``effects``), or None for the nominal model
+        from the thesis values. ``fixed``: parameter index → value held fixed (not fitted; the split
+        formulation of :mod:`.full_bench` holds the mechanics found on the shaft windows).
+        """
         effects = tuple(effects)
+        fixed = dict(fixed or {})
         specs = self.model.specs(effects)
         p = len(specs)
         lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
@@ -461,7 +468,7 @@ class BenchProblem:
         # of the record); also start with f lowered by half and all of the static excess
         j = len(specs) - sum(len(BENCH_EFFECTS[e]) for e in new)
         for e in new:
-            if e in ("coulomb_friction", "stribeck_friction"):
+            if e in ("coulomb_friction", "stribeck_friction") and 0 not in fixed:
                 extra = []
                 for c in cands:
                     for a in (0.5, 1.0):
@@ -470,37 +477,48 @@ class BenchProblem:
                         extra.append(v)
                 cands += extra
             j += len(BENCH_EFFECTS[e])
-        cands = np.clip(np.array(cands), lo, hi)
+        cands = np.array(cands)
+        for i, v in fixed.items():
+            cands[:, i] = v
+        cands = np.unique(np.clip(cands, lo, hi), axis=0)
         if len(cands) > 1:
             W = self.model.weighted(self._cost_rows(cands, effects, win))
             th0 = cands[int(np.argmin(np.sum(W ** 2, axis=1)))]
         else:
             th0 = cands[0]
+        free = np.array([i for i in range(p) if i not in fixed], np.int64)
         cache = {}
 
-        def fun(th):
-            k = th.tobytes()
+        def full(z):
+            th = th0.copy()
+            th[free] = z
+            return th
+
+        def fun(z):
+            k = z.tobytes()
             if k not in cache:
                 cache.clear()
-                cache[k] = self.model.weighted(self._cost_rows(th[None], effects, win))[0]
+                cache[k] = self.model.weighted(self._cost_rows(full(z)[None], effects, win))[0]
             return cache[k]
 
-        def jac(th):
-            steps = np.where(th + h <= hi, h, -h)
-            T = np.vstack([th] + [th + np.eye(p)[i] * steps[i] for i in range(p)])
+        def jac(z):
+            th = full(z)
+            steps = np.where(th + h <= hi, h, -h)[free]
+            T = np.vstack([th] + [th + np.eye(p)[i] * st for i, st in zip(free, steps)])
             Wr = self.model.weighted(self._cost_rows(T, effects, win))
-            cache.clear(); cache[th.tobytes()] = Wr[0]
+            cache.clear(); cache[z.tobytes()] = Wr[0]
             return ((Wr[1:] - Wr[0]) / steps[:, None]).T
 
-        res = least_squares(fun, th0, jac=jac, bounds=(lo, hi), x_scale=typ, method="trf",
+        res = least_squares(fun, th0[free], jac=jac, bounds=(lo[free], hi[free]), x_scale=typ[free], method="trf",
                             max_nfev=self.max_nfev if not new and start is None else self.cand_nfev,
                             xtol=1e-4, ftol=1e-6)
-        th = res.x
-        Jm = jac(th)
-        r = fun(th)
-        s2 = float(r @ r) / max(1, len(r) - p)
+        th = full(res.x)
+        Jm = jac(res.x)
+        r = fun(res.x)
+        s2 = float(r @ r) / max(1, len(r) - len(free))
         cov = np.linalg.pinv(Jm.T @ Jm) * s2
-        se = np.sqrt(np.clip(np.diag(cov), 0, None))
+        se = np.full(p, np.nan)
+        se[free] = np.sqrt(np.clip(np.diag(cov), 0, None))
         out = self._result(effects, th, se, p)
         out["cost_est"] = float(r @ r)
         return out

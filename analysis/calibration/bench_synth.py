@@ -8,8 +8,9 @@ Excitation (an identification experiment for the pneumatics *and* the friction):
 * a random staircase of exhaust commands ``u_prop`` in 5.2–5.8 V (70–350 rad/s free running; faster
   shafts cost sub-steps; dwell 60–250 ms, a closed-valve dwell now and then), which shows the valves,
   tubes, leakage and supply, and
-* two slow moves: the exhaust valve closed for 150–300 ms (the shaft stops and the pressures settle;
-  with probability 1/2 the direction is reversed as the valve closes), then ``u_prop`` ramped from 5 V through
+* two slow moves, one each way: the exhaust valve closed for 150–300 ms (the shaft stops and the
+  pressures settle; the direction is reversed as the valve closes before the second move, and with
+  probability 1/2 before the first), then ``u_prop`` ramped from 5 V through
   break-away to 5.03–5.12 V over 0.3–0.7 s and held for 0.2–0.6 s (stick–slip, a few vane pitches
   at a time), which shows the break-away torque, the rest positions within a vane pitch and the play
   at reversals.
@@ -49,8 +50,10 @@ def bench_inputs(seed: int, duration_s: float) -> dict[str, np.ndarray]:
                 d[k:k + L] = s
                 k += L
         else:                       # two slow moves from rest
-            for _ in range(2):
-                if rng.random() < 0.5:
+            for m in range(2):
+                # the pair turns both ways (the second reverses): a load torque and a friction excess are
+                # told apart only by moves in both directions
+                if rng.random() < 0.5 or m == 1:
                     s = -s
                 L0, Lr, Lh = int(rng.integers(150, 300)), int(rng.integers(300, 700)), int(rng.integers(200, 600))
                 top = rng.uniform(*U_SLOW)

@@ -8,13 +8,21 @@ correlated within a window; counting every millisecond as independent would
 make any tiny improvement "significant") and k the number of fitted model
 parameters. A candidate is **added** only if it lowers the score by more than
 ``DELTA_MIN`` (10: "very strong" on Kass & Raftery's scale) *and* lowers the
-validation error by at least ``MIN_IMPROVEMENT_PCT``. Otherwise the model is
+validation error by at least ``MIN_IMPROVEMENT_PCT`` (*and*, for a problem that
+gives ``consistent``, improves most of the validation windows it changes). The
+candidates are ranked significant ones first, each group by score; the first is
+added if it is significant. Otherwise the model is
 reported as adequate ("no significant deficiency").
 
 A problem may give ``resid_score`` (robustly transformed validation residuals) besides ``resid_val``:
 the score then uses those. A problem with ``refit_base`` has its current model refitted from its own
 starting points before the nominal score and before every later round (kept only if the estimation
-cost drops), so that candidates are compared with an equally well optimised base.
+cost drops), so that candidates are compared with an equally well optimised base. A problem may give
+``outputs_for(effect)``: a candidate's improvement is then measured on those outputs only (the outputs
+of the subsystem the effect acts on, :mod:`.full_bench`); ``baseline(effect, fit, current)``: the
+fit a candidate is compared with instead of the current model (the current model refitted from the
+candidate's own starting points); and ``finalize(fit)``: applied to the final model (a candidate fit
+may carry parts of the model before it).
 """
 from __future__ import annotations
 
@@ -58,9 +66,10 @@ class Scorer:
             ntot += ne
         return s + fr["n_params"] * math.log(ntot)
 
-    def combined_rms(self, fr: dict) -> float:
-        """Validation error over all outputs, each normalised by the nominal model's RMS."""
-        return float(np.sqrt(np.mean([np.mean(e ** 2) / self.scale[o] ** 2 for o, e in _scored(fr).items()])))
+    def combined_rms(self, fr: dict, outputs=None) -> float:
+        """Validation error over all outputs (or ``outputs``), each normalised by the nominal model's RMS."""
+        return float(np.sqrt(np.mean([np.mean(e ** 2) / self.scale[o] ** 2 for o, e in _scored(fr).items()
+                                      if outputs is None or o in outputs])))
 
 
 def _scored(fr: dict) -> dict:
@@ -97,22 +106,33 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
             log(f"round {r + 1}: candidate {e}")
             fr = problem.fit(tuple(added + [e]), start=current)
             s = sc.score(fr)
-            rows.append({"effect": e, "fit": fr, "score": s, "delta_score": s - s_cur,
-                         "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr) / sc.combined_rms(current))})
+            outs = problem.outputs_for(e) if hasattr(problem, "outputs_for") else None
+            base = problem.baseline(e, fr, current) if hasattr(problem, "baseline") else current
+            s_base = s_cur if base is current else sc.score(base)
+            row = {"effect": e, "fit": fr, "score": s, "delta_score": s - s_base,
+                   "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr, outs) / sc.combined_rms(base, outs))}
+            if hasattr(problem, "consistent"):
+                row.update(problem.consistent(fr, base, e, sc.scale))
+            rows.append(row)
         if not rows:
             break
-        rows.sort(key=lambda x: x["score"])
+        for x in rows:
+            x["significant"] = bool(x["delta_score"] < -DELTA_MIN and x["improvement_pct"] >= MIN_IMPROVEMENT_PCT
+                                    and x.get("consistent", True))
+        # the significant candidates first, each group by score: a candidate that fails a test (a tiny
+        # score gain without an error drop, say) must not hide a significant one behind it
+        rows.sort(key=lambda x: (not x["significant"], x["score"]))
         rows = _prefer_nested(rows, sc)
         best = rows[0]
-        sig = best["delta_score"] < -DELTA_MIN and best["improvement_pct"] >= MIN_IMPROVEMENT_PCT
-        for x in rows:
-            x["significant"] = bool(x["delta_score"] < -DELTA_MIN and x["improvement_pct"] >= MIN_IMPROVEMENT_PCT)
+        sig = best["significant"]
         rounds.append({"round": r + 1, "base": list(added), "candidates": rows, "added": best["effect"] if sig else None})
         if not sig:
             break
         added.append(best["effect"])
         current = best["fit"]
         s_cur = best["score"]
+    if hasattr(problem, "finalize"):
+        current = problem.finalize(current)
     return {"nominal": nominal, "final": current, "added": added, "rounds": rounds, "scorer": sc,
             "skipped": skipped, "nominal_score": sc.score(nominal)}
 
@@ -134,13 +154,14 @@ NESTED = [("stribeck_friction", "coulomb_friction",
 def _prefer_nested(rows: list[dict], sc) -> list[dict]:
     """Coulomb friction is Stribeck friction with v_s → 0. When the best Stribeck fit has v_s below
     1 rad/s (a jump, at the speed resolution of the encoder) and the Coulomb candidate scores within
-    one parameter's penalty of it, the simpler Coulomb model is ranked first."""
+    one parameter's penalty of it, the simpler Coulomb model is ranked first (if it is as significant)."""
     names = [r["effect"] for r in rows]
     for big, small, same in NESTED:
         if names and names[0] == big and small in names:
             b = rows[0]; s = rows[names.index(small)]
             pen = math.log(sum(sc.n_eff(o, len(e)) for o, e in _scored(b["fit"]).items()))
-            if same(b["fit"]["effect_params"].get(big, {})) and s["score"] - b["score"] < 2 * pen:
+            if (same(b["fit"]["effect_params"].get(big, {})) and s["score"] - b["score"] < 2 * pen
+                    and s["significant"] == b["significant"]):
                 rows.remove(s)
                 rows.insert(0, s)
     return rows

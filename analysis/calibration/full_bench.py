@@ -1,0 +1,521 @@
+"""Full-bench calibration, split into the two subsystems of the bench.
+
+The motor-end port pressures are measured, so full-bench data can be cut where the thesis cuts the
+model (§3.2: pneumatics → torque → shaft) and each half judged on the data that shows it:
+
+* **Mechanics** (eq. 3.15 with the torque of eq. 3.17 from the *measured* pressures,
+  :mod:`.shaft`): the motor dry friction ``f`` and viscous ``c`` and the mechanical effects
+  (``torque_offset``, ``coulomb_friction``, ``stribeck_friction``, ``torque_ripple``, ``backlash``) are
+  fitted on shaft windows — slow moves from rest, the break-aways, creep and stops — by bounded least
+  squares of the angle error (Cauchy-transformed at ``SHAFT_SCALE_RAD``, weighted by the encoder's
+  quantisation). Tubes, valves and supply do not enter, so a stall is predicted from the torque
+  that was there, not from an approximate tube state.
+* **Pneumatics** (multiple shooting through the whole simulator, :mod:`.bench`): the sonic
+  conductances ``c_dir``, ``c_prop`` and the pneumatic effects (``valve_deadband``,
+  ``transport_delay``, ``vane_leakage``, ``supply_droop``), with the mechanics held at the shaft fit.
+
+One model, one parameter vector, one score (BIC over every validation output, :mod:`.rounds`). A
+mechanical candidate is refitted on the shaft windows only and the shooting residuals of the
+current model are carried over unchanged: the shooting windows cannot judge a mechanical effect —
+whether a slow shaft stalls in a window hangs on its approximate initial state, and adding the
+*true* torque ripple made their block speed worse (``docs/calibration.md``) — and each candidate's
+improvement is measured on the outputs of its own subsystem (:meth:`FullBenchProblem.outputs_for`).
+Once an effect is added, the next round (and the final result) evaluates the whole model again.
+
+A record without rests (no shaft windows: a chirp that never stops) falls back to judging the
+mechanical effects by the shooting windows, with a note.
+"""
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from analysis.calibration import bench as _b
+from analysis.calibration.bench import BENCH_EFFECTS, NOMINAL, STARTS, BenchProblem, cauchy, effect_report
+from analysis.calibration.data import Q_ENCODER
+from analysis.calibration.mechanics import MECH_EFFECTS
+from analysis.calibration.shaft import BURN_MS, shaft_windows, simulate_shaft
+from benchctl.sim import model as _m
+
+#: longest shaft window [samples]; *chosen*: 150 ms covers the break-away, the first slips and the
+#: play at a reversal; longer windows add stick–slip sequences that a tiny torque change re-orders
+#: (at 300 ms the clean-data false alarms and misses over seeds 3–6 were 2 and 3 of 24, at 150 ms 0 and 0)
+SHAFT_MS = 150
+#: scale of the Cauchy transform of the shaft-window angle error [rad]; *estimate*: 1°, ten times the
+#: median error of the nominal model on clean data (0.1°) and below the median errors of a missing
+#: mechanical effect at its default size (1–50°); a break-away mispredicted by a few ms in a slow creep
+#: gives errors of tens of degrees, which count about logarithmically
+SHAFT_SCALE_RAD = math.radians(1.0)
+#: blocks of the shaft-window speed error [samples] and its Cauchy scale [rad/s] (as the shooting
+#: windows' block speed, :data:`.bench.OMEGA_SCALE`)
+SHAFT_BLOCK = 20
+OMEGA_SHAFT_SCALE = 1.0
+#: least-squares evaluations of a shaft fit (one evaluation: every window for every Jacobian row)
+SHAFT_NFEV = 30
+#: window of the Savitzky–Golay smoothing of the measured pressures that drive the shaft [samples]
+#: (:func:`smooth_pressure`; 1: none)
+PRESSURE_SG = 9
+#: iterations of the compass search that follows least squares in a shaft fit (:meth:`FullBenchProblem._compass`)
+COMPASS_ITERS = 10
+#: starting values of the motor dry friction for the nominal shaft fit, × the thesis value
+F_STARTS = (0.6, 0.8, 1.0, 1.25, 1.5)
+#: finer grids than the shooting fit's (a shaft evaluation is cheap): static excess of extra dry
+#: friction [N m] and coupling play [°]
+SHAFT_STARTS = {
+    "coulomb_friction": [[0.0], [0.25e-3], [0.5e-3], [1e-3], [2e-3], [4e-3]],
+    "backlash": [[0.0], [0.2], [0.5], [1.0], [2.0], [4.0]],
+    "torque_offset": [[-2e-3], [-1e-3], [-0.3e-3], [0.0], [0.3e-3], [1e-3], [2e-3]],
+}
+MECH = tuple(MECH_EFFECTS)
+#: the parameter that sizes each mechanical effect and its unit (compared with the data's resolution:
+#: the torque of one sample of pressure noise, or one encoder count of play)
+SIZE = {"torque_offset": ("torque_Nm", "N m"), "coulomb_friction": ("static_Nm", "N m"),
+        "stribeck_friction": ("static_Nm", "N m"), "torque_ripple": ("amplitude_Nm", "N m"),
+        "backlash": ("gap_deg", "deg")}
+#: the value of each mechanical effect's fitted parameters at which it is absent (a Stribeck excess of 0
+#: makes its speed irrelevant; the ripple's sine and cosine parts)
+NULL = {"torque_offset": (0.0,), "coulomb_friction": (0.0,), "stribeck_friction": (0.0, 5.0),
+        "torque_ripple": (0.0, 0.0), "backlash": (0.0,)}
+SHAFT_SCORED = ("phi_shaft", "omega_shaft")
+#: the shooting windows' outputs that judge a pneumatic candidate: block speed and pressures (their
+#: rest angles and break-away times are reported; the mechanics are judged on the shaft windows)
+SHOOT_SCORED = ("omega",) + _b.P_OUT
+
+
+def torque_resolution(p: dict, model, G) -> float:
+    """Torque the pressure sensors resolve in one sample [N m]: σ_p · RMS over a vane pitch of
+    √(Σ_ports a_j²), a_j the summed torque arms (eq. 3.17) of the chambers open to port j.
+
+    σ_p is estimated from the record itself (robustly, from the median absolute first difference of
+    each port pressure, /0.6745/√2; the mean over the three ports), so a rig's own noise level is used.
+    """
+    sig = np.mean([np.median(np.abs(np.diff(p[o]))) / (0.6745 * math.sqrt(2.0)) for o in ("p_a", "p_exhaust", "p_b")])
+    Prow = _m.pack(model.setup, model.params)
+    V = np.empty(_m.NV); dV = np.empty(_m.NV); port = np.empty(_m.NV, np.int64)
+    s2 = []
+    for phi in np.linspace(0.0, 2 * math.pi / _m.NV, 361):
+        _m._chamber_geometry(phi, Prow, G, V, dV, port)
+        a = np.zeros(3)
+        for k in range(_m.NV):
+            if port[k] >= 0:
+                a[port[k]] += dV[k]
+        s2.append(float(a @ a))
+    return float(sig * math.sqrt(np.mean(s2)))
+
+
+def smooth_pressure(p: np.ndarray, seg_first: np.ndarray) -> np.ndarray:
+    """Zero-phase Savitzky–Golay smoothing (quadratic, ``PRESSURE_SG`` samples) of a measured pressure,
+    segment by segment, before it drives the shaft.
+
+    White sensor noise in the torque input is not harmless in a stick–slip model: the shaft breaks
+    away at the first noise peak above the break-away level, so noisy pressures bias the predicted
+    break-away early (on clean data at seed 3 this showed as a 33 µN m "torque offset" with
+    ΔBIC −62). A quadratic fit over ±4 ms keeps the slow ramps through break-away and reduces the
+    noise by about 2.5× (Savitzky & Golay 1964, Anal. Chem. 36(8)).
+    """
+    from scipy.signal import savgol_filter
+
+    if PRESSURE_SG <= 1:
+        return np.asarray(p, float)
+    out = np.asarray(p, float).copy()
+    for f in np.unique(seg_first):
+        m = np.nonzero(seg_first == f)[0]
+        if len(m) > PRESSURE_SG:
+            out[m] = savgol_filter(out[m], PRESSURE_SG, 2)
+    return out
+
+
+class FullBenchProblem:
+    """The round-loop problem for full-bench data (see the module docstring)."""
+
+    kind = "bench"
+    refit_base = True
+    outputs = BenchProblem.outputs + ("phi_shaft", "omega_shaft")
+    units = {**BenchProblem.units,
+             "phi_shaft": "rad (angle error of the shaft driven by the measured port pressures, slow moves from rest)",
+             "omega_shaft": "rad/s (mean speed error over 20 ms blocks of the shaft windows)"}
+
+    def __init__(self, prep, est_fraction: float = 2 / 3, **kw):
+        self.pneu = BenchProblem(prep, est_fraction=est_fraction, **kw)
+        self.model = self.pneu.model
+        bd = self.bd = self.pneu.bd
+        n = len(bd.phi)
+        ends = np.empty(n, np.int64)
+        for f in np.unique(bd.seg_first):
+            m = bd.seg_first == f
+            ends[m] = np.nonzero(m)[0][-1] + 1
+        ss, sl, sd = shaft_windows(bd.phi, bd.seg_first, ends, Q_ENCODER, SHAFT_MS)
+        keep = np.array([not np.any(bd.brake[max(0, a - BURN_MS):a + L + 2] > 0.5) for a, L in zip(ss, sl)], bool)
+        ss, sl, sd = ss[keep] if len(ss) else ss, sl[keep] if len(sl) else sl, sd[keep] if len(sd) else sd
+        cut = int(round(est_fraction * n))
+        e, v = ss + sl < cut, ss >= cut
+        self.sh = {"est": (ss[e], sl[e], sd[e]), "val": (ss[v], sl[v], sd[v])}
+        self.split = bool(e.sum() >= 3 and v.sum() >= 2)
+        self.pm = np.ascontiguousarray(np.stack([smooth_pressure(bd.p[o], bd.seg_first)
+                                                 for o in ("p_a", "p_exhaust", "p_b")], axis=1))
+        self.phim = bd.phi + 0.5 * Q_ENCODER
+        self.G = _m.geometry_table(self.model.params.geometry)
+        self.sig = Q_ENCODER / math.sqrt(12.0)
+        self.torque_resolution_Nm = torque_resolution(bd.p, self.model, self.G)
+        self.notes = list(self.pneu.notes)
+        if self.split:
+            self.formulation = (
+                f"split by subsystem. Mechanics: the shaft of eq. (3.15) driven by the torque of eq. (3.17) from the "
+                f"measured port pressures (sealed chambers p V^n = const with the clearance leakage), {int(e.sum())} "
+                f"estimation and {int(v.sum())} validation windows of up to {SHAFT_MS} ms from rest (slow motion, below "
+                f"60 rad/s), angle error Cauchy-transformed at 1°; bounded least squares of f, c and the mechanical "
+                f"effects. Pneumatics: " + self.pneu.formulation + ", with f, c and the mechanical effects held at "
+                "the shaft fit; a mechanical candidate is judged on the shaft windows, a pneumatic one on the "
+                "shooting windows")
+        else:
+            self.formulation = self.pneu.formulation
+            self.notes.append(f"only {int(e.sum())} + {int(v.sum())} slow moves from rest: the mechanics are fitted "
+                              "and judged by the shooting windows alone (weak for the mechanical effects)")
+
+    # ---------------------------------------------------------------- round-loop interface
+    def candidates(self) -> list[str]:
+        return self.pneu.candidates()
+
+    def not_applicable(self) -> dict[str, str]:
+        return self.pneu.not_applicable()
+
+    def outputs_for(self, effect: str) -> tuple[str, ...]:
+        """The validation outputs that measure an effect's improvement: those of its own subsystem."""
+        if not self.split:
+            return SHOOT_SCORED
+        return SHAFT_SCORED if effect in MECH else SHOOT_SCORED
+
+    def baseline(self, effect: str, fr: dict, current: dict) -> dict:
+        """What a candidate is compared with: for a mechanical one, its twin (the candidate's fit with the
+        effect held at its null value, from the same starting points, or the candidate's own parameters
+        with the effect removed, whichever fits better) when that fits the estimation shaft windows better
+        than the current model does. The shaft cost is rough: a refit from more starting
+        points finds another optimum of f and c, whose validation score differs by chance (on clean
+        data by up to ΔBIC −27 at seed 5); the twin has the same luck, so the difference is the effect's."""
+        tw = fr.get("twin")
+        if tw is not None and tw["cost_shaft"] < current.get("cost_shaft", math.inf):
+            return tw
+        return current
+
+    def window_costs(self, fr: dict, effect: str, scale: dict) -> np.ndarray:
+        """Validation cost per window of the outputs that judge ``effect`` (each output normalised by
+        ``scale``, the nominal model's RMS): shaft windows for a mechanical effect, shooting windows
+        for a pneumatic one."""
+        sc = fr["resid_score"]
+        if effect in MECH and self.split:
+            e, out, j = sc["phi_shaft"], [], 0
+            for L in self.sh["val"][1]:
+                out.append(np.mean(e[j:j + L] ** 2) / scale["phi_shaft"] ** 2)
+                j += L
+            return np.array(out)
+        W = self.bd.val.n
+        return sum(np.mean(sc[o].reshape(W, -1) ** 2, axis=1) / scale[o] ** 2 for o in SHOOT_SCORED)
+
+    def consistent(self, fr: dict, current: dict, effect: str, scale: dict) -> dict:
+        """Does the candidate improve most validation windows it changes? A missing effect shows in every
+        window that exercises it; a lucky parameter that flips the break-away of one or two windows
+        (stick–slip timing is that sensitive) lowers the total while most windows get worse. Test: the
+        median over the changed windows (|ln ratio| > 0.01) of the log cost ratio is negative."""
+        r = np.log(self.window_costs(fr, effect, scale) / np.maximum(self.window_costs(current, effect, scale), 1e-300))
+        ch = r[np.abs(r) > 0.01]
+        out = {"consistent": bool(len(ch) and np.median(ch) < 0.0), "windows_better": int(np.sum(ch < 0)),
+               "windows_worse": int(np.sum(ch > 0)), "windows": int(len(r))}
+        if effect in SIZE and self.split:
+            # an effect below what the sensors resolve is not one: stick–slip timing is so sensitive that a
+            # 1 µN m offset can move a validation score by ΔBIC −14 (clean data, seed 4)
+            key, unit = SIZE[effect]
+            size = abs(float(fr["effect_params"][effect][key]["value"]))
+            res = self.torque_resolution_Nm if unit == "N m" else math.degrees(Q_ENCODER)
+            out.update({"size": size, "resolution": res, "size_unit": unit})
+            out["consistent"] = out["consistent"] and size > res
+        return out
+
+    def error_summary(self, fr: dict) -> dict:
+        return self.pneu.error_summary(fr)
+
+    def regressors(self, fitres) -> dict:
+        return self.pneu.regressors(fitres)
+
+    # ---------------------------------------------------------------- the shaft part
+    def _mech_index(self, effects) -> np.ndarray:
+        idx, j = [0, 1], len(NOMINAL)
+        for e in effects:
+            k = len(BENCH_EFFECTS[e])
+            if e in MECH:
+                idx += list(range(j, j + k))
+            j += k
+        return np.array(idx, np.int64)
+
+    def shaft_error(self, thetas, effects, part: str) -> np.ndarray:
+        """Raw angle error (R, n) on the shaft windows of ``part`` ('est' or 'val')."""
+        thetas = np.atleast_2d(thetas)
+        st, ln, sd = self.sh[part]
+        if not len(st):
+            return np.zeros((len(thetas), 0))
+        P = np.ascontiguousarray(np.array([self.model.row(th, effects)[0] for th in thetas]))
+        out = np.full((len(thetas), len(self.phim)), np.nan)
+        simulate_shaft(P, self.G, self.pm, self.phim, st, ln, sd, BURN_MS, self.model.params.min_substeps, out)
+        idx = self._sh_index(part)
+        return out[:, idx] - self.phim[idx][None, :]
+
+    def _sh_index(self, part):
+        st, ln, _ = self.sh[part]
+        return np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)]) if len(st) else np.zeros(0, int)
+
+    def _block_speed(self, err: np.ndarray, part: str) -> np.ndarray:
+        """Mean speed error over consecutive ``SHAFT_BLOCK``-sample blocks of every window [rad/s]: the
+        increments of the angle error (the angle error of a shooting window accumulates, its increments
+        are nearly independent)."""
+        out, j = [], 0
+        for L in self.sh[part][1]:
+            e = np.concatenate([[0.0], err[j:j + L]])
+            nb_ = L // SHAFT_BLOCK
+            out.append(np.diff(e[::SHAFT_BLOCK][:nb_ + 1]) / (SHAFT_BLOCK * 1e-3))
+            j += L
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def _weighted(self, err):
+        return cauchy(err, SHAFT_SCALE_RAD) / self.sig
+
+    def _shaft_fit(self, effects, cands: np.ndarray, fixed: dict[int, float] | None = None):
+        """Fit the mechanical components of theta (but ``fixed``) from the best of ``cands`` (rows of full theta)."""
+        specs = self.model.specs(effects)
+        fixed = fixed or {}
+        mi = np.array([i for i in self._mech_index(effects) if int(i) not in fixed], np.int64)
+        lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
+        typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
+        cands = np.array(np.atleast_2d(cands), float)
+        for i, v in fixed.items():
+            cands[:, i] = v
+        cands = np.unique(np.clip(cands, lo, hi), axis=0)
+        W = self._weighted(self.shaft_error(cands, effects, "est"))
+        th0 = cands[int(np.argmin(np.sum(W ** 2, axis=1)))].copy()
+
+        def full(z):
+            th = th0.copy(); th[mi] = z
+            return th
+
+        cache = {}
+
+        def fun(z):
+            k = z.tobytes()
+            if k not in cache:
+                cache.clear()
+                cache[k] = self._weighted(self.shaft_error(full(z), effects, "est"))[0]
+            return cache[k]
+
+        def jac(z):
+            th = full(z)
+            steps = np.where(th + h <= hi, h, -h)[mi]
+            T = np.vstack([th] + [th + np.eye(len(th))[i] * s for i, s in zip(mi, steps)])
+            Wr = self._weighted(self.shaft_error(T, effects, "est"))
+            cache.clear(); cache[z.tobytes()] = Wr[0]
+            return ((Wr[1:] - Wr[0]) / steps[:, None]).T
+
+        res = least_squares(fun, th0[mi], jac=jac, bounds=(lo[mi], hi[mi]), x_scale=typ[mi], method="trf",
+                            max_nfev=SHAFT_NFEV, xtol=1e-4, ftol=1e-6)
+        z = self._compass(lambda Z: np.sum(self._weighted(self.shaft_error(np.array([full(q) for q in Z]), effects,
+                                                                           "est")) ** 2, axis=1),
+                          res.x, lo[mi], hi[mi], typ[mi])
+        th = full(z)
+        r = fun(z)
+        Jm = jac(z)
+        s2 = float(r @ r) / max(1, len(r) - len(mi))
+        se = np.full(len(th), np.nan)
+        se[mi] = np.sqrt(np.clip(np.diag(np.linalg.pinv(Jm.T @ Jm) * s2), 0, None))
+        return th, se, float(r @ r)
+
+    @staticmethod
+    def _compass(cost, z, lo, hi, typ, iters: int = COMPASS_ITERS) -> np.ndarray:
+        """Compass (pattern) search from ``z``: each iteration tries ±δ along every coordinate (one batch of
+        2n rows), moves to the best if it is lower, else halves δ (Kolda, Lewis & Torczon 2003,
+        "Optimization by direct search", SIAM Review 45(3)). The shaft cost is piecewise constant at
+        small steps (a break-away moves by whole sub-steps), where the trust-region steps of
+        least squares end; δ starts at a quarter of each parameter's typical size or value."""
+        z = np.asarray(z, float).copy()
+        d = np.maximum(0.25 * np.abs(z), 0.25 * typ)
+        c0 = float(cost(z[None])[0])
+        for _ in range(iters):
+            Z = []
+            for i in range(len(z)):
+                for sgn in (-1.0, 1.0):
+                    q = z.copy(); q[i] = np.clip(q[i] + sgn * d[i], lo[i], hi[i]); Z.append(q)
+            c = cost(np.array(Z))
+            k = int(np.argmin(c))
+            if c[k] < c0:
+                z, c0 = Z[k], float(c[k])
+            else:
+                d *= 0.5
+        return z
+
+    def _shaft_cands(self, effects, start) -> np.ndarray:
+        """Starting points of a shaft fit: the current fit and the thesis f, c; a grid of f for the nominal
+        model; the new effects' grids (and, for extra dry friction, f lowered by half or all of it)."""
+        thesis = np.array([self.model.params.mechanics.dry_friction_Nm, self.model.params.mechanics.viscous_Nm_s,
+                           self.model.params.directional.conductance_dm3_s_bar,
+                           self.model.params.proportional.conductance_dm3_s_bar])
+        if start is None:
+            base_eff = ()
+            bases = [np.concatenate([thesis[:0], [thesis[0] * a], thesis[1:]]) for a in F_STARTS]
+        else:
+            base_eff = tuple(start["effects"])
+            bases = [start["theta"], np.concatenate([thesis[:2], start["theta"][2:]])]
+        new = effects[len(base_eff):]
+        combos = [[]]
+        for e in new:
+            combos = [c + s for c in combos for s in SHAFT_STARTS.get(e, STARTS[e])]
+        cands = [np.concatenate([b, c]) for b in bases for c in combos]
+        j = len(self.model.specs(effects)) - sum(len(BENCH_EFFECTS[e]) for e in new)
+        for e in new:
+            if e in ("coulomb_friction", "stribeck_friction"):
+                extra = []
+                for c in cands:
+                    for a in (0.5, 1.0):
+                        v = c.copy(); v[0] = max(0.0, v[0] - a * v[j]); extra.append(v)
+                cands += extra
+            j += len(BENCH_EFFECTS[e])
+        return np.array(cands)
+
+    # ---------------------------------------------------------------- fits
+    def fit(self, effects: tuple[str, ...], start=None) -> dict:
+        effects = tuple(effects)
+        if not self.split:
+            return self.pneu.fit(effects, start)
+        new = effects[len(start["effects"]):] if start is not None else effects
+        if start is not None and new and all(e in MECH for e in new):
+            cands = self._shaft_cands(effects, start)
+            th, se, cost = self._shaft_fit(effects, cands)
+            fr = self._mech_candidate(effects, start, th, se, cost)
+            # its twin: the same fit from the same starting points with the new effects held at their null
+            # value: the current model as well optimised as the candidate (see baseline())
+            j0 = len(start["theta"])
+            null = {j0 + i: v for i, v in enumerate(v for e in new for v in NULL[e])}
+            th0, se0, cost0 = self._shaft_fit(effects, cands, fixed=null)
+            # ... or the candidate's own f, c with the effect removed (a candidate whose effect came out
+            # at its null value is a refit of the current model, not an effect)
+            th1 = th.copy()
+            for i, v in null.items():
+                th1[i] = v
+            cost1 = float(np.sum(self._weighted(self.shaft_error(th1, effects, "est")) ** 2))
+            if cost1 < cost0:
+                th0, cost0 = th1, cost1
+            fr["twin"] = self._mech_candidate(effects, start, th0, se0, cost0)
+            return fr
+        if start is not None and new:
+            # a pneumatic candidate: the mechanics as they are, the pneumatics fitted by shooting
+            mi = self._mech_index(effects[:len(start["effects"])])
+            fixed = {int(i): float(start["theta"][i]) for i in mi}
+            pf = self.pneu.fit(effects, start, fixed=fixed)
+            se_sh = np.where(np.isin(np.arange(len(pf["theta"])), mi),
+                             self._se_of(start, len(pf["theta"])), np.nan)
+            return self._merge(pf, effects, se_sh, start.get("cost_shaft", 0.0))
+        # the nominal model, or a refit of the current one: shaft first, then the pneumatics around it
+        th, se, cost = self._shaft_fit(effects, self._shaft_cands(effects, start))
+        mi = self._mech_index(effects)
+        fixed = {int(i): float(th[i]) for i in mi}
+        pf = self.pneu.fit(effects, start, fixed=fixed)
+        return self._merge(pf, effects, se, cost)
+
+    @staticmethod
+    def _se_of(fr, p):
+        se = np.full(p, np.nan)
+        s = fr.get("se_theta")
+        if s is not None:
+            se[:len(s)] = s
+        return se
+
+    def _shaft_parts(self, fr: dict, effects, th) -> None:
+        """Add the shaft outputs of parameter vector ``th`` to a fit result (in place)."""
+        ev = self.shaft_error(th, effects, "val")[0]
+        ee = self.shaft_error(th, effects, "est")[0]
+        iv, ie = self._sh_index("val"), self._sh_index("est")
+        st0 = np.concatenate([np.full(L, a) for a, L in zip(self.sh["val"][0], self.sh["val"][1])])
+        fr["resid_val"]["phi_shaft"] = ev
+        fr["resid_score"]["phi_shaft"] = cauchy(ev, SHAFT_SCALE_RAD)
+        wv = self._block_speed(ev, "val")
+        fr["resid_val"]["omega_shaft"] = wv
+        fr["resid_score"]["omega_shaft"] = cauchy(wv, OMEGA_SHAFT_SCALE)
+        fr["y_val"]["omega_shaft"] = self._block_speed(self.phim[iv] - self.phim[st0], "val")
+        fr["y_val"]["phi_shaft"] = self.phim[iv] - self.phim[st0]
+        for key, idx, e in (("resid_val_full", iv, ev), ("resid_est_full", ie, ee)):
+            a = np.full(len(self.phim), np.nan)
+            a[idx] = e
+            fr[key]["phi_shaft"] = a
+
+    def _merge(self, pf: dict, effects, se_mech, cost_shaft) -> dict:
+        fr = pf
+        th = fr["theta"]
+        mi = self._mech_index(effects)
+        se = np.where(np.isnan(se_mech), self._se_all(fr, effects), se_mech)
+        fr["se_theta"] = se
+        self._report_params(fr, effects, th, se)
+        self._shaft_parts(fr, effects, th)
+        fr["cost_shaft"] = cost_shaft
+        fr["cost_est"] = fr["cost_est"] + cost_shaft
+        del mi
+        return fr
+
+    def _se_all(self, fr, effects):
+        """Standard errors as reported by the shooting fit (NaN for the held parameters)."""
+        se = [fr["params"][q.name]["se"] for q in NOMINAL]
+        for e in effects:
+            vals = fr["effect_params"][e]
+            if e == "torque_ripple":
+                se += [np.nan, np.nan]
+            else:
+                se += [vals[q.name]["se"] if vals[q.name].get("se") is not None else np.nan for q in BENCH_EFFECTS[e]]
+        return np.array(se, float)
+
+    def _report_params(self, fr, effects, th, se) -> None:
+        fr["params"] = {q.name: {"value": float(v), "se": float(s), "unit": _b.UNITS[q.name]}
+                        for q, v, s in zip(NOMINAL, th, se)}
+        j = len(NOMINAL)
+        eff = {}
+        for e in effects:
+            k = len(BENCH_EFFECTS[e])
+            if e in MECH or e not in fr["effect_params"]:
+                eff[e] = effect_report(e, th[j:j + k], se[j:j + k])
+            else:
+                eff[e] = fr["effect_params"][e]
+            j += k
+        fr["effect_params"] = eff
+
+    def _mech_candidate(self, effects, start, th, se, cost) -> dict:
+        """A mechanical candidate: the shaft part refitted, the shooting residuals of ``start`` carried over."""
+        fr = {k: (copy.copy(v) if isinstance(v, dict) else v) for k, v in start.items()}
+        for key in ("resid_val", "resid_score", "y_val", "resid_val_full", "resid_est_full"):
+            fr[key] = dict(start[key])
+        fr["effects"] = effects
+        fr["theta"] = th
+        fr["n_params"] = len(th)
+        se_full = self._se_of(start, len(th))
+        mi = self._mech_index(effects)
+        se_full[mi] = se[mi]
+        fr["se_theta"] = se_full
+        fr["effect_params"] = dict(start["effect_params"])
+        self._report_params(fr, effects, th, se_full)
+        self._shaft_parts(fr, effects, th)
+        fr["cost_shaft"] = cost
+        # the shooting part is the current model's: never preferred to a consistent refit of this model
+        fr["cost_est"] = math.inf
+        fr["stale"] = True
+        return fr
+
+    def finalize(self, fr: dict) -> dict:
+        """The whole model evaluated at ``fr``'s parameters (a mechanical candidate carries the shooting
+        residuals of the model before it)."""
+        if not fr.get("stale"):
+            return fr
+        effects = tuple(fr["effects"])
+        th = fr["theta"]
+        se = fr["se_theta"]
+        out = self.pneu._result(effects, th, np.nan_to_num(se), len(th))
+        out["cost_est"] = math.inf
+        self._report_params(out, effects, th, se)
+        self._shaft_parts(out, effects, th)
+        out["se_theta"] = se
+        out["cost_shaft"] = fr["cost_shaft"]
+        return out

@@ -1,0 +1,227 @@
+"""The shaft driven by the measured port pressures: the mechanics sub-model of full-bench data.
+
+On full-bench data the mechanical effects (extra dry friction, Stribeck friction, torque ripple,
+coupling play) act through break-away and stick–slip timing, which a shooting window through the
+*whole* simulator predicts only from an approximate initial state of tubes and valves. The motor-end
+port pressures are measured, though, and the motor's torque follows from them and the angle alone
+(eq. 3.17): each chamber open to a port is at that port's pressure (the kernel lumps it with the port
+node, :mod:`benchctl.sim.model`), a sealed chamber follows p Vⁿ = const from the pressure of the port
+it left, bled by the vane clearances towards its neighbours. So the shaft of eq. (3.15),
+
+    J φ̈ = Σ_k p_k(φ, t) ∂V_k/∂φ + T_ext − f S(φ̇) − c φ̇ (+ the mechanical effects),
+
+can be simulated with the measured pressures as its input, exactly as on mechanics-only data the
+shaft is simulated with the measured drive torque (:mod:`.mechanics`): the tubes, valves and
+supply drop out. This is the classical split of a pneumatic actuator into its pneumatic and
+mechanical subsystems for identification (the thesis identifies friction separately from the
+pneumatics, §3.2.3 and §4.1), written with the simulator's own functions
+(:func:`benchctl.sim.model._chamber_geometry`, :func:`benchctl.sim.model._friction_levels`,
+:func:`benchctl.sim.friction.karnopp_step`), so that with the measured pressures replaced by the
+simulated ones it reproduces the kernel's shaft to the interpolation of the pressures within a
+millisecond (checked in ``tests/test_calibration_shaft.py``).
+
+Windows: every end of a rest (encoder still for ``REST_MS``), from up to ``PRE_MS`` before the shaft
+moves, for ``length`` samples or until the measured shaft runs faster than ``OMEGA_MAX`` (the
+vane-passing pulsation of the pressures is then sampled too coarsely at 1 kHz to give the torque).
+A window starts stuck at the measured angle; its sealed chamber's pressure is found by running the
+chamber model along the *measured* angle over the ``BURN_MS`` before the start (at rest it has relaxed
+to the mean of its two neighbours, the steady state of the clearance leakage).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from benchctl.sim import model as _m
+from benchctl.sim.friction import karnopp_step
+
+NV = _m.NV
+P_N_POLY, P_RT, P_FX_LEAK = _m.P_N_POLY, _m.P_RT, _m.P_FX_LEAK
+P_FX_OFFSET, P_NPS_SPRING = _m.P_FX_OFFSET, _m.P_NPS_SPRING
+P_FX_RIPPLE_A, P_FX_RIPPLE_PH = _m.P_FX_RIPPLE_A, _m.P_FX_RIPPLE_PH
+P_C_VISC, P_FX_VISC, P_J, P_FX_BACKLASH = _m.P_C_VISC, _m.P_FX_VISC, _m.P_J, _m.P_FX_BACKLASH
+_chamber_geometry = _m._chamber_geometry
+_friction_levels = _m._friction_levels
+
+#: rest before a window: the encoder still for at least this many 1 ms samples (slower than one count in
+#: 20 ms, 0.16 rad/s: with true stick a shaft that slow is stuck; the sealed chambers' state comes from the
+#: burn-in along the measured angle, so the rest need not be long)
+REST_MS = 20
+#: a window starts up to this many samples before the shaft moves (at least 20 ms into the rest)
+PRE_MS = 100
+#: the chamber model runs along the measured angle for this long before a window starts [samples]:
+#: a chamber sealed throughout (at rest) relaxes by e^-7 (clearance-leakage time constant ≈ 20 ms), one that
+#: passes a port starts again from its pressure
+BURN_MS = 150
+#: fastest measured shaft speed within a scored window [rad/s]; *estimate*: at 60 rad/s a vane passes
+#: a port every 21 ms (21 samples per period of the pressure pulsation), above it the 1 kHz pressure
+#: samples no longer resolve the pulsation the torque is made of
+OMEGA_MAX = 60.0
+
+
+@nb.njit(cache=True, nogil=True)
+def _chambers_step(phi_new, P, G, V, dV, port, Vn, dVn, portn, ps, pp, dt):
+    """Advance the sealed chambers over one sub-step to the angle ``phi_new``.
+
+    ``ps`` holds the sealed chambers' pressures (ignored for open ones), ``pp`` the port pressures
+    [A, E, B] over the sub-step. The clearance leakage between neighbours is the kernel's (linearly
+    implicit), then p Vⁿ = const with the new volumes; a chamber leaving a port starts sealed at that
+    port's pressure. ``V, dV, port`` are updated to the new angle.
+    """
+    n = P[P_N_POLY]
+    RT = P[P_RT]
+    gl = P[P_FX_LEAK]
+    _chamber_geometry(phi_new, P, G, Vn, dVn, portn)
+    for k in range(NV):
+        if port[k] < 0:
+            km = k - 1 if k > 0 else NV - 1
+            kp = k + 1 if k < NV - 1 else 0
+            pk = ps[k]
+            pm_ = pp[port[km]] if port[km] >= 0 else ps[km]
+            pq = pp[port[kp]] if port[kp] >= 0 else ps[kp]
+            q1 = gl * (pm_ - pk) / (1.0 + dt * gl * n * RT * (1.0 / V[km] + 1.0 / V[k]))
+            q2 = gl * (pq - pk) / (1.0 + dt * gl * n * RT * (1.0 / V[kp] + 1.0 / V[k]))
+            pk = pk * (V[k] / Vn[k]) ** n
+            ps[k] = pk + n * RT * dt * (q1 + q2) / Vn[k]
+    for k in range(NV):
+        if port[k] >= 0 and portn[k] < 0:
+            ps[k] = pp[port[k]]
+        V[k] = Vn[k]
+        dV[k] = dVn[k]
+        port[k] = portn[k]
+
+
+@nb.njit(cache=True, nogil=True)
+def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out):
+    """Simulate every window for every parameter row with the measured port pressures as input.
+
+    Parameters
+    ----------
+    P : (R, N_PARAM) kernel parameter rows (:func:`benchctl.sim.model.pack`).
+    G : the kernel's geometry table (:func:`benchctl.sim.model.geometry_table`).
+    pm : (N, 3) measured port pressures [A, E, B] per 1 ms sample [Pa abs].
+    phim : (N,) measured encoder-wheel angle (+ half a count) [rad].
+    wstart, wlen : window start samples and lengths; the shaft is stuck at ``phim[wstart]``.
+    sdir0 : side of the coupling play at the start (sign of the last motion).
+    burn : samples of the chamber model along the measured angle before each window.
+    nsub : sub-steps per 1 ms (the kernel's ``min_substeps``).
+    out : (R, N) receives the predicted wheel angle at wstart+1 .. wstart+wlen.
+    """
+    R = P.shape[0]
+    W = wstart.shape[0]
+    dt = 1e-3 / nsub
+    V = np.empty(NV); dV = np.empty(NV); port = np.empty(NV, np.int64)
+    Vn = np.empty(NV); dVn = np.empty(NV); portn = np.empty(NV, np.int64)
+    ps = np.empty(NV); pp = np.empty(3)
+    for r in range(R):
+        Pr = P[r]
+        gap = Pr[P_FX_BACKLASH]
+        c = Pr[P_C_VISC] + Pr[P_FX_VISC]
+        J = Pr[P_J]
+        off = Pr[P_FX_OFFSET] - Pr[P_NPS_SPRING]
+        ra = Pr[P_FX_RIPPLE_A]; rph = Pr[P_FX_RIPPLE_PH]
+        for w in range(W):
+            s0 = wstart[w]
+            shift = sdir0[w] * 0.5 * gap
+            a = s0 - burn
+            if a < 0:
+                a = 0
+            # sealed chambers at the start of the burn-in: relaxed to the mean of their neighbours
+            _chamber_geometry(phim[a] + shift, Pr, G, V, dV, port)
+            for k in range(NV):
+                if port[k] < 0:
+                    km = k - 1 if k > 0 else NV - 1
+                    kp = k + 1 if k < NV - 1 else 0
+                    s = 0.0
+                    cnt = 0
+                    if port[km] >= 0:
+                        s += pm[a, port[km]]; cnt += 1
+                    if port[kp] >= 0:
+                        s += pm[a, port[kp]]; cnt += 1
+                    ps[k] = s / cnt if cnt > 0 else pm[a, 1]
+            # burn-in along the measured angle (linear between samples)
+            for j in range(a, s0):
+                for i in range(nsub):
+                    fr = (i + 1.0) / nsub
+                    for q in range(3):
+                        pp[q] = pm[j, q] + fr * (pm[j + 1, q] - pm[j, q])
+                    ph = phim[j] + fr * (phim[j + 1] - phim[j]) + shift
+                    _chambers_step(ph, Pr, G, V, dV, port, Vn, dVn, portn, ps, pp, dt)
+            # the shaft from rest at the measured angle
+            phi = phim[s0] + shift
+            wheel = phim[s0]
+            _chamber_geometry(phi, Pr, G, V, dV, port)
+            omega = 0.0
+            stuck = True
+            for k in range(wlen[w]):
+                j = s0 + k
+                for i in range(nsub):
+                    fr = (i + 0.5) / nsub
+                    for q in range(3):
+                        pp[q] = pm[j, q] + fr * (pm[j + 1, q] - pm[j, q])
+                    Tp = 0.0
+                    for kk in range(NV):
+                        pk = pp[port[kk]] if port[kk] >= 0 else ps[kk]
+                        Tp += pk * dV[kk]
+                    Td = Tp + off
+                    if ra != 0.0:
+                        Td += ra * math.sin(NV * phi + rph)
+                    Ts, Tk = _friction_levels(Pr, omega, False)
+                    wn, stuck = karnopp_step(omega, stuck, Td, Ts, Tk, c, J, dt)
+                    omega = wn
+                    phi += dt * wn
+                    _chambers_step(phi, Pr, G, V, dV, port, Vn, dVn, portn, ps, pp, dt)
+                if gap > 0.0:
+                    lo = phi - 0.5 * gap
+                    hi = phi + 0.5 * gap
+                    if wheel < lo:
+                        wheel = lo
+                    elif wheel > hi:
+                        wheel = hi
+                else:
+                    wheel = phi
+                out[r, j + 1] = wheel
+
+
+def shaft_windows(phi: np.ndarray, seg_first: np.ndarray, seg_end: np.ndarray, q: float, length: int,
+                  dt: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Window starts, lengths and play sides for the shaft sub-model (see the module docstring).
+
+    ``seg_first``/``seg_end`` give, per sample, the first and one-past-last sample of its segment.
+    A window starts ``min(PRE_MS, rest − REST_MS)`` samples before the encoder moves after a rest of
+    at least ``REST_MS``; it ends after ``length`` samples, where the next window starts (windows do not
+    overlap) or where the measured speed over 10 ms first exceeds ``OMEGA_MAX``, and is dropped if
+    that leaves less than 50 ms.
+    """
+    cnt = np.round(phi / q).astype(np.int64)
+    moved = np.nonzero(np.diff(cnt))[0] + 1
+    fast = np.zeros(len(phi), bool)
+    fast[10:] = np.abs(phi[10:] - phi[:-10]) > OMEGA_MAX * 10 * dt
+    starts, lens, sides = [], [], []
+    prev = 0
+    for k in moved:
+        still = k - 1 - prev
+        if seg_first[k] != seg_first[prev]:
+            prev = k
+            continue
+        if still >= REST_MS:
+            s = k - 1 - min(PRE_MS, still - REST_MS)
+            f0, e0 = seg_first[s], seg_end[s]
+            if s - BURN_MS >= f0:
+                L = min(length, e0 - 2 - s)
+                fz = np.nonzero(fast[s + 1:s + 1 + L])[0]
+                if len(fz):
+                    L = int(fz[0])
+                if L >= 50:
+                    dd = np.diff(phi[max(f0, s - 500):s + 1])
+                    nz = np.nonzero(dd)[0]
+                    starts.append(s); lens.append(L)
+                    sides.append(float(np.sign(dd[nz[-1]])) if len(nz) else 0.0)
+        prev = k
+    starts, lens = np.array(starts, np.int64), np.array(lens, np.int64)
+    if len(starts) > 1:
+        lens[:-1] = np.minimum(lens[:-1], np.diff(starts))
+    ok = lens >= 50
+    return starts[ok], lens[ok], np.array(sides)[ok]
