@@ -11,7 +11,9 @@ Public API
     Raised for data that cannot be calibrated (message says what is missing).
 
 Modules: :mod:`.data` (preparation and checks), :mod:`.mechanics` (eq. 3.15 on
-mechanics-only data), :mod:`.bench` (full-bench replay fit), :mod:`.residuals`
+mechanics-only data), :mod:`.full_bench` (full-bench data split by subsystem: the
+mechanics by :mod:`.shaft`, the shaft driven by the measured port pressures, the
+pneumatics by :mod:`.bench`, multiple shooting through the simulator), :mod:`.residuals`
 (diagnostics incl. Billings & Voon), :mod:`.rounds` (candidates, BIC ranking,
 round loop), :mod:`.report` (JSON, figures, report section), :mod:`.synth`
 (synthetic runs with one effect on, for tests and the benchmark).

@@ -38,7 +38,10 @@ validation on the rest.
 
 Fitted nominal parameters (thesis §3.2 values are the start): motor dry
 friction ``f`` and viscous ``c`` (eq. 3.15) and the sonic conductances of the
-directional (``c_dir``) and proportional (``c_prop``) valves (ISO 6358).
+directional (``c_dir``) and proportional (``c_prop``) valves (ISO 6358). In the
+full-bench calibration (:mod:`.full_bench`) this is the pneumatic half: ``f``,
+``c`` and the mechanical effects are held (``fit(..., fixed=...)``) at the fit
+of the shaft driven by the measured pressures (:mod:`.shaft`).
 """
 from __future__ import annotations
 
@@ -134,11 +137,13 @@ BENCH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
     **MECH_EFFECTS,  # the mechanical effects are fitted with the same parameters as on mechanics-only data
 }
 #: starting points tried for an added effect's parameters (the best, by estimation cost, starts the fit)
+#: (geometric grids over each parameter's plausible range, not through the library defaults: a fit that
+#: starts between two grid points can stall there and leave structure a second effect then "explains")
 STARTS = {
-    "valve_deadband": [[0.1], [0.3], [0.6]],
-    "transport_delay": [[2e-3], [5e-3], [10e-3]],
-    "vane_leakage": [[5e-11], [2e-10], [8e-10]],
-    "supply_droop": [[3e7, 0.02], [1e8, 0.02], [3e8, 0.05]],
+    "valve_deadband": [[0.1 * 1.5 ** k] for k in range(7)],                 # 0.1 … 1.14 V
+    "transport_delay": [[1e-3 * 1.7 ** k] for k in range(6)],               # 1 … 14 ms
+    "vane_leakage": [[3e-11 * 2.5 ** k] for k in range(5)],                 # 3e-11 … 1.2e-9 kg/(s Pa)
+    "supply_droop": [[r, tau] for r in (2e7, 6e7, 1.8e8, 5.4e8) for tau in (0.01, 0.04)],
     "torque_offset": [[-2e-3], [1e-3], [2e-3]],
     # the mechanical effects: their absence (the current model exactly) and a grid over size (and phase)
     "coulomb_friction": [[0.0], [0.5e-3], [1e-3], [2e-3], [4e-3]],

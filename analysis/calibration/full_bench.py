@@ -37,7 +37,8 @@ from analysis.calibration import bench as _b
 from analysis.calibration.bench import BENCH_EFFECTS, NOMINAL, STARTS, BenchProblem, cauchy, effect_report
 from analysis.calibration.data import Q_ENCODER
 from analysis.calibration.mechanics import MECH_EFFECTS
-from analysis.calibration.shaft import BURN_MS, shaft_windows, simulate_shaft
+from analysis.calibration.shaft import (BURN_MS, shaft_windows, simulate_shaft, smooth_pressure,
+                                        torque_resolution)
 from benchctl.sim import model as _m
 
 #: longest shaft window [samples]; *chosen*: 150 ms covers the break-away, the first slips and the
@@ -55,9 +56,6 @@ SHAFT_BLOCK = 20
 OMEGA_SHAFT_SCALE = 1.0
 #: least-squares evaluations of a shaft fit (one evaluation: every window for every Jacobian row)
 SHAFT_NFEV = 30
-#: window of the Savitzky–Golay smoothing of the measured pressures that drive the shaft [samples]
-#: (:func:`smooth_pressure`; 1: none)
-PRESSURE_SG = 9
 #: iterations of the compass search that follows least squares in a shaft fit (:meth:`FullBenchProblem._compass`)
 COMPASS_ITERS = 10
 #: starting values of the motor dry friction for the nominal shaft fit, × the thesis value
@@ -75,57 +73,15 @@ MECH = tuple(MECH_EFFECTS)
 SIZE = {"torque_offset": ("torque_Nm", "N m"), "coulomb_friction": ("static_Nm", "N m"),
         "stribeck_friction": ("static_Nm", "N m"), "torque_ripple": ("amplitude_Nm", "N m"),
         "backlash": ("gap_deg", "deg")}
-#: the value of each mechanical effect's fitted parameters at which it is absent (a Stribeck excess of 0
-#: makes its speed irrelevant; the ripple's sine and cosine parts)
+#: the value of each effect's fitted parameters at which it is absent (a Stribeck excess of 0 makes its
+#: speed irrelevant, as a droop resistance of 0 its time constant; the ripple's sine and cosine parts)
 NULL = {"torque_offset": (0.0,), "coulomb_friction": (0.0,), "stribeck_friction": (0.0, 5.0),
-        "torque_ripple": (0.0, 0.0), "backlash": (0.0,)}
+        "torque_ripple": (0.0, 0.0), "backlash": (0.0,),
+        "valve_deadband": (0.0,), "transport_delay": (0.0,), "vane_leakage": (0.0,), "supply_droop": (0.0, 0.02)}
 SHAFT_SCORED = ("phi_shaft", "omega_shaft")
 #: the shooting windows' outputs that judge a pneumatic candidate: block speed and pressures (their
 #: rest angles and break-away times are reported; the mechanics are judged on the shaft windows)
 SHOOT_SCORED = ("omega",) + _b.P_OUT
-
-
-def torque_resolution(p: dict, model, G) -> float:
-    """Torque the pressure sensors resolve in one sample [N m]: σ_p · RMS over a vane pitch of
-    √(Σ_ports a_j²), a_j the summed torque arms (eq. 3.17) of the chambers open to port j.
-
-    σ_p is estimated from the record itself (robustly, from the median absolute first difference of
-    each port pressure, /0.6745/√2; the mean over the three ports), so a rig's own noise level is used.
-    """
-    sig = np.mean([np.median(np.abs(np.diff(p[o]))) / (0.6745 * math.sqrt(2.0)) for o in ("p_a", "p_exhaust", "p_b")])
-    Prow = _m.pack(model.setup, model.params)
-    V = np.empty(_m.NV); dV = np.empty(_m.NV); port = np.empty(_m.NV, np.int64)
-    s2 = []
-    for phi in np.linspace(0.0, 2 * math.pi / _m.NV, 361):
-        _m._chamber_geometry(phi, Prow, G, V, dV, port)
-        a = np.zeros(3)
-        for k in range(_m.NV):
-            if port[k] >= 0:
-                a[port[k]] += dV[k]
-        s2.append(float(a @ a))
-    return float(sig * math.sqrt(np.mean(s2)))
-
-
-def smooth_pressure(p: np.ndarray, seg_first: np.ndarray) -> np.ndarray:
-    """Zero-phase Savitzky–Golay smoothing (quadratic, ``PRESSURE_SG`` samples) of a measured pressure,
-    segment by segment, before it drives the shaft.
-
-    White sensor noise in the torque input is not harmless in a stick–slip model: the shaft breaks
-    away at the first noise peak above the break-away level, so noisy pressures bias the predicted
-    break-away early (on clean data at seed 3 this showed as a 33 µN m "torque offset" with
-    ΔBIC −62). A quadratic fit over ±4 ms keeps the slow ramps through break-away and reduces the
-    noise by about 2.5× (Savitzky & Golay 1964, Anal. Chem. 36(8)).
-    """
-    from scipy.signal import savgol_filter
-
-    if PRESSURE_SG <= 1:
-        return np.asarray(p, float)
-    out = np.asarray(p, float).copy()
-    for f in np.unique(seg_first):
-        m = np.nonzero(seg_first == f)[0]
-        if len(m) > PRESSURE_SG:
-            out[m] = savgol_filter(out[m], PRESSURE_SG, 2)
-    return out
 
 
 class FullBenchProblem:
@@ -159,7 +115,7 @@ class FullBenchProblem:
         self.phim = bd.phi + 0.5 * Q_ENCODER
         self.G = _m.geometry_table(self.model.params.geometry)
         self.sig = Q_ENCODER / math.sqrt(12.0)
-        self.torque_resolution_Nm = torque_resolution(bd.p, self.model, self.G)
+        self.torque_resolution_Nm = torque_resolution(bd.p, self.model.setup, self.model.params, self.G)
         self.notes = list(self.pneu.notes)
         if self.split:
             self.formulation = (
@@ -196,9 +152,11 @@ class FullBenchProblem:
         points finds another optimum of f and c, whose validation score differs by chance (on clean
         data by up to ΔBIC −27 at seed 5); the twin has the same luck, so the difference is the effect's."""
         tw = fr.get("twin")
-        if tw is not None and tw["cost_shaft"] < current.get("cost_shaft", math.inf):
-            return tw
-        return current
+        if tw is None:
+            return current
+        if effect in MECH:
+            return tw if tw["cost_shaft"] < current.get("cost_shaft", math.inf) else current
+        return tw if tw["cost_est"] < current["cost_est"] else current
 
     def window_costs(self, fr: dict, effect: str, scale: dict) -> np.ndarray:
         """Validation cost per window of the outputs that judge ``effect`` (each output normalised by
@@ -359,7 +317,7 @@ class FullBenchProblem:
                            self.model.params.proportional.conductance_dm3_s_bar])
         if start is None:
             base_eff = ()
-            bases = [np.concatenate([thesis[:0], [thesis[0] * a], thesis[1:]]) for a in F_STARTS]
+            bases = [np.concatenate([[thesis[0] * a], thesis[1:]]) for a in F_STARTS]
         else:
             base_eff = tuple(start["effects"])
             bases = [start["theta"], np.concatenate([thesis[:2], start["theta"][2:]])]
@@ -409,9 +367,19 @@ class FullBenchProblem:
             mi = self._mech_index(effects[:len(start["effects"])])
             fixed = {int(i): float(start["theta"][i]) for i in mi}
             pf = self.pneu.fit(effects, start, fixed=fixed)
-            se_sh = np.where(np.isin(np.arange(len(pf["theta"])), mi),
-                             self._se_of(start, len(pf["theta"])), np.nan)
-            return self._merge(pf, effects, se_sh, start.get("cost_shaft", 0.0))
+            se_mech = np.full(len(pf["theta"]), np.nan)
+            se_mech[mi] = self._se_of(start, len(pf["theta"]))[mi]
+            fr = self._merge(pf, effects, se_mech, start.get("cost_shaft", 0.0))
+            # its twin: the candidate's parameters with the new effect removed (see baseline())
+            th1 = fr["theta"].copy()
+            j0 = len(start["theta"])
+            for i, v in enumerate(v for e in new for v in NULL[e]):
+                th1[j0 + i] = v
+            tw = self.pneu._result(effects, th1, np.nan_to_num(fr["se_theta"]), len(th1))
+            tw["cost_est"] = float(np.sum(self.model.weighted(self.pneu._cost_rows(th1[None], effects, self.bd.est)) ** 2))
+            tw = self._merge(tw, effects, se_mech, start.get("cost_shaft", 0.0))
+            fr["twin"] = tw
+            return fr
         # the nominal model, or a refit of the current one: shaft first, then the pneumatics around it
         th, se, cost = self._shaft_fit(effects, self._shaft_cands(effects, start))
         mi = self._mech_index(effects)
@@ -448,14 +416,12 @@ class FullBenchProblem:
     def _merge(self, pf: dict, effects, se_mech, cost_shaft) -> dict:
         fr = pf
         th = fr["theta"]
-        mi = self._mech_index(effects)
         se = np.where(np.isnan(se_mech), self._se_all(fr, effects), se_mech)
         fr["se_theta"] = se
         self._report_params(fr, effects, th, se)
         self._shaft_parts(fr, effects, th)
         fr["cost_shaft"] = cost_shaft
         fr["cost_est"] = fr["cost_est"] + cost_shaft
-        del mi
         return fr
 
     def _se_all(self, fr, effects):

@@ -227,7 +227,6 @@ def make_windows(phi: np.ndarray, seg_bounds: list[tuple[int, int]], q: float, w
         still = (cm[hi] - cm[lo + 1] == 0) & (idx - a >= rest_ms)
         still[0] = not moving[a + 1:a + rest_ms].any()
         s = a
-        last_dir = 0.0
         while s < b - 20:
             at_rest = bool(still[s - a])
             e = s + window_ms
@@ -503,9 +502,22 @@ class MechanicsProblem:
         for s, L in zip(self.md.val.start, self.md.val.length):
             start_val[s + 1:s + L + 1] = y[s]
         return {"effects": tuple(effects), "theta": th, "params": params, "effect_params": eff,
-                "n_params": f.n_params,
+                "n_params": f.n_params, "cost_est": f.cost,
                 "resid_val": {"phi": f.resid_val[vm]}, "y_val": {"phi": (y - start_val)[vm]},
                 "resid_est_full": {"phi": f.resid_est}, "resid_val_full": {"phi": f.resid_val}}
+
+    def consistent(self, fr: dict, current: dict, effect: str, scale: dict) -> dict:
+        """Does the candidate improve most validation windows it changes? The median over the windows whose
+        cost changes (|ln ratio| > 0.01) of the log ratio of the angle-error sum of squares must be
+        negative: a missing effect shows in every window that exercises it, a second effect fitted to
+        the leftovers of the first (a small Coulomb excess after an offset) in a few."""
+        def costs(f):
+            e = f["resid_val_full"]["phi"]
+            return np.array([np.nansum(e[a + 1:a + L + 1] ** 2) for a, L in zip(self.md.val.start, self.md.val.length)])
+        r = np.log(np.maximum(costs(fr), 1e-300) / np.maximum(costs(current), 1e-300))
+        ch = r[np.abs(r) > 0.01]
+        return {"consistent": bool(len(ch) and np.median(ch) < 0.0), "windows_better": int(np.sum(ch < 0)),
+                "windows_worse": int(np.sum(ch > 0)), "windows": int(len(r))}
 
     def regressors(self, fitres) -> dict:
         """Signals on the validation samples for the diagnosis (speed from the model prediction)."""

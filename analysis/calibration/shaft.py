@@ -55,6 +55,9 @@ PRE_MS = 100
 #: a chamber sealed throughout (at rest) relaxes by e^-7 (clearance-leakage time constant ≈ 20 ms), one that
 #: passes a port starts again from its pressure
 BURN_MS = 150
+#: window of the Savitzky–Golay smoothing of the measured pressures that drive the shaft [samples]
+#: (:func:`smooth_pressure`; 1: none)
+PRESSURE_SG = 9
 #: fastest measured shaft speed within a scored window [rad/s]; *estimate*: at 60 rad/s a vane passes
 #: a port every 21 ms (21 samples per period of the pressure pulsation), above it the 1 kHz pressure
 #: samples no longer resolve the pulsation the torque is made of
@@ -225,3 +228,46 @@ def shaft_windows(phi: np.ndarray, seg_first: np.ndarray, seg_end: np.ndarray, q
         lens[:-1] = np.minimum(lens[:-1], np.diff(starts))
     ok = lens >= 50
     return starts[ok], lens[ok], np.array(sides)[ok]
+
+
+def torque_resolution(p: dict, setup, params, G) -> float:
+    """Torque the pressure sensors resolve in one sample [N m]: σ_p · RMS over a vane pitch of
+    √(Σ_ports a_j²), a_j the summed torque arms (eq. 3.17) of the chambers open to port j.
+
+    σ_p is estimated from the record itself (robustly, from the median absolute first difference of
+    each port pressure, /0.6745/√2; the mean over the three ports), so a rig's own noise level is used.
+    """
+    sig = np.mean([np.median(np.abs(np.diff(p[o]))) / (0.6745 * math.sqrt(2.0)) for o in ("p_a", "p_exhaust", "p_b")])
+    Prow = _m.pack(setup, params)
+    V = np.empty(_m.NV); dV = np.empty(_m.NV); port = np.empty(_m.NV, np.int64)
+    s2 = []
+    for phi in np.linspace(0.0, 2 * math.pi / _m.NV, 361):
+        _m._chamber_geometry(phi, Prow, G, V, dV, port)
+        a = np.zeros(3)
+        for k in range(_m.NV):
+            if port[k] >= 0:
+                a[port[k]] += dV[k]
+        s2.append(float(a @ a))
+    return float(sig * math.sqrt(np.mean(s2)))
+
+
+def smooth_pressure(p: np.ndarray, seg_first: np.ndarray) -> np.ndarray:
+    """Zero-phase Savitzky–Golay smoothing (quadratic, ``PRESSURE_SG`` samples) of a measured pressure,
+    segment by segment, before it drives the shaft.
+
+    White sensor noise in the torque input is not harmless in a stick–slip model: the shaft breaks
+    away at the first noise peak above the break-away level, so noisy pressures bias the predicted
+    break-away early (on clean data at seed 3 this showed as a 33 µN m "torque offset" with
+    ΔBIC −62). A quadratic fit over ±4 ms keeps the slow ramps through break-away and reduces the
+    noise by about 2.5× (Savitzky & Golay 1964, Anal. Chem. 36(8)).
+    """
+    from scipy.signal import savgol_filter
+
+    if PRESSURE_SG <= 1:
+        return np.asarray(p, float)
+    out = np.asarray(p, float).copy()
+    for f in np.unique(seg_first):
+        m = np.nonzero(seg_first == f)[0]
+        if len(m) > PRESSURE_SG:
+            out[m] = savgol_filter(out[m], PRESSURE_SG, 2)
+    return out

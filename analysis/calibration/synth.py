@@ -12,7 +12,6 @@ backend does, pressure noise and encoder quantisation as the backend adds them.
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 

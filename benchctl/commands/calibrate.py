@@ -59,10 +59,11 @@ def calibrate(
             t.add_row(f"{e}.{k}", "-", fmt_param(v))
     console.print(t)
     t = Table(title="candidates (round 1, ranked by BIC on the validation part)")
-    for c in ("rank", "effect", "ΔBIC", "error drop %", "significant"):
+    for c in ("rank", "effect", "ΔBIC", "error drop %", "windows better/worse", "significant"):
         t.add_column(c)
     for i, c in enumerate(result["diagnosis"]):
-        t.add_row(str(i + 1), c["effect"], f"{c['delta_score']:.1f}", f"{c['improvement_pct']:.1f}",
+        wins = f"{c['windows_better']}/{c['windows_worse']}" if "windows_better" in c else "-"
+        t.add_row(str(i + 1), c["effect"], f"{c['delta_score']:.1f}", f"{c['improvement_pct']:.1f}", wins,
                   "yes" if c["significant"] else "no")
     console.print(t)
     t = Table(title="validation error")
@@ -70,7 +71,7 @@ def calibrate(
         t.add_column(c)
     for o, v in result["nominal"]["validation_error"]["rms"].items():
         after = result["final"]["validation_error"]
-        conv, unit = (math.degrees(1), "°") if o.startswith("phi") else ((1.0, "rad/s") if o == "omega" else
+        conv, unit = (math.degrees(1), "°") if o.startswith("phi") else ((1.0, "rad/s") if o.startswith("omega") else
                                                                      ((1e3, "ms") if o == "t_break" else (1e-5, "bar")))
         t.add_row(o, f"{v * conv:.4g} {unit}", f"{after['rms'][o] * conv:.4g} {unit}",
                   _pct(result['nominal']['validation_error']['fit_pct'][o]), _pct(after['fit_pct'][o]))
