@@ -122,7 +122,7 @@ class FullBenchProblem:
                 f"split by subsystem. Mechanics: the shaft of eq. (3.15) driven by the torque of eq. (3.17) from the "
                 f"measured port pressures (sealed chambers p V^n = const with the clearance leakage), {int(e.sum())} "
                 f"estimation and {int(v.sum())} validation windows of up to {SHAFT_MS} ms from rest (slow motion, below "
-                f"60 rad/s), angle error Cauchy-transformed at 1°; bounded least squares of f, c and the mechanical "
+                f"30 rad/s), angle error Cauchy-transformed at 1°; bounded least squares of f, c and the mechanical "
                 f"effects. Pneumatics: " + self.pneu.formulation + ", with f, c and the mechanical effects held at "
                 "the shaft fit; a mechanical candidate is judged on the shaft windows, a pneumatic one on the "
                 "shooting windows")

@@ -22,7 +22,7 @@ millisecond (checked in ``tests/test_calibration_shaft.py``).
 
 Windows: every end of a rest (encoder still for ``REST_MS``), from up to ``PRE_MS`` before the shaft
 moves, for ``length`` samples or until the measured shaft runs faster than ``OMEGA_MAX`` (the
-vane-passing pulsation of the pressures is then sampled too coarsely at 1 kHz to give the torque).
+port passages' pressure jumps then come too often for the 1 kHz samples to give the torque).
 A window starts stuck at the measured angle; its sealed chamber's pressure is found by running the
 chamber model along the *measured* angle over the ``BURN_MS`` before the start (at rest it has relaxed
 to the mean of its two neighbours, the steady state of the clearance leakage).
@@ -58,10 +58,12 @@ BURN_MS = 150
 #: window of the Savitzky–Golay smoothing of the measured pressures that drive the shaft [samples]
 #: (:func:`smooth_pressure`; 1: none)
 PRESSURE_SG = 9
-#: fastest measured shaft speed within a scored window [rad/s]; *estimate*: at 60 rad/s a vane passes
-#: a port every 21 ms (21 samples per period of the pressure pulsation), above it the 1 kHz pressure
-#: samples no longer resolve the pulsation the torque is made of
-OMEGA_MAX = 60.0
+#: fastest measured shaft speed within a scored window [rad/s]; *chosen*: at 30 rad/s a vane passes a
+#: port every 42 ms. Faster, the port pressures jump at every port passage within a few milliseconds,
+#: which the 1 kHz samples (and the smoothing, :data:`PRESSURE_SG`) blur into a speed-dependent torque
+#: error: at 60 rad/s a Stribeck term was added to data with a valve dead band or a transport delay
+#: (which turn the slow moves into fast break-aways)
+OMEGA_MAX = 30.0
 
 
 @nb.njit(cache=True, nogil=True)
