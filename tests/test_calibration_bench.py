@@ -71,3 +71,22 @@ def test_mechanical_effect_is_named_first_on_bench_data_with_its_size(effect, pa
     before = r["nominal"]["validation_error"]["rms"]["phi_shaft"]
     after = r["final"]["validation_error"]["rms"]["phi_shaft"]
     assert after < 0.5 * before
+
+
+def test_record_without_slow_moves_falls_back_to_the_shooting_windows_and_says_so():
+    """A record that never stops (a staircase of fast runs) has no shaft windows: the mechanics are fitted
+    and judged by the shooting windows, and the result says so."""
+    import numpy as np
+
+    from analysis.calibration.full_bench import FullBenchProblem
+
+    rng = np.random.default_rng(1)
+    n = 8000
+    u = np.repeat(rng.uniform(5.3, 5.8, n // 200), 200)
+    run = bench_run({}, inputs={"dir": np.ones(n), "u_prop": u, "brake": np.zeros(n)})
+    pb = FullBenchProblem(prepare(run))
+    assert not pb.split
+    assert any("slow moves from rest" in note for note in pb.notes)
+    r = calibrate(run, ["valve_deadband"], write=False, max_rounds=1)
+    assert "phi_shaft" not in r["nominal"]["validation_error"]["rms"]
+    assert any("slow moves from rest" in note for note in r["notes"])

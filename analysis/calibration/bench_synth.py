@@ -83,8 +83,9 @@ class _Sink:
 
 
 def bench_run(effects: dict | None = None, seed: int = 3, duration_s: float = 24.0, tube_m: float = 0.7,
-              supply_bar: float = 4.0) -> SynthRun:
-    """An open-loop bench record with ``effects`` on (a ``RunData``-like object)."""
+              supply_bar: float = 4.0, inputs: dict | None = None) -> SynthRun:
+    """An open-loop bench record with ``effects`` on (a ``RunData``-like object); ``inputs`` replaces
+    the excitation (:func:`bench_inputs`) with given command arrays."""
     from benchctl.backends.sim import SimBackend
     from benchctl.plan import OpenLoopSequence
 
@@ -94,7 +95,7 @@ def bench_run(effects: dict | None = None, seed: int = 3, duration_s: float = 24
     be = SimBackend(workers=1)
     be.configure(setup)
     sink = _Sink()
-    inp = bench_inputs(seed, duration_s)
+    inp = inputs if inputs is not None else bench_inputs(seed, duration_s)
     be.run_open_loop(OpenLoopSequence("calibration excitation", inp, phi0_rad=0.3 * seed, seed=seed,
                                       dir0=int(inp["dir"][0])), sink, lambda *_: None)
     df = pd.concat(sink.parts, ignore_index=True)

@@ -41,6 +41,9 @@ def error_summary(fr: dict) -> dict:
     rms, fit = {}, {}
     for o, e in fr["resid_val"].items():
         y = fr["y_val"][o]
+        if not len(e):
+            rms[o], fit[o] = float("nan"), float("nan")
+            continue
         rms[o] = float(np.sqrt(np.mean(e ** 2)))
         d = np.linalg.norm(y - y.mean())
         fit[o] = float(100.0 * (1.0 - np.linalg.norm(e) / d)) if d > 0 else float("nan")
@@ -74,8 +77,9 @@ class Scorer:
 
 def _scored(fr: dict) -> dict:
     """The validation residuals the score uses: ``resid_score`` where the problem gives one (a robust
-    transform of heavy-tailed outputs), else the raw ``resid_val``."""
-    return fr.get("resid_score") or fr["resid_val"]
+    transform of heavy-tailed outputs), else the raw ``resid_val``; outputs without samples left out."""
+    # an output with no validation samples (no rests in the record: no rest angles or break-aways) is not scored
+    return {o: e for o, e in (fr.get("resid_score") or fr["resid_val"]).items() if len(e)}
 
 
 def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_ROUNDS, log=None) -> dict:
