@@ -95,7 +95,7 @@ def bench_row(eff, seed=3, max_rounds=None):
            f"{math.degrees(v1['phi_rest']):.2f}°; t_break {v0['t_break'] * 1e3:.1f} → {v1['t_break'] * 1e3:.1f} ms; "
            + (f"shaft φ {math.degrees(v0['phi_shaft']):.2f}° → {math.degrees(v1['phi_shaft']):.2f}°, ω "
               f"{v0['omega_shaft']:.2f} → {v1['omega_shaft']:.2f} rad/s; " if "phi_shaft" in v0 else "shaft: no windows; ")
-           + f"total {r['improvement_pct']:.1f} %")
+           + f"total {r['improvement_pct']:.1f} %" + "".join(f", {k} {v:.1f} %" for k, v in (r.get("improvement_pct_by_subsystem") or {}).items()))
     return (f"| bench | {name} | {ok} | {', '.join(r['added']) or '-'} | "
             f"{r['diagnosis'][0]['effect'] if r['diagnosis'] else '-'} | {err} | {time.process_time() - t:.0f} s |")
 

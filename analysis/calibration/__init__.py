@@ -87,6 +87,11 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
                  **{k: c[k] for k in CONSISTENCY_KEYS if k in c}}
                 for c in rounds_out[0]["candidates"]]
     imp = 100.0 * (1.0 - sc.combined_rms(res["final"]) / sc.combined_rms(res["nominal"]))
+    # per subsystem (full bench: a mechanical effect improves the shaft windows and may worsen the
+    # stall-sensitive shooting windows, see docs/calibration.md)
+    imp_sub = {name: 100.0 * (1.0 - sc.combined_rms(res["final"], outs) / sc.combined_rms(res["nominal"], outs))
+               for name, outs in getattr(problem, "subsystems", {}).items()
+               if any(o in sc.scale for o in outs)}
     out = {
         "kind": prep.kind,
         "formulation": problem.formulation,
@@ -97,6 +102,7 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
         "verdict": ("added " + ", ".join(res["added"])) if res["added"] else "no significant deficiency",
         "final": summary(res["final"]),
         "improvement_pct": imp,
+        **({"improvement_pct_by_subsystem": imp_sub} if imp_sub else {}),
         "rounds": rounds_out,
         "not_applicable": res["skipped"],
         "residual_tests": {

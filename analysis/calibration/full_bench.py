@@ -138,6 +138,11 @@ class FullBenchProblem:
     def not_applicable(self) -> dict[str, str]:
         return self.pneu.not_applicable()
 
+    @property
+    def subsystems(self) -> dict[str, tuple[str, ...]]:
+        """Outputs of each subsystem (the error drop of the final model is also reported per subsystem)."""
+        return {"mechanics": SHAFT_SCORED, "pneumatics": SHOOT_SCORED} if self.split else {}
+
     def outputs_for(self, effect: str) -> tuple[str, ...]:
         """The validation outputs that measure an effect's improvement: those of its own subsystem."""
         if not self.split:

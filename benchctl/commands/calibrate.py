@@ -77,7 +77,9 @@ def calibrate(
                   _pct(result['nominal']['validation_error']['fit_pct'][o]), _pct(after['fit_pct'][o]))
     console.print(t)
     verdict = ("added: " + ", ".join(result["added"])) if result["added"] else "no significant deficiency: nothing added"
-    console.print(f"result: {verdict}; improvement {result['improvement_pct']:.1f} %", markup=False)
+    by = result.get("improvement_pct_by_subsystem") or {}
+    sub = "".join(f"; {k} {v:.1f} %" for k, v in by.items())
+    console.print(f"result: {verdict}; improvement {result['improvement_pct']:.1f} %{sub}", markup=False)
 
 
 def _pct(v) -> str:
