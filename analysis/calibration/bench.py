@@ -199,6 +199,12 @@ class BenchModel:
     def specs(self, effects):
         return list(NOMINAL) + [p for e in effects for p in BENCH_EFFECTS[e]]
 
+    def thesis(self) -> np.ndarray:
+        """The nominal parameters' values in the model (thesis §3.2): f, c, c_dir, c_prop."""
+        p = self.params
+        return np.array([p.mechanics.dry_friction_Nm, p.mechanics.viscous_Nm_s,
+                         p.directional.conductance_dm3_s_bar, p.proportional.conductance_dm3_s_bar])
+
     def row(self, th: np.ndarray, effects) -> tuple[np.ndarray, float]:
         """Kernel parameter row (via ``dataclasses.replace`` on the SimParams components and
         ``BenchSetup.effects``) and the command delay [ms] of one fit vector."""
@@ -452,9 +458,7 @@ class BenchProblem:
         lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
         typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
         nb = len(NOMINAL)
-        thesis = np.array([self.model.params.mechanics.dry_friction_Nm, self.model.params.mechanics.viscous_Nm_s,
-                           self.model.params.directional.conductance_dm3_s_bar,
-                           self.model.params.proportional.conductance_dm3_s_bar])
+        thesis = self.model.thesis()
         if start is None:
             base_eff, bases = (), [thesis]
         else:
@@ -465,24 +469,7 @@ class BenchProblem:
         new = effects[len(base_eff):]
         win = self.bd.est
         # starting points for the new effect parameters: the best of a few, by estimation cost (one call)
-        combos = [[]]
-        for e in new:
-            combos = [c + s for c in combos for s in STARTS[e]]
-        cands = [np.concatenate([b, c]) for b in bases for c in combos]
-        # extra dry friction at low speed: the fitted f has absorbed part of it (an average over the speeds
-        # of the record); also start with f lowered by half and all of the static excess
-        j = len(specs) - sum(len(BENCH_EFFECTS[e]) for e in new)
-        for e in new:
-            if e in ("coulomb_friction", "stribeck_friction") and 0 not in fixed:
-                extra = []
-                for c in cands:
-                    for a in (0.5, 1.0):
-                        v = c.copy()
-                        v[0] = max(0.0, v[0] - a * v[j])
-                        extra.append(v)
-                cands += extra
-            j += len(BENCH_EFFECTS[e])
-        cands = np.array(cands)
+        cands = start_points(bases, new, STARTS, lower_f=0 not in fixed)
         for i, v in fixed.items():
             cands[:, i] = v
         cands = np.unique(np.clip(cands, lo, hi), axis=0)
@@ -524,9 +511,7 @@ class BenchProblem:
         cov = np.linalg.pinv(Jm.T @ Jm) * s2
         se = np.full(p, np.nan)
         se[free] = np.sqrt(np.clip(np.diag(cov), 0, None))
-        out = self._result(effects, th, se, p)
-        out["cost_est"] = float(r @ r)
-        return out
+        return self._result(effects, th, se, p)
 
     def _result(self, effects, th, se, p) -> dict:
         resv = self._cost_rows(th[None], effects, self.bd.val)
@@ -552,6 +537,9 @@ class BenchProblem:
             eff[e] = effect_report(e, th[j:j + k], se[j:j + k])
             j += k
         return {"effects": tuple(effects), "theta": th, "params": params, "effect_params": eff, "n_params": p,
+                "se_theta": np.asarray(se, float),
+                # estimation cost: the fit's objective at th
+                "cost_est": float(np.sum(self.model.weighted(rese) ** 2)),
                 "resid_val": {o: (resv[o][0][rest] if o == "phi_rest" else resv[o][0][bmask, 0] if o == "t_break"
                                   else resv[o][0].ravel()) for o in scored},
                 "y_val": yv,
@@ -602,6 +590,30 @@ class BenchProblem:
         flow = np.clip(bd.u - 5.0, 0, None) * np.sqrt(np.clip(bd.p["p_exhaust"] - _m.P_ATM, 0, None))
         return {"mask": m, "omega": om[m], "phi": bd.phi[m], "dp": dp[m], "flow": flow[m],
                 "input": {"u_prop": bd.u[m], "dir": bd.dir[m]}}
+
+
+def start_points(bases: list[np.ndarray], new: tuple[str, ...], grids: dict, lower_f: bool = True) -> np.ndarray:
+    """Starting points of a fit that adds the effects ``new`` to each base vector: every base with every
+    combination of the new effects' grid values (``grids[effect]``: a list of parameter lists). Extra
+    dry friction at low speed: the fitted f (slot 0) has absorbed part of it (an average over the
+    speeds of the record), so with ``lower_f`` the friction effects also start with f lowered by half
+    and by all of their static excess."""
+    combos = [[]]
+    for e in new:
+        combos = [c + g for c in combos for g in grids[e]]
+    cands = [np.concatenate([b, c]) for b in bases for c in combos]
+    j = len(bases[0])
+    for e in new:
+        if lower_f and e in ("coulomb_friction", "stribeck_friction"):
+            extra = []
+            for c in cands:
+                for a in (0.5, 1.0):
+                    v = c.copy()
+                    v[0] = max(0.0, v[0] - a * v[j])
+                    extra.append(v)
+            cands += extra
+        j += len(BENCH_EFFECTS[e])
+    return np.array(cands)
 
 
 def effect_report(name: str, values, se) -> dict:

@@ -34,9 +34,11 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from analysis.calibration import bench as _b
-from analysis.calibration.bench import BENCH_EFFECTS, NOMINAL, STARTS, BenchProblem, cauchy, effect_report
+from analysis.calibration.bench import (BENCH_EFFECTS, NOMINAL, STARTS, BenchProblem, cauchy, effect_report,
+                                        start_points)
 from analysis.calibration.data import Q_ENCODER
 from analysis.calibration.mechanics import MECH_EFFECTS
+from analysis.calibration.rounds import window_verdict
 from analysis.calibration.shaft import (BURN_MS, shaft_windows, simulate_shaft, smooth_pressure,
                                         torque_resolution)
 from benchctl.sim import model as _m
@@ -105,11 +107,13 @@ class FullBenchProblem:
             ends[m] = np.nonzero(m)[0][-1] + 1
         ss, sl, sd = shaft_windows(bd.phi, bd.seg_first, ends, Q_ENCODER, SHAFT_MS)
         keep = np.array([not np.any(bd.brake[max(0, a - BURN_MS):a + L + 2] > 0.5) for a, L in zip(ss, sl)], bool)
-        ss, sl, sd = ss[keep] if len(ss) else ss, sl[keep] if len(sl) else sl, sd[keep] if len(sd) else sd
+        ss, sl, sd = ss[keep], sl[keep], sd[keep]
         cut = int(round(est_fraction * n))
         e, v = ss + sl < cut, ss >= cut
         self.sh = {"est": (ss[e], sl[e], sd[e]), "val": (ss[v], sl[v], sd[v])}
         self.split = bool(e.sum() >= 3 and v.sum() >= 2)
+        self._idx = {k: (np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)]) if len(st)
+                         else np.zeros(0, np.int64)) for k, (st, ln, _) in self.sh.items()}
         self.pm = np.ascontiguousarray(np.stack([smooth_pressure(bd.p[o], bd.seg_first)
                                                  for o in ("p_a", "p_exhaust", "p_b")], axis=1))
         self.phim = bd.phi + 0.5 * Q_ENCODER
@@ -182,10 +186,7 @@ class FullBenchProblem:
         window that exercises it; a lucky parameter that flips the break-away of one or two windows
         (stick–slip timing is that sensitive) lowers the total while most windows get worse. Test: the
         median over the changed windows (|ln ratio| > 0.01) of the log cost ratio is negative."""
-        r = np.log(self.window_costs(fr, effect, scale) / np.maximum(self.window_costs(current, effect, scale), 1e-300))
-        ch = r[np.abs(r) > 0.01]
-        out = {"consistent": bool(len(ch) and np.median(ch) < 0.0), "windows_better": int(np.sum(ch < 0)),
-               "windows_worse": int(np.sum(ch > 0)), "windows": int(len(r))}
+        out = window_verdict(self.window_costs(fr, effect, scale), self.window_costs(current, effect, scale))
         if effect in SIZE and self.split:
             # an effect below what the sensors resolve is not one: stick–slip timing is so sensitive that a
             # 1 µN m offset can move a validation score by ΔBIC −14 (clean data, seed 4)
@@ -225,8 +226,8 @@ class FullBenchProblem:
         return out[:, idx] - self.phim[idx][None, :]
 
     def _sh_index(self, part):
-        st, ln, _ = self.sh[part]
-        return np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)]) if len(st) else np.zeros(0, int)
+        """Sample indices of the predicted samples of the shaft windows of ``part``, in window order."""
+        return self._idx[part]
 
     def _block_speed(self, err: np.ndarray, part: str) -> np.ndarray:
         """Mean speed error over consecutive ``SHAFT_BLOCK``-sample blocks of every window [rad/s]: the
@@ -315,32 +316,16 @@ class FullBenchProblem:
         return z
 
     def _shaft_cands(self, effects, start) -> np.ndarray:
-        """Starting points of a shaft fit: the current fit and the thesis f, c; a grid of f for the nominal
-        model; the new effects' grids (and, for extra dry friction, f lowered by half or all of it)."""
-        thesis = np.array([self.model.params.mechanics.dry_friction_Nm, self.model.params.mechanics.viscous_Nm_s,
-                           self.model.params.directional.conductance_dm3_s_bar,
-                           self.model.params.proportional.conductance_dm3_s_bar])
+        """Starting points of a shaft fit: the current fit and the thesis f, c (a grid of f for the nominal
+        model), with the new effects' grids (:func:`.bench.start_points`)."""
+        thesis = self.model.thesis()
         if start is None:
             base_eff = ()
             bases = [np.concatenate([[thesis[0] * a], thesis[1:]]) for a in F_STARTS]
         else:
             base_eff = tuple(start["effects"])
             bases = [start["theta"], np.concatenate([thesis[:2], start["theta"][2:]])]
-        new = effects[len(base_eff):]
-        combos = [[]]
-        for e in new:
-            combos = [c + s for c in combos for s in SHAFT_STARTS.get(e, STARTS[e])]
-        cands = [np.concatenate([b, c]) for b in bases for c in combos]
-        j = len(self.model.specs(effects)) - sum(len(BENCH_EFFECTS[e]) for e in new)
-        for e in new:
-            if e in ("coulomb_friction", "stribeck_friction"):
-                extra = []
-                for c in cands:
-                    for a in (0.5, 1.0):
-                        v = c.copy(); v[0] = max(0.0, v[0] - a * v[j]); extra.append(v)
-                cands += extra
-            j += len(BENCH_EFFECTS[e])
-        return np.array(cands)
+        return start_points(bases, effects[len(base_eff):], {**STARTS, **SHAFT_STARTS})
 
     # ---------------------------------------------------------------- fits
     def fit(self, effects: tuple[str, ...], start=None) -> dict:
@@ -380,9 +365,8 @@ class FullBenchProblem:
             j0 = len(start["theta"])
             for i, v in enumerate(v for e in new for v in NULL[e]):
                 th1[j0 + i] = v
-            tw = self.pneu._result(effects, th1, np.nan_to_num(fr["se_theta"]), len(th1))
-            tw["cost_est"] = float(np.sum(self.model.weighted(self.pneu._cost_rows(th1[None], effects, self.bd.est)) ** 2))
-            tw = self._merge(tw, effects, se_mech, start.get("cost_shaft", 0.0))
+            tw = self._merge(self.pneu._result(effects, th1, fr["se_theta"], len(th1)), effects, se_mech,
+                             start.get("cost_shaft", 0.0))
             fr["twin"] = tw
             return fr
         # the nominal model, or a refit of the current one: shaft first, then the pneumatics around it
@@ -421,24 +405,13 @@ class FullBenchProblem:
     def _merge(self, pf: dict, effects, se_mech, cost_shaft) -> dict:
         fr = pf
         th = fr["theta"]
-        se = np.where(np.isnan(se_mech), self._se_all(fr, effects), se_mech)
+        se = np.where(np.isnan(se_mech), fr["se_theta"], se_mech)
         fr["se_theta"] = se
         self._report_params(fr, effects, th, se)
         self._shaft_parts(fr, effects, th)
         fr["cost_shaft"] = cost_shaft
         fr["cost_est"] = fr["cost_est"] + cost_shaft
         return fr
-
-    def _se_all(self, fr, effects):
-        """Standard errors as reported by the shooting fit (NaN for the held parameters)."""
-        se = [fr["params"][q.name]["se"] for q in NOMINAL]
-        for e in effects:
-            vals = fr["effect_params"][e]
-            if e == "torque_ripple":
-                se += [np.nan, np.nan]
-            else:
-                se += [vals[q.name]["se"] if vals[q.name].get("se") is not None else np.nan for q in BENCH_EFFECTS[e]]
-        return np.array(se, float)
 
     def _report_params(self, fr, effects, th, se) -> None:
         fr["params"] = {q.name: {"value": float(v), "se": float(s), "unit": _b.UNITS[q.name]}
@@ -481,12 +454,5 @@ class FullBenchProblem:
         if not fr.get("stale"):
             return fr
         effects = tuple(fr["effects"])
-        th = fr["theta"]
-        se = fr["se_theta"]
-        out = self.pneu._result(effects, th, np.nan_to_num(se), len(th))
-        out["cost_est"] = math.inf
-        self._report_params(out, effects, th, se)
-        self._shaft_parts(out, effects, th)
-        out["se_theta"] = se
-        out["cost_shaft"] = fr["cost_shaft"]
-        return out
+        return self._merge(self.pneu._result(effects, fr["theta"], fr["se_theta"], len(fr["theta"])), effects,
+                           fr["se_theta"], fr["cost_shaft"])

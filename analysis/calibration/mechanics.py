@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numba as nb
 
-from benchctl.sim.friction import karnopp_step
+from benchctl.sim.friction import coupling_play, karnopp_step
 import numpy as np
 from scipy import sparse
 from scipy.optimize import least_squares
@@ -78,15 +78,7 @@ def _simulate(P, Tin, wstart, wlen, wheel0, sdir0, omega0, stuck0, nsub, out):
                     wn, stuck = karnopp_step(omega, stuck, Td, Ts, Tk, c, J, dt)
                     phi += dt * wn
                     omega = wn
-                if gap > 0.0:
-                    lo = phi - 0.5 * gap
-                    hi = phi + 0.5 * gap
-                    if wheel < lo:
-                        wheel = lo
-                    elif wheel > hi:
-                        wheel = hi
-                else:
-                    wheel = phi
+                wheel = coupling_play(wheel, phi, gap)
                 out[r, s0 + k + 1] = wheel
 
 
@@ -507,17 +499,16 @@ class MechanicsProblem:
                 "resid_est_full": {"phi": f.resid_est}, "resid_val_full": {"phi": f.resid_val}}
 
     def consistent(self, fr: dict, current: dict, effect: str, scale: dict) -> dict:
-        """Does the candidate improve most validation windows it changes? The median over the windows whose
-        cost changes (|ln ratio| > 0.01) of the log ratio of the angle-error sum of squares must be
-        negative: a missing effect shows in every window that exercises it, a second effect fitted to
-        the leftovers of the first (a small Coulomb excess after an offset) in a few."""
+        """Per-window test of :func:`.rounds.window_verdict` on the angle-error sum of squares of each
+        validation window (a missing effect shows in every window that exercises it). It does not stop
+        the ~0.1 mN m friction excess a later round adds after large effects: that improves most windows
+        (docs/calibration.md)."""
+        from analysis.calibration.rounds import window_verdict
+
         def costs(f):
             e = f["resid_val_full"]["phi"]
             return np.array([np.nansum(e[a + 1:a + L + 1] ** 2) for a, L in zip(self.md.val.start, self.md.val.length)])
-        r = np.log(np.maximum(costs(fr), 1e-300) / np.maximum(costs(current), 1e-300))
-        ch = r[np.abs(r) > 0.01]
-        return {"consistent": bool(len(ch) and np.median(ch) < 0.0), "windows_better": int(np.sum(ch < 0)),
-                "windows_worse": int(np.sum(ch > 0)), "windows": int(len(r))}
+        return window_verdict(costs(fr), costs(current))
 
     def regressors(self, fitres) -> dict:
         """Signals on the validation samples for the diagnosis (speed from the model prediction)."""

@@ -75,6 +75,16 @@ class Scorer:
                                       if outputs is None or o in outputs])))
 
 
+def window_verdict(costs: np.ndarray, base_costs: np.ndarray) -> dict:
+    """Does a candidate improve most of the validation windows it changes? ``costs``/``base_costs``: one
+    cost per window for the candidate and for what it is compared with. Consistent when the median,
+    over the windows whose cost changes (|ln ratio| > 0.01), of the log cost ratio is negative."""
+    r = np.log(np.maximum(costs, 1e-300) / np.maximum(base_costs, 1e-300))
+    ch = r[np.abs(r) > 0.01]
+    return {"consistent": bool(len(ch) and np.median(ch) < 0.0), "windows_better": int(np.sum(ch < 0)),
+            "windows_worse": int(np.sum(ch > 0)), "windows": int(len(r))}
+
+
 def _scored(fr: dict) -> dict:
     """The validation residuals the score uses: ``resid_score`` where the problem gives one (a robust
     transform of heavy-tailed outputs), else the raw ``resid_val``; outputs without samples left out."""

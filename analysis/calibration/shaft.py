@@ -35,7 +35,7 @@ import numba as nb
 import numpy as np
 
 from benchctl.sim import model as _m
-from benchctl.sim.friction import karnopp_step
+from benchctl.sim.friction import coupling_play, karnopp_step
 
 NV = _m.NV
 P_N_POLY, P_RT, P_FX_LEAK = _m.P_N_POLY, _m.P_RT, _m.P_FX_LEAK
@@ -178,15 +178,7 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out):
                     omega = wn
                     phi += dt * wn
                     _chambers_step(phi, Pr, G, V, dV, port, Vn, dVn, portn, ps, pp, dt)
-                if gap > 0.0:
-                    lo = phi - 0.5 * gap
-                    hi = phi + 0.5 * gap
-                    if wheel < lo:
-                        wheel = lo
-                    elif wheel > hi:
-                        wheel = hi
-                else:
-                    wheel = phi
+                wheel = coupling_play(wheel, phi, gap)
                 out[r, j + 1] = wheel
 
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from benchctl.plan import BenchSetup
 from benchctl.sim import effects as fx
-from benchctl.sim.friction import DiscBrakeParams, MechanicsParams, karnopp_step
+from benchctl.sim.friction import DiscBrakeParams, MechanicsParams, coupling_play, karnopp_step
 from benchctl.sim.gas import KAPPA, MU_AIR, N_POLY, P_ATM, R_AIR, T0
 from benchctl.sim.geometry import VaneMotorGeometry, cumulative_volume, vane_area_moment
 from benchctl.sim.sensors import SensorParams
@@ -629,16 +629,7 @@ def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, V, dV, port, Vn, dVn,
     for _ in range(nsub):
         _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch)
     # encoder wheel behind the coupling play (backlash effect)
-    gap = P[P_FX_BACKLASH]
-    if gap > 0.0:
-        lo = X[S_PHI] - 0.5 * gap
-        hi = X[S_PHI] + 0.5 * gap
-        if X[S_PHIW] < lo:
-            X[S_PHIW] = lo
-        elif X[S_PHIW] > hi:
-            X[S_PHIW] = hi
-    else:
-        X[S_PHIW] = X[S_PHI]
+    X[S_PHIW] = coupling_play(X[S_PHIW], X[S_PHI], P[P_FX_BACKLASH])
     out[O_PHI] = X[S_PHI]
     out[O_OMEGA] = X[S_OMEGA]
     out[O_PA] = X[S_ND_P + 0]
