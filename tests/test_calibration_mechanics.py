@@ -46,3 +46,24 @@ def test_two_effects_at_once():
 
 # The near-noise-floor cases (torque offsets of 0.05, 0.025 and 0.01 mN m) run in
 # benchmarks/calibration_detection.py (CPU); their outcome is the detection table of docs/calibration.md.
+
+
+def test_running_median_keeps_drive_steps_and_cuts_load_cell_noise():
+    from analysis.calibration.mechanics import denoise_torque
+
+    rng = np.random.default_rng(1)
+    clean = np.r_[np.zeros(100), np.linspace(0, 0.02, 300), np.full(50, 0.02), np.zeros(100), np.full(20, -0.015), np.zeros(100)]
+    noisy = clean + rng.normal(0, 1e-4, len(clean))
+    out = denoise_torque(noisy)
+    assert np.std(out - clean) < 0.5 * np.std(noisy - clean)
+    # the 20 ms pulse keeps its level and its edges (to a sample)
+    assert np.abs(out[560:570] + 0.015).max() < 3e-4
+    assert np.abs(denoise_torque(clean) - clean).max() < 1e-12
+
+
+def test_offset_and_ripple_together_at_another_seed():
+    # seed 5: neither effect alone is significant (each leaves the other's error, which J and f absorb);
+    # found as a pair, and nothing spurious after it
+    r = _cal({"torque_offset": {}, "torque_ripple": {}}, seed=5)
+    assert set(r["added"]) == {"torque_offset", "torque_ripple"}
+    assert r["final"]["effects"]["torque_offset"]["torque_Nm"]["value"] == pytest.approx(2e-3, rel=0.2)

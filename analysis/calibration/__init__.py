@@ -78,7 +78,8 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
              "validation_error": err_summary(c["fit"]), "score": c["score"],
              "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
              "significant": c["significant"],
-             **{k: c[k] for k in CONSISTENCY_KEYS if k in c}} for c in rd["candidates"]]})
+             **{k: c[k] for k in CONSISTENCY_KEYS if k in c}} for c in rd["candidates"]],
+            **({"excluded": rd["excluded"]} if rd.get("excluded") else {})})
     diag = []
     if rounds_out:
         diag = [{"effect": c["effect"], "params": c["params"].get(c["effect"], {}), "validation_error": c["validation_error"],

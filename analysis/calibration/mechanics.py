@@ -409,7 +409,11 @@ def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple
             d = (out[1] - out[0]) / 1e-2
             cols = free_pos[widx]; ok = np.nonzero(cols >= 0)[0]
             return sparse.csr_matrix((d[ok], (ok, cols[ok])), shape=(len(d), len(free)))
-        res = least_squares(fun, om[free], jac=jac, max_nfev=20, method="trf", tr_solver="lsmr")
+        if len(free) < 2:  # trf's lsmr path takes a 2-D subspace: it fails on one variable
+            res = least_squares(fun, om[free], jac=lambda x: jac(x).toarray(), max_nfev=20, method="trf",
+                                tr_solver="exact")
+        else:
+            res = least_squares(fun, om[free], jac=jac, max_nfev=20, method="trf", tr_solver="lsmr")
         om[free] = res.x
     pred = _predict(md, P, win, om[None])[0]
     return pred - (md.phi + 0.5 * md.q), pred
@@ -422,18 +426,55 @@ FORMULATION = ("multiple shooting: windows of at least {w} ms, cut where the sha
                "estimation on the first {e:.0%} of the record, validation on the rest")
 
 
+TORQUE_MEDIAN_SAMPLES = 11
+"""Running-median length [samples of 1 ms] applied to the recorded drive torque before it drives the
+model. The load cell's noise enters a stick–slip model as an errors-in-variables bias: fed the raw
+torque, the model shaft breaks away at the first noise peak on a ramp, which the fit answers with a
+higher static level, and later rounds with a spurious ~0.1 mN m Coulomb or Stribeck excess. A running
+median keeps what the drive does (steps, ramps, pulses of 6 ms and longer pass unchanged) and takes
+white noise down to ≈ 0.38 σ (1.2533/√11). Scanned on synthetic records (seeds 3-6, five effects,
+clean data, offset + ripple, a 0.05 mN m offset: 32 cases): without it 18 right, with 7 samples 24,
+with 11 samples 26 (with `scipy.signal.medfilt`). A drive pulse shorter than 6 ms would be cut: lower this for
+such records."""
+
+
+def denoise_torque(T: np.ndarray, n: int = TORQUE_MEDIAN_SAMPLES) -> np.ndarray:
+    """The recorded drive torque through a running median of ``n`` samples (odd; ``n`` ≤ 1: unchanged),
+    ends padded with the end values so that a record's first and last samples keep their level.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> T = np.r_[np.zeros(20), np.full(8, 0.01), np.zeros(20)]   # an 8 ms pulse survives
+    >>> bool(np.allclose(denoise_torque(T), T))
+    True
+    """
+    from scipy.ndimage import median_filter
+
+    if n <= 1 or len(T) < n:
+        return T
+    return median_filter(T, size=n | 1, mode="nearest")
+
+
 class MechanicsProblem:
     """Mechanics-only calibration problem: (3.15) + mechanical effects on drive-torque data."""
 
     kind = "mechanics"
     outputs = ("phi",)
+    refit_base = True
+    """Every round first refits the current model from its own starting points (the current fit and the
+    thesis' J, c, f): a candidate's fit starts from both, so without this a 0.02 mN m Coulomb excess or a
+    0.1° play scored ΔBIC −21 / −16 only because its J, c, f had left the current model's local optimum."""
+    pair_search = True
+    """Fits are cheap here (seconds): a round without a significant single effect tries pairs
+    (:func:`.rounds._best_pair`)."""
 
     def __init__(self, prep, window_ms: int = 250, est_fraction: float = 2 / 3):
         segs, T, phi, t = [], [], [], []
         n0 = 0
         for g in prep.trials:
             n = len(g)
-            T.append(g["torque_drive"].to_numpy(float)); phi.append(g["phi"].to_numpy(float))
+            T.append(denoise_torque(g["torque_drive"].to_numpy(float))); phi.append(g["phi"].to_numpy(float))
             t.append(g["t"].to_numpy(float))
             segs.append((n0, n0 + n)); n0 += n
         T = np.concatenate(T); phi = np.concatenate(phi)
@@ -469,6 +510,14 @@ class MechanicsProblem:
             theta0 = np.concatenate([start["theta"][:3 + sum(len(MECH_EFFECTS[e]) for e in start["effects"])],
                                      [g for e in effects[len(start["effects"]):] for g in effect_guess(e)]])
         f = fit(self.md, tuple(effects), theta0)
+        if theta0 is not None:
+            # also from the thesis' J, c, f: an effect the current model lacks may have pulled its J and f
+            # into a local optimum the candidate's fit cannot leave from there (offset + ripple, seed 5:
+            # J at half its value, f 2.5x, and neither candidate significant from that start)
+            t1 = theta0.copy(); t1[:3] = nominal_values()
+            g = fit(self.md, tuple(effects), t1)
+            if g.cost < f.cost:
+                f = g
         if "stribeck_friction" in effects[len(start["effects"]) if start else 0:]:
             # the Stribeck speed makes the cost multi-modal: try a slow and a fast start as well
             j = 3 + sum(len(MECH_EFFECTS[e]) for e in effects[:effects.index("stribeck_friction")])

@@ -114,8 +114,13 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
             current = _refit(problem, tuple(added), current)
             s_cur = sc.score(current)
         rows = []
+        excluded = {}
         for e in cands:
             if e in added:
+                continue
+            other = _alternative_in(e, added)
+            if other:
+                excluded[e] = f"an alternative shape of the same term as {other}, already in the model"
                 continue
             log(f"round {r + 1}: candidate {e}")
             fr = problem.fit(tuple(added + [e]), start=current)
@@ -139,7 +144,17 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         rows = _prefer_nested(rows, sc)
         best = rows[0]
         sig = best["significant"]
-        rounds.append({"round": r + 1, "base": list(added), "candidates": rows, "added": best["effect"] if sig else None})
+        pair = None
+        if not sig and getattr(problem, "pair_search", False):
+            pair = _best_pair(problem, rows, added, current, s_cur, sc, log)
+        rounds.append({"round": r + 1, "base": list(added), "candidates": rows,
+                       "added": best["effect"] if sig else (" + ".join(pair["effects"]) if pair else None),
+                       "excluded": excluded, **({"pair": pair} if pair else {})})
+        if pair:
+            added.extend(pair["effects"])
+            current = pair["fit"]
+            s_cur = pair["score"]
+            continue
         if not sig:
             break
         added.append(best["effect"])
@@ -151,6 +166,36 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
             "skipped": skipped, "nominal_score": sc.score(nominal)}
 
 
+PAIR_FROM = 3
+"""A round without a significant single candidate tries the pairs of its ``PAIR_FROM`` best-scored ones."""
+
+
+def _best_pair(problem, rows: list[dict], added: list[str], current: dict, s_cur: float, sc, log) -> dict | None:
+    """Two effects that only together are significant (forward selection's blind spot: each alone leaves
+    the other's error, which a fit of the current parameters partly absorbs, and neither passes).
+    For a problem with ``pair_search``: the pairs of the ``PAIR_FROM`` best single candidates, fitted
+    together, held to the same tests as a single candidate (BIC with both effects' parameters, error
+    drop, most windows); the best significant pair, better-scored single first, or None."""
+    top = [x["effect"] for x in sorted(rows, key=lambda x: x["score"])[:PAIR_FROM]]
+    best = None
+    for i, a in enumerate(top):
+        for b in top[i + 1:]:
+            if _alternative_in(b, [a]):
+                continue
+            log(f"pair {a} + {b}")
+            fr = problem.fit(tuple(added + [a, b]), start=current)
+            s = sc.score(fr)
+            row = {"effects": [a, b], "fit": fr, "score": s, "delta_score": s - s_cur,
+                   "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr) / sc.combined_rms(current))}
+            if hasattr(problem, "consistent"):
+                row.update(problem.consistent(fr, current, a, sc.scale))
+            row["significant"] = bool(row["delta_score"] < -DELTA_MIN and row["improvement_pct"] >= MIN_IMPROVEMENT_PCT
+                                      and row.get("consistent", True))
+            if row["significant"] and (best is None or s < best["score"]):
+                best = row
+    return best
+
+
 def _refit(problem, effects: tuple, fit: dict) -> dict:
     """For a problem with ``refit_base``: the fit of the same model restarted from ``fit`` and from the
     problem's other starting points, kept if its estimation cost is lower (never the validation part)."""
@@ -160,6 +205,25 @@ def _refit(problem, effects: tuple, fit: dict) -> dict:
     return alt if alt["cost_est"] < fit["cost_est"] else fit
 
 
+#: Candidates that are alternative shapes of one physical term: once one of a group is in the model the
+#: others are not tried on top of it. Coulomb and Stribeck friction both describe the break-away excess
+#: of the motor's one dry-friction law (thesis §3.2.1: a static level above the sliding level; Stribeck
+#: adds its decay with speed); stacking them fits a friction curve of two steps, which on
+#: mechanics-only data happened in 3 of 32 scanned cases (seeds 3-6: the second shape added after
+#: the first, an excess the data do not contain). Which shape fits better is decided within a round
+#: (:data:`NESTED`).
+ALTERNATIVES = [("coulomb_friction", "stribeck_friction")]
+
+
+def _alternative_in(effect: str, added: list[str]) -> str | None:
+    for group in ALTERNATIVES:
+        if effect in group:
+            for a in added:
+                if a in group and a != effect:
+                    return a
+    return None
+
+
 #: (general, special case, test on the general fit that says the data cannot tell them apart)
 NESTED = [("stribeck_friction", "coulomb_friction",
            lambda p: (p.get("stribeck_speed_rad_s") or {}).get("value", 1e9) < 1.0)]
@@ -167,15 +231,18 @@ NESTED = [("stribeck_friction", "coulomb_friction",
 
 def _prefer_nested(rows: list[dict], sc) -> list[dict]:
     """Coulomb friction is Stribeck friction with v_s → 0. When the best Stribeck fit has v_s below
-    1 rad/s (a jump, at the speed resolution of the encoder) and the Coulomb candidate scores within
-    one parameter's penalty of it, the simpler Coulomb model is ranked first (if it is as significant)."""
+    1 rad/s (a jump, at the speed resolution of the encoder) the simpler Coulomb model is ranked first
+    if it is significant too, or else if it scores within one parameter's penalty of it. (A significant
+    Coulomb fit loses to such a Stribeck fit by more than the penalty when the decay below 1 rad/s
+    smooths break-away against what is left of the load cell's noise: seed 3, Coulomb data, a Stribeck
+    fit with v_s = 0.12 rad/s scored 27 lower.)"""
     names = [r["effect"] for r in rows]
     for big, small, same in NESTED:
         if names and names[0] == big and small in names:
             b = rows[0]; s = rows[names.index(small)]
             pen = math.log(sum(sc.n_eff(o, len(e)) for o, e in _scored(b["fit"]).items()))
-            if (same(b["fit"]["effect_params"].get(big, {})) and s["score"] - b["score"] < 2 * pen
-                    and s["significant"] == b["significant"]):
+            if (same(b["fit"]["effect_params"].get(big, {})) and s["significant"] == b["significant"]
+                    and (s["significant"] or s["score"] - b["score"] < 2 * pen)):
                 rows.remove(s)
                 rows.insert(0, s)
     return rows

@@ -1,0 +1,81 @@
+"""The round loop's selection rules, on a problem whose residuals are made to order: alternative
+shapes of one friction term are not stacked, and two effects that only together explain the data
+are found as a pair."""
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.calibration import rounds
+
+RNG = np.random.default_rng(0)
+NOISE = RNG.normal(0.0, 1.0, 2000)
+"""Validation noise shared by every model (the part no effect explains)."""
+
+
+class MadeToOrder:
+    """``error(effects)`` sets the validation residual: the noise plus whatever structure the model's
+    effects leave unexplained. Candidates: the three below."""
+
+    kind = "test"
+    outputs = ("phi",)
+
+    def __init__(self, error, pair_search=False):
+        self.error = error
+        self.pair_search = pair_search
+        self.fitted = []
+
+    def candidates(self):
+        return ["coulomb_friction", "stribeck_friction", "torque_offset", "torque_ripple"]
+
+    def not_applicable(self):
+        return {}
+
+    def fit(self, effects, start=None):
+        effects = tuple(effects)
+        self.fitted.append(effects)
+        e = NOISE + self.error(set(effects))
+        k = 3 + 2 * len(effects)
+        return {"effects": effects, "params": {}, "effect_params": {x: {} for x in effects}, "n_params": k,
+                "cost_est": float(e @ e), "resid_val": {"phi": e}, "y_val": {"phi": 10 * NOISE}}
+
+
+STRUCTURE = 3.0 * np.sin(np.arange(2000) / 40.0)
+
+
+def test_friction_shapes_are_alternatives_not_stacked():
+    # Coulomb explains most of the excess, Stribeck on top would explain the rest: one friction law, one shape
+    def error(eff):
+        if "coulomb_friction" in eff and "stribeck_friction" in eff:
+            return 0.0 * STRUCTURE
+        if "coulomb_friction" in eff:
+            return 0.5 * STRUCTURE
+        if "stribeck_friction" in eff:
+            return 0.6 * STRUCTURE
+        return STRUCTURE
+    p = MadeToOrder(error)
+    res = rounds.run_rounds(p)
+    assert res["added"] == ["coulomb_friction"]
+    assert ("coulomb_friction", "stribeck_friction") not in p.fitted
+    assert "stribeck_friction" in res["rounds"][1]["excluded"]
+
+
+def test_two_effects_that_only_together_explain_the_data_are_added_as_a_pair():
+    def error(eff):
+        if {"torque_offset", "torque_ripple"} <= eff:
+            return 0.0 * STRUCTURE
+        return (0.9 if eff & {"torque_offset", "torque_ripple"} else 1.0) * STRUCTURE  # each alone: a little
+    res = rounds.run_rounds(MadeToOrder(error, pair_search=True))
+    assert not any(c["significant"] for c in res["rounds"][0]["candidates"])
+    assert set(res["added"]) == {"torque_offset", "torque_ripple"}
+    assert res["rounds"][0]["pair"]["delta_score"] < -rounds.DELTA_MIN
+
+
+def test_without_pair_search_forward_selection_misses_such_a_pair():
+    def error(eff):
+        return 0.0 * STRUCTURE if {"torque_offset", "torque_ripple"} <= eff else STRUCTURE
+    assert rounds.run_rounds(MadeToOrder(error))["added"] == []
+
+
+def test_pair_search_adds_nothing_when_nothing_is_missing():
+    res = rounds.run_rounds(MadeToOrder(lambda eff: 0.0 * STRUCTURE, pair_search=True))
+    assert res["added"] == []
