@@ -14,7 +14,7 @@ NOISE = RNG.normal(0.0, 1.0, 2000)
 
 class MadeToOrder:
     """``error(effects)`` sets the validation residual: the noise plus whatever structure the model's
-    effects leave unexplained. Candidates: the three below."""
+    effects leave unexplained. Candidates: the four of ``candidates``."""
 
     kind = "test"
     outputs = ("phi",)

@@ -434,7 +434,7 @@ higher static level, and later rounds with a spurious ~0.1 mN m Coulomb or Strib
 median keeps what the drive does (steps, ramps, pulses of 6 ms and longer pass unchanged) and takes
 white noise down to ≈ 0.38 σ (1.2533/√11). Scanned on synthetic records (seeds 3-6, five effects,
 clean data, offset + ripple, a 0.05 mN m offset: 32 cases): without it 18 right, with 7 samples 24,
-with 11 samples 26 (with `scipy.signal.medfilt`). A drive pulse shorter than 6 ms would be cut: lower this for
+with 11 samples 25 (with `scipy.signal.medfilt`). A drive pulse shorter than 6 ms would be cut: lower this for
 such records."""
 
 

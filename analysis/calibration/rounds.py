@@ -124,20 +124,12 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
                 continue
             log(f"round {r + 1}: candidate {e}")
             fr = problem.fit(tuple(added + [e]), start=current)
-            s = sc.score(fr)
             outs = problem.outputs_for(e) if hasattr(problem, "outputs_for") else None
             base = problem.baseline(e, fr, current) if hasattr(problem, "baseline") else current
             s_base = s_cur if base is current else sc.score(base)
-            row = {"effect": e, "fit": fr, "score": s, "delta_score": s - s_base,
-                   "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr, outs) / sc.combined_rms(base, outs))}
-            if hasattr(problem, "consistent"):
-                row.update(problem.consistent(fr, base, e, sc.scale))
-            rows.append(row)
+            rows.append({"effect": e, **_judge(problem, sc, fr, base, s_base, e, outs)})
         if not rows:
             break
-        for x in rows:
-            x["significant"] = bool(x["delta_score"] < -DELTA_MIN and x["improvement_pct"] >= MIN_IMPROVEMENT_PCT
-                                    and x.get("consistent", True))
         # the significant candidates first, each group by score: a candidate that fails a test (a tiny
         # score gain without an error drop, say) must not hide a significant one behind it
         rows.sort(key=lambda x: (not x["significant"], x["score"]))
@@ -184,16 +176,23 @@ def _best_pair(problem, rows: list[dict], added: list[str], current: dict, s_cur
                 continue
             log(f"pair {a} + {b}")
             fr = problem.fit(tuple(added + [a, b]), start=current)
-            s = sc.score(fr)
-            row = {"effects": [a, b], "fit": fr, "score": s, "delta_score": s - s_cur,
-                   "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr) / sc.combined_rms(current))}
-            if hasattr(problem, "consistent"):
-                row.update(problem.consistent(fr, current, a, sc.scale))
-            row["significant"] = bool(row["delta_score"] < -DELTA_MIN and row["improvement_pct"] >= MIN_IMPROVEMENT_PCT
-                                      and row.get("consistent", True))
-            if row["significant"] and (best is None or s < best["score"]):
+            row = {"effects": [a, b], **_judge(problem, sc, fr, current, s_cur, a)}
+            if row["significant"] and (best is None or row["score"] < best["score"]):
                 best = row
     return best
+
+
+def _judge(problem, sc, fr: dict, base: dict, s_base: float, effect: str, outputs=None) -> dict:
+    """A candidate fit against what it is compared with: score, ΔBIC, error drop (on ``outputs``, or all),
+    the problem's per-window test, and whether all of them pass (``significant``)."""
+    s = sc.score(fr)
+    row = {"fit": fr, "score": s, "delta_score": s - s_base,
+           "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr, outputs) / sc.combined_rms(base, outputs))}
+    if hasattr(problem, "consistent"):
+        row.update(problem.consistent(fr, base, effect, sc.scale))
+    row["significant"] = bool(row["delta_score"] < -DELTA_MIN and row["improvement_pct"] >= MIN_IMPROVEMENT_PCT
+                              and row.get("consistent", True))
+    return row
 
 
 def _refit(problem, effects: tuple, fit: dict) -> dict:
