@@ -22,7 +22,9 @@ def _rms(r, part):
 def test_effect_is_named_first_and_error_drops(effect):
     r = _cal({effect: {}})
     assert r["diagnosis"][0]["effect"] == effect
-    assert r["added"][0] == effect
+    # and nothing after it: a later round's chance gain on the validation part is refused when the
+    # estimation part disagrees (Coulomb at seed 3 got a 0.2° play added before that test)
+    assert r["added"] == [effect]
     assert _rms(r, "final") < 0.7 * _rms(r, "nominal")
     assert r["improvement_pct"] > 30
 
@@ -39,7 +41,7 @@ def test_clean_data_adds_nothing():
 
 def test_two_effects_at_once():
     r = _cal({"torque_offset": {}, "torque_ripple": {}})
-    assert set(r["added"][:2]) == {"torque_offset", "torque_ripple"}
+    assert set(r["added"]) == {"torque_offset", "torque_ripple"}
     off = r["final"]["effects"]["torque_offset"]["torque_Nm"]["value"]
     assert off == pytest.approx(2e-3, rel=0.15)
 
@@ -67,3 +69,12 @@ def test_offset_and_ripple_together_at_another_seed():
     r = _cal({"torque_offset": {}, "torque_ripple": {}}, seed=5)
     assert set(r["added"]) == {"torque_offset", "torque_ripple"}
     assert r["final"]["effects"]["torque_offset"]["torque_Nm"]["value"] == pytest.approx(2e-3, rel=0.2)
+
+
+def test_stribeck_data_get_stribeck_not_the_coulomb_jump():
+    # seed 6: the Stribeck fit (ΔBIC -199) improved only half the validation windows against the nominal
+    # model, and the Coulomb fit (ΔBIC -41) was added; judged against the Coulomb fit it passes every test
+    r = _cal({"stribeck_friction": {}}, seed=6)
+    assert r["added"] == ["stribeck_friction"]
+    vs = r["final"]["effects"]["stribeck_friction"]["stribeck_speed_rad_s"]["value"]
+    assert 2.0 < vs < 12.0

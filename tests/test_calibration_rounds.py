@@ -79,3 +79,47 @@ def test_without_pair_search_forward_selection_misses_such_a_pair():
 def test_pair_search_adds_nothing_when_nothing_is_missing():
     res = rounds.run_rounds(MadeToOrder(lambda eff: 0.0 * STRUCTURE, pair_search=True))
     assert res["added"] == []
+
+
+def test_a_pair_is_found_even_when_one_of_its_effects_alone_ranks_last():
+    # a large offset left unexplained makes a ripple fit alone worse than nothing (seed 7, offset + ripple):
+    # the best single candidate is paired with every other one, not only with the next best two
+    def error(eff):
+        if {"torque_offset", "torque_ripple"} <= eff:
+            return 0.0 * STRUCTURE
+        if "torque_offset" in eff:
+            return 0.9 * STRUCTURE
+        if "torque_ripple" in eff:
+            return 1.05 * STRUCTURE
+        return (0.95 if eff else 1.0) * STRUCTURE
+    p = MadeToOrder(error, pair_search=True)
+    res = rounds.run_rounds(p)
+    ranked = [c["effect"] for c in sorted(res["rounds"][0]["candidates"], key=lambda c: c["score"])]
+    assert ranked[-1] == "torque_ripple"
+    assert set(res["added"]) == {"torque_offset", "torque_ripple"}
+
+
+class FailsAgainstNominal(MadeToOrder):
+    """A per-window test that the Stribeck fit fails against the nominal model and passes against any
+    other base (the stick–slip luck of a few windows, seed 6)."""
+
+    def consistent(self, fr, base, effect, scale):
+        return {"consistent": not (effect == "stribeck_friction" and base["effects"] == ())}
+
+
+def test_stribeck_is_added_instead_of_coulomb_when_it_is_significant_against_the_coulomb_fit():
+    def error(eff):
+        return {"stribeck_friction": 0.1, "coulomb_friction": 0.6}.get(next(iter(eff), ""), 1.0) * STRUCTURE
+    res = rounds.run_rounds(FailsAgainstNominal(error))
+    assert res["added"] == ["stribeck_friction"]
+    row = res["rounds"][0]["candidates"][0]
+    assert row["over"]["effect"] == "coulomb_friction" and row["over"]["significant"]
+
+
+def test_coulomb_stays_when_stribeck_does_not_beat_it_by_the_tests():
+    # Stribeck a little better than Coulomb (less than its extra parameter's worth): Coulomb is kept
+    def error(eff):
+        return {"stribeck_friction": 0.499, "coulomb_friction": 0.5}.get(next(iter(eff), ""), 1.0) * STRUCTURE
+    res = rounds.run_rounds(FailsAgainstNominal(error))
+    assert res["added"] == ["coulomb_friction"]
+    assert not res["rounds"][0]["candidates"][1]["significant"]

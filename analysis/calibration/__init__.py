@@ -27,7 +27,8 @@ from analysis.calibration.data import CalibrationDataError, prepare
 __all__ = ["calibrate", "CalibrationDataError", "known_effects"]
 
 #: per-candidate checks besides the score a problem may report (:meth:`.full_bench.FullBenchProblem.consistent`)
-CONSISTENCY_KEYS = ("windows_better", "windows_worse", "windows", "size", "resolution", "size_unit")
+CONSISTENCY_KEYS = ("windows_better", "windows_worse", "windows", "size", "resolution", "size_unit", "est_cost_ratio",
+                    "delta_score_est", "over")
 
 
 def known_effects() -> list[str]:

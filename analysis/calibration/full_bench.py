@@ -167,6 +167,13 @@ class FullBenchProblem:
             return tw if tw["cost_shaft"] < current.get("cost_shaft", math.inf) else current
         return tw if tw["cost_est"] < current["cost_est"] else current
 
+    def estimation_cost(self, fr: dict, effect: str) -> float:
+        """The estimation cost that judges ``effect``: the shaft windows' for a mechanical one (its shooting
+        part is the current model's), the whole model's for a pneumatic one."""
+        if effect in MECH and self.split:
+            return float(fr.get("cost_shaft", math.nan))
+        return float(fr.get("cost_est", math.nan))
+
     def window_costs(self, fr: dict, effect: str, scale: dict) -> np.ndarray:
         """Validation cost per window of the outputs that judge ``effect`` (each output normalised by
         ``scale``, the nominal model's RMS): shaft windows for a mechanical effect, shooting windows

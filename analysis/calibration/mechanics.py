@@ -419,6 +419,32 @@ def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple
     return pred - (md.phi + 0.5 * md.q), pred
 
 
+def estimation_bic(fr: dict, base: dict) -> float:
+    """ΔBIC of fit ``fr`` against ``base`` on the estimation part (in-sample; Schwarz 1978):
+    ``N_eff ln(SSE_fr / SSE_base) + (k_fr − k_base) ln N_eff`` with ``N_eff`` = the estimation sample
+    count over the integrated correlation time of ``base``'s estimation residual
+    (:func:`.residuals.correlation_time`, as :class:`.rounds.Scorer` does for the validation part).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> e = np.sin(np.arange(4000) / 7.0) * 1e-3            # a smooth residual: few independent samples
+    >>> base = {"resid_est_full": {"phi": e}, "n_params": 3}
+    >>> better = {"resid_est_full": {"phi": 0.5 * e}, "n_params": 4}
+    >>> estimation_bic(better, base) < -10
+    True
+    """
+    from analysis.calibration.residuals import correlation_time
+
+    eb = base["resid_est_full"]["phi"]
+    ef = fr["resid_est_full"]["phi"]
+    eb = eb[np.isfinite(eb)]
+    ef = ef[np.isfinite(ef)]
+    n_eff = max(10.0, len(eb) / correlation_time(eb))
+    ratio = max(float(ef @ ef), 1e-300) / max(float(eb @ eb), 1e-300)
+    return float(n_eff * math.log(ratio) + (fr["n_params"] - base["n_params"]) * math.log(n_eff))
+
+
 # ------------------------------------------------------------------ adapter for the round loop
 FORMULATION = ("multiple shooting: windows of at least {w} ms, cut where the shaft is at rest, re-initialised "
                "from the measured angle; a window that starts at rest starts stuck (true-stick Karnopp model, so stick phases are predicted as stick), "
@@ -548,16 +574,28 @@ class MechanicsProblem:
                 "resid_est_full": {"phi": f.resid_est}, "resid_val_full": {"phi": f.resid_val}}
 
     def consistent(self, fr: dict, current: dict, effect: str, scale: dict) -> dict:
-        """Per-window test of :func:`.rounds.window_verdict` on the angle-error sum of squares of each
-        validation window (a missing effect shows in every window that exercises it). It does not stop
-        the ~0.1 mN m friction excess a later round adds after large effects: that improves most windows
-        (docs/calibration.md)."""
-        from analysis.calibration.rounds import window_verdict
+        """Two tests besides the validation score, both required:
+
+        * **Most windows** (:func:`.rounds.window_verdict` on the angle-error sum of squares of each
+          validation window): a missing effect shows in every window that exercises it.
+        * **The estimation part agrees** (:func:`estimation_bic`): the candidate must also be significant
+          in-sample, by the same BIC criterion (ΔBIC < −``rounds.DELTA_MIN``) on the estimation windows
+          it was fitted to, with N_eff from the correlation time of the compared model's estimation
+          residual. A real effect improves the fit of the data it was fitted to; a chance gain on the
+          validation part from a refit whose stick–slip timing happens to suit it does not. Scanned on
+          seeds 3–7 (docs/calibration.md): every effect added after the right one had an estimation
+          cost ratio of 0.64–1.16 (six of seven above 0.92: ΔBIC_est > −5), every effect in the data
+          0.0001–0.71.
+        """
+        from analysis.calibration.rounds import DELTA_MIN, window_verdict
 
         def costs(f):
             e = f["resid_val_full"]["phi"]
             return np.array([np.nansum(e[a + 1:a + L + 1] ** 2) for a, L in zip(self.md.val.start, self.md.val.length)])
-        return window_verdict(costs(fr), costs(current))
+        out = window_verdict(costs(fr), costs(current))
+        d = estimation_bic(fr, current)
+        out.update({"delta_score_est": d, "consistent": out["consistent"] and d < -DELTA_MIN})
+        return out
 
     def regressors(self, fitres) -> dict:
         """Signals on the validation samples for the diagnosis (speed from the model prediction)."""

@@ -133,7 +133,7 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         # the significant candidates first, each group by score: a candidate that fails a test (a tiny
         # score gain without an error drop, say) must not hide a significant one behind it
         rows.sort(key=lambda x: (not x["significant"], x["score"]))
-        rows = _prefer_nested(rows, sc)
+        rows = _prefer_nested(rows, sc, problem)
         best = rows[0]
         sig = best["significant"]
         pair = None
@@ -165,20 +165,24 @@ PAIR_FROM = 3
 def _best_pair(problem, rows: list[dict], added: list[str], current: dict, s_cur: float, sc, log) -> dict | None:
     """Two effects that only together are significant (forward selection's blind spot: each alone leaves
     the other's error, which a fit of the current parameters partly absorbs, and neither passes).
-    For a problem with ``pair_search``: the pairs of the ``PAIR_FROM`` best single candidates, fitted
-    together, held to the same tests as a single candidate (BIC with both effects' parameters, error
+    For a problem with ``pair_search``: the pairs of the ``PAIR_FROM`` best single candidates and the
+    best one with each of the others, fitted together, held to the same tests as a single candidate (BIC with both effects' parameters, error
     drop, most windows); the best significant pair, better-scored single first, or None."""
-    top = [x["effect"] for x in sorted(rows, key=lambda x: x["score"])[:PAIR_FROM]]
+    ranked = [x["effect"] for x in sorted(rows, key=lambda x: x["score"])]
+    top = ranked[:PAIR_FROM]
+    pairs = [(a, b) for i, a in enumerate(top) for b in top[i + 1:]]
+    # the best-scored single with every other one: a large effect the current model lacks can leave a
+    # second one scoring badly alone (offset + ripple, seed 7: the ripple alone ranked fifth)
+    pairs += [(ranked[0], b) for b in ranked[PAIR_FROM:]]
     best = None
-    for i, a in enumerate(top):
-        for b in top[i + 1:]:
-            if _alternative_in(b, [a]):
-                continue
-            log(f"pair {a} + {b}")
-            fr = problem.fit(tuple(added + [a, b]), start=current)
-            row = {"effects": [a, b], **_judge(problem, sc, fr, current, s_cur, a)}
-            if row["significant"] and (best is None or row["score"] < best["score"]):
-                best = row
+    for a, b in pairs:
+        if _alternative_in(b, [a]):
+            continue
+        log(f"pair {a} + {b}")
+        fr = problem.fit(tuple(added + [a, b]), start=current)
+        row = {"effects": [a, b], **_judge(problem, sc, fr, current, s_cur, a)}
+        if row["significant"] and (best is None or row["score"] < best["score"]):
+            best = row
     return best
 
 
@@ -188,6 +192,10 @@ def _judge(problem, sc, fr: dict, base: dict, s_base: float, effect: str, output
     s = sc.score(fr)
     row = {"fit": fr, "score": s, "delta_score": s - s_base,
            "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr, outputs) / sc.combined_rms(base, outputs))}
+    cost = getattr(problem, "estimation_cost", None) or (lambda f, e: f.get("cost_est", math.nan))
+    c_fr, c_base = cost(fr, effect), cost(base, effect)
+    if c_base > 0 and math.isfinite(c_base):
+        row["est_cost_ratio"] = float(c_fr / c_base)  # the fit of the data it was fitted to, candidate / base
     if hasattr(problem, "consistent"):
         row.update(problem.consistent(fr, base, effect, sc.scale))
     row["significant"] = bool(row["delta_score"] < -DELTA_MIN and row["improvement_pct"] >= MIN_IMPROVEMENT_PCT
@@ -228,13 +236,23 @@ NESTED = [("stribeck_friction", "coulomb_friction",
            lambda p: (p.get("stribeck_speed_rad_s") or {}).get("value", 1e9) < 1.0)]
 
 
-def _prefer_nested(rows: list[dict], sc) -> list[dict]:
-    """Coulomb friction is Stribeck friction with v_s → 0. When the best Stribeck fit has v_s below
-    1 rad/s (a jump, at the speed resolution of the encoder) the simpler Coulomb model is ranked first
-    if it is significant too, or else if it scores within one parameter's penalty of it. (A significant
-    Coulomb fit loses to such a Stribeck fit by more than the penalty when the decay below 1 rad/s
-    smooths break-away against what is left of the load cell's noise: seed 3, Coulomb data, a Stribeck
-    fit with v_s = 0.12 rad/s scored 27 lower.)"""
+def _prefer_nested(rows: list[dict], sc, problem=None) -> list[dict]:
+    """Choose between a general shape and its special case when the data may not tell them apart.
+
+    * Coulomb friction is Stribeck friction with v_s → 0. When the best Stribeck fit has v_s below
+      1 rad/s (a jump, at the speed resolution of the encoder) the simpler Coulomb model is ranked first
+      if it is significant too, or else if it scores within one parameter's penalty of it. (A significant
+      Coulomb fit loses to such a Stribeck fit by more than the penalty when the decay below 1 rad/s
+      smooths break-away against what is left of the load cell's noise: seed 3, Coulomb data, a Stribeck
+      fit with v_s = 0.12 rad/s scored 27 lower.)
+    * The other way round: when the special case (Coulomb) is first and significant and the general one
+      (Stribeck, v_s ≥ 1 rad/s) scores better but failed a test against the current model, the general
+      one is judged against the special one's fit as its base, by every test of :func:`_judge` (a nested
+      model test: the extra parameter must earn its penalty on the validation part and on the
+      estimation part, and improve most windows); if it passes, it is added instead (``over`` in its
+      row). Seed 6, Stribeck data: the Stribeck fit scored ΔBIC −199 against Coulomb's −41 but improved
+      only 9 of 18 validation windows, and Coulomb was added.
+    """
     names = [r["effect"] for r in rows]
     for big, small, same in NESTED:
         if names and names[0] == big and small in names:
@@ -244,4 +262,16 @@ def _prefer_nested(rows: list[dict], sc) -> list[dict]:
                     and (s["significant"] or s["score"] - b["score"] < 2 * pen)):
                 rows.remove(s)
                 rows.insert(0, s)
+        elif problem is not None and names and names[0] == small and big in names and rows[0]["significant"]:
+            s = rows[0]; b = rows[names.index(big)]
+            if b["significant"] or b["score"] >= s["score"] or same(b["fit"]["effect_params"].get(big, {})):
+                continue
+            outs = problem.outputs_for(big) if hasattr(problem, "outputs_for") else None
+            vs = _judge(problem, sc, b["fit"], s["fit"], s["score"], big, outs)
+            b["over"] = {"effect": small, **{k: v for k, v in vs.items() if k not in ("fit", "score")}}
+            if vs["significant"]:
+                b["significant"] = True
+                rows.remove(b)
+                rows.insert(0, b)
+        names = [r["effect"] for r in rows]
     return rows
