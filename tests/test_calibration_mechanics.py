@@ -2,6 +2,8 @@
 library is found first and lowers the validation error; clean data gets nothing added."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -68,6 +70,13 @@ def test_offset_and_ripple_together_at_another_seed():
     # found as a pair, and nothing spurious after it
     r = _cal({"torque_offset": {}, "torque_ripple": {}}, seed=5)
     assert set(r["added"]) == {"torque_offset", "torque_ripple"}
+    pair = r["rounds"][0]["pair"]  # the pair's own score is in the JSON, not only its name in "added"
+    assert set(pair["effects"]) == {"torque_offset", "torque_ripple"}
+    assert pair["delta_score"] < -10 and pair["significant"]
+    assert pair["delta_score_est"] < -10
+    from analysis.stats import json_safe
+
+    json.dumps(json_safe(r), allow_nan=False)  # as `benchctl calibrate --format json` writes it
     assert r["final"]["effects"]["torque_offset"]["torque_Nm"]["value"] == pytest.approx(2e-3, rel=0.2)
 
 

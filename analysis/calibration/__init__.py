@@ -80,7 +80,12 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
              "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
              "significant": c["significant"],
              **{k: c[k] for k in CONSISTENCY_KEYS if k in c}} for c in rd["candidates"]],
-            **({"excluded": rd["excluded"]} if rd.get("excluded") else {})})
+            **({"excluded": rd["excluded"]} if rd.get("excluded") else {}),
+            **({"pair": {"effects": rd["pair"]["effects"], "params": rd["pair"]["fit"]["effect_params"],
+                         "validation_error": err_summary(rd["pair"]["fit"]), "score": rd["pair"]["score"],
+                         "delta_score": rd["pair"]["delta_score"], "improvement_pct": rd["pair"]["improvement_pct"],
+                         "significant": rd["pair"]["significant"],
+                         **{k: rd["pair"][k] for k in CONSISTENCY_KEYS if k in rd["pair"]}}} if rd.get("pair") else {})})
     diag = []
     if rounds_out:
         diag = [{"effect": c["effect"], "params": c["params"].get(c["effect"], {}), "validation_error": c["validation_error"],
