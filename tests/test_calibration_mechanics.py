@@ -87,3 +87,15 @@ def test_stribeck_data_get_stribeck_not_the_coulomb_jump():
     assert r["added"] == ["stribeck_friction"]
     vs = r["final"]["effects"]["stribeck_friction"]["stribeck_speed_rad_s"]["value"]
     assert 2.0 < vs < 12.0
+
+
+def test_initial_speed_fit_on_one_free_window_does_not_hit_the_lsmr_subspace():
+    # a validation part with a single window that starts in motion has one free variable; scipy's trf
+    # with lsmr fails on it from this start (IndexError, seed 6), the exact solver does not
+    from scipy import sparse
+
+    from analysis.calibration.mechanics import sparse_least_squares
+
+    res = sparse_least_squares(lambda x: np.array([x[0] - 3.0, 0.5 * (x[0] - 3.0)]), np.array([0.0]),
+                               lambda x: sparse.csr_matrix([[1.0], [0.5]]), max_nfev=20)
+    assert res.x[0] == pytest.approx(3.0)

@@ -382,6 +382,26 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
     return MechFit(effects, th, se, [s.name for s in specs], om, resid_est, vres, vpred, p, float(r @ r))
 
 
+def sparse_least_squares(fun, x0: np.ndarray, jac, **kw):
+    """``scipy.optimize.least_squares`` (trf) with a sparse Jacobian ``jac(x)``: the lsmr trust-region
+    solver, or on a single variable the exact one on the dense Jacobian. (trf's lsmr path solves on a
+    2-D subspace; with one variable it can index a second column that does not exist — scipy 1.17,
+    IndexError, seen on a validation part with one window that starts in motion, seed 6.)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy import sparse
+    >>> fun = lambda x: np.array([x[0] - 3.0, 0.5 * (x[0] - 3.0)])
+    >>> jac = lambda x: sparse.csr_matrix([[1.0], [0.5]])
+    >>> round(float(sparse_least_squares(fun, np.array([0.0]), jac).x[0]), 6)
+    3.0
+    """
+    if len(x0) < 2:
+        return least_squares(fun, x0, jac=lambda x: jac(x).toarray(), method="trf", tr_solver="exact", **kw)
+    return least_squares(fun, x0, jac=jac, method="trf", tr_solver="lsmr", **kw)
+
+
 def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Validation residual with the model fixed; only the initial speeds of windows that start in
     motion are fitted (they are state, not model)."""
@@ -409,12 +429,7 @@ def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple
             d = (out[1] - out[0]) / 1e-2
             cols = free_pos[widx]; ok = np.nonzero(cols >= 0)[0]
             return sparse.csr_matrix((d[ok], (ok, cols[ok])), shape=(len(d), len(free)))
-        if len(free) < 2:  # trf's lsmr path takes a 2-D subspace: it fails on one variable
-            res = least_squares(fun, om[free], jac=lambda x: jac(x).toarray(), max_nfev=20, method="trf",
-                                tr_solver="exact")
-        else:
-            res = least_squares(fun, om[free], jac=jac, max_nfev=20, method="trf", tr_solver="lsmr")
-        om[free] = res.x
+        om[free] = sparse_least_squares(fun, om[free], jac, max_nfev=20).x
     pred = _predict(md, P, win, om[None])[0]
     return pred - (md.phi + 0.5 * md.q), pred
 
