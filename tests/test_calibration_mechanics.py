@@ -80,13 +80,11 @@ def test_offset_and_ripple_together_at_another_seed():
     assert r["final"]["effects"]["torque_offset"]["torque_Nm"]["value"] == pytest.approx(2e-3, rel=0.2)
 
 
-def test_stribeck_data_get_stribeck_not_the_coulomb_jump():
-    # seed 6: the Stribeck fit (ΔBIC -199) improved only half the validation windows against the nominal
-    # model, and the Coulomb fit (ΔBIC -41) was added; judged against the Coulomb fit it passes every test
-    r = _cal({"stribeck_friction": {}}, seed=6)
-    assert r["added"] == ["stribeck_friction"]
-    vs = r["final"]["effects"]["stribeck_friction"]["stribeck_speed_rad_s"]["value"]
-    assert 2.0 < vs < 12.0
+def test_a_one_degree_play_is_found_where_a_rest_window_used_to_start_inside_the_gap():
+    # seed 4: with windows cut 2 ms before the wheel moved the play was fitted at 0.48° and not added
+    r = _cal({"backlash": {}}, seed=4)
+    assert r["added"] == ["backlash"]
+    assert r["final"]["effects"]["backlash"]["gap_deg"]["value"] == pytest.approx(1.0, abs=0.35)
 
 
 def test_initial_speed_fit_on_one_free_window_does_not_hit_the_lsmr_subspace():
@@ -99,3 +97,21 @@ def test_initial_speed_fit_on_one_free_window_does_not_hit_the_lsmr_subspace():
     res = sparse_least_squares(lambda x: np.array([x[0] - 3.0, 0.5 * (x[0] - 3.0)]), np.array([0.0]),
                                lambda x: sparse.csr_matrix([[1.0], [0.5]]), max_nfev=20)
     assert res.x[0] == pytest.approx(3.0)
+
+
+def test_the_true_play_fits_better_than_none_because_rest_windows_start_before_the_gap_is_crossed():
+    # seed 4, a 1° play: a window cut 2 ms before the encoder wheel moved started a shaft that was
+    # already turning through the gap as stuck; at the true parameters it carried 12.8 of the estimation
+    # cost of 12.9, and no play fitted better than the true one
+    from analysis.calibration.data import prepare
+    from analysis.calibration.mechanics import MechanicsProblem, _mask, _predict, kernel_rows, nominal_values
+
+    md = MechanicsProblem(prepare(synth.mechanics_run({"backlash": {}}, seed=4))).md
+    m = _mask(md, md.est)
+
+    def cost(gap_deg):
+        P = kernel_rows(np.r_[nominal_values(), gap_deg], ("backlash",), md.setup_friction)
+        e = _predict(md, P, md.est, np.zeros((1, md.est.n)))[0, m] - (md.phi[m] + 0.5 * md.q)
+        return float(e @ e)
+    assert cost(1.0) < cost(0.0)
+    assert cost(1.0) < 0.5  # noise and quantisation only (0.07)

@@ -197,25 +197,34 @@ class Windows:
         return Windows(*(getattr(self, f)[mask] for f in ("start", "length", "wheel0", "sdir0", "rest", "omega_guess")))
 
 
+REST_AHEAD_MS = 20
+"""A window that starts at rest starts at least this long [ms] before the encoder next moves. The
+encoder sits behind the coupling: with a play in it the shaft turns through the gap before the wheel
+does (a 1° gap takes 4 ms under a 24 mN m pulse, 11 ms at 3 mN m above break-away), so a window cut
+2 ms before the wheel moved started a shaft that was already turning as stuck (seed 4, 1° play: one
+such window carried 12.8 of the estimation cost of 12.9 *at the true parameters*, and the play was
+fitted at 0.48°)."""
+
+
 def make_windows(phi: np.ndarray, seg_bounds: list[tuple[int, int]], q: float, window_ms: int = 250,
-                 rest_ms: int = 40, max_ms: int = 1500) -> Windows:
+                 rest_ms: int = 40, max_ms: int = 1500, ahead_ms: int = REST_AHEAD_MS) -> Windows:
     """Cut segments [a, b) into shooting windows of at least ``window_ms``.
 
     A window ends (and the next starts) preferably where the shaft is at rest —
-    the encoder still over the previous ``rest_ms`` samples — so that the next
-    window's initial state is known exactly (at rest, stuck); if no rest comes
-    within ``max_ms`` the window is cut anyway and the next one starts in motion
-    with a fitted initial speed.
+    the encoder still over the previous ``rest_ms`` samples and the next ``ahead_ms``
+    (:data:`REST_AHEAD_MS`) — so that the next window's initial state is known
+    exactly (at rest, stuck); if no rest comes within ``max_ms`` the window is cut
+    anyway and the next one starts in motion with a fitted initial speed.
     """
     st, ln, w0, sd, rest, og = [], [], [], [], [], []
     dphi = np.diff(phi, prepend=phi[0])
     moving = dphi != 0
-    # still[k]: no encoder change in (k - rest_ms, k + 2]
+    # still[k]: no encoder change in (k - rest_ms, k + ahead_ms]
     cm = np.concatenate([[0], np.cumsum(moving)])
     for a, b in seg_bounds:
         idx = np.arange(a, b)
         lo = np.maximum(a, idx - rest_ms + 1)
-        hi = np.minimum(b, idx + 3)
+        hi = np.minimum(b, idx + 1 + ahead_ms)
         still = (cm[hi] - cm[lo + 1] == 0) & (idx - a >= rest_ms)
         still[0] = not moving[a + 1:a + rest_ms].any()
         s = a
