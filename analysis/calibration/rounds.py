@@ -166,8 +166,9 @@ def _best_pair(problem, rows: list[dict], added: list[str], current: dict, s_cur
     """Two effects that only together are significant (forward selection's blind spot: each alone leaves
     the other's error, which a fit of the current parameters partly absorbs, and neither passes).
     For a problem with ``pair_search``: the pairs of the ``PAIR_FROM`` best single candidates and the
-    best one with each of the others, fitted together, held to the same tests as a single candidate (BIC with both effects' parameters, error
-    drop, most windows); the best significant pair, better-scored single first, or None."""
+    best one with each of the others, fitted together, held to the same tests as a single candidate
+    (BIC with both effects' parameters, error drop, the problem's own tests); the best significant
+    pair, better-scored single first, or None."""
     ranked = [x["effect"] for x in sorted(rows, key=lambda x: x["score"])]
     top = ranked[:PAIR_FROM]
     pairs = [(a, b) for i, a in enumerate(top) for b in top[i + 1:]]
@@ -250,8 +251,10 @@ def _prefer_nested(rows: list[dict], sc, problem=None) -> list[dict]:
       one is judged against the special one's fit as its base, by every test of :func:`_judge` (a nested
       model test: the extra parameter must earn its penalty on the validation part and on the
       estimation part, and improve most windows); if it passes, it is added instead (``over`` in its
-      row). Seed 6, Stribeck data: the Stribeck fit scored ΔBIC −199 against Coulomb's −41 but improved
-      only 9 of 18 validation windows, and Coulomb was added.
+      row). Seed 6, Stribeck data, with the rest windows of the fourth session: the Stribeck fit scored
+      ΔBIC −199 against Coulomb's −41 but improved only 9 of 18 validation windows; against the Coulomb
+      fit it passed (ΔBIC −158, 11 better, 7 worse) and was added. (With the current windows it fails
+      there too: docs/calibration.md.)
     """
     names = [r["effect"] for r in rows]
     for big, small, same in NESTED:
