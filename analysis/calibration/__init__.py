@@ -72,20 +72,18 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
     def summary(fr):
         return {"params": fr["params"], "effects": fr["effect_params"], "validation_error": err_summary(fr)}
 
+    def judged(c):
+        """A candidate's (or a pair's) fit and the verdict of :func:`.rounds._judge` on it, as JSON."""
+        return {"params": c["fit"]["effect_params"], "validation_error": err_summary(c["fit"]), "score": c["score"],
+                "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
+                "significant": c["significant"], **{k: c[k] for k in CONSISTENCY_KEYS if k in c}}
+
     rounds_out = []
     for rd in res["rounds"]:
         rounds_out.append({"round": rd["round"], "base": rd["base"], "added": rd["added"], "candidates": [
-            {"effect": c["effect"], "params": c["fit"]["effect_params"], "model_params": c["fit"]["params"],
-             "validation_error": err_summary(c["fit"]), "score": c["score"],
-             "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
-             "significant": c["significant"],
-             **{k: c[k] for k in CONSISTENCY_KEYS if k in c}} for c in rd["candidates"]],
+            {"effect": c["effect"], "model_params": c["fit"]["params"], **judged(c)} for c in rd["candidates"]],
             **({"excluded": rd["excluded"]} if rd.get("excluded") else {}),
-            **({"pair": {"effects": rd["pair"]["effects"], "params": rd["pair"]["fit"]["effect_params"],
-                         "validation_error": err_summary(rd["pair"]["fit"]), "score": rd["pair"]["score"],
-                         "delta_score": rd["pair"]["delta_score"], "improvement_pct": rd["pair"]["improvement_pct"],
-                         "significant": rd["pair"]["significant"],
-                         **{k: rd["pair"][k] for k in CONSISTENCY_KEYS if k in rd["pair"]}}} if rd.get("pair") else {})})
+            **({"pair": {"effects": rd["pair"]["effects"], **judged(rd["pair"])}} if rd.get("pair") else {})})
     diag = []
     if rounds_out:
         diag = [{"effect": c["effect"], "params": c["params"].get(c["effect"], {}), "validation_error": c["validation_error"],
