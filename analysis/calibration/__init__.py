@@ -28,7 +28,7 @@ __all__ = ["calibrate", "CalibrationDataError", "known_effects"]
 
 #: per-candidate checks besides the score a problem may report (:meth:`.full_bench.FullBenchProblem.consistent`)
 CONSISTENCY_KEYS = ("windows_better", "windows_worse", "windows", "size", "resolution", "size_unit", "est_cost_ratio",
-                    "delta_score_est", "over")
+                    "delta_score_est", "fits_estimation", "over")
 
 
 def known_effects() -> list[str]:
@@ -91,7 +91,12 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
                  "significant": c["significant"],
                  **{k: c[k] for k in CONSISTENCY_KEYS if k in c}}
                 for c in rounds_out[0]["candidates"]]
-    imp = 100.0 * (1.0 - sc.combined_rms(res["final"]) / sc.combined_rms(res["nominal"]))
+    # the headline error drop: over the outputs that judge the candidates (all, for mechanics data); a
+    # full bench's reported-only outputs (rest angles, break-away times of the shooting windows) could
+    # otherwise outweigh them (a positioning campaign with vane leakage: every judged output 6-7x better,
+    # the break-away times 9 -> 21 ms, and the drop over all outputs -3 %)
+    judged_outs = getattr(problem, "judged_outputs", None)
+    imp = 100.0 * (1.0 - sc.combined_rms(res["final"], judged_outs) / sc.combined_rms(res["nominal"], judged_outs))
     # per subsystem (full bench: a mechanical effect improves the shaft windows and may worsen the
     # stall-sensitive shooting windows, see docs/calibration.md)
     imp_sub = {name: 100.0 * (1.0 - sc.combined_rms(res["final"], outs) / sc.combined_rms(res["nominal"], outs))

@@ -111,6 +111,41 @@ def breakaway_starts(phi: np.ndarray, first: int, end: int, length: int) -> tupl
     return np.array(out_s, np.int64), np.array(out_t, float)
 
 
+#: largest share of a part's windows that may be still (the encoder moves by less than 10 counts) when the
+#: part has windows that turn: a still window shows the pressures settling but says nothing about friction
+#: or the motor's torque. *Design choice*: on the open-loop excitation of :mod:`bench_synth` about a tenth
+#: of the grid is still, so this leaves its evenly spaced pick unchanged; a positioning campaign (a move of
+#: 0.3–0.5 s, then seconds of holding per trial) has 90 % still windows, and an even pick of its
+#: validation part can miss every move.
+STILL_SHARE = 0.25
+
+
+def pick_windows(starts: np.ndarray, turning: np.ndarray, budget: int, still_share: float = STILL_SHARE) -> np.ndarray:
+    """At most ``budget`` of the window ``starts``, evenly spaced, with at most ``still_share`` still ones.
+
+    The even pick over all windows is kept when its still windows are within the share; otherwise the
+    turning windows (``turning``, a mask over ``starts``) fill the budget first, evenly spaced, and still
+    windows, evenly spaced, fill ``still_share`` of it (or whatever the turning ones leave).
+
+    >>> s = np.arange(0, 1000, 10); turn = (s % 100) < 10          # one window in ten turns
+    >>> w = pick_windows(s, turn, 12)
+    >>> len(w), int(((w % 100) < 10).sum())
+    (12, 9)
+    """
+    def even(a, k):
+        if len(a) <= k:
+            return a
+        return a[np.round(np.linspace(0, len(a) - 1, k)).astype(int)]
+    pick = even(np.arange(len(starts)), budget)
+    if len(starts) <= budget or (~turning[pick]).sum() <= still_share * len(pick):
+        return starts[pick]
+    moving, still = np.nonzero(turning)[0], np.nonzero(~turning)[0]
+    n_still = max(int(still_share * budget), budget - len(moving))
+    n_move = budget - n_still
+    keep = np.sort(np.concatenate([even(moving, n_move), even(still, n_still)]))
+    return starts[keep]
+
+
 def cauchy(x, scale):
     """Residual transform whose square is the Cauchy loss: ``sign(x) s sqrt(ln(1 + (x/s)²))`` (≈ x for |x| ≪ s)."""
     return np.sign(x) * scale * np.sqrt(np.log1p((x / scale) ** 2))
@@ -394,11 +429,9 @@ class BenchProblem:
             raise CalibrationDataError(f"too little data: {len(starts)} windows of {window_ms} ms; full-bench "
                                        "calibration needs at least 6 (about 2 s of record)")
         cut = int(round(est_fraction * n0))
-        est, val = starts[starts < cut], starts[starts >= cut]
-        if len(est) > max_est:
-            est = est[np.round(np.linspace(0, len(est) - 1, max_est)).astype(int)]
-        if len(val) > max_val:
-            val = val[np.round(np.linspace(0, len(val) - 1, max_val)).astype(int)]
+        turning = np.array([np.ptp(c["phi"][a:a + window_ms]) > 10 * Q_ENCODER for a in starts], bool)
+        est = pick_windows(starts[starts < cut], turning[starts < cut], max_est)
+        val = pick_windows(starts[starts >= cut], turning[starts >= cut], max_val)
         # break-away windows (each starts at rest, before the shaft moves again) join the grid windows of
         # their part of the record; a window fully in the estimation part goes there
         brk = np.concatenate(brk); tbrk = np.concatenate(tbrk)

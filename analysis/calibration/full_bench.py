@@ -86,6 +86,12 @@ SHAFT_SCORED = ("phi_shaft", "omega_shaft")
 SHOOT_SCORED = ("omega",) + _b.P_OUT
 
 
+#: fewest validation windows a candidate must improve: a positioning campaign with the brake's
+#: trial-to-trial friction scatter got a 0.27° backlash from one window better and none worse
+#: (ΔBIC −14); the effects in the scanned data improved 5–24 windows (seeds 3–5, sixth session)
+MIN_WINDOWS_BETTER = 3
+
+
 class FullBenchProblem:
     """The round-loop problem for full-bench data (see the module docstring)."""
 
@@ -147,6 +153,12 @@ class FullBenchProblem:
         """Outputs of each subsystem (the error drop of the final model is also reported per subsystem)."""
         return {"mechanics": SHAFT_SCORED, "pneumatics": SHOOT_SCORED} if self.split else {}
 
+    @property
+    def judged_outputs(self) -> tuple[str, ...]:
+        """The validation outputs that judge candidates (the headline error drop is taken over these; the
+        shooting windows' rest angles and break-away times are reported beside them, not judged)."""
+        return SHOOT_SCORED + (SHAFT_SCORED if self.split else ())
+
     def outputs_for(self, effect: str) -> tuple[str, ...]:
         """The validation outputs that measure an effect's improvement: those of its own subsystem."""
         if not self.split:
@@ -192,8 +204,21 @@ class FullBenchProblem:
         """Does the candidate improve most validation windows it changes? A missing effect shows in every
         window that exercises it; a lucky parameter that flips the break-away of one or two windows
         (stick–slip timing is that sensitive) lowers the total while most windows get worse. Test: the
-        median over the changed windows (|ln ratio| > 0.01) of the log cost ratio is negative."""
+        median over the changed windows (|ln ratio| > 0.01) of the log cost ratio is negative, and at
+        least :data:`MIN_WINDOWS_BETTER` windows are better.
+
+        And the candidate must fit the data it was fitted to better than what it is compared with
+        (``fits_estimation``: estimation cost ratio below 1; the effect at its null value is the
+        compared model, so a fit that ends worse found a worse optimum, and what it gains on the
+        validation part is chance). An identification record with a valve dead band got a 0.66 ms
+        transport delay in round 2 with an estimation cost ratio of 1.20 (ΔBIC −160 on the validation
+        part); the effects that were in the data had 0.01–0.59 (scan at seed 3, sixth session)."""
         out = window_verdict(self.window_costs(fr, effect, scale), self.window_costs(current, effect, scale))
+        out["consistent"] = out["consistent"] and out["windows_better"] >= MIN_WINDOWS_BETTER
+        c_fr, c_base = self.estimation_cost(fr, effect), self.estimation_cost(current, effect)
+        if c_base > 0 and math.isfinite(c_base):
+            out["fits_estimation"] = bool(c_fr < c_base)
+            out["consistent"] = out["consistent"] and out["fits_estimation"]
         if effect in SIZE and self.split:
             # an effect below what the sensors resolve is not one: stick–slip timing is so sensitive that a
             # 1 µN m offset can move a validation score by ΔBIC −14 (clean data, seed 4)

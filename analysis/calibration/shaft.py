@@ -58,6 +58,10 @@ BURN_MS = 150
 #: window of the Savitzky–Golay smoothing of the measured pressures that drive the shaft [samples]
 #: (:func:`smooth_pressure`; 1: none)
 PRESSURE_SG = 9
+#: a measured pressure is kept unsmoothed where the smoothing's residual is above this many noise σ
+#: (RMS over the smoothing window; :func:`smooth_pressure`). *Chosen*: white noise gives ≈ 0.9 σ, a
+#: jump of more than ≈ 8 σ (2.4 kPa at the sensors' 300 Pa) exceeds 2 σ
+ROUGH_K = 2.0
 #: fastest measured shaft speed within a scored window [rad/s]; *chosen*: at 30 rad/s a vane passes a
 #: port every 42 ms. Faster, the port pressures jump at every port passage within a few milliseconds,
 #: which the 1 kHz samples (and the smoothing, :data:`PRESSURE_SG`) blur into a speed-dependent torque
@@ -254,7 +258,17 @@ def smooth_pressure(p: np.ndarray, seg_first: np.ndarray) -> np.ndarray:
     break-away early (on clean data at seed 3 this showed as a 33 µN m "torque offset" with
     ΔBIC −62). A quadratic fit over ±4 ms keeps the slow ramps through break-away and reduces the
     noise by about 2.5× (Savitzky & Golay 1964, Anal. Chem. 36(8)).
+
+    Where the pressure is not smooth on that scale — a valve switching, a vane passing a port edge —
+    the quadratic fit would spread the jump over ±4 ms, earlier as well as later, and the predicted
+    torque would rise before the measured one did: on a positioning campaign (clean data, a valve
+    switch a few milliseconds before most break-aways) that showed as a 0.2° coupling play with
+    ΔBIC −164. There the measured samples are kept: a sample is *rough* when the mean square of the
+    fit's residual over the ``PRESSURE_SG`` samples around it exceeds ``(ROUGH_K σ)²``, with σ the
+    sensor noise estimated from the segment's second differences (median absolute value / 0.6745 / √6,
+    robust to the jumps). White noise alone gives a mean square of about 0.8 σ².
     """
+    from scipy.ndimage import uniform_filter1d
     from scipy.signal import savgol_filter
 
     if PRESSURE_SG <= 1:
@@ -263,5 +277,9 @@ def smooth_pressure(p: np.ndarray, seg_first: np.ndarray) -> np.ndarray:
     for f in np.unique(seg_first):
         m = np.nonzero(seg_first == f)[0]
         if len(m) > PRESSURE_SG:
-            out[m] = savgol_filter(out[m], PRESSURE_SG, 2)
+            x = out[m]
+            s = savgol_filter(x, PRESSURE_SG, 2)
+            sigma = np.median(np.abs(np.diff(x, 2))) / 0.6745 / math.sqrt(6.0)
+            rough = uniform_filter1d((x - s) ** 2, PRESSURE_SG, mode="nearest") > (ROUGH_K * sigma) ** 2
+            out[m] = np.where(rough, x, s)
     return out

@@ -73,13 +73,19 @@ def calibrate(
         after = result["final"]["validation_error"]
         conv, unit = (math.degrees(1), "°") if o.startswith("phi") else ((1.0, "rad/s") if o.startswith("omega") else
                                                                      ((1e3, "ms") if o == "t_break" else (1e-5, "bar")))
-        t.add_row(o, f"{v * conv:.4g} {unit}", f"{after['rms'][o] * conv:.4g} {unit}",
+        t.add_row(o, _rms(v, conv, unit), _rms(after["rms"][o], conv, unit),
                   _pct(result['nominal']['validation_error']['fit_pct'][o]), _pct(after['fit_pct'][o]))
     console.print(t)
     verdict = ("added: " + ", ".join(result["added"])) if result["added"] else "no significant deficiency: nothing added"
     by = result.get("improvement_pct_by_subsystem") or {}
     sub = "".join(f"; {k} {v:.1f} %" for k, v in by.items())
-    console.print(f"result: {verdict}; improvement {result['improvement_pct']:.1f} %{sub}", markup=False)
+    console.print(f"result: {verdict}; improvement {result['improvement_pct']:.1f} % (validation error, judged "
+                  f"outputs){sub}", markup=False)
+
+
+def _rms(v, conv: float, unit: str) -> str:
+    """An RMS in display units; '-' for an output without validation samples (no rests in the record)."""
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v * conv:.4g} {unit}"
 
 
 def _pct(v) -> str:

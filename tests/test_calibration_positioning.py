@@ -1,0 +1,110 @@
+"""Full-bench calibration of a closed-loop positioning campaign (`benchctl run positioning_0.7m`, then
+`benchctl calibrate`): each trial moves for a few hundred milliseconds and then holds for seconds, so
+most of the record is still. The calibration must find the moves, must not read the valve switches of
+the controller as a mechanical effect, and must still name an effect that is in the data."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from analysis.calibration import calibrate
+from analysis.calibration.bench import pick_windows
+from analysis.calibration.data import Q_ENCODER, prepare
+from analysis.calibration.full_bench import FullBenchProblem
+from analysis.runs import load_run
+from benchctl.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+
+
+def _campaign(out: Path, *sets: str):
+    args = ["run", str(ROOT / "protocols/positioning_0.7m.yaml"), "--out", str(out), "--quiet", "--workers", "1"]
+    for s in sets:
+        args += ["--set", s]
+    res = runner.invoke(app, args)
+    assert res.exit_code in (0, 1), res.output
+    (d,) = [p for p in out.iterdir() if p.is_dir()]
+    return load_run(d)
+
+
+def _turning(bd, starts, length=200):
+    return sum(int(np.ptp(bd.phi[a:a + length]) > 10 * Q_ENCODER) for a in starts)
+
+
+def test_a_campaign_of_short_moves_and_long_holds_keeps_the_moves_in_both_parts(tmp_path):
+    # 50 trials of 10 s, each a 0.3-0.5 s move: an even pick of 24 validation windows out of 850 used to
+    # land on holds only ("the shaft turns in only 0 of the 25 validation windows")
+    run = _campaign(tmp_path, "trials.count=50")
+    pb = FullBenchProblem(prepare(run))
+    bd = pb.pneu.bd
+    assert _turning(bd, bd.est.start) >= 10
+    assert _turning(bd, bd.val.start) >= 10
+
+
+def test_an_even_pick_that_is_mostly_still_gives_way_to_the_turning_windows():
+    starts = np.arange(0, 100_000, 200)
+    turning = (starts % 10_000) < 400            # two windows in fifty turn
+    w = pick_windows(starts, turning, 24)
+    assert len(w) == 24 and np.all(np.diff(w) > 0)
+    assert int(((w % 10_000) < 400).sum()) == 18  # three quarters of the budget
+    # an excitation that turns most of the time keeps the plain even pick
+    busy = (starts % 10_000) >= 1000
+    assert np.array_equal(pick_windows(starts, busy, 24),
+                          starts[np.round(np.linspace(0, len(starts) - 1, 24)).astype(int)])
+
+
+def test_the_controllers_valve_switches_are_not_read_as_a_coupling_play(tmp_path):
+    # the pressures that drive the shaft windows used to be smoothed across the valve switches, so the
+    # predicted torque rose a few milliseconds early, and a 0.2 deg backlash "explained" it (dBIC -164)
+    run = _campaign(tmp_path, "trials.count=12", "bench.prony_brake.trial_scatter_rel=0")
+    r = calibrate(run, ["backlash", "torque_offset", "coulomb_friction"], write=False, max_rounds=1)
+    assert r["added"] == []
+
+
+def test_the_brakes_trial_to_trial_scatter_is_not_read_as_a_coupling_play(tmp_path):
+    # each trial meets the Prony brake at its own friction level (8 % 1 sigma): one window whose trial
+    # grips harder fitted a 0.27 deg backlash better (dBIC -14), no other window changed
+    run = _campaign(tmp_path, "trials.count=12")
+    r = calibrate(run, ["backlash", "torque_offset", "coulomb_friction"], write=False, max_rounds=1)
+    assert r["added"] == []
+
+
+class _Judged(FullBenchProblem):
+    """The per-window and estimation tests of :meth:`FullBenchProblem.consistent` on given costs."""
+
+    def __init__(self):
+        self.split = False
+
+    def window_costs(self, fr, effect, scale):
+        return fr["windows"]
+
+    def estimation_cost(self, fr, effect):
+        return fr["est"]
+
+
+def test_an_effect_must_improve_several_windows_and_fit_its_own_data_better():
+    p, base = _Judged(), {"windows": np.ones(12), "est": 1.0}
+    good = {"windows": np.r_[np.full(8, 0.5), np.ones(4)], "est": 0.8}
+    assert p.consistent(good, base, "transport_delay", {})["consistent"]
+    # better on the validation windows, worse on the data it was fitted to: a worse optimum, and luck
+    worse_fit = {**good, "est": 1.2}
+    v = p.consistent(worse_fit, base, "transport_delay", {})
+    assert not v["consistent"] and v["fits_estimation"] is False
+    # one lucky window, the others unchanged
+    one = {"windows": np.r_[0.1, np.ones(11)], "est": 0.8}
+    v = p.consistent(one, base, "transport_delay", {})
+    assert v["windows_better"] == 1 and not v["consistent"]
+
+
+def test_vane_leakage_in_a_positioning_campaign_is_named_and_lowers_the_error(tmp_path):
+    run = _campaign(tmp_path, "trials.count=12", 'bench.effects={"vane_leakage": {}}')
+    r = calibrate(run, ["vane_leakage", "valve_deadband", "coulomb_friction"], write=False, max_rounds=1)
+    assert r["diagnosis"][0]["effect"] == "vane_leakage"
+    assert r["added"] == ["vane_leakage"]
+    assert r["improvement_pct"] > 20
+    g = r["final"]["effects"]["vane_leakage"]["conductance_kg_s_Pa"]["value"]
+    assert g == pytest.approx(2e-10, rel=0.1)       # the library's default
