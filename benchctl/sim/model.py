@@ -356,15 +356,37 @@ def _friction_levels(P, omega, brake_on):
     return Ts, Tk
 
 
+K_RATE, K_SPOOL, K_CA, K_KA, K_ASEG = 0, 1, 2, 5, 8
+N_K = 11
+"""Slots of the per-period constants: valve spool travel per step, proportional spool's lag factor, per tube
+the interface coefficient dt A/dx, the valve-end nodes' dt κRT/V and the segments' κRT/V."""
+
+
 @_jit_sub
-def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch):
+def _period_constants(P, dt, K):
+    """What a sub-step of ``dt`` uses that depends on the parameters and ``dt`` alone (the same expressions
+    the sub-step evaluated before, computed once per 1 ms period)."""
+    RT = P[P_RT]; kap = P[P_KAPPA]; area = P[P_AREA]
+    K[K_RATE] = dt / P[P_T_SWITCH]
+    K[K_SPOOL] = 1.0 - math.exp(-dt / P[P_TAU_SPOOL])
+    dxs = (P[P_DX_A], P[P_DX_E], P[P_DX_B])
+    for t in range(3):
+        K[K_CA + t] = dt * area / dxs[t]
+        K[K_KA + t] = dt * (kap * RT / (area * dxs[t]))
+        K[K_ASEG + t] = kap * RT / (area * dxs[t])
+
+
+@_jit_sub
+def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch):
+    """One sub-step of ``dt``; ``K`` holds the period's constants (:func:`_period_constants`), ``last``
+    marks the period's last sub-step (the load-cell torque is only computed there)."""
     RT = P[P_RT]; n = P[P_N_POLY]; kap = P[P_KAPPA]
     area = P[P_AREA]; D = P[P_TUBE_D]
     # --- valves -------------------------------------------------------------------------
     dirc = cmd[C_DIR]
     tgt_a = 1.0 if dirc > 0.5 else 0.0
     tgt_b = 1.0 if dirc < -0.5 else 0.0
-    rate = dt / P[P_T_SWITCH]
+    rate = K[K_RATE]
     for idx, tgt in ((S_SA, tgt_a), (S_SB, tgt_b)):
         s = X[idx]
         if s < tgt:
@@ -372,7 +394,7 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, l
         elif s > tgt:
             s = max(tgt, s - rate)
         X[idx] = s
-    X[S_UEFF] += (1.0 - math.exp(-dt / P[P_TAU_SPOOL])) * (cmd[C_U] - X[S_UEFF])
+    X[S_UEFF] += K[K_SPOOL] * (cmd[C_U] - X[S_UEFF])
     u = X[S_UEFF]
     db = P[P_FX_DEADBAND]
     if db > 0.0:
@@ -418,11 +440,12 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, l
     X[S_OMEGA] = w_new
     X[S_STUCK] = 1.0 if stuck else 0.0
     # load cell: the Prony brake's share of the friction reaction
-    if stuck:
-        out[O_TORQUE] = Tdrive * P[P_PRONY_S] / Ts if Ts > 0.0 else 0.0
-    else:
-        out[O_TORQUE] = P[P_PRONY_K] * (1.0 if w_new > 0.0 else -1.0)
-    out[O_TPNEU] = Tp
+    if last:
+        if stuck:
+            out[O_TORQUE] = Tdrive * P[P_PRONY_S] / Ts if Ts > 0.0 else 0.0
+        else:
+            out[O_TORQUE] = P[P_PRONY_K] * (1.0 if w_new > 0.0 else -1.0)
+        out[O_TPNEU] = Tp
 
     # --- tubes, valves, flows ---------------------------------------------------------------
     nsegs = (int(P[P_NSEG_A]), int(P[P_NSEG_E]), int(P[P_NSEG_B]))
@@ -434,8 +457,6 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, l
     bE = S_TUBE + 3 * NMAX
     bB = S_TUBE + 6 * NMAX
     pA0 = X[bA]; pE0 = X[bE]; pB0 = X[bB]
-    vA0 = area * dxs[0]; vE0 = area * dxs[1]; vB0 = area * dxs[2]
-    aA = kap * RT / vA0; aE = kap * RT / vE0; aB = kap * RT / vB0
     cdir = P[P_C_DIR]; bdir = P[P_B_DIR]
     # orifice flows (positive in the direction named) and slopes |dm/dΔp|
     # (the vent slopes are taken at the exhaust end: the 3x3 solve couples A0-E0 and B0-E0
@@ -456,7 +477,7 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, l
         base = S_TUBE + t * 3 * NMAX
         qb = base + 2 * NMAX
         ns = nsegs[t]
-        ca = dt * area / dxs[t]
+        ca = K[K_CA + t]
         # interface flows: i -> i+1 for i < ns-1 (length dx), and ns-1 -> motor node (dx/2);
         # q <- (q + dt A dp / l) / (1 + dt R_t / rho) with rho = (pl + pr) / (2 R T)
         for i in range(ns):
@@ -482,9 +503,9 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, l
     q0A = X[bA + 2 * NMAX]
     q0E = X[bE + 2 * NMAX]
     q0B = X[bB + 2 * NMAX]
-    ka = dt * aA
-    ke = dt * aE
-    kb = dt * aB
+    ka = K[K_KA]
+    ke = K[K_KA + 1]
+    kb = K[K_KA + 2]
     m11 = 1.0 + ka * (k_sa + k_ve_a)
     m12 = -ka * k_ve_a
     m21 = -ke * k_ve_a
@@ -519,7 +540,7 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, l
         base = S_TUBE + t * 3 * NMAX
         qb = base + 2 * NMAX
         ns = nsegs[t]
-        a_seg = kap * RT / (area * dxs[t])
+        a_seg = K[K_ASEG + t]
         qin = ext_in[t]
         for i in range(ns):
             qout = X[qb + i]
@@ -615,7 +636,7 @@ def _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, l
 
 
 @_jit_sub
-def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch):
+def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch):
     _chamber_geometry(X[S_PHI], P, G, V, dV, port)
     for k in range(NV):
         port[k] = int(X[S_CH_O + k])
@@ -626,8 +647,9 @@ def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, V, dV, port, Vn, dVn,
     if nsub > 4000:
         nsub = 4000
     dt = 1e-3 / nsub
-    for _ in range(nsub):
-        _substep(X, P, G, cmd, dt, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch)
+    _period_constants(P, dt, K)
+    for i in range(nsub):
+        _substep(X, P, G, cmd, dt, K, i == nsub - 1, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch)
     # encoder wheel behind the coupling play (backlash effect)
     X[S_PHIW] = coupling_play(X[S_PHIW], X[S_PHI], P[P_FX_BACKLASH])
     out[O_PHI] = X[S_PHI]
@@ -646,9 +668,9 @@ def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, V, dV, port, Vn, dVn,
 
 
 @_jit_sub
-def _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch):
+def _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch):
     for i in range(X.shape[0]):
-        _advance_one(X[i], P[i], G, cmd[i], min_sub, max_step_rad, out[i],
+        _advance_one(X[i], P[i], G, cmd[i], min_sub, max_step_rad, out[i], K,
                      V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch)
 
 
@@ -665,7 +687,8 @@ def advance_ms(X, P, G, cmd, min_sub, max_step_rad, out):
     V = np.empty(NV); dV = np.empty(NV); port = np.empty(NV, np.int64)
     Vn = np.empty(NV); dVn = np.empty(NV); portn = np.empty(NV, np.int64)
     pch = np.empty(NV); node_in = np.empty(3); leak_node = np.empty(3); leak_ch = np.empty(NV)
-    _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch)
+    K = np.empty(N_K)
+    _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch)
 
 
 @_jit
