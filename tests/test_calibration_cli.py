@@ -56,6 +56,8 @@ def test_bad_data_is_refused_with_a_reason(tmp_path):
     _bad(r, "NaN")
     r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.drop(index=range(2000, 2300))
     _bad(r, "gap")
+    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.iloc[::2].reset_index(drop=True)
+    _bad(r, "sampled every 2 ms")        # a 500 Hz record is not a 1 kHz record with gaps
     r = synth.mechanics_run({}, seed=5, duration_s=8)
     r.samples["torque_drive"] = np.clip(r.samples["torque_drive"], -0.005, 0.005)
     _bad(r, "clipped")

@@ -117,10 +117,14 @@ def prepare(run, kind: str | None = None) -> Prepared:
             continue
         dt = np.diff(t)
         gaps = np.nonzero(dt > 1.5 * DT)[0]
-        if len(gaps):
+        med = float(np.median(dt))
+        if abs(med - DT) > 0.05 * DT:
+            problems.append(f"trial {tr}: sampled every {med * 1e3:.3g} ms (median); calibration replays records "
+                            "at the PLC's 1 kHz cycle: record (or resample) at 1 ms")
+        elif len(gaps):
             problems.append(f"trial {tr}: {len(gaps)} gap(s) in time (the largest {dt.max() * 1e3:.1f} ms at "
                             f"t = {t[gaps[np.argmax(dt[gaps])]]:.3f} s); calibration replays 1 kHz records without gaps")
-        if np.any(dt < 0.5 * DT):
+        elif np.any(dt < 0.5 * DT):
             problems.append(f"trial {tr}: samples closer than 1 ms or repeated (t not increasing by 1 ms)")
         for name in ["phi"] + need + [c for c in ("p_exhaust", "p_supply") if c in g.columns and kind == "bench"]:
             _check_signal(g, name, tr, problems)
