@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ from analysis.calibration.data import prepare
 from benchctl.cli import app
 from benchctl.recording import Recorder
 from benchctl.recording.runfolder import write_manifest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _write_run(tmp_path, run, name="run1"):
@@ -80,3 +83,15 @@ def test_imported_run_without_setup_uses_defaults():
     r.manifest = {}
     p = prepare(r)
     assert any("defaults" in n for n in p.notes)
+
+
+def test_a_run_whose_trials_ran_at_set_ups_of_their_own_is_refused():
+    # torque_speed sets the supply and the Prony brake per run: one bench model does not fit them all,
+    # and the plan, rebuilt from the protocol in the manifest, says which trial ran at which
+    from benchctl.protocol import load_protocol
+
+    run = synth.mechanics_run({}, seed=5, duration_s=8)
+    run.manifest = {"protocol": load_protocol(ROOT / "protocols" / "torque_speed.yaml").data}
+    _bad(run, "set-up of their own")
+    run.manifest = {"protocol": load_protocol(ROOT / "protocols" / "positioning_0.7m.yaml").data}
+    assert prepare(run).kind == "mechanics"

@@ -16,6 +16,7 @@ import pandas as pd
 
 from benchctl.plan import BenchSetup
 from benchctl.protocol.common import BenchConfig
+from benchctl.sim.gas import P_ATM
 
 DT = 1e-3
 Q_ENCODER = 2 * math.pi / 2000
@@ -51,6 +52,30 @@ def _bench_of(manifest: dict, notes: list[str]) -> tuple[BenchSetup, dict]:
     except Exception as exc:
         raise CalibrationDataError(f"the bench set-up in the manifest is not valid: {exc}") from None
     return cfg.to_setup(), cfg.model_dump(mode="json")
+
+
+def trial_setups(manifest: dict) -> dict[int, BenchSetup]:
+    """The trials whose plan step ran at a set-up of its own, rebuilt from the protocol in the manifest.
+
+    A plan is a pure function of its protocol (:mod:`benchctl.experiments`), so the set-up each recorded
+    trial ran at can be read off the plan again: ``torque_speed`` sets the supply and the Prony brake per
+    run, ``tube_fill`` the tube lengths. Returns ``{trial: setup}`` for the steps whose set-up differs
+    from the plan's own; empty when every trial ran at the plan's (or the manifest holds no protocol
+    that validates, as for imported data).
+    """
+    from benchctl import experiments
+    from benchctl.plan import OpenLoopSequence
+
+    proto = (manifest or {}).get("protocol")
+    if not isinstance(proto, dict) or not proto.get("experiment"):
+        return {}
+    try:
+        mod = experiments.get(proto["experiment"])
+        plan = mod.plan(mod.ProtocolModel.model_validate(proto))
+    except Exception:  # an unknown kind or an older protocol: nothing to compare with
+        return {}
+    return {st.trial: st.setup for st in plan.steps
+            if isinstance(st, OpenLoopSequence) and st.setup is not None and st.setup != plan.setup}
 
 
 def _check_signal(df: pd.DataFrame, name: str, trial, problems: list[str]) -> None:
@@ -107,6 +132,17 @@ def prepare(run, kind: str | None = None) -> Prepared:
                 "full-bench data needs the valve commands 'dir', 'u_prop' and the port pressures 'p_a', 'p_b'")
         raise CalibrationDataError(f"missing signal(s) {', '.join(missing)}: {what}")
     setup, cfgd = _bench_of(getattr(run, "manifest", {}) or {}, notes)
+    own = trial_setups(getattr(run, "manifest", {}) or {})
+    recorded = set(df["trial"].dropna().astype(int).unique()) if "trial" in df.columns else {0}
+    own = {k: v for k, v in own.items() if k in recorded}
+    if own:
+        ex = own[min(own)]
+        raise CalibrationDataError(
+            f"{len(own)} of the {len(recorded)} trials ran at a set-up of their own (e.g. trial {min(own)}: supply "
+            f"{(ex.p_supply_pa - P_ATM) / 1e5:.2f} bar gauge, Prony brake {ex.prony_kinetic_Nm * 1e3:.2f} mN m "
+            f"kinetic, tubes {ex.tube_a_m:g}/{ex.tube_exhaust_m:g}/{ex.tube_b_m:g} m); calibration fits the model of "
+            "one bench set-up: calibrate a run made at one set-up (a positioning, identification or "
+            "exhaust_downstream run, or imported data)")
     problems: list[str] = []
     trials = []
     groups = df.groupby("trial", sort=True) if "trial" in df.columns else [(0, df)]
