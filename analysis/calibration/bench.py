@@ -120,6 +120,21 @@ def breakaway_starts(phi: np.ndarray, first: int, end: int, length: int) -> tupl
 STILL_SHARE = 0.25
 
 
+def even_subset(mask: np.ndarray, k: int) -> np.ndarray:
+    """``mask`` with at most ``k`` of its true entries kept, evenly spaced.
+
+    The break-away windows are capped so (at most ``max_break_est``/``max_break_val``): the open-loop
+    excitation has 8–14 and 2–8 of them (seeds 3–6), a 5 m positioning campaign of 50 trials, with
+    stick–slip at every approach, 703 and 357, which made one candidate fit take minutes.
+    """
+    idx = np.nonzero(mask)[0]
+    if len(idx) <= k:
+        return mask
+    out = np.zeros_like(mask)
+    out[idx[np.round(np.linspace(0, len(idx) - 1, k)).astype(int)]] = True
+    return out
+
+
 def pick_windows(starts: np.ndarray, turning: np.ndarray, budget: int, still_share: float = STILL_SHARE) -> np.ndarray:
     """At most ``budget`` of the window ``starts``, evenly spaced, with at most ``still_share`` still ones.
 
@@ -405,7 +420,8 @@ class BenchProblem:
              "t_break": "s (break-away time after a rest, predicted minus measured, log-transformed at 10 ms)"}
 
     def __init__(self, prep, window_ms: int = 200, burn_ms: int = 20, est_fraction: float = 2 / 3,
-                 max_est: int = 30, max_val: int = 24, max_nfev: int = 10, cand_nfev: int = 8):
+                 max_est: int = 30, max_val: int = 24, max_nfev: int = 10, cand_nfev: int = 8,
+                 max_break_est: int = 30, max_break_val: int = 24):
         missing = [c for c in P_OUT if c not in prep.trials[0].columns]
         if missing:
             raise CalibrationDataError(
@@ -435,8 +451,8 @@ class BenchProblem:
         # break-away windows (each starts at rest, before the shaft moves again) join the grid windows of
         # their part of the record; a window fully in the estimation part goes there
         brk = np.concatenate(brk); tbrk = np.concatenate(tbrk)
-        be = brk + window_ms < cut
-        bv = brk >= cut
+        be = even_subset(brk + window_ms < cut, max_break_est)
+        bv = even_subset(brk >= cut, max_break_val)
         def wins(grid, bs, bt):
             return Windows(np.concatenate([grid, bs]).astype(np.int64), window_ms,
                            np.concatenate([np.full(len(grid), np.nan), bt]))

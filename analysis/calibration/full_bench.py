@@ -47,6 +47,12 @@ from benchctl.sim import model as _m
 #: play at a reversal; longer windows add stick–slip sequences that a tiny torque change re-orders
 #: (at 300 ms the clean-data false alarms and misses over seeds 3–6 were 2 and 3 of 24, at 150 ms 0 and 0)
 SHAFT_MS = 150
+#: most shaft windows per part (evenly spaced over the part's rests); *chosen*: the open-loop excitation
+#: has 13–25 estimation and 4–13 validation windows (seeds 3–6), a 5 m positioning campaign (50 trials,
+#: stick–slip at every approach) 801 and 395, which made every candidate fit minutes long
+MAX_SHAFT_EST, MAX_SHAFT_VAL = 120, 80
+
+
 #: scale of the Cauchy transform of the shaft-window angle error [rad]; *estimate*: 1°, ten times the
 #: median error of the nominal model on clean data (0.1°) and below the median errors of a missing
 #: mechanical effect at its default size (1–50°); a break-away mispredicted by a few ms in a slow creep
@@ -116,6 +122,7 @@ class FullBenchProblem:
         ss, sl, sd = ss[keep], sl[keep], sd[keep]
         cut = int(round(est_fraction * n))
         e, v = ss + sl < cut, ss >= cut
+        e, v = _b.even_subset(e, MAX_SHAFT_EST), _b.even_subset(v, MAX_SHAFT_VAL)
         self.sh = {"est": (ss[e], sl[e], sd[e]), "val": (ss[v], sl[v], sd[v])}
         self.split = bool(e.sum() >= 3 and v.sum() >= 2)
         self._idx = {k: (np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)]) if len(st)
