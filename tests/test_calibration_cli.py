@@ -94,4 +94,9 @@ def test_a_run_whose_trials_ran_at_set_ups_of_their_own_is_refused():
     run.manifest = {"protocol": load_protocol(ROOT / "protocols" / "torque_speed.yaml").data}
     _bad(run, "set-up of their own")
     run.manifest = {"protocol": load_protocol(ROOT / "protocols" / "positioning_0.7m.yaml").data}
-    assert prepare(run).kind == "mechanics"
+    p = prepare(run)
+    assert p.kind == "mechanics"
+    # closed-loop trials each meet the brake at its own friction: the note says f takes up the scatter
+    assert any("own Prony brake friction (8% 1σ" in n for n in p.notes)
+    run.manifest = {"protocol": load_protocol(ROOT / "protocols" / "identification_0.7m.yaml").data}
+    assert not any("Prony brake friction" in n for n in prepare(run).notes)

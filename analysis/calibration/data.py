@@ -54,6 +54,33 @@ def _bench_of(manifest: dict, notes: list[str]) -> tuple[BenchSetup, dict]:
     return cfg.to_setup(), cfg.model_dump(mode="json")
 
 
+def _plan_of(manifest: dict):
+    """The plan of the protocol in the manifest (a pure function of it), or None (imported data, an
+    unknown kind, a protocol that no longer validates)."""
+    from benchctl import experiments
+
+    proto = (manifest or {}).get("protocol")
+    if not isinstance(proto, dict) or not proto.get("experiment"):
+        return None
+    try:
+        mod = experiments.get(proto["experiment"])
+        return mod.plan(mod.ProtocolModel.model_validate(proto))
+    except Exception:
+        return None
+
+
+def closed_loop_scatter(manifest: dict) -> float:
+    """The Prony brake's trial-to-trial friction scatter (relative, 1σ) of a run of closed-loop trials,
+    0 for anything else: each closed-loop trial meets the brake at its own level
+    (:func:`benchctl.backends.sim.trial_setup`), which one model with one level cannot follow."""
+    from benchctl.plan import ClosedLoopTrials
+
+    plan = _plan_of(manifest)
+    if plan is None or not any(isinstance(st, ClosedLoopTrials) and len(st.trials) > 1 for st in plan.steps):
+        return 0.0
+    return float(getattr(plan.setup, "prony_scatter_rel", 0.0) or 0.0)
+
+
 def trial_setups(manifest: dict) -> dict[int, BenchSetup]:
     """The trials whose plan step ran at a set-up of its own, rebuilt from the protocol in the manifest.
 
@@ -63,16 +90,10 @@ def trial_setups(manifest: dict) -> dict[int, BenchSetup]:
     from the plan's own; empty when every trial ran at the plan's (or the manifest holds no protocol
     that validates, as for imported data).
     """
-    from benchctl import experiments
     from benchctl.plan import OpenLoopSequence
 
-    proto = (manifest or {}).get("protocol")
-    if not isinstance(proto, dict) or not proto.get("experiment"):
-        return {}
-    try:
-        mod = experiments.get(proto["experiment"])
-        plan = mod.plan(mod.ProtocolModel.model_validate(proto))
-    except Exception:  # an unknown kind or an older protocol: nothing to compare with
+    plan = _plan_of(manifest)
+    if plan is None:
         return {}
     return {st.trial: st.setup for st in plan.steps
             if isinstance(st, OpenLoopSequence) and st.setup is not None and st.setup != plan.setup}
@@ -143,6 +164,11 @@ def prepare(run, kind: str | None = None) -> Prepared:
             f"kinetic, tubes {ex.tube_a_m:g}/{ex.tube_exhaust_m:g}/{ex.tube_b_m:g} m); calibration fits the model of "
             "one bench set-up: calibrate a run made at one set-up (a positioning, identification or "
             "exhaust_downstream run, or imported data)")
+    scatter = closed_loop_scatter(getattr(run, "manifest", {}) or {})
+    if scatter > 0:
+        notes.append(f"the trials are closed-loop trials, each at its own Prony brake friction ({scatter:.0%} 1σ "
+                     "trial to trial); the model has one level, so the fitted f takes up part of the scatter "
+                     "(biased high: see docs/calibration.md, 'Positioning campaigns')")
     problems: list[str] = []
     trials = []
     groups = df.groupby("trial", sort=True) if "trial" in df.columns else [(0, df)]
