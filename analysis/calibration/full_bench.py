@@ -127,9 +127,7 @@ class FullBenchProblem:
         self.split = bool(e.sum() >= 3 and v.sum() >= 2)
         self._idx = {k: (np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)]) if len(st)
                          else np.zeros(0, np.int64)) for k, (st, ln, _) in self.sh.items()}
-        # valve switches: a change of the directional command (the segment starts are not)
-        switched = np.r_[False, (np.diff(bd.dir) != 0) & (np.diff(bd.seg_first) == 0)]
-        self.pm = np.ascontiguousarray(np.stack([smooth_pressure(bd.p[o], bd.seg_first, switched)
+        self.pm = np.ascontiguousarray(np.stack([smooth_pressure(bd.p[o], bd.seg_first)
                                                  for o in ("p_a", "p_exhaust", "p_b")], axis=1))
         self.phim = bd.phi + 0.5 * Q_ENCODER
         self.G = _m.geometry_table(self.model.params.geometry)

@@ -62,9 +62,6 @@ PRESSURE_SG = 9
 #: (RMS over the smoothing window; :func:`smooth_pressure`). *Chosen*: white noise gives ≈ 0.9 σ, a
 #: jump of more than ≈ 8 σ (2.4 kPa at the sensors' 300 Pa) exceeds 2 σ
 ROUGH_K = 2.0
-#: how long after a valve switch a rough pressure is kept unsmoothed [samples]; *chosen*: the 3/2 valves
-#: switch in 3 ms and a 5 m line delays the motor end by 14.6 ms (L/c), its first reflections follow
-SWITCH_MS = 30
 #: fastest measured shaft speed within a scored window [rad/s]; *chosen*: at 30 rad/s a vane passes a
 #: port every 42 ms. Faster, the port pressures jump at every port passage within a few milliseconds,
 #: which the 1 kHz samples (and the smoothing, :data:`PRESSURE_SG`) blur into a speed-dependent torque
@@ -252,7 +249,7 @@ def torque_resolution(p: dict, setup, params, G) -> float:
     return float(sig * math.sqrt(np.mean(s2)))
 
 
-def smooth_pressure(p: np.ndarray, seg_first: np.ndarray, switched: np.ndarray | None = None) -> np.ndarray:
+def smooth_pressure(p: np.ndarray, seg_first: np.ndarray) -> np.ndarray:
     """Zero-phase Savitzky–Golay smoothing (quadratic, ``PRESSURE_SG`` samples) of a measured pressure,
     segment by segment, before it drives the shaft.
 
@@ -262,17 +259,14 @@ def smooth_pressure(p: np.ndarray, seg_first: np.ndarray, switched: np.ndarray |
     ΔBIC −62). A quadratic fit over ±4 ms keeps the slow ramps through break-away and reduces the
     noise by about 2.5× (Savitzky & Golay 1964, Anal. Chem. 36(8)).
 
-    After a valve switch (``switched``: a mask of the samples at which a valve command changed) the
-    pressure rises within a few milliseconds, which the quadratic fit spreads over ±4 ms, earlier as
-    well as later: the predicted torque rises before the measured one did. On a positioning campaign
-    (clean data; the controller switches the valves a few milliseconds before most break-aways) that
-    showed as a 0.2° coupling play with ΔBIC −164. So for :data:`SWITCH_MS` after a switch (and
-    ``PRESSURE_SG // 2`` samples before it) the measured samples are kept where the pressure is
-    *rough*: the mean square of the fit's residual over the ``PRESSURE_SG`` samples around a sample
-    above ``(ROUGH_K σ)²``, σ the sensor noise from the segment's second differences (median absolute
-    value / 0.6745 / √6, robust to the jumps; white noise alone gives ≈ 0.8 σ²). Elsewhere — the jumps
-    of a vane passing a port edge included — the smoothing stays: kept raw there too, the noise hid a
-    0.5 mN m torque ripple that the smoothed pressures show (ΔBIC +7 against −33, seed 3).
+    Where the pressure is not smooth on that scale — a valve switching, a vane passing a port edge —
+    the quadratic fit would spread the jump over ±4 ms, earlier as well as later, and the predicted
+    torque would rise before the measured one did: on a positioning campaign (clean data, a valve
+    switch a few milliseconds before most break-aways) that showed as a 0.2° coupling play with
+    ΔBIC −164. There the measured samples are kept: a sample is *rough* when the mean square of the
+    fit's residual over the ``PRESSURE_SG`` samples around it exceeds ``(ROUGH_K σ)²``, with σ the
+    sensor noise estimated from the segment's second differences (median absolute value / 0.6745 / √6,
+    robust to the jumps). White noise alone gives a mean square of about 0.8 σ².
     """
     from scipy.ndimage import uniform_filter1d
     from scipy.signal import savgol_filter
@@ -280,10 +274,6 @@ def smooth_pressure(p: np.ndarray, seg_first: np.ndarray, switched: np.ndarray |
     if PRESSURE_SG <= 1:
         return np.asarray(p, float)
     out = np.asarray(p, float).copy()
-    near = np.zeros(len(out), bool)
-    if switched is not None:
-        for k in np.nonzero(switched)[0]:
-            near[max(0, k - PRESSURE_SG // 2):k + SWITCH_MS] = True
     for f in np.unique(seg_first):
         m = np.nonzero(seg_first == f)[0]
         if len(m) > PRESSURE_SG:
@@ -291,5 +281,5 @@ def smooth_pressure(p: np.ndarray, seg_first: np.ndarray, switched: np.ndarray |
             s = savgol_filter(x, PRESSURE_SG, 2)
             sigma = np.median(np.abs(np.diff(x, 2))) / 0.6745 / math.sqrt(6.0)
             rough = uniform_filter1d((x - s) ** 2, PRESSURE_SG, mode="nearest") > (ROUGH_K * sigma) ** 2
-            out[m] = np.where(rough & near[m], x, s)
+            out[m] = np.where(rough, x, s)
     return out
