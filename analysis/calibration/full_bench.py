@@ -94,7 +94,7 @@ SHOOT_SCORED = ("omega",) + _b.P_OUT
 
 #: fewest validation windows a candidate must improve: a positioning campaign with the brake's
 #: trial-to-trial friction scatter got a 0.27° backlash from one window better and none worse
-#: (ΔBIC −14); the effects in the scanned data improved 5–24 windows (seeds 3–5, sixth session)
+#: (ΔBIC −14); the effects in the scanned data improved 4–27 windows (seeds 3–5, sixth session)
 MIN_WINDOWS_BETTER = 3
 
 
@@ -219,7 +219,7 @@ class FullBenchProblem:
         compared model, so a fit that ends worse found a worse optimum, and what it gains on the
         validation part is chance). An identification record with a valve dead band got a 0.66 ms
         transport delay in round 2 with an estimation cost ratio of 1.20 (ΔBIC −160 on the validation
-        part); the effects that were in the data had 0.01–0.59 (scan at seed 3, sixth session)."""
+        part); the effects that were in the data had 0.01–0.59 (scan at seeds 3–5, sixth session)."""
         out = window_verdict(self.window_costs(fr, effect, scale), self.window_costs(current, effect, scale))
         out["consistent"] = out["consistent"] and out["windows_better"] >= MIN_WINDOWS_BETTER
         c_fr, c_base = self.estimation_cost(fr, effect), self.estimation_cost(current, effect)
