@@ -11,8 +11,8 @@ import pytest
 from typer.testing import CliRunner
 
 from analysis.calibration import calibrate
-from analysis.calibration.bench import pick_windows
-from analysis.calibration.data import Q_ENCODER, prepare
+from analysis.calibration.bench import pick_windows, turning
+from analysis.calibration.data import prepare
 from analysis.calibration.full_bench import FullBenchProblem
 from analysis.runs import load_run
 from benchctl.cli import app
@@ -32,7 +32,7 @@ def _campaign(out: Path, *sets: str):
 
 
 def _turning(bd, starts, length=200):
-    return sum(int(np.ptp(bd.phi[a:a + length]) > 10 * Q_ENCODER) for a in starts)
+    return int(turning(bd.phi, starts, length).sum())
 
 
 def test_a_campaign_of_short_moves_and_long_holds_keeps_the_moves_in_both_parts(tmp_path):

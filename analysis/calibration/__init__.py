@@ -86,10 +86,8 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
             **({"pair": {"effects": rd["pair"]["effects"], **judged(rd["pair"])}} if rd.get("pair") else {})})
     diag = []
     if rounds_out:
-        diag = [{"effect": c["effect"], "params": c["params"].get(c["effect"], {}), "validation_error": c["validation_error"],
-                 "score": c["score"], "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
-                 "significant": c["significant"],
-                 **{k: c[k] for k in CONSISTENCY_KEYS if k in c}}
+        # round 1's candidates, each with its own effect's parameters only
+        diag = [{**{k: v for k, v in c.items() if k != "model_params"}, "params": c["params"].get(c["effect"], {})}
                 for c in rounds_out[0]["candidates"]]
     # the headline error drop: over the outputs that judge the candidates (all, for mechanics data); a
     # full bench's reported-only outputs (rest angles, break-away times of the shooting windows) could

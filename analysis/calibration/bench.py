@@ -120,6 +120,18 @@ def breakaway_starts(phi: np.ndarray, first: int, end: int, length: int) -> tupl
 STILL_SHARE = 0.25
 
 
+def even_pick(a: np.ndarray, k: int) -> np.ndarray:
+    """At most ``k`` entries of ``a``, evenly spaced (first and last kept)."""
+    if len(a) <= k:
+        return a
+    return a[np.round(np.linspace(0, len(a) - 1, k)).astype(int)]
+
+
+def turning(phi: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
+    """Which windows of ``length`` samples from ``starts`` see the encoder move by more than 10 counts."""
+    return np.array([np.ptp(phi[a:a + length]) > 10 * Q_ENCODER for a in starts], bool)
+
+
 def even_subset(mask: np.ndarray, k: int) -> np.ndarray:
     """``mask`` with at most ``k`` of its true entries kept, evenly spaced.
 
@@ -127,19 +139,16 @@ def even_subset(mask: np.ndarray, k: int) -> np.ndarray:
     excitation has 8–14 and 2–8 of them (seeds 3–6), a 5 m positioning campaign of 50 trials, with
     stick–slip at every approach, 703 and 357, which made one candidate fit take minutes.
     """
-    idx = np.nonzero(mask)[0]
-    if len(idx) <= k:
-        return mask
     out = np.zeros_like(mask)
-    out[idx[np.round(np.linspace(0, len(idx) - 1, k)).astype(int)]] = True
+    out[even_pick(np.nonzero(mask)[0], k)] = True
     return out
 
 
-def pick_windows(starts: np.ndarray, turning: np.ndarray, budget: int, still_share: float = STILL_SHARE) -> np.ndarray:
+def pick_windows(starts: np.ndarray, turns: np.ndarray, budget: int, still_share: float = STILL_SHARE) -> np.ndarray:
     """At most ``budget`` of the window ``starts``, evenly spaced, with at most ``still_share`` still ones.
 
     The even pick over all windows is kept when its still windows are within the share; otherwise the
-    turning windows (``turning``, a mask over ``starts``) fill the budget first, evenly spaced, and still
+    turning windows (``turns``, a mask over ``starts``) fill the budget first, evenly spaced, and still
     windows, evenly spaced, fill ``still_share`` of it (or whatever the turning ones leave).
 
     >>> s = np.arange(0, 1000, 10); turn = (s % 100) < 10          # one window in ten turns
@@ -147,17 +156,13 @@ def pick_windows(starts: np.ndarray, turning: np.ndarray, budget: int, still_sha
     >>> len(w), int(((w % 100) < 10).sum())
     (12, 9)
     """
-    def even(a, k):
-        if len(a) <= k:
-            return a
-        return a[np.round(np.linspace(0, len(a) - 1, k)).astype(int)]
-    pick = even(np.arange(len(starts)), budget)
-    if len(starts) <= budget or (~turning[pick]).sum() <= still_share * len(pick):
+    pick = even_pick(np.arange(len(starts)), budget)
+    if len(starts) <= budget or (~turns[pick]).sum() <= still_share * len(pick):
         return starts[pick]
-    moving, still = np.nonzero(turning)[0], np.nonzero(~turning)[0]
+    moving, still = np.nonzero(turns)[0], np.nonzero(~turns)[0]
     n_still = max(int(still_share * budget), budget - len(moving))
     n_move = budget - n_still
-    keep = np.sort(np.concatenate([even(moving, n_move), even(still, n_still)]))
+    keep = np.sort(np.concatenate([even_pick(moving, n_move), even_pick(still, n_still)]))
     return starts[keep]
 
 
@@ -445,9 +450,9 @@ class BenchProblem:
             raise CalibrationDataError(f"too little data: {len(starts)} windows of {window_ms} ms; full-bench "
                                        "calibration needs at least 6 (about 2 s of record)")
         cut = int(round(est_fraction * n0))
-        turning = np.array([np.ptp(c["phi"][a:a + window_ms]) > 10 * Q_ENCODER for a in starts], bool)
-        est = pick_windows(starts[starts < cut], turning[starts < cut], max_est)
-        val = pick_windows(starts[starts >= cut], turning[starts >= cut], max_val)
+        turns = turning(c["phi"], starts, window_ms)
+        est = pick_windows(starts[starts < cut], turns[starts < cut], max_est)
+        val = pick_windows(starts[starts >= cut], turns[starts >= cut], max_val)
         # break-away windows (each starts at rest, before the shaft moves again) join the grid windows of
         # their part of the record; a window fully in the estimation part goes there
         brk = np.concatenate(brk); tbrk = np.concatenate(tbrk)
@@ -461,7 +466,7 @@ class BenchProblem:
                             burn_ms)
         # excitation within the windows: the shaft must turn and the exhaust valve must open
         for name, w in (("estimation", self.bd.est.start), ("validation", self.bd.val.start)):
-            moving = sum(int(np.ptp(self.bd.phi[a:a + window_ms]) > 10 * Q_ENCODER) for a in w)
+            moving = int(turning(self.bd.phi, w, window_ms).sum())
             if moving < 2:
                 raise CalibrationDataError(f"too little excitation: the shaft turns in only {moving} of the "
                                            f"{len(w)} {name} windows; full-bench calibration needs motion")

@@ -69,30 +69,28 @@ def _plan_of(manifest: dict):
         return None
 
 
-def closed_loop_scatter(manifest: dict) -> float:
-    """The Prony brake's trial-to-trial friction scatter (relative, 1σ) of a run of closed-loop trials,
-    0 for anything else: each closed-loop trial meets the brake at its own level
+def closed_loop_scatter(plan) -> float:
+    """The Prony brake's trial-to-trial friction scatter (relative, 1σ) of a plan of closed-loop trials,
+    0 for anything else (or ``plan`` None): each closed-loop trial meets the brake at its own level
     (:func:`benchctl.backends.sim.trial_setup`), which one model with one level cannot follow."""
     from benchctl.plan import ClosedLoopTrials
 
-    plan = _plan_of(manifest)
     if plan is None or not any(isinstance(st, ClosedLoopTrials) and len(st.trials) > 1 for st in plan.steps):
         return 0.0
     return float(getattr(plan.setup, "prony_scatter_rel", 0.0) or 0.0)
 
 
-def trial_setups(manifest: dict) -> dict[int, BenchSetup]:
-    """The trials whose plan step ran at a set-up of its own, rebuilt from the protocol in the manifest.
+def trial_setups(plan) -> dict[int, BenchSetup]:
+    """The trials whose plan step ran at a set-up of its own (``plan``: :func:`_plan_of` the manifest).
 
     A plan is a pure function of its protocol (:mod:`benchctl.experiments`), so the set-up each recorded
     trial ran at can be read off the plan again: ``torque_speed`` sets the supply and the Prony brake per
     run, ``tube_fill`` the tube lengths. Returns ``{trial: setup}`` for the steps whose set-up differs
-    from the plan's own; empty when every trial ran at the plan's (or the manifest holds no protocol
-    that validates, as for imported data).
+    from the plan's own; empty when every trial ran at the plan's (or ``plan`` is None: the manifest
+    holds no protocol that validates, as for imported data).
     """
     from benchctl.plan import OpenLoopSequence
 
-    plan = _plan_of(manifest)
     if plan is None:
         return {}
     return {st.trial: st.setup for st in plan.steps
@@ -153,7 +151,8 @@ def prepare(run, kind: str | None = None) -> Prepared:
                 "full-bench data needs the valve commands 'dir', 'u_prop' and the port pressures 'p_a', 'p_b'")
         raise CalibrationDataError(f"missing signal(s) {', '.join(missing)}: {what}")
     setup, cfgd = _bench_of(getattr(run, "manifest", {}) or {}, notes)
-    own = trial_setups(getattr(run, "manifest", {}) or {})
+    plan = _plan_of(getattr(run, "manifest", {}) or {})
+    own = trial_setups(plan)
     recorded = set(df["trial"].dropna().astype(int).unique()) if "trial" in df.columns else {0}
     own = {k: v for k, v in own.items() if k in recorded}
     if own:
@@ -164,7 +163,7 @@ def prepare(run, kind: str | None = None) -> Prepared:
             f"kinetic, tubes {ex.tube_a_m:g}/{ex.tube_exhaust_m:g}/{ex.tube_b_m:g} m); calibration fits the model of "
             "one bench set-up: calibrate a run made at one set-up (a positioning, identification or "
             "exhaust_downstream run, or imported data)")
-    scatter = closed_loop_scatter(getattr(run, "manifest", {}) or {})
+    scatter = closed_loop_scatter(plan)
     if scatter > 0:
         notes.append(f"the trials are closed-loop trials, each at its own Prony brake friction ({scatter:.0%} 1σ "
                      "trial to trial); the model has one level, so the fitted f takes up part of the scatter "

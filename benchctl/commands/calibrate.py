@@ -83,10 +83,14 @@ def calibrate(
                   f"outputs){sub}", markup=False)
 
 
+def _absent(v) -> bool:
+    """No figure: an output without validation samples (no rests in the record), or no fit %."""
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
 def _rms(v, conv: float, unit: str) -> str:
-    """An RMS in display units; '-' for an output without validation samples (no rests in the record)."""
-    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v * conv:.4g} {unit}"
+    return "-" if _absent(v) else f"{v * conv:.4g} {unit}"
 
 
 def _pct(v) -> str:
-    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1f}"
+    return "-" if _absent(v) else f"{v:.1f}"

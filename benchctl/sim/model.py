@@ -372,8 +372,8 @@ def _period_constants(P, dt, K):
     dxs = (P[P_DX_A], P[P_DX_E], P[P_DX_B])
     for t in range(3):
         K[K_CA + t] = dt * area / dxs[t]
-        K[K_KA + t] = dt * (kap * RT / (area * dxs[t]))
         K[K_ASEG + t] = kap * RT / (area * dxs[t])
+        K[K_KA + t] = dt * K[K_ASEG + t]
 
 
 @_jit_sub
