@@ -4,7 +4,7 @@ import importlib
 
 import pytest
 
-MODULES = ["analysis.calibration.mechanics"]
+MODULES = ["analysis.calibration.mechanics", "analysis.calibration.bench"]
 
 
 @pytest.mark.parametrize("name", MODULES)
