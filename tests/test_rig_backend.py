@@ -94,10 +94,12 @@ def test_wrong_ams_port_is_a_clear_fault(emulator, tmp_path):
 
 
 # ------------------------------------------------------------------------- faults
+# Each fault fires once benchctl has acknowledged reading 0.5 s of log (nReadIdx >= 500), so
+# every one of those 500 samples is in benchctl's hands and must be in the run folder.
 def test_emulator_killed_mid_run(emulator, tmp_path):
     emu = emulator("--fast", "--fault", "kill@0.5")
     r = _run(emu, tmp_path, count=2, timeout_s=1.0)
-    _assert_aborted(r, tmp_path, min_samples=100, max_samples=2000)
+    _assert_aborted(r, tmp_path, min_samples=500, max_samples=2000)
     assert "ADS link lost" in r.stderr
     (safe,) = [e for e in _events(tmp_path) if e["kind"] == "safe_state"]
     assert safe["written"] is False  # nobody left to write to: the PLC watchdog's job
@@ -106,7 +108,7 @@ def test_emulator_killed_mid_run(emulator, tmp_path):
 def test_link_frozen(emulator, tmp_path):
     emu = emulator("--fast", "--fault", "freeze=2.5@0.5")
     r = _run(emu, tmp_path, count=2, timeout_s=1.0)
-    _assert_aborted(r, tmp_path, min_samples=100, max_samples=2000)
+    _assert_aborted(r, tmp_path, min_samples=500, max_samples=2000)
     assert "ADS link lost" in r.stderr
     time.sleep(0.5)
     causes = [e["cause"] for e in emu.safe_states()]
@@ -117,7 +119,7 @@ def test_link_frozen(emulator, tmp_path):
 def test_plc_error_code(emulator, tmp_path):
     emu = emulator("--fast", "--fault", "error=7@0.5")
     r = _run(emu, tmp_path, count=2, timeout_s=1.0)
-    _assert_aborted(r, tmp_path, min_samples=400, max_samples=2000)
+    _assert_aborted(r, tmp_path, min_samples=500, max_samples=2000)
     assert "IO_FAULT" in r.stderr
     assert True in emu.writes("bHostSafe")
     assert emu.safe_states()[0]["outputs"] == {"dir": 0, "u_prop": 5.0, "brake": 1}
@@ -126,7 +128,7 @@ def test_plc_error_code(emulator, tmp_path):
 def test_stale_plc_heartbeat(emulator, tmp_path):
     emu = emulator("--fast", "--fault", "stale@0.5")
     r = _run(emu, tmp_path, count=2, timeout_s=1.0)
-    _assert_aborted(r, tmp_path, min_samples=400, max_samples=2000)
+    _assert_aborted(r, tmp_path, min_samples=500, max_samples=2000)
     assert "heartbeat stale" in r.stderr
     assert True in emu.writes("bHostSafe")
 
@@ -134,7 +136,7 @@ def test_stale_plc_heartbeat(emulator, tmp_path):
 def test_plc_leaves_run(emulator, tmp_path):
     emu = emulator("--fast", "--fault", "stop@0.5")
     r = _run(emu, tmp_path, count=2, timeout_s=1.0)
-    _assert_aborted(r, tmp_path, min_samples=400, max_samples=2000)
+    _assert_aborted(r, tmp_path, min_samples=500, max_samples=2000)
     assert "left RUN" in r.stderr
     assert True in emu.writes("bHostSafe")
 

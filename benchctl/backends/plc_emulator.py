@@ -31,7 +31,9 @@ check and builds the plant from ``sSetupJson``; it fills the valve-end pressure
 columns, which the bench has no sensors for (NaN on the rig).
 
 Fault injection (for tests): ``faults`` entries ``(kind, at_s, arg)`` fire once
-when ``at_s`` bench seconds have been logged: ``kill`` (SIGKILL itself),
+the host has acknowledged reading ``at_s`` bench seconds of log (``nReadIdx``; counting
+what was *logged* instead made the samples the host holds at the fault depend on how far
+the host lagged behind the ``--fast`` plant, 40 of 500 on a loaded CI machine): ``kill`` (SIGKILL itself),
 ``freeze`` (stop answering ADS for ``arg`` s), ``error`` (raise PLC error ``arg``),
 ``stale`` (the PLC task hangs: heartbeat stops, ADS still answers), ``stop`` (the
 runtime leaves RUN). ``record`` (a JSON-lines file) receives every control write
@@ -337,7 +339,7 @@ class PlcEmulator:
         self.set("nPlcHeartbeat", hb if self._hb_frozen is None else self._hb_frozen)
         for f in self._faults:
             kind, at_s, arg = f
-            if at_s is not None and self.W >= at_s * 1000:
+            if at_s is not None and self.get("nReadIdx") >= at_s * 1000:
                 f[1] = None
                 self._inject(kind, arg, now)
         if self._stalled:

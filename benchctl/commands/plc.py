@@ -15,7 +15,7 @@ def emulate_plc(
     speed: float = typer.Option(1.0, "--speed", help="pace of the 1 kHz PLC cycle relative to real time"),
     fast: bool = typer.Option(False, "--fast", help="as fast as the simulator runs, with back-pressure on the log"),
     record: Optional[str] = typer.Option(None, "--record", help="append every control write and safe-state change here (JSON lines)"),
-    fault: List[str] = typer.Option([], "--fault", help="testing: inject KIND[=ARG]@SECONDS of logged bench time "
+    fault: List[str] = typer.Option([], "--fault", help="testing: inject KIND[=ARG] once the host has read SECONDS of bench log "
                                                        "(kill, freeze=S, error=CODE, stale, stop)"),
 ):
     """Serve the PLC contract (docs/plc-contract.md) over ADS on 127.0.0.1, backed by the simulator (Ctrl-C stops)."""
