@@ -4,6 +4,7 @@ most of the record is still. The calibration must find the moves, must not read 
 the controller as a mechanical effect, and must still name an effect that is in the data."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -12,17 +13,19 @@ from typer.testing import CliRunner
 
 from analysis.calibration import calibrate
 from analysis.calibration.bench import pick_windows, turning
-from analysis.calibration.data import prepare
+from analysis.calibration.data import _plan_of, prepare
 from analysis.calibration.full_bench import FullBenchProblem
 from analysis.runs import load_run
+from benchctl.backends.sim import trial_setup
 from benchctl.cli import app
+from benchctl.plan import ClosedLoopTrials
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
 
 
-def _campaign(out: Path, *sets: str):
-    args = ["run", str(ROOT / "protocols/positioning_0.7m.yaml"), "--out", str(out), "--quiet", "--workers", "1"]
+def _campaign(out: Path, *sets: str, protocol: str = "positioning_0.7m.yaml"):
+    args = ["run", str(ROOT / "protocols" / protocol), "--out", str(out), "--quiet", "--workers", "1"]
     for s in sets:
         args += ["--set", s]
     res = runner.invoke(app, args)
@@ -108,3 +111,35 @@ def test_vane_leakage_in_a_positioning_campaign_is_named_and_lowers_the_error(tm
     assert r["improvement_pct"] > 20
     g = r["final"]["effects"]["vane_leakage"]["conductance_kg_s_Pa"]["value"]
     assert g == pytest.approx(2e-10, rel=0.1)       # the library's default
+
+
+def _true_brake_levels(run, prep, pb):
+    """Each estimation trial's Prony brake factor as the simulator drew it from the trial's seed."""
+    seeds = {t.index: t.seed for st in _plan_of(run.manifest).steps if isinstance(st, ClosedLoopTrials)
+             for t in st.trials}
+    first_of = dict(zip(np.unique(pb.bd.seg_first), (int(g["trial"].iloc[0]) for g in prep.trials)))
+    trials = [first_of[f] for f in np.unique(pb.bd.seg_first[pb.sh["est"][0]])]
+    return np.array([trial_setup(prep.setup, seeds[t]).prony_static_Nm / prep.setup.prony_static_Nm
+                     for t in trials])
+
+
+def test_each_trials_brake_level_is_fitted_so_f_is_the_motors_dry_friction(tmp_path):
+    # the trials whose brake grips harder stick and slip more often and give more shaft windows: one brake
+    # level for all of them read the excess as motor friction (16 trials of positioning_5m: f 1.41 mN m,
+    # true 1.0); each trial's level fitted as a random effect leaves the estimation trials' mean deviation
+    run = _campaign(tmp_path, "trials.count=16", protocol="positioning_5m.yaml")
+    prep = prepare(run)
+    pb = FullBenchProblem(prep)
+    assert pb.n_re >= 8
+    f_true = pb.model.thesis()[0]
+    th, _, _, u = pb._shaft_fit((), pb._shaft_cands((), None))
+    levels, true = 1.0 + pb.scatter * u, _true_brake_levels(run, prep, pb)
+    assert np.corrcoef(levels, true)[0, 1] > 0.9
+    assert abs(levels.mean() - 1.0) < 1e-12   # centred: the set-up's level is the estimation trials' mean
+    one = FullBenchProblem(dataclasses.replace(prep, brake_scatter_rel=0.0))
+    assert one.n_re == 0
+    th1, _, _, _ = one._shaft_fit((), one._shaft_cands((), None))
+    # what f may keep: the estimation trials' mean deviation, on the static friction, plus a little
+    allowed = abs(true.mean() - 1.0) * prep.setup.prony_static_Nm + 0.1 * f_true
+    assert abs(th[0] - f_true) < allowed
+    assert abs(th1[0] - f_true) > max(allowed, 2 * abs(th[0] - f_true))

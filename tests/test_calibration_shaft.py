@@ -73,7 +73,7 @@ def test_shaft_driven_by_the_kernels_pressures_follows_the_kernels_shaft(kernel_
     st, ln, sd = sh.shaft_windows(enc, np.zeros(n, np.int64), np.full(n, n, np.int64), Q, 300)
     assert len(st) >= 5
     out = np.full((1, n), np.nan)
-    sh.simulate_shaft(P, G, pm, phi, st, ln, sd, sh.BURN_MS, 20, out)
+    sh.simulate_shaft(P, G, pm, phi, st, ln, sd, sh.BURN_MS, 20, out, np.ones((1, len(st))))
     rms = np.array([np.sqrt(np.mean((out[0, a + 1:a + L + 1] - phi[a + 1:a + L + 1]) ** 2)) for a, L in zip(st, ln)])
     # most windows to a fraction of an encoder count; a break-away in slow creep may come a few ms
     # early or late (the pressure between samples), which shows as degrees in that window
@@ -103,7 +103,7 @@ def test_wrong_friction_shows_in_the_shaft_error(kernel_record):
     P2 = np.vstack([P, P])
     P2[1, _m.P_F_MOTOR] *= 2.0
     out = np.full((2, n), np.nan)
-    sh.simulate_shaft(P2, G, pm, phi, st, ln, sd, sh.BURN_MS, 20, out)
+    sh.simulate_shaft(P2, G, pm, phi, st, ln, sd, sh.BURN_MS, 20, out, np.ones((2, len(st))))
     e = out - phi
     med = np.nanmedian(np.abs(e), axis=1)
     assert med[1] > 5 * med[0]

@@ -70,7 +70,10 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
     err_summary = getattr(problem, "error_summary", rounds.error_summary)
 
     def summary(fr):
-        return {"params": fr["params"], "effects": fr["effect_params"], "validation_error": err_summary(fr)}
+        out = {"params": fr["params"], "effects": fr["effect_params"], "validation_error": err_summary(fr)}
+        if fr.get("random_effects"):
+            out["random_effects"] = fr["random_effects"]
+        return out
 
     def judged(c):
         """A candidate's (or a pair's) fit and the verdict of :func:`.rounds._judge` on it, as JSON."""

@@ -34,6 +34,8 @@ class Prepared:
     bench_config: dict
     trials: list[pd.DataFrame]      # one contiguous segment per trial, sorted by t
     notes: list[str] = field(default_factory=list)
+    #: the Prony brake's trial-to-trial friction scatter (relative, 1σ) of closed-loop trials; 0: one level
+    brake_scatter_rel: float = 0.0
 
 
 def _bench_of(manifest: dict, notes: list[str]) -> tuple[BenchSetup, dict]:
@@ -164,10 +166,10 @@ def prepare(run, kind: str | None = None) -> Prepared:
             "one bench set-up: calibrate a run made at one set-up (a positioning, identification or "
             "exhaust_downstream run, or imported data)")
     scatter = closed_loop_scatter(plan)
-    if scatter > 0:
+    if scatter > 0 and kind == "bench":
         notes.append(f"the trials are closed-loop trials, each at its own Prony brake friction ({scatter:.0%} 1σ "
-                     "trial to trial); the model has one level, so the fitted f takes up part of the scatter "
-                     "(biased high: see docs/calibration.md, 'Positioning campaigns')")
+                     "trial to trial): the shaft fit gives each estimation trial its own brake level (a random "
+                     "effect with that scatter as its prior); see docs/calibration.md, 'Positioning campaigns'")
     problems: list[str] = []
     trials = []
     groups = df.groupby("trial", sort=True) if "trial" in df.columns else [(0, df)]
@@ -217,4 +219,4 @@ def prepare(run, kind: str | None = None) -> Prepared:
         if np.count_nonzero(u > 5.05) < 200:
             raise CalibrationDataError("too little excitation: the exhaust valve command 'u_prop' is above 5 V "
                                        "(open) in fewer than 200 samples; the valves must be exercised")
-    return Prepared(kind, setup, cfgd, trials, notes)
+    return Prepared(kind, setup, cfgd, trials, notes, brake_scatter_rel=scatter if kind == "bench" else 0.0)

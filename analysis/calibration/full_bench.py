@@ -96,6 +96,19 @@ SHOOT_SCORED = ("omega",) + _b.P_OUT
 #: trial-to-trial friction scatter got a 0.27° backlash from one window better and none worse
 #: (ΔBIC −14); the effects in the scanned data improved 4–27 windows (seeds 3–5, sixth session)
 MIN_WINDOWS_BETTER = 3
+#: alternations of the trials' brake levels and the mechanics in the nominal shaft fit with random effects
+#: (:meth:`FullBenchProblem._shaft_fit`; a candidate starts from the levels of the model before it and
+#: refines them once)
+RE_ROUNDS = 2
+#: starting points (the best by their cost at the current levels) from which the levels are first searched
+RE_STARTS = 5
+#: offsets of a trial's standardised brake level tried around its current value (steps of σ/4: 2 % of the
+#: brake's friction at the default 8 % scatter, 0.15 mN m of break-away)
+RE_GRID = np.linspace(-3.0, 3.0, 25)
+#: each further grid of the level search is the previous one shrunk by this factor around each trial's best
+#: (step σ/4, σ/32, σ/256: 2 %, 0.25 %, 0.03 % of the brake's friction)
+RE_REFINE = 1.0 / 8.0
+RE_STAGES = 3
 
 
 class FullBenchProblem:
@@ -125,6 +138,14 @@ class FullBenchProblem:
         e, v = _b.even_subset(e, MAX_SHAFT_EST), _b.even_subset(v, MAX_SHAFT_VAL)
         self.sh = {"est": (ss[e], sl[e], sd[e]), "val": (ss[v], sl[v], sd[v])}
         self.split = bool(e.sum() >= 3 and v.sum() >= 2)
+        # the brake level of each trial (random effect, see _shaft_fit): one slot per trial with estimation
+        # windows; a validation window of such a trial uses its estimate, one of another trial the nominal level
+        self.scatter = float(getattr(prep, "brake_scatter_rel", 0.0) or 0.0)
+        tr_est = np.unique(bd.seg_first[self.sh["est"][0]])
+        self.re_slot = {k: np.searchsorted(tr_est, bd.seg_first[self.sh[k][0]]) for k in ("est", "val")}
+        self.re_slot["val"] = np.where(np.isin(bd.seg_first[self.sh["val"][0]], tr_est), self.re_slot["val"], -1)
+        self.n_re = int(len(tr_est)) if self.scatter > 0 and self.split else 0
+        self._res_win = np.repeat(np.arange(len(self.sh["est"][0])), self.sh["est"][1])
         self._idx = {k: (np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)]) if len(st)
                          else np.zeros(0, np.int64)) for k, (st, ln, _) in self.sh.items()}
         self.pm = np.ascontiguousarray(np.stack([smooth_pressure(bd.p[o], bd.seg_first)
@@ -252,15 +273,18 @@ class FullBenchProblem:
             j += k
         return np.array(idx, np.int64)
 
-    def shaft_error(self, thetas, effects, part: str) -> np.ndarray:
-        """Raw angle error (R, n) on the shaft windows of ``part`` ('est' or 'val')."""
+    def shaft_error(self, thetas, effects, part: str, brake_scale=None) -> np.ndarray:
+        """Raw angle error (R, n) on the shaft windows of ``part`` ('est' or 'val'); ``brake_scale``: the
+        Prony brake's factor per row and window (one level if None)."""
         thetas = np.atleast_2d(thetas)
         st, ln, sd = self.sh[part]
         if not len(st):
             return np.zeros((len(thetas), 0))
         P = np.ascontiguousarray(np.array([self.model.row(th, effects)[0] for th in thetas]))
         out = np.full((len(thetas), len(self.phim)), np.nan)
-        simulate_shaft(P, self.G, self.pm, self.phim, st, ln, sd, BURN_MS, self.model.params.min_substeps, out)
+        bs = np.ones((len(thetas), len(st))) if brake_scale is None else \
+            np.ascontiguousarray(np.broadcast_to(brake_scale, (len(thetas), len(st))), dtype=float)
+        simulate_shaft(P, self.G, self.pm, self.phim, st, ln, sd, BURN_MS, self.model.params.min_substeps, out, bs)
         idx = self._sh_index(part)
         return out[:, idx] - self.phim[idx][None, :]
 
@@ -283,23 +307,112 @@ class FullBenchProblem:
     def _weighted(self, err):
         return cauchy(err, SHAFT_SCALE_RAD) / self.sig
 
-    def _shaft_fit(self, effects, cands: np.ndarray, fixed: dict[int, float] | None = None):
-        """Fit the mechanical components of theta (but ``fixed``) from the best of ``cands`` (rows of full theta)."""
+    def brake_scale(self, u, part: str) -> np.ndarray | None:
+        """The Prony brake's factor in each window of ``part`` from the trials' standardised levels ``u``
+        (``1 + scatter · u``; the nominal level where a trial has no estimate; ``u`` may have leading axes, one
+        row of levels per parameter row), None without random effects."""
+        if u is None or not self.n_re:
+            return None
+        slot = self.re_slot[part]
+        return np.where(slot >= 0, 1.0 + self.scatter * np.asarray(u)[..., np.clip(slot, 0, None)], 1.0)
+
+    def _shaft_fit(self, effects, cands: np.ndarray, fixed: dict[int, float] | None = None, u0=None):
+        """Fit the mechanical components of theta (but ``fixed``) from the best of ``cands`` (rows of full theta).
+
+        With the brake's trial scatter (closed-loop campaigns), each estimation trial's brake level is fitted
+        too: a random effect ``1 + σ u_t`` on the Prony brake's static and kinetic friction, ``σ`` the plan's
+        scatter, with the Gaussian prior ``u_t ~ N(0, 1)`` (penalised least squares, the maximum a posteriori
+        estimate of a nonlinear mixed-effects model; Pinheiro & Bates 2000, "Mixed-Effects Models in S and
+        S-PLUS", §7.1), centred: the levels' mean over the estimation trials is the set-up's level, which
+        the nominal model assumes for every trial. One level for every trial biased f high: the trials whose
+        brake grips harder stick and slip more often and give more windows from rest (``positioning_5m``,
+        true f 1.0 mN m: 1.73 with one level, 1.05 with the levels, 1.00 with each trial's true level, 50
+        trials; 1.41 and 1.12 on 16 trials). What is left is the estimation trials' mean deviation from the
+        set-up's level, which f takes up (0.07 and 0.15 mN m of static friction on those two campaigns),
+        ≈ σ · 7.32 mN m / √trials. Without centring, f and the mean level trade off along a ridge (both add to
+        the static and the kinetic friction, 1:1 and 7.32:5.37) that the data hardly resolve: 1.00 on 50
+        trials, but 0.6 and 0.8 (the lowest starting points) on 12 and 16.
+
+        A trial's cost is sharp and rough in its level, so the fit alternates (block coordinate descent):
+        the levels by a refined grid (:meth:`_brake_levels`), searched from the :data:`RE_STARTS` best
+        starting points, then the mechanics with the levels held (:meth:`_mech_fit`), :data:`RE_ROUNDS`
+        times; a candidate or refit starts from the levels ``u0`` of the model before it and refines them
+        once. Returns theta, its standard errors (with the levels held), the cost (the prior included) and
+        ``u`` (None without random effects)."""
         specs = self.model.specs(effects)
         fixed = fixed or {}
         mi = np.array([i for i in self._mech_index(effects) if int(i) not in fixed], np.int64)
         lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
-        typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
         cands = np.array(np.atleast_2d(cands), float)
         for i, v in fixed.items():
             cands[:, i] = v
         cands = np.unique(np.clip(cands, lo, hi), axis=0)
-        W = self._weighted(self.shaft_error(cands, effects, "est"))
-        th0 = cands[int(np.argmin(np.sum(W ** 2, axis=1)))].copy()
+        nre = self.n_re
+        u = (np.zeros(nre) if u0 is None or len(u0) != nre else np.asarray(u0, float).copy()) if nre else None
+        W = self._weighted(self.shaft_error(cands, effects, "est", self.brake_scale(u, "est")))
+        c0 = np.sum(W ** 2, axis=1)
+        th = cands[int(np.argmin(c0))].copy()
+        rounds = 1
+        if nre and u0 is None:
+            # the levels fitted to a start's f take up its error: they are searched from several starting
+            # points and the best kept, compared after two grids (after the first alone the costs do not yet
+            # rank the starts: f 0.6 came out best at seed 0 of 50 trials, 1.0 after two)
+            best = None
+            for k in np.argsort(c0)[:RE_STARTS]:
+                uk, ck = self._brake_levels(cands[k], effects, u, 0, RE_STAGES - 1)
+                if best is None or ck < best[2]:
+                    best = (cands[k].copy(), uk, ck)
+            th = best[0]
+            u, _ = self._brake_levels(th, effects, best[1], RE_STAGES - 1)
+            rounds = RE_ROUNDS
+        elif nre:
+            # a candidate or a refit: the levels of the model it starts from, refined
+            u, _ = self._brake_levels(th, effects, u, 1)
+        for r in range(rounds):
+            if r:
+                u, _ = self._brake_levels(th, effects, u, 1)
+            th, se, cost, u = self._mech_fit(effects, th, mi, specs, u)
+        return th, se, cost, u
+
+    def _brake_levels(self, th, effects, u, first: int = 0, last: int = None) -> tuple[np.ndarray, float]:
+        """Each estimation trial's standardised brake level with the mechanics ``th`` held, centred to mean
+        0, and the cost before centring (window costs summed per trial, plus the prior ``u²``).
+
+        A trial's cost is sharp and rough in its level (1 % of the brake's friction moves a break-away by
+        milliseconds), so the search is a grid refined around each trial's best point: the offsets of
+        :data:`RE_GRID` around ``u``, then that grid shrunk by :data:`RE_REFINE` around the best, and so
+        on: grids ``first`` to ``last`` (excluded; default :data:`RE_STAGES`). All trials share each
+        evaluation (each window belongs to one trial)."""
+        slot = self.re_slot["est"]
+        u = np.asarray(u, float).copy()
+        cost = math.nan
+        for st in range(first, RE_STAGES if last is None else last):
+            grid = np.clip(u[None, :] + RE_GRID[:, None] * RE_REFINE ** st, -3.0, 3.0)     # (G, nre)
+            bs = 1.0 + self.scatter * grid[:, slot]                                       # (G, windows)
+            W = self._weighted(self.shaft_error(np.repeat(th[None], len(grid), 0), effects, "est", bs)) ** 2
+            per_trial = np.zeros((len(grid), self.n_re))
+            np.add.at(per_trial.T, slot[self._res_win], W.T)
+            per_trial += grid ** 2
+            k = np.argmin(per_trial, axis=0)
+            u = grid[k, np.arange(self.n_re)]
+            cost = float(per_trial[k, np.arange(self.n_re)].sum())
+        return u - u.mean(), cost
+
+    def _mech_fit(self, effects, th0, mi, specs, u):
+        """Least squares then compass search of the mechanical components ``mi`` of theta from ``th0``, the
+        trials' brake levels ``u`` held (None: one level). Returns theta, its standard errors, the cost (with
+        the levels' prior ``Σ u²``) and ``u``."""
+        lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
+        typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
+        bs_est = self.brake_scale(u, "est")
+        prior = float(np.sum(np.asarray(u) ** 2)) if u is not None else 0.0
 
         def full(z):
             th = th0.copy(); th[mi] = z
             return th
+
+        def werr(Z):
+            return self._weighted(self.shaft_error(np.array([full(q) for q in Z]), effects, "est", bs_est))
 
         cache = {}
 
@@ -307,29 +420,25 @@ class FullBenchProblem:
             k = z.tobytes()
             if k not in cache:
                 cache.clear()
-                cache[k] = self._weighted(self.shaft_error(full(z), effects, "est"))[0]
+                cache[k] = werr(z[None])[0]
             return cache[k]
 
         def jac(z):
-            th = full(z)
-            steps = np.where(th + h <= hi, h, -h)[mi]
-            T = np.vstack([th] + [th + np.eye(len(th))[i] * s for i, s in zip(mi, steps)])
-            Wr = self._weighted(self.shaft_error(T, effects, "est"))
+            steps = np.where(z + h[mi] <= hi[mi], h[mi], -h[mi])
+            Wr = werr(np.vstack([z] + [z + np.eye(len(z))[i] * s for i, s in enumerate(steps)]))
             cache.clear(); cache[z.tobytes()] = Wr[0]
             return ((Wr[1:] - Wr[0]) / steps[:, None]).T
 
         res = least_squares(fun, th0[mi], jac=jac, bounds=(lo[mi], hi[mi]), x_scale=typ[mi], method="trf",
                             max_nfev=SHAFT_NFEV, xtol=1e-4, ftol=1e-6)
-        z = self._compass(lambda Z: np.sum(self._weighted(self.shaft_error(np.array([full(q) for q in Z]), effects,
-                                                                           "est")) ** 2, axis=1),
-                          res.x, lo[mi], hi[mi], typ[mi])
+        z = self._compass(lambda Z: np.sum(werr(Z) ** 2, axis=1), res.x, lo[mi], hi[mi], typ[mi])
         th = full(z)
         r = fun(z)
         Jm = jac(z)
         s2 = float(r @ r) / max(1, len(r) - len(mi))
         se = np.full(len(th), np.nan)
         se[mi] = np.sqrt(np.clip(np.diag(np.linalg.pinv(Jm.T @ Jm) * s2), 0, None))
-        return th, se, float(r @ r)
+        return th, se, float(r @ r) + prior, u
 
     @staticmethod
     def _compass(cost, z, lo, hi, typ, iters: int = COMPASS_ITERS) -> np.ndarray:
@@ -374,22 +483,24 @@ class FullBenchProblem:
         new = effects[len(start["effects"]):] if start is not None else effects
         if start is not None and new and all(e in MECH for e in new):
             cands = self._shaft_cands(effects, start)
-            th, se, cost = self._shaft_fit(effects, cands)
-            fr = self._mech_candidate(effects, start, th, se, cost)
+            u_start = start.get("brake_u")
+            th, se, cost, u = self._shaft_fit(effects, cands, u0=u_start)
+            fr = self._mech_candidate(effects, start, th, se, cost, u)
             # its twin: the same fit from the same starting points with the new effects held at their null
             # value: the current model as well optimised as the candidate (see baseline())
             j0 = len(start["theta"])
             null = {j0 + i: v for i, v in enumerate(v for e in new for v in NULL[e])}
-            th0, se0, cost0 = self._shaft_fit(effects, cands, fixed=null)
+            th0, se0, cost0, u0 = self._shaft_fit(effects, cands, fixed=null, u0=u_start)
             # ... or the candidate's own f, c with the effect removed (a candidate whose effect came out
             # at its null value is a refit of the current model, not an effect)
             th1 = th.copy()
             for i, v in null.items():
                 th1[i] = v
-            cost1 = float(np.sum(self._weighted(self.shaft_error(th1, effects, "est")) ** 2))
+            cost1 = float(np.sum(self._weighted(self.shaft_error(th1, effects, "est", self.brake_scale(u, "est")))
+                                 ** 2) + (np.sum(u ** 2) if u is not None else 0.0))
             if cost1 < cost0:
-                th0, cost0 = th1, cost1
-            fr["twin"] = self._mech_candidate(effects, start, th0, se0, cost0)
+                th0, cost0, u0 = th1, cost1, u
+            fr["twin"] = self._mech_candidate(effects, start, th0, se0, cost0, u0)
             return fr
         if start is not None and new:
             # a pneumatic candidate: the mechanics as they are, the pneumatics fitted by shooting
@@ -398,22 +509,23 @@ class FullBenchProblem:
             pf = self.pneu.fit(effects, start, fixed=fixed)
             se_mech = np.full(len(pf["theta"]), np.nan)
             se_mech[mi] = self._se_of(start, len(pf["theta"]))[mi]
-            fr = self._merge(pf, effects, se_mech, start.get("cost_shaft", 0.0))
+            fr = self._merge(pf, effects, se_mech, start.get("cost_shaft", 0.0), start.get("brake_u"))
             # its twin: the candidate's parameters with the new effect removed (see baseline())
             th1 = fr["theta"].copy()
             j0 = len(start["theta"])
             for i, v in enumerate(v for e in new for v in NULL[e]):
                 th1[j0 + i] = v
             tw = self._merge(self.pneu._result(effects, th1, fr["se_theta"], len(th1)), effects, se_mech,
-                             start.get("cost_shaft", 0.0))
+                             start.get("cost_shaft", 0.0), start.get("brake_u"))
             fr["twin"] = tw
             return fr
         # the nominal model, or a refit of the current one: shaft first, then the pneumatics around it
-        th, se, cost = self._shaft_fit(effects, self._shaft_cands(effects, start))
+        th, se, cost, u = self._shaft_fit(effects, self._shaft_cands(effects, start),
+                                          u0=None if start is None else start.get("brake_u"))
         mi = self._mech_index(effects)
         fixed = {int(i): float(th[i]) for i in mi}
         pf = self.pneu.fit(effects, start, fixed=fixed)
-        return self._merge(pf, effects, se, cost)
+        return self._merge(pf, effects, se, cost, u)
 
     @staticmethod
     def _se_of(fr, p):
@@ -423,10 +535,17 @@ class FullBenchProblem:
             se[:len(s)] = s
         return se
 
-    def _shaft_parts(self, fr: dict, effects, th) -> None:
-        """Add the shaft outputs of parameter vector ``th`` to a fit result (in place)."""
-        ev = self.shaft_error(th, effects, "val")[0]
-        ee = self.shaft_error(th, effects, "est")[0]
+    def _shaft_parts(self, fr: dict, effects, th, u=None) -> None:
+        """Add the shaft outputs of parameter vector ``th`` (and the trials' brake levels ``u``) to a fit
+        result (in place)."""
+        ev = self.shaft_error(th, effects, "val", self.brake_scale(u, "val"))[0]
+        ee = self.shaft_error(th, effects, "est", self.brake_scale(u, "est"))[0]
+        fr["brake_u"] = None if u is None else np.asarray(u, float)
+        if u is not None:
+            sc = 1.0 + self.scatter * np.asarray(u, float)
+            fr["random_effects"] = {"prony_brake_level": {
+                "trials": int(len(sc)), "mean": float(np.mean(sc)), "sd": float(np.std(sc, ddof=1)) if len(sc) > 1
+                else math.nan, "prior_sd": self.scatter, "unit": "x the set-up's Prony brake friction"}}
         iv, ie = self._sh_index("val"), self._sh_index("est")
         st0 = np.concatenate([np.full(L, a) for a, L in zip(self.sh["val"][0], self.sh["val"][1])])
         fr["resid_val"]["phi_shaft"] = ev
@@ -441,13 +560,13 @@ class FullBenchProblem:
             a[idx] = e
             fr[key]["phi_shaft"] = a
 
-    def _merge(self, pf: dict, effects, se_mech, cost_shaft) -> dict:
+    def _merge(self, pf: dict, effects, se_mech, cost_shaft, u=None) -> dict:
         fr = pf
         th = fr["theta"]
         se = np.where(np.isnan(se_mech), fr["se_theta"], se_mech)
         fr["se_theta"] = se
         self._report_params(fr, effects, th, se)
-        self._shaft_parts(fr, effects, th)
+        self._shaft_parts(fr, effects, th, u)
         fr["cost_shaft"] = cost_shaft
         fr["cost_est"] = fr["cost_est"] + cost_shaft
         return fr
@@ -466,7 +585,7 @@ class FullBenchProblem:
             j += k
         fr["effect_params"] = eff
 
-    def _mech_candidate(self, effects, start, th, se, cost) -> dict:
+    def _mech_candidate(self, effects, start, th, se, cost, u=None) -> dict:
         """A mechanical candidate: the shaft part refitted, the shooting residuals of ``start`` carried over."""
         fr = {k: (copy.copy(v) if isinstance(v, dict) else v) for k, v in start.items()}
         for key in ("resid_val", "resid_score", "y_val", "resid_val_full", "resid_est_full"):
@@ -480,7 +599,7 @@ class FullBenchProblem:
         fr["se_theta"] = se_full
         fr["effect_params"] = dict(start["effect_params"])
         self._report_params(fr, effects, th, se_full)
-        self._shaft_parts(fr, effects, th)
+        self._shaft_parts(fr, effects, th, u)
         fr["cost_shaft"] = cost
         # the shooting part is the current model's: never preferred to a consistent refit of this model
         fr["cost_est"] = math.inf
@@ -494,4 +613,4 @@ class FullBenchProblem:
             return fr
         effects = tuple(fr["effects"])
         return self._merge(self.pneu._result(effects, fr["theta"], fr["se_theta"], len(fr["theta"])), effects,
-                           fr["se_theta"], fr["cost_shaft"])
+                           fr["se_theta"], fr["cost_shaft"], fr.get("brake_u"))

@@ -39,6 +39,19 @@ def fmt_param(p: dict) -> str:
     return s
 
 
+def random_effect_rows(result: dict) -> list[list[str]]:
+    """Parameter-table rows of the random effects (per-trial brake levels), nominal and final model."""
+    rows = []
+    names = set((result["nominal"].get("random_effects") or {})) | set((result["final"].get("random_effects") or {}))
+    for name in sorted(names):
+        cells = []
+        for tag in ("nominal", "final"):
+            r = (result[tag].get("random_effects") or {}).get(name)
+            cells.append("-" if not r else f"{r['trials']} trials, sd {100 * r['sd']:.1f} % (prior {100 * r['prior_sd']:.0f} %)")
+        rows.append([f"{name} (per trial)"] + cells)
+    return rows
+
+
 def write_outputs(run_dir: Path, result: dict, problem, res: dict) -> list[Path]:
     """calibration.json, candidates.csv and the residual figures; returns the files written."""
     d = Path(run_dir) / DIR_NAME
@@ -106,6 +119,7 @@ def render_section(ctx) -> str:
     for e, ps in (r["final"].get("effects") or {}).items():
         for k, v in ps.items():
             rows.append([f"{e}.{k}", "-", fmt_param(v)])
+    rows += random_effect_rows(r)
     out.append(ctx.table(rows, header=["parameter", "nominal (thesis model)", "final"]))
     erows = []
     for o in r["nominal"]["validation_error"]["rms"]:

@@ -42,6 +42,7 @@ P_N_POLY, P_RT, P_FX_LEAK = _m.P_N_POLY, _m.P_RT, _m.P_FX_LEAK
 P_FX_OFFSET, P_NPS_SPRING = _m.P_FX_OFFSET, _m.P_NPS_SPRING
 P_FX_RIPPLE_A, P_FX_RIPPLE_PH = _m.P_FX_RIPPLE_A, _m.P_FX_RIPPLE_PH
 P_C_VISC, P_FX_VISC, P_J, P_FX_BACKLASH = _m.P_C_VISC, _m.P_FX_VISC, _m.P_J, _m.P_FX_BACKLASH
+P_PRONY_S, P_PRONY_K = _m.P_PRONY_S, _m.P_PRONY_K
 _chamber_geometry = _m._chamber_geometry
 _friction_levels = _m._friction_levels
 
@@ -103,7 +104,7 @@ def _chambers_step(phi_new, P, G, V, dV, port, Vn, dVn, portn, ps, pp, dt):
 
 
 @nb.njit(cache=True, nogil=True)
-def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out):
+def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_scale):
     """Simulate every window for every parameter row with the measured port pressures as input.
 
     Parameters
@@ -117,6 +118,9 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out):
     burn : samples of the chamber model along the measured angle before each window.
     nsub : sub-steps per 1 ms (the kernel's ``min_substeps``).
     out : (R, N) receives the predicted wheel angle at wstart+1 .. wstart+wlen.
+    brake_scale : (R, W) factor on the Prony brake's static and kinetic friction in each window (the
+        trial-to-trial scatter of a closed-loop campaign, :func:`benchctl.backends.sim.trial_setup`;
+        ones for one brake level).
     """
     R = P.shape[0]
     W = wstart.shape[0]
@@ -134,6 +138,8 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out):
         for w in range(W):
             s0 = wstart[w]
             shift = sdir0[w] * 0.5 * gap
+            ds = (brake_scale[r, w] - 1.0) * Pr[P_PRONY_S]
+            dk = (brake_scale[r, w] - 1.0) * Pr[P_PRONY_K]
             a = s0 - burn
             if a < 0:
                 a = 0
@@ -178,6 +184,8 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out):
                     if ra != 0.0:
                         Td += ra * math.sin(NV * phi + rph)
                     Ts, Tk = _friction_levels(Pr, omega, False)
+                    Ts += ds
+                    Tk += dk
                     wn, stuck = karnopp_step(omega, stuck, Td, Ts, Tk, c, J, dt)
                     omega = wn
                     phi += dt * wn

@@ -44,7 +44,7 @@ def calibrate(
 
         sys.stdout.write(json.dumps(stats.json_safe(result), indent=2, allow_nan=False) + "\n")
         return
-    from analysis.calibration.report import fmt_param
+    from analysis.calibration.report import fmt_param, random_effect_rows
 
     console.print(f"[bold]{d.name}[/bold]: {result['kind']} data; {result['formulation']}")
     for n in result["notes"]:
@@ -57,6 +57,8 @@ def calibrate(
     for e, ps in result["final"]["effects"].items():
         for k, v in ps.items():
             t.add_row(f"{e}.{k}", "-", fmt_param(v))
+    for row in random_effect_rows(result):
+        t.add_row(*row)
     console.print(t)
     t = Table(title="candidates (round 1, ranked by BIC on the validation part)")
     for c in ("rank", "effect", "ΔBIC", "error drop %", "windows better/worse", "significant"):
