@@ -113,12 +113,13 @@ def test_vane_leakage_in_a_positioning_campaign_is_named_and_lowers_the_error(tm
     assert g == pytest.approx(2e-10, rel=0.1)       # the library's default
 
 
-def _true_brake_levels(run, prep, pb):
-    """Each estimation trial's Prony brake factor as the simulator drew it from the trial's seed."""
+def _true_brake_levels(run, prep, pb, part="est"):
+    """Each trial's Prony brake factor (the trials with shaft windows in ``part``) as the simulator drew it
+    from the trial's seed."""
     seeds = {t.index: t.seed for st in _plan_of(run.manifest).steps if isinstance(st, ClosedLoopTrials)
              for t in st.trials}
     first_of = dict(zip(np.unique(pb.bd.seg_first), (int(g["trial"].iloc[0]) for g in prep.trials)))
-    trials = [first_of[f] for f in np.unique(pb.bd.seg_first[pb.sh["est"][0]])]
+    trials = [first_of[f] for f in np.unique(pb.bd.seg_first[pb.sh[part][0]])]
     return np.array([trial_setup(prep.setup, seeds[t]).prony_static_Nm / prep.setup.prony_static_Nm
                      for t in trials])
 
@@ -143,3 +144,10 @@ def test_each_trials_brake_level_is_fitted_so_f_is_the_motors_dry_friction(tmp_p
     allowed = abs(true.mean() - 1.0) * prep.setup.prony_static_Nm + 0.1 * f_true
     assert abs(th[0] - f_true) < allowed
     assert abs(th1[0] - f_true) > max(allowed, 2 * abs(th[0] - f_true))
+    # the validation trials' levels are fitted with the model held: the scatter leaves the validation score
+    parts = {k: {} for k in ("resid_val", "resid_score", "y_val", "resid_val_full", "resid_est_full")}
+    pb._shaft_parts(parts, (), th, u)
+    v = 1.0 + pb.scatter * parts["brake_v"]
+    assert np.corrcoef(v, _true_brake_levels(run, prep, pb, "val"))[0, 1] > 0.9
+    held = pb.shaft_error(th, (), "val")[0]
+    assert np.sqrt(np.mean(parts["resid_val"]["phi_shaft"] ** 2)) < 0.5 * np.sqrt(np.mean(held ** 2))

@@ -138,14 +138,16 @@ class FullBenchProblem:
         e, v = _b.even_subset(e, MAX_SHAFT_EST), _b.even_subset(v, MAX_SHAFT_VAL)
         self.sh = {"est": (ss[e], sl[e], sd[e]), "val": (ss[v], sl[v], sd[v])}
         self.split = bool(e.sum() >= 3 and v.sum() >= 2)
-        # the brake level of each trial (random effect, see _shaft_fit): one slot per trial with estimation
-        # windows; a validation window of such a trial uses its estimate, one of another trial the nominal level
+        # the brake level of each trial (random effect, see _shaft_fit and _shaft_parts): one slot per trial
+        # with windows in the part, the window's slot in re_slot[part]
         self.scatter = float(getattr(prep, "brake_scatter_rel", 0.0) or 0.0)
-        tr_est = np.unique(bd.seg_first[self.sh["est"][0]])
-        self.re_slot = {k: np.searchsorted(tr_est, bd.seg_first[self.sh[k][0]]) for k in ("est", "val")}
-        self.re_slot["val"] = np.where(np.isin(bd.seg_first[self.sh["val"][0]], tr_est), self.re_slot["val"], -1)
-        self.n_re = int(len(tr_est)) if self.scatter > 0 and self.split else 0
-        self._res_win = np.repeat(np.arange(len(self.sh["est"][0])), self.sh["est"][1])
+        self.re_slot, self.n_slots, self._res_win = {}, {}, {}
+        for k in ("est", "val"):
+            tr = np.unique(bd.seg_first[self.sh[k][0]])
+            self.re_slot[k] = np.searchsorted(tr, bd.seg_first[self.sh[k][0]])
+            self.n_slots[k] = int(len(tr)) if self.scatter > 0 and self.split else 0
+            self._res_win[k] = np.repeat(np.arange(len(self.sh[k][0])), self.sh[k][1])
+        self.n_re = self.n_slots["est"]
         self._idx = {k: (np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)]) if len(st)
                          else np.zeros(0, np.int64)) for k, (st, ln, _) in self.sh.items()}
         self.pm = np.ascontiguousarray(np.stack([smooth_pressure(bd.p[o], bd.seg_first)
@@ -308,13 +310,12 @@ class FullBenchProblem:
         return cauchy(err, SHAFT_SCALE_RAD) / self.sig
 
     def brake_scale(self, u, part: str) -> np.ndarray | None:
-        """The Prony brake's factor in each window of ``part`` from the trials' standardised levels ``u``
-        (``1 + scatter · u``; the nominal level where a trial has no estimate; ``u`` may have leading axes, one
-        row of levels per parameter row), None without random effects."""
+        """The Prony brake's factor in each window of ``part`` from the standardised levels ``u`` of that
+        part's trials (``1 + scatter · u``; ``u`` may have leading axes, one row of levels per parameter
+        row), None without random effects."""
         if u is None or not self.n_re:
             return None
-        slot = self.re_slot[part]
-        return np.where(slot >= 0, 1.0 + self.scatter * np.asarray(u)[..., np.clip(slot, 0, None)], 1.0)
+        return 1.0 + self.scatter * np.asarray(u)[..., self.re_slot[part]]
 
     def _shaft_fit(self, effects, cands: np.ndarray, fixed: dict[int, float] | None = None, u0=None):
         """Fit the mechanical components of theta (but ``fixed``) from the best of ``cands`` (rows of full theta).
@@ -374,8 +375,9 @@ class FullBenchProblem:
             th, se, cost, u = self._mech_fit(effects, th, mi, specs, u)
         return th, se, cost, u
 
-    def _brake_levels(self, th, effects, u, first: int = 0, last: int = None) -> tuple[np.ndarray, float]:
-        """Each estimation trial's standardised brake level with the mechanics ``th`` held, centred to mean
+    def _brake_levels(self, th, effects, u, first: int = 0, last: int = None,
+                      part: str = "est") -> tuple[np.ndarray, float]:
+        """Each trial's standardised brake level in ``part`` with the mechanics ``th`` held, centred to mean
         0, and the cost before centring (window costs summed per trial, plus the prior ``u²``).
 
         A trial's cost is sharp and rough in its level (1 % of the brake's friction moves a break-away by
@@ -383,19 +385,19 @@ class FullBenchProblem:
         :data:`RE_GRID` around ``u``, then that grid shrunk by :data:`RE_REFINE` around the best, and so
         on: grids ``first`` to ``last`` (excluded; default :data:`RE_STAGES`). All trials share each
         evaluation (each window belongs to one trial)."""
-        slot = self.re_slot["est"]
+        slot, n = self.re_slot[part], self.n_slots[part]
         u = np.asarray(u, float).copy()
         cost = math.nan
         for st in range(first, RE_STAGES if last is None else last):
-            grid = np.clip(u[None, :] + RE_GRID[:, None] * RE_REFINE ** st, -3.0, 3.0)     # (G, nre)
+            grid = np.clip(u[None, :] + RE_GRID[:, None] * RE_REFINE ** st, -3.0, 3.0)     # (G, n)
             bs = 1.0 + self.scatter * grid[:, slot]                                       # (G, windows)
-            W = self._weighted(self.shaft_error(np.repeat(th[None], len(grid), 0), effects, "est", bs)) ** 2
-            per_trial = np.zeros((len(grid), self.n_re))
-            np.add.at(per_trial.T, slot[self._res_win], W.T)
+            W = self._weighted(self.shaft_error(np.repeat(th[None], len(grid), 0), effects, part, bs)) ** 2
+            per_trial = np.zeros((len(grid), n))
+            np.add.at(per_trial.T, slot[self._res_win[part]], W.T)
             per_trial += grid ** 2
             k = np.argmin(per_trial, axis=0)
-            u = grid[k, np.arange(self.n_re)]
-            cost = float(per_trial[k, np.arange(self.n_re)].sum())
+            u = grid[k, np.arange(n)]
+            cost = float(per_trial[k, np.arange(n)].sum())
         return u - u.mean(), cost
 
     def _mech_fit(self, effects, th0, mi, specs, u):
@@ -509,14 +511,15 @@ class FullBenchProblem:
             pf = self.pneu.fit(effects, start, fixed=fixed)
             se_mech = np.full(len(pf["theta"]), np.nan)
             se_mech[mi] = self._se_of(start, len(pf["theta"]))[mi]
-            fr = self._merge(pf, effects, se_mech, start.get("cost_shaft", 0.0), start.get("brake_u"))
+            fr = self._merge(pf, effects, se_mech, start.get("cost_shaft", 0.0), start.get("brake_u"),
+                             start.get("brake_v"))
             # its twin: the candidate's parameters with the new effect removed (see baseline())
             th1 = fr["theta"].copy()
             j0 = len(start["theta"])
             for i, v in enumerate(v for e in new for v in NULL[e]):
                 th1[j0 + i] = v
             tw = self._merge(self.pneu._result(effects, th1, fr["se_theta"], len(th1)), effects, se_mech,
-                             start.get("cost_shaft", 0.0), start.get("brake_u"))
+                             start.get("cost_shaft", 0.0), start.get("brake_u"), start.get("brake_v"))
             fr["twin"] = tw
             return fr
         # the nominal model, or a refit of the current one: shaft first, then the pneumatics around it
@@ -525,7 +528,7 @@ class FullBenchProblem:
         mi = self._mech_index(effects)
         fixed = {int(i): float(th[i]) for i in mi}
         pf = self.pneu.fit(effects, start, fixed=fixed)
-        return self._merge(pf, effects, se, cost, u)
+        return self._merge(pf, effects, se, cost, u, None if start is None else start.get("brake_v"))
 
     @staticmethod
     def _se_of(fr, p):
@@ -535,17 +538,30 @@ class FullBenchProblem:
             se[:len(s)] = s
         return se
 
-    def _shaft_parts(self, fr: dict, effects, th, u=None) -> None:
-        """Add the shaft outputs of parameter vector ``th`` (and the trials' brake levels ``u``) to a fit
-        result (in place)."""
-        ev = self.shaft_error(th, effects, "val", self.brake_scale(u, "val"))[0]
+    def _shaft_parts(self, fr: dict, effects, th, u=None, v0=None) -> None:
+        """Add the shaft outputs of parameter vector ``th`` (and the estimation trials' brake levels ``u``)
+        to a fit result (in place).
+
+        With random effects, the validation trials' levels are fitted too, with the model held (from
+        ``v0``, the levels of the model a candidate starts from, when given): the model is judged on each
+        trial up to its brake level, as mechanics-only calibration re-fits the initial speeds of its
+        moving validation windows. Centred, as the estimation levels, so that a wrong mean friction still
+        shows."""
+        v = None
+        if u is not None and self.n_slots["val"]:
+            v0 = None if v0 is None or len(v0) != self.n_slots["val"] else np.asarray(v0, float)
+            v, _ = self._brake_levels(th, effects, np.zeros(self.n_slots["val"]) if v0 is None else v0,
+                                      0 if v0 is None else 1, part="val")
+        ev = self.shaft_error(th, effects, "val", self.brake_scale(v, "val"))[0]
         ee = self.shaft_error(th, effects, "est", self.brake_scale(u, "est"))[0]
         fr["brake_u"] = None if u is None else np.asarray(u, float)
+        fr["brake_v"] = v
         if u is not None:
             sc = 1.0 + self.scatter * np.asarray(u, float)
             fr["random_effects"] = {"prony_brake_level": {
                 "trials": int(len(sc)), "mean": float(np.mean(sc)), "sd": float(np.std(sc, ddof=1)) if len(sc) > 1
-                else math.nan, "prior_sd": self.scatter, "unit": "x the set-up's Prony brake friction"}}
+                else math.nan, "prior_sd": self.scatter, "validation_trials": self.n_slots["val"],
+                "unit": "x the set-up's Prony brake friction"}}
         iv, ie = self._sh_index("val"), self._sh_index("est")
         st0 = np.concatenate([np.full(L, a) for a, L in zip(self.sh["val"][0], self.sh["val"][1])])
         fr["resid_val"]["phi_shaft"] = ev
@@ -560,13 +576,13 @@ class FullBenchProblem:
             a[idx] = e
             fr[key]["phi_shaft"] = a
 
-    def _merge(self, pf: dict, effects, se_mech, cost_shaft, u=None) -> dict:
+    def _merge(self, pf: dict, effects, se_mech, cost_shaft, u=None, v0=None) -> dict:
         fr = pf
         th = fr["theta"]
         se = np.where(np.isnan(se_mech), fr["se_theta"], se_mech)
         fr["se_theta"] = se
         self._report_params(fr, effects, th, se)
-        self._shaft_parts(fr, effects, th, u)
+        self._shaft_parts(fr, effects, th, u, v0)
         fr["cost_shaft"] = cost_shaft
         fr["cost_est"] = fr["cost_est"] + cost_shaft
         return fr
@@ -599,7 +615,7 @@ class FullBenchProblem:
         fr["se_theta"] = se_full
         fr["effect_params"] = dict(start["effect_params"])
         self._report_params(fr, effects, th, se_full)
-        self._shaft_parts(fr, effects, th, u)
+        self._shaft_parts(fr, effects, th, u, start.get("brake_v"))
         fr["cost_shaft"] = cost
         # the shooting part is the current model's: never preferred to a consistent refit of this model
         fr["cost_est"] = math.inf
@@ -613,4 +629,4 @@ class FullBenchProblem:
             return fr
         effects = tuple(fr["effects"])
         return self._merge(self.pneu._result(effects, fr["theta"], fr["se_theta"], len(fr["theta"])), effects,
-                           fr["se_theta"], fr["cost_shaft"], fr.get("brake_u"))
+                           fr["se_theta"], fr["cost_shaft"], fr.get("brake_u"), fr.get("brake_v"))
