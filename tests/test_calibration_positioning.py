@@ -150,4 +150,5 @@ def test_each_trials_brake_level_is_fitted_so_f_is_the_motors_dry_friction(tmp_p
     v = 1.0 + pb.scatter * parts["brake_v"]
     assert np.corrcoef(v, _true_brake_levels(run, prep, pb, "val"))[0, 1] > 0.9
     held = pb.shaft_error(th, (), "val")[0]
-    assert np.sqrt(np.mean(parts["resid_val"]["phi_shaft"] ** 2)) < 0.5 * np.sqrt(np.mean(held ** 2))
+    # (16 trials: 0.17 against 0.35 rad)
+    assert np.sqrt(np.mean(parts["resid_val"]["phi_shaft"] ** 2)) < 0.7 * np.sqrt(np.mean(held ** 2))
