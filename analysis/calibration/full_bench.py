@@ -9,7 +9,9 @@ model (§3.2: pneumatics → torque → shaft) and each half judged on the data 
   fitted on shaft windows — slow moves from rest, the break-aways, creep and stops — by bounded least
   squares of the angle error (Cauchy-transformed at ``SHAFT_SCALE_RAD``, weighted by the encoder's
   quantisation). Tubes, valves and supply do not enter, so a stall is predicted from the torque
-  that was there, not from an approximate tube state.
+  that was there, not from an approximate tube state. In a closed-loop campaign each trial meets the
+  Prony brake at its own level: the levels are random effects of the shaft fit, estimation and
+  validation trials alike (:meth:`FullBenchProblem._shaft_fit`, :meth:`FullBenchProblem._shaft_parts`).
 * **Pneumatics** (multiple shooting through the whole simulator, :mod:`.bench`): the sonic
   conductances ``c_dir``, ``c_prop`` and the pneumatic effects (``valve_deadband``,
   ``transport_delay``, ``vane_leakage``, ``supply_droop``), with the mechanics held at the shaft fit.
