@@ -96,7 +96,8 @@ def test_a_run_whose_trials_ran_at_set_ups_of_their_own_is_refused():
     run.manifest = {"protocol": load_protocol(ROOT / "protocols" / "positioning_0.7m.yaml").data}
     p = prepare(run)
     assert p.kind == "mechanics"
-    # closed-loop trials each meet the brake at its own friction: the note says f takes up the scatter
-    assert any("own Prony brake friction (8% 1σ" in n for n in p.notes)
+    # closed-loop trials each meet the brake at its own friction: the mechanics model has one level, and
+    # the note says f takes up the scatter (full-bench data get a level per trial)
+    assert any("own Prony brake friction (8% 1σ" in n and "takes up" in n for n in p.notes)
     run.manifest = {"protocol": load_protocol(ROOT / "protocols" / "identification_0.7m.yaml").data}
     assert not any("Prony brake friction" in n for n in prepare(run).notes)

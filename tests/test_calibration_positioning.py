@@ -131,7 +131,7 @@ def test_each_trials_brake_level_is_fitted_so_f_is_the_motors_dry_friction(tmp_p
     run = _campaign(tmp_path, "trials.count=16", protocol="positioning_5m.yaml")
     prep = prepare(run)
     pb = FullBenchProblem(prep)
-    assert pb.n_re >= 8
+    assert pb.n_re >= 8 and any("its own brake level" in n for n in prep.notes)
     f_true = pb.model.thesis()[0]
     th, _, _, u = pb._shaft_fit((), pb._shaft_cands((), None))
     levels, true = 1.0 + pb.scatter * u, _true_brake_levels(run, prep, pb)

@@ -166,10 +166,12 @@ def prepare(run, kind: str | None = None) -> Prepared:
             "one bench set-up: calibrate a run made at one set-up (a positioning, identification or "
             "exhaust_downstream run, or imported data)")
     scatter = closed_loop_scatter(plan)
-    if scatter > 0 and kind == "bench":
+    if scatter > 0:
+        how = ("the shaft fit gives each trial its own brake level (a random effect with that scatter as its "
+               "prior)" if kind == "bench" else "the mechanics model has one level, so the fitted f takes up part "
+               "of the scatter")
         notes.append(f"the trials are closed-loop trials, each at its own Prony brake friction ({scatter:.0%} 1σ "
-                     "trial to trial): the shaft fit gives each estimation trial its own brake level (a random "
-                     "effect with that scatter as its prior); see docs/calibration.md, 'Positioning campaigns'")
+                     f"trial to trial): {how}; see docs/calibration.md, 'Positioning campaigns'")
     problems: list[str] = []
     trials = []
     groups = df.groupby("trial", sort=True) if "trial" in df.columns else [(0, df)]
