@@ -33,7 +33,9 @@ columns, which the bench has no sensors for (NaN on the rig).
 Fault injection (for tests): ``faults`` entries ``(kind, at_s, arg)`` fire once
 the host has acknowledged reading ``at_s`` bench seconds of log (``nReadIdx``; counting
 what was *logged* instead made the samples the host holds at the fault depend on how far
-the host lagged behind the ``--fast`` plant, 40 of 500 on a loaded CI machine): ``kill`` (SIGKILL itself),
+the host lagged behind the ``--fast`` plant, 40 of 500 on a loaded CI machine; a fault may therefore
+fire between two trials, when the plant has logged the whole trial before the host read it, and the
+next START_TRIAL is refused with the latched fault named): ``kill`` (SIGKILL itself),
 ``freeze`` (stop answering ADS for ``arg`` s), ``error`` (raise PLC error ``arg``),
 ``stale`` (the PLC task hangs: heartbeat stops, ADS still answers), ``stop`` (the
 runtime leaves RUN). ``record`` (a JSON-lines file) receives every control write

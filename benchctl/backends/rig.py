@@ -315,7 +315,11 @@ class RigBackend:
             st = self._poll(check=False)
             if st["nCommandAck"] == self._seq:
                 if st["nCommandResult"]:
-                    raise _Fault(f"PLC refused {cmd.name}: {K.error_text(st['nCommandResult'])}")
+                    why = f"PLC refused {cmd.name}: {K.error_text(st['nCommandResult'])}"
+                    if st["nState"] == State.FAULT and st["nError"] and st["nError"] != st["nCommandResult"]:
+                        # refused because a fault latched first (e.g. between two trials): that fault is the cause
+                        why += f"; the PLC is in FAULT with {K.error_text(st['nError'])}"
+                    raise _Fault(why)
                 if check and (st["nError"] or st["nState"] == State.FAULT):
                     raise _Fault(K.error_text(st["nError"]))
                 return st
