@@ -74,7 +74,8 @@ def _plan_of(manifest: dict):
 def closed_loop_scatter(plan) -> float:
     """The Prony brake's trial-to-trial friction scatter (relative, 1σ) of a plan of closed-loop trials,
     0 for anything else (or ``plan`` None): each closed-loop trial meets the brake at its own level
-    (:func:`benchctl.backends.sim.trial_setup`), which one model with one level cannot follow."""
+    (:func:`benchctl.backends.sim.trial_setup`), which the full-bench shaft fit takes as a random effect
+    (:meth:`.shaft_fit.ShaftFit._shaft_fit`)."""
     from benchctl.plan import ClosedLoopTrials
 
     if plan is None or not any(isinstance(st, ClosedLoopTrials) and len(st.trials) > 1 for st in plan.steps):

@@ -215,7 +215,7 @@ class ShaftFit:
         for r in range(rounds):
             if r:
                 u, _ = self._brake_levels(th, effects, u, 1)
-            th, se, cost, u = self._mech_fit(effects, th, mi, specs, u)
+            th, se, cost = self._mech_fit(effects, th, mi, specs, u)
         return th, se, cost, u
 
     def _brake_levels(self, th, effects, u, first: int = 0, last: int = None,
@@ -245,8 +245,8 @@ class ShaftFit:
 
     def _mech_fit(self, effects, th0, mi, specs, u):
         """Least squares then compass search of the mechanical components ``mi`` of theta from ``th0``, the
-        trials' brake levels ``u`` held (None: one level). Returns theta, its standard errors, the cost (with
-        the levels' prior ``Σ u²``) and ``u``."""
+        trials' brake levels ``u`` held (None: one level). Returns theta, its standard errors and the cost
+        (with the levels' prior ``Σ u²``)."""
         lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
         typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
         bs_est = self.brake_scale(u, "est")
@@ -283,7 +283,7 @@ class ShaftFit:
         s2 = float(r @ r) / max(1, len(r) - len(mi))
         se = np.full(len(th), np.nan)
         se[mi] = np.sqrt(np.clip(np.diag(np.linalg.pinv(Jm.T @ Jm) * s2), 0, None))
-        return th, se, float(r @ r) + prior, u
+        return th, se, float(r @ r) + prior
 
     @staticmethod
     def _compass(cost, z, lo, hi, typ, iters: int = COMPASS_ITERS) -> np.ndarray:
