@@ -45,7 +45,7 @@ class DiscBrakeParams:
     """Holding torque — estimate, 'far above motor stall torque' (≈ 0.03 N m)."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def karnopp_step(omega, stuck, T_drive, T_static, T_kinetic, c, J, dt):
     """Advance the shaft speed by one step with true stick.
 
@@ -91,7 +91,7 @@ def karnopp_step(omega, stuck, T_drive, T_static, T_kinetic, c, J, dt):
     return w, False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def coupling_play(wheel, phi, gap):
     """Encoder-wheel angle behind a coupling with play ``gap`` [rad] (the ``backlash`` effect).
 

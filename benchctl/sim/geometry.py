@@ -99,20 +99,20 @@ class VaneMotorGeometry:
             raise ValueError("eccentricity must be between 0 and the stator radius")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stator_angle(alpha, R, d):
     """β = α − asin(d sin α / R): stator-centre angle of the vane tip (eq. 3.1)."""
     return alpha - np.arcsin(d * np.sin(alpha) / R)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def working_radius(alpha, R, d):
     """x_p = √(d² sin²β + (R − d cos β)²): rotor centre to vane tip (eq. 3.2)."""
     beta = stator_angle(alpha, R, d)
     return np.sqrt(d * d * np.sin(beta) ** 2 + (R - d * np.cos(beta)) ** 2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cumulative_volume(alpha, R, d, L):
     """V_α = L/2 (R² β − r² α − d R sin β): volume between top dead centre and α (eq. 3.3).
 
@@ -127,7 +127,7 @@ def cumulative_volume(alpha, R, d, L):
     return v + k * (math.pi * L * (R * R - r * r))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def vane_area_moment(alpha, R, d, L):
     """dV_α/dα = L (x_p² − r²)/2: torque per unit pressure difference on one vane (eq. 3.17).
 

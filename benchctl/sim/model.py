@@ -193,8 +193,8 @@ def transport_delay_ms(setup: BenchSetup) -> int:
 # =====================================================================================
 # compiled kernel
 # =====================================================================================
-_jit = nb.njit(cache=True, fastmath=False, nogil=True)
-_jit_sub = nb.njit(cache=True, fastmath=False, nogil=True, _nrt=False)
+_jit = nb.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+_jit_sub = nb.njit(cache=True, fastmath=False, nogil=True, _nrt=False, error_model="numpy")
 """The per-sub-step functions are compiled without numba's reference-counted runtime (NRT):
 with it, every call that passes an array increments and decrements its reference count
 atomically, which took 22 % of the kernel's time (``perf record``: ``NRT_incref``/
@@ -356,6 +356,41 @@ def _friction_levels(P, omega, brake_on):
     return Ts, Tk
 
 
+@_jit_sub
+def _all_laminar(q, ns, q_lam):
+    """Whether every interface flow ``q[:ns]`` of a tube is laminar (|q| ≤ q_lam, Re ≤ 2000)."""
+    lam = True
+    for i in range(ns):
+        lam &= abs(q[i]) <= q_lam
+    return lam
+
+
+@_jit_sub
+def _interfaces_laminar(p, q, n, ca, c_lam):
+    """Interface flows ``i -> i+1`` for ``i < n`` of a tube whose flows are all laminar.
+
+    The same symplectic-Euler update as the general loop of :func:`_substep` with
+    ``R_t`` the laminar constant (``c_lam`` = 2 dt R T R_lam), with no branch in the
+    loop, so that it compiles to packed (SIMD) arithmetic: bit-identical results.
+    """
+    for i in range(n):
+        pl = p[i]
+        pr = p[i + 1]
+        ps = pl + pr
+        q[i] = (q[i] + ca * (pl - pr)) * ps / (ps + c_lam)
+
+
+@_jit_sub
+def _segment_masses(p, m, q, ns, dt, a_seg):
+    """Mass ``m`` and pressure ``p`` of segments ``1 .. ns-1``, fed by the interface flow ``q`` from the
+    segment before."""
+    for i in range(1, ns):
+        dm = dt * (q[i - 1] - q[i])
+        m[i] += dm
+        pnew = p[i] + a_seg * dm
+        p[i] = pnew if pnew >= 1.0 else 1.0
+
+
 K_RATE, K_SPOOL, K_CA, K_KA, K_ASEG = 0, 1, 2, 5, 8
 N_K = 11
 """Slots of the per-period constants: valve spool travel per step, proportional spool's lag factor, per tube
@@ -480,7 +515,12 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         ca = K[K_CA + t]
         # interface flows: i -> i+1 for i < ns-1 (length dx), and ns-1 -> motor node (dx/2);
         # q <- (q + dt A dp / l) / (1 + dt R_t / rho) with rho = (pl + pr) / (2 R T)
-        for i in range(ns):
+        if _all_laminar(X[qb:qb + NMAX], ns, q_lam):
+            _interfaces_laminar(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt * r_lam)
+            i0 = ns - 1
+        else:
+            i0 = 0
+        for i in range(i0, ns):
             pl = X[base + i]
             if i < ns - 1:
                 pr = X[base + i + 1]
@@ -541,14 +581,11 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         qb = base + 2 * NMAX
         ns = nsegs[t]
         a_seg = K[K_ASEG + t]
-        qin = ext_in[t]
-        for i in range(ns):
-            qout = X[qb + i]
-            dm = dt * (qin - qout)
-            X[base + NMAX + i] += dm
-            pnew = X[base + i] + a_seg * dm
-            X[base + i] = pnew if pnew >= 1.0 else 1.0
-            qin = qout
+        dm = dt * (ext_in[t] - X[qb])
+        X[base + NMAX] += dm
+        pnew = X[base] + a_seg * dm
+        X[base] = pnew if pnew >= 1.0 else 1.0
+        _segment_masses(X[base:base + NMAX], X[base + NMAX:base + 2 * NMAX], X[qb:qb + NMAX], ns, dt, a_seg)
         node_in[t] = X[qb + ns - 1]
 
     # --- vane leakage between neighbouring chambers (effect) ---------------------------------

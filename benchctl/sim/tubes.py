@@ -78,7 +78,7 @@ def n_segments(length_m: float, disc: TubeDiscretisation) -> int:
     return int(min(disc.max_segments, max(2, by_length, by_count)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def resistance_per_length(q_kg_s, rho, D):
     """R_t [Pa s/m²] of §3.2.3 at mass flow ``q`` through a tube of diameter ``D``.
 

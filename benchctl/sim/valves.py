@@ -65,7 +65,7 @@ LAMINAR_RATIO = 0.999
 """Pressure ratio above which the ISO 6358 curve is replaced by its laminar linearisation."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def iso6358_flow(p_up, p_dn, C, b):
     """Mass flow through an orifice from ``p_up`` to ``p_dn`` [kg/s], signed (ISO 6358).
 
@@ -96,7 +96,7 @@ def iso6358_flow(p_up, p_dn, C, b):
     return sgn * base * phi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def iso6358_flow_slope(p_up, p_dn, C, b, wrt_up):
     """Flow (as :func:`iso6358_flow`) and the magnitude of its derivative [kg/(s Pa)].
 
@@ -139,7 +139,7 @@ def iso6358_flow_slope(p_up, p_dn, C, b, wrt_up):
     return f, k
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def proportional_opening(u_V, poly0, poly1, poly2, u_closed_V=5.0):
     """Normalised conductance 0…1 of the proportional valve at command ``u_V`` (third order)."""
     x = (u_V - u_closed_V) / (10.0 - u_closed_V)
