@@ -195,6 +195,7 @@ def transport_delay_ms(setup: BenchSetup) -> int:
 # =====================================================================================
 _jit = nb.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 _jit_sub = nb.njit(cache=True, fastmath=False, nogil=True, _nrt=False, error_model="numpy")
+_jit_inl = nb.njit(cache=True, fastmath=False, nogil=True, _nrt=False, error_model="numpy", inline="always")
 """The per-sub-step functions are compiled without numba's reference-counted runtime (NRT):
 with it, every call that passes an array increments and decrements its reference count
 atomically, which took 22 % of the kernel's time (``perf record``: ``NRT_incref``/
@@ -210,7 +211,7 @@ _RE_LAMINAR = 2000.0
 """Reynolds number below which :func:`benchctl.sim.tubes.resistance_per_length` is laminar."""
 
 
-@_jit_sub
+@_jit_inl
 def _port_of_mod(a, gamma, wa0, wa1, we0, we1, wb0, wb1):
     """As :func:`_port_of` for a leading-vane angle ``a`` already in [0, 2π)."""
     b = a + gamma
@@ -254,7 +255,7 @@ def geometry_table(g: VaneMotorGeometry) -> np.ndarray:
     return np.vstack([cv1 - cv, vm1 - vm])
 
 
-@_jit_sub
+@_jit_inl
 def _chamber_geometry(phi, P, G, V, dVdphi, port):
     """Volume, torque arm and port of each chamber at shaft angle ``phi`` (:func:`geometry_table`)."""
     g = P[P_GAMMA]
@@ -274,7 +275,7 @@ def _chamber_geometry(phi, P, G, V, dVdphi, port):
         port[k] = _port_of_mod(a, g, wa0, wa1, we0, we1, wb0, wb1)
 
 
-@_jit_sub
+@_jit_inl
 def _pow1p(x, n):
     """(1 + x)ⁿ: the binomial series to x⁸ for |x| < 0.01 (truncation < 1e-18), else ``**``.
 
@@ -342,7 +343,7 @@ def init_state(X, P, G, phi0, p_init, dir0):
             X[base + NMAX + i] = pa * area * dxs[t] / RT
 
 
-@_jit_sub
+@_jit_inl
 def _friction_levels(P, omega, brake_on):
     """Total break-away and sliding dry-friction torque at speed ``omega``."""
     Ts = P[P_F_MOTOR] + P[P_PRONY_S] + P[P_NPS_S] + P[P_FX_COUL_S] + P[P_FX_STR_S]
@@ -356,7 +357,7 @@ def _friction_levels(P, omega, brake_on):
     return Ts, Tk
 
 
-@_jit_sub
+@_jit_inl
 def _all_laminar(q, ns, q_lam):
     """Whether every interface flow ``q[:ns]`` of a tube is laminar (|q| ≤ q_lam, Re ≤ 2000)."""
     lam = True
@@ -365,7 +366,7 @@ def _all_laminar(q, ns, q_lam):
     return lam
 
 
-@_jit_sub
+@_jit_inl
 def _interfaces_laminar(p, q, n, ca, c_lam):
     """Interface flows ``i -> i+1`` for ``i < n`` of a tube whose flows are all laminar.
 
@@ -380,7 +381,7 @@ def _interfaces_laminar(p, q, n, ca, c_lam):
         q[i] = (q[i] + ca * (pl - pr)) * ps / (ps + c_lam)
 
 
-@_jit_sub
+@_jit_inl
 def _segment_masses(p, m, q, ns, dt, a_seg):
     """Mass ``m`` and pressure ``p`` of segments ``1 .. ns-1``, fed by the interface flow ``q`` from the
     segment before."""
@@ -411,7 +412,7 @@ def _period_constants(P, dt, K):
         K[K_KA + t] = dt * K[K_ASEG + t]
 
 
-@_jit_sub
+@_jit_inl
 def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch):
     """One sub-step of ``dt``; ``K`` holds the period's constants (:func:`_period_constants`), ``last``
     marks the period's last sub-step (the load-cell torque is only computed there)."""
