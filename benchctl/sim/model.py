@@ -392,10 +392,13 @@ def _segment_masses(p, m, q, ns, dt, a_seg):
         p[i] = pnew if pnew >= 1.0 else 1.0
 
 
-K_RATE, K_SPOOL, K_CA, K_KA, K_ASEG = 0, 1, 2, 5, 8
-N_K = 11
+K_RATE, K_SPOOL, K_CA, K_KA, K_ASEG, K_QLAM, K_RLAM, K_LEAK_OK, K_LEAK = 0, 1, 2, 5, 8, 11, 12, 13, 14
+N_K = K_LEAK + NV
 """Slots of the per-period constants: valve spool travel per step, proportional spool's lag factor, per tube
-the interface coefficient dt A/dx, the valve-end nodes' dt κRT/V and the segments' κRT/V."""
+the interface coefficient dt A/dx, the valve-end nodes' dt κRT/V and the segments' κRT/V, the laminar flow
+limit and resistance of the tubes; and the clearance-leakage denominators of the chambers (``K_LEAK``, valid
+while ``K_LEAK_OK`` is 1: they depend on dt and the chamber volumes, which do not change while the shaft
+stands still)."""
 
 
 @_jit_sub
@@ -410,6 +413,10 @@ def _period_constants(P, dt, K):
         K[K_CA + t] = dt * area / dxs[t]
         K[K_ASEG + t] = kap * RT / (area * dxs[t])
         K[K_KA + t] = dt * K[K_ASEG + t]
+    D = P[P_TUBE_D]
+    K[K_QLAM] = _RE_LAMINAR * area * MU_AIR / D
+    K[K_RLAM] = 32.0 * MU_AIR / (D * D)
+    K[K_LEAK_OK] = 0.0
 
 
 @_jit_inl
@@ -506,8 +513,8 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
     # interface flows of every tube first (symplectic Euler: momentum from the old pressures)
     # laminar resistance (Re <= 2000) needs no Reynolds number: Re = |q| D / (A mu) does not
     # depend on the density, so the branch is a comparison of |q| with a constant
-    q_lam = _RE_LAMINAR * area * MU_AIR / D
-    r_lam = 32.0 * MU_AIR / (D * D)
+    q_lam = K[K_QLAM]
+    r_lam = K[K_RLAM]
     two_dt_rt = 2.0 * dt * RT
     for t in range(3):
         base = S_TUBE + t * 3 * NMAX
@@ -596,10 +603,15 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
     for k in range(NV):
         leak_ch[k] = 0.0
     if gl > 0.0:
+        if K[K_LEAK_OK] == 0.0:
+            for k in range(NV):
+                km = k - 1 if k > 0 else NV - 1
+                K[K_LEAK + k] = 1.0 + dt * gl * n * RT * (1.0 / V[km] + 1.0 / V[k])
+            K[K_LEAK_OK] = 1.0
         for k in range(NV):
             km = k - 1 if k > 0 else NV - 1  # chamber behind vane k
             # linearly implicit limiter (as for the orifices): stable for any chamber size
-            ql = gl * (pch[km] - pch[k]) / (1.0 + dt * gl * n * RT * (1.0 / V[km] + 1.0 / V[k]))
+            ql = gl * (pch[km] - pch[k]) / K[K_LEAK + k]
             if port[km] >= 0:
                 leak_node[port[km]] -= ql
             else:
@@ -613,6 +625,7 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
     moved = X[S_PHI] != phi
     if moved:
         _chamber_geometry(X[S_PHI], P, G, Vn, dVn, portn)
+        K[K_LEAK_OK] = 0.0  # the volumes change
     else:  # shaft did not move (stuck): same volumes and ports, (V/V)^n = 1 exactly
         for k in range(NV):
             Vn[k] = V[k]
