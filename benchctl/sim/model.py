@@ -393,12 +393,14 @@ def _segment_masses(p, m, q, ns, dt, a_seg):
 
 
 K_RATE, K_SPOOL, K_CA, K_KA, K_ASEG, K_QLAM, K_RLAM, K_LEAK_OK, K_LEAK = 0, 1, 2, 5, 8, 11, 12, 13, 14
-N_K = K_LEAK + NV
+K_VEN_OK = K_LEAK + NV
+K_VEN = K_VEN_OK + 1
+N_K = K_VEN + 3
 """Slots of the per-period constants: valve spool travel per step, proportional spool's lag factor, per tube
 the interface coefficient dt A/dx, the valve-end nodes' dt κRT/V and the segments' κRT/V, the laminar flow
 limit and resistance of the tubes; and the clearance-leakage denominators of the chambers (``K_LEAK``, valid
 while ``K_LEAK_OK`` is 1: they depend on dt and the chamber volumes, which do not change while the shaft
-stands still)."""
+stands still); likewise the volumes of the three motor nodes (``K_VEN``, valid while ``K_VEN_OK`` is 1)."""
 
 
 @_jit_sub
@@ -417,6 +419,7 @@ def _period_constants(P, dt, K):
     K[K_QLAM] = _RE_LAMINAR * area * MU_AIR / D
     K[K_RLAM] = 32.0 * MU_AIR / (D * D)
     K[K_LEAK_OK] = 0.0
+    K[K_VEN_OK] = 0.0
 
 
 @_jit_inl
@@ -622,16 +625,32 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
                 leak_ch[k] += ql
 
     # --- chambers and motor nodes with the new angle -------------------------------------------
-    moved = X[S_PHI] != phi
-    if moved:
-        _chamber_geometry(X[S_PHI], P, G, Vn, dVn, portn)
-        K[K_LEAK_OK] = 0.0  # the volumes change
-    else:  # shaft did not move (stuck): same volumes and ports, (V/V)^n = 1 exactly
-        for k in range(NV):
-            Vn[k] = V[k]
-            dVn[k] = dV[k]
-            portn[k] = port[k]
     vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
+    if X[S_PHI] == phi:
+        # shaft did not move (stuck): same volumes and ports, (V/V)^n = 1 exactly; the node volumes
+        # are summed once while they stay so
+        if K[K_VEN_OK] == 0.0:
+            for j in range(3):
+                ven = vport[j]
+                for k in range(NV):
+                    if port[k] == j:
+                        ven += V[k]
+                K[K_VEN + j] = ven
+            K[K_VEN_OK] = 1.0
+        for j in range(3):
+            dm = dt * (node_in[j] + leak_node[j])
+            X[S_ND_M + j] += dm
+            pj = X[S_ND_P + j] + n * RT * dm / K[K_VEN + j]
+            X[S_ND_P + j] = pj if pj >= 1.0 else 1.0
+        for k in range(NV):
+            if port[k] < 0:
+                dm = dt * leak_ch[k]
+                X[S_CH_M + k] += dm
+                X[S_CH_P + k] = X[S_CH_P + k] + n * RT * dm / V[k]
+        return
+    _chamber_geometry(X[S_PHI], P, G, Vn, dVn, portn)
+    K[K_LEAK_OK] = 0.0  # the volumes change
+    K[K_VEN_OK] = 0.0
     for j in range(3):
         veo = vport[j]
         ven = vport[j]
@@ -641,18 +660,14 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
                 ven += Vn[k]
         dm = dt * (node_in[j] + leak_node[j])
         X[S_ND_M + j] += dm
-        pj = X[S_ND_P + j]
-        if moved:
-            pj *= _pow1p((veo - ven) / ven, n)
+        pj = X[S_ND_P + j] * _pow1p((veo - ven) / ven, n)
         pj += n * RT * dm / ven
         X[S_ND_P + j] = pj if pj >= 1.0 else 1.0
     for k in range(NV):
         if port[k] < 0:
             dm = dt * leak_ch[k]
             X[S_CH_M + k] += dm
-            pk = X[S_CH_P + k]
-            if moved:
-                pk *= _pow1p((V[k] - Vn[k]) / Vn[k], n)
+            pk = X[S_CH_P + k] * _pow1p((V[k] - Vn[k]) / Vn[k], n)
             X[S_CH_P + k] = pk + n * RT * dm / Vn[k]
     # connectivity changes: chambers leaving a port take their share; chambers reaching one mix in
     for k in range(NV):
@@ -684,6 +699,7 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         V[k] = Vn[k]
         dV[k] = dVn[k]
         port[k] = portn[k]
+
 
 
 @_jit_sub
