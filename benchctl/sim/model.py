@@ -358,12 +358,12 @@ def _friction_levels(P, omega, brake_on):
 
 
 @_jit_inl
-def _all_laminar(q, ns, q_lam):
-    """Whether every interface flow ``q[:ns]`` of a tube is laminar (|q| ≤ q_lam, Re ≤ 2000)."""
-    lam = True
+def _n_not_laminar(q, ns, q_lam):
+    """How many of the interface flows ``q[:ns]`` of a tube are not laminar (|q| > q_lam, Re > 2000)."""
+    m = 0
     for i in range(ns):
-        lam &= abs(q[i]) <= q_lam
-    return lam
+        m += abs(q[i]) > q_lam
+    return m
 
 
 @_jit_inl
@@ -379,6 +379,43 @@ def _interfaces_laminar(p, q, n, ca, c_lam):
         pr = p[i + 1]
         ps = pl + pr
         q[i] = (q[i] + ca * (pl - pr)) * ps / (ps + c_lam)
+
+
+TURBULENT_PACKED = 2
+"""A tube's interface loop takes the branch-free (packed) form of :func:`_interfaces_general` when at
+least one interface in ``TURBULENT_PACKED`` is not laminar, else the scalar form that evaluates the
+square roots only where needed. Measured on this machine (held, throttled and free-running bench): 2 was
+faster than 4 and 8 on the last two and equal on the first. The results are bit-identical either way."""
+
+
+@_jit_inl
+def _interfaces_general(p, q, n, ca, two_dt_rt, q_lam, r_lam, RT, D):
+    """Interface flows ``i -> i+1`` for ``i < n`` of a tube with laminar, transitional or turbulent flows.
+
+    The symplectic-Euler update of :func:`_substep` with ``R_t`` from
+    :func:`benchctl.sim.tubes.resistance_per_length` (laminar for Re ≤ 2000, Re^0.75
+    Blasius-type for Re ≥ 4000, linear blend between), evaluated with the same
+    expressions for every segment and the branch taken by selection, so that the
+    loop compiles to packed arithmetic: bit-identical results.
+    """
+    A = 0.25 * math.pi * D * D
+    DD = D * D
+    for i in range(n):
+        pl = p[i]
+        pr = p[i + 1]
+        qi = q[i]
+        rho = 0.5 * (pl + pr) / RT
+        u = abs(qi) / (rho * A)
+        Re = rho * u * D / MU_AIR
+        sr = math.sqrt(Re)
+        turb = 0.158 * MU_AIR * sr * math.sqrt(sr) / DD
+        w = (Re - 2000.0) / 2000.0
+        blend = r_lam + w * (turb - r_lam)
+        r_t = turb if Re >= 4000.0 else blend
+        r_t = r_lam if Re <= 2000.0 else r_t
+        Rt = r_lam if abs(qi) <= q_lam else r_t
+        ps = pl + pr
+        q[i] = (qi + ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
 
 
 @_jit_inl
@@ -526,26 +563,32 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         ca = K[K_CA + t]
         # interface flows: i -> i+1 for i < ns-1 (length dx), and ns-1 -> motor node (dx/2);
         # q <- (q + dt A dp / l) / (1 + dt R_t / rho) with rho = (pl + pr) / (2 R T)
-        if _all_laminar(X[qb:qb + NMAX], ns, q_lam):
+        m_turb = _n_not_laminar(X[qb:qb + NMAX], ns - 1, q_lam)
+        if m_turb == 0:
             _interfaces_laminar(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt * r_lam)
-            i0 = ns - 1
-        else:
-            i0 = 0
-        for i in range(i0, ns):
-            pl = X[base + i]
-            if i < ns - 1:
+        elif TURBULENT_PACKED * m_turb >= ns - 1:
+            _interfaces_general(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt, q_lam, r_lam, RT, D)
+        else:  # a few non-laminar interfaces: one at a time, the square roots only where needed
+            for i in range(ns - 1):
+                pl = X[base + i]
                 pr = X[base + i + 1]
-                c_i = ca
-            else:
-                pr = X[S_ND_P + t]
-                c_i = 2.0 * ca
-            q = X[qb + i]
-            if abs(q) <= q_lam:
-                Rt = r_lam
-            else:
-                Rt = _rt(q, 0.5 * (pl + pr) / RT, D)
-            ps = pl + pr
-            X[qb + i] = (q + c_i * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
+                q = X[qb + i]
+                if abs(q) <= q_lam:
+                    Rt = r_lam
+                else:
+                    Rt = _rt(q, 0.5 * (pl + pr) / RT, D)
+                ps = pl + pr
+                X[qb + i] = (q + ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
+        # the motor-end half interface (length dx/2) into the motor node
+        pl = X[base + ns - 1]
+        pr = X[S_ND_P + t]
+        q = X[qb + ns - 1]
+        if abs(q) <= q_lam:
+            Rt = r_lam
+        else:
+            Rt = _rt(q, 0.5 * (pl + pr) / RT, D)
+        ps = pl + pr
+        X[qb + ns - 1] = (q + 2.0 * ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
     # Linearly implicit (Rosenbrock-Euler) step of the three valve-end nodes A0, E0, B0 and
     # the five orifices between them, the supply and the atmosphere: solve
     # (I - dt diag(a) dm/dp) dp = dt a (m_dot(p) - q0), then use the linearised flows
