@@ -45,9 +45,9 @@ def test_proportional_valve_is_closed_at_and_below_5V_and_fully_open_at_10V():
 
 def test_tube_resistance_is_laminar_32mu_over_D2_at_low_reynolds_and_grows_when_turbulent():
     D = 2.5e-3
-    lam = resistance_per_length(1e-7, 1.2, D)
+    lam = resistance_per_length(1e-7, D)
     assert lam == pytest.approx(32 * 1.81e-5 / D**2)
-    assert resistance_per_length(1e-3, 5.0, D) > 2 * lam
+    assert resistance_per_length(1e-3, D) > 2 * lam
 
 
 def _closed_bench(L=5.0):

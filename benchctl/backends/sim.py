@@ -278,7 +278,7 @@ def _batch_worker(setup, controller_cfg, trials, params, chunk_ms):
     return list(simulate_trials(setup, controller_cfg, trials, params, chunk_ms))
 
 
-MAX_BATCH = 100
+MAX_BATCH = 250
 """Largest batch of trials stepped together. The controller and the bookkeeping run in
 Python once per 1 ms period for the whole batch, so small batches pay that per few trials:
 outside the compiled kernel went 29 % of the wall time at 10 trials per batch, 15 % at 50

@@ -37,7 +37,7 @@ from benchctl.sim.friction import DiscBrakeParams, MechanicsParams, coupling_pla
 from benchctl.sim.gas import KAPPA, MU_AIR, N_POLY, P_ATM, R_AIR, T0
 from benchctl.sim.geometry import VaneMotorGeometry, cumulative_volume, vane_area_moment
 from benchctl.sim.sensors import SensorParams
-from benchctl.sim.tubes import TubeDiscretisation, n_segments, resistance_per_length
+from benchctl.sim.tubes import TubeDiscretisation, _re_per_flow, _turbulent_coefficient, n_segments, resistance_per_length
 from benchctl.sim.valves import (
     DM3_S_BAR,
     DirectionalValveParams,
@@ -384,39 +384,38 @@ def _interfaces_laminar(p, q, n, ca, c_lam):
 TURBULENT_PACKED = 2
 """A tube's interface loop takes the branch-free (packed) form of :func:`_interfaces_general` when at
 least one interface in ``TURBULENT_PACKED`` is not laminar, else the scalar form that evaluates the
-square roots only where needed. Measured on this machine (held, throttled and free-running bench): 2 was
-faster than 4 and 8 on the last two and equal on the first. The results are bit-identical either way."""
+square roots only where needed. Measured on this machine (ns per sub-step, held / throttled /
+free-running bench): 2 gave 155 / 242 / 448, 4 gave 155 / 250 / 448, always packed 155 / 275 / 446.
+The results are bit-identical either way."""
 
 
 @_jit_inl
-def _interfaces_general(p, q, n, ca, two_dt_rt, q_lam, r_lam, RT, D):
+def _interfaces_general(p, q, n, ca, two_dt_rt, q_lam, r_lam, D):
     """Interface flows ``i -> i+1`` for ``i < n`` of a tube with laminar, transitional or turbulent flows.
 
-    The symplectic-Euler update of :func:`_substep` with ``R_t`` from
+    The symplectic-Euler update of :func:`_substep` with ``R_t`` of
     :func:`benchctl.sim.tubes.resistance_per_length` (laminar for Re ≤ 2000, Re^0.75
-    Blasius-type for Re ≥ 4000, linear blend between), evaluated with the same
-    expressions for every segment and the branch taken by selection, so that the
-    loop compiles to packed arithmetic: bit-identical results.
+    for Re ≥ 4000, linear blend between; the same expressions, so the same values),
+    evaluated for every interface and the branch taken by selection, so that the
+    loop compiles to packed arithmetic. Re = |q| D/(A μ) needs no density, which
+    leaves one division and two square roots per interface.
     """
-    A = 0.25 * math.pi * D * D
-    DD = D * D
+    re_q = _re_per_flow(D)
+    c_t = _turbulent_coefficient(D)
     for i in range(n):
         pl = p[i]
         pr = p[i + 1]
         qi = q[i]
-        rho = 0.5 * (pl + pr) / RT
-        u = abs(qi) / (rho * A)
-        Re = rho * u * D / MU_AIR
+        Re = abs(qi) * re_q
         sr = math.sqrt(Re)
-        turb = 0.158 * MU_AIR * sr * math.sqrt(sr) / DD
-        w = (Re - 2000.0) / 2000.0
+        turb = c_t * (sr * math.sqrt(sr))
+        w = (Re - 2000.0) * (1.0 / 2000.0)
         blend = r_lam + w * (turb - r_lam)
         r_t = turb if Re >= 4000.0 else blend
         r_t = r_lam if Re <= 2000.0 else r_t
         Rt = r_lam if abs(qi) <= q_lam else r_t
         ps = pl + pr
         q[i] = (qi + ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
-
 
 @_jit_inl
 def _segment_masses(p, m, q, ns, dt, a_seg):
@@ -567,7 +566,7 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         if m_turb == 0:
             _interfaces_laminar(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt * r_lam)
         elif TURBULENT_PACKED * m_turb >= ns - 1:
-            _interfaces_general(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt, q_lam, r_lam, RT, D)
+            _interfaces_general(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt, q_lam, r_lam, D)
         else:  # a few non-laminar interfaces: one at a time, the square roots only where needed
             for i in range(ns - 1):
                 pl = X[base + i]
@@ -576,7 +575,7 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
                 if abs(q) <= q_lam:
                     Rt = r_lam
                 else:
-                    Rt = _rt(q, 0.5 * (pl + pr) / RT, D)
+                    Rt = _rt(q, D)
                 ps = pl + pr
                 X[qb + i] = (q + ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
         # the motor-end half interface (length dx/2) into the motor node
@@ -586,7 +585,7 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         if abs(q) <= q_lam:
             Rt = r_lam
         else:
-            Rt = _rt(q, 0.5 * (pl + pr) / RT, D)
+            Rt = _rt(q, D)
         ps = pl + pr
         X[qb + ns - 1] = (q + 2.0 * ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
     # Linearly implicit (Rosenbrock-Euler) step of the three valve-end nodes A0, E0, B0 and

@@ -57,7 +57,7 @@ NV = _m.NV
 TWO_PI = 2.0 * math.pi
 
 # the same component functions, as numpy ufuncs (identical source, compiled elementwise)
-_rt_vec = nb.vectorize(["float64(float64, float64, float64)"])(resistance_per_length.py_func)
+_rt_vec = nb.vectorize(["float64(float64, float64)"])(resistance_per_length.py_func)
 _iso_vec = nb.vectorize(["float64(float64, float64, float64, float64)"])(iso6358_flow.py_func)
 
 # ---- reference state layout ------------------------------------------------------------
@@ -324,7 +324,7 @@ class _Trial:
             pr[:-1] = p[1:]
             pr[-1] = y[Y_ND_P + t_]
             rho = 0.5 * (p + pr) / RT
-            Rt = _rt_vec(q, rho, D)
+            Rt = _rt_vec(q, D)
             dy[q0:q0 + ns] = area * (p - pr) / self.lx[t_] - Rt / rho * q
             qin = np.empty(ns)
             qin[0] = ext_in[t_]

@@ -79,24 +79,48 @@ def n_segments(length_m: float, disc: TubeDiscretisation) -> int:
 
 
 @njit(cache=True, error_model="numpy")
-def resistance_per_length(q_kg_s, rho, D):
+def resistance_per_length(q_kg_s, D):
     """R_t [Pa s/m²] of §3.2.3 at mass flow ``q`` through a tube of diameter ``D``.
 
-    Reynolds number Re = ρ|u|D/μ with u = q/(ρA).
+    Reynolds number Re = ρ|u|D/μ with u = q/(ρA), i.e. Re = |q| D/(A μ): the
+    density cancels, so the resistance is a function of the mass flow alone.
+    Laminar (Re ≤ 2000): 32 μ/D² (Hagen–Poiseuille); turbulent (Re ≥ 4000):
+    0.158 μ Re^0.75/D² (Blasius' friction factor, as in the thesis' eq. 3.18);
+    a linear blend between. Written with the constants grouped as
+    :func:`benchctl.sim.model._interfaces_general` evaluates them for a whole tube
+    at once (one multiplication for Re, no division but the constants'), so both
+    give the same value to the last bit.
+
+    Examples
+    --------
+    >>> D = 2.5e-3
+    >>> resistance_per_length(1e-7, D) == 32.0 * MU_AIR / (D * D)
+    True
+    >>> resistance_per_length(1e-3, D) > 2 * resistance_per_length(1e-7, D)
+    True
     """
-    A = 0.25 * math.pi * D * D
-    u = abs(q_kg_s) / (rho * A)
-    Re = rho * u * D / MU_AIR
+    Re = abs(q_kg_s) * _re_per_flow(D)
     lam = 32.0 * MU_AIR / (D * D)
     if Re <= 2000.0:
         return lam
     sr = math.sqrt(Re)
-    turb = 0.158 * MU_AIR * sr * math.sqrt(sr) / (D * D)  # Re^0.75 as two square roots (no pow call)
+    turb = _turbulent_coefficient(D) * (sr * math.sqrt(sr))  # Re^0.75 as two square roots (no pow call)
     if Re >= 4000.0:
         return turb
-    w = (Re - 2000.0) / 2000.0  # linear blend across the transition region
+    w = (Re - 2000.0) * (1.0 / 2000.0)  # linear blend across the transition region
     return lam + w * (turb - lam)
 
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _re_per_flow(D):
+    """Re per unit mass flow, D/(A μ) [s/kg]."""
+    return D / (0.25 * math.pi * D * D * MU_AIR)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _turbulent_coefficient(D):
+    """0.158 μ/D² of the turbulent resistance 0.158 μ Re^0.75/D² [Pa s/m²]."""
+    return 0.158 * MU_AIR / (D * D)
 
 def delay_s(length_m: float) -> float:
     """Acoustic delay L/c of §3.2.3 [s]."""
@@ -105,6 +129,5 @@ def delay_s(length_m: float) -> float:
 
 def attenuation(length_m: float, D: float, p_pa: float, q_kg_s: float = 0.0) -> float:
     """ψ = exp(−R_t R T L/(2 P c)) of eq. (3.19), for comparison with the simulated line."""
-    rho = p_pa / (R_AIR * T0)
-    Rt = resistance_per_length(q_kg_s, rho, D)
+    Rt = resistance_per_length(q_kg_s, D)
     return math.exp(-Rt * R_AIR * T0 * length_m / (2.0 * p_pa * SPEED_OF_SOUND))
