@@ -650,9 +650,13 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
     if gl > 0.0:
         if K[K_LEAK_OK] == 0.0:
             for k in range(NV):
+                leak_ch[k] = 1.0 / V[k]  # scratch: reciprocal volumes, each computed once
+            for k in range(NV):
                 km = k - 1 if k > 0 else NV - 1
-                K[K_LEAK + k] = 1.0 + dt * gl * n * RT * (1.0 / V[km] + 1.0 / V[k])
+                K[K_LEAK + k] = 1.0 + dt * gl * n * RT * (leak_ch[km] + leak_ch[k])
             K[K_LEAK_OK] = 1.0
+            for k in range(NV):
+                leak_ch[k] = 0.0
         for k in range(NV):
             km = k - 1 if k > 0 else NV - 1  # chamber behind vane k
             # linearly implicit limiter (as for the orifices): stable for any chamber size
