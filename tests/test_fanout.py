@@ -59,6 +59,32 @@ def test_local_batching_and_workers_identical(reference):
     _assert_same(ref, _run(plan, workers=2, batch_size=1))       # two local processes
 
 
+def test_local_workers_hand_samples_over_through_files_that_are_then_deleted(reference, tmp_path, monkeypatch):
+    import benchctl.backends.sim as bs
+
+    made = []
+
+    def spill_directory():
+        d = tmp_path / f"spill{len(made)}"
+        d.mkdir()
+        made.append(d)
+        return str(d)
+
+    seen = []
+    unspill = bs.unspill
+
+    def watching_unspill(res):
+        seen.append(isinstance(res, bs.SpilledChunks) and __import__("os").path.exists(res.path))
+        return unspill(res)
+
+    monkeypatch.setattr(bs, "spill_directory", spill_directory)
+    monkeypatch.setattr(bs, "unspill", watching_unspill)
+    plan, ref = reference
+    _assert_same(ref, _run(plan, workers=2, batch_size=1))
+    assert len(made) == 1 and seen and all(seen)   # every batch came through a file ...
+    assert not made[0].exists()                     # ... and nothing is left behind
+
+
 def test_dask_localcluster_identical(reference, monkeypatch):
     pytest.importorskip("distributed")
     monkeypatch.delenv("DASK_SCHEDULER_ADDRESS", raising=False)
@@ -76,7 +102,7 @@ def test_executor_selection(monkeypatch):
         make_executor("mpi")
 
 
-def test_interrupt_leaves_run_aborted_and_readable(tmp_path):
+def test_interrupt_leaves_run_aborted_and_readable(tmp_path, monkeypatch):
     from analysis.runs import load_run
     from benchctl.recording import read_manifest
     from benchctl.runner import execute
@@ -89,9 +115,14 @@ def test_interrupt_leaves_run_aborted_and_readable(tmp_path):
         if len(calls) == 1:
             raise KeyboardInterrupt
 
+    import benchctl.backends.sim as bs
+
+    spill = tmp_path / "spill"
+    monkeypatch.setattr(bs, "spill_directory", lambda: (spill.mkdir(), str(spill))[1])
     out = execute(plan, protocol=m.model_dump(mode="json"), protocol_path=None,
-                  backend=SimBackend(workers=2, batch_size=1), runs_root=tmp_path, progress=progress)
+                  backend=SimBackend(workers=2, batch_size=1), runs_root=tmp_path / "runs", progress=progress)
     assert out.status == "aborted"
+    assert not spill.exists()  # the batches still in flight leave no files
     assert read_manifest(out.run_dir)["status"] == "aborted"
     run = load_run(out.run_dir)
     assert len(run.samples) > 0

@@ -18,6 +18,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import shutil
+import tempfile
 from dataclasses import dataclass
 from typing import Iterator, Mapping, Sequence
 
@@ -273,17 +275,68 @@ def _emit(buf, trials, k0, k1, rngs, sens):
         yield spec.index, s
 
 
-def _batch_worker(setup, controller_cfg, trials, params, chunk_ms):
-    """Process-pool entry point: the whole batch's chunks as a list."""
-    return list(simulate_trials(setup, controller_cfg, trials, params, chunk_ms))
+def _batch_worker(setup, controller_cfg, trials, params, chunk_ms, spill_dir=None):
+    """Process-pool entry point: the whole batch's chunks as a list, or spilled to a file.
+
+    With ``spill_dir`` (a directory the calling process made, on a RAM disk when the
+    machine has one) the chunks are written there as one ``.npy`` array and only its
+    name and layout are returned (:class:`SpilledChunks`): a batch of 250 trials × 10 s
+    is ~200 MB of samples, which took 0.8 s through the process pool's pipe — time the
+    worker stood idle and the caller spent reading, serially, once per batch — against
+    well under 0.1 s through the file. The caller reads and deletes the file
+    (:func:`unspill`); it alone writes the run folder.
+    """
+    chunks = list(simulate_trials(setup, controller_cfg, trials, params, chunk_ms))
+    if spill_dir is None or not chunks:
+        return chunks
+    keys = tuple(chunks[0][1].keys())
+    layout = [(idx, len(c["t"])) for idx, c in chunks]
+    data = np.concatenate([np.stack([c[k] for k in keys]) for _, c in chunks], axis=1)
+    fd, path = tempfile.mkstemp(suffix=".npy", dir=spill_dir)
+    with os.fdopen(fd, "wb") as f:
+        np.save(f, data)
+    return SpilledChunks(path, keys, layout)
+
+
+@dataclass(frozen=True)
+class SpilledChunks:
+    """A worker's batch of chunks in the ``.npy`` file ``path``: one row per signal ``keys``, the
+    chunks one after another, ``layout`` their (trial index, samples) in order."""
+
+    path: str
+    keys: tuple
+    layout: list
+
+
+def unspill(result) -> list:
+    """The chunks of a :func:`_batch_worker` result, reading and deleting a spilled file."""
+    if not isinstance(result, SpilledChunks):
+        return result
+    try:
+        data = np.load(result.path)
+    finally:
+        os.remove(result.path)
+    out, off = [], 0
+    for idx, m in result.layout:
+        out.append((idx, {k: data[j, off:off + m] for j, k in enumerate(result.keys)}))
+        off += m
+    return out
+
+
+def spill_directory() -> str:
+    """A fresh directory for spilled batches: on ``/dev/shm`` (memory) where it exists, else the temp dir."""
+    shm = "/dev/shm"
+    base = shm if os.path.isdir(shm) and os.access(shm, os.W_OK) else None
+    return tempfile.mkdtemp(prefix="benchctl-batches-", dir=base)
 
 
 MAX_BATCH = 250
 """Largest batch of trials stepped together. The controller and the bookkeeping run in
 Python once per 1 ms period for the whole batch, so small batches pay that per few trials:
 outside the compiled kernel went 29 % of the wall time at 10 trials per batch, 15 % at 50
-and 10 % at 100 (5 m campaign, this machine). Larger batches only add memory (a batch's
-samples are returned at once by a worker: ~0.8 MB per trial and 10 s)."""
+and 10 % at 100 (5 m campaign, this machine); 250 made the single-process campaign 5 % faster
+than 100. Larger batches only add memory (a batch's samples are returned at once by a worker:
+~0.8 MB per trial and 10 s, 200 MB for 250 trials)."""
 
 
 def auto_batch_size(n_trials: int, workers: int) -> int:
@@ -357,15 +410,19 @@ class SimBackend:
                     deliver(idx, s, float(s["t"][0]))
             return
         ex = make_executor(self.executor, min(self.workers, len(batches)))
-        args = [(self.setup, dict(step.controller), b, self.params, self.chunk_ms) for b in batches]
+        # local workers hand their samples over through files (see _batch_worker); a Dask cluster may be remote
+        spill = spill_directory() if self.executor == "local" else None
+        args = [(self.setup, dict(step.controller), b, self.params, self.chunk_ms, spill) for b in batches]
         results = ex.map(_batch_worker, args)
         try:  # workers return samples; this process alone writes them
-            for _pos, chunks in results:
-                for idx, s in chunks:
+            for _pos, res in results:
+                for idx, s in unspill(res):
                     deliver(idx, s, float(s["t"][0]))
         finally:  # on Ctrl-C / a fault: cancel what has not finished
             results.close()
             ex.close()
+            if spill is not None:
+                shutil.rmtree(spill, ignore_errors=True)
 
     # ---------------------------------------------------------------- open loop
     def run_open_loop(self, step: OpenLoopSequence, sink, progress) -> None:
