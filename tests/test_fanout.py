@@ -85,6 +85,14 @@ def test_local_workers_hand_samples_over_through_files_that_are_then_deleted(ref
     assert not made[0].exists()                     # ... and nothing is left behind
 
 
+def test_a_worker_whose_file_does_not_fit_returns_its_samples_through_the_pipe(reference, tmp_path, monkeypatch):
+    import benchctl.backends.sim as bs
+
+    monkeypatch.setattr(bs, "spill_directory", lambda: str(tmp_path / "gone"))  # mkstemp fails there
+    plan, ref = reference
+    _assert_same(ref, _run(plan, workers=2, batch_size=1))
+
+
 def test_dask_localcluster_identical(reference, monkeypatch):
     pytest.importorskip("distributed")
     monkeypatch.delenv("DASK_SCHEDULER_ADDRESS", raising=False)

@@ -292,9 +292,18 @@ def _batch_worker(setup, controller_cfg, trials, params, chunk_ms, spill_dir=Non
     keys = tuple(chunks[0][1].keys())
     layout = [(idx, len(c["t"])) for idx, c in chunks]
     data = np.concatenate([np.stack([c[k] for k in keys]) for _, c in chunks], axis=1)
-    fd, path = tempfile.mkstemp(suffix=".npy", dir=spill_dir)
-    with os.fdopen(fd, "wb") as f:
-        np.save(f, data)
+    path = None
+    try:
+        fd, path = tempfile.mkstemp(suffix=".npy", dir=spill_dir)
+        with os.fdopen(fd, "wb") as f:
+            np.save(f, data)
+    except OSError:  # no room (a small /dev/shm in a container), or the run was torn down: the pipe
+        if path is not None:
+            try:
+                os.remove(path)
+            except OSError:
+                pass
+        return chunks
     return SpilledChunks(path, keys, layout)
 
 
@@ -323,10 +332,23 @@ def unspill(result) -> list:
     return out
 
 
+SPILL_MIN_FREE_BYTES = 2 * 1024**3
+"""Free space ``/dev/shm`` must have to take the spilled batches (two workers' batches of 250 trials
+× 10 s are 2 × 200 MB at a time; containers often mount a 64 MB ``/dev/shm``). With less, the temp
+directory is used, and a worker whose file does not fit returns its samples through the pipe."""
+
+
 def spill_directory() -> str:
-    """A fresh directory for spilled batches: on ``/dev/shm`` (memory) where it exists, else the temp dir."""
+    """A fresh directory for spilled batches: on ``/dev/shm`` (memory) where it exists and has
+    :data:`SPILL_MIN_FREE_BYTES` free, else in the temp directory."""
     shm = "/dev/shm"
-    base = shm if os.path.isdir(shm) and os.access(shm, os.W_OK) else None
+    base = None
+    if os.path.isdir(shm) and os.access(shm, os.W_OK):
+        try:
+            if shutil.disk_usage(shm).free >= SPILL_MIN_FREE_BYTES:
+                base = shm
+        except OSError:
+            pass
     return tempfile.mkdtemp(prefix="benchctl-batches-", dir=base)
 
 
