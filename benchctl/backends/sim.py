@@ -304,17 +304,18 @@ def _batch_worker(setup, controller_cfg, trials, params, chunk_ms, spill_dir=Non
             except OSError:
                 pass
         return chunks
-    return SpilledChunks(path, keys, layout)
+    return SpilledChunks(path, keys, layout, tuple(chunks[0][1][k].dtype.str for k in keys))
 
 
 @dataclass(frozen=True)
 class SpilledChunks:
     """A worker's batch of chunks in the ``.npy`` file ``path``: one row per signal ``keys``, the
-    chunks one after another, ``layout`` their (trial index, samples) in order."""
+    chunks one after another, ``layout`` their (trial index, samples) in order, ``dtypes`` each signal's."""
 
     path: str
     keys: tuple
     layout: list
+    dtypes: tuple
 
 
 def unspill(result) -> list:
@@ -327,7 +328,8 @@ def unspill(result) -> list:
         os.remove(result.path)
     out, off = [], 0
     for idx, m in result.layout:
-        out.append((idx, {k: data[j, off:off + m] for j, k in enumerate(result.keys)}))
+        out.append((idx, {k: data[j, off:off + m].astype(result.dtypes[j], copy=False)
+                          for j, k in enumerate(result.keys)}))
         off += m
     return out
 

@@ -417,6 +417,7 @@ def _interfaces_general(p, q, n, ca, two_dt_rt, q_lam, r_lam, D):
         ps = pl + pr
         q[i] = (qi + ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
 
+
 @_jit_inl
 def _segment_masses(p, m, q, ns, dt, a_seg):
     """Mass ``m`` and pressure ``p`` of segments ``1 .. ns-1``, fed by the interface flow ``q`` from the
@@ -745,7 +746,6 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         V[k] = Vn[k]
         dV[k] = dVn[k]
         port[k] = portn[k]
-
 
 
 @_jit_sub

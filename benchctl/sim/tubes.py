@@ -85,8 +85,8 @@ def resistance_per_length(q_kg_s, D):
     Reynolds number Re = ρ|u|D/μ with u = q/(ρA), i.e. Re = |q| D/(A μ): the
     density cancels, so the resistance is a function of the mass flow alone.
     Laminar (Re ≤ 2000): 32 μ/D² (Hagen–Poiseuille); turbulent (Re ≥ 4000):
-    0.158 μ Re^0.75/D² (Blasius' friction factor, as in the thesis' eq. 3.18);
-    a linear blend between. Written with the constants grouped as
+    0.158 μ Re^0.75/D² (Blasius' friction factor); interpolated linearly
+    between (thesis §3.2.3; Re of its eq. 3.18). Written with the constants grouped as
     :func:`benchctl.sim.model._interfaces_general` evaluates them for a whole tube
     at once (one multiplication for Re, no division but the constants'), so both
     give the same value to the last bit.
