@@ -291,7 +291,12 @@ def _batch_worker(setup, controller_cfg, trials, params, chunk_ms, spill_dir=Non
         return chunks
     keys = tuple(chunks[0][1].keys())
     layout = [(idx, len(c["t"])) for idx, c in chunks]
-    data = np.concatenate([np.stack([c[k] for k in keys]) for _, c in chunks], axis=1)
+    data = np.empty((len(keys), sum(m for _, m in layout)), np.result_type(*(chunks[0][1][k] for k in keys)))
+    off = 0
+    for (_, c), (_, m) in zip(chunks, layout):
+        for j, k in enumerate(keys):
+            data[j, off:off + m] = c[k]
+        off += m
     path = None
     try:
         fd, path = tempfile.mkstemp(suffix=".npy", dir=spill_dir)

@@ -37,7 +37,14 @@ from benchctl.sim.friction import DiscBrakeParams, MechanicsParams, coupling_pla
 from benchctl.sim.gas import KAPPA, MU_AIR, N_POLY, P_ATM, R_AIR, T0
 from benchctl.sim.geometry import VaneMotorGeometry, cumulative_volume, vane_area_moment
 from benchctl.sim.sensors import SensorParams
-from benchctl.sim.tubes import TubeDiscretisation, _re_per_flow, _turbulent_coefficient, n_segments, resistance_per_length
+from benchctl.sim.tubes import (
+    TubeDiscretisation,
+    laminar_resistance,
+    n_segments,
+    resistance_per_length,
+    reynolds_per_flow,
+    turbulent_coefficient,
+)
 from benchctl.sim.valves import (
     DM3_S_BAR,
     DirectionalValveParams,
@@ -381,6 +388,16 @@ def _interfaces_laminar(p, q, n, ca, c_lam):
         q[i] = (q[i] + ca * (pl - pr)) * ps / (ps + c_lam)
 
 
+@_jit_inl
+def _interface_flow(q, pl, pr, c, two_dt_rt, q_lam, r_lam, D):
+    """One tube interface's symplectic-Euler update, q ← (q + c Δp) · ps/(ps + 2 dt R T R_t) with
+    ps = pl + pr (c = dt A/l) and R_t of :func:`benchctl.sim.tubes.resistance_per_length`,
+    the square roots only for a flow that is not laminar."""
+    Rt = r_lam if abs(q) <= q_lam else _rt(q, D)
+    ps = pl + pr
+    return (q + c * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
+
+
 TURBULENT_PACKED = 2
 """A tube's interface loop takes the branch-free (packed) form of :func:`_interfaces_general` when at
 least one interface in ``TURBULENT_PACKED`` is not laminar, else the scalar form that evaluates the
@@ -400,8 +417,8 @@ def _interfaces_general(p, q, n, ca, two_dt_rt, q_lam, r_lam, D):
     loop compiles to packed arithmetic. Re = |q| D/(A μ) needs no density, which
     leaves one division and two square roots per interface.
     """
-    re_q = _re_per_flow(D)
-    c_t = _turbulent_coefficient(D)
+    re_q = reynolds_per_flow(D)
+    c_t = turbulent_coefficient(D)
     for i in range(n):
         pl = p[i]
         pr = p[i + 1]
@@ -454,7 +471,7 @@ def _period_constants(P, dt, K):
         K[K_KA + t] = dt * K[K_ASEG + t]
     D = P[P_TUBE_D]
     K[K_QLAM] = _RE_LAMINAR * area * MU_AIR / D
-    K[K_RLAM] = 32.0 * MU_AIR / (D * D)
+    K[K_RLAM] = laminar_resistance(D)
     K[K_LEAK_OK] = 0.0
     K[K_VEN_OK] = 0.0
 
@@ -570,25 +587,10 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
             _interfaces_general(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt, q_lam, r_lam, D)
         else:  # a few non-laminar interfaces: one at a time, the square roots only where needed
             for i in range(ns - 1):
-                pl = X[base + i]
-                pr = X[base + i + 1]
-                q = X[qb + i]
-                if abs(q) <= q_lam:
-                    Rt = r_lam
-                else:
-                    Rt = _rt(q, D)
-                ps = pl + pr
-                X[qb + i] = (q + ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
+                X[qb + i] = _interface_flow(X[qb + i], X[base + i], X[base + i + 1], ca, two_dt_rt, q_lam, r_lam, D)
         # the motor-end half interface (length dx/2) into the motor node
-        pl = X[base + ns - 1]
-        pr = X[S_ND_P + t]
-        q = X[qb + ns - 1]
-        if abs(q) <= q_lam:
-            Rt = r_lam
-        else:
-            Rt = _rt(q, D)
-        ps = pl + pr
-        X[qb + ns - 1] = (q + 2.0 * ca * (pl - pr)) * ps / (ps + two_dt_rt * Rt)
+        X[qb + ns - 1] = _interface_flow(X[qb + ns - 1], X[base + ns - 1], X[S_ND_P + t], 2.0 * ca, two_dt_rt,
+                                         q_lam, r_lam, D)
     # Linearly implicit (Rosenbrock-Euler) step of the three valve-end nodes A0, E0, B0 and
     # the five orifices between them, the supply and the atmosphere: solve
     # (I - dt diag(a) dm/dp) dp = dt a (m_dot(p) - q0), then use the linearised flows
@@ -650,14 +652,12 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         leak_ch[k] = 0.0
     if gl > 0.0:
         if K[K_LEAK_OK] == 0.0:
+            inv_m = 1.0 / V[NV - 1]  # reciprocal volume of the chamber behind vane 0
             for k in range(NV):
-                leak_ch[k] = 1.0 / V[k]  # scratch: reciprocal volumes, each computed once
-            for k in range(NV):
-                km = k - 1 if k > 0 else NV - 1
-                K[K_LEAK + k] = 1.0 + dt * gl * n * RT * (leak_ch[km] + leak_ch[k])
+                inv_k = 1.0 / V[k]
+                K[K_LEAK + k] = 1.0 + dt * gl * n * RT * (inv_m + inv_k)
+                inv_m = inv_k
             K[K_LEAK_OK] = 1.0
-            for k in range(NV):
-                leak_ch[k] = 0.0
         for k in range(NV):
             km = k - 1 if k > 0 else NV - 1  # chamber behind vane k
             # linearly implicit limiter (as for the orifices): stable for any chamber size

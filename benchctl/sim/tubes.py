@@ -94,17 +94,17 @@ def resistance_per_length(q_kg_s, D):
     Examples
     --------
     >>> D = 2.5e-3
-    >>> resistance_per_length(1e-7, D) == 32.0 * MU_AIR / (D * D)
+    >>> resistance_per_length(1e-7, D) == laminar_resistance(D)
     True
     >>> resistance_per_length(1e-3, D) > 2 * resistance_per_length(1e-7, D)
     True
     """
-    Re = abs(q_kg_s) * _re_per_flow(D)
-    lam = 32.0 * MU_AIR / (D * D)
+    Re = abs(q_kg_s) * reynolds_per_flow(D)
+    lam = laminar_resistance(D)
     if Re <= 2000.0:
         return lam
     sr = math.sqrt(Re)
-    turb = _turbulent_coefficient(D) * (sr * math.sqrt(sr))  # Re^0.75 as two square roots (no pow call)
+    turb = turbulent_coefficient(D) * (sr * math.sqrt(sr))  # Re^0.75 as two square roots (no pow call)
     if Re >= 4000.0:
         return turb
     w = (Re - 2000.0) * (1.0 / 2000.0)  # linear blend across the transition region
@@ -112,13 +112,19 @@ def resistance_per_length(q_kg_s, D):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _re_per_flow(D):
+def laminar_resistance(D):
+    """32 μ/D², the laminar (Hagen–Poiseuille) resistance of :func:`resistance_per_length` [Pa s/m²]."""
+    return 32.0 * MU_AIR / (D * D)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def reynolds_per_flow(D):
     """Re per unit mass flow, D/(A μ) [s/kg]."""
     return D / (0.25 * math.pi * D * D * MU_AIR)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _turbulent_coefficient(D):
+def turbulent_coefficient(D):
     """0.158 μ/D² of the turbulent resistance 0.158 μ Re^0.75/D² [Pa s/m²]."""
     return 0.158 * MU_AIR / (D * D)
 
