@@ -26,7 +26,8 @@ A script, not a test. In one run it measures
       controller produced in (a): the integration error itself, as the largest
       and the final difference of the true shaft angle, with no feedback to
       hide or amplify it; and the same commands through the kernel at other
-      sub-step counts (``--substeps``), to show the error against the cost.
+      sub-step counts (``--substeps``, the held-shaft step control scaled alike), to show the error
+      against the cost; and at the default count with every period at that count (no step control).
 
 The last line is JSON. ``--quick`` runs a small version (20 trials × 2 s, one
 reference trial of 0.5 s). The reference runs in ``--workers`` processes.
@@ -148,10 +149,13 @@ def closed_loop_from(setup, ctrl, trial, X0, kind: str):
     return float(last["phi"][-1]), float(core.signals()["phi_true"][0]), np.array([c[0] for c in sim.cmds]), cpu
 
 
-def scaled_params(substeps: int) -> SimParams:
-    """The simulator at ``substeps`` per period, the speed limit on a step scaled alike."""
+def scaled_params(substeps: int, step_control: bool = True) -> SimParams:
+    """The simulator at ``substeps`` per period, the speed limit on a step and the sub-steps of a calm held
+    period (``calm_omega_dt``) scaled alike; ``step_control=False`` takes every period at ``substeps``."""
     d = SimParams()
-    return SimParams(min_substeps=substeps, max_step_deg=d.max_step_deg * d.min_substeps / substeps)
+    r = d.min_substeps / substeps
+    return SimParams(min_substeps=substeps, max_step_deg=d.max_step_deg * r, calm_omega_dt=d.calm_omega_dt * r,
+                     calm_dp_pa=d.calm_dp_pa if step_control else 0.0)
 
 
 def replay(setup, X0, cmds, kind: str, params: SimParams | None = None):
@@ -245,6 +249,10 @@ def main(argv=None) -> int:
             phi_k, cpu_k = replay(setup, x, cmds, "kernel", scaled_params(ns))
             d = np.degrees(np.abs(phi_k - phi_ref))
             row["open_loop"][ns] = {"final_diff_deg": float(d[-1]), "max_diff_deg": float(d.max()), "cpu_s": cpu_k}
+        # the default sub-steps without the held-shaft step control: what the control itself changes
+        phi_k, cpu_k = replay(setup, x, cmds, "kernel", scaled_params(SimParams().min_substeps, step_control=False))
+        d = np.degrees(np.abs(phi_k - phi_ref))
+        row["open_loop_fixed_step"] = {"final_diff_deg": float(d[-1]), "max_diff_deg": float(d.max()), "cpu_s": cpu_k}
         row["open_loop_reference_cpu_s"] = rol[1]
         rows.append(row)
         print(f"  trial {t.index}: {row['travelled_deg']:.0f} deg travelled after priming", flush=True)
@@ -254,6 +262,10 @@ def main(argv=None) -> int:
         for ns, r in row["open_loop"].items():
             print(f"    open loop, same commands, kernel at {ns:3d} sub-steps/ms: final true angle {r['final_diff_deg']:.4f} deg "
                   f"from the reference (max over the trial {r['max_diff_deg']:.4f}), {r['cpu_s']:.3f} s CPU", flush=True)
+        r = row["open_loop_fixed_step"]
+        print(f"    open loop, same commands, kernel at {SimParams().min_substeps:3d} sub-steps/ms in every period (no held-shaft "
+              f"step control): final true angle {r['final_diff_deg']:.4f} deg (max {r['max_diff_deg']:.4f}), "
+              f"{r['cpu_s']:.3f} s CPU", flush=True)
         print(f"    reference: {rcl[3]:.1f} s CPU closed loop, {rol[1]:.1f} s open loop", flush=True)
     ker_cpu = sum(r["cpu_s"]["kernel"] for r in rows)
     ref_cpu = sum(r["cpu_s"]["reference"] for r in rows)

@@ -39,6 +39,7 @@ from benchctl.sim.friction import coupling_play, karnopp_step
 
 NV = _m.NV
 P_N_POLY, P_RT, P_FX_LEAK = _m.P_N_POLY, _m.P_RT, _m.P_FX_LEAK
+P_VPORT_A, P_VPORT_E, P_VPORT_B = _m.P_VPORT_A, _m.P_VPORT_E, _m.P_VPORT_B
 P_FX_OFFSET, P_NPS_SPRING = _m.P_FX_OFFSET, _m.P_NPS_SPRING
 P_FX_RIPPLE_A, P_FX_RIPPLE_PH = _m.P_FX_RIPPLE_A, _m.P_FX_RIPPLE_PH
 P_C_VISC, P_FX_VISC, P_J, P_FX_BACKLASH = _m.P_C_VISC, _m.P_FX_VISC, _m.P_J, _m.P_FX_BACKLASH
@@ -72,18 +73,37 @@ OMEGA_MAX = 30.0
 
 
 @nb.njit(cache=True, nogil=True)
+def _side_volume(port, v_chamber, va, ve, vb):
+    """Volume on one side of a vane: the chamber's if sealed, else its port node's."""
+    if port < 0:
+        return v_chamber
+    return va if port == 0 else (ve if port == 1 else vb)
+
+
+@nb.njit(cache=True, nogil=True)
 def _chambers_step(phi_new, P, G, V, dV, port, Vn, dVn, portn, ps, pp, dt):
     """Advance the sealed chambers over one sub-step to the angle ``phi_new``.
 
     ``ps`` holds the sealed chambers' pressures (ignored for open ones), ``pp`` the port pressures
-    [A, E, B] over the sub-step. The clearance leakage between neighbours is the kernel's (linearly
-    implicit), then p Vⁿ = const with the new volumes; a chamber leaving a port starts sealed at that
+    [A, E, B] over the sub-step. The clearance leakage between neighbours is the kernel's
+    (:func:`benchctl.sim.model.leak_divisor`), then p Vⁿ = const with the new volumes; a chamber leaving a port starts sealed at that
     port's pressure. ``V, dV, port`` are updated to the new angle.
     """
     n = P[P_N_POLY]
     RT = P[P_RT]
     gl = P[P_FX_LEAK]
+    c = dt * gl * n * RT
     _chamber_geometry(phi_new, P, G, Vn, dVn, portn)
+    # reciprocal volume of each chamber's side of a vane: a port node's (port volume and the chambers
+    # open to it) for an open chamber, as in the kernel
+    va, ve, vb = P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B]
+    for k in range(NV):
+        if port[k] == 0:
+            va += V[k]
+        elif port[k] == 1:
+            ve += V[k]
+        elif port[k] == 2:
+            vb += V[k]
     for k in range(NV):
         if port[k] < 0:
             km = k - 1 if k > 0 else NV - 1
@@ -91,8 +111,11 @@ def _chambers_step(phi_new, P, G, V, dV, port, Vn, dVn, portn, ps, pp, dt):
             pk = ps[k]
             pm_ = pp[port[km]] if port[km] >= 0 else ps[km]
             pq = pp[port[kp]] if port[kp] >= 0 else ps[kp]
-            q1 = gl * (pm_ - pk) / (1.0 + dt * gl * n * RT * (1.0 / V[km] + 1.0 / V[k]))
-            q2 = gl * (pq - pk) / (1.0 + dt * gl * n * RT * (1.0 / V[kp] + 1.0 / V[k]))
+            inv_k = 1.0 / V[k]
+            inv_m = 1.0 / _side_volume(port[km], V[km], va, ve, vb)
+            inv_p = 1.0 / _side_volume(port[kp], V[kp], va, ve, vb)
+            q1 = gl * (pm_ - pk) / _m.leak_divisor(c, inv_m, inv_k)
+            q2 = gl * (pq - pk) / _m.leak_divisor(c, inv_p, inv_k)
             pk = pk * (V[k] / Vn[k]) ** n
             ps[k] = pk + n * RT * dt * (q1 + q2) / Vn[k]
     for k in range(NV):

@@ -66,7 +66,13 @@ S_CH_O = S_CH_V + NV
 S_ND_P = S_CH_O + NV  # nodes: 0 = inlet A, 1 = exhaust, 2 = inlet B (window order)
 S_ND_M = S_ND_P + 3
 S_TUBE = S_ND_M + 3  # tube t (0=A, 1=E, 2=B): p[NMAX], m[NMAX], q[NMAX]
-N_STATE = S_TUBE + 3 * 3 * NMAX
+# step control: the largest pressure change of the last held period [Pa] and the commands it was held
+# under (see :func:`_held_calm`)
+S_CALM_DP = S_TUBE + 3 * 3 * NMAX  # the larger of the last two periods' bends
+S_CALM_BEND = S_CALM_DP + 1  # the last period's
+S_CMD_PREV = S_CALM_BEND + 1  # C_DIR, C_U, C_BRAKE, C_TEXT
+N_STATE = S_CMD_PREV + 4
+N_PRESSURES = NV + 3 + 3 * NMAX
 
 # ---- outputs per ms -------------------------------------------------------------------------
 O_PHI, O_OMEGA, O_PA, O_PE, O_PB, O_PSUP, O_TORQUE, O_PHIW, O_MSUP, O_MEXH, O_TPNEU, O_UEFF = range(12)
@@ -94,6 +100,8 @@ _PNAMES = [
     # effects (zero = off)
     "fx_offset", "fx_coul_s", "fx_coul_k", "fx_str_s", "fx_str_k", "fx_str_v", "fx_visc",
     "fx_ripple_a", "fx_ripple_ph", "fx_deadband", "fx_leak", "fx_droop_r", "fx_droop_tau", "fx_backlash",
+    # numerics: held-shaft step control (calm_dp = 0: off)
+    "calm_dp", "calm_sub", "calm_du",
 ]
 PIDX = {n: i for i, n in enumerate(_PNAMES)}
 N_PARAM = len(_PNAMES)
@@ -122,6 +130,25 @@ class SimParams:
     """Sub-steps per 1 ms controller period (dt = 50 µs)."""
     max_step_deg: float = 0.5
     """Largest shaft rotation per sub-step; more sub-steps are taken at high speed."""
+    calm_dp_pa: float = 1.0
+    """Held-shaft step control [Pa]; 0 turns it off. A period is *calm* — and takes only the sub-steps
+    the tube waves' stability needs (``calm_omega_dt``) instead of ``min_substeps`` — when the shaft
+    stood still through the two periods before it under the same commands, the valves had settled,
+    and in both no pressure of the bench bent away from a straight line by this much (the check of
+    ``benchctl.sim.model._bend``: a steady creep through the vane clearances passes at any rate, a
+    wave still ringing in a tube does not).
+
+    *Estimate*, set by measurement (``docs/simulator.md``, ninth session): on 40 benches held for
+    3 s after priming, calm stepping at 4 sub-steps stayed within 2.3 Pa of the 20-sub-step
+    pressures at 1 Pa and within 6.7 Pa at 3 Pa, but went 360 Pa off at 10 Pa (it entered the long
+    step while a wave still rang). At 1 Pa two thirds of the 5 m campaign's periods are calm."""
+    calm_du_V: float = 0.01
+    """Largest change of the proportional valve's command between two calm periods [V]. A PID's
+    integral ramps a stuck shaft's command by ≈ 2e-5 V per period; the spool's first-order lag is
+    integrated exactly at any step, and a change that stirs the pressures shows in the next check."""
+    calm_omega_dt: float = 1.1
+    """ω·dt of the lines' highest mode in a calm period's sub-step (``benchctl.sim.model.highest_mode_rad_s``;
+    symplectic Euler is stable up to 2). 5 m tubes: 4 sub-steps; 2 m: 7; 0.7 m: 8."""
 
 
 def pack(setup: BenchSetup, params: SimParams | None = None) -> np.ndarray:
@@ -186,7 +213,70 @@ def pack(setup: BenchSetup, params: SimParams | None = None) -> np.ndarray:
         e = eff["supply_droop"]; s("fx_droop_r", e.resistance_Pa_s_kg); s("fx_droop_tau", e.time_constant_s)
     if "backlash" in eff:
         s("fx_backlash", math.radians(eff["backlash"].gap_deg))
+    n_calm, dp_calm = calm_substeps(P, p)
+    s("calm_sub", n_calm); s("calm_dp", dp_calm); s("calm_du", p.calm_du_V)
     return P
+
+
+CALM_ALIAS_HZ = 2000.0
+"""Frequency below which the calm check cannot be fooled [Hz]. A held period's pressures are checked
+part-way (after sub-step ``n // 2`` of ``n``: between a third and a half of the period) against the
+straight line from its start to its end (:func:`_bend`); a tone passes unseen only if its frequency is
+a multiple of 1/(that time) ≥ 2 kHz. Step control is only used when the lumped lines' highest mode
+(:func:`highest_mode_rad_s`) is below this."""
+
+
+def highest_mode_rad_s(P: np.ndarray) -> float:
+    """Highest natural angular frequency of the lumped tube lines and motor nodes [rad/s].
+
+    Between two segments (capacities A Δx / (κ R T), inertance Δx / A) the lumped line's highest mode is
+    ω = 2 c / Δx. The half interface into a motor node (inertance Δx / 2A) between the last segment and
+    the node (capacity V_node / (n R T)) rings at ω² = 2 c² / Δx² · (1 + C_seg / C_node); the node is
+    taken at its port volume alone (no chamber open to it), the smallest it gets.
+
+    Examples
+    --------
+    >>> from benchctl.plan import BenchSetup
+    >>> round(highest_mode_rad_s(pack(BenchSetup(5.0e5, 5.0, 5.0, 5.0, 2.5e-3, 7.32e-3, 5.37e-3))))
+    4253
+    """
+    c = math.sqrt(P[PIDX["kappa"]] * P[PIDX["RT"]])
+    area = P[PIDX["area"]]
+    v_node = min(P[PIDX["vport_a"]], P[PIDX["vport_e"]], P[PIDX["vport_b"]])
+    w = 0.0
+    for key in ("a", "e", "b"):
+        dx = P[PIDX["dx_" + key]]
+        ratio = area * dx * P[PIDX["n_poly"]] / (P[PIDX["kappa"]] * v_node)
+        w = max(w, 2.0 * c / dx, c / dx * math.sqrt(2.0 * (1.0 + ratio)))
+    return w
+
+
+def calm_substeps(P: np.ndarray, params: SimParams) -> tuple[int, float]:
+    """Sub-steps of a calm held period and its threshold [Pa] for one parameter vector; ``(0, 0.0)`` = off.
+
+    The count is the fewest that keep ω·dt of the highest mode (:func:`highest_mode_rad_s`) at
+    ``params.calm_omega_dt`` or below (symplectic Euler is stable to 2); the control is off when that
+    mode is too fast for the check (:data:`CALM_ALIAS_HZ`) or the count would not be below
+    ``min_substeps``.
+
+    Examples
+    --------
+    >>> from benchctl.plan import BenchSetup
+    >>> s = BenchSetup(5.0e5, 5.0, 5.0, 5.0, 2.5e-3, 7.32e-3, 5.37e-3)
+    >>> calm_substeps(pack(s), SimParams())
+    (4, 1.0)
+    >>> calm_substeps(pack(s), SimParams(calm_dp_pa=0.0))
+    (0, 0.0)
+    """
+    if params.calm_dp_pa <= 0.0 or params.calm_omega_dt <= 0.0:
+        return 0, 0.0
+    w = highest_mode_rad_s(P)
+    if w / (2.0 * math.pi) >= CALM_ALIAS_HZ:
+        return 0, 0.0
+    n = max(2, math.ceil(1e-3 * w / params.calm_omega_dt))
+    if n >= params.min_substeps:
+        return 0, 0.0
+    return n, float(params.calm_dp_pa)
 
 
 def transport_delay_ms(setup: BenchSetup) -> int:
@@ -325,6 +415,10 @@ def init_state(X, P, G, phi0, p_init, dir0):
     X[S_UEFF] = P[P_U_CLOSED]
     X[S_PSUP] = P[P_P_SET]
     X[S_PHIW] = phi0
+    X[S_CALM_DP] = math.inf  # no held period seen yet
+    X[S_CALM_BEND] = math.inf
+    for j in range(4):
+        X[S_CMD_PREV + j] = math.nan
     RT = P[P_RT]
     pa = p_init
     V = np.zeros(NV); dV = np.zeros(NV); port = np.zeros(NV, np.int64)
@@ -447,6 +541,22 @@ def _segment_masses(p, m, q, ns, dt, a_seg):
 
 
 K_RATE, K_SPOOL, K_CA, K_KA, K_ASEG, K_QLAM, K_RLAM, K_LEAK_OK, K_LEAK = 0, 1, 2, 5, 8, 11, 12, 13, 14
+LEAK_EXPLICIT_LIMIT = 0.5
+"""λ·dt up to which a vane's leakage flow g Δp is taken explicitly (λ = g n R T (1/V₁ + 1/V₂), the
+relaxation rate of the two volumes it joins). Explicit, the flow of a steady pressure difference is
+exact at any step, so the slow creep of a held bench does not depend on the sub-step; the pair is
+stable up to λ dt = 2 and the ring of five vanes (each unit between two vanes) up to 1. Beyond the limit
+the flow is divided by 1 + (λ dt − limit): stable for any volume and conductance."""
+
+
+@_jit_inl
+def leak_divisor(c, inv_v1, inv_v2):
+    """Divisor of a vane's leakage flow g Δp over a sub-step: 1 while λ dt ≤ :data:`LEAK_EXPLICIT_LIMIT`,
+    1 + (λ dt − limit) beyond; ``c`` = dt g n R T, ``inv_v1``, ``inv_v2`` the reciprocal volumes of the two
+    sides (a port node's for an open chamber), so λ dt = c (1/V₁ + 1/V₂)."""
+    return 1.0 + max(0.0, c * (inv_v1 + inv_v2) - LEAK_EXPLICIT_LIMIT)
+
+
 K_VEN_OK = K_LEAK + NV
 K_VEN = K_VEN_OK + 1
 N_K = K_VEN + 3
@@ -645,6 +755,17 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         node_in[t] = X[qb + ns - 1]
 
     # --- vane leakage between neighbouring chambers (effect) ---------------------------------
+    vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
+    if K[K_VEN_OK] == 0.0:
+        # volumes of the three motor nodes (port volume and the chambers open to it), summed once
+        # while the shaft stands still
+        for j in range(3):
+            ven = vport[j]
+            for k in range(NV):
+                if port[k] == j:
+                    ven += V[k]
+            K[K_VEN + j] = ven
+        K[K_VEN_OK] = 1.0
     gl = P[P_FX_LEAK]
     for j in range(3):
         leak_node[j] = 0.0
@@ -652,15 +773,19 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         leak_ch[k] = 0.0
     if gl > 0.0:
         if K[K_LEAK_OK] == 0.0:
-            inv_m = 1.0 / V[NV - 1]  # reciprocal volume of the chamber behind vane 0
+            # each vane's exchange relaxes at λ = g n R T (1/V_behind + 1/V_ahead), the volumes being the
+            # nodes' for open chambers; explicit up to λ dt = LEAK_EXPLICIT_LIMIT, limited beyond
+            c = dt * gl * n * RT
+            o = port[NV - 1]
+            inv_m = 1.0 / (K[K_VEN + o] if o >= 0 else V[NV - 1])  # the unit behind vane 0
             for k in range(NV):
-                inv_k = 1.0 / V[k]
-                K[K_LEAK + k] = 1.0 + dt * gl * n * RT * (inv_m + inv_k)
+                o = port[k]
+                inv_k = 1.0 / (K[K_VEN + o] if o >= 0 else V[k])
+                K[K_LEAK + k] = leak_divisor(c, inv_m, inv_k)
                 inv_m = inv_k
             K[K_LEAK_OK] = 1.0
         for k in range(NV):
             km = k - 1 if k > 0 else NV - 1  # chamber behind vane k
-            # linearly implicit limiter (as for the orifices): stable for any chamber size
             ql = gl * (pch[km] - pch[k]) / K[K_LEAK + k]
             if port[km] >= 0:
                 leak_node[port[km]] -= ql
@@ -672,18 +797,8 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
                 leak_ch[k] += ql
 
     # --- chambers and motor nodes with the new angle -------------------------------------------
-    vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
     if X[S_PHI] == phi:
-        # shaft did not move (stuck): same volumes and ports, (V/V)^n = 1 exactly; the node volumes
-        # are summed once while they stay so
-        if K[K_VEN_OK] == 0.0:
-            for j in range(3):
-                ven = vport[j]
-                for k in range(NV):
-                    if port[k] == j:
-                        ven += V[k]
-                K[K_VEN + j] = ven
-            K[K_VEN_OK] = 1.0
+        # shaft did not move (stuck): same volumes and ports, (V/V)^n = 1 exactly
         for j in range(3):
             dm = dt * (node_in[j] + leak_node[j])
             X[S_ND_M + j] += dm
@@ -699,11 +814,10 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
     K[K_LEAK_OK] = 0.0  # the volumes change
     K[K_VEN_OK] = 0.0
     for j in range(3):
-        veo = vport[j]
+        veo = K[K_VEN + j]
         ven = vport[j]
         for k in range(NV):
             if port[k] == j:
-                veo += V[k]
                 ven += Vn[k]
         dm = dt * (node_in[j] + leak_node[j])
         X[S_ND_M + j] += dm
@@ -748,8 +862,73 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         port[k] = portn[k]
 
 
+@_jit_inl
+def _copy_pressures(X, ps, o):
+    """Every pressure of the state (chambers, motor nodes, tube segments) into ``ps[o:o + N_PRESSURES]``."""
+    for k in range(NV):
+        ps[o + k] = X[S_CH_P + k]
+    for j in range(3):
+        ps[o + NV + j] = X[S_ND_P + j]
+    for t in range(3):
+        base = S_TUBE + t * 3 * NMAX
+        ot = o + NV + 3 + t * NMAX
+        for i in range(NMAX):
+            ps[ot + i] = X[base + i]
+
+
+@_jit_inl
+def _bend(X, ps, tau):
+    """Largest departure of the pressures from a straight line over the period [Pa].
+
+    ``ps[:N_PRESSURES]`` holds the pressures at the period's start, ``ps[N_PRESSURES:]`` at the fraction
+    ``tau`` of it, ``X`` at its end: |p(τ) − p(0) − τ (p(1) − p(0))|. A steady creep gives 0 whatever its
+    rate; a wave still ringing in a tube does not (see :data:`CALM_ALIAS_HZ`)."""
+    d = 0.0
+    m = N_PRESSURES
+    for k in range(NV):
+        p0 = ps[k]
+        d = max(d, abs(ps[m + k] - p0 - tau * (X[S_CH_P + k] - p0)))
+    for j in range(3):
+        p0 = ps[NV + j]
+        d = max(d, abs(ps[m + NV + j] - p0 - tau * (X[S_ND_P + j] - p0)))
+    for t in range(3):
+        base = S_TUBE + t * 3 * NMAX
+        o = NV + 3 + t * NMAX
+        for i in range(NMAX):
+            p0 = ps[o + i]
+            d = max(d, abs(ps[m + o + i] - p0 - tau * (X[base + i] - p0)))
+    return d
+
+
+@_jit_inl
+def _held_calm(X, P, cmd):
+    """Whether the coming period of a held shaft is *calm* (see ``SimParams.calm_dp_pa``).
+
+    Calm: the last two periods each ended with the shaft stuck after a whole period of standing and
+    no pressure bent away from a straight line by ``calm_dp`` or more in them (``S_CALM_DP``, see
+    :func:`_bend`); the commands are the last period's (the proportional valve's within ``calm_du``),
+    the directional spools have reached their positions and the brake has no switch pending. Then no
+    valve moves and the shaft stays put unless the slowly creeping pressures break it away, and the
+    fast dynamics — the tube waves — have died down to below the threshold; the sub-step only needs
+    to stay stable for them (``calm_sub``). A break-away inside a calm period is resolved to its
+    coarser sub-step, at zero speed; the next period is not calm.
+    """
+    if X[S_CALM_DP] >= P[P_CALM_DP]:
+        return False
+    if cmd[C_DIR] != X[S_CMD_PREV + C_DIR] or cmd[C_BRAKE] != X[S_CMD_PREV + C_BRAKE]:
+        return False
+    if cmd[C_TEXT] != X[S_CMD_PREV + C_TEXT] or not abs(cmd[C_U] - X[S_CMD_PREV + C_U]) <= P[P_CALM_DU]:
+        return False
+    dirc = cmd[C_DIR]
+    if X[S_SA] != (1.0 if dirc > 0.5 else 0.0) or X[S_SB] != (1.0 if dirc < -0.5 else 0.0):
+        return False
+    bc = 1.0 if cmd[C_BRAKE] > 0.5 else 0.0
+    return X[S_BCMD] == bc and X[S_BRAKE] == bc
+
+
 @_jit_sub
-def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch):
+def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node,
+                 leak_ch, ps):
     _chamber_geometry(X[S_PHI], P, G, V, dV, port)
     for k in range(NV):
         port[k] = int(X[S_CH_O + k])
@@ -759,10 +938,25 @@ def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, d
         nsub = need
     if nsub > 4000:
         nsub = 4000
+    # held-shaft step control: track the pressures of a period that starts with the shaft standing
+    track = P[P_CALM_DP] > 0.0 and X[S_OMEGA] == 0.0 and X[S_STUCK] > 0.5 and math.isnan(cmd[C_PHIDRIVE])
+    if track and _held_calm(X, P, cmd):
+        nsub = int(P[P_CALM_SUB])
+    for j in range(4):
+        X[S_CMD_PREV + j] = cmd[j]
+    if track:
+        _copy_pressures(X, ps, 0)
+    mid = nsub // 2 - 1
     dt = 1e-3 / nsub
     _period_constants(P, dt, K)
     for i in range(nsub):
         _substep(X, P, G, cmd, dt, K, i == nsub - 1, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch)
+        if track and i == mid:
+            _copy_pressures(X, ps, N_PRESSURES)
+    # the check of this period and of the one before: both must be calm
+    bend = _bend(X, ps, (mid + 1) / nsub) if track and mid >= 0 and X[S_OMEGA] == 0.0 and X[S_STUCK] > 0.5 else math.inf
+    X[S_CALM_DP] = max(bend, X[S_CALM_BEND])
+    X[S_CALM_BEND] = bend
     # encoder wheel behind the coupling play (backlash effect)
     X[S_PHIW] = coupling_play(X[S_PHIW], X[S_PHI], P[P_FX_BACKLASH])
     out[O_PHI] = X[S_PHI]
@@ -781,10 +975,11 @@ def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, d
 
 
 @_jit_sub
-def _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch):
+def _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node,
+                  leak_ch, ps):
     for i in range(X.shape[0]):
         _advance_one(X[i], P[i], G, cmd[i], min_sub, max_step_rad, out[i], K,
-                     V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch)
+                     V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch, ps)
 
 
 @_jit
@@ -800,8 +995,9 @@ def advance_ms(X, P, G, cmd, min_sub, max_step_rad, out):
     V = np.empty(NV); dV = np.empty(NV); port = np.empty(NV, np.int64)
     Vn = np.empty(NV); dVn = np.empty(NV); portn = np.empty(NV, np.int64)
     pch = np.empty(NV); node_in = np.empty(3); leak_node = np.empty(3); leak_ch = np.empty(NV)
-    K = np.empty(N_K)
-    _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch)
+    K = np.empty(N_K); ps = np.empty(2 * N_PRESSURES)
+    _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node,
+                  leak_ch, ps)
 
 
 @_jit
