@@ -111,6 +111,11 @@ def trial_setup(setup: BenchSetup, seed: int) -> BenchSetup:
                                prony_kinetic_Nm=setup.prony_kinetic_Nm * f)
 
 
+SIGNALS = ("phi", "phi_ref", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque")
+"""The signals a closed-loop trial records, in the order its samples carry them."""
+PRESSURE_SIGNALS = ("p_supply", "p_a", "p_b", "p_exhaust")
+
+
 def _noise(rng: np.random.Generator, shape, sigma):
     return rng.normal(0.0, sigma, shape) if sigma > 0 else np.zeros(shape)
 
@@ -156,21 +161,21 @@ def simulate_trials(
     n_ms = int(round(max(t.timeout_s for t in trials) / SAMPLE_PERIOD_S))
     last = sim.state_signals()
     torque = np.zeros(n)
-    buf: dict[str, list] = {k: [] for k in ("phi", "phi_ref", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque")}
+    rows = min(chunk_ms, n_ms)
+    buf = {key: np.empty((rows, n)) for key in SIGNALS}  # one chunk, filled period by period
+    buf["phi_ref"][:] = ref
     t0 = 0
     for k in range(n_ms):
+        r = k - t0
         phi_meas = enc
         d, u, b = ctrl.step(phi_meas, ref)
-        buf["phi"].append(phi_meas)
-        buf["phi_ref"].append(ref.copy())
-        buf["u_prop"].append(u)
-        buf["dir"].append(d.astype(float))
-        buf["brake"].append(b.astype(float))
-        buf["p_supply"].append(last["p_supply"])
-        buf["p_a"].append(last["p_a"])
-        buf["p_b"].append(last["p_b"])
-        buf["p_exhaust"].append(last["p_exhaust"])
-        buf["torque"].append(torque)
+        buf["phi"][r] = phi_meas
+        buf["u_prop"][r] = u
+        buf["dir"][r] = d
+        buf["brake"][r] = b
+        for key in PRESSURE_SIGNALS:
+            buf[key][r] = last[key]
+        buf["torque"][r] = torque
         if delay:
             pending.append((d, u, b))
             d, u, b = pending.pop(0) if len(pending) > delay else (np.zeros(n), np.full(n, 5.0), b * 0)
@@ -181,7 +186,6 @@ def simulate_trials(
         if (k + 1) % chunk_ms == 0 or k + 1 == n_ms:
             yield from _emit(buf, trials, t0, k + 1, rngs, sens)
             t0 = k + 1
-            buf = {key: [] for key in buf}
     return sim
 
 
@@ -256,7 +260,8 @@ def _step_rows(sim, active: np.ndarray, dir0, u: np.ndarray) -> dict[str, np.nda
 
 
 def _emit(buf, trials, k0, k1, rngs, sens):
-    cols = {key: np.vstack(v).T for key, v in buf.items()}  # (n, T)
+    """Yield each trial's samples of periods ``k0 … k1 − 1`` from the chunk buffer (rows = periods), with
+    its sensor noise drawn from its own stream."""
     t = np.arange(k0, k1) * SAMPLE_PERIOD_S
     for i, spec in enumerate(trials):
         kmax = int(round(spec.timeout_s / SAMPLE_PERIOD_S))
@@ -265,9 +270,9 @@ def _emit(buf, trials, k0, k1, rngs, sens):
             continue
         rng = rngs[i]
         s = {"t": t[:m]}
-        for key, a in cols.items():
-            v = a[i, :m].copy()
-            if key in ("p_supply", "p_a", "p_b", "p_exhaust"):
+        for key in SIGNALS:
+            v = buf[key][:m, i].copy()
+            if key in PRESSURE_SIGNALS:
                 v += _noise(rng, m, sens.pressure_noise_pa)
             elif key == "torque":
                 v += _noise(rng, m, sens.torque_noise_Nm)
