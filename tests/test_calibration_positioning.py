@@ -97,6 +97,9 @@ def test_an_effect_must_improve_several_windows_and_fit_its_own_data_better():
     worse_fit = {**good, "est": 1.2}
     v = p.consistent(worse_fit, base, "transport_delay", {})
     assert not v["consistent"] and v["fits_estimation"] is False
+    # a fit of its own data hardly better (1 %): a refit that suits the validation part by chance
+    v = p.consistent({**good, "est": 0.99}, base, "transport_delay", {})
+    assert not v["consistent"] and v["fits_estimation"] is False
     # one lucky window, the others unchanged
     one = {"windows": np.r_[0.1, np.ones(11)], "est": 0.8}
     v = p.consistent(one, base, "transport_delay", {})
