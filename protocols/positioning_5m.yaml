@@ -63,4 +63,4 @@ positioning:
 # Verdict of the run: benchctl run exits 0 when met, 1 when not.
 acceptance:
   min_success_rate: 0.8          # thesis: 90 % of the cases; issue target band 80-97 %
-                                 # simulator, seed 0 (brake scatter 8 %): 194/200, Wilson [0.936, 0.986]
+                                 # simulator, seed 0 (brake scatter 8 %): 196/200, Wilson [0.950, 0.992]
