@@ -15,7 +15,9 @@ segment pressures, masses and interface mass flows.
 
 Numerics: fixed sub-steps inside each 1 ms controller period (zero-order hold on
 the commands), at least ``min_substeps`` and more when the shaft turns fast so
-that no step moves a vane by more than ``max_step_deg``. Tube interface flows
+that no step moves a vane by more than ``max_step_deg``; fewer in a *calm* period
+of a held shaft, whose tube waves have died down (``SimParams.calm_dp_pa``,
+:func:`_held_calm`). Tube interface flows
 use symplectic Euler with the resistance implicit; orifice flows (ISO 6358)
 are integrated linearly implicitly, which keeps the
 stiff laminar region stable at any step (a linearly implicit solve of the three
