@@ -35,7 +35,11 @@ the host has acknowledged reading ``at_s`` bench seconds of log (``nReadIdx``; c
 what was *logged* instead made the samples the host holds at the fault depend on how far
 the host lagged behind the ``--fast`` plant, 40 of 500 on a loaded CI machine; a fault may therefore
 fire between two trials, when the plant has logged the whole trial before the host read it, and the
-next START_TRIAL is refused with the latched fault named): ``kill`` (SIGKILL itself),
+next START_TRIAL is refused with the latched fault named). The trigger is checked after every ADS
+request as well as every PLC cycle: checked only in the cycle, a host could acknowledge, then read
+the next trial's whole log before the cycle saw the acknowledgement, once the ``--fast`` plant ran a
+1 s trial faster than the host's poll (the ninth session's kernel; 1 run in 4 kept all 2000
+samples). ``kill`` (SIGKILL itself),
 ``freeze`` (stop answering ADS for ``arg`` s), ``error`` (raise PLC error ``arg``),
 ``stale`` (the PLC task hangs: heartbeat stops, ADS still answers), ``stop`` (the
 runtime leaves RUN). ``record`` (a JSON-lines file) receives every control write
@@ -135,6 +139,9 @@ class _Connection(AdsClientConnection):
                 request = self.construct_request(frame)
                 with emu.lock:
                     response = self.handler.handle_request(request)
+                    # a fault due at the host's read acknowledgement fires before its next request is
+                    # answered: the samples it holds are the ones it had acknowledged
+                    emu.check_faults(time.monotonic())
                 try:
                     self.client.sendall(self.construct_response(response, request))
                 except OSError:
@@ -339,11 +346,7 @@ class PlcEmulator:
     def _tick(self, now: float) -> None:
         hb = int((now - self._t0) * 1000) & 0xFFFFFFFF
         self.set("nPlcHeartbeat", hb if self._hb_frozen is None else self._hb_frozen)
-        for f in self._faults:
-            kind, at_s, arg = f
-            if at_s is not None and self.get("nReadIdx") >= at_s * 1000:
-                f[1] = None
-                self._inject(kind, arg, now)
+        self.check_faults(now)
         if self._stalled:
             return
         if self.get("bHostSafe") and self.state != State.FAULT:
@@ -366,6 +369,15 @@ class PlcEmulator:
         wd = min(max(self.get("nWatchdogMs"), K.WATCHDOG_MS_MIN), K.WATCHDOG_MS_MAX) / 1000
         if self.state not in (State.IDLE, State.FAULT) and now - self._t_hb > wd:
             self._fault(Error.WATCHDOG, f"host heartbeat unchanged for {now - self._t_hb:.3f} s")
+
+    def check_faults(self, now: float) -> None:
+        """Fire the injected faults whose ``at_s`` the host's acknowledged read index has reached (called by
+        the PLC task every cycle and by the ADS server after every request, with ``lock`` held)."""
+        for f in self._faults:
+            kind, at_s, arg = f
+            if at_s is not None and self.get("nReadIdx") >= at_s * 1000:
+                f[1] = None
+                self._inject(kind, arg, now)
 
     def _inject(self, kind: str, arg, now: float) -> None:
         self.record("inject", fault=kind, arg=arg, at_sample=self.W)
