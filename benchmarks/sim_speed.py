@@ -150,12 +150,13 @@ def closed_loop_from(setup, ctrl, trial, X0, kind: str):
 
 
 def scaled_params(substeps: int, step_control: bool = True) -> SimParams:
-    """The simulator at ``substeps`` per period, the speed limit on a step and the sub-steps of a calm held
-    period (``calm_omega_dt``) scaled alike; ``step_control=False`` takes every period at ``substeps``."""
+    """The simulator at ``substeps`` per period, the speed limit on a step scaled alike, and the sub-steps of a
+    calm held period (``calm_omega_dt``) scaled alike for finer steps (for coarser ones the default's: a
+    calm step must stay stable); ``step_control=False`` takes every period at ``substeps``."""
     d = SimParams()
     r = d.min_substeps / substeps
-    return SimParams(min_substeps=substeps, max_step_deg=d.max_step_deg * r, calm_omega_dt=d.calm_omega_dt * r,
-                     calm_dp_pa=d.calm_dp_pa if step_control else 0.0)
+    return SimParams(min_substeps=substeps, max_step_deg=d.max_step_deg * r,
+                     calm_omega_dt=d.calm_omega_dt * min(1.0, r), calm_dp_pa=d.calm_dp_pa if step_control else 0.0)
 
 
 def replay(setup, X0, cmds, kind: str, params: SimParams | None = None):

@@ -109,3 +109,8 @@ def test_a_shaft_held_by_an_external_drive_is_never_stepped_coarsely():
     for _ in range(1500):
         sim.step(sgn, np.full(N, 5.0), phi_drive=phi)
     assert not _calm(sim).any()
+
+
+def test_a_calm_step_beyond_symplectic_eulers_stability_limit_is_refused():
+    with pytest.raises(ValueError, match="omega dt < 2"):
+        Simulator(SETUP_5M, 1, SimParams(calm_omega_dt=2.5))

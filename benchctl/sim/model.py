@@ -269,9 +269,16 @@ def calm_substeps(P: np.ndarray, params: SimParams) -> tuple[int, float]:
     (4, 1.0)
     >>> calm_substeps(pack(s), SimParams(calm_dp_pa=0.0))
     (0, 0.0)
+    >>> calm_substeps(pack(s), SimParams(calm_omega_dt=2.5))
+    Traceback (most recent call last):
+    ...
+    ValueError: SimParams.calm_omega_dt = 2.5: a calm period's sub-step would be unstable for the lines' highest mode (symplectic Euler needs omega dt < 2)
     """
     if params.calm_dp_pa <= 0.0 or params.calm_omega_dt <= 0.0:
         return 0, 0.0
+    if params.calm_omega_dt >= 2.0:
+        raise ValueError(f"SimParams.calm_omega_dt = {params.calm_omega_dt:g}: a calm period's sub-step would be "
+                         "unstable for the lines' highest mode (symplectic Euler needs omega dt < 2)")
     w = highest_mode_rad_s(P)
     if w / (2.0 * math.pi) >= CALM_ALIAS_HZ:
         return 0, 0.0
