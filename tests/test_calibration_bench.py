@@ -71,8 +71,8 @@ TRUTH = [("torque_offset", "torque_Nm", 2e-3, 0.3e-3), ("coulomb_friction", "sta
          ("backlash", "gap_deg", 1.0, 0.3)]
 
 #: Validation phi_shaft RMS after / before adding the effect must be below this. The ratio depends on the
-#: record's stick-slip history, not only on the fit: over seeds 3-6 of this record (the kernel of
-#: 2026-12-13) it was torque_offset 0.02-0.14, stribeck 0.03-0.18, ripple 0.02-0.03, backlash 0.06-0.85;
+#: record's stick-slip history, not only on the fit: over seeds 3-6 of this record (the eighth
+#: session's kernel) it was torque_offset 0.02-0.14, stribeck 0.03-0.18, ripple 0.02-0.03, backlash 0.06-0.85;
 #: coulomb_friction, the weakest (1 mN m on top of the motor's own 1 mN m), 0.09-0.72 while its fitted
 #: size was within 0.07 mN m every time (the previous kernel, which differed from this one only at
 #: rounding level: 0.14-0.50).

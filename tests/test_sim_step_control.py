@@ -18,8 +18,7 @@ from benchctl.sim.tubes import TubeDiscretisation
 
 SETUP_5M = BenchSetup(4e5 + P_ATM, 5.0, 5.0, 5.0, 2.5e-3, 7.32e-3, 5.37e-3)
 N = 12
-PRESSURES = (list(range(M.S_CH_P, M.S_CH_P + M.NV)) + [M.S_ND_P + j for j in range(3)]
-             + [M.S_TUBE + t * 3 * M.NMAX + i for t in range(3) for i in range(20)])
+PRESSURES = M.PRESSURE_IDX
 
 
 def _primed(params: SimParams, setup=SETUP_5M, n=N):

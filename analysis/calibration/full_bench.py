@@ -175,9 +175,10 @@ class FullBenchProblem(ShaftFit):
         And the candidate must fit the data it was fitted to better than what it is compared with
         (``fits_estimation``: estimation cost ratio below :data:`MAX_ESTIMATION_COST_RATIO`; the effect
         at its null value is the compared model, so a fit that ends worse found a worse optimum, and
-        what it gains on the validation part is chance). An identification record with a valve dead band got a 0.66 ms
-        transport delay in round 2 with an estimation cost ratio of 1.20 (ΔBIC −160 on the validation
-        part); the effects that were in the data had 0.01–0.59 (scan at seeds 3–5, sixth session)."""
+        what it gains on the validation part is chance). An identification record with a valve dead
+        band got a 0.66 ms transport delay in round 2 with an estimation cost ratio of 1.20 (ΔBIC −160 on
+        the validation part); the effects that were in the data had 0.01–0.59 (scan at seeds 3–5, sixth
+        session)."""
         out = window_verdict(self.window_costs(fr, effect, scale), self.window_costs(current, effect, scale))
         out["consistent"] = out["consistent"] and out["windows_better"] >= MIN_WINDOWS_BETTER
         c_fr, c_base = self.estimation_cost(fr, effect), self.estimation_cost(current, effect)

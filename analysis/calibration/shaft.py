@@ -86,8 +86,8 @@ def _chambers_step(phi_new, P, G, V, dV, port, Vn, dVn, portn, ps, pp, dt):
 
     ``ps`` holds the sealed chambers' pressures (ignored for open ones), ``pp`` the port pressures
     [A, E, B] over the sub-step. The clearance leakage between neighbours is the kernel's
-    (:func:`benchctl.sim.model.leak_divisor`), then p Vⁿ = const with the new volumes; a chamber leaving a port starts sealed at that
-    port's pressure. ``V, dV, port`` are updated to the new angle.
+    (:func:`benchctl.sim.model.leak_divisor`), then p Vⁿ = const with the new volumes; a chamber
+    leaving a port starts sealed at that port's pressure. ``V, dV, port`` are updated to the new angle.
     """
     n = P[P_N_POLY]
     RT = P[P_RT]
@@ -96,14 +96,9 @@ def _chambers_step(phi_new, P, G, V, dV, port, Vn, dVn, portn, ps, pp, dt):
     _chamber_geometry(phi_new, P, G, Vn, dVn, portn)
     # reciprocal volume of each chamber's side of a vane: a port node's (port volume and the chambers
     # open to it) for an open chamber, as in the kernel
-    va, ve, vb = P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B]
-    for k in range(NV):
-        if port[k] == 0:
-            va += V[k]
-        elif port[k] == 1:
-            ve += V[k]
-        elif port[k] == 2:
-            vb += V[k]
+    va = _m.port_node_volume(P[P_VPORT_A], V, port, 0)
+    ve = _m.port_node_volume(P[P_VPORT_E], V, port, 1)
+    vb = _m.port_node_volume(P[P_VPORT_B], V, port, 2)
     for k in range(NV):
         if port[k] < 0:
             km = k - 1 if k > 0 else NV - 1

@@ -68,13 +68,17 @@ S_CH_O = S_CH_V + NV
 S_ND_P = S_CH_O + NV  # nodes: 0 = inlet A, 1 = exhaust, 2 = inlet B (window order)
 S_ND_M = S_ND_P + 3
 S_TUBE = S_ND_M + 3  # tube t (0=A, 1=E, 2=B): p[NMAX], m[NMAX], q[NMAX]
-# step control: the largest pressure change of the last held period [Pa] and the commands it was held
-# under (see :func:`_held_calm`)
+# step control: how far the pressures bent off a straight line in the last held periods [Pa] and the
+# commands of the last period (see :func:`_held_calm`, :func:`_bend`)
 S_CALM_DP = S_TUBE + 3 * 3 * NMAX  # the larger of the last two periods' bends
 S_CALM_BEND = S_CALM_DP + 1  # the last period's
 S_CMD_PREV = S_CALM_BEND + 1  # C_DIR, C_U, C_BRAKE, C_TEXT
 N_STATE = S_CMD_PREV + 4
-N_PRESSURES = NV + 3 + 3 * NMAX
+PRESSURE_IDX = np.array(list(range(S_CH_P, S_CH_P + NV)) + list(range(S_ND_P, S_ND_P + 3))
+                        + [S_TUBE + t * 3 * NMAX + i for t in range(3) for i in range(NMAX)])
+"""State slots of every pressure: the chambers (a chamber open to a port keeps its last sealed value),
+the motor nodes, and every tube's segments (the unused ones stay 0)."""
+N_PRESSURES = len(PRESSURE_IDX)
 
 # ---- outputs per ms -------------------------------------------------------------------------
 O_PHI, O_OMEGA, O_PA, O_PE, O_PB, O_PSUP, O_TORQUE, O_PHIW, O_MSUP, O_MEXH, O_TPNEU, O_UEFF = range(12)
@@ -566,6 +570,16 @@ def leak_divisor(c, inv_v1, inv_v2):
     return 1.0 + max(0.0, c * (inv_v1 + inv_v2) - LEAK_EXPLICIT_LIMIT)
 
 
+@_jit_inl
+def port_node_volume(v_port, V, port, j):
+    """Volume of motor node ``j``: its port volume ``v_port`` and the chamber volumes ``V`` open to it."""
+    v = v_port
+    for k in range(NV):
+        if port[k] == j:
+            v += V[k]
+    return v
+
+
 K_VEN_OK = K_LEAK + NV
 K_VEN = K_VEN_OK + 1
 N_K = K_VEN + 3
@@ -766,14 +780,9 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
     # --- vane leakage between neighbouring chambers (effect) ---------------------------------
     vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
     if K[K_VEN_OK] == 0.0:
-        # volumes of the three motor nodes (port volume and the chambers open to it), summed once
-        # while the shaft stands still
+        # volumes of the three motor nodes, summed once while the shaft stands still
         for j in range(3):
-            ven = vport[j]
-            for k in range(NV):
-                if port[k] == j:
-                    ven += V[k]
-            K[K_VEN + j] = ven
+            K[K_VEN + j] = port_node_volume(vport[j], V, port, j)
         K[K_VEN_OK] = 1.0
     gl = P[P_FX_LEAK]
     for j in range(3):
@@ -824,10 +833,7 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
     K[K_VEN_OK] = 0.0
     for j in range(3):
         veo = K[K_VEN + j]
-        ven = vport[j]
-        for k in range(NV):
-            if port[k] == j:
-                ven += Vn[k]
+        ven = port_node_volume(vport[j], Vn, port, j)  # the same chambers, compressed
         dm = dt * (node_in[j] + leak_node[j])
         X[S_ND_M + j] += dm
         pj = X[S_ND_P + j] * _pow1p((veo - ven) / ven, n)
@@ -873,16 +879,9 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
 
 @_jit_inl
 def _copy_pressures(X, ps, o):
-    """Every pressure of the state (chambers, motor nodes, tube segments) into ``ps[o:o + N_PRESSURES]``."""
-    for k in range(NV):
-        ps[o + k] = X[S_CH_P + k]
-    for j in range(3):
-        ps[o + NV + j] = X[S_ND_P + j]
-    for t in range(3):
-        base = S_TUBE + t * 3 * NMAX
-        ot = o + NV + 3 + t * NMAX
-        for i in range(NMAX):
-            ps[ot + i] = X[base + i]
+    """Every pressure of the state (:data:`PRESSURE_IDX`) into ``ps[o:o + N_PRESSURES]``."""
+    for i in range(N_PRESSURES):
+        ps[o + i] = X[PRESSURE_IDX[i]]
 
 
 @_jit_inl
@@ -893,19 +892,9 @@ def _bend(X, ps, tau):
     ``tau`` of it, ``X`` at its end: |p(τ) − p(0) − τ (p(1) − p(0))|. A steady creep gives 0 whatever its
     rate; a wave still ringing in a tube does not (see :data:`CALM_ALIAS_HZ`)."""
     d = 0.0
-    m = N_PRESSURES
-    for k in range(NV):
-        p0 = ps[k]
-        d = max(d, abs(ps[m + k] - p0 - tau * (X[S_CH_P + k] - p0)))
-    for j in range(3):
-        p0 = ps[NV + j]
-        d = max(d, abs(ps[m + NV + j] - p0 - tau * (X[S_ND_P + j] - p0)))
-    for t in range(3):
-        base = S_TUBE + t * 3 * NMAX
-        o = NV + 3 + t * NMAX
-        for i in range(NMAX):
-            p0 = ps[o + i]
-            d = max(d, abs(ps[m + o + i] - p0 - tau * (X[base + i] - p0)))
+    for i in range(N_PRESSURES):
+        p0 = ps[i]
+        d = max(d, abs(ps[N_PRESSURES + i] - p0 - tau * (X[PRESSURE_IDX[i]] - p0)))
     return d
 
 

@@ -128,6 +128,7 @@ def turbulent_coefficient(D):
     """0.158 μ/D² of the turbulent resistance 0.158 μ Re^0.75/D² [Pa s/m²]."""
     return 0.158 * MU_AIR / (D * D)
 
+
 def delay_s(length_m: float) -> float:
     """Acoustic delay L/c of §3.2.3 [s]."""
     return length_m / SPEED_OF_SOUND
