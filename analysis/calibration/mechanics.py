@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 
 _KNAMES = ["J", "c", "f", "offset", "coul_s", "coul_k", "str_s", "str_k", "str_v", "visc",
            "rip_s", "rip_c", "backlash", "prony_s", "prony_k", "nps_s", "nps_k", "nps_spring",
-           "per_s", "per_c", "per_n", "pf_s", "pf_c", "pf_n"]
+           "per_s", "per_c", "per_n", "pf_s", "pf_c", "pf_n", "asym"]
 KP = {n: i for i, n in enumerate(_KNAMES)}
 NKP = len(_KNAMES)
 NV = 5
@@ -67,6 +67,8 @@ def _simulate(P, Tin, wstart, wlen, wheel0, sdir0, omega0, stuck0, nsub, dt_samp
         rs = P[r, 10]; rc = P[r, 11]
         ps = P[r, 18]; pc = P[r, 19]; pn = P[r, 20]
         fs_ = P[r, 21]; fc_ = P[r, 22]; fn = P[r, 23]
+        # a dry friction stronger towards +φ: every dry level times (1 + asym/Tk0) in that direction
+        arel = P[r, 24] / Tk0 if Tk0 > 0.0 else 0.0
         for w in range(W):
             s0 = wstart[w]
             wheel = wheel0[w]
@@ -99,6 +101,9 @@ def _simulate(P, Tin, wstart, wlen, wheel0, sdir0, omega0, stuck0, nsub, dt_samp
                     if vs > 0.0:
                         x = omega / vs
                         Tk += dstr * math.exp(-x * x)
+                    if arel != 0.0 and (omega > 0.0 or (omega == 0.0 and Td > 0.0)):
+                        Tk *= 1.0 + arel
+                        Tsi *= 1.0 + arel
                     wn, stuck = karnopp_step(omega, stuck, Td, Tsi, Tk, c, J, dt)
                     phi += dt * wn
                     omega = wn
@@ -151,13 +156,19 @@ MECH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
     "backlash": (FitParam("gap_deg", 0.0, 20.0, 0.5, 0.1, "angle"),),
 }
 #: candidates outside the simulator's library, proposed from the residual's signatures
-#: (:mod:`.signatures`) at the harmonic the spectrum over angle finds: a torque periodic in the angle
-#: (an unbalance at 1/rev, a cogging or a gear mesh), a dry friction that varies with the angle (an
-#: eccentric seal or bearing)
+#: (:mod:`.signatures`): at the harmonic the spectrum over angle finds, a torque periodic in the angle
+#: (an unbalance at 1/rev, a cogging or a gear mesh) and a dry friction that varies with the angle (an
+#: eccentric seal or bearing); on a constant torque in the sliding equation, a dry friction stronger in
+#: one direction of motion (``excess_Nm``: the sliding level towards +φ minus the one towards −φ; every
+#: dry level, static ones and the set-up's load included, scales by the same factor in that direction,
+#: as a seal whose lip is pressed harder one way)
 GENERIC_EFFECTS: dict[str, tuple[FitParam, ...]] = {
     "periodic_torque": (FitParam("sin_Nm", -0.05, 0.05, 1e-3, 1e-4), FitParam("cos_Nm", -0.05, 0.05, 1e-3, 1e-4)),
     "position_friction": (FitParam("sin_Nm", -0.05, 0.05, 1e-3, 1e-4), FitParam("cos_Nm", -0.05, 0.05, 1e-3, 1e-4)),
+    "asymmetric_friction": (FitParam("excess_Nm", -0.05, 0.05, 1e-3, 2e-4),),
 }
+#: generic candidates without a harmonic, proposed by a signature of their own (:func:`.signatures.proposals`)
+UNHARMONIC = ("asymmetric_friction",)
 ALL_EFFECTS = {**MECH_EFFECTS, **GENERIC_EFFECTS}
 #: effects that are the same term as a nominal parameter on this kind of data
 MECH_ABSORBED = {"viscous_friction": "c"}
@@ -214,13 +225,15 @@ def kernel_rows(theta: np.ndarray, effects: tuple[str, ...], setup_friction: dic
             P[:, KP["pf_s"]] = theta[:, j]
             P[:, KP["pf_c"]] = theta[:, j + 1]
             P[:, KP["pf_n"]] = harmonics.get(e, 1)
+        elif e == "asymmetric_friction":
+            P[:, KP["asym"]] = theta[:, j]
         j += len(ALL_EFFECTS[e])
     return P
 
 
 def effect_report(name: str, values: np.ndarray, se: np.ndarray, harmonic: int | None = None) -> dict:
     """An effect's fitted parameters under the library's parameter names (with 1σ)."""
-    if name in GENERIC_EFFECTS:
+    if name in GENERIC_EFFECTS and name not in UNHARMONIC:
         rep = effect_report("torque_ripple", values, se)
         rep["harmonic_per_rev"] = {"value": int(harmonic or 1), "se": None,
                                    "note": "from the spectrum over angle of the residual (not fitted)"}
@@ -508,15 +521,7 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
     z = res.x
     Jm = jac(z)
     r = fun(z)
-    dof = max(1, len(r) - len(z))
-    s2 = float(r @ r) / dof
-    try:
-        JtJ = Jm.T @ Jm
-        JtJ = JtJ.toarray() if sparse.issparse(JtJ) else JtJ
-        cov = np.linalg.pinv(JtJ) * s2
-        se = np.sqrt(np.clip(np.diag(cov)[:p], 0, None))
-    except np.linalg.LinAlgError:
-        se = np.full(p, np.nan)
+    se = window_robust_se(Jm, r, widx)[:p]
     th = z[:p]
     om = np.zeros(win.n); om[free] = z[p:]
     P = md.rows(th, effects)
@@ -524,6 +529,45 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
     resid_est = full - (md.phi + 0.5 * md.q)
     vres, vpred = validate(md, th, effects)
     return MechFit(effects, th, se, [s.name for s in specs], om, resid_est, vres, vpred, p, float(r @ r))
+
+
+def window_robust_se(Jm, r: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """Standard errors of a least-squares fit whose residuals are correlated within groups (windows).
+
+    The sandwich ``B M B`` with ``B = (JᵀJ)⁻¹`` and ``M = Σ_g (J_gᵀ r_g)(J_gᵀ r_g)ᵀ`` over the groups,
+    times ``G/(G − 1)`` (K.-Y. Liang and S. L. Zeger, Biometrika 73(1):13–22, 1986). A shooting window's
+    angle error is an integral of the drive torque's noise: its samples are far from independent (and a
+    torque sensor's drift makes whole windows err together), while different windows are nearly so. The
+    white-noise formula ``s² (JᵀJ)⁻¹`` would count every sample as new information and give standard errors
+    ten to a hundred times too small for the weakly excited viscous term. With fewer than three groups
+    the white-noise formula is used.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> x = np.repeat(rng.normal(size=40), 50); g = np.repeat(np.arange(40), 50)
+    >>> r = np.repeat(rng.normal(size=40), 50)            # an error shared by each group's samples
+    >>> se = window_robust_se(x[:, None], r, g)
+    >>> naive = np.sqrt(r @ r / (len(r) - 1) / (x @ x))
+    >>> bool(se[0] > 5 * naive)
+    True
+    """
+    Jd = Jm.toarray() if sparse.issparse(Jm) else np.asarray(Jm)
+    dof = max(1, len(r) - Jd.shape[1])
+    try:
+        B = np.linalg.pinv(Jd.T @ Jd)
+    except np.linalg.LinAlgError:
+        return np.full(Jd.shape[1], np.nan)
+    groups = np.asarray(groups)
+    ok = groups >= 0
+    G = int(groups[ok].max()) + 1 if ok.any() else 0
+    if G < 3:
+        return np.sqrt(np.clip(np.diag(B) * float(r @ r) / dof, 0, None))
+    S = np.zeros((G, Jd.shape[1]))
+    np.add.at(S, groups[ok], Jd[ok] * r[ok, None])
+    V = B @ (S.T @ S) @ B * (G / (G - 1.0))
+    return np.sqrt(np.clip(np.diag(V), 0, None))
 
 
 def on_bound(specs: list[FitParam], theta: np.ndarray, labels: list[str] | None = None,

@@ -172,7 +172,10 @@ class MechanicsProblem:
         self.md.harmonics.update(signatures.harmonics_for(self.signatures_nominal))
 
     def candidates(self) -> list[str]:
-        return list(MECH_EFFECTS) + [e for e in GENERIC_EFFECTS if e in self.md.harmonics]
+        from analysis.calibration.signatures import proposals
+
+        return (list(MECH_EFFECTS) + [e for e in GENERIC_EFFECTS if e in self.md.harmonics]
+                + proposals(self.signatures_nominal))
 
     def not_applicable(self) -> dict[str, str]:
         out = {e: "acts on the pneumatics: not visible on mechanics-only data" for e in MECH_NOT_APPLICABLE}
@@ -284,6 +287,10 @@ class MechanicsProblem:
             f_slide = self._signatures(fit).get("baseline", {}).get("f", f_slide)
         ts = f_slide + P[KP["coul_s"]] + P[KP["str_s"]] + P[KP["prony_s"]] + P[KP["nps_s"]] + (
             P[KP["pf_s"]] * np.sin(P[KP["pf_n"]] * ph) + P[KP["pf_c"]] * np.cos(P[KP["pf_n"]] * ph))
+        # a dry friction stronger towards +φ holds more torque pushing that way
+        tk0 = P[KP["f"]] + P[KP["coul_k"]] + P[KP["str_k"]] + P[KP["prony_k"]] + P[KP["nps_k"]]
+        if P[KP["asym"]] and tk0 > 0:
+            ts = ts * np.where(net > 0, 1.0 + P[KP["asym"]] / tk0, 1.0)
         k = int(np.argmax(np.abs(net) - ts))
         return {"held_Nm": float(abs(net[k])), "static_model_Nm": float(ts[k] if np.ndim(ts) else ts),
                 "excess_Nm": float(abs(net[k]) - (ts[k] if np.ndim(ts) else ts)), "noise_Nm": self._held_noise(still)}
@@ -312,7 +319,7 @@ class MechanicsProblem:
         sig = self._signatures(base)
         fam = sig.get("families", {})
         h = self.md.harmonics.get(effect)
-        wanted = {"torque_offset": ["constant"], "torque_ripple": ["harmonic 5"],
+        wanted = {"torque_offset": ["constant"], "asymmetric_friction": ["constant"], "torque_ripple": ["harmonic 5"],
                   "periodic_torque": [f"harmonic {h}"], "position_friction": [f"friction harmonic {h}"]}.get(effect)
         if wanted is not None:
             hit = [k for k in wanted if fam.get(k, {}).get("significant")]

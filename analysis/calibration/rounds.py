@@ -133,7 +133,7 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         # the significant candidates first, each group by score: a candidate that fails a test (a tiny
         # score gain without an error drop, say) must not hide a significant one behind it
         rows.sort(key=lambda x: (not x["significant"], x["score"]))
-        rows = _prefer_nested(rows, sc, problem)
+        rows = _prefer_library(_prefer_nested(rows, sc, problem))
         best = rows[0]
         sig = best["significant"]
         pair = None
@@ -227,8 +227,9 @@ def _refit(problem, effects: tuple, fit: dict) -> dict:
 #: adds its decay with speed); stacking them fits a friction curve of two steps, which on
 #: mechanics-only data happened in 3 of 32 scanned cases (seeds 3-6: the second shape added after
 #: the first, an excess the data do not contain). Which shape fits better is decided within a round
-#: (:data:`NESTED`).
-ALTERNATIVES = [("coulomb_friction", "stribeck_friction")]
+#: (:data:`NESTED`). A torque offset and a dry friction stronger in one direction are the same term
+#: while the shaft slides (:data:`EQUIVALENT`).
+ALTERNATIVES = [("coulomb_friction", "stribeck_friction"), ("torque_offset", "asymmetric_friction")]
 
 
 def _alternative_in(effect: str, added: list[str]) -> str | None:
@@ -243,6 +244,27 @@ def _alternative_in(effect: str, added: list[str]) -> str | None:
 #: (general, special case, test on the general fit that says the data cannot tell them apart)
 NESTED = [("stribeck_friction", "coulomb_friction",
            lambda p: (p.get("stribeck_speed_rad_s") or {}).get("value", 1e9) < 1.0)]
+
+
+#: (library effect, generic effect that equals it on part of the data): the generic one is ranked first
+#: only when it scores better by more than ``DELTA_MIN``. A dry friction stronger towards +φ is, while
+#: the shaft slides, a constant torque plus a symmetric friction; on a shaft whose static level equals
+#: its sliding one (no external load) the two are the same model everywhere and their scores differ by
+#: noise. Where the static level is higher, break-away tells them apart.
+EQUIVALENT = [("torque_offset", "asymmetric_friction")]
+
+
+def _prefer_library(rows: list[dict]) -> list[dict]:
+    """Rank a library effect before a generic one that equals it on this data (:data:`EQUIVALENT`) when
+    both are significant and the generic one does not score better by more than ``DELTA_MIN``."""
+    for lib, gen in EQUIVALENT:
+        names = [r["effect"] for r in rows]
+        if names and names[0] == gen and lib in names:
+            g, b = rows[0], rows[names.index(lib)]
+            if b["significant"] and b["score"] - g["score"] <= DELTA_MIN:
+                rows.remove(b)
+                rows.insert(0, b)
+    return rows
 
 
 def _prefer_nested(rows: list[dict], sc, problem=None) -> list[dict]:

@@ -96,6 +96,7 @@ def model_torque(problem, fit: dict | None, phi: np.ndarray, om: np.ndarray) -> 
     if vs > 0:
         out -= s * (P[KP["str_s"]] - P[KP["str_k"]]) * np.exp(-(om / vs) ** 2)
     out -= s * P[KP["coul_k"]]
+    out -= np.where(s > 0, P[KP["asym"]], 0.0)
     return out
 
 
@@ -234,6 +235,14 @@ def _cluster_wald_p(X: np.ndarray, coef: np.ndarray, r: np.ndarray, grp: np.ndar
     return float(stats.f.sf(w / p, p, G - 1))
 
 
+def proposals(sig: dict) -> list[str]:
+    """The generic candidates without a harmonic that the signatures call for: ``asymmetric_friction``
+    when a constant torque is significant in the sliding equation (on slides alone it is the same term
+    as an offset; the break-aways, which the shooting fit sees, tell the two apart where the static level
+    differs from the sliding one)."""
+    return ["asymmetric_friction"] if sig.get("families", {}).get("constant", {}).get("significant") else []
+
+
 def harmonics_for(sig: dict) -> dict:
     """The harmonics at which to propose the generic candidates: ``periodic_torque`` at the strongest
     significant torque harmonic other than the vane motor's own (:data:`RIPPLE_HARMONIC`, the library's
@@ -252,7 +261,7 @@ def harmonics_for(sig: dict) -> dict:
 
 #: signatures that an effect of the model accounts for
 EXPLAINED_BY = {
-    "constant": ("torque_offset",),
+    "constant": ("torque_offset", "asymmetric_friction"),
     f"harmonic {RIPPLE_HARMONIC}": ("torque_ripple", "periodic_torque"),
     "low speed": ("stribeck_friction", "coulomb_friction"),
 }
