@@ -60,6 +60,8 @@ EFFECT_NAMES = [e for e in EFFECTS if e != "clean"]
 SIGNAL_RETRIES = 2
 #: targets of the clean records' fitted parameters (relative error)
 TARGETS = {"J": 0.05, "c": 0.10, "f": 0.10}
+#: an error within this many of the reported standard errors is one the user was told to expect
+COVERAGE_SIGMAS = 2.0
 
 
 def matrix(seeds: int, quick: bool = False, only: set[str] | None = None, sizes=SIZES, effect_scales=SCALES,
@@ -216,6 +218,9 @@ def judge(r: dict) -> dict:
     sh = truth["shaft"]
     j["param_err"] = {k: (_num(params[k]) / sh[k] - 1.0) if k in params and _num(params[k]) is not None and sh[k]
                       else None for k in ("J", "c", "f")}
+    # the reported 1σ relative to the truth: an error within 2σ is one the user was told to expect
+    j["param_se"] = {k: (float(params[k]["se"]) / sh[k]) if isinstance(params.get(k), dict)
+                     and params[k].get("se") is not None and sh[k] else None for k in ("J", "c", "f")}
     if case["effect"] == "clean":
         j["false_alarm"] = bool(added)
         j["right"] = not added
@@ -241,6 +246,12 @@ def _pct(x):
     return "-" if x is None else f"{100 * x:+.1f} %"
 
 
+def _err(j: dict, k: str) -> str:
+    """A parameter's error against the truth, with the calibration's own 1σ beside it."""
+    e, se = (j.get("param_err") or {}).get(k), (j.get("param_se") or {}).get(k)
+    return _pct(e) + (f" (σ {100 * se:.1f} %)" if e is not None and se is not None else "")
+
+
 def case_row(r: dict, j: dict) -> str:
     c = r["case"]
     pe = j.get("param_err") or {}
@@ -251,8 +262,8 @@ def case_row(r: dict, j: dict) -> str:
         if j.get("unexplained") else "",
         f"{len(j.get('warnings') or [])} warning(s)" if j.get("warnings") else ""]))
     return (f"| {c['effect']} | {c['size']:g} | {c['scale']:g} | {'yes' if c['prony'] else 'no'} | {c['rate_hz']:g} | "
-            f"{c['seed']} | {ok} | {', '.join(j['added']) or '-'} | {_pct(pe.get('J'))} | {_pct(pe.get('c'))} | "
-            f"{_pct(pe.get('f'))} | {_pct(j.get('size_err'))} | {r.get('cpu_s', 0):.0f} s | {extra[:300]} |")
+            f"{c['seed']} | {ok} | {', '.join(j['added']) or '-'} | {_err(j, 'J')} | {_err(j, 'c')} | "
+            f"{_err(j, 'f')} | {_pct(j.get('size_err'))} | {r.get('cpu_s', 0):.0f} s | {extra[:300]} |")
 
 
 CASE_HEAD = ["| effect | size | scale | brake | rate Hz | seed | right | added | J err | c err | f err | size err | CPU | notes |",
@@ -280,6 +291,13 @@ def summary(rows: list[tuple[dict, dict]]) -> dict:
     s["clean_within_targets"] = (sum(1 for _, j in clean if j.get("param_err") and all(
         j["param_err"].get(k) is not None and abs(j["param_err"][k]) <= t for k, t in TARGETS.items())) / len(clean)
         if clean else None)
+    cover = {}
+    for _, j in clean:
+        for k, e in (j.get("param_err") or {}).items():
+            se = (j.get("param_se") or {}).get(k)
+            if e is not None and se is not None and math.isfinite(se):
+                cover.setdefault(k, []).append(abs(e) <= COVERAGE_SIGMAS * se)
+    s["clean_within_2se"] = {k: sum(v) / len(v) for k, v in cover.items()}
     by = defaultdict(list)
     for r, j in eff:
         by[f"{r['case']['effect']}@{r['case']['size']:g}"].append(j)
@@ -324,6 +342,9 @@ def summary_lines(s: dict) -> list[str]:
                    + " (targets J 5 %, c 10 %, f 10 %)")
     if s["clean_within_targets"] is not None:
         out.append(f"clean records with J, c, f all within targets: {100 * s['clean_within_targets']:.0f} %")
+    if s.get("clean_within_2se"):
+        out.append("clean records whose error is within 2 reported σ: " + ", ".join(
+            f"{k} {100 * v:.0f} %" for k, v in s["clean_within_2se"].items()))
     return out
 
 

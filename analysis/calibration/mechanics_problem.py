@@ -109,6 +109,11 @@ def denoise_torque(T: np.ndarray, n: int = TORQUE_MEDIAN_SAMPLES) -> np.ndarray:
     return median_filter(T, size=n | 1, mode="nearest")
 
 
+BACKLASH_START_COUNTS = (2.0, 6.0, 15.0)
+"""Further start values of a play's width, in encoder counts (at 2000 counts/rev: 0.36°, 1.1°, 2.7°),
+besides the library's half a degree."""
+
+
 class MechanicsProblem:
     """Mechanics-only calibration problem: (3.15) + mechanical effects on drive-torque data."""
 
@@ -204,6 +209,15 @@ class MechanicsProblem:
             ks = self.scales.speed / THESIS_SPEED_RAD_S
             for vs in (1.0 * ks, 20.0 * ks):
                 t0 = f.theta.copy(); t0[j + 1] = vs
+                g = fit(md, tuple(effects), t0)
+                if g.cost < f.cost:
+                    f = g
+        if "backlash" in effects[len(start["effects"]) if start else 0:]:
+            # the play's cost is flat in the gap over the encoder counts the shaft turns within it: a start
+            # of half a degree settles wherever the nearest count edge leaves it; try a few counts wide too
+            j = 3 + sum(len(ALL_EFFECTS[e]) for e in effects[:effects.index("backlash")])
+            for counts in BACKLASH_START_COUNTS:
+                t0 = f.theta.copy(); t0[j] = math.degrees(counts * md.q)
                 g = fit(md, tuple(effects), t0)
                 if g.cost < f.cost:
                     f = g
@@ -337,10 +351,10 @@ class MechanicsProblem:
             txt = (f"held torque {ht['held_Nm']:.4g} N m against a static level of {ht['static_model_Nm']:.4g} N m "
                    f"({ht['excess_Nm'] / self.scales.torque:+.2f} torque units; needs {need / self.scales.torque:.2f}: "
                    f"{HELD_NOISE_SIGMAS:g} σ of the held torque's noise and {STATIC_EVIDENCE:g})")
-            if effect == "stribeck_friction" and not ok:
-                low = [k for k in ("low speed", "speed^0.5") if fam.get(k, {}).get("significant")]
-                if low:
-                    return {"supported": True, "evidence": f"{low[0]} in the equation error; {txt}"}
+            # a friction excess that decays with speed shows in the slides as the low-speed family; a friction
+            # growing as |φ̇|^½ (the speed^0.5 family) is the opposite curvature and calls for no Stribeck term
+            if effect == "stribeck_friction" and not ok and fam.get("low speed", {}).get("significant"):
+                return {"supported": True, "evidence": f"low speed in the equation error; {txt}"}
             return {"supported": bool(ok), "evidence": txt}
         return {"supported": True, "evidence": "no signature in the sliding equation: judged by the shooting fit"}
 
