@@ -17,6 +17,7 @@ from typer.core import TyperCommand
 from rich.console import Console
 from rich.table import Table
 
+from benchctl.exitcodes import ExitCode
 from benchctl import __version__
 
 def _stderr_is_terminal() -> bool:
@@ -59,7 +60,7 @@ RUNS_ROOT = Path(os.environ.get("BENCHCTL_RUNS", "runs"))
 
 def _bad_input(msg: str) -> typer.Exit:
     err.print(msg, markup=False, soft_wrap=True)
-    return typer.Exit(2)
+    return typer.Exit(ExitCode.BAD_INPUT)
 
 
 def _check_out_dir(path: Path, option: str = "--out") -> None:
@@ -107,7 +108,7 @@ def _load(path: Path, overrides: list[str]):
     except ProtocolError as e:
         for p in e.problems:
             err.print(str(p), markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
 
 
 @app.command()
@@ -125,7 +126,7 @@ def validate(files: List[Path] = typer.Argument(..., help="protocol YAML files")
     for p in problems:
         err.print(str(p), markup=False)
     if problems:
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     for f in files:
         console.print(f"{f}: ok", markup=False)
 
@@ -241,11 +242,11 @@ def run(
     if outcome.status != "complete":
         err.print(f"run {outcome.status}: {outcome.reason}; {outcome.samples} samples kept in {outcome.run_dir}",
                   markup=False)
-        raise typer.Exit(3)
+        raise typer.Exit(ExitCode.INCOMPLETE)
     if results is None:
-        raise typer.Exit(3)
+        raise typer.Exit(ExitCode.INCOMPLETE)
     passed = (results.get("acceptance") or {}).get("passed")
-    raise typer.Exit(0 if passed else 1)
+    raise typer.Exit(ExitCode.verdict(passed))
 
 
 def _import_in_background(experiment: str) -> None:

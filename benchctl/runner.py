@@ -22,7 +22,6 @@ from benchctl.backends import Backend, BackendFault, get_backend
 from benchctl.plan import ClosedLoopTrials, OpenLoopSequence, OperatorStep, Plan
 from benchctl.recording import Recorder, finish_manifest, new_run_dir, start_manifest
 
-EXIT_OK, EXIT_ACCEPTANCE, EXIT_BAD_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
 
 
 @dataclass

@@ -20,6 +20,7 @@ from typing import Optional
 
 import typer
 
+from benchctl.exitcodes import ExitCode
 from benchctl.cli import RUNS_ROOT, app, console, err
 
 #: What the thesis reports (abstract), by tube length.
@@ -81,7 +82,7 @@ def campaign(
     model = loaded.model
     if model.experiment != "positioning":
         err.print(f"{protocol}: campaigns are for positioning protocols, not {model.experiment}", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     scs = scenarios(model)
     if dry_run:
         for name, _ in scs:

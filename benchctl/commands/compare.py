@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
+from benchctl.exitcodes import ExitCode
 from benchctl.cli import app, console, err
 
 
@@ -30,20 +31,20 @@ def compare(
 
     if fmt not in ("table", "json"):
         err.print(f"--format {fmt}: choose table or json", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     if not 0 < speed_threshold < 10:
         err.print("--speed-threshold must be in (0, 10)", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     try:
         b = load_metrics(baseline)
         c = load_metrics(current)
     except BadInput as e:
         err.print(str(e), markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     res = _compare(b, c, speed_threshold=speed_threshold, precision_floor_deg=precision_floor_deg)
     if not res.changes:
         err.print(f"no metric in common between {baseline} and {current}", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     if fmt == "json":
         sys.stdout.write(json.dumps({
             "changes": [dict(vars(ch), delta=ch.delta) for ch in res.changes],
@@ -67,4 +68,4 @@ def compare(
                           markup=False)
         else:
             console.print("no significant regression", markup=False)
-    raise typer.Exit(1 if res.regressions else 0)
+    raise typer.Exit(ExitCode.verdict(not res.regressions))

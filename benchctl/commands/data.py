@@ -25,6 +25,7 @@ from typing import Optional
 import numpy as np
 import typer
 
+from benchctl.exitcodes import ExitCode
 from benchctl.cli import RUNS_ROOT, app, console, err
 
 
@@ -163,7 +164,7 @@ def time_base(t: np.ndarray, unit: str = "auto", where: str = "t") -> tuple[np.n
 def _bad_input(msg: str) -> typer.Exit:
     """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line)."""
     err.print(msg, markup=False, soft_wrap=True)
-    return typer.Exit(2)
+    return typer.Exit(ExitCode.BAD_INPUT)
 
 
 @app.command("import")
@@ -227,7 +228,7 @@ def import_(
         finish_manifest(run_dir, "failed", reason=f"{type(e).__name__}: {e}")
         err.print(f"import failed while recording: {type(e).__name__}: {e} (run folder {run_dir} marked failed)",
                   markup=False, soft_wrap=True)
-        raise typer.Exit(3)
+        raise typer.Exit(ExitCode.INCOMPLETE)
     finish_manifest(run_dir, "complete", samples=n, duration_s=float(t[-1] - t[0]),
                     sample_period_median_s=float(np.median(dt)) if len(dt) else None)
     try:

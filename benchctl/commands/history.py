@@ -7,6 +7,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
+from benchctl.exitcodes import ExitCode
 from benchctl.cli import RUNS_ROOT, app, console, err
 
 
@@ -23,7 +24,7 @@ def history(
 
     if not runs.is_dir():
         err.print(f"{runs}: no runs folder", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     if plot is not None and not no_plot:
         from benchctl.cli import _check_out_file
 

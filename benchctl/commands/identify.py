@@ -19,6 +19,7 @@ import numpy as np
 import typer
 from rich.table import Table
 
+from benchctl.exitcodes import ExitCode
 from benchctl.cli import RUNS_ROOT, _resolve, app, console, err
 
 STRUCTURES = ("arx", "armax", "oe", "bj", "n4sid")
@@ -27,7 +28,7 @@ STRUCTURES = ("arx", "armax", "oe", "bj", "n4sid")
 def _bad_input(msg: str) -> typer.Exit:
     """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line)."""
     err.print(msg, markup=False, soft_wrap=True)
-    return typer.Exit(2)
+    return typer.Exit(ExitCode.BAD_INPUT)
 
 
 @app.command()
@@ -170,4 +171,4 @@ def identify(
             console.print(f"{e['structure']}{tuple(e['orders'])}: failed: {e['error']}", markup=False)
         console.print(f"chosen: {out['chosen_reason']}" + (f"; saved to {saved}" if saved else ""), markup=False)
     if ci is None:
-        raise typer.Exit(2 if structure else 1)
+        raise typer.Exit(ExitCode.BAD_INPUT if structure else ExitCode.ACCEPTANCE_FAILED)

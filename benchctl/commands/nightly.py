@@ -19,6 +19,7 @@ from typing import List, Optional
 import typer
 from rich.table import Table
 
+from benchctl.exitcodes import ExitCode
 from benchctl.cli import RUNS_ROOT, app, console, err
 
 
@@ -49,13 +50,13 @@ def nightly(
 
     if trials < 1:
         err.print("--trials must be at least 1", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     if executor is not None and executor not in ("local", "dask"):
         err.print(f"--executor {executor}: choose local or dask", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     if workers is not None and workers < 1:
         err.print(f"--workers {workers}: must be at least 1", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     from benchctl.backends.executors import resolve_kind
     from benchctl.cli import _bad_input, _check_out_dir, _dask_available
 
@@ -69,7 +70,7 @@ def nightly(
         files = [f for f in files if f.stem in only]
     if not files:
         err.print(f"no protocols to run in {protocols}", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     dirs, table = [], Table(title="nightly")
     for c in ("protocol", "status", "trials", "wall s", "verdict"):
         table.add_column(c)
@@ -83,7 +84,7 @@ def nightly(
         except ProtocolError as e:
             for p in e.problems:
                 err.print(str(p), markup=False)
-            raise typer.Exit(2)
+            raise typer.Exit(ExitCode.BAD_INPUT)
         model = loaded.model
         plan = experiments.get(model.experiment).plan(model)
         outcome = execute(plan, protocol=loaded.data, protocol_path=str(f), backend="sim",
@@ -106,4 +107,4 @@ def nightly(
     bench = write_benchmark_json(dirs, report_dir)
     (report_dir / "runs.txt").write_text("".join(f"{d}\n" for d in dirs), encoding="utf-8")
     console.print(f"report: {report_dir / 'report.html'}\nmetrics: {bench}", markup=False)
-    raise typer.Exit(3 if incomplete else 0)
+    raise typer.Exit(ExitCode.INCOMPLETE if incomplete else ExitCode.OK)

@@ -6,6 +6,7 @@ from typing import List, Optional
 
 import typer
 
+from benchctl.exitcodes import ExitCode
 from benchctl.cli import app, err
 
 
@@ -35,27 +36,27 @@ def emulate_plc(
 
     if not 1 <= port <= 65535:
         err.print(f"--port {port}: must be 1-65535", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     if not 1 <= ams_port <= 65535:
         err.print(f"--ams-port {ams_port}: must be 1-65535", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     if record is not None:
         from benchctl.cli import _check_out_file
 
         _check_out_file(Path(record), "--record")
     if not fast and speed <= 0:
         err.print(f"--speed {speed}: must be > 0 (or use --fast)", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     try:
         faults = [parse_fault(f) for f in fault]
     except ValueError as e:
         err.print(f"--fault: {e}", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     try:
         emu = PlcEmulator(port=port, ams_port=ams_port, speed=0.0 if fast else speed, record=record, faults=faults)
     except OSError as e:
         err.print(f"cannot serve on 127.0.0.1:{port}: {e}", markup=False)
-        raise typer.Exit(2)
+        raise typer.Exit(ExitCode.BAD_INPUT)
     pace = "as fast as possible" if fast else f"{speed:g}x real time"
     err.print(f"emulated PLC on 127.0.0.1:{port} (AMS port {ams_port}), {pace}; Ctrl-C stops", markup=False)
     try:
