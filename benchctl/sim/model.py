@@ -90,29 +90,85 @@ C_DIR, C_U, C_BRAKE, C_TEXT, C_PHIDRIVE = range(5)
 N_CMD = 5
 
 # ---- parameter vector ---------------------------------------------------------------------------
+# One slot per name, written out so that every slot can be found by name; _PNAMES lists them in order
+# (tests/test_sim_reference.py checks that the two agree).
+P_STATOR_R = 0
+P_ECC = 1
+P_MOTOR_L = 2
+P_GAMMA = 3
+P_WA0 = 4
+P_WA1 = 5
+P_WE0 = 6
+P_WE1 = 7
+P_WB0 = 8
+P_WB1 = 9
+P_VPORT_A = 10
+P_VPORT_E = 11
+P_VPORT_B = 12
+P_J = 13
+P_F_MOTOR = 14
+P_C_VISC = 15
+P_PRONY_S = 16
+P_PRONY_K = 17
+P_NPS_S = 18
+P_NPS_K = 19
+P_NPS_SPRING = 20
+P_BRAKE_DELAY = 21
+P_BRAKE_HOLD = 22
+P_P_SET = 23
+P_P_ATM = 24
+P_C_DIR = 25
+P_B_DIR = 26
+P_T_SWITCH = 27
+P_C_PROP = 28
+P_B_PROP = 29
+P_POLY0 = 30
+P_POLY1 = 31
+P_POLY2 = 32
+P_TAU_SPOOL = 33
+P_U_CLOSED = 34
+P_TUBE_D = 35
+P_AREA = 36
+P_NSEG_A = 37
+P_NSEG_E = 38
+P_NSEG_B = 39
+P_DX_A = 40
+P_DX_E = 41
+P_DX_B = 42
+P_N_POLY = 43
+P_KAPPA = 44
+P_RT = 45
+# effects (zero = off)
+P_FX_OFFSET = 46
+P_FX_COUL_S = 47
+P_FX_COUL_K = 48
+P_FX_STR_S = 49
+P_FX_STR_K = 50
+P_FX_STR_V = 51
+P_FX_VISC = 52
+P_FX_RIPPLE_A = 53
+P_FX_RIPPLE_PH = 54
+P_FX_DEADBAND = 55
+P_FX_LEAK = 56
+P_FX_DROOP_R = 57
+P_FX_DROOP_TAU = 58
+P_FX_BACKLASH = 59
+# numerics: held-shaft step control (calm_dp = 0: off)
+P_CALM_DP = 60
+P_CALM_SUB = 61
+P_CALM_DU = 62
 _PNAMES = [
-    "stator_r", "ecc", "motor_l", "gamma",
-    "wa0", "wa1", "we0", "we1", "wb0", "wb1",
-    "vport_a", "vport_e", "vport_b",
-    "J", "f_motor", "c_visc",
-    "prony_s", "prony_k", "nps_s", "nps_k", "nps_spring",
-    "brake_delay", "brake_hold",
-    "p_set", "p_atm",
-    "c_dir", "b_dir", "t_switch",
-    "c_prop", "b_prop", "poly0", "poly1", "poly2", "tau_spool", "u_closed",
-    "tube_d", "area",
-    "nseg_a", "nseg_e", "nseg_b", "dx_a", "dx_e", "dx_b",
-    "n_poly", "kappa", "RT",
-    # effects (zero = off)
-    "fx_offset", "fx_coul_s", "fx_coul_k", "fx_str_s", "fx_str_k", "fx_str_v", "fx_visc",
-    "fx_ripple_a", "fx_ripple_ph", "fx_deadband", "fx_leak", "fx_droop_r", "fx_droop_tau", "fx_backlash",
-    # numerics: held-shaft step control (calm_dp = 0: off)
+    "stator_r", "ecc", "motor_l", "gamma", "wa0", "wa1", "we0", "we1", "wb0", "wb1", "vport_a",
+    "vport_e", "vport_b", "J", "f_motor", "c_visc", "prony_s", "prony_k", "nps_s", "nps_k",
+    "nps_spring", "brake_delay", "brake_hold", "p_set", "p_atm", "c_dir", "b_dir", "t_switch",
+    "c_prop", "b_prop", "poly0", "poly1", "poly2", "tau_spool", "u_closed", "tube_d", "area",
+    "nseg_a", "nseg_e", "nseg_b", "dx_a", "dx_e", "dx_b", "n_poly", "kappa", "RT", "fx_offset",
+    "fx_coul_s", "fx_coul_k", "fx_str_s", "fx_str_k", "fx_str_v", "fx_visc", "fx_ripple_a",
+    "fx_ripple_ph", "fx_deadband", "fx_leak", "fx_droop_r", "fx_droop_tau", "fx_backlash",
     "calm_dp", "calm_sub", "calm_du",
 ]
 PIDX = {n: i for i, n in enumerate(_PNAMES)}
 N_PARAM = len(_PNAMES)
-for _n, _i in PIDX.items():
-    globals()["P_" + _n.upper()] = _i
 
 
 @dataclass(frozen=True)
