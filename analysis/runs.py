@@ -32,7 +32,7 @@ from benchctl.recording.cdr import MESSAGE_ENCODING, RECORD_HEADER_BYTES, SCHEMA
 from benchctl.recording.recorder import METADATA_NAME, jsonable
 from benchctl.recording.runfolder import (
     MANIFEST_NAME, MCAP_NAME, RESULTS_NAME, RUN_ID_RE, TRIALS_NAME,
-    read_manifest, write_json_atomic,
+    write_json_atomic,
 )
 from benchctl.signals import EVENT_TOPIC, STATE_TOPIC
 

@@ -200,8 +200,8 @@ def run(
         from benchctl.backends.executors import resolve_kind
 
         if resolve_kind(executor) == "dask" and not _dask_available():
-            raise _bad_input(f"--executor dask: dask.distributed is not installed; install it with "
-                             f"pip install -e \".[dask]\" (or run with --executor local)")
+            raise _bad_input("--executor dask: dask.distributed is not installed; install it with "
+                             "pip install -e \".[dask]\" (or run with --executor local)")
     _check_out_dir(out)
     from benchctl.runner import execute
 

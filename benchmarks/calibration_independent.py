@@ -254,7 +254,6 @@ def _err(j: dict, k: str) -> str:
 
 def case_row(r: dict, j: dict) -> str:
     c = r["case"]
-    pe = j.get("param_err") or {}
     ok = "yes" if j["right"] else ("FALSE ALARM" if j["false_alarm"] else "no")
     extra = j["detail"] or "; ".join(filter(None, [
         f"verdict {j.get('verdict')}" if j.get("verdict") else "",

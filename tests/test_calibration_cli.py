@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from analysis.calibration import CalibrationDataError, calibrate, synth
+from analysis.calibration import CalibrationDataError, synth
 from analysis.calibration.data import prepare
 from benchctl.cli import app
 from benchctl.recording import Recorder
@@ -75,7 +75,6 @@ def test_bad_data_is_refused_with_a_reason(tmp_path):
     r.samples["dir"] = 1.0
     _bad(r, "missing signal")
     d = _write_run(tmp_path, base)
-    import pandas as pd
     res = CliRunner().invoke(app, ["calibrate", str(d), "--effects", "warp_drive"])
     assert res.exit_code == 2 and "unknown effect" in res.output
 

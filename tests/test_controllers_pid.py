@@ -1,7 +1,6 @@
 """PID positioning on the simulator (benchctl.control.pid) and controller validation at its line."""
 import math
 
-import numpy as np
 import pytest
 
 from benchctl.backends.sim import simulate_trials

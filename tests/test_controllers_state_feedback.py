@@ -1,6 +1,5 @@
 """State feedback (thesis 5.2.2): designed from an identified model; needs one."""
 import math
-import os
 
 import numpy as np
 import pydantic

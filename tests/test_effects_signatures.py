@@ -19,6 +19,7 @@ from benchctl.experiments import torque_angle as ta_exp
 from benchctl.plan import BenchSetup, OpenLoopSequence
 from benchctl.protocol import load_protocol
 from benchctl.sim.gas import P_ATM
+from fakes import ListSink
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = BenchSetup(4e5 + P_ATM, 0.7, 0.7, 0.7, 2.5e-3, 7.32e-3, 5.37e-3)
@@ -26,27 +27,12 @@ FREE = dataclasses.replace(BASE, p_supply_pa=2.5e5 + P_ATM, prony_static_Nm=0.0,
 COUNT = 2 * math.pi / 2000
 
 
-class _Sink:
-    def __init__(self):
-        self.parts: dict[str, list] = {}
-
-    def samples(self, trial, s, off):
-        for k, v in s.items():
-            self.parts.setdefault(k, []).append(np.asarray(v))
-
-    def event(self, *a, **k):
-        pass
-
-    def arrays(self):
-        return {k: np.concatenate(v) for k, v in self.parts.items()}
-
-
 def run(setup, inputs, initial="vented", dir0=1, phi0=0.0):
     n = max(np.size(v) for v in inputs.values())
     inputs = {k: np.asarray(v, float) * np.ones(n) for k, v in inputs.items()}
     b = SimBackend()
     b.configure(setup)
-    sink = _Sink()
+    sink = ListSink()
     b.run_open_loop(OpenLoopSequence("t", inputs, phi0_rad=phi0, initial=initial, dir0=dir0), sink, lambda dt: None)
     return sink.arrays()
 
@@ -153,7 +139,6 @@ def test_vane_leakage_lets_pressure_decay_across_a_braked_motor():
 
 
 def test_supply_droop_dips_the_supply_with_flow():
-    inp = {"dir": 1.0, "u_prop": np.r_[np.full(600, 5.0), np.full(600, 10.0)], "brake": 1.0}
     inp_run = {"dir": 1.0, "u_prop": np.full(1200, 10.0), "brake": 0.0}
     set_pa = FREE.p_supply_pa
     base = run(FREE, inp_run)

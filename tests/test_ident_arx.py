@@ -68,7 +68,7 @@ def test_predictor_poly_equals_state_space():
 
 
 def test_freqresp_and_tf():
-    control = pytest.importorskip("control")
+    pytest.importorskip("control")
     m = PolyModel("oe", (2, 2, 1), 0.01, B=[0, 0.5, 0.2], F=[1, -1.2, 0.5])
     w = np.array([0.5, 5.0, 50.0])
     G = m.freqresp(w)

@@ -7,7 +7,7 @@ from scipy import signal
 from scipy.signal import lfilter
 
 from analysis.ident import (IOData, average_periods, bj, chirp, d2c, delayest, etfe,
-                            impulse_estimate, load_model, mls, multisine, n4sid, oe, prbs,
+                            impulse_estimate, load_model, mls, multisine, n4sid, prbs,
                             save_model, spa, welch_tf, PolyModel)
 
 

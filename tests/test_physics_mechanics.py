@@ -1,5 +1,4 @@
 """Shaft mechanics: true stick below break-away, torque ripple with the vane pitch (eqs. 3.15–3.17)."""
-import math
 
 import numpy as np
 import pytest

@@ -1,5 +1,4 @@
 """ISO 6358 valve flow and the lumped tube (thesis §3.2.3; docs/model.md)."""
-import math
 
 import numpy as np
 import pytest

@@ -18,7 +18,7 @@ import pytest
 pytest.importorskip("pyads")
 
 ROOT = Path(__file__).resolve().parents[1]
-from emulator_fixture import BENCHCTL, Emulator, _free_port, emulator  # noqa: F401  (fixture)
+from emulator_fixture import BENCHCTL, _free_port
 PROTOCOL = str(ROOT / "protocols" / "positioning_5m.yaml")
 
 
@@ -189,15 +189,13 @@ def test_unattended_run_refuses_operator_steps():
     with pytest.raises(BackendFault, match="needs a person at the rig"):
         bk.operator(step, sink=None, unattended=True)
 
-    events = []
+    from fakes import ListSink
 
-    class Sink:
-        def event(self, kind, t=0.0, trial=None, t_offset_s=0.0, **detail):
-            events.append((kind, detail))
-
+    sink = ListSink()
+    events = sink.events
     asked = []
     bk = RigBackend(tcp_port=_free_port(), confirm=lambda msg: asked.append(msg) or True)
-    bk.operator(step, Sink(), unattended=False)
+    bk.operator(step, sink, unattended=False)
     assert asked == [step.message]
     assert events[-1][0] == "operator_step" and events[-1][1]["confirmed_by"] == "operator"
 

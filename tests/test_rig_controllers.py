@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("pyads")
 
 ROOT = Path(__file__).resolve().parents[1]
-from emulator_fixture import BENCHCTL, Emulator, emulator  # noqa: F401  (fixture)
+from emulator_fixture import BENCHCTL
 BRAKE = str(ROOT / "protocols" / "positioning_5m_brake.yaml")
 # the emulated PLC's plant is the nominal bench: it has no trial seed to draw the simulator's
 # trial-to-trial brake scatter from (a real rig brings its own), so both runs go without it

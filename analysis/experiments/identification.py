@@ -40,7 +40,7 @@ import numpy as np
 from analysis import stats
 from analysis.ident import (
     IOData, ORDER_NAMES, PolyModel, SSModel, aic, average_periods, compare, d2c, delayest, estimate, etfe,
-    impulse_estimate, model_to_dict, order_scan, resid, save_model,
+    impulse_estimate, order_scan, resid, save_model,
 )
 
 KIND = "identification"

@@ -66,7 +66,6 @@ def identify(
 
         _check_out_file(save, "--save")
     from analysis.experiments import identification as I
-    from analysis.ident import ORDER_NAMES
 
     structure = model.lower() if model else None
     spec_orders = None

@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from benchctl.plan import OpenLoopSequence, OperatorStep, Plan
-from benchctl.protocol.common import P_ATM_PA, SUPPLY_MAX_BAR, Hint, ProtocolBase, StrictModel, cross_field_error
+from benchctl.protocol.common import P_ATM_PA, SUPPLY_MAX_BAR, ProtocolBase, StrictModel, cross_field_error
 
 KIND = "torque_speed"
 

@@ -672,8 +672,8 @@ def _period_constants(P, dt, K):
 def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch):
     """One sub-step of ``dt``; ``K`` holds the period's constants (:func:`_period_constants`), ``last``
     marks the period's last sub-step (the load-cell torque is only computed there)."""
-    RT = P[P_RT]; n = P[P_N_POLY]; kap = P[P_KAPPA]
-    area = P[P_AREA]; D = P[P_TUBE_D]
+    RT = P[P_RT]; n = P[P_N_POLY]
+    D = P[P_TUBE_D]
     # --- valves -------------------------------------------------------------------------
     dirc = cmd[C_DIR]
     tgt_a = 1.0 if dirc > 0.5 else 0.0
@@ -741,7 +741,6 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
 
     # --- tubes, valves, flows ---------------------------------------------------------------
     nsegs = (int(P[P_NSEG_A]), int(P[P_NSEG_E]), int(P[P_NSEG_B]))
-    dxs = (P[P_DX_A], P[P_DX_E], P[P_DX_B])
     psup = X[S_PSUP]
     patm = P[P_P_ATM]
     # valve-end segments: 0 of each tube

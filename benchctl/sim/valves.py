@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from benchctl.sim.gas import RHO0, T0
+from benchctl.sim.gas import RHO0
 
 DM3_S_BAR = 1e-3 / 1e5
 """Unit of sonic conductance in datasheets, dm³/(s·bar), in m³/(s·Pa)."""
