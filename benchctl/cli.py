@@ -14,101 +14,13 @@ from typing import List, Optional
 
 import typer
 from typer.core import TyperCommand
-from rich.console import Console
 from rich.table import Table
 
-from benchctl.exitcodes import ExitCode
 from benchctl import __version__
-
-def _stderr_is_terminal() -> bool:
-    try:
-        return sys.stderr.isatty()
-    except (AttributeError, ValueError):
-        return False
-
-
-app = typer.Typer(
-    add_completion=False,
-    no_args_is_help=True,
-    help="Protocols, simulator, recording and analysis for the pneumatic vane-motor servo bench.",
-    pretty_exceptions_enable=False,
-    # on a pipe or in a CI log a usage error is click's one-line "Error: ..." (rich's box is 80 columns
-    # of frame around it); on a terminal, rich's help and error panels
-    rich_markup_mode="rich" if _stderr_is_terminal() else None,
-)
-#: Width of rendered tables when the output is a pipe or a file (CI logs): wide enough that no table is
-#: squeezed to the 80 columns rich assumes otherwise; a table is as wide as its content.
-PIPE_WIDTH = 10_000
-
-
-def _make_console(stderr: bool) -> Console:
-    """A console that never wraps a message (``file:line:col: ...`` stays one line) and, on a pipe,
-    renders tables as wide as their content instead of cutting run ids to 80 columns."""
-    stream = sys.stderr if stderr else sys.stdout
-    try:
-        tty = stream.isatty()
-    except (AttributeError, ValueError):
-        tty = False
-    return Console(stderr=stderr, highlight=False, soft_wrap=True, width=None if tty else PIPE_WIDTH)
-
-
-console = _make_console(stderr=False)
-err = _make_console(stderr=True)
-
-RUNS_ROOT = Path(os.environ.get("BENCHCTL_RUNS", "runs"))
-
-
-def _bad_input(msg: str) -> typer.Exit:
-    err.print(msg, markup=False, soft_wrap=True)
-    return typer.Exit(ExitCode.BAD_INPUT)
-
-
-def _check_out_dir(path: Path, option: str = "--out") -> None:
-    """Exit 2 naming ``path`` if the folder cannot be created or written (before anything runs)."""
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise _bad_input(f"{option} {path}: cannot create the folder: {e.strerror or e}")
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise _bad_input(f"{option} {path}: the folder is not writable")
-
-
-def _check_out_file(path: Path, option: str = "--out") -> None:
-    """Exit 2 naming ``path`` if a file cannot be written there (its folder is missing or read-only)."""
-    parent = path.parent
-    if path.is_dir():
-        raise _bad_input(f"{option} {path}: is a folder; give a file name")
-    if not parent.is_dir():
-        raise _bad_input(f"{option} {path}: the folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        raise _bad_input(f"{option} {path}: cannot write there (permission denied)")
-
-
-def _write_text(path: Path, text: str, option: str = "--out") -> None:
-    _check_out_file(path, option)
-    try:
-        path.write_text(text, encoding="utf-8")
-    except OSError as e:
-        raise _bad_input(f"{option} {path}: cannot write: {e.strerror or e}")
-
-
-def _dask_available() -> bool:
-    try:
-        import dask.distributed  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def _load(path: Path, overrides: list[str]):
-    from benchctl.protocol import ProtocolError, load_protocol
-
-    try:
-        return load_protocol(path, overrides)
-    except ProtocolError as e:
-        for p in e.problems:
-            err.print(str(p), markup=False)
-        raise typer.Exit(ExitCode.BAD_INPUT)
+from benchctl.commands.common import (RUNS_ROOT, app, bad_input, check_out_dir, check_out_file, console,
+                                     dask_available, err, load_protocol_or_exit, resolve_run_or_exit,
+                                     write_text)
+from benchctl.exitcodes import ExitCode
 
 
 @app.command()
@@ -137,10 +49,10 @@ def schema(out: Optional[Path] = typer.Option(None, "--out", help="write to this
     from benchctl.protocol import json_schema
 
     if out:
-        _check_out_file(out)
+        check_out_file(out)
     text = json.dumps(json_schema(), indent=2)
     if out:
-        _write_text(out, text + "\n")
+        write_text(out, text + "\n")
     else:
         sys.stdout.write(text + "\n")
 
@@ -180,15 +92,15 @@ def run(
         overrides.append(f"seed={seed}")
     if backend is not None:
         if backend not in ("sim", "rig"):
-            raise _bad_input(f"--backend {backend}: choose sim or rig")
+            raise bad_input(f"--backend {backend}: choose sim or rig")
         overrides.append(f"backend={backend}")
     if workers is not None and workers < 1:
-        raise _bad_input(f"--workers {workers}: must be at least 1")
+        raise bad_input(f"--workers {workers}: must be at least 1")
     if live is not None and not 0 <= live <= 65535:
-        raise _bad_input(f"--live {live}: a port is 0-65535")
+        raise bad_input(f"--live {live}: a port is 0-65535")
     if executor is not None and executor not in ("local", "dask"):
-        raise _bad_input(f"--executor {executor}: choose local or dask")
-    loaded = _load(protocol, overrides)
+        raise bad_input(f"--executor {executor}: choose local or dask")
+    loaded = load_protocol_or_exit(protocol, overrides)
     model = loaded.model
     from benchctl import experiments
 
@@ -199,10 +111,10 @@ def run(
     if model.backend == "sim":
         from benchctl.backends.executors import resolve_kind
 
-        if resolve_kind(executor) == "dask" and not _dask_available():
-            raise _bad_input("--executor dask: dask.distributed is not installed; install it with "
+        if resolve_kind(executor) == "dask" and not dask_available():
+            raise bad_input("--executor dask: dask.distributed is not installed; install it with "
                              "pip install -e \".[dask]\" (or run with --executor local)")
-    _check_out_dir(out)
+    check_out_dir(out)
     from benchctl.runner import execute
 
     opts = {}
@@ -273,7 +185,7 @@ def _live_server(port: int):
     try:
         server = LiveServer(port)
     except Exception as e:  # port taken, foxglove-sdk missing
-        raise _bad_input(f"--live {port}: cannot serve: {e}")
+        raise bad_input(f"--live {port}: cannot serve: {e}")
     err.print(f"live view on {server.url}: in Foxglove, Open connection -> Foxglove WebSocket -> {server.url}",
               markup=False)
     return server
@@ -338,7 +250,7 @@ def list_(runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
     from analysis.runs import DamagedRun, read_json_file, read_run_manifest, list_runs
 
     if fmt not in ("table", "json"):
-        raise _bad_input(f"--format {fmt}: choose table or json")
+        raise bad_input(f"--format {fmt}: choose table or json")
     damaged: list = []
     rows = []
     for d in list_runs(runs, damaged):
@@ -371,36 +283,22 @@ def list_(runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
     console.print(t)
 
 
-def _resolve(run: str, runs: Path) -> Path:
-    """The run folder ``run`` names; exit 2 if there is none or its manifest is damaged (naming the file)."""
-    from analysis.runs import RunNotFound, resolve_run, run_problem
-
-    try:
-        d = resolve_run(run, runs)
-    except RunNotFound as e:
-        raise _bad_input(str(e))
-    problem = run_problem(d)
-    if problem is not None:
-        raise _bad_input(problem)
-    return d
-
-
 @app.command()
 def show(run: str = typer.Argument("latest", help="run folder, run id or 'latest'"),
          runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder")):
     """Print one run's manifest and results."""
-    d = _resolve(run, runs)
+    d = resolve_run_or_exit(run, runs)
     from analysis.runs import DamagedRun, read_json_file, read_run_manifest
 
     try:
         try:
             manifest = read_run_manifest(d)
         except FileNotFoundError:
-            raise _bad_input(f"{d / 'manifest.json'}: no manifest in this run folder")
+            raise bad_input(f"{d / 'manifest.json'}: no manifest in this run folder")
         rp = d / "results.json"
         results = read_json_file(rp, "JSON object (the run's results)") if rp.exists() else None
     except DamagedRun as e:
-        raise _bad_input(str(e))
+        raise bad_input(str(e))
     sys.stdout.write(json.dumps({"manifest": manifest, "results": results}, indent=2) + "\n")
 
 
@@ -413,16 +311,16 @@ def report(
 ):
     """Render a report of one run, or of several runs side by side."""
     if fmt not in ("html", "md", "json"):
-        raise _bad_input(f"--format {fmt}: choose html, md or json")
+        raise bad_input(f"--format {fmt}: choose html, md or json")
     if out is not None:
-        _check_out_file(out)
+        check_out_file(out)
     dirs = []
     for r in run or ["latest"]:
         camp = Path(r)
         if (camp / "campaign.json").is_file():  # a campaign folder: its scenarios side by side
             dirs += sorted(d for d in camp.iterdir() if (d / "manifest.json").is_file())
         else:
-            dirs.append(_resolve(r, runs))
+            dirs.append(resolve_run_or_exit(r, runs))
     from analysis.pipeline import analyse_run
     from analysis.report import render, write_report
     from analysis.runs import DamagedRun
@@ -432,7 +330,7 @@ def report(
             try:
                 analyse_run(d)
             except DamagedRun as e:
-                raise _bad_input(str(e))
+                raise bad_input(str(e))
             except Exception as e:
                 err.print(f"{d.name}: could not analyse: {type(e).__name__}: {e}", markup=False)
     if fmt == "json":  # the metrics also go to benchmark.json (github-action-benchmark), next to the report
@@ -447,7 +345,7 @@ def report(
     try:
         write_report(dirs, target, fmt)
     except OSError as e:
-        raise _bad_input(f"{target}: cannot write the report: {e.strerror or e}")
+        raise bad_input(f"{target}: cannot write the report: {e.strerror or e}")
     console.print(f"report: {target}", markup=False)
 
 

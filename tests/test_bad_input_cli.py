@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from benchctl import cli
+from benchctl.commands.common import dask_available
 from benchctl.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,7 +90,7 @@ def test_executor_dask_without_dask_is_exit_2_before_any_run_folder(tmp_path, mo
     # dask.distributed made unimportable, as in an install without the [dask] extra
     monkeypatch.setitem(sys.modules, "dask", None)
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
-    assert cli._dask_available() is False
+    assert dask_available() is False
     res = runner.invoke(app, ["run", str(ROOT / "protocols" / "positioning_0.7m.yaml"), "--executor", "dask",
                               "--out", str(tmp_path), "-q"])
     assert res.exit_code == 2

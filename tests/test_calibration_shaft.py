@@ -44,7 +44,7 @@ def test_sealed_chamber_pressure_follows_the_kernel_along_the_true_angle_in_slow
     V = np.empty(5); dV = np.empty(5); port = np.empty(5, np.int64)
     Vn = np.empty(5); dVn = np.empty(5); portn = np.empty(5, np.int64)
     ps = X[1000, _m.S_CH_P:_m.S_CH_P + 5].copy()
-    _m._chamber_geometry(phi[1000], P[0], G, V, dV, port)
+    _m.chamber_geometry(phi[1000], P[0], G, V, dV, port)
     pp = np.empty(3)
     errs = []
     # slow: below OMEGA_MAX over the last 200 ms (a chamber's whole sealed passage), where the shaft model is used

@@ -15,7 +15,7 @@ shaft is simulated with the measured drive torque (:mod:`.mechanics`): the tubes
 supply drop out. This is the classical split of a pneumatic actuator into its pneumatic and
 mechanical subsystems for identification (the thesis identifies friction separately from the
 pneumatics, §3.2.3 and §4.1), written with the simulator's own functions
-(:func:`benchctl.sim.model._chamber_geometry`, :func:`benchctl.sim.model._friction_levels`,
+(:func:`benchctl.sim.model.chamber_geometry`, :func:`benchctl.sim.model.friction_levels`,
 :func:`benchctl.sim.friction.karnopp_step`), so that with the measured pressures replaced by the
 simulated ones it reproduces the kernel's shaft to the interpolation of the pressures within a
 millisecond (checked in ``tests/test_calibration_shaft.py``).
@@ -44,8 +44,8 @@ P_FX_OFFSET, P_NPS_SPRING = _m.P_FX_OFFSET, _m.P_NPS_SPRING
 P_FX_RIPPLE_A, P_FX_RIPPLE_PH = _m.P_FX_RIPPLE_A, _m.P_FX_RIPPLE_PH
 P_C_VISC, P_FX_VISC, P_J, P_FX_BACKLASH = _m.P_C_VISC, _m.P_FX_VISC, _m.P_J, _m.P_FX_BACKLASH
 P_PRONY_S, P_PRONY_K = _m.P_PRONY_S, _m.P_PRONY_K
-_chamber_geometry = _m._chamber_geometry
-_friction_levels = _m._friction_levels
+chamber_geometry = _m.chamber_geometry
+friction_levels = _m.friction_levels
 
 #: rest before a window: the encoder still for at least this many 1 ms samples (slower than one count in
 #: 20 ms, 0.16 rad/s: with true stick a shaft that slow is stuck; the sealed chambers' state comes from the
@@ -93,7 +93,7 @@ def _chambers_step(phi_new, P, G, V, dV, port, Vn, dVn, portn, ps, pp, dt):
     RT = P[P_RT]
     gl = P[P_FX_LEAK]
     c = dt * gl * n * RT
-    _chamber_geometry(phi_new, P, G, Vn, dVn, portn)
+    chamber_geometry(phi_new, P, G, Vn, dVn, portn)
     # reciprocal volume of each chamber's side of a vane: a port node's (port volume and the chambers
     # open to it) for an open chamber, as in the kernel
     va = _m.port_node_volume(P[P_VPORT_A], V, port, 0)
@@ -162,7 +162,7 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
             if a < 0:
                 a = 0
             # sealed chambers at the start of the burn-in: relaxed to the mean of their neighbours
-            _chamber_geometry(phim[a] + shift, Pr, G, V, dV, port)
+            chamber_geometry(phim[a] + shift, Pr, G, V, dV, port)
             for k in range(NV):
                 if port[k] < 0:
                     km = k - 1 if k > 0 else NV - 1
@@ -185,7 +185,7 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
             # the shaft from rest at the measured angle
             phi = phim[s0] + shift
             wheel = phim[s0]
-            _chamber_geometry(phi, Pr, G, V, dV, port)
+            chamber_geometry(phi, Pr, G, V, dV, port)
             omega = 0.0
             stuck = True
             for k in range(wlen[w]):
@@ -201,7 +201,7 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
                     Td = Tp + off
                     if ra != 0.0:
                         Td += ra * math.sin(NV * phi + rph)
-                    Ts, Tk = _friction_levels(Pr, omega, False)
+                    Ts, Tk = friction_levels(Pr, omega, False)
                     Ts += ds
                     Tk += dk
                     wn, stuck = karnopp_step(omega, stuck, Td, Ts, Tk, c, J, dt)
@@ -266,7 +266,7 @@ def torque_resolution(p: dict, setup, params, G) -> float:
     V = np.empty(_m.NV); dV = np.empty(_m.NV); port = np.empty(_m.NV, np.int64)
     s2 = []
     for phi in np.linspace(0.0, 2 * math.pi / _m.NV, 361):
-        _m._chamber_geometry(phi, Prow, G, V, dV, port)
+        _m.chamber_geometry(phi, Prow, G, V, dV, port)
         a = np.zeros(3)
         for k in range(_m.NV):
             if port[k] >= 0:

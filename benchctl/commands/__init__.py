@@ -1,7 +1,7 @@
 """Further ``benchctl`` sub-commands, one module per command family.
 
 Every module in this package that is imported by :func:`register_all` adds its
-commands to :data:`benchctl.cli.app` with ``@app.command()``; adding a command
+commands to :data:`benchctl.commands.common.app` with ``@app.command()``; adding a command
 family needs no edit to ``cli.py``.
 """
 from __future__ import annotations

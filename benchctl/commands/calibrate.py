@@ -11,7 +11,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from benchctl.cli import RUNS_ROOT, _bad_input, _resolve, app, console, err
+from benchctl.commands.common import RUNS_ROOT, bad_input, resolve_run_or_exit, app, console, err
 
 
 @app.command()
@@ -27,8 +27,8 @@ def calibrate(
     Exit 2 for data that cannot be calibrated (the message says what is missing).
     """
     if fmt not in ("table", "json"):
-        raise _bad_input(f"--format {fmt}: choose table or json")
-    d = _resolve(run, runs)
+        raise bad_input(f"--format {fmt}: choose table or json")
+    d = resolve_run_or_exit(run, runs)
     from analysis.calibration import CalibrationDataError, calibrate as _cal
 
     names = [e.strip() for e in effects.split(",") if e.strip()] if effects else None
@@ -39,7 +39,7 @@ def calibrate(
         log = None if fmt == "json" else (lambda m: err.print(f"[dim]{m}[/dim]"))
         result = _cal(data, names, log=log)
     except CalibrationDataError as e:
-        raise _bad_input(f"{d.name}: {e}")
+        raise bad_input(f"{d.name}: {e}")
     if fmt == "json":
         from analysis import stats
 

@@ -21,7 +21,7 @@ from typing import Optional
 import typer
 
 from benchctl.exitcodes import ExitCode
-from benchctl.cli import RUNS_ROOT, app, console, err
+from benchctl.commands.common import RUNS_ROOT, app, console, err
 
 #: What the thesis reports (abstract), by tube length.
 THESIS = {0.7: "0.5 deg in 100 % (most scenarios)", 5.0: "1 deg within 10 s in 90 %"}
@@ -75,10 +75,10 @@ def campaign(
     dry_run: bool = typer.Option(False, "--dry-run", help="list the scenarios and stop"),
 ) -> None:
     """Run every scenario of a positioning sweep; one run folder each plus a campaign table."""
-    from benchctl.cli import _load
+    from benchctl.commands.common import load_protocol_or_exit
     from benchctl.experiments.positioning import plan, scenarios
 
-    loaded = _load(protocol, list(set_))
+    loaded = load_protocol_or_exit(protocol, list(set_))
     model = loaded.model
     if model.experiment != "positioning":
         err.print(f"{protocol}: campaigns are for positioning protocols, not {model.experiment}", markup=False)
@@ -88,11 +88,11 @@ def campaign(
         for name, _ in scs:
             console.print(name, markup=False)
         return
-    from benchctl.cli import _bad_input, _check_out_dir
+    from benchctl.commands.common import bad_input, check_out_dir
 
     if workers is not None and workers < 1:
-        raise _bad_input(f"--workers {workers}: must be at least 1")
-    _check_out_dir(Path(out))
+        raise bad_input(f"--workers {workers}: must be at least 1")
+    check_out_dir(Path(out))
     from analysis.pipeline import analyse_run
     from benchctl.runner import execute
 

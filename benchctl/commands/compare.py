@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from benchctl.exitcodes import ExitCode
-from benchctl.cli import app, console, err
+from benchctl.commands.common import app, console, err
 
 
 @app.command()

@@ -26,7 +26,7 @@ import numpy as np
 import typer
 
 from benchctl.exitcodes import ExitCode
-from benchctl.cli import RUNS_ROOT, app, console, err
+from benchctl.commands.common import RUNS_ROOT, app, console, err
 
 
 class CsvProblem(ValueError):
@@ -161,7 +161,7 @@ def time_base(t: np.ndarray, unit: str = "auto", where: str = "t") -> tuple[np.n
     return rel, {"unit": unit, "unit_guessed": guessed, "t0": float(t[0])}
 
 
-def _bad_input(msg: str) -> typer.Exit:
+def bad_input(msg: str) -> typer.Exit:
     """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line)."""
     err.print(msg, markup=False, soft_wrap=True)
     return typer.Exit(ExitCode.BAD_INPUT)
@@ -195,18 +195,18 @@ def import_(
         try:
             measured = load_setup(setup, sets)
         except ProtocolError as e:
-            raise _bad_input(str(e))
+            raise bad_input(str(e))
     try:
         header, cols = read_csv(file)
         cols["t"], tbase = time_base(cols["t"], time_unit, where=f"{file}: column 't'")
     except CsvProblem as e:
-        raise _bad_input(str(e))
-    from benchctl.cli import _check_out_dir
+        raise bad_input(str(e))
+    from benchctl.commands.common import check_out_dir
 
-    _check_out_dir(out)
+    check_out_dir(out)
     run_name = name or re.sub(r"[^A-Za-z0-9_.-]+", "-", file.stem).strip("-._") or "imported"
     if not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", run_name):
-        raise _bad_input(f"--name {run_name!r}: use letters, digits, '_', '.', '-' (it names the run folder)")
+        raise bad_input(f"--name {run_name!r}: use letters, digits, '_', '.', '-' (it names the run folder)")
     t = cols["t"]
     dt = np.diff(t)
     protocol = {"name": run_name, "experiment": "imported", "source_file": str(file.resolve()),

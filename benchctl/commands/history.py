@@ -8,7 +8,7 @@ import typer
 from rich.table import Table
 
 from benchctl.exitcodes import ExitCode
-from benchctl.cli import RUNS_ROOT, app, console, err
+from benchctl.commands.common import RUNS_ROOT, app, console, err
 
 
 @app.command()
@@ -26,9 +26,9 @@ def history(
         err.print(f"{runs}: no runs folder", markup=False)
         raise typer.Exit(ExitCode.BAD_INPUT)
     if plot is not None and not no_plot:
-        from benchctl.cli import _check_out_file
+        from benchctl.commands.common import check_out_file
 
-        _check_out_file(plot, "--plot")
+        check_out_file(plot, "--plot")
     rows = _history(runs, protocol, metric)
     t = Table(title=f"{metric} — {protocol or 'all protocols'} ({len(rows)} runs)")
     t.add_column("run", no_wrap=True, min_width=max([len(r["run"]) for r in rows] + [3]))

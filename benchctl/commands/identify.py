@@ -20,12 +20,12 @@ import typer
 from rich.table import Table
 
 from benchctl.exitcodes import ExitCode
-from benchctl.cli import RUNS_ROOT, _resolve, app, console, err
+from benchctl.commands.common import RUNS_ROOT, resolve_run_or_exit, app, console, err
 
 STRUCTURES = ("arx", "armax", "oe", "bj", "n4sid")
 
 
-def _bad_input(msg: str) -> typer.Exit:
+def bad_input(msg: str) -> typer.Exit:
     """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line)."""
     err.print(msg, markup=False, soft_wrap=True)
     return typer.Exit(ExitCode.BAD_INPUT)
@@ -50,21 +50,21 @@ def identify(
 ):
     """Identify LTI models of a run: fit %, AIC, residual tests, delay; save the chosen model (exit 0, 2 bad input)."""
     if fmt not in ("table", "json"):
-        raise _bad_input(f"--format {fmt}: choose table or json")
+        raise bad_input(f"--format {fmt}: choose table or json")
     if model is not None and model.lower() not in STRUCTURES:
-        raise _bad_input(f"--model {model}: choose one of {', '.join(STRUCTURES)}")
+        raise bad_input(f"--model {model}: choose one of {', '.join(STRUCTURES)}")
     if orders is not None and model is None:
-        raise _bad_input("--orders needs --model (the order vector depends on the structure)")
+        raise bad_input("--orders needs --model (the order vector depends on the structure)")
     if not 0.05 <= split <= 0.95:
-        raise _bad_input(f"--split {split:g}: the estimation fraction must be between 0.05 and 0.95")
+        raise bad_input(f"--split {split:g}: the estimation fraction must be between 0.05 and 0.95")
     if preprocess not in ("auto", "mean", "linear", "diff"):
-        raise _bad_input(f"--preprocess {preprocess}: choose auto, mean, linear or diff")
+        raise bad_input(f"--preprocess {preprocess}: choose auto, mean, linear or diff")
     if resample is not None and not resample > 0:
-        raise _bad_input(f"--resample {resample:g}: must be a positive rate in Hz")
+        raise bad_input(f"--resample {resample:g}: must be a positive rate in Hz")
     if save is not None:
-        from benchctl.cli import _check_out_file
+        from benchctl.commands.common import check_out_file
 
-        _check_out_file(save, "--save")
+        check_out_file(save, "--save")
     from analysis.experiments import identification as I
 
     structure = model.lower() if model else None
@@ -73,28 +73,28 @@ def identify(
         try:
             spec_orders = I.parse_orders(structure, orders)
         except ValueError as e:
-            raise _bad_input(str(e))
-    d = _resolve(run, runs)
+            raise bad_input(str(e))
+    d = resolve_run_or_exit(run, runs)
     from analysis.runs import DamagedRun, load_run
 
     try:
         r = load_run(d)
     except DamagedRun as e:
-        raise _bad_input(str(e))
+        raise bad_input(str(e))
     s = r.samples
     if s.empty:
-        raise _bad_input(f"{d.name}: the run has no samples")
+        raise bad_input(f"{d.name}: the run has no samples")
     trials = sorted(int(x) for x in s["trial"].unique())
     tr = trials[0] if trial is None else trial
     if tr not in trials:
-        raise _bad_input(f"--trial {tr}: the run has trial(s) {', '.join(map(str, trials))}")
+        raise bad_input(f"--trial {tr}: the run has trial(s) {', '.join(map(str, trials))}")
     s = s[s["trial"] == tr]
     cols = [c for c in s.columns if c not in ("trial",)]
     for opt, c in (("--input", input_), ("--output", output)):
         if c not in cols or c == "t":
             names = [x for x in cols if x != "t"]
             avail = ", ".join(names[:20]) + (f", ... ({len(names)} columns)" if len(names) > 20 else "")
-            raise _bad_input(f"{opt} {c}: no such column in {d.name} (trial {tr}); available: {avail}")
+            raise bad_input(f"{opt} {c}: no such column in {d.name} (trial {tr}); available: {avail}")
     proto = (r.manifest.get("protocol") or {})
     if resample is None and proto.get("experiment") == "identification":
         resample = (proto.get("sampling") or {}).get("resample_hz")
@@ -121,7 +121,7 @@ def identify(
             raise RecordProblem(f"{output} after the '{pp}' pre-processing is constant: nothing to identify")
         est, val = data.split(split)
     except ValueError as e:
-        raise _bad_input(f"{d.name}: {e}")
+        raise bad_input(f"{d.name}: {e}")
     specs = None
     if structure:
         if spec_orders is None:
@@ -131,7 +131,7 @@ def identify(
     try:
         out = I.identify(est, val, specs)
     except (np.linalg.LinAlgError, FloatingPointError, ValueError) as e:
-        raise _bad_input(f"{d.name}: the models cannot be fitted to {input_} -> {output}: {type(e).__name__}: {e}")
+        raise bad_input(f"{d.name}: the models cannot be fitted to {input_} -> {output}: {type(e).__name__}: {e}")
     figs = []
     if not no_figures and out["fitted"]:
         try:

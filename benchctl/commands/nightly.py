@@ -20,7 +20,7 @@ import typer
 from rich.table import Table
 
 from benchctl.exitcodes import ExitCode
-from benchctl.cli import RUNS_ROOT, app, console, err
+from benchctl.commands.common import RUNS_ROOT, app, console, err
 
 
 def campaign_set(protocol_dir: Path) -> list[Path]:
@@ -58,13 +58,13 @@ def nightly(
         err.print(f"--workers {workers}: must be at least 1", markup=False)
         raise typer.Exit(ExitCode.BAD_INPUT)
     from benchctl.backends.executors import resolve_kind
-    from benchctl.cli import _bad_input, _check_out_dir, _dask_available
+    from benchctl.commands.common import bad_input, check_out_dir, dask_available
 
-    if resolve_kind(executor) == "dask" and not _dask_available():
-        raise _bad_input('--executor dask: dask.distributed is not installed; install it with pip install -e ".[dask]" '
+    if resolve_kind(executor) == "dask" and not dask_available():
+        raise bad_input('--executor dask: dask.distributed is not installed; install it with pip install -e ".[dask]" '
                          '(or run with --executor local)')
-    _check_out_dir(runs, "--runs")
-    _check_out_dir(report_dir, "--report-dir")
+    check_out_dir(runs, "--runs")
+    check_out_dir(report_dir, "--report-dir")
     files = campaign_set(protocols)
     if only:
         files = [f for f in files if f.stem in only]

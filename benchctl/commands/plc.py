@@ -7,7 +7,7 @@ from typing import List, Optional
 import typer
 
 from benchctl.exitcodes import ExitCode
-from benchctl.cli import app, err
+from benchctl.commands.common import app, err
 
 
 @app.command("emulate-plc")
@@ -41,9 +41,9 @@ def emulate_plc(
         err.print(f"--ams-port {ams_port}: must be 1-65535", markup=False)
         raise typer.Exit(ExitCode.BAD_INPUT)
     if record is not None:
-        from benchctl.cli import _check_out_file
+        from benchctl.commands.common import check_out_file
 
-        _check_out_file(Path(record), "--record")
+        check_out_file(Path(record), "--record")
     if not fast and speed <= 0:
         err.print(f"--speed {speed}: must be > 0 (or use --fast)", markup=False)
         raise typer.Exit(ExitCode.BAD_INPUT)

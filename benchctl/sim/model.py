@@ -425,7 +425,7 @@ def geometry_table(g: VaneMotorGeometry) -> np.ndarray:
 
 
 @_jit_inl
-def _chamber_geometry(phi, P, G, V, dVdphi, port):
+def chamber_geometry(phi, P, G, V, dVdphi, port):
     """Volume, torque arm and port of each chamber at shaft angle ``phi`` (:func:`geometry_table`)."""
     g = P[P_GAMMA]
     two_pi = 2.0 * math.pi
@@ -494,7 +494,7 @@ def init_state(X, P, G, phi0, p_init, dir0):
     RT = P[P_RT]
     pa = p_init
     V = np.zeros(NV); dV = np.zeros(NV); port = np.zeros(NV, np.int64)
-    _chamber_geometry(phi0, P, G, V, dV, port)
+    chamber_geometry(phi0, P, G, V, dV, port)
     vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
     for j in range(3):
         X[S_ND_P + j] = pa
@@ -517,7 +517,7 @@ def init_state(X, P, G, phi0, p_init, dir0):
 
 
 @_jit_inl
-def _friction_levels(P, omega, brake_on):
+def friction_levels(P, omega, brake_on):
     """Total break-away and sliding dry-friction torque at speed ``omega``."""
     Ts = P[P_F_MOTOR] + P[P_PRONY_S] + P[P_NPS_S] + P[P_FX_COUL_S] + P[P_FX_STR_S]
     Tk = P[P_F_MOTOR] + P[P_PRONY_K] + P[P_NPS_K] + P[P_FX_COUL_K] + P[P_FX_STR_K]
@@ -717,7 +717,7 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
     if P[P_FX_RIPPLE_A] != 0.0:
         Text += P[P_FX_RIPPLE_A] * math.sin(NV * phi + P[P_FX_RIPPLE_PH])
     Tdrive = Tp + Text
-    Ts, Tk = _friction_levels(P, omega, brake_on)
+    Ts, Tk = friction_levels(P, omega, brake_on)
     c = P[P_C_VISC] + P[P_FX_VISC]
     J = P[P_J]
     phid = cmd[C_PHIDRIVE]
@@ -886,7 +886,7 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
                 X[S_CH_M + k] += dm
                 X[S_CH_P + k] = X[S_CH_P + k] + n * RT * dm / V[k]
         return
-    _chamber_geometry(X[S_PHI], P, G, Vn, dVn, portn)
+    chamber_geometry(X[S_PHI], P, G, Vn, dVn, portn)
     K[K_LEAK_OK] = 0.0  # the volumes change
     K[K_VEN_OK] = 0.0
     for j in range(3):
@@ -985,7 +985,7 @@ def _held_calm(X, P, cmd):
 @_jit_sub
 def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node,
                  leak_ch, ps):
-    _chamber_geometry(X[S_PHI], P, G, V, dV, port)
+    chamber_geometry(X[S_PHI], P, G, V, dV, port)
     for k in range(NV):
         port[k] = int(X[S_CH_O + k])
     nsub = min_sub

@@ -252,7 +252,7 @@ class _Trial:
 
     # ------------------------------------------------------------------ model
     def _friction(self, omega, brake_on):
-        return _m._friction_levels(self.P, float(omega), bool(brake_on))
+        return _m.friction_levels(self.P, float(omega), bool(brake_on))
 
     def _drive(self, y, cmd, V, dV):
         """Pneumatic torque, total drive torque (all but dry/viscous friction), chamber pressures."""

@@ -1,0 +1,61 @@
+"""Habits the repository keeps, checked on its own source files.
+
+Each is a rule a newcomer could break without noticing: the command modules form no import cycle with
+``benchctl.cli``; analysis uses the simulator's physics through public names only; every command exits
+with :class:`benchctl.exitcodes.ExitCode`; nothing points to a file outside the repository.
+"""
+from __future__ import annotations
+
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tracked(*patterns: str) -> list[Path]:
+    try:
+        out = subprocess.run(["git", "ls-files", *patterns], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout")
+    return [ROOT / p for p in out.split()]
+
+
+def test_command_modules_do_not_import_the_cli_module():
+    """``benchctl.cli`` imports the command modules to register them; they import what they share
+    from :mod:`benchctl.commands.common`, never from ``cli`` (no cycle)."""
+    bad = [p.name for p in (ROOT / "benchctl" / "commands").glob("*.py")
+           if re.search(r"^\s*(from benchctl\.cli import|from benchctl import cli|import benchctl\.cli)",
+                        p.read_text(), re.M)]
+    assert bad == []
+
+
+def test_analysis_uses_only_public_names_of_the_simulator():
+    """The analysis packages read the simulator's physics through its public names (no ``_name`` of
+    ``benchctl.sim``), so the simulator's internals can change without breaking calibration."""
+    imp = re.compile(r"^\s*from benchctl\.sim[\w.]* import \(?([^)\n]*)", re.M)
+    attr = re.compile(r"\b_m\._[a-z]\w*")
+    bad = []
+    for p in _tracked("analysis/*.py", "benchctl/control/*.py"):
+        text = p.read_text()
+        for m in imp.finditer(text):
+            names = [x.split(" as ")[0].strip() for x in m.group(1).split(",")]
+            bad += [f"{p.relative_to(ROOT)}: {n}" for n in names if n.startswith("_")]
+        bad += [f"{p.relative_to(ROOT)}: {m.group(0)}" for m in attr.finditer(text)]
+    assert bad == []
+
+
+def test_every_command_exits_with_an_exit_code_member():
+    bad = [f"{p.relative_to(ROOT)}:{i}" for p in _tracked("benchctl/*.py") for i, line in
+           enumerate(p.read_text().splitlines(), 1) if re.search(r"typer\.Exit\(\s*(code\s*=\s*)?\d", line)]
+    assert bad == []
+
+
+def test_nothing_points_outside_the_repository():
+    """A clone is all a reader has: no path into a sibling folder of the repository."""
+    pat = re.compile(r"\.\./shared\b|\.\./seed\b|\.\./design\b")
+    bad = [str(p.relative_to(ROOT)) for p in _tracked("*.py", "*.md", "*.yaml", "*.toml", "*.st")
+           if p.is_file() and pat.search(p.read_text(errors="replace"))]
+    assert bad == []
