@@ -30,7 +30,7 @@ def _cal(effects, seed=SEEDS[1]):
 def test_clean_bench_data_adds_nothing():
     r = _cal({})
     assert r["kind"] == "bench"
-    assert r["added"] == []
+    assert r["added"] == [] and r["warnings"] == []
     assert set(r["nominal"]["params"]) == {"f", "c", "c_dir", "c_prop"}
     assert {"phi", "omega", "p_a", "p_b", "p_exhaust"} <= set(r["nominal"]["validation_error"]["rms"])
     assert "multiple shooting" in r["formulation"]
@@ -43,6 +43,23 @@ def test_pneumatic_effects_are_named_first_on_at_least_7_of_8_records():
             r = _cal({effect: {}}, seed)
             right.append(r["diagnosis"][0]["effect"] == effect and r["added"] == [effect] and r["improvement_pct"] > 5)
     assert sum(right) >= 7, right
+
+
+@pytest.mark.parametrize("wrong", ["supply", "brake"])
+def test_a_set_up_the_bench_record_was_not_made_on_gives_no_conclusion(wrong):
+    """Declared 2.5 bar for a 4 bar record, or a Prony brake three times the record's: the pneumatics (or
+    the shaft) cannot be fitted, and the verdict says so instead of naming an effect."""
+    run = bench_run({}, seed=SEEDS[0], duration_s=20)
+    bench = run.manifest["protocol"]["bench"]
+    if wrong == "supply":
+        bench["supply_bar"] = 2.5
+    else:
+        bench["prony_brake"] = {**bench["prony_brake"], "static_mNm": 3 * bench["prony_brake"]["static_mNm"],
+                                "kinetic_mNm": 3 * bench["prony_brake"]["kinetic_mNm"]}
+    r = calibrate(run, CANDS[:1], write=False, max_rounds=1)
+    assert r["verdict"].startswith("no conclusion"), r["verdict"]
+    assert r["added"] == []
+    assert any("does not fit the record" in w for w in r["warnings"])
 
 
 def test_bench_data_without_pressures_is_refused():

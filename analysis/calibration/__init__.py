@@ -73,6 +73,12 @@ def _warnings(problem, res) -> tuple[list[str], list[str]]:
             warns.append(f"the model does not fit the record: it explains {fit_pct:.0f} % of the angle's course "
                          f"within the validation windows (a fitting model explains over {MIN_FIT_PCT:.0f} %; is the "
                          "declared set-up the record's?)")
+    if hasattr(problem, "misfit"):
+        low = problem.misfit(res["final"], MIN_FIT_PCT)
+        if low:
+            warns.append(f"the model does not fit the record: it explains {', '.join(low)} of the validation "
+                         f"part (a fitting model explains over {MIN_FIT_PCT:.0f} % of each; is the declared set-up "
+                         "the record's?)")
     return warns, (list(res["added"]) if warns else [])
 
 

@@ -37,6 +37,7 @@ import numpy as np
 from analysis.calibration import bench as _b
 from analysis.calibration.bench import BENCH_EFFECTS, NOMINAL, BenchProblem, effect_report
 from analysis.calibration.data import Q_ENCODER
+from analysis.calibration.mechanics import on_bound
 from analysis.calibration.rounds import window_verdict
 from analysis.calibration.shaft import torque_resolution
 from analysis.calibration.shaft_fit import MECH, SHAFT_MS, ShaftFit
@@ -275,6 +276,9 @@ class FullBenchProblem(ShaftFit):
     def _report_params(self, fr, effects, th, se) -> None:
         fr["params"] = {q.name: {"value": float(v), "se": float(s), "unit": _b.UNITS[q.name]}
                         for q, v, s in zip(NOMINAL, th, se)}
+        specs = list(NOMINAL) + [q for e in effects for q in BENCH_EFFECTS[e]]
+        fr["on_bound"] = on_bound(specs, np.asarray(th, float)[:len(specs)],
+                                  [q.name for q in NOMINAL] + [f"{e}.{q.name}" for e in effects for q in BENCH_EFFECTS[e]])
         j = len(NOMINAL)
         eff = {}
         for e in effects:
@@ -306,6 +310,20 @@ class FullBenchProblem(ShaftFit):
         fr["cost_est"] = math.inf
         fr["stale"] = True
         return fr
+
+    #: the outputs whose share explained (fit %) says whether the model fits the record at all: the block
+    #: speed and the three port pressures of the shooting windows, the shaft driven by the measured pressures
+    FIT_OUTPUTS = ("omega",) + _b.P_OUT + ("phi_shaft",)
+
+    def misfit(self, fr: dict, min_fit_pct: float) -> list[str]:
+        """The outputs ``fr`` explains less than ``min_fit_pct`` of (fit % on the validation part). On the
+        simulator's records a fitting model explains 92–95 % of each; a set-up that is not the record's,
+        or a bench far from the thesis scale, leaves one or more far below."""
+        from analysis.calibration.rounds import error_summary
+
+        fit = error_summary(fr)["fit_pct"]
+        return [f"{o} {fit[o]:.0f} %" for o in self.FIT_OUTPUTS if o in fit and math.isfinite(fit[o])
+                and fit[o] < min_fit_pct]
 
     def finalize(self, fr: dict) -> dict:
         """The whole model evaluated at ``fr``'s parameters (a mechanical candidate carries the shooting
