@@ -270,7 +270,11 @@ def _prefer_library(rows: list[dict]) -> list[dict]:
 def _prefer_nested(rows: list[dict], sc, problem=None) -> list[dict]:
     """Choose between a general shape and its special case when the data may not tell them apart.
 
-    * Coulomb friction is Stribeck friction with v_s → 0. When the best Stribeck fit has v_s below
+    * Coulomb friction is Stribeck friction with v_s → 0. When both are significant, Stribeck is ranked
+      first only if it scores better than Coulomb by more than ``DELTA_MIN`` (the nested-model test: its
+      extra parameter must earn more than a candidate's margin). On the independent generator's records
+      the Stribeck data scored 14–94 better, a Coulomb record at half the nominal excess 9.8 better
+      (a Stribeck speed of 2.9 rad/s, one encoder count per millisecond). When the best Stribeck fit has v_s below
       1 rad/s (a jump, at the speed resolution of the encoder) the simpler Coulomb model is ranked first
       if it is significant too, or else if it scores within one parameter's penalty of it. (A significant
       Coulomb fit loses to such a Stribeck fit by more than the penalty when the decay below 1 rad/s
@@ -291,8 +295,11 @@ def _prefer_nested(rows: list[dict], sc, problem=None) -> list[dict]:
         if names and names[0] == big and small in names:
             b = rows[0]; s = rows[names.index(small)]
             pen = math.log(sum(sc.n_eff(o, len(e)) for o, e in _scored(b["fit"]).items()))
-            if (same(b["fit"]["effect_params"].get(big, {})) and s["significant"] == b["significant"]
-                    and (s["significant"] or s["score"] - b["score"] < 2 * pen)):
+            # the nested test: the general shape must score better than its significant special case by
+            # more than the margin a candidate needs against the current model
+            nested_gain = s["significant"] and b["significant"] and s["score"] - b["score"] <= DELTA_MIN
+            if nested_gain or (same(b["fit"]["effect_params"].get(big, {})) and s["significant"] == b["significant"]
+                               and (s["significant"] or s["score"] - b["score"] < 2 * pen)):
                 rows.remove(s)
                 rows.insert(0, s)
         elif problem is not None and names and names[0] == small and big in names and rows[0]["significant"]:
