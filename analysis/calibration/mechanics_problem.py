@@ -109,9 +109,9 @@ def denoise_torque(T: np.ndarray, n: int = TORQUE_MEDIAN_SAMPLES) -> np.ndarray:
     return median_filter(T, size=n | 1, mode="nearest")
 
 
-BACKLASH_START_COUNTS = (2.0, 6.0, 15.0)
-"""Further start values of a play's width, in encoder counts (at 2000 counts/rev: 0.36°, 1.1°, 2.7°),
-besides the library's half a degree."""
+BACKLASH_START_COUNTS = (6.0, 15.0)
+"""Further start values of a play's width, in encoder counts (at 2000 counts/rev: 1.1°, 2.7°), besides
+the library's half a degree (2.8 counts there)."""
 
 
 class MechanicsProblem:

@@ -23,7 +23,7 @@ import types
 import typing
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Literal, Sequence, get_args, get_origin
+from typing import Any, Iterable, Literal, Mapping, Sequence, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
 from pydantic.fields import FieldInfo
@@ -185,7 +185,9 @@ def _fmt_number(v: Any) -> str:
     return str(v)
 
 
-def _did_you_mean(word: str, choices: Iterable[str]) -> str | None:
+def _did_you_mean(word: str | None, choices: Iterable[str]) -> str | None:
+    if word is None:
+        return None
     choices = [str(c) for c in choices]
     lowered = {c.lower(): c for c in choices}
     if str(word).lower() in lowered:
@@ -571,7 +573,7 @@ class _Loader:
         return None
 
     # -- pydantic error -> Problem ------------------------------------------------
-    def _map_error(self, root: type[BaseModel], err: dict) -> None:
+    def _map_error(self, root: type[BaseModel], err: Mapping[str, Any]) -> None:
         etype: str = err["type"]
         ctx: dict = err.get("ctx") or {}
         value = err.get("input")
@@ -632,7 +634,7 @@ class _Loader:
         tags = [t for t in (_tag_of(m, disc) for m in _union_members(target.tp)) if t is not None]
         return ", ".join(repr(t) for t in tags)
 
-    def _describe(self, etype: str, err: dict, ctx: dict, value: Any, target: _Target) -> str:
+    def _describe(self, etype: str, err: Mapping[str, Any], ctx: Mapping[str, Any], value: Any, target: _Target) -> str:
         name = target.path[-1] if target.path else None
         got = _fmt_value(value)
         hint = next((h for h in target.hints), Hint())
@@ -679,7 +681,7 @@ class _Loader:
         return msg
 
     @staticmethod
-    def _range_message(etype: str, ctx: dict, value: Any, name: Any, hint: Hint) -> str:
+    def _range_message(etype: str, ctx: Mapping[str, Any], value: Any, name: Any, hint: Hint) -> str:
         unit = hint.unit if hint.unit is not None else _unit_from_name(name)
         limit = next((ctx[k] for k in ("gt", "ge", "lt", "le") if k in ctx), None)
         u = f" {unit}" if unit else ""

@@ -28,7 +28,7 @@ _DEFINITIONS_PREFIX = "#/definitions/"
 
 def _rename_refs(node: Any, rename: dict[str, str]) -> Any:
     if isinstance(node, dict):
-        out = {}
+        out: dict[str, Any] = {}
         for k, v in node.items():
             if k == "$ref" and isinstance(v, str) and v.startswith(_DEFS_PREFIX):
                 name = v[len(_DEFS_PREFIX):]

@@ -79,11 +79,12 @@ class MeasuredNpsLoad(NpsLoadConfig):
 class MeasuredBenchConfig(BenchConfig):
     """Section ``bench`` of a set-up declared with a measured record (see the module docstring)."""
 
+    # a measured set-up widens two of the protocol's fields: the supply may be unknown, the brake absent
     supply_bar: Annotated[Optional[float], Hint(
-        unit="bar gauge", range=f"the supply must be between 0 and {SUPPLY_MAX_BAR:g} bar gauge")] = Field(
+        unit="bar gauge", range=f"the supply must be between 0 and {SUPPLY_MAX_BAR:g} bar gauge")] = Field(  # type: ignore[assignment]
         None, gt=0, le=SUPPLY_MAX_BAR,
         description="regulated supply pressure, GAUGE [bar]; may be left out for a record without air")
-    prony_brake: Optional[MeasuredPronyBrake] = Field(
+    prony_brake: Optional[MeasuredPronyBrake] = Field(  # type: ignore[assignment]
         ..., description="the Prony brake on the shaft: {static_mNm, kinetic_mNm}, or null for no brake (required)")
     nps_load: Optional[MeasuredNpsLoad] = Field(
         None, description="NPS load (spring pre-load and friction) at the motor; absent or null: none attached")
