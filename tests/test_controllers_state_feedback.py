@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pydantic
 import pytest
+from pathlib import Path
 
 from analysis.ident.io import save_model
 from analysis.ident.polynomial import PolyModel
@@ -20,9 +21,13 @@ def _model(tmp_path):
     return str(f)
 
 
-def test_without_model_is_validation_error(tmp_path, monkeypatch):
-    monkeypatch.setenv("BENCHCTL_RUNS", str(tmp_path / "none"))
-    with pytest.raises(pydantic.ValidationError, match="needs an identified model"):
+def test_the_model_file_is_named_explicitly_never_taken_from_the_runs_folder(tmp_path, monkeypatch):
+    """A state-feedback run depends on its protocol only: a model.json lying in runs/ is not picked up."""
+    runs = tmp_path / "runs" / "20260101-000000-identification-abcdef"
+    runs.mkdir(parents=True)
+    (runs / "model.json").write_text(Path(_model(tmp_path)).read_text())
+    monkeypatch.setenv("BENCHCTL_RUNS", str(tmp_path / "runs"))
+    with pytest.raises(pydantic.ValidationError, match="model_file"):
         StateFeedbackConfig()
     with pytest.raises(pydantic.ValidationError, match="not found"):
         StateFeedbackConfig(model_file=str(tmp_path / "missing.json"))

@@ -2,8 +2,9 @@
 
 Design (done once, when the controller is built)
 ------------------------------------------------
-1. **Model.** The linear model identified by ``benchctl identify`` (file named by
-   ``model_file``, else the newest ``runs/*/model.json``): valve command [V] →
+1. **Model.** The linear model identified by ``benchctl identify`` (the file named by
+   ``model_file``; the protocol names it, so a run does not depend on what else is in
+   ``runs/``): valve command [V] →
    shaft angle [rad], identified on the speed around a turning operating point
    and saved with the integrator. It is brought to the 1 kHz loop rate: a model
    sampled at Ts ≠ 1 ms is converted to continuous time by the matrix logarithm
@@ -48,25 +49,14 @@ U_CLOSED_V = 5.0
 ENCODER_Q_RAD = 2 * math.pi / 2000
 
 
-def latest_model_file(runs_root: str | Path | None = None) -> Optional[Path]:
-    """Newest ``model.json`` under the runs folder (``$BENCHCTL_RUNS`` or ``runs``), or None."""
-    import os
-
-    root = Path(runs_root or os.environ.get("BENCHCTL_RUNS", "runs"))
-    if not root.is_dir():
-        return None
-    files = sorted(root.glob("*/model.json"), key=lambda p: p.stat().st_mtime)
-    return files[-1] if files else None
-
-
 class StateFeedbackConfig(BaseModel):
     """Protocol section ``controller:`` for ``kind: state_feedback``."""
 
     model_config = ConfigDict(extra="forbid")
 
     kind: Literal["state_feedback"] = "state_feedback"
-    model_file: Optional[str] = Field(
-        None, description="identified model (model.json from benchctl identify); default: the newest runs/*/model.json")
+    model_file: str = Field(
+        ..., description="identified model (model.json written by benchctl identify RUN --save FILE)")
     design: Literal["lqr", "place"] = Field("lqr", description="gain design: 'lqr' (dlqr) or 'place' (pole placement)")
     q_angle: float = Field(1.0, ge=0, le=1e12, description="LQR weight on the angle [1/rad^2]")
     q_speed: float = Field(0.0, ge=0, le=1e12, description="LQR weight on the other model states")
@@ -87,15 +77,12 @@ class StateFeedbackConfig(BaseModel):
     @field_validator("model_file")
     @classmethod
     def _exists(cls, v):
-        if v is not None and not Path(v).is_file():
+        if not Path(v).is_file():
             raise ValueError(f"model file {v!r} not found (write one with: benchctl identify RUN --save {v})")
         return v
 
     @model_validator(mode="after")
     def _check(self) -> "StateFeedbackConfig":
-        if self.model_file is None and latest_model_file() is None:
-            raise ValueError("state feedback needs an identified model: give model_file, "
-                             "or run an identification protocol and 'benchctl identify' first")
         if U_CLOSED_V + self.u_open_V > self.u_max_V:
             raise ValueError(f"u_open_V={self.u_open_V} puts the moving command above u_max_V={self.u_max_V}")
         if self.design == "place":
@@ -129,7 +116,7 @@ def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
     import control
     from analysis.ident import load_model
 
-    path = cfg.model_file or latest_model_file()
+    path = cfg.model_file
     model = load_model(path)
     (A, B, C, D), model_delay = _to_1khz(model, dt)
     # output in rad (the identified models are saved in the units of the 'phi' column, rad)
