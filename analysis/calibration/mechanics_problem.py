@@ -179,13 +179,24 @@ class MechanicsProblem:
     def candidates(self) -> list[str]:
         from analysis.calibration.signatures import proposals
 
-        return (list(MECH_EFFECTS) + [e for e in GENERIC_EFFECTS if e in self.md.harmonics]
-                + proposals(self.signatures_nominal))
+        props = [e for e in proposals(self.signatures_nominal) if e not in self.not_applicable()]
+        return list(MECH_EFFECTS) + [e for e in GENERIC_EFFECTS if e in self.md.harmonics] + props
+
+    def _load_has_static_excess(self) -> bool:
+        """Does the declared set-up hold the shaft harder at rest than it brakes it sliding (a Prony brake or
+        NPS load whose static level is above its kinetic one)?"""
+        fr = self.md.setup_friction
+        return fr.get("prony_s", 0.0) > fr.get("prony_k", 0.0) or fr.get("nps_s", 0.0) > fr.get("nps_k", 0.0)
 
     def not_applicable(self) -> dict[str, str]:
         out = {e: "acts on the pneumatics: not visible on mechanics-only data" for e in MECH_NOT_APPLICABLE}
         out.update({e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}"
                     for e, p in MECH_ABSORBED.items()})
+        if not self._load_has_static_excess():
+            # f scales by 1 + a one way: f(1 + a/2) both ways and a constant torque −a f/2, at rest and sliding
+            out["asymmetric_friction"] = ("same model as torque_offset on this set-up (no load whose static level "
+                                          "exceeds its sliding one): a friction stronger one way is an offset plus "
+                                          "a symmetric friction, at rest and sliding")
         return out
 
     def fit(self, effects: tuple[str, ...], start=None) -> dict:
