@@ -98,3 +98,51 @@ def test_the_wrong_set_up_gives_no_conclusion_instead_of_an_effect(tmp_path):
     r = calibrate(run, ["torque_ripple", "torque_offset"], write=False, max_rounds=1)
     assert r["warnings"], r["verdict"]
     assert r["verdict"].startswith("no conclusion") and r["added"] == []
+
+
+def _problem(tmp_path, name, **kw):
+    from analysis.calibration.data import prepare
+    from analysis.calibration.mechanics_problem import MechanicsProblem
+    from analysis.runs import load_run
+
+    cols, setup, truth = make_record(**kw)
+    paths = write_record(tmp_path, name, cols, setup, truth)
+    res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
+                              "--out", str(tmp_path / "runs"), "--name", name])
+    assert res.exit_code == 0, res.output
+    (run,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir() and name in p.name]
+    return MechanicsProblem(prepare(load_run(run)))
+
+
+def test_a_friction_stronger_one_way_is_a_candidate_only_where_break_away_tells_it_from_an_offset(tmp_path):
+    # with the Prony brake (static above kinetic) the constant torque of the slides proposes the asymmetry;
+    # without a load of its own the shaft's asymmetry is exactly an offset and is not proposed
+    braked = _problem(tmp_path / "b", "asym_b", effect="asymmetric_friction", seed=21, prony=True, duration_s=20.0)
+    assert "asymmetric_friction" in braked.candidates()
+    free = _problem(tmp_path / "f", "asym_f", effect="asymmetric_friction", seed=22, prony=False, duration_s=20.0)
+    assert "asymmetric_friction" not in free.candidates()
+    assert "same model as torque_offset" in free.not_applicable()["asymmetric_friction"]
+
+
+def test_an_asymmetric_friction_breaks_away_later_towards_plus_phi_by_its_factor():
+    """The shaft model's asymmetry scales every dry level towards +φ, static ones and the brake's included:
+    a slow ramp breaks the shaft away at (f + brake)(1 + excess/kinetic) one way and at f + brake the other."""
+    import numpy as np
+
+    from analysis.calibration.mechanics import MechData, Windows, _predict, kernel_rows
+
+    n, dt = 2001, 1e-3
+    ramp = np.linspace(0.0, 0.02, n)
+    fr = {"prony_s": 7e-3, "prony_k": 5e-3}
+    win = Windows(np.array([0]), np.array([n - 1]), np.array([0.0]), np.array([0.0]), np.array([True]), np.array([0.0]))
+    f, excess = 1e-3, 1.8e-3
+    theta = np.array([1e-5, 1e-5, f, excess])
+    levels = {}
+    for sign in (1.0, -1.0):
+        md = MechData(np.arange(n) * dt, sign * ramp, np.zeros(n), 1e-4, fr, win, win, nsub=10, dt=dt)
+        phi = _predict(md, kernel_rows(theta, ("asymmetric_friction",), fr), win, np.zeros((1, 1)))[0]
+        k = int(np.argmax(np.abs(np.nan_to_num(phi)) > 0))
+        levels[sign] = ramp[k]
+    rel = excess / (f + fr["prony_k"])
+    assert levels[1.0] == pytest.approx((f + fr["prony_s"]) * (1 + rel), abs=2e-5)
+    assert levels[-1.0] == pytest.approx(f + fr["prony_s"], abs=2e-5)
