@@ -347,6 +347,39 @@ def summary_lines(s: dict) -> list[str]:
     return out
 
 
+def _measured_line(argv, n: int, cpu_s: float, wall_s: float | None) -> str:
+    args = " ".join(sys.argv[1:] if argv is None else argv)
+    wall = f", {wall_s / 60:.0f} min wall" if wall_s else ""
+    return (f"Measured with `python benchmarks/calibration_independent.py {args}` on {time.strftime('%Y-%m-%d')}: "
+            f"{n} cases, {cpu_s / 60:.0f} CPU min{wall}.")
+
+
+def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> int:
+    """The tables of earlier runs' ``--results`` files; a case in a later file replaces the same case in an
+    earlier one (a part of the matrix measured again)."""
+    by_case: dict[str, tuple[dict, dict]] = {}
+    for f in files:
+        for line in Path(f).read_text().splitlines():
+            if line.strip():
+                d = json.loads(line)
+                key = json.dumps(d["run"]["case"], sort_keys=True)
+                by_case[key] = (d["run"], d["judged"])
+    rows = list(by_case.values())
+    s = summary(rows)
+    glines, slines = group_table(rows), summary_lines(s)
+    print("\n".join(glines + [""] + slines))
+    doc_lines = [f"Built with `python benchmarks/calibration_independent.py --from-results "
+                 f"{' '.join(Path(f).name for f in files)}` from {len(rows)} cases ({s['cpu_s'] / 60:.0f} CPU min).",
+                 ""] + glines + [""] + slines
+    if out:
+        out.write_text("\n".join(["# Independent-generator calibration table", "", *doc_lines, "", "## Per case", "",
+                                  *CASE_HEAD, *[case_row(r, j) for r, j in rows], ""]))
+    if write:
+        DOC.write_text(_replace(DOC.read_text() if DOC.exists() else "", doc_lines))
+    print(json.dumps(s, default=float))
+    return 0
+
+
 def _replace(text: str, lines: list[str]) -> str:
     table = BEGIN + "\n" + "\n".join(lines) + "\n" + END
     if BEGIN not in text:
@@ -371,7 +404,12 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", type=Path, default=None, help="keep the records in this folder")
     ap.add_argument("--results", type=Path, default=None,
                     help="append each case's judgement as a JSON line to this file as it completes")
+    ap.add_argument("--from-results", type=Path, nargs="+", default=None, metavar="FILE",
+                    help="build the tables from --results files instead of running (a case in a later file "
+                         "replaces the same case in an earlier one)")
     a = ap.parse_args(argv)
+    if a.from_results:
+        return _tables_from_results(a.from_results, a.write, a.out)
     only = set(x.strip() for x in a.cases.split(",")) if a.cases else None
     if only and not only <= set(EFFECTS):
         ap.error(f"--cases: unknown {', '.join(sorted(only - set(EFFECTS)))}; choose from {', '.join(EFFECTS)}")
@@ -414,7 +452,7 @@ def main(argv=None) -> int:
     print()
     slines = summary_lines(s)
     print("\n".join(slines))
-    doc_lines = glines + [""] + slines
+    doc_lines = [_measured_line(argv, len(rows), s["cpu_s"], s["wall_s"]), ""] + glines + [""] + slines
     if a.out:
         a.out.write_text("\n".join(["# Independent-generator calibration table", "", *doc_lines, "", "## Per case", "",
                                     *CASE_HEAD, *[case_row(r, j) for r, j in rows], ""]))
