@@ -368,9 +368,9 @@ def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> in
     s = summary(rows)
     glines, slines = group_table(rows), summary_lines(s)
     print("\n".join(glines + [""] + slines))
-    doc_lines = [f"Built with `python benchmarks/calibration_independent.py --from-results "
-                 f"{' '.join(Path(f).name for f in files)}` from {len(rows)} cases ({s['cpu_s'] / 60:.0f} CPU min).",
-                 ""] + glines + [""] + slines
+    doc_lines = [f"Built with `python benchmarks/calibration_independent.py --from-results FILE...` from the "
+                 f"`--results` files of the measuring runs (`--seeds 5`, 20 s records): {len(rows)} cases, "
+                 f"{s['cpu_s'] / 60:.0f} CPU min, on {time.strftime('%Y-%m-%d')}.", ""] + glines + [""] + slines
     if out:
         out.write_text("\n".join(["# Independent-generator calibration table", "", *doc_lines, "", "## Per case", "",
                                   *CASE_HEAD, *[case_row(r, j) for r, j in rows], ""]))
