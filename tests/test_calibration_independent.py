@@ -20,13 +20,19 @@ from independent.mechanics import make_record, write_record
 runner = CliRunner()
 
 
-def _calibrate(tmp_path, name, effects=None, max_rounds=None, **kw):
+def _imported(tmp_path, name, **kw):
+    """An independent record imported as a user would: its run folder and the generator's truth."""
     cols, setup, truth = make_record(**kw)
     paths = write_record(tmp_path, name, cols, setup, truth)
     res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
                               "--out", str(tmp_path / "runs"), "--name", name])
     assert res.exit_code == 0, res.output
     (run,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir() and name in p.name]
+    return run, truth
+
+
+def _calibrate(tmp_path, name, effects=None, max_rounds=None, **kw):
+    run, truth = _imported(tmp_path, name, **kw)
     return calibrate(run, effects, write=False, max_rounds=max_rounds), truth
 
 
@@ -105,12 +111,7 @@ def _problem(tmp_path, name, **kw):
     from analysis.calibration.mechanics_problem import MechanicsProblem
     from analysis.runs import load_run
 
-    cols, setup, truth = make_record(**kw)
-    paths = write_record(tmp_path, name, cols, setup, truth)
-    res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
-                              "--out", str(tmp_path / "runs"), "--name", name])
-    assert res.exit_code == 0, res.output
-    (run,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir() and name in p.name]
+    run, _ = _imported(tmp_path, name, **kw)
     return MechanicsProblem(prepare(load_run(run)))
 
 

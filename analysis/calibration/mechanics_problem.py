@@ -316,9 +316,10 @@ class MechanicsProblem:
         tk0 = P[KP["f"]] + P[KP["coul_k"]] + P[KP["str_k"]] + P[KP["prony_k"]] + P[KP["nps_k"]]
         if P[KP["asym"]] and tk0 > 0:
             ts = ts * np.where(net > 0, 1.0 + P[KP["asym"]] / tk0, 1.0)
+        ts = np.broadcast_to(ts, net.shape)
         k = int(np.argmax(np.abs(net) - ts))
-        return {"held_Nm": float(abs(net[k])), "static_model_Nm": float(ts[k] if np.ndim(ts) else ts),
-                "excess_Nm": float(abs(net[k]) - (ts[k] if np.ndim(ts) else ts)), "noise_Nm": self._held_noise(still)}
+        return {"held_Nm": float(abs(net[k])), "static_model_Nm": float(ts[k]),
+                "excess_Nm": float(abs(net[k]) - ts[k]), "noise_Nm": self._held_noise(still)}
 
     def _held_noise(self, still: np.ndarray) -> float:
         """The noise of the (median-filtered) drive torque while the shaft is held: the torque less its

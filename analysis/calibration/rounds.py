@@ -248,9 +248,9 @@ NESTED = [("stribeck_friction", "coulomb_friction",
 
 #: (library effect, generic effect that equals it on part of the data): the generic one is ranked first
 #: only when it scores better by more than ``DELTA_MIN``. A dry friction stronger towards +φ is, while
-#: the shaft slides, a constant torque plus a symmetric friction; on a shaft whose static level equals
-#: its sliding one (no external load) the two are the same model everywhere and their scores differ by
-#: noise. Where the static level is higher, break-away tells them apart.
+#: the shaft slides, a constant torque plus a symmetric friction; only break-away, where a load's static
+#: level exceeds its sliding one, tells them apart (without such a load the mechanics problem does not
+#: propose the asymmetry at all: the two are the same model there).
 EQUIVALENT = [("torque_offset", "asymmetric_friction")]
 
 
