@@ -70,15 +70,15 @@ def test_running_median_keeps_drive_steps_and_cuts_load_cell_noise():
     assert np.abs(denoise_torque(clean) - clean).max() < 1e-12
 
 
-def test_offset_and_ripple_together_at_another_seed():
-    # seed 5: neither effect alone is significant (each leaves the other's error, which J and f absorb);
-    # found as a pair, and nothing spurious after it
+def test_offset_and_ripple_together_at_another_seed_leave_nothing_spurious_in_the_final_model():
+    # seed 5: each effect alone leaves the other's error, which J and f absorb, and a Coulomb excess
+    # stands in for the held torque the offset leaves at rest; once both are in, the final check
+    # removes whatever they made redundant
     r = _cal({"torque_offset": {}, "torque_ripple": {}}, seed=5)
     assert set(r["added"]) == {"torque_offset", "torque_ripple"}
-    pair = r["rounds"][0]["pair"]  # the pair's own score is in the JSON, not only its name in "added"
-    assert set(pair["effects"]) == {"torque_offset", "torque_ripple"}
-    assert pair["delta_score"] < -10 and pair["significant"]
-    assert pair["delta_score_est"] < -10
+    assert set(r["final"]["effects"]) == {"torque_offset", "torque_ripple"}
+    for e in r.get("eliminated", []):
+        assert e["delta_score"] < 6.0 and e["effect"] not in r["added"]
     from analysis.stats import json_safe
 
     json.dumps(json_safe(r), allow_nan=False)  # as `benchctl calibrate --format json` writes it

@@ -123,3 +123,38 @@ def test_coulomb_stays_when_stribeck_does_not_beat_it_by_the_tests():
     res = rounds.run_rounds(FailsAgainstNominal(error))
     assert res["added"] == ["coulomb_friction"]
     assert not res["rounds"][0]["candidates"][1]["significant"]
+
+
+class WithBackwardStep(MadeToOrder):
+    """The same, with the refit of the current model without one of its effects."""
+
+    def fit_without(self, fit, effect):
+        return self.fit(tuple(e for e in fit["effects"] if e != effect))
+
+
+S2 = 3.0 * np.cos(np.arange(2000) / 13.0)
+"""A second structure, independent of the first."""
+
+
+def _offset_explains_what_coulomb_stood_in_for(eff):
+    # the data hold an offset (STRUCTURE) and a ripple (S2); a Coulomb term explains half of each, more
+    # than either alone, and is added first; once the offset and the ripple are in it explains nothing more
+    c = 0.5 if "coulomb_friction" in eff else 1.0
+    return (0.0 if "torque_offset" in eff else c) * STRUCTURE + (0.0 if "torque_ripple" in eff else c) * S2
+
+
+def test_an_effect_made_redundant_by_later_ones_is_removed_in_the_final_check():
+    first = rounds.run_rounds(MadeToOrder(_offset_explains_what_coulomb_stood_in_for))
+    assert first["added"][0] == "coulomb_friction" and "torque_offset" in first["added"]
+    res = rounds.run_rounds(WithBackwardStep(_offset_explains_what_coulomb_stood_in_for))
+    assert set(res["added"]) == {"torque_offset", "torque_ripple"}
+    assert [e["effect"] for e in res["eliminated"]] == ["coulomb_friction"]
+    assert res["eliminated"][0]["delta_score"] < rounds.DELTA_REMOVE
+    assert res["final"]["effects"] == tuple(x for x in first["added"] if x != "coulomb_friction")
+
+
+def test_the_final_check_keeps_every_effect_the_data_need():
+    def error(eff):
+        return (0.0 if "torque_offset" in eff else 1.0) * STRUCTURE + (0.0 if "torque_ripple" in eff else 0.7) * S2
+    res = rounds.run_rounds(WithBackwardStep(error))
+    assert set(res["added"]) == {"torque_offset", "torque_ripple"} and res["eliminated"] == []

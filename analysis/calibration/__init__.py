@@ -171,6 +171,7 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
         "diagnosis": diag,
         "added": added,
         **({"tentative_added": tentative} if tentative else {}),
+        **({"eliminated": res["eliminated"]} if res.get("eliminated") else {}),
         "verdict": verdict,
         "final": summary(res["final"]),
         "improvement_pct": imp,

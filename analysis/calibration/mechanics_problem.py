@@ -63,8 +63,9 @@ def estimation_bic(fr: dict, base: dict) -> float:
     """
     from analysis.calibration.residuals import correlation_time
 
-    eb = base["resid_est_full"]["phi"]
-    ef = fr["resid_est_full"]["phi"]
+    key = "resid_est_score" if "resid_est_score" in base and "resid_est_score" in fr else "resid_est_full"
+    eb = base[key]["phi"]
+    ef = fr[key]["phi"]
     eb = eb[np.isfinite(eb)]
     ef = ef[np.isfinite(ef)]
     n_eff = max(10.0, len(eb) / correlation_time(eb))
@@ -107,6 +108,49 @@ def denoise_torque(T: np.ndarray, n: int = TORQUE_MEDIAN_SAMPLES) -> np.ndarray:
     if n <= 1 or len(T) < n:
         return T
     return median_filter(T, size=n | 1, mode="nearest")
+
+
+def noise_growth_time(J: float, sigma_T_Nm: float, dt: float, q: float) -> float:
+    """Time [s] after the shaft starts moving in a shooting window at which the drive torque's white noise,
+    integrated twice through the shaft, has moved the predicted angle as far as the encoder's quantisation.
+
+    A torque error of variance σ_T² per sample of ``dt`` is a random-walk impulse: the speed error's
+    variance grows as σ_T² dt t / J², the angle error's as its integral, σ_φ²(t) = σ_T² dt t³ / (3 J²)
+    (Jazwinski, *Stochastic Processes and Filtering Theory*, 1970, §7: the doubly integrated white
+    noise). It equals the quantisation's σ_q² = q²/12 at ``t* = (3 J² σ_q² / (σ_T² dt))^(1/3)``
+    (inf without torque noise).
+
+    Examples
+    --------
+    >>> round(noise_growth_time(1.1e-5, 1e-4, 1e-3, 2 * 3.14159 / 2000) * 1e3)   # thesis shaft: ms
+    31
+    """
+    if not (sigma_T_Nm > 0 and J > 0):
+        return math.inf
+    return (3.0 * J ** 2 * (q ** 2 / 12.0) / (sigma_T_Nm ** 2 * dt)) ** (1.0 / 3.0)
+
+
+def score_weights(phi: np.ndarray, win, t_star: float, dt: float) -> np.ndarray:
+    """Per-sample weights of the shooting residual for scoring (NaN outside the windows): the inverse of
+    its expected spread relative to the encoder's quantisation, ``1/√(1 + (t/t*)³)``, with t the time since
+    the encoder first moved in the window (since the window's start for a window that starts in motion)
+    and ``t*`` from :func:`noise_growth_time`. A shooting residual is the sum of the angle a missing
+    term moves and the twice-integrated torque noise; unweighted, its sum of squares is carried by the
+    last few hundred ms of the longest slides, where the noise has grown to degrees, and an effect that
+    shows at the start of a motion (a play taken up at a reversal, a break-away) is lost in it.
+    Weighted, each sample counts by what it can tell (Aitken's generalised least squares, with the
+    diagonal of the residual's covariance)."""
+    w = np.full(len(phi), np.nan)
+    moved = np.diff(phi, prepend=phi[0]) != 0
+    for s, L, rest in zip(win.start, win.length, win.rest):
+        k = np.arange(s + 1, s + L + 1)
+        k0 = s
+        if rest:
+            mv = np.nonzero(moved[s + 1:s + L + 1])[0]
+            k0 = s + 1 + int(mv[0]) if len(mv) else s + L + 1
+        t = np.maximum(0.0, (k - k0) * dt)
+        w[k] = 1.0 / np.sqrt(1.0 + (t / t_star) ** 3) if math.isfinite(t_star) else 1.0
+    return w
 
 
 BACKLASH_START_COUNTS = (6.0, 15.0)
@@ -174,6 +218,14 @@ class MechanicsProblem:
             raise CalibrationDataError("too little data for an estimation and a validation part")
         # the residual's structure before any candidate: which generic candidates to propose, at which harmonic
         self.signatures_nominal = signatures.analyse(self, None)
+        # how far the drive torque's noise carries the predicted angle: the weights of the scored residuals
+        # (the recorded torque's white noise, robustly from its second differences: the running median the
+        # model is driven by keeps the noise's low frequencies, which are what the shaft integrates)
+        d2 = np.diff(Traw, 2)
+        sig_raw = float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) if len(d2) > 10 else 0.0
+        self.t_star_s = noise_growth_time(est.J, sig_raw, dt, q)
+        self._w_est = score_weights(phi, self.md.est, self.t_star_s, dt)
+        self._w_val = score_weights(phi, self.md.val, self.t_star_s, dt)
         self.md.harmonics.update(signatures.harmonics_for(self.signatures_nominal))
 
     def candidates(self) -> list[str]:
@@ -252,7 +304,21 @@ class MechanicsProblem:
                 "n_params": f.n_params, "cost_est": f.cost, "on_bound": on_bound(md.specs(tuple(effects)), th, ["J", "c", "f"] + [
                     f"{e}.{q.name}" for e in effects for q in ALL_EFFECTS[e]]),
                 "resid_val": {"phi": f.resid_val[vm]}, "y_val": {"phi": (y - start_val)[vm]},
+                "resid_score": {"phi": (f.resid_val * self._w_val)[vm]},
+                "resid_est_score": {"phi": f.resid_est * self._w_est},
                 "resid_est_full": {"phi": f.resid_est}, "resid_val_full": {"phi": f.resid_val}}
+
+    def fit_without(self, fit: dict, effect: str) -> dict:
+        """``fit``'s model without ``effect``, refitted from ``fit``'s other parameters (and, as every fit,
+        from the data's own J, c, f): the backward step of :func:`.rounds.run_rounds`."""
+        effects = tuple(e for e in fit["effects"] if e != effect)
+        keep, j = [0, 1, 2], 3
+        for e in fit["effects"]:
+            k = len(ALL_EFFECTS[e])
+            if e != effect:
+                keep += range(j, j + k)
+            j += k
+        return self.fit(effects, start={"effects": effects, "theta": np.asarray(fit["theta"])[keep]})
 
     def _guess(self, effect: str, base: dict | None) -> list[float]:
         """Start values of an effect's parameters: the scaled library guess, and for a static friction
@@ -383,7 +449,7 @@ class MechanicsProblem:
                 "torque_noise_Nm": sig_T}
 
     def consistent(self, fr: dict, current: dict, effect: str, scale: dict) -> dict:
-        """Two tests besides the validation score, both required:
+        """Tests besides the validation score, all required:
 
         * **Most windows** (:func:`.rounds.window_verdict` on the angle-error sum of squares of each
           validation window): a missing effect shows in every window that exercises it.
@@ -395,6 +461,7 @@ class MechanicsProblem:
           seeds 3–7 before this test (and before :data:`REST_AHEAD_MS`; docs/calibration.md): every
           effect added after the right one had an estimation cost ratio of 0.64–1.16 (six of seven
           above 0.92: ΔBIC_est > −5), every effect in the data 0.0001–0.71.
+        * **A play is resolved**: its fitted width exceeds one encoder count.
         """
         from analysis.calibration.rounds import DELTA_MIN, window_verdict
 
@@ -404,6 +471,14 @@ class MechanicsProblem:
         out = window_verdict(costs(fr), costs(current))
         d = estimation_bic(fr, current)
         out.update({"delta_score_est": d, "consistent": out["consistent"] and d < -DELTA_MIN})
+        if effect == "backlash":
+            # a play narrower than one encoder count is not resolved: it only moves where the count edges
+            # fall at a reversal, the quantisation's phase (simulator record, offset + ripple: a 0.08° play
+            # scored ΔBIC −24 on the weighted residual, 12 windows better and 12 worse)
+            gap = abs(float(fr["effect_params"]["backlash"]["gap_deg"]["value"]))
+            res = math.degrees(self.md.q)
+            out.update({"size": gap, "resolution": res, "size_unit": "deg"})
+            out["consistent"] = out["consistent"] and gap > res
         return out
 
     def regressors(self, fitres) -> dict:

@@ -99,6 +99,9 @@ def calibrate(
             markup=False)
     for u in result.get("unexplained") or []:
         console.print(f"unexplained: {u['text']}", markup=False)
+    for e in result.get("eliminated") or []:
+        console.print(f"removed in the final check: {e['effect']} (the final model without it scores "
+                      f"ΔBIC {e['delta_score']:+.1f}: no longer needed once the later effects are in)", markup=False)
     if result.get("warnings"):
         verdict = "no conclusion" + (f" (the rounds would add {', '.join(result['tentative_added'])})"
                                      if result.get("tentative_added") else "")
