@@ -669,11 +669,10 @@ def _period_constants(P, dt, K):
 
 
 @_jit_inl
-def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch):
-    """One sub-step of ``dt``; ``K`` holds the period's constants (:func:`_period_constants`), ``last``
-    marks the period's last sub-step (the load-cell torque is only computed there)."""
-    RT = P[P_RT]; n = P[P_N_POLY]
-    D = P[P_TUBE_D]
+def _valves_stage(X, P, cmd, dt, K):
+    """The 3/2 valves' spools towards their command at the switching rate, the proportional valve's
+    spool (first order, with its dead band), and the brake after its delay. Returns the proportional
+    valve's open fraction and whether the brake grips."""
     # --- valves -------------------------------------------------------------------------
     dirc = cmd[C_DIR]
     tgt_a = 1.0 if dirc > 0.5 else 0.0
@@ -704,7 +703,14 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         X[S_BRAKE] = X[S_BCMD]
     brake_on = X[S_BRAKE] > 0.5
 
-    # --- effective chamber pressures and pneumatic torque ----------------------------------
+    return open_frac, brake_on
+
+
+@_jit_inl
+def _shaft_stage(X, P, cmd, dt, last, dV, port, out, pch, brake_on):
+    """The chambers' effective pressures, the pneumatic torque (eq. 3.17), external torques and the
+    shaft's Karnopp step (eq. 3.15); on the period's last sub-step the load cell. Returns the angle
+    before the step."""
     for k in range(NV):
         o = port[k]
         pch[k] = X[S_ND_P + o] if o >= 0 else X[S_CH_P + k]
@@ -739,7 +745,15 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
             out[O_TORQUE] = P[P_PRONY_K] * (1.0 if w_new > 0.0 else -1.0)
         out[O_TPNEU] = Tp
 
-    # --- tubes, valves, flows ---------------------------------------------------------------
+    return phi
+
+
+@_jit_inl
+def _tubes_stage(X, P, dt, K, open_frac, node_in):
+    """Orifice flows of the valves, the tubes' interface flows and segment masses, the supply; ``node_in``
+    gets each tube's mass flow into its motor node."""
+    RT = P[P_RT]
+    D = P[P_TUBE_D]
     nsegs = (int(P[P_NSEG_A]), int(P[P_NSEG_E]), int(P[P_NSEG_B]))
     psup = X[S_PSUP]
     patm = P[P_P_ATM]
@@ -835,7 +849,13 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         _segment_masses(X[base:base + NMAX], X[base + NMAX:base + 2 * NMAX], X[qb:qb + NMAX], ns, dt, a_seg)
         node_in[t] = X[qb + ns - 1]
 
-    # --- vane leakage between neighbouring chambers (effect) ---------------------------------
+
+
+@_jit_inl
+def _leakage_stage(X, P, dt, K, V, port, pch, leak_node, leak_ch):
+    """Vane leakage between neighbouring chambers (effect): the mass flows into the motor nodes
+    (``leak_node``) and into the sealed chambers (``leak_ch``)."""
+    RT = P[P_RT]; n = P[P_N_POLY]
     vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
     if K[K_VEN_OK] == 0.0:
         # volumes of the three motor nodes, summed once while the shaft stands still
@@ -872,7 +892,14 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
             else:
                 leak_ch[k] += ql
 
-    # --- chambers and motor nodes with the new angle -------------------------------------------
+
+
+@_jit_inl
+def _chambers_stage(X, P, G, dt, K, phi, V, dV, port, Vn, dVn, portn, node_in, leak_node, leak_ch):
+    """Chambers and motor nodes with the new angle: the nodes' and sealed chambers' masses and
+    pressures (polytropic compression, eq. 3.9), and the chambers that leave or reach a port."""
+    RT = P[P_RT]; n = P[P_N_POLY]
+    vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
     if X[S_PHI] == phi:
         # shaft did not move (stuck): same volumes and ports, (V/V)^n = 1 exactly
         for j in range(3):
@@ -933,6 +960,18 @@ def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, n
         V[k] = Vn[k]
         dV[k] = dVn[k]
         port[k] = portn[k]
+
+
+@_jit_inl
+def _substep(X, P, G, cmd, dt, K, last, V, dV, port, Vn, dVn, portn, out, pch, node_in, leak_node, leak_ch):
+    """One sub-step of ``dt`` in its stages: valves, shaft, tubes, leakage, chambers. ``K`` holds the
+    period's constants (:func:`_period_constants`), ``last`` marks the period's last sub-step (the
+    load-cell torque is only computed there)."""
+    open_frac, brake_on = _valves_stage(X, P, cmd, dt, K)
+    phi = _shaft_stage(X, P, cmd, dt, last, dV, port, out, pch, brake_on)
+    _tubes_stage(X, P, dt, K, open_frac, node_in)
+    _leakage_stage(X, P, dt, K, V, port, pch, leak_node, leak_ch)
+    _chambers_stage(X, P, G, dt, K, phi, V, dV, port, Vn, dVn, portn, node_in, leak_node, leak_ch)
 
 
 @_jit_inl
