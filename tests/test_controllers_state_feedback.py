@@ -6,8 +6,8 @@ import pydantic
 import pytest
 from pathlib import Path
 
-from analysis.ident.io import save_model
-from analysis.ident.polynomial import PolyModel
+from benchctl.models.io import save_model
+from benchctl.models.polynomial import PolyModel
 from benchctl.control.state_feedback import StateFeedbackConfig, StateFeedbackController
 
 

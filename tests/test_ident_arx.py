@@ -49,7 +49,7 @@ def test_noise_free_arx_exact():
 
 def test_predictor_poly_equals_state_space():
     """k-step predictor: polynomial formula vs innovations state space."""
-    from analysis.ident.model import ss_predict
+    from benchctl.models.lti import ss_predict
 
     m = PolyModel("bj", (2, 1, 1, 2, 1), 1.0, B=[0, 0.5, 0.2], C=[1, 0.5], D=[1, -0.7],
                   F=[1, -1.2, 0.5])

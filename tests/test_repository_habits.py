@@ -1,7 +1,8 @@
 """Habits the repository keeps, checked on its own source files.
 
 Each is a rule a newcomer could break without noticing: the command modules form no import cycle with
-``benchctl.cli``; analysis uses the simulator's physics through public names only; every command exits
+``benchctl.cli``; analysis uses the simulator's physics through public names only; the bench side does not
+import the analysis side; every command exits
 with :class:`benchctl.exitcodes.ExitCode`; nothing points to a file outside the repository.
 """
 from __future__ import annotations
@@ -44,6 +45,16 @@ def test_analysis_uses_only_public_names_of_the_simulator():
             names = [x.split(" as ")[0].strip() for x in m.group(1).split(",")]
             bad += [f"{p.relative_to(ROOT)}: {n}" for n in names if n.startswith("_")]
         bad += [f"{p.relative_to(ROOT)}: {m.group(0)}" for m in attr.finditer(text)]
+    assert bad == []
+
+
+def test_the_bench_side_does_not_import_the_analysis_side():
+    """Data flow one way: protocol → plan → backend → recorder → analysis. Outside the commands (which
+    run the analysis after a run), nothing of :mod:`benchctl` imports :mod:`analysis`; the identified
+    models a controller is designed from are :mod:`benchctl.models`."""
+    imp = re.compile(r"^\s*(from analysis[\w.]* import|import analysis)", re.M)
+    bad = [str(p.relative_to(ROOT)) for p in _tracked("benchctl/*.py")
+           if "commands" not in p.parts and p.name != "cli.py" and imp.search(p.read_text())]
     assert bad == []
 
 

@@ -129,8 +129,8 @@ def _sf_protocol(tmp_path: Path) -> tuple[str, str]:
     """The 0.7 m positioning protocol with a state-feedback controller designed from a synthetic model."""
     import yaml
 
-    from analysis.ident.io import save_model
-    from analysis.ident.polynomial import PolyModel
+    from benchctl.models.io import save_model
+    from benchctl.models.polynomial import PolyModel
 
     f = tmp_path / "model.json"
     a = 0.98  # angle = integral of a first-order speed response, ~600 rad/s per V (Ts = 2 ms)

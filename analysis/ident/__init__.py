@@ -23,19 +23,21 @@ uses only fully measured regressors; n4sid estimates x0 (kept in
 ``model.x0``) but simulation starts from zero unless given.
 """
 from .compare import compare, fit_percent
-from .convert import ContinuousModel, bode, c2d, d2c
+from benchctl.models.convert import ContinuousModel, bode, c2d, d2c
 from .criteria import aic, bic, fpe, loss, order_scan
 from .data import IOData, average_periods
 from .delay import ImpulseEstimate, delayest, impulse_estimate
 from .estimate import ORDER_NAMES, estimate
 from .inputs import chirp, mls, multisine, prbs
-from .io import load_model, model_from_dict, model_to_dict, save_model
-from .model import IdModel
+from benchctl.models.io import load_model, model_from_dict, model_to_dict, save_model
+from benchctl.models.lti import IdModel
 from .pem import armax, bj, oe, pem
-from .polynomial import PolyModel, arx, arx_regressor, stabilize
+from benchctl.models.polynomial import PolyModel, stabilize
+
+from .arx_ls import arx, arx_regressor
 from .resid import ResidResult, resid, resid_test
 from .spectral import FreqEstimate, etfe, spa, welch_tf
-from .statespace import SSModel
+from benchctl.models.statespace import SSModel
 from .subspace import n4sid
 
 __all__ = [

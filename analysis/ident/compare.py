@@ -19,7 +19,7 @@ from typing import Dict, Sequence
 import numpy as np
 
 from .data import IOData
-from .model import _as2d
+from benchctl.models.lti import _as2d
 
 __all__ = ["fit_percent", "compare", "predict_ic"]
 
@@ -111,7 +111,7 @@ def compare(model, data: IOData, k: Sequence = (np.inf, 1), skip: int = 0,
 
     Examples
     --------
-    >>> from analysis.ident.polynomial import PolyModel
+    >>> from benchctl.models.polynomial import PolyModel
     >>> m = PolyModel("arx", (1, 1, 1), 1.0, A=[1, -0.5], B=[0, 1.0])
     >>> u = np.r_[1.0, np.zeros(9)]; y = m.simulate(u)
     >>> round(compare(m, IOData(y, u, 1.0))["fit_sim_pct"], 6)

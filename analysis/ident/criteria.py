@@ -45,7 +45,7 @@ def aic(model, data: Optional[IOData] = None, kind: str = "aic") -> float:
 
     Examples
     --------
-    >>> from analysis.ident.polynomial import PolyModel
+    >>> from benchctl.models.polynomial import PolyModel
     >>> m = PolyModel("arx", (1, 1, 1), 1.0, A=[1, -0.5], B=[0, 1], report={"loss": 1.0, "N": 100})
     >>> round(aic(m, kind="naic"), 6)
     0.04

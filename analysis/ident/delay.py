@@ -18,7 +18,7 @@ from scipy import stats
 from scipy.signal import lfilter
 
 from .data import IOData
-from .polynomial import arx_regressor
+from .arx_ls import arx_regressor
 
 __all__ = ["delayest", "impulse_estimate", "ImpulseEstimate"]
 

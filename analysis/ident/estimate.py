@@ -4,9 +4,11 @@ from __future__ import annotations
 from typing import Sequence
 
 from .data import IOData
-from .model import IdModel
+from benchctl.models.lti import IdModel
 from .pem import armax, bj, oe
-from .polynomial import STRUCTURES, arx
+from benchctl.models.polynomial import STRUCTURES
+
+from .arx_ls import arx
 from .subspace import n4sid
 
 __all__ = ["estimate", "ORDER_NAMES"]

@@ -14,7 +14,7 @@ using the analytic gradient ``ψ = -∂ε/∂θ`` obtained by filtering
 
 Stability: the predictor filters 1/C and 1/F must be stable; during the
 search unstable C, F, D are replaced by their root-reflected versions
-(:func:`~analysis.ident.polynomial.stabilize`, as MATLAB), and the final
+(:func:`~benchctl.models.polynomial.stabilize`, as MATLAB), and the final
 estimate is reflected and re-polished.
 
 Initial values (Ljung 1999, §10.4): ARMAX by Hannan–Rissanen (high-order
@@ -37,7 +37,9 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
 from .data import IOData
-from .polynomial import STRUCTURES, PolyModel, arx, arx_regressor, stabilize
+from benchctl.models.polynomial import STRUCTURES, PolyModel, stabilize
+
+from .arx_ls import arx, arx_regressor
 
 __all__ = ["pem", "armax", "oe", "bj"]
 

@@ -114,7 +114,7 @@ def resid(model, data: IOData, max_lag: int = 25, confidence: float = 0.99,
     Examples
     --------
     >>> from scipy.signal import lfilter
-    >>> from analysis.ident.polynomial import arx
+    >>> from analysis.ident.arx_ls import arx
     >>> rng = np.random.default_rng(1)
     >>> u = rng.standard_normal(3000)
     >>> y = lfilter([0, 1.0], [1, -0.8], u) + 0.1 * rng.standard_normal(3000)

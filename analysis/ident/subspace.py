@@ -28,8 +28,8 @@ import numpy as np
 from scipy import linalg
 
 from .data import IOData
-from .model import ss_simulate
-from .statespace import SSModel
+from benchctl.models.lti import ss_simulate
+from benchctl.models.statespace import SSModel
 
 __all__ = ["n4sid", "block_hankel"]
 

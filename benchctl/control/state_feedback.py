@@ -96,11 +96,11 @@ class StateFeedbackConfig(BaseModel):
 def _to_1khz(model, dt: float):
     """Discrete model at the loop period ``dt`` (ZOH) and its pure delay [samples of dt].
 
-    Uses :func:`analysis.ident.convert.d2c` (ZOH inverse; a polynomial model's
+    Uses :func:`benchctl.models.convert.d2c` (ZOH inverse; a polynomial model's
     ``nk - 1`` pure delay comes back as ``input_delay``), then ``control.c2d``.
     """
     import control
-    from analysis.ident.convert import d2c
+    from benchctl.models.convert import d2c
 
     if abs(model.Ts - dt) < 1e-12:
         sys = model.to_ss()
@@ -114,7 +114,7 @@ def _to_1khz(model, dt: float):
 def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
     """Gains of the controller: ``{"A","B","C","K","Ki","L"}`` of the delay-augmented 1 kHz model."""
     import control
-    from analysis.ident import load_model
+    from benchctl.models.io import load_model
 
     path = cfg.model_file
     model = load_model(path)
@@ -185,8 +185,8 @@ class StateFeedbackController:
     Examples
     --------
     >>> import numpy as np, tempfile, os
-    >>> from analysis.ident.polynomial import PolyModel
-    >>> from analysis.ident.io import save_model
+    >>> from benchctl.models.polynomial import PolyModel
+    >>> from benchctl.models.io import save_model
     >>> f = os.path.join(tempfile.mkdtemp(), "model.json")
     >>> _ = save_model(f, PolyModel("arx", (2, 1, 1), 0.001, A=[1, -1.9, 0.9], B=[0, 0.001]))
     >>> c = StateFeedbackController(StateFeedbackConfig(model_file=f), n=1)

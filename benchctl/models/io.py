@@ -18,9 +18,9 @@ from typing import Union
 
 import numpy as np
 
-from .model import IdModel
+from .lti import IdModel
 from .polynomial import PolyModel
-from .statespace import SSModel
+from benchctl.models.statespace import SSModel
 
 __all__ = ["save_model", "load_model", "model_to_dict", "model_from_dict"]
 

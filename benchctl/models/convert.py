@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg, signal
 
-from .model import observer_form
+from .lti import observer_form
 
 __all__ = ["ContinuousModel", "d2c", "c2d", "bode", "qpoly_to_ss", "ss_to_tf"]
 
@@ -124,7 +124,7 @@ def bode(model, w=None, n: int = 200):
 
     Examples
     --------
-    >>> from analysis.ident.polynomial import PolyModel
+    >>> from benchctl.models.polynomial import PolyModel
     >>> m = PolyModel("oe", (1, 1, 1), 1.0, B=[0, 0.5], F=[1, -0.5])
     >>> w, mag, ph = bode(m, [1e-6]); round(float(mag[0]), 6)
     1.0

@@ -1,7 +1,7 @@
 """Common base class for identified discrete-time LTI models.
 
-Every identified model -- polynomial (:class:`~analysis.ident.polynomial.PolyModel`)
-or state space (:class:`~analysis.ident.statespace.SSModel`) -- can be written in
+Every identified model -- polynomial (:class:`~benchctl.models.polynomial.PolyModel`)
+or state space (:class:`~benchctl.models.statespace.SSModel`) -- can be written in
 the *innovations form* (Ljung 1999, §4.3, eq. 4.84)::
 
     x(t+1) = A x(t) + B u(t) + K e(t)

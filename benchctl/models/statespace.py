@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import IdModel, ss_predict, ss_simulate
+from .lti import IdModel, ss_predict, ss_simulate
 
 __all__ = ["SSModel"]
 
