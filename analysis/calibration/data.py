@@ -108,7 +108,7 @@ def _bench_of(manifest: dict, notes: list[str]) -> tuple[BenchSetup, dict, str]:
     model = MeasuredBenchConfig if imported else BenchConfig
     try:
         cfg = model.model_validate(bench)
-    except Exception as exc:
+    except (ValueError, TypeError) as exc:  # pydantic's ValidationError is a ValueError
         raise CalibrationDataError(f"the bench set-up in the manifest is not valid: {exc}") from None
     if imported:
         source = f"declared with the record ({proto.get('setup_source') or 'manifest.json'})"

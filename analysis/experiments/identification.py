@@ -188,7 +188,7 @@ def _n4sid_delayed(est: IOData, nx: int, nk: int) -> SSModel:
 def is_stable(m) -> bool:
     try:
         p = m.pole()
-    except Exception:
+    except (np.linalg.LinAlgError, ValueError):  # no poles to compute: not shown to be stable
         return False
     return bool(np.all(np.abs(p) < 1.0)) if len(p) else True
 

@@ -59,7 +59,7 @@ def _sample_period_s() -> float:
     try:
         from benchctl.signals import SAMPLE_PERIOD_S
         return float(SAMPLE_PERIOD_S)
-    except Exception:  # analysis must work on a bare checkout of the analysis side
+    except ImportError:  # analysis must work on a bare checkout of the analysis side
         return 1e-3
 
 

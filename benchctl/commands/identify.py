@@ -108,7 +108,7 @@ def identify(
             lay = [v for v in layout(ProtocolModel.model_validate(proto)).values() if v["trial"] == tr]
             if lay:
                 sub = sub[sub["t"] >= lay[0]["start_s"] + lay[0]["discard"] * lay[0]["period_s"]]
-        except Exception:
+        except (ValueError, KeyError, TypeError):  # a protocol without a readable layout: the whole record
             pass
     from analysis.ident.checks import RecordProblem, check_record
 
