@@ -219,11 +219,12 @@ class MechanicsProblem:
         # the residual's structure before any candidate: which generic candidates to propose, at which harmonic
         self.signatures_nominal = signatures.analyse(self, None)
         # how far the drive torque's noise carries the predicted angle: the weights of the scored residuals
-        # (the recorded torque's white noise, robustly from its second differences: the running median the
-        # model is driven by keeps the noise's low frequencies, which are what the shaft integrates)
+        # (the recorded torque's white noise, robustly from its second differences — a drive's steps do not
+        # count —, before the running median: the median keeps the noise's low frequencies, which are what
+        # the shaft integrates, and takes the high ones the differences would see)
         d2 = np.diff(Traw, 2)
-        sig_raw = float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) if len(d2) > 10 else 0.0
-        self.t_star_s = noise_growth_time(est.J, sig_raw, dt, q)
+        self.torque_noise_Nm = float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) if len(d2) > 10 else 0.0
+        self.t_star_s = noise_growth_time(est.J, self.torque_noise_Nm, dt, q)
         self._w_est = score_weights(phi, self.md.est, self.t_star_s, dt)
         self._w_val = score_weights(phi, self.md.val, self.t_star_s, dt)
         self.md.harmonics.update(signatures.harmonics_for(self.signatures_nominal))
@@ -439,10 +440,11 @@ class MechanicsProblem:
     def resolution(self) -> dict:
         """What the sensors explain of an angle error [rad]: the quantisation of the encoder (q/√12)
         and the drive torque's noise carried through the shaft over a window (σ_T·t_w²/(2J)·1/√(t_w/dt),
-        the angle of a random-walk torque impulse), whichever is larger."""
+        the angle of a random-walk torque impulse), whichever is larger. σ_T is the recorded torque's white
+        noise per sample (``torque_noise_Nm``: 1.4826 × the median absolute deviation of its second
+        differences over √6, so that the drive's own steps and ramps do not count)."""
         md = self.md
-        d2 = np.diff(md.torque, 2)
-        sig_T = float(np.std(d2) / math.sqrt(6.0)) if len(d2) > 10 else 0.0
+        sig_T = getattr(self, "torque_noise_Nm", 0.0)
         tw = 0.25
         from_torque = sig_T * math.sqrt(tw * md.dt) * tw / (2 * max(self.scales.J, 1e-300))
         return {"angle_rad": max(md.q / math.sqrt(12.0), from_torque), "quantisation_rad": md.q / math.sqrt(12.0),
