@@ -368,16 +368,24 @@ def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> in
     s = summary(rows)
     glines, slines = group_table(rows), summary_lines(s)
     print("\n".join(glines + [""] + slines))
-    doc_lines = [f"Built with `python benchmarks/calibration_independent.py --from-results FILE...` from the "
-                 f"`--results` files of the measuring runs (`--seeds 5`, 20 s records): {len(rows)} cases, "
-                 f"{s['cpu_s'] / 60:.0f} CPU min, on {time.strftime('%Y-%m-%d')}.", ""] + glines + [""] + slines
+    # what the measuring runs were, from the cases themselves
+    seeds = sorted({r["case"]["seed"] for r, _ in rows})
+    durations = sorted({f"{r['case']['duration_s']:g}" for r, _ in rows})
+    head = (f"Built with `python benchmarks/calibration_independent.py --from-results FILE...` from the "
+            f"`--results` files of the measuring runs (seeds {seeds[0]}–{seeds[-1]}, {'/'.join(durations)} s "
+            f"records): {len(rows)} cases, {s['cpu_s'] / 60:.0f} CPU min, on {time.strftime('%Y-%m-%d')}.")
+    _write_tables([head, ""] + glines + [""] + slines, rows, out, write)
+    print(json.dumps(s, default=float))
+    return 0
+
+
+def _write_tables(doc_lines: list[str], rows: list, out: Path | None, write: bool) -> None:
+    """The tables to ``out`` (with the per-case rows) and, with ``write``, between the markers of the doc."""
     if out:
         out.write_text("\n".join(["# Independent-generator calibration table", "", *doc_lines, "", "## Per case", "",
                                   *CASE_HEAD, *[case_row(r, j) for r, j in rows], ""]))
     if write:
         DOC.write_text(_replace(DOC.read_text() if DOC.exists() else "", doc_lines))
-    print(json.dumps(s, default=float))
-    return 0
 
 
 def _replace(text: str, lines: list[str]) -> str:
@@ -452,12 +460,8 @@ def main(argv=None) -> int:
     print()
     slines = summary_lines(s)
     print("\n".join(slines))
-    doc_lines = [_measured_line(argv, len(rows), s["cpu_s"], s["wall_s"]), ""] + glines + [""] + slines
-    if a.out:
-        a.out.write_text("\n".join(["# Independent-generator calibration table", "", *doc_lines, "", "## Per case", "",
-                                    *CASE_HEAD, *[case_row(r, j) for r, j in rows], ""]))
-    if a.write:
-        DOC.write_text(_replace(DOC.read_text() if DOC.exists() else "", doc_lines))
+    _write_tables([_measured_line(argv, len(rows), s["cpu_s"], s["wall_s"]), ""] + glines + [""] + slines, rows,
+                  a.out, a.write)
     print(json.dumps(s, default=float))
     return 0
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from analysis.calibration import calibrate, synth
+from analysis.calibration import calibrate, rounds, synth
 
 MECH = ["torque_offset", "coulomb_friction", "stribeck_friction", "torque_ripple", "backlash"]
 
@@ -78,7 +78,7 @@ def test_offset_and_ripple_together_at_another_seed_leave_nothing_spurious_in_th
     assert set(r["added"]) == {"torque_offset", "torque_ripple"}
     assert set(r["final"]["effects"]) == {"torque_offset", "torque_ripple"}
     for e in r.get("eliminated", []):
-        assert e["delta_score"] < 6.0 and e["effect"] not in r["added"]
+        assert e["delta_score"] < rounds.DELTA_REMOVE and e["effect"] not in r["added"]
     from analysis.stats import json_safe
 
     json.dumps(json_safe(r), allow_nan=False)  # as `benchctl calibrate --format json` writes it

@@ -40,8 +40,9 @@ MISFIT_FACTOR = 20.0
 through the shaft) does not fit the record: its verdict is "no conclusion". Measured on clean records of the
 independent generator (0.1 mN m load cell, thesis shaft): the nominal model's error is 0.7 times that floor at
 1 kHz (0.68° against 1.04°), 0.8 at 200 Hz, 4.7 at 10 kHz (1.52° against 0.32°: the sensor's drift, which does
-not shrink with the sample period); on the simulator's records (0.12–0.24°) well within it. A brake declared
-for a shaft that had none collapses the data's J and with it the floor: :data:`MIN_FIT_PCT` catches that."""
+not shrink with the sample period); the simulator's clean records give no warning
+(tests/test_calibration_mechanics.py). A brake declared for a shaft that had none collapses the data's J and
+with it the floor: :data:`MIN_FIT_PCT` catches that."""
 
 
 MIN_FIT_PCT = 50.0

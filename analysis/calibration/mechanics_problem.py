@@ -444,7 +444,7 @@ class MechanicsProblem:
         noise per sample (``torque_noise_Nm``: 1.4826 × the median absolute deviation of its second
         differences over √6, so that the drive's own steps and ramps do not count)."""
         md = self.md
-        sig_T = getattr(self, "torque_noise_Nm", 0.0)
+        sig_T = self.torque_noise_Nm
         tw = 0.25
         from_torque = sig_T * math.sqrt(tw * md.dt) * tw / (2 * max(self.scales.J, 1e-300))
         return {"angle_rad": max(md.q / math.sqrt(12.0), from_torque), "quantisation_rad": md.q / math.sqrt(12.0),

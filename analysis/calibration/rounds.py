@@ -154,7 +154,7 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         s_cur = best["score"]
     eliminated: list[dict] = []
     if hasattr(problem, "fit_without"):
-        current, s_cur = _eliminate(problem, sc, added, current, s_cur, eliminated, log)
+        current = _eliminate(problem, sc, added, current, s_cur, eliminated, log)
     if hasattr(problem, "finalize"):
         current = problem.finalize(current)
     return {"nominal": nominal, "final": current, "added": added, "rounds": rounds, "scorer": sc,
@@ -167,13 +167,14 @@ by at least this much (ΔBIC 6: the lower edge of "strong" evidence on Kass & Ra
 ``DELTA_MIN`` a candidate needs to enter, so that an effect is not added and removed by the same margin)."""
 
 
-def _eliminate(problem, sc, added: list[str], current: dict, s_cur: float, eliminated: list[dict], log):
+def _eliminate(problem, sc, added: list[str], current: dict, s_cur: float, eliminated: list[dict], log) -> dict:
     """Backward elimination after the forward rounds (Efroymson's stepwise regression, 1960): with two or
     more effects in the model, refit it without each one (:meth:`fit_without`, from the current fit's
     other parameters) and remove the one whose removal costs least if that is under ``DELTA_REMOVE``;
     repeat. A term added early can be made redundant by a later one that describes the data better
     (simulator record, offset + ripple at seed 5: a Coulomb excess added first, for the held torque the
-    offset leaves at rest, shrank to 2 % of its size once the offset and the ripple were in)."""
+    offset leaves at rest, shrank to 2 % of its size once the offset and the ripple were in). Returns the
+    final fit; ``added`` and ``eliminated`` are updated in place."""
     while len(added) >= 2:
         trials = []
         for e in added:
@@ -186,7 +187,7 @@ def _eliminate(problem, sc, added: list[str], current: dict, s_cur: float, elimi
         eliminated.append({"effect": e, "delta_score": float(d)})
         added.remove(e)
         current, s_cur = fr, s_cur + d
-    return current, s_cur
+    return current
 
 
 PAIR_FROM = 3
