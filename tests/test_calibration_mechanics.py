@@ -121,3 +121,25 @@ def test_the_true_play_fits_better_than_none_because_rest_windows_start_before_t
         return float(e @ e)
     assert cost(1.0) < cost(0.0)
     assert cost(1.0) < 0.5  # noise and quantisation only (0.07)
+
+
+def test_standard_error_of_a_term_carried_by_three_windows_matches_its_spread():
+    """The viscous term is carried by the few fast windows; a window that carries a parameter also fits
+    its own residual, which the plain cluster sandwich then reads as small (it gives about 0.6 of the
+    spread here). The jackknife over windows must give the spread within 20 %."""
+    from analysis.calibration.mechanics import window_robust_se
+
+    rng = np.random.default_rng(1)
+    G, n = 40, 50
+    g = np.repeat(np.arange(G), n)
+    x2 = np.zeros(G * n)
+    x2[g < 3] = 5.0 * rng.normal(size=3 * n)
+    X = np.column_stack([rng.normal(size=G * n), x2])
+    est, se = [], []
+    for _ in range(300):
+        y = X @ [1.0, 1.0] + np.repeat(rng.normal(size=G), n) + 0.5 * rng.normal(size=G * n)
+        b = np.linalg.lstsq(X, y, rcond=None)[0]
+        est.append(b)
+        se.append(window_robust_se(X, y - X @ b, g))
+    ratio = np.median(se, axis=0) / np.std(est, axis=0)
+    assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio

@@ -534,13 +534,24 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
 def window_robust_se(Jm, r: np.ndarray, groups: np.ndarray) -> np.ndarray:
     """Standard errors of a least-squares fit whose residuals are correlated within groups (windows).
 
-    The sandwich ``B M B`` with ``B = (JᵀJ)⁻¹`` and ``M = Σ_g (J_gᵀ r_g)(J_gᵀ r_g)ᵀ`` over the groups,
-    times ``G/(G − 1)`` (K.-Y. Liang and S. L. Zeger, Biometrika 73(1):13–22, 1986). A shooting window's
-    angle error is an integral of the drive torque's noise: its samples are far from independent (and a
-    torque sensor's drift makes whole windows err together), while different windows are nearly so. The
-    white-noise formula ``s² (JᵀJ)⁻¹`` would count every sample as new information and give standard errors
-    ten to a hundred times too small for the weakly excited viscous term. With fewer than three groups
-    the white-noise formula is used.
+    The delete-one-group jackknife of the linearised fit (the cluster-robust "CR3" covariance; B. Efron,
+    *The Jackknife, the Bootstrap and Other Resampling Plans*, SIAM 1982, ch. 3; J. G. MacKinnon and
+    H. White, "Some heteroskedasticity-consistent covariance matrix estimators with improved finite
+    sample properties", J. Econometrics 29:305–325, 1985; R. M. Bell and D. F. McCaffrey, "Bias reduction
+    in standard errors for linear regression with multi-stage samples", Survey Methodology 28:169–181,
+    2002): for each window g the one Gauss–Newton step that removes it,
+    ``d_g = (JᵀJ − J_gᵀJ_g)⁺ J_gᵀ r_g``, and ``V = (G − 1)/G Σ_g (d_g − d̄)(d_g − d̄)ᵀ``.
+
+    Why by group: a shooting window's angle error is an integral of the drive torque's noise, so its
+    samples are far from independent (and a torque sensor's drift makes whole windows err together),
+    while different windows are nearly so; the white-noise formula ``s² (JᵀJ)⁻¹`` counts every sample as
+    new information. Why the jackknife and not the plain sandwich ``B (Σ_g J_gᵀ r_g r_gᵀ J_g) B``: the
+    weakly excited viscous coefficient is carried by the few fast windows, and a window that carries a
+    parameter also fits its own residual, which the sandwich then reads as small. On a 20 s record of the
+    independent generator with the Prony brake (eight noise draws on one trajectory: the spread of ``c``
+    16 %), the sandwich gave a median 7 % and as little as 1 %; the jackknife a median 17 %. It is
+    conservative for the well-determined ``J`` and ``f`` (about 1.5 times their spread). With fewer
+    than three groups the white-noise formula is used.
 
     Examples
     --------
@@ -555,19 +566,30 @@ def window_robust_se(Jm, r: np.ndarray, groups: np.ndarray) -> np.ndarray:
     """
     Jd = Jm.toarray() if sparse.issparse(Jm) else np.asarray(Jm)
     dof = max(1, len(r) - Jd.shape[1])
-    try:
-        B = np.linalg.pinv(Jd.T @ Jd)
-    except np.linalg.LinAlgError:
-        return np.full(Jd.shape[1], np.nan)
     groups = np.asarray(groups)
     ok = groups >= 0
     G = int(groups[ok].max()) + 1 if ok.any() else 0
+    A = Jd.T @ Jd
     if G < 3:
+        try:
+            B = np.linalg.pinv(A)
+        except np.linalg.LinAlgError:
+            return np.full(Jd.shape[1], np.nan)
         return np.sqrt(np.clip(np.diag(B) * float(r @ r) / dof, 0, None))
-    S = np.zeros((G, Jd.shape[1]))
-    np.add.at(S, groups[ok], Jd[ok] * r[ok, None])
-    V = B @ (S.T @ S) @ B * (G / (G - 1.0))
-    return np.sqrt(np.clip(np.diag(V), 0, None))
+    order = np.argsort(np.where(ok, groups, G), kind="stable")
+    bounds = np.searchsorted(groups[order], np.arange(G + 1))
+    d = np.zeros((G, Jd.shape[1]))
+    for g in range(G):
+        rows = order[bounds[g]:bounds[g + 1]]
+        if not len(rows):
+            continue
+        Jg = Jd[rows]
+        try:
+            d[g] = np.linalg.lstsq(A - Jg.T @ Jg, Jg.T @ r[rows], rcond=None)[0]
+        except np.linalg.LinAlgError:
+            return np.full(Jd.shape[1], np.nan)
+    d -= d.mean(axis=0)
+    return np.sqrt((G - 1.0) / G * np.einsum("gi,gi->i", d, d))
 
 
 def on_bound(specs: list[FitParam], theta: np.ndarray, labels: list[str] | None = None,
