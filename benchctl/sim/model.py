@@ -52,6 +52,7 @@ from benchctl.sim.valves import (
     DirectionalValveParams,
     ProportionalValveParams,
     iso6358_flow,
+    deadband_command,
     iso6358_flow_slope,
     proportional_opening,
 )
@@ -673,7 +674,6 @@ def _valves_stage(X, P, cmd, dt, K):
     """The 3/2 valves' spools towards their command at the switching rate, the proportional valve's
     spool (first order, with its dead band), and the brake after its delay. Returns the proportional
     valve's open fraction and whether the brake grips."""
-    # --- valves -------------------------------------------------------------------------
     dirc = cmd[C_DIR]
     tgt_a = 1.0 if dirc > 0.5 else 0.0
     tgt_b = 1.0 if dirc < -0.5 else 0.0
@@ -686,11 +686,7 @@ def _valves_stage(X, P, cmd, dt, K):
             s = max(tgt, s - rate)
         X[idx] = s
     X[S_UEFF] += K[K_SPOOL] * (cmd[C_U] - X[S_UEFF])
-    u = X[S_UEFF]
-    db = P[P_FX_DEADBAND]
-    if db > 0.0:
-        uc = P[P_U_CLOSED]
-        u = uc + max(0.0, u - uc - db) * (10.0 - uc) / (10.0 - uc - db)
+    u = deadband_command(X[S_UEFF], P[P_U_CLOSED], P[P_FX_DEADBAND])
     open_frac = _popen(u, P[P_POLY0], P[P_POLY1], P[P_POLY2], P[P_U_CLOSED])
     # brake with its delay
     bc = 1.0 if cmd[C_BRAKE] > 0.5 else 0.0
@@ -702,7 +698,6 @@ def _valves_stage(X, P, cmd, dt, K):
     if X[S_BTIMER] >= P[P_BRAKE_DELAY]:
         X[S_BRAKE] = X[S_BCMD]
     brake_on = X[S_BRAKE] > 0.5
-
     return open_frac, brake_on
 
 
@@ -850,7 +845,6 @@ def _tubes_stage(X, P, dt, K, open_frac, node_in):
         node_in[t] = X[qb + ns - 1]
 
 
-
 @_jit_inl
 def _leakage_stage(X, P, dt, K, V, port, pch, leak_node, leak_ch):
     """Vane leakage between neighbouring chambers (effect): the mass flows into the motor nodes
@@ -891,7 +885,6 @@ def _leakage_stage(X, P, dt, K, V, port, pch, leak_node, leak_ch):
                 leak_node[port[k]] += ql
             else:
                 leak_ch[k] += ql
-
 
 
 @_jit_inl

@@ -49,7 +49,7 @@ from benchctl.sim.geometry import cumulative_volume, vane_area_moment
 from benchctl.sim.model import SimParams
 from benchctl.sim.sensors import quantise_angle
 from benchctl.sim.tubes import resistance_per_length
-from benchctl.sim.valves import iso6358_flow, proportional_opening
+from benchctl.sim.valves import deadband_command, iso6358_flow, proportional_opening
 
 __all__ = ["ReferenceSimulator"]
 
@@ -282,10 +282,8 @@ class _Trial:
         # proportional valve: spool lag, deadband effect, third-order opening
         dy[Y_UEFF] = (cmd[_m.C_U] - y[Y_UEFF]) / P[_m.P_TAU_SPOOL]
         u = y[Y_UEFF]
-        db = P[_m.P_FX_DEADBAND]
         uc = P[_m.P_U_CLOSED]
-        if db > 0.0:
-            u = uc + max(0.0, u - uc - db) * (10.0 - uc) / (10.0 - uc - db)
+        u = deadband_command(u, uc, P[_m.P_FX_DEADBAND])
         open_frac = proportional_opening(u, P[_m.P_POLY0], P[_m.P_POLY1], P[_m.P_POLY2], uc)
         V, dV = self.geometry(y[Y_PHI])
         Tp, Tdrive, pch = self._drive(y, cmd, V, dV)

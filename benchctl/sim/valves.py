@@ -139,15 +139,31 @@ def iso6358_flow_slope(p_up, p_dn, C, b, wrt_up):
     return f, k
 
 
+U_FULL_V = 10.0
+"""The proportional valve's command for full opening to the atmosphere [V]: a 0–10 V input, closed at
+5 V, opening proportionally above (Camozzi LRWA0-34-A-10; thesis §3.3.1)."""
+
+
 @njit(cache=True, error_model="numpy")
 def proportional_opening(u_V, poly0, poly1, poly2, u_closed_V=5.0):
     """Normalised conductance 0…1 of the proportional valve at command ``u_V`` (third order)."""
-    x = (u_V - u_closed_V) / (10.0 - u_closed_V)
+    x = (u_V - u_closed_V) / (U_FULL_V - u_closed_V)
     if x <= 0.0:
         return 0.0
     if x > 1.0:
         x = 1.0
     return (poly0 * x + poly1 * x * x + poly2 * x * x * x) / (poly0 + poly1 + poly2)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def deadband_command(u_V, u_closed_V, threshold_V):
+    """The command the spool acts on with a dead band of ``threshold_V`` above the closed point (the
+    library's ``valve_deadband``): shut up to ``u_closed_V + threshold_V``, then rising linearly to full
+    opening at :data:`U_FULL_V`, so that the dead band delays the opening without capping it."""
+    if threshold_V <= 0.0:
+        return u_V
+    return u_closed_V + max(0.0, u_V - u_closed_V - threshold_V) * (U_FULL_V - u_closed_V) / (
+        U_FULL_V - u_closed_V - threshold_V)
 
 
 def normal_litres_per_min(mdot_kg_s):
