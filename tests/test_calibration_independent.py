@@ -147,3 +147,19 @@ def test_an_asymmetric_friction_breaks_away_later_towards_plus_phi_by_its_factor
     rel = excess / (f + fr["prony_k"])
     assert levels[1.0] == pytest.approx((f + fr["prony_s"]) * (1 + rel), abs=2e-5)
     assert levels[-1.0] == pytest.approx(f + fr["prony_s"], abs=2e-5)
+
+
+@pytest.mark.parametrize("seed", [11, 23])
+def test_a_declared_spring_preload_leaves_no_constant_torque_in_the_equation_error(tmp_path, seed):
+    # the NPS load's spring acts as a constant torque −preload on the shaft; declared with the record, the
+    # IDIM-LS and the signature analysis take it off the drive, so nothing constant is left to report
+    from analysis.calibration.data import prepare
+    from analysis.calibration.mechanics_problem import MechanicsProblem
+    from analysis.runs import load_run
+
+    run, truth = _imported(tmp_path, "nps", effect="clean", size=0.0, seed=seed, prony=False, nps=True,
+                           duration_s=20.0)
+    problem = MechanicsProblem(prepare(load_run(run), None))
+    sig = problem.signatures_nominal
+    assert "constant" not in sig["significant"], sig["families"]["constant"]
+    assert abs(problem.idim.offset) < 0.2 * truth["shaft"]["nps_preload_Nm"]

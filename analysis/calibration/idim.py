@@ -252,12 +252,12 @@ def idim_ls(phi: np.ndarray, torque: np.ndarray, dt: float, q: float, load: dict
         block[:, 4] = torque[idx] - torque[j0]
         block[:, NCOL + e] = -1.0
         rows.append(block)
-        rhs.append(Tint - (kin * s - spring) * tt)
+        rhs.append(Tint - (kin * s + spring) * tt)
         used[idx] = True
     T_ref0 = torque_reference(0.0, torque)
     if not rows or sum(len(r) for r in rows) < 20:
         return Idim(float("nan"), float("nan"), float("nan"), np.full(NCOL, np.nan), used, w, a,
-                    Tf - kin * np.sign(w) + spring, np.zeros(0), 0.0, T_ref0, float("nan"), 0, 0.0)
+                    Tf - kin * np.sign(w) - spring, np.zeros(0), 0.0, T_ref0, float("nan"), 0, 0.0)
     A = np.concatenate(rows)
     y = np.concatenate(rhs)
     scale = np.sqrt(np.mean(A ** 2, axis=0))
@@ -274,5 +274,5 @@ def idim_ls(phi: np.ndarray, torque: np.ndarray, dt: float, q: float, load: dict
         se = np.full(NCOL, np.nan)
     om_ref = float(np.median(np.abs(A[:, 0])))
     return Idim(float(theta[0]), float(theta[1]), float(theta[2]), se, used, w, a,
-                Tf - kin * np.sign(w) + spring, r, om_ref, torque_reference(float(theta[2]), torque),
+                Tf - kin * np.sign(w) - spring, r, om_ref, torque_reference(float(theta[2]), torque),
                 float(theta[3]), len(episodes), float(theta[4]))

@@ -150,7 +150,7 @@ def analyse(problem, fit: dict | None) -> dict:
         b[:, 0], b[:, 1], b[:, 2], b[:, 3 + e] = om, phi[idx] - phi[j0], sgn * tt, -1.0
         rows_b.append(b)
         grp_parts.append(np.full(len(idx), e))
-        rows_y.append(run_int(T + Tm) - (kin * sgn - spring) * tt)
+        rows_y.append(run_int(T + Tm) - (kin * sgn + spring) * tt)
         for k, (gs, _) in fams.items():
             if gs is None:
                 cols[k].append(np.column_stack([T[idx] - T[j0]]))
