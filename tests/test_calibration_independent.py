@@ -163,3 +163,24 @@ def test_a_declared_spring_preload_leaves_no_constant_torque_in_the_equation_err
     sig = problem.signatures_nominal
     assert "constant" not in sig["significant"], sig["families"]["constant"]
     assert abs(problem.idim.offset) < 0.2 * truth["shaft"]["nps_preload_Nm"]
+
+
+def test_a_shooting_inertia_far_from_the_equation_error_inertia_is_noted(tmp_path):
+    # the two estimates read the record differently (the torque's course between samples, or only its
+    # integral over each slide); beyond 5 % and twice the fit's σ apart, the user is told
+    from analysis.calibration.data import prepare
+    from analysis.calibration.mechanics_problem import J_AGREEMENT, MechanicsProblem
+    from analysis.runs import load_run
+
+    run, _ = _imported(tmp_path, "j", effect="clean", size=0.0, seed=11, duration_s=20.0)
+    problem = MechanicsProblem(prepare(load_run(run), None))
+    Ji = problem.idim.J
+
+    def note(rel, se_rel):
+        return problem.inertia_note({"params": {"J": {"value": Ji * (1 + rel), "se": Ji * se_rel}}})
+
+    off = 2 * J_AGREEMENT
+    assert note(-off, 0.01) and "below" in note(-off, 0.01)[0]
+    assert note(off, 0.01) and "above" in note(off, 0.01)[0]
+    assert note(0.5 * J_AGREEMENT, 0.001) == []       # within the agreement
+    assert note(-off, off) == []                      # within twice the fit's own σ

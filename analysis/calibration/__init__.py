@@ -169,7 +169,8 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
                   "angle_resolution_deg": math.degrees(prep.q_rad)},
         "warnings": warnings,
         "formulation": problem.formulation,
-        "notes": prep.notes + list(getattr(problem, "notes", [])),
+        "notes": prep.notes + list(getattr(problem, "notes", []))
+        + (problem.inertia_note(res["final"]) if hasattr(problem, "inertia_note") else []),
         "nominal": summary(res["nominal"]) | {"score": res["nominal_score"]},
         "diagnosis": diag,
         "added": added,

@@ -80,6 +80,16 @@ FORMULATION = ("multiple shooting: windows of at least {w} ms, cut where the sha
                "estimation on the first {e:.0%} of the record, validation on the rest")
 
 
+J_AGREEMENT = 0.05
+"""The shooting fit's J and the IDIM-LS estimate's J agree when they differ by less than this fraction or
+by less than two of the fit's σ; otherwise :meth:`MechanicsProblem.inertia_note` says so. The two read the
+record differently: the equation error integrates the drive torque over each slide and frees each
+slide's momentum, the shooting fit follows the torque's course between samples. Where the drive's edges
+are faster than the sample interval, the course between samples is not in the record: on the
+independent generator's clean records at 200 Hz (3 ms edges, 5 ms samples, no sensor noise) the
+shooting J is 5–10 % low and the IDIM-LS J within 2 %, and with the same angles at 1 kHz and only the
+torque sampled at 200 Hz the shooting J is 8.5 % low (docs/calibration.md)."""
+
 TORQUE_MEDIAN_SAMPLES = 11
 """Running-median length [samples of 1 ms] applied to the recorded drive torque before it drives the
 model. The load cell's noise enters a stick–slip model as an errors-in-variables bias: fed the raw
@@ -436,6 +446,20 @@ class MechanicsProblem:
                 return {"supported": True, "evidence": f"low speed in the equation error; {txt}"}
             return {"supported": bool(ok), "evidence": txt}
         return {"supported": True, "evidence": "no signature in the sliding equation: judged by the shooting fit"}
+
+    def inertia_note(self, fit: dict) -> list[str]:
+        """A note when the fit's J and the data's IDIM-LS J disagree (:data:`J_AGREEMENT`), else nothing."""
+        J = fit["params"]["J"]["value"]; se = fit["params"]["J"].get("se") or 0.0
+        Ji = self.idim.J
+        if not (np.isfinite(J) and np.isfinite(Ji) and Ji > 0):
+            return []
+        d = J / Ji - 1.0
+        if abs(d) < J_AGREEMENT or abs(J - Ji) < 2.0 * se:
+            return []
+        return [f"J from the shooting fit ({J:.4g} kg m2) is {100 * abs(d):.0f} % {'below' if d < 0 else 'above'} the "
+                f"equation-error estimate ({Ji:.4g} kg m2), more than twice its σ ({se:.2g}): where the drive torque "
+                f"changes faster than the {self.md.dt * 1e3:.3g} ms between its samples, its course between them is "
+                "not in the record and the shooting fit's J errs; record faster, or read J from both"]
 
     def resolution(self) -> dict:
         """What the sensors explain of an angle error [rad]: the quantisation of the encoder (q/√12)
