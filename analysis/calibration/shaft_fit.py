@@ -20,7 +20,7 @@ from scipy.optimize import least_squares
 from analysis.calibration import bench as _b
 from analysis.calibration.bench import BENCH_EFFECTS, NOMINAL, STARTS, cauchy, start_points
 from analysis.calibration.data import Q_ENCODER
-from analysis.calibration.mechanics import MECH_EFFECTS
+from analysis.calibration.mechanics import MECH_EFFECTS, window_robust_se
 from analysis.calibration.shaft import BURN_MS, shaft_windows, simulate_shaft, smooth_pressure
 from benchctl.sim import model as _m
 
@@ -280,9 +280,10 @@ class ShaftFit:
         th = full(z)
         r = fun(z)
         Jm = jac(z)
-        s2 = float(r @ r) / max(1, len(r) - len(mi))
         se = np.full(len(th), np.nan)
-        se[mi] = np.sqrt(np.clip(np.diag(np.linalg.pinv(Jm.T @ Jm) * s2), 0, None))
+        # the delete-one-window jackknife, as on mechanics-only data: a window's angle error integrates the
+        # torque's error over the window, so its samples are far from independent
+        se[mi] = window_robust_se(Jm, r, self._res_win["est"])
         return th, se, float(r @ r) + prior
 
     @staticmethod
