@@ -483,10 +483,10 @@ class MechanicsProblem:
           in-sample, by the same BIC criterion (ΔBIC < −``rounds.DELTA_MIN``) on the estimation windows
           it was fitted to, with N_eff from the correlation time of the compared model's estimation
           residual. A real effect improves the fit of the data it was fitted to; a chance gain on the
-          validation part from a refit whose stick–slip timing happens to suit it does not. Scanned on
-          seeds 3–7 before this test (and before :data:`REST_AHEAD_MS`; docs/calibration.md): every
-          effect added after the right one had an estimation cost ratio of 0.64–1.16 (six of seven
-          above 0.92: ΔBIC_est > −5), every effect in the data 0.0001–0.71.
+          validation part from a refit whose stick–slip timing happens to suit it does not. On synthetic
+          records (seeds 3–7) judged without this test, every effect added after the right one has an
+          estimation cost ratio of 0.64–1.16 (six of seven above 0.92: ΔBIC_est > −5), every effect in
+          the data 0.0001–0.71.
         * **A play is resolved**: its fitted width exceeds one encoder count.
         """
         from analysis.calibration.rounds import DELTA_MIN, window_verdict

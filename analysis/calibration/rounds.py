@@ -304,23 +304,22 @@ def _prefer_nested(rows: list[dict], sc, problem=None) -> list[dict]:
 
     * Coulomb friction is Stribeck friction with v_s → 0. When both are significant, Stribeck is ranked
       first only if it scores better than Coulomb by more than ``DELTA_MIN`` (the nested-model test: its
-      extra parameter must earn more than a candidate's margin). On the independent generator's records
-      the Stribeck data scored 14–94 better, a Coulomb record at half the nominal excess 9.8 better
-      (a Stribeck speed of 2.9 rad/s, one encoder count per millisecond). When the best Stribeck fit has v_s below
-      1 rad/s (a jump, at the speed resolution of the encoder) the simpler Coulomb model is ranked first
-      if it is significant too, or else if it scores within one parameter's penalty of it. (A significant
-      Coulomb fit loses to such a Stribeck fit by more than the penalty when the decay below 1 rad/s
-      smooths break-away against what is left of the load cell's noise: seed 3, Coulomb data, a Stribeck
-      fit with v_s = 0.12 rad/s scored 27 lower.)
+      extra parameter must earn more than a candidate's margin; docs/calibration.md says where, on the
+      independent generator's records, a Coulomb excess still scores better as a Stribeck decay of
+      2.9 rad/s, one encoder count per millisecond). When the best Stribeck fit has v_s below 1 rad/s (a
+      jump, at the speed resolution of the encoder) the simpler Coulomb model is ranked first if it is
+      significant too, or else if it scores within one parameter's penalty of it: a decay below 1 rad/s
+      can smooth break-away against what is left of the load cell's noise and score lower than the
+      Coulomb fit by more than the penalty (a synthetic Coulomb record, seed 3: v_s = 0.12 rad/s, 27
+      lower).
     * The other way round: when the special case (Coulomb) is first and significant and the general one
       (Stribeck, v_s ≥ 1 rad/s) scores better but failed a test against the current model, the general
       one is judged against the special one's fit as its base, by every test of :func:`_judge` (a nested
       model test: the extra parameter must earn its penalty on the validation part and on the
       estimation part, and improve most windows); if it passes, it is added instead (``over`` in its
-      row). Seed 6, Stribeck data, with an earlier choice of rest windows: the Stribeck fit scored
-      ΔBIC −199 against Coulomb's −41 but improved only 9 of 18 validation windows; against the Coulomb
-      fit it passed (ΔBIC −158, 11 better, 7 worse) and was added. (With the current windows it fails
-      there too: docs/calibration.md.)
+      row). The case it serves: a Stribeck fit that scores far better than the Coulomb fit (ΔBIC −199
+      against −41) but improves only 9 of 18 validation windows over the nominal model, while against the
+      Coulomb fit it improves 11 and scores ΔBIC −158.
     """
     names = [r["effect"] for r in rows]
     for big, small, same in NESTED:

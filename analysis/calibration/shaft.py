@@ -67,8 +67,8 @@ ROUGH_K = 2.0
 #: fastest measured shaft speed within a scored window [rad/s]; *chosen*: at 30 rad/s a vane passes a
 #: port every 42 ms. Faster, the port pressures jump at every port passage within a few milliseconds,
 #: which the 1 kHz samples (and the smoothing, :data:`PRESSURE_SG`) blur into a speed-dependent torque
-#: error: at 60 rad/s a Stribeck term was added to data with a valve dead band or a transport delay
-#: (which turn the slow moves into fast break-aways)
+#: error: with a limit of 60 rad/s a Stribeck term is added to data with a valve dead band or a
+#: transport delay (which turn the slow moves into fast break-aways)
 OMEGA_MAX = 30.0
 
 
