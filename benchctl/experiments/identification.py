@@ -27,7 +27,6 @@ from __future__ import annotations
 from typing import Annotated, Literal, Optional
 
 import numpy as np
-from scipy import signal
 from pydantic import Field, model_validator
 
 from benchctl.plan import OpenLoopSequence, Plan
@@ -242,6 +241,8 @@ def chirp_train_input(protocol: ProtocolModel) -> tuple[np.ndarray, np.ndarray]:
     op, c = protocol.operating_point, protocol.chirp
     n_rev, n_kick, n_settle = _ms(op.start.reverse_s), _ms(op.start.kick_s), _ms(op.settle_s)
     tt = np.arange(_ms(c.duration_s)) / LOG_HZ
+    from scipy import signal  # here, not at import: a run that designs no input does not load scipy.signal
+
     # phi=-90: each sweep starts at the operating point (sin), so the rests join without a step
     sweep = c.amplitude_V * signal.chirp(tt, c.f0_hz, c.duration_s, c.f1_hz, method=c.method, phi=-90)
     one = np.concatenate([sweep, np.zeros(_ms(c.period_s) - sweep.size)])
@@ -255,6 +256,8 @@ def chirp_train_input(protocol: ProtocolModel) -> tuple[np.ndarray, np.ndarray]:
 def prbs_input(protocol: ProtocolModel) -> tuple[np.ndarray, np.ndarray]:
     """``(u_prop, dir)`` of trial 1 at 1 kHz: settling, then the PRBS periods."""
     op, p = protocol.operating_point, protocol.prbs
+    from scipy import signal
+
     bits = signal.max_len_seq(p.n_bits)[0].astype(float) * 2.0 - 1.0  # maximum-length sequence, ±1
     seq = op.u_prop_V + p.amplitude_V * np.tile(np.repeat(bits, p.bit_ms * LOG_HZ // 1000), p.periods)
     u = np.concatenate([np.full(_ms(p.settle_s), op.u_prop_V), seq])

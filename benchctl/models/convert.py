@@ -13,7 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, signal
+
+# scipy.signal and scipy.linalg are imported in the functions that use them: scipy.signal takes about a
+# second to import, which a run that converts no model need not pay
 
 from .lti import observer_form
 
@@ -32,6 +34,8 @@ class ContinuousModel:
 
     def tf_data(self):
         """``(num, den)`` in descending powers of s (SISO)."""
+        from scipy import signal
+
         num, den = signal.ss2tf(self.A, self.B, self.C, self.D)
         return np.atleast_1d(num[0]), np.atleast_1d(den)
 
@@ -60,6 +64,8 @@ def qpoly_to_ss(num, den):
 
 def ss_to_tf(A, B, C, D):
     """``(num, den)`` in descending powers of z (or s) via :func:`scipy.signal.ss2tf`."""
+    from scipy import signal
+
     num, den = signal.ss2tf(A, B, C, D)
     return np.atleast_1d(num[0]), np.atleast_1d(den)
 
@@ -75,6 +81,7 @@ def d2c(model, Ts: float = None) -> ContinuousModel:
 
     Examples
     --------
+    >>> from scipy import signal
     >>> Ac, Bc = np.array([[-2.0]]), np.array([[2.0]])
     >>> A, B, C, D, _ = signal.cont2discrete((Ac, Bc, [[1.0]], [[0.0]]), 0.01, "zoh")
     >>> cm = d2c((A, B, C, D), Ts=0.01)
@@ -103,6 +110,8 @@ def d2c(model, Ts: float = None) -> ContinuousModel:
                          "no real ZOH continuous equivalent")
     M = np.zeros((n + m, n + m))
     M[:n, :n], M[:n, n:], M[n:, n:] = A, B, np.eye(m)
+    from scipy import linalg
+
     L = linalg.logm(M) / Ts
     L = np.real_if_close(L, tol=1e6)
     if np.iscomplexobj(L):
@@ -112,6 +121,8 @@ def d2c(model, Ts: float = None) -> ContinuousModel:
 
 def c2d(Ac, Bc, Cc, Dc, Ts: float):
     """ZOH discretisation ``(A, B, C, D)`` (:func:`scipy.signal.cont2discrete`)."""
+    from scipy import signal
+
     A, B, C, D, _ = signal.cont2discrete((Ac, Bc, Cc, Dc), Ts, method="zoh")
     return A, B, C, D
 

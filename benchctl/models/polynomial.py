@@ -24,7 +24,6 @@ from typing import Optional
 
 import numpy as np
 from numpy.polynomial import polynomial as P
-from scipy.signal import lfilter
 
 from .lti import IdModel, observer_form
 
@@ -37,6 +36,14 @@ STRUCTURES = {
     "oe": ("nb", "nf", "nk"),
     "bj": ("nb", "nc", "nd", "nf", "nk"),
 }
+
+
+def _lfilter(b, a, x):
+    """:func:`scipy.signal.lfilter`, imported on first use (scipy.signal takes a second to import, and a
+    run that simulates no polynomial model need not pay it)."""
+    from scipy.signal import lfilter
+
+    return lfilter(b, a, x)
 
 
 def stabilize(p: np.ndarray, radius: float = 1.0) -> np.ndarray:
@@ -145,7 +152,7 @@ class PolyModel(IdModel):
         """``ŷ = B/(A F) u`` with zero initial conditions (``lfilter``)."""
         u = np.asarray(u, dtype=float).ravel()
         num, den = self._G()
-        return lfilter(num, den, u)
+        return _lfilter(num, den, u)
 
     def predict(self, y, u, k: int = 1) -> np.ndarray:
         """k-step predictor ``ŷ = W_k G u + (1 - W_k) y`` with
@@ -158,10 +165,10 @@ class PolyModel(IdModel):
             return self.simulate(u)
         k = int(k)
         AD = P.polymul(self.A, self.D)
-        Hk = lfilter(self.C, AD, np.r_[1.0, np.zeros(k - 1)])
+        Hk = _lfilter(self.C, AD, np.r_[1.0, np.zeros(k - 1)])
         num_u = P.polymul(P.polymul(Hk, self.D), self.B)
-        yu = lfilter(num_u, P.polymul(self.C, self.F), u)
-        yy = y - lfilter(P.polymul(Hk, AD), self.C, y)
+        yu = _lfilter(num_u, P.polymul(self.C, self.F), u)
+        yy = y - _lfilter(P.polymul(Hk, AD), self.C, y)
         return yu + yy
 
     def residuals(self, y, u) -> np.ndarray:
