@@ -33,5 +33,22 @@ BENCH_SIGNALS: tuple[str, ...] = (
     "p_supply", "p_a", "p_b", "p_exhaust", "torque",
 )
 
+#: Standard atmosphere [Pa]: the pressure an absolute-pascal signal reads at ambient, and what a gauge
+#: reading is referred to (ISO 2533; the thesis' pressures are gauge bar).
+P_ATM_PA = 101_325.0
+
+#: Column-name suffixes a measured record may carry instead of the SI unit, per SI unit: a column
+#: ``<signal>_<suffix>`` (``phi_deg``, ``torque_drive_mNm``, ``p_a_bar``) is ``<signal>`` in SI after
+#: ``value · scale + offset``. Pressures without ``g`` are absolute, with ``g`` gauge (referred to
+#: :data:`P_ATM_PA`). Suffixes are case-sensitive (``mPa`` and ``MPa`` differ by 10⁹).
+UNIT_SUFFIXES: dict[str, dict[str, tuple[float, float]]] = {
+    "rad": {"deg": (0.017453292519943295, 0.0), "mrad": (1e-3, 0.0), "rev": (6.283185307179586, 0.0)},
+    "N*m": {"mNm": (1e-3, 0.0), "Nmm": (1e-3, 0.0), "Ncm": (1e-2, 0.0), "kNm": (1e3, 0.0)},
+    "Pa": {"kPa": (1e3, 0.0), "MPa": (1e6, 0.0), "bar": (1e5, 0.0), "mbar": (1e2, 0.0),
+           "psi": (6894.757293168361, 0.0), "barg": (1e5, P_ATM_PA), "kPag": (1e3, P_ATM_PA),
+           "psig": (6894.757293168361, P_ATM_PA)},
+    "V": {"mV": (1e-3, 0.0)},
+}
+
 #: Sample period of the PLC loop and of every recorded signal (thesis §3.3.1, Beckhoff EtherCAT).
 SAMPLE_PERIOD_S = 1e-3

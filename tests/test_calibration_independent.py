@@ -184,3 +184,43 @@ def test_a_shooting_inertia_far_from_the_equation_error_inertia_is_noted(tmp_pat
     assert note(off, 0.01) and "above" in note(off, 0.01)[0]
     assert note(0.5 * J_AGREEMENT, 0.001) == []       # within the agreement
     assert note(-off, off) == []                      # within twice the fit's own σ
+
+
+def test_a_record_logged_in_degrees_and_millinewton_metres_reads_as_its_si_twin(tmp_path):
+    # units at the edge: phi_deg and torque_drive_mNm are converted at import, the manifest says how,
+    # and the calibration sees the same record as the one logged in rad and N m
+    import math
+
+    import numpy as np
+
+    from analysis.calibration.data import prepare
+    from analysis.calibration.mechanics_problem import MechanicsProblem
+    from analysis.runs import load_run
+
+    cols, setup, truth = make_record(effect="clean", size=0.0, seed=11, duration_s=20.0)
+    si = write_record(tmp_path / "si", "si", cols, setup, truth)
+    other = {"t": cols["t"], "phi_deg": np.degrees(cols["phi"]), "torque_drive_mNm": 1e3 * cols["torque_drive"]}
+    od = write_record(tmp_path / "od", "od", other, setup, truth)
+    runs = []
+    for p, name in ((si, "si"), (od, "od")):
+        res = runner.invoke(app, ["import", str(p["csv"]), "--setup", str(p["setup"]),
+                                  "--out", str(tmp_path / "runs" / name), "--name", name])
+        assert res.exit_code == 0, res.output
+        runs.append(next((tmp_path / "runs" / name).iterdir()))
+    assert "converted: phi [rad] = phi_deg" in res.output
+    manifest = json.loads((runs[1] / "manifest.json").read_text())
+    assert set(manifest["protocol"]["converted"]) == {"phi_deg", "torque_drive_mNm"}
+    a, b = (load_run(r).samples for r in runs)
+    assert list(b.columns) == list(a.columns)
+    assert np.allclose(b["phi"], a["phi"], rtol=0, atol=1e-9 * math.pi)
+    assert np.allclose(b["torque_drive"], a["torque_drive"], rtol=1e-6, atol=1e-12)
+    Ja, Jb = (MechanicsProblem(prepare(load_run(r), None)).idim.J for r in runs)
+    assert abs(Jb / Ja - 1) < 1e-4
+
+
+def test_a_signal_given_in_two_units_is_refused_at_import(tmp_path):
+    f = tmp_path / "two.csv"
+    f.write_text("t,phi,phi_deg\n0,0,0\n0.001,0.1,5.7\n")
+    res = runner.invoke(app, ["import", str(f), "--out", str(tmp_path / "runs")])
+    assert res.exit_code == 2
+    assert "'phi' and 'phi_deg' both give phi" in res.output

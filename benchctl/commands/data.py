@@ -3,7 +3,10 @@
 CSV: a header row, one row per sample; ``t`` is required and must increase
 strictly (a repeated time stamp is refused at its line); columns named as in
 :data:`benchctl.signals.SIGNALS` carry those meanings and units, any other
-column is kept as a signal of that name (``trial`` is reserved). ``t`` is in
+column is kept as a signal of that name (``trial`` is reserved); a column
+``<signal>_<unit>`` in another unit (``phi_deg``, ``torque_drive_mNm``,
+``p_a_bar``: :data:`benchctl.signals.UNIT_SUFFIXES`) is converted to SI at
+import and kept as ``<signal>`` (the manifest says how). ``t`` is in
 seconds or, with ``--time-unit`` or recognised by its size, in epoch milli-,
 micro- or nanoseconds; it is re-based to start at 0 and the original start is
 kept in the manifest (``protocol.time_base``). Time may be non-uniform or have
@@ -127,6 +130,45 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
     return header, {h: vals[:, i] for i, h in enumerate(header)}
 
 
+def si_columns(header: list[str], cols: dict[str, np.ndarray], where: str) -> tuple[list[str], dict, dict, list[str]]:
+    """Columns named ``<signal>_<suffix>`` (:data:`benchctl.signals.UNIT_SUFFIXES`) converted to
+    ``<signal>`` in SI: ``(header, cols, conversions, notes)``, ``conversions`` mapping each converted
+    column to what was done, ``notes`` naming columns that look like a signal in an unknown unit (kept
+    under their own name). Raises :class:`CsvProblem` when a signal is given twice (``phi`` and
+    ``phi_deg``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> h, c, conv, _ = si_columns(["t", "phi_deg"], {"t": np.r_[0.0], "phi_deg": np.r_[180.0]}, "x.csv")
+    >>> h, round(float(c["phi"][0]), 6), conv["phi_deg"]
+    (['t', 'phi'], 3.141593, 'phi [rad] = phi_deg × 0.0174533')
+    """
+    from benchctl.signals import SIGNALS, UNIT_SUFFIXES
+
+    out_h, out_c, conv, notes = [], {}, {}, []
+    for h in header:
+        sig, _, suffix = h.rpartition("_")
+        if h in SIGNALS or not sig or sig not in SIGNALS or sig == "t":
+            out_h.append(h); out_c[h] = cols[h]
+            continue
+        unit = SIGNALS[sig][0]
+        table = UNIT_SUFFIXES.get(unit, {})
+        if suffix not in table:
+            if table:
+                notes.append(f"column '{h}' kept as it is: '{suffix}' is not a unit of {sig} "
+                             f"(converted from {', '.join(table)} to {unit})")
+            out_h.append(h); out_c[h] = cols[h]
+            continue
+        if sig in header or sig in out_c:
+            raise CsvProblem(f"{where}: columns '{sig}' and '{h}' both give {sig}; keep one")
+        scale, offset = table[suffix]
+        out_h.append(sig)
+        out_c[sig] = cols[h] * scale + offset
+        conv[h] = f"{sig} [{unit}] = {h} × {scale:.6g}" + (f" + {offset:.6g}" if offset else "")
+    return out_h, out_c, conv, notes
+
+
 def time_base(t: np.ndarray, unit: str = "auto", where: str = "t") -> tuple[np.ndarray, dict]:
     """Time since the first sample [s] from a CSV's ``t`` column, and how it was read.
 
@@ -199,6 +241,7 @@ def import_(
     try:
         header, cols = read_csv(file)
         cols["t"], tbase = time_base(cols["t"], time_unit, where=f"{file}: column 't'")
+        header, cols, converted, unit_notes = si_columns(header, cols, where=f"{file}:1")
     except CsvProblem as e:
         raise bad_input(str(e))
     from benchctl.commands.common import check_out_dir
@@ -212,7 +255,8 @@ def import_(
     protocol = {"name": run_name, "experiment": "imported", "source_file": str(file.resolve()),
                 "columns": header,
                 "known_signals": [h for h in header if h in SIGNALS and h != "t"],
-                "other_signals": [h for h in header if h not in SIGNALS], "time_base": tbase}
+                "other_signals": [h for h in header if h not in SIGNALS], "time_base": tbase,
+                **({"converted": converted} if converted else {})}
     if measured is not None:
         protocol["bench"] = measured.data
         protocol["setup_source"] = measured.source
@@ -237,6 +281,10 @@ def import_(
         analyse_run(run_dir)
     except Exception as e:  # the data are on disk whatever the summary does
         err.print(f"summary failed: {type(e).__name__}: {e}", markup=False)
+    for c in converted.values():
+        console.print(f"converted: {c}", markup=False)
+    for note in unit_notes:
+        console.print(f"note: {note}", markup=False)
     console.print(f"imported {n} samples of {len(header) - 1} signal(s) ({', '.join(h for h in header if h != 't')})",
                   markup=False)
     if measured is None:
