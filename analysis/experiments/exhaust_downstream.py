@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from benchctl.signals import P_ATM_PA
 from analysis import stats
 from analysis.experiments import _thesis as H
 
@@ -43,7 +44,6 @@ THESIS_REFERENCE = ("Thesis §4.2.3: if the exhaust and downstream pressures are
                     "make them so.")
 
 
-P_ATM_PA = 101325.0
 N_POLY = 1.3
 """Polytropic index of the chamber air (thesis §3.2.2, eq. 3.7/3.8)."""
 
@@ -127,8 +127,8 @@ def _plot(run_path, c, sel, r) -> list[str]:
     fig, (a1, a2, a3) = F.new_figure(3, 1, figsize=(8.0, 7.0))
     with F.styled():
         t = c["t"][sel]
-        a1.plot(F.decimate(t, 5), (F.decimate(c["p_exhaust"][sel], 5) - 101325) / 1e5, label="exhaust port")
-        a1.plot(F.decimate(t, 5), (F.decimate(c["p_b"][sel], 5) - 101325) / 1e5, label="downstream inlet B", alpha=0.8)
+        a1.plot(F.decimate(t, 5), (F.decimate(c["p_exhaust"][sel], 5) - P_ATM_PA) / 1e5, label="exhaust port")
+        a1.plot(F.decimate(t, 5), (F.decimate(c["p_b"][sel], 5) - P_ATM_PA) / 1e5, label="downstream inlet B", alpha=0.8)
         a1.set_ylabel("p [bar gauge]")
         a1.set_title("Exhaust and downstream pressures under the chirp")
         a1.legend()

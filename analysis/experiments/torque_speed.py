@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from benchctl.signals import P_ATM_PA
 from analysis import stats
 from analysis.experiments import _thesis as H
 
@@ -82,7 +83,7 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
             notes.append("no m_supply_cum signal (supply flow totaliser): air consumption unknown")
         row = {"trial": n_loaded + j, "kind": "free", "supply_MPa": pm,
                "speed_rpm": H.speed_rad_s(tt, c["phi"][w]) * RPM, "air_NL_min": air,
-               "p_supply_bar": float((np.mean(c["p_supply"][w]) - 101325.0) / 1e5)}
+               "p_supply_bar": float((np.mean(c["p_supply"][w]) - P_ATM_PA) / 1e5)}
         free.append({k: row[k] for k in ("supply_MPa", "speed_rpm", "air_NL_min", "p_supply_bar")})
         rows.append(row)
     crit = []

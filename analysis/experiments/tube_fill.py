@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from benchctl.signals import P_ATM_PA
 from analysis import stats
 from analysis.experiments import _thesis as H
 
@@ -80,7 +81,7 @@ def tube_metrics(t, near, far, *, t_fill: float, t_release: float, frac: float, 
             "delay_rel_error": delay / (theory * 1e3) - 1.0,
             "t90_ms": (t90 - t_release) * 1e3, "near_t90_ms": (onset(t, near, p0n, p1n, 0.9, t_release) - t_release) * 1e3,
             "attenuation": att, "attenuation_theory_psi": psi,
-            "fill_delay_ms": (ff - fn) * 1e3, "p_initial_bar": (p0n - 101325.0) / 1e5}
+            "fill_delay_ms": (ff - fn) * 1e3, "p_initial_bar": (p0n - P_ATM_PA) / 1e5}
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
@@ -129,8 +130,8 @@ def _plot(run_path, traces, t_rel, r) -> list[str]:
         for ax, (L, c), m in zip(axes[:, 0], traces, r["tubes"]):
             sel = (c["t"] >= t_rel - 0.01) & (c["t"] <= t_rel + 0.12)
             tt = (c["t"][sel] - t_rel) * 1e3
-            ax.plot(tt, (c["p_a_valve"][sel] - 101325.0) / 1e5, color=F.COLORS["reference"], label="near end (valve)")
-            ax.plot(tt, (c["p_a"][sel] - 101325.0) / 1e5, color=F.COLORS["data"], label="far end (motor)")
+            ax.plot(tt, (c["p_a_valve"][sel] - P_ATM_PA) / 1e5, color=F.COLORS["reference"], label="near end (valve)")
+            ax.plot(tt, (c["p_a"][sel] - P_ATM_PA) / 1e5, color=F.COLORS["data"], label="far end (motor)")
             ax.axvline(m["delay_theory_ms"], color=F.COLORS["limit"], ls="--", lw=0.8, label="L/c after release")
             ax.set_ylabel("p [bar gauge]")
             ax.set_title(f"L = {L:g} m: delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), "

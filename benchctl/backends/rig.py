@@ -48,9 +48,8 @@ from benchctl.backends import BackendFault
 from benchctl.backends import plc_contract as K
 from benchctl.backends.plc_contract import Command, State
 from benchctl.plan import BenchSetup, ClosedLoopTrials, OpenLoopSequence, OperatorStep, Plan
-from benchctl.signals import SAMPLE_PERIOD_S
+from benchctl.signals import P_ATM_PA, SAMPLE_PERIOD_S
 
-P_ATM_PA = 101_325.0
 _OL_DEFAULTS = {"u_prop": 5.0, "dir": 1.0, "brake": 0.0, "torque_drive": 0.0, "phi_drive": np.nan}
 _OL_PAD = (K.SAFE_U_PROP_V, K.SAFE_DIR, K.SAFE_BRAKE, 0.0, np.nan)
 

@@ -22,9 +22,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from pydantic_core import PydanticCustomError
 
 from benchctl.plan import BenchSetup
+from benchctl.signals import P_ATM_PA
 
-#: Absolute pressure of the standard atmosphere [Pa]; gauge pressures are relative to it.
-P_ATM_PA = 101_325.0
 #: Upper limit of the regulated supply, gauge [bar] (thesis §3.3.1: supply 2-6 bar gauge).
 SUPPLY_MAX_BAR = 6.0
 SUPPLY_MIN_BAR = 0.5

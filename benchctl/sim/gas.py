@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import math
 
+from benchctl.signals import P_ATM_PA
+
 R_AIR = 287.05
 """Specific gas constant of dry air [J/(kg K)]."""
 T0 = 293.15
 """Reference (and supply) temperature [K], ISO 6358 ANR conditions."""
-P_ATM = 101_325.0
-"""Atmospheric pressure [Pa]."""
+P_ATM = P_ATM_PA
+"""Atmospheric pressure [Pa] (:data:`benchctl.signals.P_ATM_PA`)."""
 RHO0 = 1.185
 """Air density at the ISO 6358 reference conditions used here (1 atm, 20 °C, 65 % RH) [kg/m^3]."""
 MU_AIR = 1.81e-5
