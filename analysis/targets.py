@@ -10,9 +10,11 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
+from benchctl.sim.gas import SPEED_OF_SOUND
 
-SPEED_OF_SOUND_M_S = math.sqrt(1.4 * 287.05 * 293.15)
-"""c = √(κ R T) of air at 20 °C, for the acoustic delay L/c of §3.2.3."""
+
+SPEED_OF_SOUND_M_S = SPEED_OF_SOUND
+"""c = √(κ R T) of air at 20 °C (:data:`benchctl.sim.gas.SPEED_OF_SOUND`), for the acoustic delay L/c of §3.2.3."""
 
 
 def _free(p_mpa: float, key: str) -> Callable[[dict], Any]:

@@ -29,12 +29,12 @@ from typing import Any
 import numpy as np
 
 from benchctl.signals import P_ATM_PA
+from benchctl.sim.gas import MU_AIR, R_AIR, SPEED_OF_SOUND, T0
 from analysis import stats
 from analysis.experiments import _thesis as H
 
 KIND = "tube_fill"
 FIGURES = ("figures/tube_fill.png",)
-SPEED_OF_SOUND = math.sqrt(1.4 * 287.05 * 293.15)
 THESIS_REFERENCE = ("Thesis §3.2.3: the far end follows after the acoustic delay L/c and attenuated by "
                     "ψ = exp(−R_t R T L/(2 P c)); §4.3.3 (Fig. 4.9, 5 m): delay and attenuation grow with length.")
 
@@ -74,8 +74,8 @@ def tube_metrics(t, near, far, *, t_fill: float, t_release: float, frac: float, 
     fn = onset(t, near, q0n, p0n, frac, t_fill)
     ff = onset(t, far, q0f, p0f, frac, t_fill)
     theory = length_m / SPEED_OF_SOUND
-    Rt = 32.0 * 1.81e-5 / diameter_m ** 2
-    psi = math.exp(-Rt * 287.05 * 293.15 * length_m / (2.0 * p0n * SPEED_OF_SOUND)) if p0n > 0 else math.nan
+    Rt = 32.0 * MU_AIR / diameter_m ** 2
+    psi = math.exp(-Rt * R_AIR * T0 * length_m / (2.0 * p0n * SPEED_OF_SOUND)) if p0n > 0 else math.nan
     delay = (tf - tn) * 1e3
     return {"length_m": length_m, "delay_ms": delay, "delay_theory_ms": theory * 1e3,
             "delay_rel_error": delay / (theory * 1e3) - 1.0,
