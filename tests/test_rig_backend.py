@@ -24,10 +24,17 @@ PROTOCOL = str(ROOT / "protocols" / "positioning_5m.yaml")
 
 
 
-def _argv(emu, tmp_path, count=2, timeout_s=1.0, extra=()):
+#: ADS timeout of the runs [s]: short, so that the link-loss tests end quickly
+ADS_TIMEOUT_S = 1.0
+#: ADS timeout of the runs that must complete [s]: a loaded CI machine can hold the emulator's reply back
+#: for more than a second (a run aborted with ADS error 1861 while four test processes shared two cores)
+ADS_TIMEOUT_COMPLETE_S = 10.0
+
+
+def _argv(emu, tmp_path, count=2, timeout_s=1.0, extra=(), ads_timeout_s=ADS_TIMEOUT_S):
     return BENCHCTL + ["run", PROTOCOL, "--backend", "rig", "-q", "--out", str(tmp_path / "runs"),
                        "--set", f"trials.count={count}", "--set", f"trials.timeout_s={timeout_s}",
-                       "--set", f"positioning.within_s={timeout_s}", "--set", "rig.timeout_s=1.0", *extra]
+                       "--set", f"positioning.within_s={timeout_s}", "--set", f"rig.timeout_s={ads_timeout_s}", *extra]
 
 
 def _env(emu):
@@ -68,7 +75,7 @@ def _assert_aborted(r, tmp_path, min_samples=1, max_samples=None):
 # ------------------------------------------------------------------------- end to end
 def test_end_to_end_run_over_ads(emulator, tmp_path):
     emu = emulator("--fast")
-    r = _run(emu, tmp_path, count=2, timeout_s=1.0)
+    r = _run(emu, tmp_path, count=2, timeout_s=1.0, ads_timeout_s=ADS_TIMEOUT_COMPLETE_S)
     assert r.returncode in (0, 1), r.stdout + r.stderr  # the run completed (acceptance is the protocol's business)
     m = _manifest(tmp_path)
     assert m["status"] == "complete" and m["backend"] == "rig" and m["samples"] == 2000
