@@ -20,7 +20,7 @@ and judges the JSON against the truth:
 Usage::
 
     python benchmarks/calibration_independent.py [--quick] [--seeds 5] [--cases clean,backlash] [--jobs 2]
-        [--write] [--benchctl PATH] [--legacy-setup] [--out TABLE.md]
+        [--write] [--benchctl PATH] [--legacy-setup] [--out TABLE.md] [--setups]
 
 (``python benchmarks/calibration_detection.py --independent ...`` runs this). ``--legacy-setup``
 measures a benchctl without ``import --setup``: the record is imported bare and the set-up written
@@ -51,6 +51,8 @@ from independent.mechanics import EFFECTS, make_record, record_name, write_recor
 
 DOC = ROOT / "docs" / "calibration.md"
 BEGIN, END = "<!-- independent-table:begin -->", "<!-- independent-table:end -->"
+#: markers of the table of the set-ups outside the matrix (``--setups``)
+SETUPS_BEGIN, SETUPS_END = "<!-- independent-setups:begin -->", "<!-- independent-setups:end -->"
 SCALES = (1.0, 100.0, 1e4)
 SIZES = (0.5, 1.0)
 #: record length [s]: the shortest the generator makes (20-40 s), so that 115 cases stay near 40 CPU min
@@ -101,6 +103,42 @@ def matrix(seeds: int, quick: bool = False, only: set[str] | None = None, sizes=
     return cases
 
 
+#: Set-ups and records outside the matrix (``--setups``): the NPS-like load instead of the brake, a
+#: load-cell column, other encoders, five times the sensor noise, a longer record, a smaller scale,
+#: other harmonics, other rates with an effect; one seed each, seeds the matrix does not use.
+#: ``(label, case fields, generator options)``
+SETUPS = [
+    ("NPS load", dict(effect="clean", size=0.0, scale=1.0, seed=11, prony=False), dict(nps=True)),
+    ("NPS load", dict(effect="clean", size=0.0, scale=100.0, seed=35, prony=False), dict(nps=True)),
+    ("NPS load", dict(effect="torque_offset", size=1.0, scale=1.0, seed=31, prony=False), dict(nps=True)),
+    ("NPS load", dict(effect="coulomb_friction", size=1.0, scale=1.0, seed=32, prony=False), dict(nps=True)),
+    ("NPS load", dict(effect="torque_ripple", size=1.0, scale=1.0, seed=33, prony=False), dict(nps=True)),
+    ("NPS load", dict(effect="asymmetric_friction", size=1.0, scale=1.0, seed=34, prony=False), dict(nps=True)),
+    ("NPS load, 4/rev", dict(effect="position_friction", size=1.0, scale=1.0, seed=21, prony=False),
+     dict(nps=True, harmonic=4)),
+    ("load cell", dict(effect="clean", size=0.0, scale=1.0, seed=12, prony=True), dict(load_cell=True)),
+    ("load cell", dict(effect="clean", size=0.0, scale=100.0, seed=39, prony=True), dict(load_cell=True)),
+    ("load cell", dict(effect="stribeck_friction", size=1.0, scale=1000.0, seed=22, prony=True), dict(load_cell=True)),
+    ("500 counts/rev", dict(effect="clean", size=0.0, scale=1.0, seed=13, prony=True), dict(cpr=500)),
+    ("500 counts/rev", dict(effect="torque_offset", size=1.0, scale=1.0, seed=38, prony=True), dict(cpr=500)),
+    ("20000 counts/rev", dict(effect="clean", size=0.0, scale=1.0, seed=14, prony=True), dict(cpr=20000)),
+    ("5x torque noise", dict(effect="clean", size=0.0, scale=1.0, seed=15, prony=True), dict(sigma_Nm=5e-4)),
+    ("40 s", dict(effect="clean", size=0.0, scale=1.0, seed=16, prony=True, duration_s=40.0), {}),
+    ("40 s", dict(effect="backlash", size=1.0, scale=1.0, seed=37, prony=True, duration_s=40.0), {}),
+    ("scale 0.01", dict(effect="clean", size=0.0, scale=0.01, seed=18, prony=True), {}),
+    ("scale 0.01", dict(effect="torque_ripple", size=1.0, scale=0.01, seed=36, prony=True), {}),
+    ("7/rev", dict(effect="periodic_torque", size=1.0, scale=1.0, seed=17, prony=True), dict(harmonic=7)),
+    ("1/rev", dict(effect="periodic_torque", size=1.0, scale=1.0, seed=40, prony=True), dict(harmonic=1)),
+    ("200 Hz", dict(effect="torque_offset", size=1.0, scale=1.0, seed=19, prony=True, rate_hz=200.0), {}),
+    ("10 kHz", dict(effect="torque_ripple", size=1.0, scale=100.0, seed=20, prony=True, rate_hz=10_000.0), {}),
+]
+
+
+def setup_cases(duration_s: float = DURATION_S) -> list[dict]:
+    """The :data:`SETUPS` as cases (``setup`` the label, ``options`` the generator's extra arguments)."""
+    return [dict(dict(rate_hz=1000.0, duration_s=duration_s), **c, setup=label, options=o) for label, c, o in SETUPS]
+
+
 def _cpu() -> float:
     a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
@@ -111,10 +149,13 @@ def run_case(case: dict, benchctl: str, legacy: bool, keep: Path | None = None) 
     c0 = _cpu()
     tmp = Path(tempfile.mkdtemp(prefix="calib-indep-"))
     name = record_name(case["effect"], case["size"], case["scale"], case["seed"], case["rate_hz"], case["prony"])
+    if case.get("options"):
+        name += "_" + "_".join(f"{k}{v:g}" if not isinstance(v, bool) else k for k, v in sorted(case["options"].items()))
     out = {"case": case, "name": name}
     try:
         cols, setup, truth = make_record(case["effect"], case["size"], case["scale"], case["seed"], case["rate_hz"],
-                                         case["prony"], duration_s=case.get("duration_s", DURATION_S))
+                                         case["prony"], duration_s=case.get("duration_s", DURATION_S),
+                                         **case.get("options", {}))
         out["truth"] = truth
         paths = write_record(keep or tmp, name, cols, setup, truth)
         runs = tmp / "runs"
@@ -256,6 +297,7 @@ def case_row(r: dict, j: dict) -> str:
     c = r["case"]
     ok = "yes" if j["right"] else ("FALSE ALARM" if j["false_alarm"] else "no")
     extra = j["detail"] or "; ".join(filter(None, [
+        f"set-up: {c['setup']}" if c.get("setup") else "",
         f"verdict {j.get('verdict')}" if j.get("verdict") else "",
         "unexplained: " + "; ".join(u.get("text", str(u)) if isinstance(u, dict) else str(u) for u in j["unexplained"])
         if j.get("unexplained") else "",
@@ -366,6 +408,8 @@ def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> in
                 by_case[key] = (d["run"], d["judged"])
     rows = list(by_case.values())
     s = summary(rows)
+    if rows and all(r["case"].get("setup") for r, _ in rows):
+        return _setups_tables(rows, s, write, out, "--from-results FILE...")
     glines, slines = group_table(rows), summary_lines(s)
     print("\n".join(glines + [""] + slines))
     # what the measuring runs were, from the cases themselves
@@ -379,20 +423,32 @@ def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> in
     return 0
 
 
-def _write_tables(doc_lines: list[str], rows: list, out: Path | None, write: bool) -> None:
-    """The tables to ``out`` (with the per-case rows) and, with ``write``, between the markers of the doc."""
+def _setups_tables(rows: list, s: dict, write: bool, out: Path | None, how: str) -> int:
+    """The per-case table of a ``--setups`` run (one record per set-up) and its summary."""
+    lines = [f"Measured with `python benchmarks/calibration_independent.py --setups` ({how}) on "
+             f"{time.strftime('%Y-%m-%d')}: {len(rows)} records of 20–40 s, one seed each, {s['cpu_s'] / 60:.0f} "
+             "CPU min.", "", *CASE_HEAD, *[case_row(r, j) for r, j in rows], "", *summary_lines(s)[:1]]
+    print("\n".join(lines))
+    _write_tables(lines, rows, out, write, (SETUPS_BEGIN, SETUPS_END))
+    print(json.dumps(s, default=float))
+    return 0
+
+
+def _write_tables(doc_lines: list[str], rows: list, out: Path | None, write: bool, markers=(BEGIN, END)) -> None:
+    """The tables to ``out`` (with the per-case rows) and, with ``write``, between the ``markers`` of the doc."""
     if out:
         out.write_text("\n".join(["# Independent-generator calibration table", "", *doc_lines, "", "## Per case", "",
                                   *CASE_HEAD, *[case_row(r, j) for r, j in rows], ""]))
     if write:
-        DOC.write_text(_replace(DOC.read_text() if DOC.exists() else "", doc_lines))
+        DOC.write_text(_replace(DOC.read_text() if DOC.exists() else "", doc_lines, markers))
 
 
-def _replace(text: str, lines: list[str]) -> str:
-    table = BEGIN + "\n" + "\n".join(lines) + "\n" + END
-    if BEGIN not in text:
+def _replace(text: str, lines: list[str], markers=(BEGIN, END)) -> str:
+    begin, end = markers
+    table = begin + "\n" + "\n".join(lines) + "\n" + end
+    if begin not in text:
         return text.rstrip("\n") + "\n\n" + table + "\n"
-    return re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda m: table, text, flags=re.S)
+    return re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda m: table, text, flags=re.S)
 
 
 def main(argv=None) -> int:
@@ -401,6 +457,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", default=None, help="effects to run, comma-separated (clean and/or effect names)")
     ap.add_argument("--jobs", type=int, default=1, help="cases in parallel")
     ap.add_argument("--quick", action="store_true", help="one effect size; effects at 1x, with and without the brake")
+    ap.add_argument("--setups", action="store_true",
+                    help="instead of the matrix, the set-ups and records outside it (SETUPS: an NPS load, a load "
+                         "cell, other encoders, more noise, ...), one record each")
     ap.add_argument("--sizes", default=None, help="effect sizes, comma-separated (default 0.5,1)")
     ap.add_argument("--effect-scales", default=None, help="scales the effect cases cycle through (default 1,100,1e4)")
     ap.add_argument("--duration-s", type=float, default=DURATION_S, help="record length (20 … 40 s)")
@@ -433,7 +492,9 @@ def main(argv=None) -> int:
         ap.error(f"--sizes/--effect-scales: {e}")
     if not 20.0 <= a.duration_s <= 40.0:
         ap.error(f"--duration-s {a.duration_s:g}: the generator makes 20 … 40 s records")
-    cases = matrix(a.seeds, a.quick, only, sizes, escales, a.duration_s)
+    cases = setup_cases(a.duration_s) if a.setups else matrix(a.seeds, a.quick, only, sizes, escales, a.duration_s)
+    if a.setups and only:
+        cases = [c for c in cases if c["effect"] in only]
     print(f"{len(cases)} cases, benchctl {benchctl}{' (legacy set-up in the manifest)' if a.legacy_setup else ''}",
           flush=True)
     print("\n".join(CASE_HEAD), flush=True)
@@ -452,6 +513,8 @@ def main(argv=None) -> int:
                     fh.write(json.dumps({"run": slim, "judged": j}, default=float) + "\n")
     s = summary(rows)
     s["wall_s"] = time.time() - t0
+    if a.setups:
+        return _setups_tables(rows, s, a.write, a.out, f"{s['wall_s'] / 60:.0f} min wall")
     s["benchctl"] = benchctl
     s["legacy_setup"] = a.legacy_setup
     print()
