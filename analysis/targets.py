@@ -13,8 +13,6 @@ from typing import Any, Callable
 from benchctl.sim.gas import SPEED_OF_SOUND
 
 
-SPEED_OF_SOUND_M_S = SPEED_OF_SOUND
-"""c = √(κ R T) of air at 20 °C (:data:`benchctl.sim.gas.SPEED_OF_SOUND`), for the acoustic delay L/c of §3.2.3."""
 
 
 def _free(p_mpa: float, key: str) -> Callable[[dict], Any]:
@@ -48,7 +46,7 @@ TARGETS: list[dict[str, Any]] = [
     {"figure": "air consumption at 0.4 MPa", "source": "NSK EX-203c datasheet", "experiment": "torque_speed",
      "get": _free(0.4, "air_NL_min"), "target": 72.0, "rel_tol": 0.20, "unit": "NL/min"},
     *({"figure": f"far-end delay, {L:g} m tube", "source": "thesis §3.2.3 (L/c)", "experiment": "tube_fill",
-       "get": _tube(L, "delay_ms"), "target": L / SPEED_OF_SOUND_M_S * 1e3, "rel_tol": 0.15, "unit": "ms"}
+       "get": _tube(L, "delay_ms"), "target": L / SPEED_OF_SOUND * 1e3, "rel_tol": 0.15, "unit": "ms"}
       for L in (1.0, 2.0, 5.0)),
 ]
 

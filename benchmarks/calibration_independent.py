@@ -425,20 +425,24 @@ def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> in
 
 def _setups_tables(rows: list, s: dict, write: bool, out: Path | None, how: str) -> int:
     """The per-case table of a ``--setups`` run (one record per set-up) and its summary."""
+    durations = sorted({r["case"]["duration_s"] for r, _ in rows})
     lines = [f"Measured with `python benchmarks/calibration_independent.py --setups` ({how}) on "
-             f"{time.strftime('%Y-%m-%d')}: {len(rows)} records of 20–40 s, one seed each, {s['cpu_s'] / 60:.0f} "
-             "CPU min.", "", *CASE_HEAD, *[case_row(r, j) for r, j in rows], "", *summary_lines(s)[:1]]
+             f"{time.strftime('%Y-%m-%d')}: {len(rows)} records of {'/'.join(f'{d:g}' for d in durations)} s, one "
+             f"seed each, {s['cpu_s'] / 60:.0f} CPU min.", "", *CASE_HEAD, *[case_row(r, j) for r, j in rows], "",
+             *summary_lines(s)[:1]]
     print("\n".join(lines))
-    _write_tables(lines, rows, out, write, (SETUPS_BEGIN, SETUPS_END))
+    _write_tables(lines, rows, out, write, (SETUPS_BEGIN, SETUPS_END), per_case=False)
     print(json.dumps(s, default=float))
     return 0
 
 
-def _write_tables(doc_lines: list[str], rows: list, out: Path | None, write: bool, markers=(BEGIN, END)) -> None:
-    """The tables to ``out`` (with the per-case rows) and, with ``write``, between the ``markers`` of the doc."""
+def _write_tables(doc_lines: list[str], rows: list, out: Path | None, write: bool, markers=(BEGIN, END),
+                  per_case: bool = True) -> None:
+    """The tables to ``out`` (with the per-case rows unless ``doc_lines`` are those already) and, with
+    ``write``, between the ``markers`` of the doc."""
     if out:
-        out.write_text("\n".join(["# Independent-generator calibration table", "", *doc_lines, "", "## Per case", "",
-                                  *CASE_HEAD, *[case_row(r, j) for r, j in rows], ""]))
+        cases = ["", "## Per case", "", *CASE_HEAD, *[case_row(r, j) for r, j in rows]] if per_case else []
+        out.write_text("\n".join(["# Independent-generator calibration table", "", *doc_lines, *cases, ""]))
     if write:
         DOC.write_text(_replace(DOC.read_text() if DOC.exists() else "", doc_lines, markers))
 

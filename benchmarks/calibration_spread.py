@@ -46,9 +46,10 @@ def fit_record(csv: Path, setup: Path, runs: Path, benchctl: str) -> tuple[np.nd
     from analysis.calibration.mechanics_problem import MechanicsProblem
     from analysis.runs import load_run
 
+    runs = runs / csv.stem                     # one folder per record: its run folder is the only one there
     subprocess.run([benchctl, "import", str(csv), "--setup", str(setup), "--out", str(runs), "--name", csv.stem],
                    check=True, capture_output=True)
-    run_dir = max(runs.iterdir(), key=lambda p: p.stat().st_mtime)
+    (run_dir,) = list(runs.iterdir())
     problem = MechanicsProblem(prepare(load_run(run_dir), None))
     fr = mechanics.fit(problem.md, ())
     return np.asarray(fr.theta[:3], float), np.asarray(fr.se[:3], float), float(problem.idim.J)

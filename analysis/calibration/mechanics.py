@@ -548,10 +548,10 @@ def window_robust_se(Jm, r: np.ndarray, groups: np.ndarray) -> np.ndarray:
     new information. Why the jackknife and not the plain sandwich ``B (Σ_g J_gᵀ r_g r_gᵀ J_g) B``: the
     weakly excited viscous coefficient is carried by the few fast windows, and a window that carries a
     parameter also fits its own residual, which the sandwich then reads as small. On a 20 s record of the
-    independent generator with the Prony brake (eight noise draws on one trajectory: the spread of ``c``
-    16 %), the sandwich gave a median 7 % and as little as 1 %; the jackknife a median 17 %. It is
-    conservative for the well-determined ``J`` and ``f`` (about 1.5 times their spread). With fewer
-    than three groups the white-noise formula is used.
+    independent generator with the Prony brake (``benchmarks/calibration_spread.py --seed 2``: eight noise
+    draws on one trajectory) ``c`` spreads by 15.7 % and the median jackknife σ is 19.7 %; for ``J`` and
+    ``f`` it is 0.7 and 1.4 % against spreads of 0.8 and 1.2 % (the sandwich's figures on the same
+    records: CHANGELOG). With fewer than three groups the white-noise formula is used.
 
     Examples
     --------
@@ -576,8 +576,9 @@ def window_robust_se(Jm, r: np.ndarray, groups: np.ndarray) -> np.ndarray:
         except np.linalg.LinAlgError:
             return np.full(Jd.shape[1], np.nan)
         return np.sqrt(np.clip(np.diag(B) * float(r @ r) / dof, 0, None))
-    order = np.argsort(np.where(ok, groups, G), kind="stable")
-    bounds = np.searchsorted(groups[order], np.arange(G + 1))
+    key = np.where(ok, groups, G)                     # rows of no window sort last and are left out
+    order = np.argsort(key, kind="stable")
+    bounds = np.searchsorted(key[order], np.arange(G + 1))
     d = np.zeros((G, Jd.shape[1]))
     for g in range(G):
         rows = order[bounds[g]:bounds[g + 1]]

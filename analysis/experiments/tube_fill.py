@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from benchctl.signals import P_ATM_PA
-from benchctl.sim.gas import MU_AIR, R_AIR, SPEED_OF_SOUND, T0
+from benchctl.sim.gas import R_AIR, SPEED_OF_SOUND, T0
+from benchctl.sim.tubes import laminar_resistance
 from analysis import stats
 from analysis.experiments import _thesis as H
 
@@ -74,7 +75,7 @@ def tube_metrics(t, near, far, *, t_fill: float, t_release: float, frac: float, 
     fn = onset(t, near, q0n, p0n, frac, t_fill)
     ff = onset(t, far, q0f, p0f, frac, t_fill)
     theory = length_m / SPEED_OF_SOUND
-    Rt = 32.0 * MU_AIR / diameter_m ** 2
+    Rt = laminar_resistance(diameter_m)
     psi = math.exp(-Rt * R_AIR * T0 * length_m / (2.0 * p0n * SPEED_OF_SOUND)) if p0n > 0 else math.nan
     delay = (tf - tn) * 1e3
     return {"length_m": length_m, "delay_ms": delay, "delay_theory_ms": theory * 1e3,

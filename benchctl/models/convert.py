@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .lti import observer_form
+
 # scipy.signal and scipy.linalg are imported in the functions that use them: scipy.signal takes about a
 # second to import, which a run that converts no model need not pay
-
-from .lti import observer_form
 
 __all__ = ["ContinuousModel", "d2c", "c2d", "bode", "qpoly_to_ss", "ss_to_tf"]
 

@@ -51,8 +51,8 @@ from benchctl.sim.valves import (
     DM3_S_BAR,
     DirectionalValveParams,
     ProportionalValveParams,
-    iso6358_flow,
     deadband_command,
+    iso6358_flow,
     iso6358_flow_slope,
     proportional_opening,
 )
