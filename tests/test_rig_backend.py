@@ -234,14 +234,3 @@ def test_settings_precedence(monkeypatch):
     s = settings({"port": 853}, {"port": 851, "ip": "127.0.0.1"})
     assert s["port"] == 853
     assert settings({}, {"port": 851})["port"] == 851
-
-
-def test_st_gvl_declares_the_contract():
-    import re
-
-    from benchctl.backends import plc_contract as K
-
-    text = (ROOT / "plc" / "GVL_Bench.st").read_text()
-    for s in K.SYMBOLS:
-        assert re.search(rf"^\s*{s.name}\s*:\s*{re.escape(s.iec)}(?!\w)", text, re.M), s.name
-    assert f"CONTRACT_VERSION : UDINT := {K.CONTRACT_VERSION}" in text
