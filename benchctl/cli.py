@@ -172,8 +172,8 @@ def _import_in_background(experiment: str) -> None:
             importlib.import_module("analysis.pipeline")
             importlib.import_module(f"analysis.experiments.{experiment}")
             importlib.import_module("analysis.figures")
-        except Exception:  # the analysis imports again after the run and reports any problem there
-            pass
+        except ImportError:  # the analysis imports again after the run and reports the problem there
+            return
 
     threading.Thread(target=work, name="benchctl-import-analysis", daemon=True).start()
 

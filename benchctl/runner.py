@@ -170,8 +170,9 @@ def execute(
     finally:
         try:
             bk.close()
-        except Exception:
-            pass
+        except Exception as e:  # noqa: BLE001 - a backend that does not close cleanly must not cost the data
+            print(f"warning: the {type(bk).__name__} did not close cleanly: {type(e).__name__}: {e}",
+                  file=sys.stderr)
         rec.close()
         outcome.samples = sink.samples_written
         outcome.wall_s = time.monotonic() - t0
@@ -183,7 +184,9 @@ def execute(
 
 
 def _safe_event(sink, kind, **detail):
+    """Record an event of the run's end; a recorder that cannot write it (disk full, file closed) is
+    reported on stderr, and the run's outcome still reaches the manifest."""
     try:
         sink.event(kind, **detail)
-    except Exception:
-        pass
+    except (OSError, ValueError) as e:
+        print(f"warning: the {kind!r} event could not be recorded: {type(e).__name__}: {e}", file=sys.stderr)

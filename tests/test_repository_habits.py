@@ -3,10 +3,12 @@
 Each is a rule a newcomer could break without noticing: the command modules form no import cycle with
 ``benchctl.cli``; analysis uses the simulator's physics through public names only; the bench side does not
 import the analysis side; every command exits
-with :class:`benchctl.exitcodes.ExitCode`; nothing points to a file outside the repository.
+with :class:`benchctl.exitcodes.ExitCode`; nothing points to a file outside the repository; no handler
+swallows every exception silently; the packages' examples run as doctests.
 """
 from __future__ import annotations
 
+import ast
 import re
 import subprocess
 from pathlib import Path
@@ -70,3 +72,27 @@ def test_nothing_points_outside_the_repository():
     bad = [str(p.relative_to(ROOT)) for p in _tracked("*.py", "*.md", "*.yaml", "*.toml", "*.st")
            if p.is_file() and pat.search(p.read_text(errors="replace"))]
     assert bad == []
+
+
+def test_no_handler_swallows_every_exception_silently():
+    """``except Exception: pass`` hides bugs: a handler that catches everything must say what it caught."""
+    bad = []
+    for p in _tracked("benchctl/*.py", "analysis/*.py", "independent/*.py", "benchmarks/*.py"):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if not isinstance(node, ast.ExceptHandler):
+                continue
+            broad = node.type is None or (isinstance(node.type, ast.Name) and node.type.id in ("Exception",
+                                                                                             "BaseException"))
+            silent = all(isinstance(b, ast.Pass) or (isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant))
+                         for b in node.body)
+            if broad and silent:
+                bad.append(f"{p.relative_to(ROOT)}:{node.lineno}")
+    assert bad == []
+
+
+def test_the_packages_examples_run_as_doctests():
+    text = (ROOT / "pyproject.toml").read_text()  # tomllib is 3.11+, the package supports 3.10
+    addopts = re.search(r'^addopts\s*=\s*"([^"]*)"', text, re.M)
+    testpaths = re.search(r"^testpaths\s*=\s*\[([^\]]*)\]", text, re.M)
+    assert addopts and "--doctest-modules" in addopts.group(1).split()
+    assert testpaths and {"benchctl", "analysis", "independent"} <= set(re.findall(r'"([^"]+)"', testpaths.group(1)))

@@ -129,7 +129,7 @@ def _plan_of(manifest: dict):
     try:
         mod = experiments.get(proto["experiment"])
         return mod.plan(mod.ProtocolModel.model_validate(proto))
-    except Exception:
+    except (KeyError, ValueError):  # an unknown kind; a protocol that no longer validates (ValidationError)
         return None
 
 

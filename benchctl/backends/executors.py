@@ -22,12 +22,15 @@ process that started them, also when it is killed with SIGKILL
 """
 from __future__ import annotations
 
+import logging
 import os
 import signal
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Callable, Iterator, Sequence
 
 from benchctl.backends.lifeline import exit_with_parent
+
+_log = logging.getLogger(__name__)
 
 KINDS = ("local", "dask")
 ENV_ADDRESS = "DASK_SCHEDULER_ADDRESS"
@@ -126,16 +129,16 @@ class DaskExecutor:
             if not ok:
                 try:
                     client.cancel(futs)
-                except Exception:
-                    pass
+                except Exception as e:  # noqa: BLE001 - must not mask the error that ended the work
+                    _log.warning("cancelling the Dask tasks failed: %s: %s", type(e).__name__, e)
 
     def close(self) -> None:
         for obj in (self._client, self._cluster):
             if obj is not None:
                 try:
                     obj.close()
-                except Exception:
-                    pass
+                except Exception as e:  # noqa: BLE001 - a cluster that does not close cleanly is still done
+                    _log.warning("closing %s failed: %s: %s", type(obj).__name__, type(e).__name__, e)
         self._client = self._cluster = None
 
 

@@ -43,6 +43,7 @@ from datetime import datetime, timezone
 from typing import Any, Callable, Mapping
 
 import numpy as np
+import pydantic
 
 from benchctl.backends import BackendFault
 from benchctl.backends import plc_contract as K
@@ -110,7 +111,7 @@ def check_controller(controller: Mapping[str, Any]):
                            f"{K.CONTRACT_VERSION}), not {kind!r}")
     try:
         cfg = model.model_validate(dict(controller))
-    except Exception as e:
+    except pydantic.ValidationError as e:
         raise BackendFault(f"controller parameters outside their limits: {e}") from None
     mapped = _FIELDS[kind]
     host_side = K.SF_DESIGN_FIELDS if kind == "state_feedback" else ()
@@ -335,7 +336,7 @@ class RigBackend:
                     self._wr(bHostSafe=True)
                     ok = True
                     break
-                except Exception as e:  # noqa: BLE001 - whatever the link does, try again, then report
+                except _Link as e:  # try again, then report
                     err = e
         self._safe_done = True
         detail = {"reason": reason, "written": ok, "outputs": {"dir": K.SAFE_DIR, "u_prop": K.SAFE_U_PROP_V,
@@ -344,8 +345,8 @@ class RigBackend:
             detail["error"] = str(err) if err else "not connected"
         try:
             sink.event("safe_state", **detail)
-        except Exception:
-            pass
+        except (OSError, ValueError) as e:  # the recorder cannot take it: the outputs are safe all the same
+            print(f"warning: the safe_state event could not be recorded: {e}", file=sys.stderr)
         return ok
 
     def _drain(self) -> None:
@@ -356,8 +357,8 @@ class RigBackend:
             rows = self._read_new(self._status(), limit=K.LOG_CAPACITY)
             if rows is not None:
                 deliver(rows[rows[:, K.LOG_COL["trial"]] == trial])
-        except Exception:
-            pass
+        except (_Link, _Fault, OSError, ValueError) as e:  # the link that failed may fail again
+            print(f"warning: the samples logged before the fault could not be fetched: {e}", file=sys.stderr)
 
     def _guard(self, sink, fn):
         try:
@@ -612,15 +613,16 @@ class RigBackend:
         try:
             if not self._safe_done:
                 self._command(Command.STOP, check=False)  # trials done: outputs to the safe state, IDLE
-        except Exception:
+        except (_Link, _Fault):
             try:
                 self._wr(bHostSafe=True)
-            except Exception:
-                pass
+            except _Link as e:  # unreachable: the PLC watchdog forces the safe state without heartbeat
+                print(f"warning: safe state not written at close ({self._where()}): {e}; the PLC watchdog "
+                      f"forces it after {self.watchdog_ms} ms", file=sys.stderr)
         finally:
             try:
-                self.conn.close()
-            except Exception:
+                self._ads(self.conn.close)
+            except _Link:  # the link is already gone: nothing to close
                 pass
             self.conn = None
 
@@ -651,7 +653,7 @@ def _ask(message: str) -> bool:
 def _user() -> str:
     try:
         return getpass.getuser()
-    except Exception:
+    except (OSError, KeyError):  # no login name, no passwd entry (containers)
         return "?"
 
 

@@ -83,7 +83,4 @@ class LiveServer:
 
     def close(self) -> None:
         """Stop serving."""
-        try:
-            self._server.stop()
-        except Exception:
-            pass
+        self._server.stop()  # foxglove-sdk's stop is idempotent

@@ -131,7 +131,7 @@ def git_commit(start: Path | str | None = None) -> str | None:
                              capture_output=True, text=True, timeout=5)
         commit = out.stdout.strip()
         return commit if out.returncode == 0 and commit else None
-    except Exception:
+    except (OSError, subprocess.SubprocessError):  # no git, not executable, timed out
         return None
 
 
