@@ -26,7 +26,23 @@ def _f(x, p: int = 2) -> str:
 
 
 def table_rows(rows: Sequence[dict]) -> tuple[list[str], list[list[str]]]:
-    """Header and cells of the campaign table, one line per scenario."""
+    """Header and cells of the campaign table, one line per scenario.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        The ``scenarios`` rows of ``campaign.json``. ``scenario``, ``tube_m``, ``supply_bar``,
+        ``prony_static_mNm``, ``tolerance_deg`` and ``within_s`` are required; ``bench_label``,
+        ``controller_label``/``controller``, ``effects``, ``successes``, ``n``, ``success_rate``, ``ci95``,
+        ``median_s``, ``p90_s``, ``final_error_p95_deg`` and ``thesis`` are optional.
+
+    Returns
+    -------
+    header : list of str
+        The column headings (units in the headings: m, bar, mN m, deg, s).
+    cells : list of list of str
+        The formatted cells, one list per row (``-`` where a value is missing).
+    """
     header = ["scenario", "controller", "tube m", "supply bar", "Prony mN m", "effects", "tol deg / s", "success",
               "Wilson 95 %", "median s", "p90 s", "final error p95 deg", "thesis"]
     out = []
@@ -45,13 +61,42 @@ def table_rows(rows: Sequence[dict]) -> tuple[list[str], list[list[str]]]:
 
 
 def table_md(rows: Sequence[dict]) -> str:
+    """The campaign table as Markdown (see :func:`table_rows`).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        The ``scenarios`` rows of ``campaign.json``.
+
+    Returns
+    -------
+    str
+        The header line, the separator line and one line per row, each ending in a newline.
+    """
     header, cells = table_rows(rows)
     text = "| " + " | ".join(header) + " |\n|" + "---|" * len(header) + "\n"
     return text + "".join("| " + " | ".join(c) + " |\n" for c in cells)
 
 
 def grid(rows: Sequence[dict]) -> tuple[list[str], list[str], list[list[dict | None]]]:
-    """``(controllers, benches, cells)``: the rows arranged controller × bench scenario, in campaign order."""
+    """``(controllers, benches, cells)``: the rows arranged controller × bench scenario, in campaign order.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        The ``scenarios`` rows of ``campaign.json``; a row is placed by its ``controller_label`` (else
+        ``controller``) and its ``bench_label`` (else ``scenario``).
+
+    Returns
+    -------
+    controllers : list of str
+        Controller labels in first-seen order.
+    benches : list of str
+        Bench scenario labels in first-seen order.
+    cells : list of list of dict or None
+        ``cells[i][j]`` is the row of controller ``i`` in bench scenario ``j`` (the last one if several),
+        or None.
+    """
     ctrls: list[str] = []
     benches: list[str] = []
     for r in rows:
@@ -69,7 +114,23 @@ def grid(rows: Sequence[dict]) -> tuple[list[str], list[str], list[list[dict | N
 
 def heatmap(rows: Sequence[dict], path: str | Path, title: str = "") -> Path:
     """Heat map of the success rate, controller (rows) × bench scenario (columns), each cell annotated
-    with its rate in percent and the lower Wilson bound; written as a PNG."""
+    with its rate in percent and the lower Wilson bound; written as a PNG.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        The ``scenarios`` rows of ``campaign.json`` (``success_rate`` as a fraction in [0, 1], ``ci95``).
+    path : str or Path
+        The PNG to write (parent folders created).
+    title : str, optional
+        Figure title. Default: the success criterion of the first row (``tolerance_deg`` in degrees,
+        ``within_s`` in s).
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     import numpy as np
     from matplotlib.colors import LinearSegmentedColormap
 
@@ -107,7 +168,18 @@ def heatmap(rows: Sequence[dict], path: str | Path, title: str = "") -> Path:
 
 
 def load(folder: str | Path) -> dict[str, Any] | None:
-    """``campaign.json`` of a campaign folder, or None."""
+    """``campaign.json`` of a campaign folder, or None.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The campaign folder.
+
+    Returns
+    -------
+    dict or None
+        The parsed ``campaign.json``, or None if the folder has none.
+    """
     p = Path(folder) / "campaign.json"
     if not p.is_file():
         return None
@@ -115,7 +187,19 @@ def load(folder: str | Path) -> dict[str, Any] | None:
 
 
 def campaign_folder(run_paths: Sequence[str | Path]) -> Path | None:
-    """The campaign folder the runs all belong to (their common parent holding campaign.json), or None."""
+    """The campaign folder the runs all belong to (their common parent holding campaign.json), or None.
+
+    Parameters
+    ----------
+    run_paths : sequence of str or Path
+        Run folders.
+
+    Returns
+    -------
+    Path or None
+        The resolved common parent folder, or None if the runs have different parents or the parent holds
+        no ``campaign.json``.
+    """
     parents = {Path(p).resolve().parent for p in run_paths}
     if len(parents) != 1:
         return None
@@ -125,7 +209,23 @@ def campaign_folder(run_paths: Sequence[str | Path]) -> Path | None:
 
 def render_section(folder: str | Path, fmt: str, base_dir: str | Path | None = None) -> str:
     """The report's campaign section: the table and the heat map (embedded in HTML; in Markdown linked
-    relative to ``base_dir``, where the report is written)."""
+    relative to ``base_dir``, where the report is written).
+
+    Parameters
+    ----------
+    folder : str or Path
+        The campaign folder.
+    fmt : str
+        ``"html"`` for HTML; any other value gives Markdown.
+    base_dir : str or Path, optional
+        Markdown only: the folder the heat-map link is made relative to. Default: the heat-map path as given.
+
+    Returns
+    -------
+    str
+        The section, or an empty string if the folder has no ``campaign.json``. The heat map is included
+        only if ``heatmap.png`` exists in the folder.
+    """
     doc = load(folder)
     if doc is None:
         return ""

@@ -42,7 +42,25 @@ def _from_list(obj: Any, src: str) -> dict[str, dict]:
 
 
 def load_metrics(path: str | Path) -> dict[str, dict]:
-    """``name -> metric`` from a run folder, report folder, runs folder or metrics file."""
+    """``name -> metric`` from a run folder, report folder, runs folder or metrics file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A run folder, a ``results.json`` (its run folder is used), a folder holding ``benchmark.json``, a folder
+        of run folders (for each protocol, the last run in name order) or a metrics JSON file.
+
+    Returns
+    -------
+    dict of str to dict
+        Metric name to metric (see :func:`analysis.metrics.run_metrics`).
+
+    Raises
+    ------
+    BadInput
+        If the path does not exist, a file is not JSON or not a metrics list, a run folder's results hold no
+        metrics, or a folder is none of the kinds above.
+    """
     p = Path(path)
     if not p.exists():
         raise BadInput(f"{p}: no such file or folder")
@@ -109,6 +127,26 @@ def _ci_text(m: dict, x: dict) -> str:
 
 def compare(base: dict[str, dict], cur: dict[str, dict], *, speed_threshold: float = 0.2,
             precision_floor_deg: float = 0.05, z: float = 1.96) -> Comparison:
+    """Compare the metrics present in both ``base`` and ``cur`` (verdicts as in the module docstring).
+
+    Parameters
+    ----------
+    base, cur : dict of str to dict
+        Baseline and current metrics by name (see :func:`load_metrics`). ``kind`` and ``direction`` are read
+        from the ``extra`` tokens, the current side first (defaults ``info`` and ``bigger``).
+    speed_threshold : float, optional
+        Relative change of a ``speed`` metric (fraction, 0.2 = 20 %) beyond which it is a regression or an
+        improvement. Default 0.2.
+    precision_floor_deg : float, optional
+        Smallest change of a ``precision`` metric (in deg) that can count as significant. Default 0.05.
+    z : float, optional
+        Number of combined standard errors a ``precision`` metric must change by. Default 1.96.
+
+    Returns
+    -------
+    Comparison
+        One :class:`Change` per common metric, in the order of ``cur``, plus the sorted names found on only one side.
+    """
     out = Comparison(only_baseline=sorted(set(base) - set(cur)), only_current=sorted(set(cur) - set(base)))
     for name in [n for n in cur if n in base]:
         b, c = base[name], cur[name]
@@ -147,6 +185,18 @@ def compare(base: dict[str, dict], cur: dict[str, dict], *, speed_threshold: flo
 
 
 def as_rows(cmp: Comparison) -> list[list[str]]:
+    """Table rows of a comparison.
+
+    Parameters
+    ----------
+    cmp : Comparison
+        The result of :func:`compare`.
+
+    Returns
+    -------
+    list of list of str
+        Per change: name, baseline and current (``%.4g``), the signed delta with unit, verdict and detail.
+    """
     rows = []
     for c in cmp.changes:
         rows.append([c.name, f"{c.baseline:.4g}", f"{c.current:.4g}", f"{c.delta:+.3g} {c.unit}".strip(),

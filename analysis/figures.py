@@ -93,6 +93,13 @@ def new_figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] |
 def save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG to ``path`` (parent folders created) and release it.
 
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure; an Agg canvas is attached if it has none. It is cleared after saving.
+    path : str or Path
+        The PNG file to write, at :data:`DPI`.
+
     Returns
     -------
     Path
@@ -109,7 +116,20 @@ def save(fig: Figure, path: str | Path) -> Path:
 
 
 def decimate(a: np.ndarray, step: int) -> np.ndarray:
-    """Every ``step``-th sample, always keeping the last one (plotting only, never metrics)."""
+    """Every ``step``-th sample, always keeping the last one (plotting only, never metrics).
+
+    Parameters
+    ----------
+    a : array_like
+        Samples (flattened order if multidimensional).
+    step : int
+        Keep every ``step``-th sample; ``step <= 1`` keeps all. Arrays of two samples or fewer are returned whole.
+
+    Returns
+    -------
+    numpy.ndarray
+        The kept samples: indices ``0, step, 2 step, ...`` plus the last one.
+    """
     a = np.asarray(a)
     if step <= 1 or a.size <= 2:
         return a

@@ -258,7 +258,26 @@ def _chunk_records(data: bytes, out: McapContents) -> None:
 
 def read_mcap(path: Path | str) -> McapContents:
     """Read every schema, channel, message and metadata record of an MCAP file,
-    tolerating a missing summary, a truncated tail and a corrupt trailing record."""
+    tolerating a missing summary, a truncated tail and a corrupt trailing record.
+
+    Parameters
+    ----------
+    path : Path or str
+        The MCAP file.
+
+    Returns
+    -------
+    McapContents
+        Everything read up to the first damage; ``recovered`` is True and ``problem`` says what was wrong
+        when the file is empty or cut in the magic, has a corrupt record or chunk, no footer, or no closing magic.
+
+    Raises
+    ------
+    ValueError
+        If the file does not start with the MCAP magic bytes (and is not a prefix of them).
+    OSError
+        If the file cannot be read.
+    """
     path = Path(path)
     buf = memoryview(path.read_bytes())
     out = McapContents()
@@ -478,6 +497,20 @@ def _channel_columns(mc: McapContents, cid: int) -> tuple[dict[str, np.ndarray],
 
 
 def samples_frame(mc: McapContents) -> pd.DataFrame:
+    """The ``/bench/state`` samples of ``mc`` as one frame (CDR and JSON channels alike).
+
+    Parameters
+    ----------
+    mc : McapContents
+        Contents read by :func:`read_mcap`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``trial`` (int64; -1 where a sample had none), ``t`` (time in s) and one float column per
+        signal (NaN where a message did not carry it), sorted by trial then ``t``. Empty ``trial``/``t``
+        columns when there are no samples.
+    """
     pieces: list[dict[str, np.ndarray]] = []
     for cid in _channel_ids(mc, STATE_TOPIC, ("json", MESSAGE_ENCODING)):
         if mc.channels[cid][1] == MESSAGE_ENCODING:
@@ -515,6 +548,19 @@ def samples_frame(mc: McapContents) -> pd.DataFrame:
 
 
 def events_frame(mc: McapContents) -> pd.DataFrame:
+    """The ``/bench/events`` messages of ``mc`` as a frame, in recording (log time) order.
+
+    Parameters
+    ----------
+    mc : McapContents
+        Contents read by :func:`read_mcap`. Messages that are not JSON objects are skipped.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``trial`` (nullable Int64), ``t`` (float, in s; NaN when absent), ``kind`` and ``detail``
+        (a dict, empty when absent).
+    """
     trials, ts, kinds, details, lts = [], [], [], [], []
     for cid in _channel_ids(mc, EVENT_TOPIC):
         log_times, datas = mc.messages[cid]
@@ -545,13 +591,35 @@ def events_frame(mc: McapContents) -> pd.DataFrame:
 
 def read_samples(path: Path | str) -> pd.DataFrame:
     """``/bench/state`` of a run folder or MCAP file: columns ``trial, t, <signals>``,
-    sorted by trial then t (signals a message did not carry are NaN)."""
+    sorted by trial then t (signals a message did not carry are NaN).
+
+    Parameters
+    ----------
+    path : Path or str
+        A run folder (its ``run.mcap`` is read) or an MCAP file.
+
+    Returns
+    -------
+    pandas.DataFrame
+        See :func:`samples_frame`.
+    """
     return samples_frame(read_mcap(_mcap_path(path)))
 
 
 def read_events(path: Path | str) -> pd.DataFrame:
     """``/bench/events`` of a run folder or MCAP file: columns ``trial`` (nullable
-    Int64), ``t``, ``kind``, ``detail`` (dict), in recording order."""
+    Int64), ``t``, ``kind``, ``detail`` (dict), in recording order.
+
+    Parameters
+    ----------
+    path : Path or str
+        A run folder (its ``run.mcap`` is read) or an MCAP file.
+
+    Returns
+    -------
+    pandas.DataFrame
+        See :func:`events_frame`.
+    """
     return events_frame(read_mcap(_mcap_path(path)))
 
 

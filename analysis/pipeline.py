@@ -12,7 +12,24 @@ from analysis.runs import load_run, write_results, write_trials_csv
 
 
 def analyse_run(run_dir: str | Path) -> dict:
-    """Analyse the run in ``run_dir`` with its experiment's analysis module; returns ``results``."""
+    """Analyse the run in ``run_dir`` with its experiment's analysis module; returns ``results``.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run folder.
+
+    Returns
+    -------
+    dict
+        The results written to ``results.json`` (with ``run_id``, ``run_status`` and, for a recovered
+        ``run.mcap``, a note added when absent). ``trials.csv`` is written when the analysis gives rows.
+
+    Raises
+    ------
+    analysis.runs.DamagedRun
+        If the run folder cannot be read (see :func:`analysis.runs.load_run`).
+    """
     run = load_run(Path(run_dir))
     kind = experiments.experiment_of(run.manifest)
     mod = experiments.get(kind)

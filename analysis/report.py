@@ -76,7 +76,22 @@ def _read_json(path: Path) -> tuple[Any, str | None]:
 
 
 def load_view(run) -> RunView:
-    """A :class:`RunView` of a run folder path or of a ``RunData``-like object (``.path``, ``.manifest``)."""
+    """A :class:`RunView` of a run folder path or of a ``RunData``-like object (``.path``, ``.manifest``).
+
+    Parameters
+    ----------
+    run : str, os.PathLike or RunData-like
+        A run folder path, or an object with ``.path`` (the run folder) and ``.manifest``
+        (its manifest dict; ``None`` counts as empty). For a path, ``manifest.json`` is read from the folder
+        (missing or unreadable gives an empty manifest).
+
+    Returns
+    -------
+    RunView
+        The run id (the manifest's ``run_id``, else the folder name), path, manifest, the parsed
+        ``results.json`` (``None`` with ``results_error`` set when it is missing, unreadable or not a JSON
+        object) and the sorted ``figures/*.png`` paths.
+    """
     if isinstance(run, (str, os.PathLike)):
         path = Path(run)
         manifest, _ = _read_json(path / "manifest.json")
@@ -104,7 +119,21 @@ def _first(d: dict, *keys):
 
 
 def manifest_summary(manifest: dict) -> dict[str, Any]:
-    """The manifest fields a report header shows, tolerant of naming variants."""
+    """The manifest fields a report header shows, tolerant of naming variants.
+
+    Parameters
+    ----------
+    manifest : dict
+        A run's ``manifest.json`` content. Its ``protocol`` may be a mapping (``name``, ``experiment``,
+        ``seed``) or a string; ``backend`` and ``git`` may be strings or mappings.
+
+    Returns
+    -------
+    dict of str to Any
+        Keys ``protocol``, ``experiment``, ``backend``, ``status``, ``seed``, ``start_time``, ``end_time``,
+        ``version`` and ``git_commit`` (``(dirty)`` appended for a dirty tree); ``None`` where the
+        manifest has no such field.
+    """
     proto = manifest.get("protocol")
     proto = proto if isinstance(proto, dict) else {}
     backend = manifest.get("backend")
@@ -141,7 +170,23 @@ def _is_interval(v) -> bool:
 
 def flatten_scalars(d: dict, prefix: str = "", *, skip: Sequence[str] = ()) -> dict[str, Any]:
     """``{"a.b": scalar}`` for every scalar (number, bool, str, None) or 2-element
-    numeric list (an interval) nested in ``d``; lists of objects are left out."""
+    numeric list (an interval) nested in ``d``; lists of objects are left out.
+
+    Parameters
+    ----------
+    d : dict
+        A (nested) mapping such as a ``results.json`` document.
+    prefix : str, optional
+        Prepended to every key (used in the recursion, ends with a dot). Default: no prefix.
+    skip : sequence of str, optional
+        Top-level keys to leave out (only applied while ``prefix`` is empty). Default: none.
+
+    Returns
+    -------
+    dict of str to Any
+        Dotted key to scalar or interval; a list of scalars is joined into one comma-separated string
+        (``None`` items shown as an en dash).
+    """
     out: dict[str, Any] = {}
     for k, v in d.items():
         if k in skip and not prefix:
@@ -157,7 +202,19 @@ def flatten_scalars(d: dict, prefix: str = "", *, skip: Sequence[str] = ()) -> d
 
 
 def fmt_value(v) -> str:
-    """Human formatting of a results value (None -> en dash, floats to 4 significant digits)."""
+    """Human formatting of a results value (None -> en dash, floats to 4 significant digits).
+
+    Parameters
+    ----------
+    v : Any
+        A value from ``results.json``: None, bool, int, float, a 2-element interval or anything else.
+
+    Returns
+    -------
+    str
+        En dash for None and non-finite floats, ``yes``/``no`` for bools, ``str`` for ints, ``%.4g`` for
+        floats, ``[lo, hi]`` for intervals, ``str(v)`` otherwise.
+    """
     if v is None:
         return "\u2013"
     if isinstance(v, bool):
@@ -172,7 +229,20 @@ def fmt_value(v) -> str:
 
 
 def key_figures(results: dict) -> list[list[str]]:
-    """Top-level numeric metrics (and intervals) of a results dict, as table rows."""
+    """Top-level numeric metrics (and intervals) of a results dict, as table rows.
+
+    Parameters
+    ----------
+    results : dict
+        A run's ``results.json`` content.
+
+    Returns
+    -------
+    list of list of str
+        ``[key, formatted value]`` per top-level number, bool, None or interval, and per flat mapping of
+        numbers (shown as ``k v, k v``); the non-metric keys (experiment, protocol, notes, ...) and
+        ``acceptance`` are left out.
+    """
     rows = []
     for k, v in results.items():
         if k in _NON_METRIC:
@@ -187,6 +257,12 @@ def key_figures(results: dict) -> list[list[str]]:
 
 def comparison(views: Sequence[RunView]) -> dict[str, Any]:
     """Side-by-side metrics of several runs.
+
+    Parameters
+    ----------
+    views : sequence of RunView
+        The runs to compare, in report order. Runs without results contribute ``None`` values and are
+        left out of the choice of common keys.
 
     Returns
     -------
@@ -285,21 +361,77 @@ class SectionContext:
         return self.run.figures
 
     def heading(self, text: str, level: int = 3) -> str:
+        """A heading of ``text`` at ``level``.
+
+        Parameters
+        ----------
+        text : str
+            Plain heading text (escaped for HTML).
+        level : int, optional
+            Heading level: ``<hN>`` in HTML, N ``#`` in Markdown. Default 3.
+
+        Returns
+        -------
+        str
+            The heading fragment in :attr:`fmt`.
+        """
         if self.fmt == "html":
             return f"<h{level}>{html.escape(text)}</h{level}>\n"
         return f"{'#' * level} {text}\n\n"
 
     def paragraph(self, text: str, css: str | None = None) -> str:
+        """A paragraph of plain ``text``.
+
+        Parameters
+        ----------
+        text : str
+            Plain text (escaped for HTML, written as is in Markdown).
+        css : str, optional
+            HTML only: the paragraph's ``class`` attribute (e.g. ``"missing"``). Default: no class.
+
+        Returns
+        -------
+        str
+            The paragraph fragment in :attr:`fmt`.
+        """
         if self.fmt == "html":
             attr = f' class="{css}"' if css else ""
             return f"<p{attr}>{html.escape(text)}</p>\n"
         return f"{text}\n\n"
 
     def table(self, rows: Iterable[Sequence[Any]], header: Sequence[Any] | None = None) -> str:
+        """A table of ``rows`` (cells converted with ``str`` and escaped).
+
+        Parameters
+        ----------
+        rows : iterable of sequence
+            Table rows, one sequence of cells each.
+        header : sequence, optional
+            Column headings. Default: none (Markdown gets an empty header row as wide as the widest row).
+
+        Returns
+        -------
+        str
+            The table fragment in :attr:`fmt`.
+        """
         return _html_table(rows, header) if self.fmt == "html" else _md_table(rows, header)
 
     def figure(self, name: str | Path, caption: str | None = None) -> str:
-        """A figure of this run by file name (in ``figures/``) or path; a note if it is missing."""
+        """A figure of this run by file name (in ``figures/``) or path; a note if it is missing.
+
+        Parameters
+        ----------
+        name : str or Path
+            A bare file name (looked up in the run's ``figures/`` folder) or a path.
+        caption : str, optional
+            Caption and alt text. Default: the file name.
+
+        Returns
+        -------
+        str
+            HTML: a ``<figure>`` with the PNG embedded as base64. Markdown: an image link relative to
+            :attr:`base_dir` (or the path as given when it is None). A "not found" paragraph if the file is missing.
+        """
         p = Path(name)
         if not p.is_absolute() and len(p.parts) == 1:
             p = self.run.path / "figures" / p
@@ -314,7 +446,21 @@ class SectionContext:
         return f"![{_md_cell(caption)}]({_link(p, self.base_dir)})\n\n"
 
     def notes_and_figures(self, notes: Sequence[str] | None, first: Sequence[str | Path] = ()) -> str:
-        """The results' notes, then the ``first`` figures in order, then every other figure of the run."""
+        """The results' notes, then the ``first`` figures in order, then every other figure of the run.
+
+        Parameters
+        ----------
+        notes : sequence of str or None
+            Notes shown first, one paragraph each prefixed with ``Note:``; None shows none.
+        first : sequence of str or Path, optional
+            Figures (file names or paths; only the file name is used) to show first, in this order.
+            Default: none, every figure in file-name order.
+
+        Returns
+        -------
+        str
+            The concatenated fragments in :attr:`fmt`.
+        """
         out = [self.paragraph("Note: " + n) for n in (notes or [])]
         names = [Path(f).name for f in first]
         out += [self.figure(n) for n in names]
@@ -334,7 +480,19 @@ def _link(p: Path, base_dir: Path | None) -> str:
 
 
 def generic_section(ctx: SectionContext) -> str:
-    """Fallback section: every (nested) scalar of results.json in a table, then every figure."""
+    """Fallback section: every (nested) scalar of results.json in a table, then every figure.
+
+    Parameters
+    ----------
+    ctx : SectionContext
+        The run and output format.
+
+    Returns
+    -------
+    str
+        A "Results (kind)" heading, a metric/value table of the flattened results (without
+        ``experiment``; no table when the run has no results) and every figure of the run.
+    """
     out = [ctx.heading(f"Results ({ctx.run.kind or 'unknown experiment'})", 3)]
     if ctx.results is not None:
         flat = flatten_scalars(ctx.results)
@@ -512,7 +670,28 @@ def render(runs: Sequence[Any], fmt: str = "html", *, base_dir: str | Path | Non
 
 
 def write_report(runs: Sequence[Any], out: str | Path, fmt: str | None = None) -> Path:
-    """Render and write a report; ``fmt`` defaults from the suffix (.html, .md, .json)."""
+    """Render and write a report; ``fmt`` defaults from the suffix (.html, .md, .json).
+
+    Parameters
+    ----------
+    runs : sequence
+        ``RunData``-like objects, :class:`RunView` objects or run folder paths.
+    out : str or Path
+        File to write; its parent folders are created. Markdown figure links are relative to its folder.
+    fmt : {"html", "md", "json"}, optional
+        Output format. Default: from the suffix of ``out`` (``.md``/``.markdown`` Markdown, ``.json``
+        JSON, anything else HTML).
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ValueError
+        If ``fmt`` is given and is not one of :data:`FORMATS`.
+    """
     out = Path(out)
     if fmt is None:
         fmt = {".md": "md", ".markdown": "md", ".json": "json"}.get(out.suffix.lower(), "html")

@@ -230,6 +230,16 @@ def json_safe(obj: Any) -> Any:
     """Recursively convert to JSON-ready Python: numpy -> builtin, NaN/inf -> None.
 
     Tuples become lists and mapping keys become strings.
+
+    Parameters
+    ----------
+    obj : Any
+        Nested mappings, lists, tuples, numpy arrays and scalars; other objects are returned unchanged.
+
+    Returns
+    -------
+    Any
+        The converted object.
     """
     if isinstance(obj, Mapping):
         return {str(k): json_safe(v) for k, v in obj.items()}

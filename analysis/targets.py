@@ -58,7 +58,23 @@ def _fmt(v: float, unit: str) -> str:
 
 
 def compare(kind: str, results: dict) -> list[dict[str, Any]]:
-    """Rows ``{figure, source, target, value, passed, simulated}`` for the targets of ``kind``."""
+    """Rows ``{figure, source, target, value, passed, simulated}`` for the targets of ``kind``.
+
+    Parameters
+    ----------
+    kind : str
+        The experiment kind (``torque_angle``, ``torque_speed``, ``tube_fill``, ...); kinds without
+        targets give no rows.
+    results : dict
+        That experiment's ``results.json`` content (None counts as empty).
+
+    Returns
+    -------
+    list of dict
+        One row per target of ``kind``, in :data:`TARGETS` order: ``target`` and ``value`` as formatted
+        strings with the unit (``value`` an en dash when missing), ``simulated`` the raw value,
+        ``passed`` whether it is a finite number within the tolerance.
+    """
     rows = []
     for t in TARGETS:
         if t["experiment"] != kind:

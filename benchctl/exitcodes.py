@@ -32,5 +32,16 @@ class ExitCode(IntEnum):
 
     @classmethod
     def verdict(cls, passed: bool) -> "ExitCode":
-        """``OK`` when ``passed``, else ``ACCEPTANCE_FAILED``."""
+        """``OK`` when ``passed``, else ``ACCEPTANCE_FAILED``.
+
+        Parameters
+        ----------
+        passed : bool
+            Whether the acceptance criteria are met.
+
+        Returns
+        -------
+        ExitCode
+            ``OK`` (0) or ``ACCEPTANCE_FAILED`` (1).
+        """
         return cls.OK if passed else cls.ACCEPTANCE_FAILED

@@ -105,6 +105,42 @@ def _problem(prep):
 
 def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=None, kind: str | None = None,
               max_rounds: int | None = None) -> dict:
+    """Calibrate a run: fit the thesis model, add the effects the rounds find significant, report.
+
+    Parameters
+    ----------
+    run : str, pathlib.Path or object
+        A run folder (loaded with :func:`analysis.runs.load_run`) or a ``RunData``-like object (``samples``,
+        ``manifest``, ``path``).
+    effects : list of str, optional
+        Candidate effect names (library effects and generic candidates, :func:`known_effects`); None tries
+        every candidate that applies to the data.
+    write : bool, optional
+        Write ``calibration.json`` and ``calibration/`` into the run folder (only when it holds a
+        ``manifest.json`` or ``run.mcap``). Default True.
+    log : callable, optional
+        Called with a progress message (str) before each fit; None logs nothing.
+    kind : str, optional
+        ``"mechanics"`` or ``"bench"``; None detects the kind from the signals (:func:`.data.prepare`).
+    max_rounds : int, optional
+        Largest number of rounds that add an effect; None uses :data:`.rounds.MAX_ROUNDS`.
+
+    Returns
+    -------
+    dict
+        The JSON document of ``benchctl calibrate --format json``: ``kind``, ``setup``, ``warnings``,
+        ``formulation``, ``notes``, ``nominal`` and ``final`` (parameters, effects, validation error),
+        ``diagnosis``, ``added``, ``verdict``, ``improvement_pct`` (validation error drop over the judged
+        outputs, in %), ``rounds``, ``not_applicable``, ``residual_tests``, ``scoring``, ``units`` and, as
+        they apply, ``tentative_added``, ``eliminated``, ``improvement_pct_by_subsystem``, ``signatures``,
+        ``unexplained`` and ``files`` (the files written).
+
+    Raises
+    ------
+    CalibrationDataError
+        For an unknown effect name, and for data that cannot be calibrated (:func:`.data.prepare`, the
+        problem's own checks).
+    """
     from analysis.calibration import report, residuals, rounds
 
     if isinstance(run, (str, Path)):

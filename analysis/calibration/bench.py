@@ -93,6 +93,23 @@ def breakaway_starts(phi: np.ndarray, first: int, end: int, length: int) -> tupl
     moving by 2 counts. The window starts ``min(PRE_MS, rest − 20)`` samples before the last still sample,
     so the shaft is at rest (stuck) at its start; the measured break-away time [ms after the start] is the
     first sample with the count 2 away from the start count, minus half a sample.
+
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        Measured shaft (encoder) angle of the record, in rad, one sample per PLC cycle (1 ms).
+    first, end : int
+        Sample range ``phi[first:end]`` of the segment that is searched (``end`` exclusive).
+    length : int
+        Window length in samples: a break-away must show within ``length`` samples of the window start, and
+        the window must end at least 10 samples before ``end``.
+
+    Returns
+    -------
+    starts : numpy.ndarray of int64
+        Sample index into ``phi`` of each break-away window's initial state.
+    t_break : numpy.ndarray of float
+        Measured break-away time of each window, in samples (ms at the 1 kHz cycle) after its start.
     """
     cnt = np.round(phi[first:end] / Q_ENCODER).astype(np.int64)
     moved = np.nonzero(np.diff(cnt))[0] + 1          # samples where the count changes
@@ -121,14 +138,44 @@ STILL_SHARE = 0.25
 
 
 def even_pick(a: np.ndarray, k: int) -> np.ndarray:
-    """At most ``k`` entries of ``a``, evenly spaced (first and last kept)."""
+    """At most ``k`` entries of ``a``, evenly spaced (first and last kept).
+
+    Parameters
+    ----------
+    a : numpy.ndarray
+        1-D array to pick from.
+    k : int
+        Largest number of entries returned.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``a`` itself when it has at most ``k`` entries, else ``k`` of its entries at evenly spaced (rounded)
+        positions.
+    """
     if len(a) <= k:
         return a
     return a[np.round(np.linspace(0, len(a) - 1, k)).astype(int)]
 
 
 def turning(phi: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
-    """Which windows of ``length`` samples from ``starts`` see the encoder move by more than 10 counts."""
+    """Which windows of ``length`` samples from ``starts`` see the encoder move by more than 10 counts.
+
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        Measured shaft angle of the record, in rad.
+    starts : numpy.ndarray of int
+        First sample index of each window.
+    length : int
+        Window length in samples.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        One entry per window: True where the angle's range (max - min) over ``phi[start:start + length]``
+        exceeds 10 encoder counts (``10 * Q_ENCODER``).
+    """
     return np.array([np.ptp(phi[a:a + length]) > 10 * Q_ENCODER for a in starts], bool)
 
 
@@ -138,6 +185,18 @@ def even_subset(mask: np.ndarray, k: int) -> np.ndarray:
     The break-away windows are capped so (at most ``max_break_est``/``max_break_val``): the open-loop
     excitation has 8–14 and 2–8 of them (seeds 3–6), a 5 m positioning campaign of 50 trials, with
     stick–slip at every approach, 703 and 357, which made one candidate fit take minutes.
+
+    Parameters
+    ----------
+    mask : numpy.ndarray of bool
+        1-D mask (the break-away windows of one part of the record).
+    k : int
+        Largest number of true entries kept.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        Mask of the same shape with at most ``k`` of the true entries of ``mask`` kept (see :func:`even_pick`).
     """
     out = np.zeros_like(mask)
     out[even_pick(np.nonzero(mask)[0], k)] = True
@@ -150,6 +209,23 @@ def pick_windows(starts: np.ndarray, turns: np.ndarray, budget: int, still_share
     The even pick over all windows is kept when its still windows are within the share; otherwise the
     turning windows (``turns``, a mask over ``starts``) fill the budget first, evenly spaced, and still
     windows, evenly spaced, fill ``still_share`` of it (or whatever the turning ones leave).
+
+    Parameters
+    ----------
+    starts : numpy.ndarray of int
+        Candidate window start samples (one part of the record), in increasing order.
+    turns : numpy.ndarray of bool
+        Mask over ``starts``: True for a window whose encoder moves by more than 10 counts (:func:`turning`).
+    budget : int
+        Largest number of windows returned.
+    still_share : float, optional
+        Largest share (0 to 1) of the picked windows that may be still when turning windows are available;
+        default :data:`STILL_SHARE`.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        The picked window starts, in increasing order.
 
     >>> s = np.arange(0, 1000, 10); turn = (s % 100) < 10          # one window in ten turns
     >>> w = pick_windows(s, turn, 12)
@@ -167,7 +243,20 @@ def pick_windows(starts: np.ndarray, turns: np.ndarray, budget: int, still_share
 
 
 def cauchy(x, scale):
-    """Residual transform whose square is the Cauchy loss: ``sign(x) s sqrt(ln(1 + (x/s)²))`` (≈ x for |x| ≪ s)."""
+    """Residual transform whose square is the Cauchy loss: ``sign(x) s sqrt(ln(1 + (x/s)²))`` (≈ x for |x| ≪ s).
+
+    Parameters
+    ----------
+    x : array_like
+        Residuals, in any unit.
+    scale : float
+        Cauchy scale ``s``, in the unit of ``x``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Transformed residuals, same shape and unit as ``x``.
+    """
     return np.sign(x) * scale * np.sqrt(np.log1p((x / scale) ** 2))
 
 
@@ -252,6 +341,18 @@ class BenchModel:
 
     # ---------------------------------------------------------------- parameters
     def specs(self, effects):
+        """The fitted parameters of the nominal model plus ``effects``, in fit-vector order.
+
+        Parameters
+        ----------
+        effects : sequence of str
+            Effect names (keys of :data:`BENCH_EFFECTS`), in the order their parameters follow the nominal ones.
+
+        Returns
+        -------
+        list of FitParam
+            :data:`NOMINAL` (f, c, c_dir, c_prop) followed by each effect's parameters.
+        """
         return list(NOMINAL) + [p for e in effects for p in BENCH_EFFECTS[e]]
 
     def thesis(self) -> np.ndarray:
@@ -262,7 +363,25 @@ class BenchModel:
 
     def row(self, th: np.ndarray, effects) -> tuple[np.ndarray, float]:
         """Kernel parameter row (via ``dataclasses.replace`` on the SimParams components and
-        ``BenchSetup.effects``) and the command delay [ms] of one fit vector."""
+        ``BenchSetup.effects``) and the command delay [ms] of one fit vector.
+
+        Parameters
+        ----------
+        th : numpy.ndarray
+            Fit vector, laid out as :meth:`specs`: f [N m], c [N m s], c_dir and c_prop [dm3/(s bar)], then
+            the parameters of ``effects`` in the units their names give.
+        effects : sequence of str
+            Effect names whose parameters follow the nominal ones in ``th``. ``transport_delay`` is not put
+            in the kernel row but returned as the delay; the torque ripple's sine and cosine parts are
+            turned into amplitude and phase; the Coulomb and Stribeck excesses get a kinetic level of 0.
+
+        Returns
+        -------
+        P : numpy.ndarray
+            Kernel parameter row (``benchctl.sim.model.pack`` of the set-up with these effects).
+        delay : float
+            Command transport delay, in ms (0 without ``transport_delay``).
+        """
         p = self.params
         par = dataclasses.replace(
             p, mechanics=dataclasses.replace(p.mechanics, dry_friction_Nm=th[0], viscous_Nm_s=th[1]),
@@ -304,7 +423,27 @@ class BenchModel:
         return u, dr, br
 
     def simulate(self, thetas: np.ndarray, effects, win: Windows):
-        """Predicted wheel angle and pressures, each (R, W, L), for parameter rows ``thetas`` (R, p)."""
+        """Predicted wheel angle and pressures, each (R, W, L), for parameter rows ``thetas`` (R, p).
+
+        Every window is started from the measured state at its start sample and driven by the measured
+        commands (delayed by the row's transport delay), all R x W runs in one simulator call.
+
+        Parameters
+        ----------
+        thetas : numpy.ndarray
+            Fit vectors, shape (R, p), laid out as :meth:`specs` of ``effects``.
+        effects : sequence of str
+            Effect names whose parameters follow the nominal ones in each row.
+        win : Windows
+            The windows to simulate (W windows of L samples).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``phi_wheel`` (predicted wheel angle, in rad) and ``p_a``, ``p_b``, ``p_exhaust`` (predicted
+            motor-end port pressures, in Pa, absolute), each of shape (R, W, L), at samples
+            ``start + 1 .. start + L`` of each window.
+        """
         bd = self.bd
         R, W, L = len(thetas), win.n, win.length
         rows = [self.row(th, effects) for th in thetas]
@@ -356,6 +495,20 @@ class BenchModel:
 
     # ---------------------------------------------------------------- residuals
     def measured(self, win: Windows):
+        """The measured outputs at the samples the simulation of ``win`` predicts.
+
+        Parameters
+        ----------
+        win : Windows
+            The windows (W windows of L samples).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``p_a``, ``p_b``, ``p_exhaust`` (measured port pressures, in Pa, absolute) and ``phi_wheel`` (the
+            encoder angle plus half a count, in rad), each of shape (W, L), at samples
+            ``start + 1 .. start + L``.
+        """
         bd = self.bd
         idx = win.start[:, None] + 1 + np.arange(win.length)[None, :]
         y = {o: bd.p[o][idx] for o in P_OUT}
@@ -363,7 +516,30 @@ class BenchModel:
         return y
 
     def residuals(self, pred, win: Windows, y=None):
-        """Per output (R, W, n): block speed 'omega' [rad/s], pressures [Pa], and the report-only angle 'phi'."""
+        """Per output (R, W, n): block speed 'omega' [rad/s], pressures [Pa], and the report-only angle 'phi'.
+
+        Parameters
+        ----------
+        pred : dict of str to numpy.ndarray
+            Predictions of :meth:`simulate` for ``win``, each (R, W, L).
+        win : Windows
+            The windows that were simulated.
+        y : dict of str to numpy.ndarray, optional
+            Measured outputs of :meth:`measured` for ``win``; None (or empty) measures them here.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            Predicted minus measured, after the first ``burn`` samples of each window:
+
+            * ``omega``: mean speed error over 20 ms blocks, in rad/s, (R, W, n_blocks);
+            * ``p_a``, ``p_b``, ``p_exhaust``: 10 ms block means of the pressure error, in Pa, (R, W, n);
+            * ``phi``: angle error relative to the burn-in end, in rad, (R, W, L - burn) (report only);
+            * ``t_break``: Cauchy-transformed break-away time error at ``BREAK_SCALE_S``, in s, (R, W, 1),
+              0 for a grid window (a prediction without break-away counts as the window end);
+            * ``phi_rest``: Cauchy-transformed rest-angle error modulo a vane pitch at ``REST_SCALE_RAD``,
+              in rad, (R, W, n_blocks), 0 at blocks where the measured encoder moved.
+        """
         y = y or self.measured(win)
         b = self.bd.burn
         edges = np.arange(b, win.length + 1, BLOCK)
@@ -396,7 +572,21 @@ class BenchModel:
         return self.bd.phi[win.start] + 0.5 * Q_ENCODER
 
     def rest_mask(self, win: Windows, y=None):
-        """(W, n_blocks) True where the measured encoder is still over the whole 20 ms block."""
+        """(W, n_blocks) True where the measured encoder is still over the whole 20 ms block.
+
+        Parameters
+        ----------
+        win : Windows
+            The windows (blocks of 20 samples after the first ``burn`` samples).
+        y : dict of str to numpy.ndarray, optional
+            Measured outputs of :meth:`measured` for ``win``; None (or empty) measures them here.
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Shape (W, n_blocks): True where ``phi_wheel`` does not change over the block (its end sample of
+            the previous block included).
+        """
         y = y or self.measured(win)
         b = self.bd.burn
         edges = np.arange(b, win.length + 1, BLOCK)
@@ -405,6 +595,21 @@ class BenchModel:
         return np.ptp(blk, axis=-1) == 0.0
 
     def weighted(self, res):
+        """Residuals of :meth:`residuals` divided by their noise levels, one row per parameter vector.
+
+        Parameters
+        ----------
+        res : dict of str to numpy.ndarray
+            Residuals of :meth:`residuals` (each with R rows).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (R, M), dimensionless: the block speed through the Cauchy transform at ``OMEGA_SCALE``
+            over its noise (q/sqrt(6) over 20 ms, in rad/s), the pressure block means over
+            ``pressure_noise_pa / sqrt(PBLOCK)``, the rest angles over q/sqrt(12) and the break-away times
+            over ``SIG_BREAK_S``, concatenated. Its sum of squares is the fit's cost.
+        """
         parts = [cauchy(res["omega"], OMEGA_SCALE).reshape(len(res["omega"]), -1) / self.sig_w]
         parts += [res[o].reshape(len(res[o]), -1) / (self.sig_p / math.sqrt(PBLOCK)) for o in P_OUT]
         parts.append(res["phi_rest"].reshape(len(res["phi_rest"]), -1) / self.sig_rest)
@@ -504,6 +709,30 @@ class BenchProblem:
         ``start``: the current fit (its ``effects`` a prefix of ``effects``), or None for the nominal model
         from the thesis values. ``fixed``: parameter index → value held fixed (not fitted; the split
         formulation of :mod:`.full_bench` holds the mechanics found on the shaft windows).
+
+        Parameters
+        ----------
+        effects : tuple of str
+            Effect names (keys of :data:`BENCH_EFFECTS`) whose parameters are fitted besides f, c, c_dir and
+            c_prop.
+        start : dict, optional
+            A fit result of this method (its ``effects`` and ``theta``) the fit starts from; the new effects
+            start from the best, by estimation cost, of their :data:`STARTS` grid. None starts the nominal
+            parameters from the thesis values.
+        fixed : dict of int to float, optional
+            Fit-vector index to value held fixed (in the parameter's unit, see :meth:`BenchModel.specs`);
+            None fits every parameter. With index 0 (f) held, the friction effects do not also start with a
+            lowered f.
+
+        Returns
+        -------
+        dict
+            The fit result: ``effects``, ``theta`` (the fit vector), ``se_theta`` (its standard errors from
+            the Jacobian, NaN for a held parameter), ``params`` and ``effect_params`` (value, standard error
+            and unit per parameter), ``n_params``, ``cost_est`` (the estimation cost at ``theta``),
+            ``resid_val``, ``resid_score`` and ``y_val`` (validation residuals, raw and as scored, and the
+            measured outputs, per output), ``phi_val`` and ``resid_val_full``/``resid_est_full`` (residuals
+            per record sample, NaN outside the windows).
         """
         effects = tuple(effects)
         fixed = dict(fixed or {})
@@ -628,6 +857,20 @@ class BenchProblem:
         return out
 
     def error_summary(self, fr: dict) -> dict:
+        """Validation RMS and fit % per output (:func:`.rounds.error_summary`), with the window angle 'phi'.
+
+        Parameters
+        ----------
+        fr : dict
+            A fit result of :meth:`fit`.
+
+        Returns
+        -------
+        dict
+            ``rms`` (output to RMS validation error, in the output's unit: rad, rad/s, Pa, s) and ``fit_pct``
+            (output to the share of the measured output's variation explained, in %); 'phi' gets the RMS of
+            the window angle error and a fit % of NaN.
+        """
         from analysis.calibration.rounds import error_summary
         es = error_summary(fr)
         e = fr["phi_val"]
@@ -636,6 +879,21 @@ class BenchProblem:
         return es
 
     def regressors(self, fitres) -> dict:
+        """Signals at the validation samples for the residual diagnosis (:func:`.residuals.diagnose`).
+
+        Parameters
+        ----------
+        fitres : dict
+            A fit result of :meth:`fit`; its ``resid_val_full['phi']`` marks the validation samples.
+
+        Returns
+        -------
+        dict
+            ``mask`` (bool per record sample: the validation samples), and at those samples ``omega`` (the
+            encoder angle smoothed over 21 samples and differentiated, in rad/s), ``phi`` (in rad), ``dp``
+            (``p_a - p_b``, in Pa), ``flow`` (an exhaust flow proxy: ``max(u_prop - 5 V, 0)`` times the square
+            root of the exhaust gauge pressure in Pa) and ``input`` (the commands ``u_prop`` in V and ``dir``).
+        """
         bd = self.bd
         m = np.isfinite(fitres["resid_val_full"]["phi"])
         sm = np.convolve(bd.phi, np.ones(21) / 21, mode="same")
@@ -651,7 +909,26 @@ def start_points(bases: list[np.ndarray], new: tuple[str, ...], grids: dict, low
     combination of the new effects' grid values (``grids[effect]``: a list of parameter lists). Extra
     dry friction at low speed: the fitted f (slot 0) has absorbed part of it (an average over the
     speeds of the record), so with ``lower_f`` the friction effects also start with f lowered by half
-    and by all of their static excess."""
+    and by all of their static excess.
+
+    Parameters
+    ----------
+    bases : list of numpy.ndarray
+        Base fit vectors (all of the same length: the current model's parameters).
+    new : tuple of str
+        Names of the effects added; their parameters follow the base's in each starting point.
+    grids : dict
+        Effect name to its list of starting parameter lists (as :data:`STARTS`); every effect of ``new``
+        must be in it.
+    lower_f : bool, optional
+        Whether a Coulomb or Stribeck friction effect also starts with f (slot 0, in N m) lowered by half
+        and by all of its static excess (clipped at 0). Default True.
+
+    Returns
+    -------
+    numpy.ndarray
+        Starting points, one per row (bases x grid combinations, plus the lowered-f copies).
+    """
     combos = [[]]
     for e in new:
         combos = [c + g for c in combos for g in grids[e]]
@@ -671,6 +948,24 @@ def start_points(bases: list[np.ndarray], new: tuple[str, ...], grids: dict, low
 
 
 def effect_report(name: str, values, se) -> dict:
+    """An effect's fitted parameters under their report names, with standard errors.
+
+    Parameters
+    ----------
+    name : str
+        Effect name (a key of :data:`BENCH_EFFECTS`).
+    values : array_like
+        The effect's fitted parameters, in the order and units of ``BENCH_EFFECTS[name]``.
+    se : array_like
+        Their standard errors (1 sigma), same units.
+
+    Returns
+    -------
+    dict
+        Parameter name to ``{"value", "se"}``. The torque ripple's sine and cosine parts are reported as
+        ``amplitude_Nm`` and ``phase_deg`` (:func:`.mechanics.effect_report`); the Coulomb and Stribeck
+        friction add ``kinetic_Nm`` 0 with a note (the kinetic level is counted in f).
+    """
     if name == "torque_ripple":
         from analysis.calibration.mechanics import effect_report as mech_report
         return mech_report(name, np.asarray(values), np.asarray(se))

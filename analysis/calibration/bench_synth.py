@@ -35,7 +35,21 @@ U_SLOW = (5.03, 5.12)
 
 
 def bench_inputs(seed: int, duration_s: float) -> dict[str, np.ndarray]:
-    """Valve commands ``dir``, ``u_prop``, ``brake`` (1 ms samples) of the excitation described above."""
+    """Valve commands ``dir``, ``u_prop``, ``brake`` (1 ms samples) of the excitation described above.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the random generator (phase lengths, levels, directions).
+    duration_s : float
+        Length of the sequence, in s.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``dir`` (direction command, +1 or -1), ``u_prop`` (exhaust valve command, in V; 5 V closed) and
+        ``brake`` (all 0), each of ``round(duration_s * 1000)`` samples.
+    """
     rng = np.random.default_rng(seed)
     n = int(round(duration_s * 1000))
     u = np.full(n + 5000, 5.0)
@@ -85,7 +99,32 @@ class _Sink:
 def bench_run(effects: dict | None = None, seed: int = 3, duration_s: float = 24.0, tube_m: float = 0.7,
               supply_bar: float = 4.0, inputs: dict | None = None) -> SynthRun:
     """An open-loop bench record with ``effects`` on (a ``RunData``-like object); ``inputs`` replaces
-    the excitation (:func:`bench_inputs`) with given command arrays."""
+    the excitation (:func:`bench_inputs`) with given command arrays.
+
+    Parameters
+    ----------
+    effects : dict, optional
+        Simulator library effects switched on: effect name to its parameter dict (``{}`` for the library
+        defaults), as in ``BenchConfig.effects``. None: no effects (the thesis model).
+    seed : int, optional
+        Seed of the excitation and of the sensor noise; also sets the initial angle, ``0.3 * seed`` rad.
+    duration_s : float, optional
+        Length of the record, in s (ignored with ``inputs``).
+    tube_m : float, optional
+        Length of each of the three tubes (inlet A, inlet B, exhaust), in m.
+    supply_bar : float, optional
+        Supply pressure, in bar (gauge).
+    inputs : dict of str to numpy.ndarray, optional
+        Command arrays ``dir``, ``u_prop`` [V], ``brake`` at 1 ms samples that replace the excitation;
+        None generates it with :func:`bench_inputs`.
+
+    Returns
+    -------
+    SynthRun
+        One trial: samples ``trial``, ``t`` [s], ``phi`` [rad], ``dir``, ``u_prop`` [V], ``brake``, ``p_a``,
+        ``p_b``, ``p_exhaust``, ``p_supply`` [Pa, absolute], and a manifest of an open-loop run whose
+        protocol holds the bench set-up.
+    """
     from benchctl.backends.sim import SimBackend
     from benchctl.plan import OpenLoopSequence
 

@@ -37,6 +37,20 @@ def encoder_quantum(phi: np.ndarray) -> tuple[float, bool]:
     (an interpolated or analogue sensor) ``(σ, False)`` with σ the noise level estimated from the second
     differences (σ ≈ std(Δ²φ)/√6 for white noise), which then plays the quantum's part as the resolution.
 
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        The record's angle samples, in rad (NaN steps are ignored).
+
+    Returns
+    -------
+    q : float
+        The quantum, in rad, or the noise level σ (at least 1e-12 rad; ``Q_ENCODER`` for a record of 12 samples
+        or fewer).
+    quantised : bool
+        True when at least 10 non-zero steps exist and over 95 % of them are within 2 % of a whole multiple
+        of the smallest one.
+
     Examples
     --------
     >>> import numpy as np
@@ -137,7 +151,19 @@ def closed_loop_scatter(plan) -> float:
     """The Prony brake's trial-to-trial friction scatter (relative, 1σ) of a plan of closed-loop trials,
     0 for anything else (or ``plan`` None): each closed-loop trial meets the brake at its own level
     (:func:`benchctl.backends.sim.trial_setup`), which the full-bench shaft fit takes as a random effect
-    (:meth:`.shaft_fit.ShaftFit._shaft_fit`)."""
+    (:meth:`.shaft_fit.ShaftFit._shaft_fit`).
+
+    Parameters
+    ----------
+    plan : benchctl.plan.Plan or None
+        The plan of the run's protocol (:func:`_plan_of` the manifest).
+
+    Returns
+    -------
+    float
+        The set-up's ``prony_scatter_rel`` (relative, 1 sigma) when a step of the plan holds more than one
+        closed-loop trial, else 0.
+    """
     from benchctl.plan import ClosedLoopTrials
 
     if plan is None or not any(isinstance(st, ClosedLoopTrials) and len(st.trials) > 1 for st in plan.steps):
@@ -153,6 +179,16 @@ def trial_setups(plan) -> dict[int, BenchSetup]:
     run, ``tube_fill`` the tube lengths. Returns ``{trial: setup}`` for the steps whose set-up differs
     from the plan's own; empty when every trial ran at the plan's (or ``plan`` is None: the manifest
     holds no protocol that validates, as for imported data).
+
+    Parameters
+    ----------
+    plan : benchctl.plan.Plan or None
+        The plan of the run's protocol, or None.
+
+    Returns
+    -------
+    dict of int to benchctl.plan.BenchSetup
+        Trial number to the set-up of each open-loop step whose set-up is given and differs from the plan's.
     """
     from benchctl.plan import OpenLoopSequence
 
@@ -188,6 +224,22 @@ def _longest_run(mask: np.ndarray) -> int:
 
 def prepare(run, kind: str | None = None) -> Prepared:
     """Check a ``RunData``-like run and cut it into per-trial segments.
+
+    Parameters
+    ----------
+    run : object
+        A ``RunData``-like run: ``samples`` (a DataFrame with ``t`` in s, ``phi`` in rad and the kind's
+        signals, optionally ``trial``) and ``manifest`` (with the protocol's ``bench`` set-up).
+    kind : str, optional
+        ``"mechanics"`` (needs ``torque_drive``) or ``"bench"`` (needs ``dir``, ``u_prop``, ``p_a``, ``p_b``,
+        sampled at 1 ms). None: mechanics when ``torque_drive`` varies and the valves are idle (``|dir|`` below
+        0.5 or no ``dir``), else bench.
+
+    Returns
+    -------
+    Prepared
+        The kind, the set-up (its effects cleared), the trials sorted by ``t``, notes, the closed-loop brake
+        scatter (bench data only), the sample interval in s and the angle quantum in rad.
 
     Raises
     ------

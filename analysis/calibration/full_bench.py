@@ -126,7 +126,20 @@ class FullBenchProblem(ShaftFit):
         return SHOOT_SCORED + (SHAFT_SCORED if self.split else ())
 
     def outputs_for(self, effect: str) -> tuple[str, ...]:
-        """The validation outputs that measure an effect's improvement: those of its own subsystem."""
+        """The validation outputs that measure an effect's improvement: those of its own subsystem.
+
+        Parameters
+        ----------
+        effect : str
+            Candidate effect name.
+
+        Returns
+        -------
+        tuple of str
+            The shaft windows' outputs (:data:`SHAFT_SCORED`) for a mechanical effect, the shooting windows'
+            (:data:`SHOOT_SCORED`) for a pneumatic one; :data:`SHOOT_SCORED` for every effect when the record
+            has too few shaft windows (no split).
+        """
         if not self.split:
             return SHOOT_SCORED
         return SHAFT_SCORED if effect in MECH else SHOOT_SCORED
@@ -137,7 +150,25 @@ class FullBenchProblem(ShaftFit):
         with the effect removed, whichever fits better) when that fits the estimation shaft windows better
         than the current model does. The shaft cost is rough: a refit from more starting
         points finds another optimum of f and c, whose validation score differs by chance (on clean
-        data by up to ΔBIC −27 at seed 5); the twin has the same luck, so the difference is the effect's."""
+        data by up to ΔBIC −27 at seed 5); the twin has the same luck, so the difference is the effect's.
+
+        For a pneumatic candidate the twin (the candidate's parameters with the effect at its null value)
+        is used when its estimation cost is below the current model's.
+
+        Parameters
+        ----------
+        effect : str
+            Candidate effect name.
+        fr : dict
+            The candidate's fit result (:meth:`fit`), with its ``twin`` where it has one.
+        current : dict
+            The current model's fit result.
+
+        Returns
+        -------
+        dict
+            The twin or ``current``: ``current`` when ``fr`` has no twin.
+        """
         tw = fr.get("twin")
         if tw is None:
             return current
@@ -147,7 +178,21 @@ class FullBenchProblem(ShaftFit):
 
     def estimation_cost(self, fr: dict, effect: str) -> float:
         """The estimation cost that judges ``effect``: the shaft windows' for a mechanical one (its shooting
-        part is the current model's), the whole model's for a pneumatic one."""
+        part is the current model's), the whole model's for a pneumatic one.
+
+        Parameters
+        ----------
+        fr : dict
+            A fit result (:meth:`fit`).
+        effect : str
+            The effect being judged.
+
+        Returns
+        -------
+        float
+            ``fr['cost_shaft']`` for a mechanical effect when the record is split, else ``fr['cost_est']``
+            (dimensionless sums of squared weighted residuals); NaN when the key is missing.
+        """
         if effect in MECH and self.split:
             return float(fr.get("cost_shaft", math.nan))
         return float(fr.get("cost_est", math.nan))
@@ -155,7 +200,25 @@ class FullBenchProblem(ShaftFit):
     def window_costs(self, fr: dict, effect: str, scale: dict) -> np.ndarray:
         """Validation cost per window of the outputs that judge ``effect`` (each output normalised by
         ``scale``, the nominal model's RMS): shaft windows for a mechanical effect, shooting windows
-        for a pneumatic one."""
+        for a pneumatic one.
+
+        Parameters
+        ----------
+        fr : dict
+            A fit result (:meth:`fit`); its ``resid_score`` is used.
+        effect : str
+            The effect being judged.
+        scale : dict of str to float
+            Output name to the nominal model's RMS of its scored residual (:attr:`.rounds.Scorer.scale`).
+
+        Returns
+        -------
+        numpy.ndarray
+            One dimensionless cost per validation window: for a mechanical effect (split record) the mean
+            squared scored ``phi_shaft`` error of each shaft window over ``scale['phi_shaft'] ** 2``; otherwise,
+            per shooting window, the sum over :data:`SHOOT_SCORED` of the mean squared scored residual over
+            its scale squared.
+        """
         sc = fr["resid_score"]
         if effect in MECH and self.split:
             e, out, j = sc["phi_shaft"], [], 0
@@ -178,7 +241,31 @@ class FullBenchProblem(ShaftFit):
         at its null value is the compared model, so a fit that ends worse found a worse optimum, and
         what it gains on the validation part is chance). An identification record with a valve dead
         band got a 0.66 ms transport delay in round 2 with an estimation cost ratio of 1.20 (ΔBIC −160 on
-        the validation part); the effects that were in the data had 0.01–0.59 (scan at seeds 3–5)."""
+        the validation part); the effects that were in the data had 0.01–0.59 (scan at seeds 3–5).
+
+        And, with a split record, a mechanical effect of :data:`SIZE` must be larger than the data resolve:
+        its size parameter above the torque of the pressure noise (:func:`.shaft.torque_resolution`, in N m)
+        or one encoder count (in deg, for the backlash).
+
+        Parameters
+        ----------
+        fr : dict
+            The candidate's fit result (:meth:`fit`).
+        current : dict
+            The fit result it is compared with (:meth:`baseline`).
+        effect : str
+            The candidate effect name.
+        scale : dict of str to float
+            Output name to the nominal model's RMS of its scored residual (see :meth:`window_costs`).
+
+        Returns
+        -------
+        dict
+            The counts of :func:`.rounds.window_verdict` (``windows_better``, ``windows_worse``, ``windows``)
+            and ``consistent``, the verdict of all tests; with a finite positive compared estimation cost,
+            ``fits_estimation``; for an effect of :data:`SIZE` on a split record, ``size``, ``resolution``
+            and ``size_unit`` (N m or deg).
+        """
         out = window_verdict(self.window_costs(fr, effect, scale), self.window_costs(current, effect, scale))
         out["consistent"] = out["consistent"] and out["windows_better"] >= MIN_WINDOWS_BETTER
         c_fr, c_base = self.estimation_cost(fr, effect), self.estimation_cost(current, effect)
@@ -196,13 +283,65 @@ class FullBenchProblem(ShaftFit):
         return out
 
     def error_summary(self, fr: dict) -> dict:
+        """Validation RMS and fit % per output (:meth:`.bench.BenchProblem.error_summary`).
+
+        Parameters
+        ----------
+        fr : dict
+            A fit result (:meth:`fit`).
+
+        Returns
+        -------
+        dict
+            ``rms`` and ``fit_pct``: output name to its RMS validation error (in the output's unit, see
+            :attr:`units`) and to its fit %, the shaft outputs included.
+        """
         return self.pneu.error_summary(fr)
 
     def regressors(self, fitres) -> dict:
+        """Signals at the shooting windows' validation samples for the residual diagnosis.
+
+        Parameters
+        ----------
+        fitres : dict
+            A fit result (:meth:`fit`).
+
+        Returns
+        -------
+        dict
+            As :meth:`.bench.BenchProblem.regressors`: ``mask``, ``omega`` [rad/s], ``phi`` [rad], ``dp`` [Pa],
+            ``flow`` and ``input``.
+        """
         return self.pneu.regressors(fitres)
 
     # ---------------------------------------------------------------- fits
     def fit(self, effects: tuple[str, ...], start=None) -> dict:
+        """Fit the model with ``effects``: the mechanics on the shaft windows, the pneumatics by shooting.
+
+        Without a split (too few shaft windows) the whole model is fitted by shooting
+        (:meth:`.bench.BenchProblem.fit`). With a split: a candidate whose new effects are all mechanical
+        is refitted on the shaft windows only and carries the shooting residuals of ``start``
+        (``stale``); a pneumatic candidate has the mechanics held at ``start``'s values and the
+        pneumatics fitted by shooting; both get a ``twin`` (see :meth:`baseline`). The nominal model, or a
+        refit of the current one, fits the shaft first and then the pneumatics with the mechanics held.
+
+        Parameters
+        ----------
+        effects : tuple of str
+            Effect names (keys of :data:`.bench.BENCH_EFFECTS`) in the model.
+        start : dict, optional
+            The current model's fit result (its ``effects`` a prefix of ``effects``) the fit starts from;
+            None fits the nominal model from the thesis values.
+
+        Returns
+        -------
+        dict
+            The fit result of :meth:`.bench.BenchProblem.fit`; with a split, also the shaft outputs
+            (``phi_shaft``, ``omega_shaft``) in its residuals, ``cost_shaft`` (the shaft windows' estimation
+            cost, included in ``cost_est``), ``on_bound``, ``brake_u``/``brake_v`` (the trials' brake
+            levels, or None) and, with random effects, ``random_effects``; a candidate's result also has
+            ``twin``.
+        """
         effects = tuple(effects)
         if not self.split:
             return self.pneu.fit(effects, start)
@@ -318,7 +457,21 @@ class FullBenchProblem(ShaftFit):
     def misfit(self, fr: dict, min_fit_pct: float) -> list[str]:
         """The outputs ``fr`` explains less than ``min_fit_pct`` of (fit % on the validation part). On the
         simulator's records a fitting model explains 92–95 % of each; a set-up that is not the record's,
-        or a bench far from the thesis scale, leaves one or more far below."""
+        or a bench far from the thesis scale, leaves one or more far below.
+
+        Parameters
+        ----------
+        fr : dict
+            A fit result (:meth:`fit`), normally the final model's.
+        min_fit_pct : float
+            Lowest fit %, in %, an output of :attr:`FIT_OUTPUTS` must reach.
+
+        Returns
+        -------
+        list of str
+            ``"<output> <fit> %"`` for each output of :attr:`FIT_OUTPUTS` with a finite fit % below
+            ``min_fit_pct``; empty when all fit.
+        """
         from analysis.calibration.rounds import error_summary
 
         fit = error_summary(fr)["fit_pct"]
@@ -327,7 +480,19 @@ class FullBenchProblem(ShaftFit):
 
     def finalize(self, fr: dict) -> dict:
         """The whole model evaluated at ``fr``'s parameters (a mechanical candidate carries the shooting
-        residuals of the model before it)."""
+        residuals of the model before it).
+
+        Parameters
+        ----------
+        fr : dict
+            A fit result (:meth:`fit`).
+
+        Returns
+        -------
+        dict
+            ``fr`` itself unless it is ``stale``; else a new fit result at ``fr``'s parameters: the shooting
+            residuals evaluated again, the shaft outputs from its brake levels.
+        """
         if not fr.get("stale"):
             return fr
         effects = tuple(fr["effects"])

@@ -72,6 +72,22 @@ def zero_phase_derivatives(phi: np.ndarray, dt: float, cutoff_s: float = CUTOFF_
     A 4th-order Butterworth low-pass (corner 1/(2π ``cutoff_s``)) applied forwards and backwards
     (``scipy.signal.sosfiltfilt``), then central differences (``numpy.gradient``).
 
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        Encoder angle [rad], uniform samples, shape (N,); a record of 30 samples or fewer is not
+        filtered.
+    dt : float
+        Sample interval [s].
+    cutoff_s : float, optional
+        Time constant of the low-pass [s] (default :data:`CUTOFF_S`); the corner is at most 0.45 times
+        the sample rate.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        The low-passed angle [rad], speed [rad/s] and acceleration [rad/s²], each of shape (N,).
+
     Examples
     --------
     >>> import numpy as np
@@ -89,7 +105,23 @@ def zero_phase_derivatives(phi: np.ndarray, dt: float, cutoff_s: float = CUTOFF_
 
 
 def lowpass(x: np.ndarray, dt: float, cutoff_s: float = CUTOFF_S) -> np.ndarray:
-    """The same zero-phase low-pass as :func:`zero_phase_derivatives`, for the torque (parallel filtering)."""
+    """The same zero-phase low-pass as :func:`zero_phase_derivatives`, for the torque (parallel filtering).
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        The signal, uniform samples, shape (N,) (the drive torque in N m); a record of 30 samples or
+        fewer is returned unfiltered.
+    dt : float
+        Sample interval [s].
+    cutoff_s : float, optional
+        Time constant of the low-pass [s] (default :data:`CUTOFF_S`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The filtered signal, in the unit of ``x``, shape (N,).
+    """
     fs = 1.0 / dt
     fc = min(0.45 * fs, 1.0 / (2 * math.pi * cutoff_s))
     sos = signal.butter(4, fc, fs=fs, output="sos")
@@ -99,7 +131,27 @@ def lowpass(x: np.ndarray, dt: float, cutoff_s: float = CUTOFF_S) -> np.ndarray:
 def sliding_mask(omega: np.ndarray, dt: float, q: float, guard_s: float = GUARD_S,
                  cutoff_s: float = CUTOFF_S) -> np.ndarray:
     """Samples well inside sliding phases: the filtered speed above the encoder's resolution of a speed
-    (a few counts per filter time constant) and of one sign over ± ``guard_s``."""
+    (a few counts per filter time constant) and of one sign over ± ``guard_s``.
+
+    Parameters
+    ----------
+    omega : numpy.ndarray
+        Filtered speed [rad/s], shape (N,) (:func:`zero_phase_derivatives`).
+    dt : float
+        Sample interval [s].
+    q : float
+        Encoder quantum [rad].
+    guard_s : float, optional
+        Half-width [s] of the span over which the speed must keep its sign (default :data:`GUARD_S`).
+    cutoff_s : float, optional
+        The differentiator's time constant [s] (default :data:`CUTOFF_S`); the speed must exceed
+        4 ``q`` / ``cutoff_s`` [rad/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Boolean mask, shape (N,); samples within ``guard_s`` of the record's ends are never set.
+    """
     v_min = 4.0 * q / cutoff_s
     s = np.where(omega > v_min, 1, np.where(omega < -v_min, -1, 0))
     k = max(1, int(round(guard_s / dt)))
@@ -112,7 +164,20 @@ def sliding_mask(omega: np.ndarray, dt: float, q: float, guard_s: float = GUARD_
 def torque_reference(f: float, torque: np.ndarray) -> float:
     """The record's torque unit [N m]: the dry friction estimate, or a fiftieth of the drive's p95
     level where friction is tiny. Steps, bounds and start grids of torque parameters are multiples of it,
-    so the fit reads a record of any scale alike (at the thesis' scale it is the motor's 1 mN m)."""
+    so the fit reads a record of any scale alike (at the thesis' scale it is the motor's 1 mN m).
+
+    Parameters
+    ----------
+    f : float
+        Dry friction estimate [N m] (0: the drive's level alone).
+    torque : numpy.ndarray
+        Drive torque [N m], shape (N,).
+
+    Returns
+    -------
+    float
+        ``max(f, 0.02 · p95(|torque|), 1e-300)`` [N m].
+    """
     p95 = float(np.percentile(np.abs(torque), 95)) if len(torque) else 0.0
     return max(f, 0.02 * p95, 1e-300)
 
@@ -140,7 +205,27 @@ def slide_episodes(phi: np.ndarray, dt: float, segments: list[tuple[int, int]], 
                    min_s: float = MIN_EPISODE_S) -> list[tuple[int, int]]:
     """Slides that start from rest: ``(j0, j1)`` sample ranges, ``j0`` the last sample of a rest (the
     encoder still for ``rest_s``), ``j1`` the last encoder change before the shaft next stops or turns
-    back. While the shaft slides in one direction the equation of motion holds with one sign of friction."""
+    back. While the shaft slides in one direction the equation of motion holds with one sign of friction.
+
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        Encoder angle [rad], shape (N,), the segments concatenated.
+    dt : float
+        Sample interval [s].
+    segments : list of (int, int)
+        Contiguous segments (trials) as sample ranges [start, stop); no slide crosses one.
+    rest_s : float, optional
+        How long [s] the encoder must be still before a slide (default :data:`REST_S`); a gap between
+        encoder changes longer than this also ends a slide.
+    min_s : float, optional
+        Shortest slide kept [s] (default :data:`MIN_EPISODE_S`).
+
+    Returns
+    -------
+    list of (int, int)
+        ``(j0, j1)`` per slide, sample indices into the whole record, in record order.
+    """
     out = []
     k_rest = max(2, int(round(rest_s / dt)))
     k_min = max(3, int(round(min_s / dt)))

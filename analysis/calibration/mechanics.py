@@ -130,7 +130,23 @@ class FitParam:
 
     def scaled(self, torque: float, speed: float) -> "FitParam":
         """The parameter for a record whose torque unit is ``torque`` times and whose speed unit is
-        ``speed`` times the thesis shaft's (:data:`THESIS_TORQUE_NM`, :data:`THESIS_SPEED_RAD_S`)."""
+        ``speed`` times the thesis shaft's (:data:`THESIS_TORQUE_NM`, :data:`THESIS_SPEED_RAD_S`).
+
+        Parameters
+        ----------
+        torque : float
+            The record's torque unit over :data:`THESIS_TORQUE_NM` (dimensionless); the factor on ``lo``,
+            ``hi``, ``typ`` and ``step`` of a parameter of kind ``torque``.
+        speed : float
+            The record's speed unit over :data:`THESIS_SPEED_RAD_S` (dimensionless); the factor on those of
+            a parameter of kind ``speed``.
+
+        Returns
+        -------
+        FitParam
+            A new parameter with the same name and kind and its bounds, typical size and step scaled; a
+            parameter of any other kind (``angle``, ``J``, ``c``) is returned with the same values.
+        """
         k = {"torque": torque, "speed": speed}.get(self.kind, 1.0)
         return FitParam(self.name, self.lo * k, self.hi * k, self.typ * k, self.step * k, self.kind)
 
@@ -185,7 +201,27 @@ def nominal_values() -> np.ndarray:
 
 
 def effect_guess(name: str, torque: float = 1.0, speed: float = 1.0) -> list[float]:
-    """Start values of an effect's parameters, for a record ``torque``/``speed`` times the thesis' scale."""
+    """Start values of an effect's parameters, for a record ``torque``/``speed`` times the thesis' scale.
+
+    Parameters
+    ----------
+    name : str
+        The effect, a key of :data:`ALL_EFFECTS`.
+    torque : float, optional
+        The record's torque unit over :data:`THESIS_TORQUE_NM` (dimensionless); the default 1.0 is the
+        thesis shaft's scale.
+    speed : float, optional
+        The record's speed unit over :data:`THESIS_SPEED_RAD_S` (dimensionless); the default 1.0 is the
+        thesis shaft's scale.
+
+    Returns
+    -------
+    list of float
+        One start value per parameter of the effect, in the order and units of :data:`ALL_EFFECTS`:
+        ``stribeck_friction`` a static excess of 2 mN m × ``torque`` [N m] and a Stribeck speed of
+        5 rad/s × ``speed`` [rad/s], ``coulomb_friction`` a static excess of 1 mN m × ``torque`` [N m],
+        ``backlash`` a gap of 0.5 [deg] (not scaled), every other effect zeros.
+    """
     return {"stribeck_friction": [2e-3 * torque, 5.0 * speed], "coulomb_friction": [1e-3 * torque],
             "backlash": [0.5]}.get(name, [0.0] * len(ALL_EFFECTS[name]))
 
@@ -193,7 +229,29 @@ def effect_guess(name: str, torque: float = 1.0, speed: float = 1.0) -> list[flo
 def kernel_rows(theta: np.ndarray, effects: tuple[str, ...], setup_friction: dict,
                 harmonics: dict | None = None) -> np.ndarray:
     """Kernel parameter rows from fit vectors ``theta`` (R, p) = [J, c, f, effect params...];
-    ``harmonics``: the per-revolution harmonic of each generic effect (:data:`GENERIC_EFFECTS`)."""
+    ``harmonics``: the per-revolution harmonic of each generic effect (:data:`GENERIC_EFFECTS`).
+
+    Parameters
+    ----------
+    theta : numpy.ndarray
+        Fit vectors, shape (R, p), or one vector of shape (p,): J [kg m²], c [N m s], f [N m], then the
+        parameters of each effect of ``effects`` in that order, in the units of :data:`ALL_EFFECTS`
+        (torques in N m, the Stribeck speed in rad/s, the play's gap in deg).
+    effects : tuple of str
+        The effects whose parameters follow J, c, f in ``theta``.
+    setup_friction : dict
+        Kernel slot (a key of :data:`KP`: ``prony_s``, ``prony_k``, ``nps_s``, ``nps_k``, ``nps_spring``)
+        to its value [N m]: the declared set-up's known load, written into every row.
+    harmonics : dict, optional
+        Effect name to its harmonic per revolution (int) for ``periodic_torque`` and
+        ``position_friction``; None, or an effect not in it, gives the 1st harmonic.
+
+    Returns
+    -------
+    numpy.ndarray
+        Kernel parameter rows, shape (R, :data:`NKP`), slots as in :data:`KP`; the play's gap converted
+        to rad, slots of effects not in ``effects`` zero.
+    """
     harmonics = harmonics or {}
     theta = np.atleast_2d(theta)
     R = theta.shape[0]
@@ -232,7 +290,30 @@ def kernel_rows(theta: np.ndarray, effects: tuple[str, ...], setup_friction: dic
 
 
 def effect_report(name: str, values: np.ndarray, se: np.ndarray, harmonic: int | None = None) -> dict:
-    """An effect's fitted parameters under the library's parameter names (with 1σ)."""
+    """An effect's fitted parameters under the library's parameter names (with 1σ).
+
+    Parameters
+    ----------
+    name : str
+        The effect, a key of :data:`ALL_EFFECTS`.
+    values : numpy.ndarray
+        The effect's fitted parameters, in the order and units of :data:`ALL_EFFECTS` (N m, rad/s, deg).
+    se : numpy.ndarray
+        Their standard errors (1σ), same order and units.
+    harmonic : int, optional
+        The harmonic per revolution of a generic harmonic effect (``periodic_torque``,
+        ``position_friction``), reported with it; None: 1. Ignored for the other effects.
+
+    Returns
+    -------
+    dict
+        Parameter name to ``{"value", "se"}`` (plus ``"note"`` where a value is not fitted). A sine/cosine
+        pair (``torque_ripple``, ``periodic_torque``, ``position_friction``) as ``amplitude_Nm`` [N m] and
+        ``phase_deg`` [deg] of ``A sin(kφ + phase)``, the generic ones with ``harmonic_per_rev``;
+        ``coulomb_friction`` and ``stribeck_friction`` as ``static_Nm`` [N m] (and
+        ``stribeck_speed_rad_s`` [rad/s]) with ``kinetic_Nm`` 0 (counted in f); every other effect
+        under its :class:`FitParam` names.
+    """
     if name in GENERIC_EFFECTS and name not in UNHARMONIC:
         rep = effect_report("torque_ripple", values, se)
         rep["harmonic_per_rev"] = {"value": int(harmonic or 1), "se": None,
@@ -274,6 +355,18 @@ class Windows:
         return len(self.start)
 
     def take(self, mask) -> "Windows":
+        """The windows selected by ``mask``.
+
+        Parameters
+        ----------
+        mask : numpy.ndarray
+            Boolean array of length :attr:`n`, or integer indices of windows.
+
+        Returns
+        -------
+        Windows
+            The selected windows, every field indexed alike.
+        """
         return Windows(*(getattr(self, f)[mask] for f in ("start", "length", "wheel0", "sdir0", "rest", "omega_guess")))
 
 
@@ -296,6 +389,35 @@ def make_windows(phi: np.ndarray, seg_bounds: list[tuple[int, int]], q: float, w
     exactly (at rest, stuck); if no rest comes within ``max_ms`` the window is cut
     anyway and the next one starts in motion with a fitted initial speed. Durations are in ms, converted
     to samples of ``dt`` [s].
+
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        Measured encoder angle [rad] of the whole record, shape (N,), the segments concatenated.
+    seg_bounds : list of (int, int)
+        The contiguous segments (trials) as sample ranges [a, b); no window crosses one.
+    q : float
+        Encoder quantum [rad]; a window's initial wheel angle is the measured angle plus ``q``/2.
+    window_ms : int, optional
+        Shortest window [ms] (default 250); a window ending within 20 ms of its segment's end is extended
+        to that end.
+    rest_ms : int, optional
+        How long [ms] the encoder must have been still before a sample for it to count as rest
+        (default 40).
+    max_ms : int, optional
+        A rest to end the window is sought until this long [ms] after its start (default 1500);
+        without one the window ends after ``window_ms``.
+    ahead_ms : int, optional
+        How long [ms] the encoder must stay still after a sample for it to count as rest (default
+        :data:`REST_AHEAD_MS`).
+    dt : float, optional
+        Sample interval [s] (default 1 ms). Every duration becomes at least two samples.
+
+    Returns
+    -------
+    Windows
+        The windows of all segments in record order; a window that starts in motion gets as its
+        initial speed guess [rad/s] the encoder's angle change over ±10 ms.
     """
     ms = 1e-3 / dt
     window_ms, rest_ms, max_ms, ahead_ms = (max(2, int(round(x * ms))) for x in (window_ms, rest_ms, max_ms, ahead_ms))
@@ -369,10 +491,35 @@ class Scales:
                 FitParam("f", 0.0, 50.0 * self.torque, self.torque, 0.2 * self.torque))
 
     def effect(self, name: str) -> tuple[FitParam, ...]:
+        """An effect's fitted parameters with bounds, steps and typical sizes in the record's units.
+
+        Parameters
+        ----------
+        name : str
+            The effect, a key of :data:`ALL_EFFECTS`.
+
+        Returns
+        -------
+        tuple of FitParam
+            :data:`ALL_EFFECTS` ``[name]`` scaled by ``torque`` / :data:`THESIS_TORQUE_NM` and ``speed`` /
+            :data:`THESIS_SPEED_RAD_S` (:meth:`FitParam.scaled`).
+        """
         kt, ks = self.torque / THESIS_TORQUE_NM, self.speed / THESIS_SPEED_RAD_S
         return tuple(p.scaled(kt, ks) for p in ALL_EFFECTS[name])
 
     def guess(self, name: str) -> list[float]:
+        """Start values of an effect's parameters in the record's units (:func:`effect_guess`).
+
+        Parameters
+        ----------
+        name : str
+            The effect, a key of :data:`ALL_EFFECTS`.
+
+        Returns
+        -------
+        list of float
+            One start value per parameter of the effect, in the units of :data:`ALL_EFFECTS`.
+        """
         return effect_guess(name, self.torque / THESIS_TORQUE_NM, self.speed / THESIS_SPEED_RAD_S)
 
 
@@ -399,14 +546,54 @@ class MechData:
     zoh: bool = False
 
     def specs(self, effects: tuple[str, ...]) -> list[FitParam]:
+        """The fitted parameters of a model: J, c, f and the effects' parameters, in the data's units.
+
+        Parameters
+        ----------
+        effects : tuple of str
+            The model's effects, in fit-vector order.
+
+        Returns
+        -------
+        list of FitParam
+            :meth:`Scales.nominal` then :meth:`Scales.effect` of each effect, from :attr:`scales` (the thesis
+            shaft's, :meth:`Scales.thesis`, when None).
+        """
         sc = self.scales or Scales.thesis()
         return list(sc.nominal()) + [p for e in effects for p in sc.effect(e)]
 
     def start(self, effects: tuple[str, ...]) -> np.ndarray:
+        """The default start vector of a fit.
+
+        Parameters
+        ----------
+        effects : tuple of str
+            The model's effects, in fit-vector order.
+
+        Returns
+        -------
+        numpy.ndarray
+            [J kg m², c N m s, f N m] of :attr:`scales` (the thesis shaft's when None), then each effect's
+            :meth:`Scales.guess`.
+        """
         sc = self.scales or Scales.thesis()
         return np.concatenate([[sc.J, sc.c, sc.f], [g for e in effects for g in sc.guess(e)]])
 
     def rows(self, theta: np.ndarray, effects: tuple[str, ...]) -> np.ndarray:
+        """Kernel parameter rows of fit vectors, with this record's set-up load and harmonics.
+
+        Parameters
+        ----------
+        theta : numpy.ndarray
+            Fit vectors, shape (R, p) or (p,), as in :func:`kernel_rows`.
+        effects : tuple of str
+            The effects whose parameters follow J, c, f in ``theta``.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (R, :data:`NKP`): :func:`kernel_rows` with :attr:`setup_friction` and :attr:`harmonics`.
+        """
         return kernel_rows(theta, effects, self.setup_friction, self.harmonics)
 
 
@@ -447,7 +634,29 @@ class MechFit:
 
 def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None = None,
         max_nfev: int = 40) -> MechFit:
-    """Bounded least squares of [J, c, f, effect params] + free initial speeds on the estimation windows."""
+    """Bounded least squares of [J, c, f, effect params] + free initial speeds on the estimation windows.
+
+    Parameters
+    ----------
+    md : MechData
+        The record and its estimation (``md.est``) and validation (``md.val``) windows.
+    effects : tuple of str, optional
+        The effects fitted with J, c, f; the default () is the nominal model.
+    theta0 : numpy.ndarray, optional
+        Start vector [J, c, f, effect params...] in the units of :meth:`MechData.specs`, clipped into the
+        bounds; None: :meth:`MechData.start`.
+    max_nfev : int, optional
+        Most residual evaluations of ``scipy.optimize.least_squares`` (default 40).
+
+    Returns
+    -------
+    MechFit
+        The fitted vector and its window-jackknife standard errors (:func:`window_robust_se`), the
+        parameter names, the estimation windows' initial speeds [rad/s] (0 for those at rest), the
+        estimation and validation angle residuals [rad] over the whole record (NaN outside their
+        windows; validation by :func:`validate`), the validation prediction [rad], the number of model
+        parameters and the estimation sum of squares [rad²].
+    """
     specs = md.specs(effects)
     p = len(specs)
     lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
@@ -553,6 +762,21 @@ def window_robust_se(Jm, r: np.ndarray, groups: np.ndarray) -> np.ndarray:
     ``f`` it is 0.7 and 1.4 % against spreads of 0.8 and 1.2 % (the sandwich's figures on the same
     records: CHANGELOG). With fewer than three groups the white-noise formula is used.
 
+    Parameters
+    ----------
+    Jm : numpy.ndarray or scipy.sparse matrix
+        Jacobian of the residual at the solution, shape (n, p), dense or sparse.
+    r : numpy.ndarray
+        The residual at the solution, shape (n,).
+    groups : numpy.ndarray
+        Group (window) index of each residual row, shape (n,), integers 0 … G−1; a negative index marks
+        a row of no window, which counts in ``JᵀJ`` but belongs to no group.
+
+    Returns
+    -------
+    numpy.ndarray
+        Standard errors (1σ) of the p parameters, in their units; all NaN when a linear solve fails.
+
     Examples
     --------
     >>> import numpy as np
@@ -600,6 +824,22 @@ def on_bound(specs: list[FitParam], theta: np.ndarray, labels: list[str] | None 
     fit ran into: only the nominal J and the upper bounds count, and the lower bounds that are not zero
     (nor the Stribeck speed's, where the curve becomes Coulomb's jump).
 
+    Parameters
+    ----------
+    specs : list of FitParam
+        The parameters' bounds, in the order of ``theta``.
+    theta : numpy.ndarray
+        The fitted values, in the units of ``specs``.
+    labels : list of str, optional
+        Names to report instead of the ``FitParam`` names, in the same order; None: the specs' names.
+    rel : float, optional
+        Fraction of a parameter's range (hi − lo) within which it counts as on the bound (default 1e-3).
+
+    Returns
+    -------
+    list of str
+        The names (or labels) of the parameters on a bound, in ``specs`` order.
+
     Examples
     --------
     >>> on_bound([FitParam("J", 1e-7, 1e-3, 1e-5, 0.0, "J"), FitParam("c", 0.0, 1.0, 0.1)], np.array([1e-7, 0.0]))
@@ -620,6 +860,23 @@ def sparse_least_squares(fun, x0: np.ndarray, jac, **kw):
     2-D subspace; with one variable it can index a second column that does not exist — scipy 1.17,
     IndexError, seen on a validation part with one window that starts in motion, seed 6.)
 
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x)``: the residual vector, shape (m,).
+    x0 : numpy.ndarray
+        Start, shape (n,).
+    jac : callable
+        ``jac(x)``: the Jacobian as a ``scipy.sparse`` matrix, shape (m, n).
+    **kw
+        Further keyword arguments of ``least_squares`` (``bounds``, ``max_nfev``, tolerances, ...);
+        ``method`` and ``tr_solver`` are set here.
+
+    Returns
+    -------
+    scipy.optimize.OptimizeResult
+        The result of ``least_squares``.
+
     Examples
     --------
     >>> import numpy as np
@@ -636,7 +893,25 @@ def sparse_least_squares(fun, x0: np.ndarray, jac, **kw):
 
 def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Validation residual with the model fixed; only the initial speeds of windows that start in
-    motion are fitted (they are state, not model)."""
+    motion are fitted (they are state, not model).
+
+    Parameters
+    ----------
+    md : MechData
+        The record and its validation windows (``md.val``).
+    theta : numpy.ndarray
+        The model's fit vector [J, c, f, effect params...], as in :func:`kernel_rows`.
+    effects : tuple of str
+        The model's effects, in fit-vector order.
+
+    Returns
+    -------
+    residual : numpy.ndarray
+        Predicted minus measured (+ half a count) encoder-wheel angle [rad], shape (N,), NaN outside the
+        validation windows.
+    prediction : numpy.ndarray
+        The predicted wheel angle [rad], shape (N,), NaN outside the validation windows.
+    """
     win = md.val
     free = np.nonzero(~win.rest)[0]
     m = _mask(md, win)

@@ -52,6 +52,21 @@ def estimation_bic(fr: dict, base: dict) -> float:
     count over the integrated correlation time of ``base``'s estimation residual
     (:func:`.residuals.correlation_time`, as :class:`.rounds.Scorer` does for the validation part).
 
+    Parameters
+    ----------
+    fr : dict
+        The fit judged, a result of :meth:`MechanicsProblem.fit`: its estimation angle residual [rad]
+        under ``resid_est_score`` (weighted by :func:`score_weights`) or ``resid_est_full`` (unweighted),
+        each ``{"phi": array}`` with NaN outside the windows, and ``n_params``.
+    base : dict
+        The fit it is compared with, the same keys. The weighted residuals are used when both fits
+        have them, else the unweighted ones.
+
+    Returns
+    -------
+    float
+        ΔBIC (dimensionless); negative when ``fr`` describes the estimation part better.
+
     Examples
     --------
     >>> import numpy as np
@@ -106,6 +121,19 @@ def denoise_torque(T: np.ndarray, n: int = TORQUE_MEDIAN_SAMPLES) -> np.ndarray:
     """The recorded drive torque through a running median of ``n`` samples (odd; ``n`` ≤ 1: unchanged),
     ends padded with the end values so that a record's first and last samples keep their level.
 
+    Parameters
+    ----------
+    T : numpy.ndarray
+        Recorded drive torque [N m], shape (N,).
+    n : int, optional
+        Median length [samples] (default :data:`TORQUE_MEDIAN_SAMPLES`); an even ``n`` is raised to the
+        next odd number. ``n`` ≤ 1 or a record shorter than ``n`` returns ``T`` itself.
+
+    Returns
+    -------
+    numpy.ndarray
+        The filtered torque [N m], shape (N,).
+
     Examples
     --------
     >>> import numpy as np
@@ -130,6 +158,22 @@ def noise_growth_time(J: float, sigma_T_Nm: float, dt: float, q: float) -> float
     noise). It equals the quantisation's σ_q² = q²/12 at ``t* = (3 J² σ_q² / (σ_T² dt))^(1/3)``
     (inf without torque noise).
 
+    Parameters
+    ----------
+    J : float
+        Shaft inertia [kg m²].
+    sigma_T_Nm : float
+        Standard deviation of the drive torque's white noise per sample [N m].
+    dt : float
+        Sample interval [s].
+    q : float
+        Encoder quantum [rad].
+
+    Returns
+    -------
+    float
+        ``t*`` [s]; ``math.inf`` when ``sigma_T_Nm`` or ``J`` is not positive.
+
     Examples
     --------
     >>> round(noise_growth_time(1.1e-5, 1e-4, 1e-3, 2 * 3.14159 / 2000) * 1e3)   # thesis shaft: ms
@@ -149,7 +193,24 @@ def score_weights(phi: np.ndarray, win, t_star: float, dt: float) -> np.ndarray:
     last few hundred ms of the longest slides, where the noise has grown to degrees, and an effect that
     shows at the start of a motion (a play taken up at a reversal, a break-away) is lost in it.
     Weighted, each sample counts by what it can tell (Aitken's generalised least squares, with the
-    diagonal of the residual's covariance)."""
+    diagonal of the residual's covariance).
+
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        Measured encoder angle [rad], shape (N,).
+    win : Windows
+        The shooting windows (:class:`.mechanics.Windows`) whose predicted samples get weights.
+    t_star : float
+        The noise growth time [s] (:func:`noise_growth_time`); ``math.inf`` gives every sample weight 1.
+    dt : float
+        Sample interval [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Weights (dimensionless, in (0, 1]), shape (N,), NaN outside the windows.
+    """
     w = np.full(len(phi), np.nan)
     moved = np.diff(phi, prepend=phi[0]) != 0
     for s, L, rest in zip(win.start, win.length, win.rest):
@@ -263,6 +324,31 @@ class MechanicsProblem:
         return out
 
     def fit(self, effects: tuple[str, ...], start=None) -> dict:
+        """Fit J, c, f and ``effects`` on the estimation windows (:func:`.mechanics.fit`), for the round loop.
+
+        From ``start``, the fit is also run from the data's own J, c, f and the lower cost kept; a newly
+        added Stribeck friction is also started at a slow and a fast Stribeck speed, a newly added play at
+        :data:`BACKLASH_START_COUNTS`.
+
+        Parameters
+        ----------
+        effects : tuple of str
+            The model's effects; when ``start`` is given, its effects must be the leading ones.
+        start : dict, optional
+            A fit result of this method (``effects``, ``theta``) to start from: its values for its own
+            parameters, :meth:`_guess` for the new effects' ones. None: :meth:`.mechanics.MechData.start`.
+
+        Returns
+        -------
+        dict
+            ``effects``, ``theta``, ``params`` (J [kg m2], c [N m s], f [N m]: value, se, unit),
+            ``effect_params`` (:func:`.mechanics.effect_report` of each effect), ``n_params``, ``cost_est``
+            (the estimation sum of squares [rad²]), ``on_bound`` (:func:`.mechanics.on_bound`), and the
+            angle residuals [rad] as ``{"phi": array}``: ``resid_val`` and ``y_val`` (the measured angle
+            increment since each validation window's start) on the validation samples, ``resid_score``
+            (weighted by :func:`score_weights`), ``resid_est_score`` (weighted) and ``resid_est_full``,
+            ``resid_val_full`` over the whole record (NaN outside the windows).
+        """
         md = self.md
         theta0 = None
         if start is not None:
@@ -321,7 +407,20 @@ class MechanicsProblem:
 
     def fit_without(self, fit: dict, effect: str) -> dict:
         """``fit``'s model without ``effect``, refitted from ``fit``'s other parameters (and, as every fit,
-        from the data's own J, c, f): the backward step of :func:`.rounds.run_rounds`."""
+        from the data's own J, c, f): the backward step of :func:`.rounds.run_rounds`.
+
+        Parameters
+        ----------
+        fit : dict
+            A fit result of :meth:`fit` (``effects``, ``theta``).
+        effect : str
+            The effect to leave out, one of ``fit["effects"]``.
+
+        Returns
+        -------
+        dict
+            The refitted model, as :meth:`fit` returns it.
+        """
         effects = tuple(e for e in fit["effects"] if e != effect)
         keep, j = [0, 1, 2], 3
         for e in fit["effects"]:
@@ -362,7 +461,22 @@ class MechanicsProblem:
         above the static level of the sliding friction measured on the slides (the IDIM-LS f: a fit's own
         f may have risen to mimic the excess) plus the set-up's static levels and the fit's excess. Samples count as held when the encoder stands still 40 ms
         before and 20 ms after them (after a break-away the shaft crosses a count within ~13 ms on the
-        slowest ramps of a friction test, so these samples precede it)."""
+        slowest ramps of a friction test, so these samples precede it).
+
+        Parameters
+        ----------
+        fit : dict or None
+            A fit result of :meth:`fit` (``effects``, ``theta``); None: the nominal model at the data's
+            IDIM-LS J, c, f.
+
+        Returns
+        -------
+        dict
+            ``held_Nm``: the held net torque's magnitude at the sample where it most exceeds the static
+            level [N m]; ``static_model_Nm``: that static level there [N m]; ``excess_Nm``: their difference
+            [N m]; ``noise_Nm``: the held torque's noise (:meth:`_held_noise`) [N m]. The first three are
+            NaN (and the noise 0) when no sample is held.
+        """
         md = self.md
         n = len(md.phi)
         kb, ka = max(2, int(round(0.04 / md.dt))), max(1, int(round(0.02 / md.dt)))
@@ -418,7 +532,22 @@ class MechanicsProblem:
         effect in ``base``'s equation error (:mod:`.signatures`), or for a static friction excess the
         held torque above ``base``'s static level (:meth:`held_torque`, at least
         :data:`STATIC_EVIDENCE` torque units); the play has no sliding signature and is judged by the
-        shooting fit alone."""
+        shooting fit alone.
+
+        Parameters
+        ----------
+        effect : str
+            The candidate effect.
+        base : dict or None
+            The fit it would be added to (a result of :meth:`fit`); None: the nominal model.
+
+        Returns
+        -------
+        dict
+            ``supported`` (bool) and ``evidence`` (str: the signature's share of the equation error and its
+            p-value, or the held torque against the static level). An effect without a signature test
+            (the play, ...) is supported.
+        """
         sig = self._signatures(base)
         fam = sig.get("families", {})
         h = self.md.harmonics.get(effect)
@@ -448,7 +577,19 @@ class MechanicsProblem:
         return {"supported": True, "evidence": "no signature in the sliding equation: judged by the shooting fit"}
 
     def inertia_note(self, fit: dict) -> list[str]:
-        """A note when the fit's J and the data's IDIM-LS J disagree (:data:`J_AGREEMENT`), else nothing."""
+        """A note when the fit's J and the data's IDIM-LS J disagree (:data:`J_AGREEMENT`), else nothing.
+
+        Parameters
+        ----------
+        fit : dict
+            A fit result of :meth:`fit`; its ``params["J"]`` value [kg m²] and standard error are read.
+
+        Returns
+        -------
+        list of str
+            One note, or an empty list when they agree or either J is not finite (or the IDIM-LS J not
+            positive).
+        """
         J = fit["params"]["J"]["value"]; se = fit["params"]["J"].get("se") or 0.0
         Ji = self.idim.J
         if not (np.isfinite(J) and np.isfinite(Ji) and Ji > 0):
@@ -488,6 +629,26 @@ class MechanicsProblem:
           estimation cost ratio of 0.64–1.16 (six of seven above 0.92: ΔBIC_est > −5), every effect in
           the data 0.0001–0.71.
         * **A play is resolved**: its fitted width exceeds one encoder count.
+
+        Parameters
+        ----------
+        fr : dict
+            The candidate's fit (a result of :meth:`fit`).
+        current : dict
+            The fit it is compared with, the same keys.
+        effect : str
+            The candidate effect.
+        scale : dict
+            Output name to the nominal model's validation RMS (:attr:`.rounds.Scorer.scale`); not used by
+            this problem.
+
+        Returns
+        -------
+        dict
+            :func:`.rounds.window_verdict`'s ``windows_better``, ``windows_worse``, ``windows``;
+            ``delta_score_est`` (:func:`estimation_bic`); ``consistent`` (bool, all tests passed); for the
+            play also ``size`` (its fitted gap [deg]), ``resolution`` (one encoder count [deg]) and
+            ``size_unit``.
         """
         from analysis.calibration.rounds import DELTA_MIN, window_verdict
 
@@ -508,7 +669,20 @@ class MechanicsProblem:
         return out
 
     def regressors(self, fitres) -> dict:
-        """Signals on the validation samples for the diagnosis (speed from the model prediction)."""
+        """Signals on the validation samples for the diagnosis (speed from the model prediction).
+
+        Parameters
+        ----------
+        fitres : dict
+            A fit result of :meth:`fit`; its ``resid_val_full["phi"]`` marks the validation samples.
+
+        Returns
+        -------
+        dict
+            ``mask``: the validation samples (bool, shape (N,)); on them ``omega``: the speed [rad/s] as the
+            gradient of the measured angle after a ±10 ms running mean; ``phi``: the measured angle [rad];
+            ``input``: ``{"torque_drive": ...}`` the drive torque through the running median [N m].
+        """
         md = self.md
         m = np.isfinite(fitres["resid_val_full"]["phi"])
         k = max(1, int(round(0.01 / md.dt)))

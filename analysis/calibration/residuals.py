@@ -36,7 +36,21 @@ SIGNATURES = {
 
 
 def correlation_time(e: np.ndarray, max_lag: int = 2000) -> float:
-    """Integrated correlation time (samples) of ``e``: 1 + 2 Σ ρ_k up to the first ρ_k < 0.05."""
+    """Integrated correlation time (samples) of ``e``: 1 + 2 Σ ρ_k up to the first ρ_k < 0.05.
+
+    Parameters
+    ----------
+    e : numpy.ndarray
+        The residual (any unit), shape (n,); NaN samples are dropped, the mean removed.
+    max_lag : int, optional
+        Longest lag summed [samples] (default 2000), at most a quarter of the finite samples.
+
+    Returns
+    -------
+    float
+        The correlation time [samples], at least 1; 1 for fewer than 10 finite samples or a zero
+        residual.
+    """
     e = np.asarray(e, float)
     e = e[np.isfinite(e)] - np.nanmean(e)
     n = len(e)
@@ -68,7 +82,23 @@ def _nccf(a, b, lags) -> np.ndarray:
 
 
 def billings_voon(eps: np.ndarray, u: np.ndarray, max_lag: int = 20) -> dict:
-    """The five higher-order correlation tests; each: max |φ| over the lags, bound, passed."""
+    """The five higher-order correlation tests; each: max |φ| over the lags, bound, passed.
+
+    Parameters
+    ----------
+    eps : numpy.ndarray
+        The (speed) residual, shape (n,).
+    u : numpy.ndarray
+        The input, same samples, shape (n,).
+    max_lag : int, optional
+        Largest lag [samples] (default 20); the tests with u run over lags −``max_lag`` … ``max_lag``.
+
+    Returns
+    -------
+    dict
+        ``phi_ee``, ``phi_ue``, ``phi_u2e``, ``phi_u2e2``, ``phi_e_eu`` -> ``{"max_abs", "bound",
+        "passed"}`` with the bound 1.96/√n.
+    """
     eps = eps - eps.mean()
     u = u - u.mean()
     n = len(eps)
@@ -87,7 +117,29 @@ def billings_voon(eps: np.ndarray, u: np.ndarray, max_lag: int = 20) -> dict:
 
 
 def diagnose(resid_full: np.ndarray, reg: dict, decimate: int = 10) -> dict:
-    """Structure in a validation residual (angle, full length with NaN outside windows)."""
+    """Structure in a validation residual (angle, full length with NaN outside windows).
+
+    Parameters
+    ----------
+    resid_full : numpy.ndarray
+        Validation angle residual [rad] over the whole record, shape (N,), NaN outside the windows; the
+        speed residual takes the samples as 1 ms apart.
+    reg : dict
+        The problem's regressors (``regressors`` of the problem): ``mask`` (bool, shape (N,), the
+        validation samples), and on them ``omega`` [rad/s], ``phi`` [rad], ``input`` (name -> signal),
+        optionally ``dp`` (p_a − p_b, in Pa) and ``flow`` (an exhaust flow proxy).
+    decimate : int, optional
+        The Billings–Voon tests use every ``decimate``-th sample (default 10).
+
+    Returns
+    -------
+    dict
+        ``n``, ``n_eff``, ``bound``, ``resid_mean_deg`` and ``resid_rms_deg`` [deg], ``spectrum_peak_hz``
+        [Hz], ``tests`` (name -> {value, flagged}), ``input_lag`` (the strongest input cross-correlation,
+        its input and lag [ms]), ``billings_voon`` and ``billings_voon_input`` when there is an input,
+        ``flagged`` (the tests beyond the bound) and ``suggests`` (effects of :data:`SIGNATURES` behind
+        them, strongest first).
+    """
     m = reg["mask"]
     e = resid_full[m]
     # speed residual inside windows: derivative of the smoothed residual, window edges dropped

@@ -38,6 +38,21 @@ MAX_ROUNDS = 3
 
 
 def error_summary(fr: dict) -> dict:
+    """RMS validation error and fit % of each output of a fit result.
+
+    Parameters
+    ----------
+    fr : dict
+        A fit result with ``resid_val`` (output name to its validation residual array) and ``y_val`` (output
+        name to the measured values the fit % is taken against).
+
+    Returns
+    -------
+    dict
+        ``rms``: output name to the RMS of its raw validation residual, in the output's unit; ``fit_pct``:
+        output name to ``100 (1 - |e| / |y - mean(y)|)``, in %. NaN for an output without samples (and a
+        fit % of NaN for a constant measured output).
+    """
     rms, fit = {}, {}
     for o, e in fr["resid_val"].items():
         y = fr["y_val"][o]
@@ -57,9 +72,35 @@ class Scorer:
         self.scale = {o: float(np.sqrt(np.mean(e ** 2))) or 1.0 for o, e in _scored(nominal).items()}
 
     def n_eff(self, o, n):
+        """Effective sample count of output ``o``.
+
+        Parameters
+        ----------
+        o : str
+            Output name (scored by the nominal model).
+        n : int
+            Number of validation samples of the output.
+
+        Returns
+        -------
+        float
+            ``n`` divided by the nominal residual's integrated correlation time (in samples), at least 10.
+        """
         return max(10.0, n / self.tau[o])
 
     def score(self, fr: dict) -> float:
+        """BIC of a fit on the validation part (module docstring); lower is better.
+
+        Parameters
+        ----------
+        fr : dict
+            A fit result with ``resid_score`` or ``resid_val`` and ``n_params``.
+
+        Returns
+        -------
+        float
+            ``sum_o N_eff,o ln(SSE_o / N_o) + n_params ln(sum_o N_eff,o)`` over the scored outputs with samples.
+        """
         s = 0.0
         ntot = 0.0
         for o, e in _scored(fr).items():
@@ -70,7 +111,21 @@ class Scorer:
         return s + fr["n_params"] * math.log(ntot)
 
     def combined_rms(self, fr: dict, outputs=None) -> float:
-        """Validation error over all outputs (or ``outputs``), each normalised by the nominal model's RMS."""
+        """Validation error over all outputs (or ``outputs``), each normalised by the nominal model's RMS.
+
+        Parameters
+        ----------
+        fr : dict
+            A fit result with ``resid_score`` or ``resid_val``.
+        outputs : collection of str, optional
+            Outputs to include; None includes every scored output with samples.
+
+        Returns
+        -------
+        float
+            Dimensionless: the square root of the mean, over the outputs, of each output's mean squared
+            scored residual over the nominal model's (1 for the nominal model itself).
+        """
         return float(np.sqrt(np.mean([np.mean(e ** 2) / self.scale[o] ** 2 for o, e in _scored(fr).items()
                                       if outputs is None or o in outputs])))
 
@@ -78,7 +133,21 @@ class Scorer:
 def window_verdict(costs: np.ndarray, base_costs: np.ndarray) -> dict:
     """Does a candidate improve most of the validation windows it changes? ``costs``/``base_costs``: one
     cost per window for the candidate and for what it is compared with. Consistent when the median,
-    over the windows whose cost changes (|ln ratio| > 0.01), of the log cost ratio is negative."""
+    over the windows whose cost changes (|ln ratio| > 0.01), of the log cost ratio is negative.
+
+    Parameters
+    ----------
+    costs : numpy.ndarray
+        Validation cost per window of the candidate (non-negative, dimensionless).
+    base_costs : numpy.ndarray
+        Validation cost per window of the fit it is compared with, same windows.
+
+    Returns
+    -------
+    dict
+        ``consistent`` (bool; False when no window changes), ``windows_better`` and ``windows_worse`` (the
+        changed windows whose cost drops or rises) and ``windows`` (all windows).
+    """
     r = np.log(np.maximum(costs, 1e-300) / np.maximum(base_costs, 1e-300))
     ch = r[np.abs(r) > 0.01]
     return {"consistent": bool(len(ch) and np.median(ch) < 0.0), "windows_better": int(np.sum(ch < 0)),
@@ -93,7 +162,31 @@ def _scored(fr: dict) -> dict:
 
 
 def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_ROUNDS, log=None) -> dict:
-    """Fit the nominal model, then add the most significant effect per round while one is significant."""
+    """Fit the nominal model, then add the most significant effect per round while one is significant.
+
+    Parameters
+    ----------
+    problem : object
+        The round-loop problem (:class:`.full_bench.FullBenchProblem`,
+        :class:`.mechanics_problem.MechanicsProblem`): ``fit``, ``candidates``, ``not_applicable``, and the
+        optional hooks the module docstring lists.
+    allowed : list of str, optional
+        Effects that may be tried; a name that is not a candidate of the problem is reported in
+        ``skipped``. None tries every candidate.
+    max_rounds : int, optional
+        Largest number of forward rounds; default :data:`MAX_ROUNDS`.
+    log : callable, optional
+        Called with a progress message (str) before each fit; None logs nothing.
+
+    Returns
+    -------
+    dict
+        ``nominal`` and ``final`` (fit results), ``added`` (effect names in the final model, in the order
+        added), ``rounds`` (per round: ``round``, ``base``, the ranked ``candidates`` rows, ``added``,
+        ``excluded`` and a ``pair`` where one was added), ``scorer`` (the :class:`Scorer`), ``skipped``
+        (effect to the reason it was not tried), ``nominal_score`` and ``eliminated`` (effects removed by
+        the backward elimination, with their score change).
+    """
     log = log or (lambda msg: None)
     log("fitting the nominal model")
     nominal = _refit(problem, (), problem.fit(()))

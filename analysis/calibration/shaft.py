@@ -221,6 +221,33 @@ def shaft_windows(phi: np.ndarray, seg_first: np.ndarray, seg_end: np.ndarray, q
     at least ``REST_MS``; it ends after ``length`` samples, where the next window starts (windows do not
     overlap) or where the measured speed over 10 ms first exceeds ``OMEGA_MAX``, and is dropped if
     that leaves less than 50 ms.
+
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        Measured encoder angle [rad], shape (N,), the segments concatenated.
+    seg_first : numpy.ndarray
+        Per sample, the first sample of its segment (int, shape (N,)).
+    seg_end : numpy.ndarray
+        Per sample, one past the last sample of its segment (int, shape (N,)).
+    q : float
+        Encoder quantum [rad]; the angle is read as whole counts of it.
+    length : int
+        Longest window [samples].
+    dt : float, optional
+        Sample interval [s] (default 1 ms), for the speed limit; ``REST_MS``, ``PRE_MS``, ``BURN_MS``
+        and the 10 ms and 50 ms above are counted in samples. A window also needs ``BURN_MS`` samples of
+        its segment before its start.
+
+    Returns
+    -------
+    starts : numpy.ndarray
+        Window start samples (int64); the shaft is at rest there.
+    lengths : numpy.ndarray
+        Samples predicted per window (int64).
+    sides : numpy.ndarray
+        Side of the coupling play at each start: the sign of the last encoder change within the 500
+        samples before it (0.0 if none).
     """
     cnt = np.round(phi / q).astype(np.int64)
     moved = np.nonzero(np.diff(cnt))[0] + 1
@@ -260,6 +287,22 @@ def torque_resolution(p: dict, setup, params, G) -> float:
 
     σ_p is estimated from the record itself (robustly, from the median absolute first difference of
     each port pressure, /0.6745/√2; the mean over the three ports), so a rig's own noise level is used.
+
+    Parameters
+    ----------
+    p : dict
+        Measured pressures [Pa, absolute] by output name; ``p_a``, ``p_exhaust`` and ``p_b`` are used.
+    setup : BenchSetup
+        The bench set-up (:class:`benchctl.plan.BenchSetup`), for the kernel parameter row.
+    params : SimParams
+        The simulator parameters, for the kernel parameter row (:func:`benchctl.sim.model.pack`).
+    G : numpy.ndarray
+        The kernel's geometry table (:func:`benchctl.sim.model.geometry_table`).
+
+    Returns
+    -------
+    float
+        The torque resolution [N m].
     """
     sig = np.mean([np.median(np.abs(np.diff(p[o]))) / (0.6745 * math.sqrt(2.0)) for o in ("p_a", "p_exhaust", "p_b")])
     Prow = _m.pack(setup, params)
@@ -293,6 +336,19 @@ def smooth_pressure(p: np.ndarray, seg_first: np.ndarray) -> np.ndarray:
     fit's residual over the ``PRESSURE_SG`` samples around it exceeds ``(ROUGH_K σ)²``, with σ the
     sensor noise estimated from the segment's second differences (median absolute value / 0.6745 / √6,
     robust to the jumps). White noise alone gives a mean square of about 0.8 σ².
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Measured pressure [Pa, absolute], shape (N,), the segments concatenated.
+    seg_first : numpy.ndarray
+        Per sample, the first sample of its segment (int, shape (N,)); segments of ``PRESSURE_SG``
+        samples or fewer are left unsmoothed.
+
+    Returns
+    -------
+    numpy.ndarray
+        The smoothed pressure [Pa, absolute], a new float array of shape (N,).
     """
     from scipy.ndimage import uniform_filter1d
     from scipy.signal import savgol_filter

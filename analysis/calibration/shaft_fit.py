@@ -120,7 +120,27 @@ class ShaftFit:
 
     def shaft_error(self, thetas, effects, part: str, brake_scale=None) -> np.ndarray:
         """Raw angle error (R, n) on the shaft windows of ``part`` ('est' or 'val'); ``brake_scale``: the
-        Prony brake's factor per row and window (one level if None)."""
+        Prony brake's factor per row and window (one level if None).
+
+        Parameters
+        ----------
+        thetas : numpy.ndarray
+            Full-bench fit vectors, shape (R, p) or (p,): f [N m], c [N m s], c_dir, c_prop
+            [dm3/(s bar)], then the effects' parameters (:meth:`.bench.BenchModel.specs`).
+        effects : tuple of str
+            The effects whose parameters follow the nominal ones in ``thetas``.
+        part : str
+            ``'est'`` or ``'val'``.
+        brake_scale : numpy.ndarray, optional
+            Factor on the Prony brake's static and kinetic friction, broadcastable to (R, W) for the W
+            windows of ``part`` (:meth:`brake_scale`); None: 1 (the set-up's level).
+
+        Returns
+        -------
+        numpy.ndarray
+            Predicted minus measured (+ half a count) encoder-wheel angle [rad], shape (R, n), n the
+            predicted samples of all windows of ``part`` in window order; shape (R, 0) without windows.
+        """
         thetas = np.atleast_2d(thetas)
         st, ln, sd = self.sh[part]
         if not len(st):
@@ -155,7 +175,22 @@ class ShaftFit:
     def brake_scale(self, u, part: str) -> np.ndarray | None:
         """The Prony brake's factor in each window of ``part`` from the standardised levels ``u`` of that
         part's trials (``1 + scatter · u``; ``u`` may have leading axes, one row of levels per parameter
-        row), None without random effects."""
+        row), None without random effects.
+
+        Parameters
+        ----------
+        u : numpy.ndarray or None
+            Standardised brake levels (dimensionless), shape (..., trials of ``part`` with windows);
+            None: no random effects.
+        part : str
+            ``'est'`` or ``'val'``.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The factor per window of ``part`` (dimensionless), shape (..., W); None when ``u`` is None or
+            the record has no random effects.
+        """
         if u is None or not self.n_re:
             return None
         return 1.0 + self.scatter * np.asarray(u)[..., self.re_slot[part]]

@@ -80,7 +80,26 @@ def _families(phi: np.ndarray, om: np.ndarray, t: np.ndarray, T: np.ndarray, ome
 
 
 def model_torque(problem, fit: dict | None, phi: np.ndarray, om: np.ndarray) -> np.ndarray:
-    """The torque of a fit's effects at each sample (what the model adds to the drive while sliding)."""
+    """The torque of a fit's effects at each sample (what the model adds to the drive while sliding).
+
+    Parameters
+    ----------
+    problem : MechanicsProblem
+        The problem (:class:`.mechanics_problem.MechanicsProblem`) whose ``md.rows`` gives the fit's
+        kernel parameters.
+    fit : dict or None
+        A fit result (``effects``, ``theta``); None, or a fit without effects, adds nothing.
+    phi : numpy.ndarray
+        Shaft angle [rad] at each sample, shape (N,).
+    om : numpy.ndarray
+        Shaft speed [rad/s], shape (N,); its sign sets the direction of the friction terms (0: none).
+
+    Returns
+    -------
+    numpy.ndarray
+        Torque [N m] towards +φ, shape (N,): offset, ripple and periodic torque, minus the effects' dry
+        friction (position-dependent, Stribeck excess, Coulomb kinetic excess, the excess towards +φ).
+    """
     from analysis.calibration.mechanics import KP, NV
 
     out = np.zeros_like(phi)
@@ -103,12 +122,24 @@ def model_torque(problem, fit: dict | None, phi: np.ndarray, om: np.ndarray) -> 
 def analyse(problem, fit: dict | None) -> dict:
     """Signatures in the equation error of ``fit`` (None: the nominal model, eq. 3.15 alone).
 
+    Parameters
+    ----------
+    problem : MechanicsProblem
+        The problem (:class:`.mechanics_problem.MechanicsProblem`): its record ``md`` (angle [rad], drive
+        torque [N m], sample interval [s], set-up load), ``scales.speed`` [rad/s] and ``segments``
+        (the whole record as one segment when it has none).
+    fit : dict or None
+        A fit result (``effects``, ``theta``) whose effects' torques are taken off the drive; None:
+        the nominal model.
+
     Returns
     -------
     dict
         ``families``: name -> {size, unit, share, p, significant, what} (each family's test against the
         baseline of the step it was last judged in); ``significant``: the families taken in, in order;
-        ``n``, ``n_eff``, ``slides``.
+        ``n``, ``n_eff``, ``slides``; ``baseline``: the baseline's own J [kg m²], c [N m s], f [N m]. With
+        fewer than five slides from rest, ``families`` and ``significant`` are empty and ``baseline``
+        is absent.
     """
     md = problem.md
     dt = md.dt
@@ -239,14 +270,38 @@ def proposals(sig: dict) -> list[str]:
     """The generic candidates without a harmonic that the signatures call for: ``asymmetric_friction``
     when a constant torque is significant in the sliding equation (on slides alone it is the same term
     as an offset; the break-aways, which the shooting fit sees, tell the two apart where the static level
-    differs from the sliding one)."""
+    differs from the sliding one).
+
+    Parameters
+    ----------
+    sig : dict
+        A result of :func:`analyse`.
+
+    Returns
+    -------
+    list of str
+        ``["asymmetric_friction"]`` or an empty list.
+    """
     return ["asymmetric_friction"] if sig.get("families", {}).get("constant", {}).get("significant") else []
 
 
 def harmonics_for(sig: dict) -> dict:
     """The harmonics at which to propose the generic candidates: ``periodic_torque`` at the strongest
     significant torque harmonic other than the vane motor's own (:data:`RIPPLE_HARMONIC`, the library's
-    ``torque_ripple``), ``position_friction`` at the strongest significant friction harmonic."""
+    ``torque_ripple``), ``position_friction`` at the strongest significant friction harmonic.
+
+    Parameters
+    ----------
+    sig : dict
+        A result of :func:`analyse`; the families taken in (``significant``) count, the strongest by
+        ``share``.
+
+    Returns
+    -------
+    dict
+        ``periodic_torque`` and/or ``position_friction`` to a harmonic per revolution (int); empty when
+        neither is called for.
+    """
     out = {}
     fam = sig.get("families", {})
     tor = [k for k in sig.get("significant", []) if k.startswith("harmonic ")
@@ -269,7 +324,24 @@ EXPLAINED_BY = {
 
 def unexplained(sig: dict, effects: tuple[str, ...], harmonics: dict) -> list[dict]:
     """The significant signatures of the final model's equation error that no effect in it accounts for,
-    as ``{signature, what, share, size, unit, p, text}``."""
+    as ``{signature, what, share, size, unit, p, text}``.
+
+    Parameters
+    ----------
+    sig : dict
+        A result of :func:`analyse` on the final model.
+    effects : tuple of str
+        The final model's effects.
+    harmonics : dict
+        The harmonics of the generic candidates (:func:`harmonics_for`): a ``harmonic k`` or ``friction
+        harmonic k`` signature is accounted for by ``periodic_torque`` or ``position_friction`` at that k.
+
+    Returns
+    -------
+    list of dict
+        One entry per unexplained signature, in the order they were taken in; ``size`` in ``unit``
+        (N m), ``share`` a fraction of the baseline's equation error before any family was taken in.
+    """
     out = []
     for k in sig.get("significant", []):
         v = sig["families"][k]

@@ -40,7 +40,27 @@ class SynthRun:
 
 
 def mechanics_torque(seed: int, duration_s: float = 30.0, level_Nm=(9e-3, 25e-3), rest_Nm=3e-3) -> np.ndarray:
-    """Drive-torque pulses (15-33 ms) and slow ramps (0.15-0.4 s) through break-away, random sign and level, separated by rests below break-away (stick)."""
+    """Drive-torque pulses (15-33 ms) and slow ramps (0.15-0.4 s) through break-away, random sign and level,
+    separated by rests below break-away (stick).
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the random generator.
+    duration_s : float, optional
+        Record length [s] (default 30), at 1 ms samples.
+    level_Nm : tuple of float, optional
+        Range [N m] of a pulse's or ramp's peak level, drawn uniformly (default 9–25 mN m).
+    rest_Nm : float, optional
+        A rest's constant torque is drawn uniformly within ± this [N m] (default 3 mN m).
+
+    Returns
+    -------
+    T : numpy.ndarray
+        Drive torque [N m] per 1 ms sample, shape (n,).
+    ramp : numpy.ndarray
+        Boolean, shape (n,): the samples of the slow ramps.
+    """
     rng = np.random.default_rng(seed)
     n = int(duration_s * 1000)
     T = np.zeros(n)
@@ -65,6 +85,23 @@ def mechanics_torque(seed: int, duration_s: float = 30.0, level_Nm=(9e-3, 25e-3)
 
 
 def bench_config(kind: str, effects: dict | None = None, **kw) -> BenchConfig:
+    """The ``bench`` section of a synthetic run, with the simulator effects on.
+
+    Parameters
+    ----------
+    kind : str
+        The kind of run (``"mechanics"``, ``"bench"``); not used.
+    effects : dict, optional
+        Simulator effects, name -> {parameter: value}; None: none (the thesis model).
+    **kw
+        Further :class:`benchctl.protocol.common.BenchConfig` fields; ``supply_bar`` (gauge supply
+        pressure, in bar) defaults to 4.0.
+
+    Returns
+    -------
+    BenchConfig
+        The validated section.
+    """
     return BenchConfig(supply_bar=kw.pop("supply_bar", 4.0), effects=effects or {}, **kw)
 
 
@@ -129,6 +166,28 @@ def mechanics_run(effects: dict | None = None, seed: int = 1, duration_s: float 
     The compiled kernel always integrates the vane chambers (a vented motor still pumps and its
     sealed chambers act as air springs, ~5 mN m rms in such a test), so the shaft is simulated with
     the simulator's shaft model alone (:func:`_shaft_record`), as on a rig with the air disconnected.
+
+    Parameters
+    ----------
+    effects : dict, optional
+        Simulator effects, name -> {parameter: value}; None: none (the thesis model).
+    seed : int, optional
+        Seed of the drive torque (:func:`mechanics_torque`); ``seed + 1000`` seeds the start angle and
+        the noise (default 1).
+    duration_s : float, optional
+        Record length [s] (default 30), at 1 ms samples.
+    torque_noise_Nm : float, optional
+        Standard deviation of the load-cell noise on the recorded drive torque [N m]; None: the sensors'
+        default (:class:`benchctl.sim.sensors.SensorParams`).
+    **kw
+        Further fields of the ``bench`` section (:func:`bench_config`), e.g. ``prony_brake``, ``nps_load``.
+
+    Returns
+    -------
+    SynthRun
+        One trial: ``t`` [s], the quantised encoder angle ``phi`` [rad], the recorded ``torque_drive``
+        [N m] (the torque the shaft was driven with, ramps released after break-away, plus the noise), idle
+        valve commands and the port pressures at their idle levels with the sensors' noise [Pa, absolute].
     """
     cfg = bench_config("mechanics", effects, **kw)
     setup = cfg.to_setup()
@@ -153,7 +212,27 @@ def mechanics_run(effects: dict | None = None, seed: int = 1, duration_s: float 
 
 
 def bench_inputs(seed: int, n_trials: int, trial_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per trial: direction (alternating), and a random staircase of exhaust commands 5-8 V."""
+    """Per trial: direction (alternating), and a random staircase of exhaust commands 5-8 V.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the random generator.
+    n_trials : int
+        Number of trials.
+    trial_s : float
+        Length of a trial [s], at 1 ms samples.
+
+    Returns
+    -------
+    D : numpy.ndarray
+        Direction command per trial and sample, shape (n_trials, n): +1 on even trials, −1 on odd ones.
+    U : numpy.ndarray
+        Proportional valve command [V], shape (n_trials, n): 5 V for the first 50 ms, then steps of 40–200
+        ms, each 5 V or (with probability 0.7) uniform in 5.2–8.5 V.
+    dirs : numpy.ndarray
+        The direction of each trial, shape (n_trials,).
+    """
     rng = np.random.default_rng(seed)
     n = int(trial_s * 1000)
     U = np.full((n_trials, n), 5.0)
@@ -171,6 +250,32 @@ def bench_inputs(seed: int, n_trials: int, trial_s: float) -> tuple[np.ndarray, 
 
 def bench_run(effects: dict | None = None, seed: int = 1, n_trials: int = 8, trial_s: float = 1.5,
               **kw) -> SynthRun:
+    """Full-bench run: the open-loop valve sequences of :func:`bench_inputs` through the simulator.
+
+    Every trial starts primed (:func:`benchctl.backends.sim.prime`) at a random angle; the commands reach
+    the valves after the ``transport_delay`` effect's delay.
+
+    Parameters
+    ----------
+    effects : dict, optional
+        Simulator effects, name -> {parameter: value}; None: none (the thesis model).
+    seed : int, optional
+        Seed of the commands (:func:`bench_inputs`); ``seed + 1000`` seeds the start angles and the
+        pressure noise (default 1).
+    n_trials : int, optional
+        Number of trials (default 8).
+    trial_s : float, optional
+        Length of a trial [s] (default 1.5), at 1 ms samples.
+    **kw
+        Further fields of the ``bench`` section (:func:`bench_config`).
+
+    Returns
+    -------
+    SynthRun
+        The trials one after another: ``trial``, ``t`` [s], the encoder angle ``phi`` [rad], the commands
+        ``u_prop`` [V] and ``dir``, ``brake`` (0), and ``p_supply``, ``p_a``, ``p_b``, ``p_exhaust``
+        [Pa, absolute] with the sensors' noise.
+    """
     cfg = bench_config("bench", effects, **kw)
     setup = cfg.to_setup()
     params = SimParams()

@@ -28,7 +28,27 @@ _IMPLS = {PidConfig: PidController, StateFeedbackConfig: StateFeedbackController
 
 
 def make_controller(cfg, n: int):
-    """Vectorised controller for ``n`` simultaneous trials from a validated config (or its dict)."""
+    """Vectorised controller for ``n`` simultaneous trials from a validated config (or its dict).
+
+    Parameters
+    ----------
+    cfg : PidConfig, StateFeedbackConfig, BrakeConfig or dict
+        A validated controller section, or its dict (validated here; ``kind`` defaults to ``pid``).
+    n : int
+        Number of trials driven at once.
+
+    Returns
+    -------
+    PidController, StateFeedbackController or BrakeController
+        The controller, at the default loop period (1 ms).
+
+    Raises
+    ------
+    ValueError
+        If the kind is unknown.
+    pydantic.ValidationError
+        If a dict does not validate.
+    """
     if isinstance(cfg, dict):
         kind = cfg.get("kind", "pid")
         if kind not in _CONFIGS:

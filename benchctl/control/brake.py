@@ -152,6 +152,17 @@ class BrakeController:
         self.reset(np.ones(n, dtype=bool))
 
     def reset(self, mask: np.ndarray, phi_meas: np.ndarray | None = None) -> None:
+        """Restart the trials in ``mask`` at the coarse approach, with the learnt delay and stall opening cleared.
+
+        Parameters
+        ----------
+        mask : numpy.ndarray of bool
+            Trials to reset, shape (n,).
+        phi_meas : numpy.ndarray, optional
+            Measured shaft angle of every trial, shape (n,), in rad; fills the speed-estimate history of the
+            trials in ``mask`` (they start at rest). Default: none, the next :meth:`step` fills it with its
+            measurement.
+        """
         mask = np.asarray(mask, bool)
         self._mode[mask] = APPROACH
         self._timer[mask] = 0
@@ -168,7 +179,25 @@ class BrakeController:
             self._primed[mask] = True
 
     def step(self, phi_meas: np.ndarray, phi_ref: np.ndarray):
-        """One 1 ms tick. Returns ``(dir, u_prop_V, brake)`` arrays."""
+        """One 1 ms tick. Returns ``(dir, u_prop_V, brake)`` arrays.
+
+        Parameters
+        ----------
+        phi_meas : numpy.ndarray
+            Measured shaft angle of each trial, shape (n,), in rad.
+        phi_ref : numpy.ndarray
+            Set-point of each trial, shape (n,), in rad.
+
+        Returns
+        -------
+        dir : numpy.ndarray of int8
+            Side of the directional valves per trial, shape (n,): +1 supplies the side that turns the shaft toward
+            larger angles, -1 the other.
+        u_prop_V : numpy.ndarray of float
+            Command of the proportional exhaust valve per trial, shape (n,), in V (5 V is closed).
+        brake : numpy.ndarray of int8
+            Brake command per trial, shape (n,): 1 engaged, 0 released.
+        """
         c = self.cfg
         phi = np.asarray(phi_meas, float)
         fresh = ~self._primed

@@ -87,7 +87,17 @@ class PidController:
         self.reset(np.ones(n, dtype=bool))
 
     def reset(self, mask: np.ndarray, phi_meas: np.ndarray | None = None) -> None:
-        """Clear integrator and derivative state for the trials in ``mask``."""
+        """Clear integrator and derivative state for the trials in ``mask``.
+
+        Parameters
+        ----------
+        mask : numpy.ndarray of bool
+            Trials to reset, shape (n,). Their side choice is cleared too.
+        phi_meas : numpy.ndarray, optional
+            Measured shaft angle of every trial, shape (n,), in rad; the trials in ``mask`` take it as the
+            previous angle of the derivative. Default: none, the first :meth:`step` uses its own measurement
+            (no derivative kick).
+        """
         if not hasattr(self, "_i"):
             self._i = np.zeros(self.n)
             self._d = np.zeros(self.n)
@@ -99,7 +109,25 @@ class PidController:
         self._phi_prev[mask] = np.nan if phi_meas is None else np.degrees(phi_meas[mask])
 
     def step(self, phi_meas: np.ndarray, phi_ref: np.ndarray):
-        """One 1 ms controller tick. Returns ``(dir, u_prop_V, brake)`` arrays."""
+        """One 1 ms controller tick. Returns ``(dir, u_prop_V, brake)`` arrays.
+
+        Parameters
+        ----------
+        phi_meas : numpy.ndarray
+            Measured shaft angle of each trial, shape (n,), in rad.
+        phi_ref : numpy.ndarray
+            Set-point of each trial, shape (n,), in rad.
+
+        Returns
+        -------
+        dir : numpy.ndarray of int8
+            Side of the directional valves per trial, shape (n,): +1 supplies the side that turns the shaft toward
+            larger angles, -1 the other.
+        u_prop_V : numpy.ndarray of float
+            Command of the proportional exhaust valve per trial, shape (n,), in V (5 V is closed).
+        brake : numpy.ndarray of int8
+            Brake command per trial, shape (n,); always 0 (this controller does not use the brake).
+        """
         c = self.cfg
         e_deg = np.degrees(phi_ref - phi_meas)
         phi_deg = np.degrees(phi_meas)

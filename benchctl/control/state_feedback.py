@@ -112,7 +112,23 @@ def _to_1khz(model, dt: float):
 
 
 def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
-    """Gains of the controller: ``{"A","B","C","K","Ki","L"}`` of the delay-augmented 1 kHz model."""
+    """Gains of the controller: ``{"A","B","C","K","Ki","L"}`` of the delay-augmented 1 kHz model.
+
+    Parameters
+    ----------
+    cfg : StateFeedbackConfig
+        The controller section; its ``model_file`` is loaded (:func:`benchctl.models.io.load_model`).
+    dt : float, optional
+        Loop period, in s. Default :data:`benchctl.signals.SAMPLE_PERIOD_S` (1 ms). The input delay is
+        appended as ``input_delay_ms`` (or the model's delay) unit delays of one period each.
+
+    Returns
+    -------
+    dict
+        ``A``, ``B``, ``C``: the delay-augmented discrete model (input in V, output the shaft angle in rad);
+        ``K``: the state-feedback gain, shape (1, N); ``Ki``: the integral gain (float); ``L``: the steady-state
+        Kalman gain, shape (N, 1).
+    """
     import control
     from benchctl.models.io import load_model
 
@@ -159,7 +175,22 @@ def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
 
 def equilibrium_direction(A, B, C) -> np.ndarray:
     """Equilibrium state per unit angle: (A - I) x_r + B u_r = 0, C x_r = 1 (u_r = 0 for an
-    integrating plant); the reference and the observer's initial state lie along it."""
+    integrating plant); the reference and the observer's initial state lie along it.
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        Discrete state matrix, shape (N, N).
+    B : numpy.ndarray
+        Input matrix, shape (N, 1).
+    C : numpy.ndarray
+        Output matrix, shape (1, N) (output: the angle in rad).
+
+    Returns
+    -------
+    numpy.ndarray
+        The state x_r, shape (N,), in the least-squares sense.
+    """
     N = A.shape[0]
     M = np.block([[A - np.eye(N), B], [C, np.zeros((1, 1))]])
     rhs = np.zeros(N + 1)
@@ -173,6 +204,18 @@ def runtime_gains(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict
 
     The rig path writes these to the PLC (contract version 3); ``StateFeedbackController(cfg, n,
     gains=...)`` rebuilds the controller from them without the model file.
+
+    Parameters
+    ----------
+    cfg : StateFeedbackConfig
+        The controller section (see :func:`design`).
+    dt : float, optional
+        Loop period, in s. Default :data:`benchctl.signals.SAMPLE_PERIOD_S` (1 ms).
+
+    Returns
+    -------
+    dict
+        The dict of :func:`design` with ``nx``, shape (N,), added.
     """
     g = design(cfg, dt)
     g["nx"] = equilibrium_direction(g["A"], g["B"], g["C"])
@@ -220,6 +263,16 @@ class StateFeedbackController:
         self._init = np.zeros(n, dtype=bool)
 
     def reset(self, mask: np.ndarray, phi_meas: np.ndarray | None = None) -> None:
+        """Clear the observer, integrator and side choice of the trials in ``mask``.
+
+        Parameters
+        ----------
+        mask : numpy.ndarray of bool
+            Trials to reset, shape (n,).
+        phi_meas : numpy.ndarray, optional
+            Measured shaft angle of every trial, shape (n,), in rad; the observer of the trials in ``mask`` is put
+            at rest on it. Default: none, the next :meth:`step` does that with its measurement.
+        """
         mask = np.asarray(mask, bool)
         self._x[mask] = 0.0
         self._xi[mask] = 0.0
@@ -235,6 +288,25 @@ class StateFeedbackController:
         self._init[mask] = True
 
     def step(self, phi_meas: np.ndarray, phi_ref: np.ndarray):
+        """One controller tick: observer update, control law, then the observer's prediction with the applied command.
+
+        Parameters
+        ----------
+        phi_meas : numpy.ndarray
+            Measured shaft angle of each trial, shape (n,), in rad.
+        phi_ref : numpy.ndarray
+            Set-point of each trial, shape (n,), in rad.
+
+        Returns
+        -------
+        dir : numpy.ndarray of int8
+            Side of the directional valves per trial, shape (n,): +1 supplies the side that turns the shaft toward
+            larger angles, -1 the other.
+        u_prop_V : numpy.ndarray of float
+            Command of the proportional exhaust valve per trial, shape (n,), in V (5 V is closed).
+        brake : numpy.ndarray of int8
+            Brake command per trial, shape (n,); always 0 (this controller does not use the brake).
+        """
         c = self.cfg
         phi = np.asarray(phi_meas, float)
         if (~self._init).any():

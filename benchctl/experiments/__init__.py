@@ -50,6 +50,16 @@ def kinds() -> dict[str, ModuleType]:
 def get(kind: str) -> ModuleType:
     """The module of experiment ``kind``.
 
+    Parameters
+    ----------
+    kind : str
+        The experiment kind (the ``experiment`` key of a protocol), e.g. ``"positioning"``.
+
+    Returns
+    -------
+    types.ModuleType
+        The module registered for it.
+
     Raises
     ------
     KeyError

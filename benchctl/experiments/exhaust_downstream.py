@@ -76,7 +76,20 @@ class ProtocolModel(ProtocolBase):
 
 
 def chirp_command(c: ChirpSettings) -> np.ndarray:
-    """The 1 kHz exhaust command: lead-in at u_mean, then the linear chirp."""
+    """The 1 kHz exhaust command: lead-in at u_mean, then the linear chirp.
+
+    Parameters
+    ----------
+    c : ChirpSettings
+        The ``chirp`` section: ``lead_in_s`` and ``duration_s`` in s, ``f0_Hz`` and ``f1_Hz`` in Hz,
+        ``u_mean_V`` and ``u_amplitude_V`` in V.
+
+    Returns
+    -------
+    numpy.ndarray
+        The command per 1 ms sample, in V, clipped to [0, 10] V: ``u_mean_V`` for the lead-in, then
+        ``u_mean_V + u_amplitude_V * sin(phase)`` with the frequency rising linearly from ``f0_Hz`` to ``f1_Hz``.
+    """
     n_lead = int(round(c.lead_in_s * 1000))
     t = np.arange(int(round(c.duration_s * 1000))) * 1e-3
     ph = 2 * np.pi * (c.f0_Hz * t + 0.5 * (c.f1_Hz - c.f0_Hz) / c.duration_s * t * t)
@@ -86,6 +99,17 @@ def chirp_command(c: ChirpSettings) -> np.ndarray:
 
 def plan(protocol: ProtocolModel) -> Plan:
     """One open-loop chirp, inlet A supplied, from a vented bench (the lead-in runs the motor up).
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated exhaust-downstream protocol.
+
+    Returns
+    -------
+    Plan
+        Experiment ``exhaust_downstream``: the operator step (sensor placement) and the chirp sequence
+        (``dir`` +1, brake off).
 
     Examples
     --------

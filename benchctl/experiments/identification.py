@@ -224,6 +224,17 @@ def layout(protocol: ProtocolModel) -> dict:
     Pure, shared by the plan and the analysis. Keys ``chirp`` and ``prbs``, each
     ``{"trial", "start_s", "period_s", "count", "discard"}`` (``count``: sweeps
     or PRBS periods), plus ``"chirp"["sweep_s"]``.
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated identification protocol.
+
+    Returns
+    -------
+    dict
+        ``{"chirp": {...}, "prbs": {...}}`` as described above; times in s, rounded to whole samples of the
+        1 kHz log except the PRBS ``period_s`` (a whole number of ms by construction).
     """
     op = protocol.operating_point
     c, p = protocol.chirp, protocol.prbs
@@ -237,7 +248,23 @@ def layout(protocol: ProtocolModel) -> dict:
 
 
 def chirp_train_input(protocol: ProtocolModel) -> tuple[np.ndarray, np.ndarray]:
-    """``(u_prop, dir)`` of trial 0 at 1 kHz: start-up, settling, the chirps with their rests."""
+    """``(u_prop, dir)`` of trial 0 at 1 kHz: start-up, settling, the chirps with their rests.
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated identification protocol (``operating_point`` and ``chirp`` sections).
+
+    Returns
+    -------
+    u_prop : numpy.ndarray
+        Proportional-valve command per 1 ms sample, in V: the start-up kick at ``start.kick_V`` (during the
+        reverse and kick phases), the operating point ``u_prop_V`` while settling, then ``repeats`` periods
+        of one sweep of ``amplitude_V`` around ``u_prop_V`` followed by its rest.
+    dir : numpy.ndarray
+        Directional-valve side per sample (float, +1 or -1): the opposite of ``operating_point.dir`` during
+        the reverse phase, ``operating_point.dir`` afterwards.
+    """
     op, c = protocol.operating_point, protocol.chirp
     n_rev, n_kick, n_settle = _ms(op.start.reverse_s), _ms(op.start.kick_s), _ms(op.settle_s)
     tt = np.arange(_ms(c.duration_s)) / LOG_HZ
@@ -254,7 +281,22 @@ def chirp_train_input(protocol: ProtocolModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 def prbs_input(protocol: ProtocolModel) -> tuple[np.ndarray, np.ndarray]:
-    """``(u_prop, dir)`` of trial 1 at 1 kHz: settling, then the PRBS periods."""
+    """``(u_prop, dir)`` of trial 1 at 1 kHz: settling, then the PRBS periods.
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated identification protocol (``operating_point`` and ``prbs`` sections).
+
+    Returns
+    -------
+    u_prop : numpy.ndarray
+        Proportional-valve command per 1 ms sample, in V: ``u_prop_V`` for ``prbs.settle_s``, then ``periods``
+        periods of the maximum-length sequence of ``n_bits``, each bit ``bit_ms`` long, at
+        ``u_prop_V`` ± ``amplitude_V``.
+    dir : numpy.ndarray
+        Directional-valve side per sample (float), ``operating_point.dir`` throughout.
+    """
     op, p = protocol.operating_point, protocol.prbs
     from scipy import signal
 
@@ -266,6 +308,16 @@ def prbs_input(protocol: ProtocolModel) -> tuple[np.ndarray, np.ndarray]:
 
 def plan(protocol: ProtocolModel) -> Plan:
     """Two open-loop sequences: the chirp train (trial 0, from the primed bench) and the PRBS (trial 1, continued).
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated identification protocol; its ``seed`` gives the two sequences' seeds.
+
+    Returns
+    -------
+    Plan
+        Experiment ``identification``, the bench set-up in SI units and the two :class:`OpenLoopSequence` steps.
 
     Examples
     --------

@@ -222,6 +222,19 @@ def scenarios(protocol: ProtocolModel) -> list[tuple[str, ProtocolModel]]:
     Order: tube length, supply, Prony setting, variation, controller (the last
     varies fastest). Without a sweep: one scenario, the protocol itself.
 
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated positioning protocol, with or without a ``sweep`` section.
+
+    Returns
+    -------
+    list of tuple of (str, ProtocolModel)
+        The scenario name (the axis labels joined by ``-``: ``L<tube>m``, ``<supply>bar``,
+        ``prony<static mN m>``, the variation name, the controller label; ``.`` written as ``p``) and a copy
+        of the protocol with that bench and controller, named ``<protocol name>-<scenario name>`` and without
+        ``sweep``.
+
     Examples
     --------
     >>> from benchctl.protocol import load_protocol
@@ -304,6 +317,20 @@ def plan(protocol: ProtocolModel) -> Plan:
     gets its own seed (``numpy.random.SeedSequence(seed).spawn``) for the
     backend's per-trial randomness (sensor noise), so results do not depend on
     how trials are batched or distributed.
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated positioning protocol (its ``sweep``, if any, is not expanded here; see :func:`scenarios`).
+
+    Returns
+    -------
+    Plan
+        Experiment ``positioning``, the bench set-up in SI units and one :class:`ClosedLoopTrials` step of
+        ``trials.count`` trials: a start angle drawn uniformly in [0, 2 pi) rad, then either the set-point of
+        ``trials.setpoints_deg`` (cycled; converted to rad) or a move drawn uniformly between
+        ``move_deg.min`` and ``move_deg.max`` degrees in the configured direction (converted to rad). The
+        first trial always starts ``random``.
 
     Examples
     --------

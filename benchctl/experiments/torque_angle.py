@@ -69,13 +69,39 @@ class ProtocolModel(ProtocolBase):
 
 
 def schedule(cfg: TorqueAngleSettings) -> tuple[int, int]:
-    """(number of angle steps, samples before the first step) of the stepping sequence."""
+    """(number of angle steps, samples before the first step) of the stepping sequence.
+
+    Parameters
+    ----------
+    cfg : TorqueAngleSettings
+        The ``torque_angle`` section (``turns``, ``step_deg`` in degrees, ``pressurise_ms``).
+
+    Returns
+    -------
+    n_steps : int
+        Number of angles visited, ``round(turns * 360 / step_deg) + 1`` (both ends included).
+    n_lead : int
+        Samples (1 ms each) at the start angle before the first step: ``pressurise_ms``.
+    """
     n = int(round(cfg.turns * 360.0 / cfg.step_deg)) + 1
     return n, cfg.pressurise_ms
 
 
 def plan(protocol: ProtocolModel) -> Plan:
     """Pressurise with the exhaust open, then step the shaft (``phi_drive``) and dwell at each angle.
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated torque-angle protocol.
+
+    Returns
+    -------
+    Plan
+        Experiment ``torque_angle``, the bench set-up in SI units, the operator step and one
+        :class:`OpenLoopSequence` whose ``phi_drive`` (in rad, one value per 1 ms sample) holds the start
+        angle for ``pressurise_ms``, then each angle for ``dwell_ms``; ``dir`` +1, ``u_prop`` at
+        ``exhaust_u_V`` (in V), brake off.
 
     Examples
     --------

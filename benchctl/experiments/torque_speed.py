@@ -97,7 +97,21 @@ class ProtocolModel(ProtocolBase):
 
 
 def loaded_runs(protocol: ProtocolModel) -> list[dict]:
-    """The loaded runs in trial order: supply, nominal and drawn brake torque, start angle, seed."""
+    """The loaded runs in trial order: supply, nominal and drawn brake torque, start angle, seed.
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated torque-speed protocol; its ``seed`` seeds the draws.
+
+    Returns
+    -------
+    list of dict
+        One dict per run (supply, then setting, then repeat, the last varying fastest): ``supply_bar`` (gauge,
+        in bar), ``setting`` (index into ``brake_kinetic_mNm``), ``repeat``, ``nominal_kinetic_mNm``,
+        ``kinetic_mNm`` (nominal times ``max(0, 1 + repeat_scatter * N(0, 1))``) and ``static_mNm``
+        (``kinetic_mNm * static_to_kinetic``), all in mN m, ``phi0_rad`` (uniform in [0, 2 pi), in rad) and ``seed``.
+    """
     ts = protocol.torque_speed
     rng = np.random.default_rng(np.random.SeedSequence([protocol.seed, 0x7095]))
     out = []
@@ -113,6 +127,18 @@ def loaded_runs(protocol: ProtocolModel) -> list[dict]:
 
 def plan(protocol: ProtocolModel) -> Plan:
     """Loaded runs at every pressure × setting × repeat, then the free runs.
+
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated torque-speed protocol.
+
+    Returns
+    -------
+    Plan
+        Experiment ``torque_speed``: an operator step at each new supply and brake setting, one
+        :class:`OpenLoopSequence` per loaded run (see :func:`loaded_runs`) with its own supply (converted to Pa,
+        absolute) and brake torque (converted to N m), then the free runs.
 
     Examples
     --------

@@ -51,6 +51,19 @@ class ProtocolModel(ProtocolBase):
 def plan(protocol: ProtocolModel) -> Plan:
     """One sequence per length: brake, pressurise (dir +1, exhaust closed), release (dir 0, exhaust open).
 
+    Parameters
+    ----------
+    protocol : ProtocolModel
+        A validated tube-fill protocol (``brake_ms``, ``pressurise_ms``, ``release_ms`` in ms, ``lengths_m`` in m).
+
+    Returns
+    -------
+    Plan
+        Experiment ``tube_fill``: per length, an operator step and an :class:`OpenLoopSequence` with the
+        inlet-A tube set to that length (seed ``protocol.seed + i`` for the i-th length): the brake engaged
+        throughout, ``dir`` 0 and the exhaust closed (5 V) for ``brake_ms``, ``dir`` +1 for
+        ``pressurise_ms``, then ``dir`` 0 with the exhaust fully open (10 V) for ``release_ms``.
+
     Examples
     --------
     >>> from benchctl.protocol import load_protocol

@@ -75,6 +75,18 @@ def cross_field_error(at: str, message: str) -> PydanticCustomError:
     ``at`` is a dotted path relative to the model that raises it (``""`` for
     the model's own mapping). ``message`` should name the fields involved.
     Raise the result from a ``model_validator(mode="after")``.
+
+    Parameters
+    ----------
+    at : str
+        Dotted path of the field the error is reported at, relative to the raising model.
+    message : str
+        The full sentence shown to the user.
+
+    Returns
+    -------
+    pydantic_core.PydanticCustomError
+        An error of type ``cross_field`` carrying ``message`` and ``at`` in its context.
     """
     return PydanticCustomError("cross_field", "{message}", {"message": message, "at": at})
 
@@ -189,7 +201,20 @@ EffectName = Annotated[str, Field(pattern=IDENTIFIER_PATTERN), Hint(
 
 def effects_json_schema(schema: dict) -> None:
     """JSON Schema of ``bench.effects``: each effect's parameters with their physical range
-    (:data:`benchctl.sim.effects.BOUNDS`), so an editor flags what ``validate`` refuses."""
+    (:data:`benchctl.sim.effects.BOUNDS`), so an editor flags what ``validate`` refuses.
+
+    Parameters
+    ----------
+    schema : dict
+        The JSON Schema pydantic generated for the ``effects`` field; modified in place: its
+        ``propertyNames``/``patternProperties`` are replaced by one object per effect of
+        :data:`benchctl.sim.effects.EFFECTS` (parameters with minimum, maximum, default and unit) and no
+        other keys allowed.
+
+    Returns
+    -------
+    None
+    """
     import dataclasses
 
     from benchctl.sim import effects as fx

@@ -90,6 +90,16 @@ def validate_files(paths: Iterable[str | os.PathLike]) -> list[Problem]:
 
     Returns every problem of every file (empty list: all valid). A missing or
     unreadable file is a problem at its line 1.
+
+    Parameters
+    ----------
+    paths : iterable of str or os.PathLike
+        Protocol files, checked in order.
+
+    Returns
+    -------
+    list of Problem
+        The problems of all files, file after file.
     """
     problems: list[Problem] = []
     for p in paths:
@@ -106,6 +116,24 @@ class OverrideError(ValueError):
 
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     """Split ``KEY=VALUE`` into the dotted key's parts and the YAML-parsed value.
+
+    Parameters
+    ----------
+    text : str
+        One ``--set`` argument, ``KEY=VALUE``; the key is split at the first ``=`` and its parts are stripped.
+        The value is read with :func:`benchctl.protocol.yamlpos.safe_load`.
+
+    Returns
+    -------
+    parts : tuple of str
+        The parts of the dotted key.
+    value : Any
+        The parsed value (None for an empty value).
+
+    Raises
+    ------
+    OverrideError
+        If there is no ``=``, the key or one of its parts is empty, or the value is not valid YAML.
 
     Examples
     --------

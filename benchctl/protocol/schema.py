@@ -140,7 +140,19 @@ def json_schema() -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m benchctl.protocol.schema [OUT.json]``: write (or print) the schema."""
+    """``python -m benchctl.protocol.schema [OUT.json]``: write (or print) the schema.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments; the first, if any, is the output file (UTF-8). Default: ``sys.argv[1:]``.
+        Without arguments the schema is written to standard output.
+
+    Returns
+    -------
+    int
+        The exit status, 0.
+    """
     argv = sys.argv[1:] if argv is None else argv
     text = json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
     if argv:

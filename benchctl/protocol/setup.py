@@ -132,6 +132,18 @@ def load_setup(path: str | os.PathLike | None, overrides: Sequence[str] = ()) ->
     """Read and validate a measured set-up: ``path`` (a YAML file with a ``bench:`` section, or None) and
     ``--set bench.KEY=VALUE`` overrides, with the protocol loader's located messages.
 
+    Parameters
+    ----------
+    path : str, os.PathLike or None
+        The set-up YAML file. None: no file, the set-up is built from the defaults and ``overrides``.
+    overrides : sequence of str, optional
+        ``bench.KEY=VALUE`` strings applied on top of the file, in order. Default: none.
+
+    Returns
+    -------
+    MeasuredSetup
+        The validated ``bench`` section, its JSON form, and the source (the file and the overrides, comma-separated).
+
     Raises
     ------
     ProtocolError

@@ -169,6 +169,26 @@ class PositionLoader(yaml.SafeLoader):
 
     # -- composing, with limits --------------------------------------------------
     def compose_node(self, parent, index):
+        """Compose a node as ``SafeLoader`` does, refusing recursive aliases and nesting deeper than :data:`MAX_DEPTH`.
+
+        Parameters
+        ----------
+        parent : yaml.Node or None
+            The collection node the new node goes into (None for the document root).
+        index : int, yaml.Node or None
+            Its position there: the item index in a sequence, the key node in a mapping.
+
+        Returns
+        -------
+        yaml.Node
+            The composed node. For an alias, the mark of the alias is remembered so that the position of the
+            value is reported at the alias.
+
+        Raises
+        ------
+        yaml.constructor.ConstructorError
+            On an alias inside the collection its anchor names, or on nesting deeper than :data:`MAX_DEPTH`.
+        """
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
             if event.anchor in self._open_anchors:
@@ -293,6 +313,23 @@ class PositionLoader(yaml.SafeLoader):
 
     # -- YAML 1.2 core-schema scalars ---------------------------------------------
     def construct_yaml_int(self, node):
+        """An ``!!int`` scalar: decimal (optional sign), ``0o`` octal or ``0x`` hexadecimal.
+
+        Parameters
+        ----------
+        node : yaml.ScalarNode
+            The scalar node.
+
+        Returns
+        -------
+        int
+            Its value.
+
+        Raises
+        ------
+        yaml.constructor.ConstructorError
+            If the text is not such an integer or has more digits than Python converts.
+        """
         value = self.construct_scalar(node)
         if not _INT_RE.match(value):
             raise _marked_error(node, f"{_short(repr(value))} is not an integer (decimal, 0o octal or 0x hex)")
@@ -304,6 +341,23 @@ class PositionLoader(yaml.SafeLoader):
             raise _marked_error(node, f"the integer {_short(value)} has too many digits") from None
 
     def construct_yaml_float(self, node):
+        """An ``!!float`` scalar (YAML 1.2 core schema, including ``.inf``, ``-.inf``, ``.nan`` and decimal integers).
+
+        Parameters
+        ----------
+        node : yaml.ScalarNode
+            The scalar node.
+
+        Returns
+        -------
+        float
+            Its value.
+
+        Raises
+        ------
+        yaml.constructor.ConstructorError
+            If the text is not a number.
+        """
         value = self.construct_scalar(node)
         if not (_FLOAT_RE.match(value) or _INT_RE.match(value) and "o" not in value and "x" not in value):
             raise _marked_error(node, f"{_short(repr(value))} is not a number")
@@ -315,12 +369,45 @@ class PositionLoader(yaml.SafeLoader):
         return float(value)
 
     def construct_yaml_bool(self, node):
+        """A ``!!bool`` scalar: ``true``/``True``/``TRUE`` or ``false``/``False``/``FALSE``.
+
+        Parameters
+        ----------
+        node : yaml.ScalarNode
+            The scalar node.
+
+        Returns
+        -------
+        bool
+            Its value.
+
+        Raises
+        ------
+        yaml.constructor.ConstructorError
+            If the text is not one of those spellings.
+        """
         value = self.construct_scalar(node)
         if not _BOOL_RE.match(value):
             raise _marked_error(node, f"{_short(repr(value))} is not true or false")
         return value.lower() == "true"
 
     def construct_yaml_null(self, node):
+        """A ``!!null`` scalar: ``~``, ``null``/``Null``/``NULL`` or empty.
+
+        Parameters
+        ----------
+        node : yaml.ScalarNode
+            The scalar node.
+
+        Returns
+        -------
+        None
+
+        Raises
+        ------
+        yaml.constructor.ConstructorError
+            If the text is not one of those spellings.
+        """
         value = self.construct_scalar(node)
         if not _NULL_RE.match(value):
             raise _marked_error(node, f"{_short(repr(value))} is not null (~, null or nothing)")
@@ -350,6 +437,16 @@ def safe_load(text: str) -> Any:
 
     Raises :class:`YamlSyntaxError` like :func:`load_with_positions`.
 
+    Parameters
+    ----------
+    text : str
+        The YAML text of one value.
+
+    Returns
+    -------
+    Any
+        The constructed value (None for an empty text).
+
     Examples
     --------
     >>> safe_load("1e-5"), safe_load("20"), safe_load("[1, 2]"), safe_load("yes")
@@ -360,6 +457,17 @@ def safe_load(text: str) -> Any:
 
 def load_with_positions(text: str) -> YamlDoc:
     """Parse ``text`` as one YAML document with positions.
+
+    Parameters
+    ----------
+    text : str
+        The YAML text, at most :data:`MAX_DOCUMENT_CHARS` characters.
+
+    Returns
+    -------
+    YamlDoc
+        The constructed data, the position of every key and value by path (1-based lines and columns),
+        and the duplicate-key problems found.
 
     Raises
     ------
