@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from analysis import stats
+from benchctl.signals import SAMPLE_PERIOD_S
 from analysis.runs import list_runs
 
 
@@ -24,7 +25,26 @@ def _get(d: Any, dotted: str):
 
 
 def history(runs_root: Path | str = "runs", protocol: str | None = None, metric: str = "success_rate") -> list[dict]:
-    """One row per run (oldest first): run id, protocol, start, status, value, interval."""
+    """One row per run (oldest first): run id, protocol, start, status, value, interval.
+
+    Parameters
+    ----------
+    runs_root : Path or str, optional
+        The folder holding the run folders (see :func:`analysis.runs.list_runs`). Default ``runs``.
+    protocol : str, optional
+        Keep only runs whose manifest protocol name equals this. Default: every run.
+    metric : str, optional
+        A dotted key of ``results.json``, or ``realtime_factor`` (manifest ``samples`` times 1 ms divided
+        by ``wall_s``, i.e. bench seconds per wall second). Default ``success_rate``, which also gets its
+        Wilson 95 % interval from ``successes`` and ``trials``.
+
+    Returns
+    -------
+    list of dict
+        Keys ``run``, ``protocol``, ``start``, ``status``, ``backend``, ``value`` (None when missing or not a
+        number), ``ci_lo`` and ``ci_hi`` (None unless the metric is ``success_rate``). Runs with an
+        unreadable manifest are left out.
+    """
     rows = []
     for d in list_runs(runs_root):
         try:
@@ -41,7 +61,7 @@ def history(runs_root: Path | str = "runs", protocol: str | None = None, metric:
         lo = hi = None
         if metric == "realtime_factor":
             s, w = man.get("samples"), man.get("wall_s")
-            value = s * 1e-3 / w if isinstance(s, (int, float)) and isinstance(w, (int, float)) and w > 0 else None
+            value = s * SAMPLE_PERIOD_S / w if isinstance(s, (int, float)) and isinstance(w, (int, float)) and w > 0 else None
         else:
             value = _get(res, metric) if res else None
             if metric == "success_rate" and res and isinstance(res.get("successes"), int) and res.get("trials"):
@@ -55,7 +75,24 @@ def history(runs_root: Path | str = "runs", protocol: str | None = None, metric:
 
 
 def plot_history(rows: list[dict], metric: str, out: Path | str, title: str | None = None) -> Path:
-    """Write the history as a PNG (value per run in time order; CI bars where known)."""
+    """Write the history as a PNG (value per run in time order; CI bars where known).
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of :func:`history`.
+    metric : str
+        The metric name, used as the y label (and in the default title).
+    out : Path or str
+        The PNG to write (parent folders created).
+    title : str, optional
+        Figure title. Default ``"<metric> over runs"``.
+
+    Returns
+    -------
+    Path
+        The written PNG.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

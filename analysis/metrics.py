@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from analysis import stats
+from benchctl.signals import SAMPLE_PERIOD_S
 
 BENCHMARK_NAME = "benchmark.json"
 
@@ -40,7 +41,19 @@ def _extra(**kv) -> str:
 
 
 def parse_extra(extra: str | None) -> dict[str, Any]:
-    """``"a=1 b=x"`` -> ``{"a": 1.0, "b": "x"}`` (numbers as float)."""
+    """``"a=1 b=x"`` -> ``{"a": 1.0, "b": "x"}`` (numbers as float).
+
+    Parameters
+    ----------
+    extra : str or None
+        Space-separated ``key=value`` tokens (the ``extra`` field of a metric); tokens without ``=`` are
+        ignored. None counts as empty.
+
+    Returns
+    -------
+    dict of str to Any
+        Values that parse as float are floats, the others strings.
+    """
     out: dict[str, Any] = {}
     for tok in (extra or "").split():
         if "=" not in tok:
@@ -77,7 +90,25 @@ def _final_errors(run_dir: Path) -> list[float]:
 
 
 def run_metrics(run_dir: Path | str, name: str | None = None) -> list[dict[str, Any]]:
-    """The metrics of one analysed run folder (empty if it has no ``results.json``)."""
+    """The metrics of one analysed run folder (empty if it has no ``results.json``).
+
+    Parameters
+    ----------
+    run_dir : Path or str
+        The run folder (``results.json``, optional ``manifest.json`` and ``trials.csv``).
+    name : str, optional
+        Prefix of the metric names. Default: the results' ``protocol``, else the manifest protocol
+        name, else the folder name.
+
+    Returns
+    -------
+    list of dict
+        Metrics in github-action-benchmark's format (``name``, ``unit``, ``value``, ``range``, ``extra``), the
+        ones of the module table for which the run has data: the success rate in percent, the mean final error
+        in deg over the complete trials of ``trials.csv``, the p95 final error in deg, the median time to
+        tolerance in s, and (``sim`` backend only) the real-time factor (manifest ``samples`` at 1 ms each over
+        ``wall_s``).
+    """
     d = Path(run_dir)
     try:
         results = json.loads((d / "results.json").read_text(encoding="utf-8"))
@@ -109,12 +140,23 @@ def run_metrics(run_dir: Path | str, name: str | None = None) -> list[dict[str, 
         out.append(_metric(f"{proto}/time_to_tolerance_median_s", "s", ttt["median"], "smaller", "info"))
     samples, wall = manifest.get("samples"), manifest.get("wall_s")
     if manifest.get("backend") == "sim" and isinstance(samples, (int, float)) and isinstance(wall, (int, float)) and wall > 0:
-        out.append(_metric(f"{proto}/sim_realtime_factor", "x", round(samples * 1e-3 / wall, 4), "bigger", "speed"))
+        out.append(_metric(f"{proto}/sim_realtime_factor", "x", round(samples * SAMPLE_PERIOD_S / wall, 4), "bigger", "speed"))
     return out
 
 
 def metrics_for_runs(run_dirs: Iterable[Path | str]) -> list[dict[str, Any]]:
-    """Metrics of several runs; a protocol seen twice gets ``#2``, ``#3`` … in its name."""
+    """Metrics of several runs; a protocol seen twice gets ``#2``, ``#3`` … in its name.
+
+    Parameters
+    ----------
+    run_dirs : iterable of Path or str
+        Run folders, in order; folders without metrics are skipped.
+
+    Returns
+    -------
+    list of dict
+        The metrics of every run (see :func:`run_metrics`), concatenated.
+    """
     out, seen = [], {}
     for d in run_dirs:
         ms = run_metrics(d)
@@ -131,7 +173,22 @@ def metrics_for_runs(run_dirs: Iterable[Path | str]) -> list[dict[str, Any]]:
 
 def write_benchmark_json(run_dirs: Sequence[Path | str], out_dir: Path | str,
                          extra_metrics: Sequence[dict] = ()) -> Path:
-    """Write ``benchmark.json`` (+ ``-bigger``/``-smaller`` splits) into ``out_dir``; returns the main file."""
+    """Write ``benchmark.json`` (+ ``-bigger``/``-smaller`` splits) into ``out_dir``; returns the main file.
+
+    Parameters
+    ----------
+    run_dirs : sequence of Path or str
+        Run folders (see :func:`metrics_for_runs`).
+    out_dir : Path or str
+        The folder to write into (created if needed).
+    extra_metrics : sequence of dict, optional
+        Further metrics appended after those of the runs (e.g. from :func:`speed_metric`). Default: none.
+
+    Returns
+    -------
+    Path
+        ``out_dir/benchmark.json``. Metrics whose value is None (or non-finite) are left out of all files.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ms = stats.json_safe(metrics_for_runs(run_dirs) + list(extra_metrics))
@@ -145,5 +202,18 @@ def write_benchmark_json(run_dirs: Sequence[Path | str], out_dir: Path | str,
 
 
 def speed_metric(name: str, realtime_factor: float) -> dict[str, Any]:
-    """A speed metric (bigger is better) for ``benchmarks/sim_speed.py`` results."""
+    """A speed metric (bigger is better) for ``benchmarks/sim_speed.py`` results.
+
+    Parameters
+    ----------
+    name : str
+        The metric name.
+    realtime_factor : float
+        Bench seconds simulated per wall-clock second.
+
+    Returns
+    -------
+    dict
+        A metric with unit ``x``, ``direction=bigger`` and ``kind=speed``.
+    """
     return _metric(name, "x", realtime_factor, "bigger", "speed")

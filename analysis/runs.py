@@ -56,6 +56,26 @@ def read_json_file(path: Path | str, what: str = "JSON object") -> dict:
     Raises :class:`DamagedRun` naming the file for anything else: unreadable,
     empty, truncated, binary, or JSON that is not a mapping (``[]``).
     ``FileNotFoundError`` passes through (a missing file is not damage).
+
+    Parameters
+    ----------
+    path : Path or str
+        The JSON file.
+    what : str, optional
+        What the file should hold, used in the error messages. Default ``"JSON object"``.
+
+    Returns
+    -------
+    dict
+        The parsed mapping.
+
+    Raises
+    ------
+    DamagedRun
+        If the file cannot be read, is empty, is not UTF-8, is not valid JSON, is nested too deeply or
+        does not hold a mapping.
+    FileNotFoundError
+        If the file does not exist.
     """
     path = Path(path)
     try:
@@ -81,13 +101,42 @@ def read_json_file(path: Path | str, what: str = "JSON object") -> dict:
 
 def read_run_manifest(run_dir: Path | str) -> dict:
     """``manifest.json`` of ``run_dir`` as a mapping; :class:`DamagedRun` naming the file when it is
-    damaged (``FileNotFoundError`` when there is none)."""
+    damaged (``FileNotFoundError`` when there is none).
+
+    Parameters
+    ----------
+    run_dir : Path or str
+        The run folder.
+
+    Returns
+    -------
+    dict
+        The parsed manifest.
+
+    Raises
+    ------
+    DamagedRun
+        If ``manifest.json`` is damaged (see :func:`read_json_file`).
+    FileNotFoundError
+        If the folder has no ``manifest.json``.
+    """
     return read_json_file(Path(run_dir) / MANIFEST_NAME, "JSON object")
 
 
 def run_problem(run_dir: Path | str) -> str | None:
     """Why ``run_dir`` cannot be read as a run (its manifest is damaged, or its ``run.mcap`` is not MCAP),
-    or ``None`` if it can. A run.mcap cut short or damaged inside is readable (recovered), not a problem."""
+    or ``None`` if it can. A run.mcap cut short or damaged inside is readable (recovered), not a problem.
+
+    Parameters
+    ----------
+    run_dir : Path or str
+        The run folder. A missing manifest or a missing ``run.mcap`` is not a problem.
+
+    Returns
+    -------
+    str or None
+        The problem, as ``path: what is wrong``, or ``None``.
+    """
     try:
         read_run_manifest(run_dir)
     except FileNotFoundError:
@@ -110,7 +159,24 @@ def run_problem(run_dir: Path | str) -> str | None:
 def load_run(run_dir: Path | str) -> RunData:
     """Manifest, samples and events of one run folder. A folder without ``run.mcap``
     (run failed before recording) gives empty frames. A damaged manifest or a file
-    that is not MCAP raises :class:`DamagedRun` naming the file."""
+    that is not MCAP raises :class:`DamagedRun` naming the file.
+
+    Parameters
+    ----------
+    run_dir : Path or str
+        The run folder. A missing manifest gives an empty ``manifest``.
+
+    Returns
+    -------
+    RunData
+        Its manifest, samples and events frames (see :func:`analysis.mcap_read.samples_frame` and
+        :func:`analysis.mcap_read.events_frame`), the ``recovered`` flag and the ``benchctl.run`` metadata.
+
+    Raises
+    ------
+    DamagedRun
+        If the manifest is damaged, or ``run.mcap`` cannot be read or is not an MCAP file.
+    """
     run_dir = Path(run_dir)
     try:
         manifest = read_run_manifest(run_dir)
@@ -166,6 +232,20 @@ def list_runs(runs_root: Path | str = Path("runs"), damaged: list[tuple[Path, st
 
     A folder whose manifest is damaged is left out (one bad folder never breaks
     the others); pass a list as ``damaged`` to get ``(folder, problem)`` of each.
+
+    Parameters
+    ----------
+    runs_root : Path or str, optional
+        The folder holding the run folders. Default ``runs`` (relative to the working directory); a
+        missing or unreadable folder gives no runs. Hidden folders (leading dot) are ignored.
+    damaged : list, optional
+        If given, ``(folder, problem)`` of each left-out folder (see :func:`run_problem`) is appended to
+        it and the list is sorted. Default: damaged folders are only left out.
+
+    Returns
+    -------
+    list of Path
+        The readable run folders, oldest first.
     """
     runs_root = Path(runs_root)
     try:
@@ -191,7 +271,28 @@ def list_runs(runs_root: Path | str = Path("runs"), damaged: list[tuple[Path, st
 
 def resolve_run(arg: str | Path, runs_root: Path | str = Path("runs")) -> Path:
     """A run folder from a path, a run id (folder name under ``runs_root``, or a
-    unique prefix of one) or ``"latest"``. Raises :class:`RunNotFound`."""
+    unique prefix of one) or ``"latest"``. Raises :class:`RunNotFound`.
+
+    Parameters
+    ----------
+    arg : str or Path
+        An existing folder (returned as is), an ``.mcap`` file (its folder is returned), a folder name under
+        ``runs_root``, a unique prefix of the name of a readable run there, or ``"latest"`` (the newest
+        readable run, as ordered by :func:`list_runs`).
+    runs_root : Path or str, optional
+        The folder holding the run folders. Default ``runs``.
+
+    Returns
+    -------
+    Path
+        The run folder.
+
+    Raises
+    ------
+    RunNotFound
+        If nothing matches, the prefix is ambiguous, or there are no runs for ``"latest"``; the message
+        lists the candidates.
+    """
     runs_root = Path(runs_root)
     s = str(arg)
     if s != "latest":
@@ -225,7 +326,20 @@ def resolve_run(arg: str | Path, runs_root: Path | str = Path("runs")) -> Path:
 
 # --------------------------------------------------------------------------- outputs
 def write_results(run_dir: Path | str, results: dict) -> Path:
-    """Write ``run_dir/results.json`` atomically (indent 2, sorted keys, NaN/inf -> null)."""
+    """Write ``run_dir/results.json`` atomically (indent 2, sorted keys, NaN/inf -> null).
+
+    Parameters
+    ----------
+    run_dir : Path or str
+        The run folder.
+    results : dict
+        The analysis results (numpy values converted to Python, non-finite floats to null).
+
+    Returns
+    -------
+    Path
+        The written ``results.json``.
+    """
     path = Path(run_dir) / RESULTS_NAME
     return write_json_atomic(path, _sorted(jsonable(results)))
 
@@ -240,7 +354,23 @@ def _sorted(obj: Any) -> Any:
 
 def write_trials_csv(run_dir: Path | str, rows: list[dict], columns: list[str] | None = None) -> Path:
     """Write ``run_dir/trials.csv``: one row per dict; columns in first-seen order
-    (or ``columns``). ``None`` is an empty cell, NaN is ``nan``, floats are repr()."""
+    (or ``columns``). ``None`` is an empty cell, NaN is ``nan``, floats are repr().
+
+    Parameters
+    ----------
+    run_dir : Path or str
+        The run folder.
+    rows : list of dict
+        One dict per trial; missing keys give empty cells, dict and list values are written as JSON.
+    columns : list of str, optional
+        The columns, in this order; keys not listed are left out. Default: every key of ``rows`` in
+        first-seen order.
+
+    Returns
+    -------
+    Path
+        The written ``trials.csv`` (written to a temporary file, then renamed over it).
+    """
     path = Path(run_dir) / TRIALS_NAME
     cols: dict[str, None] = dict.fromkeys(columns or [])
     if columns is None:
@@ -254,7 +384,7 @@ def write_trials_csv(run_dir: Path | str, rows: list[dict], columns: list[str] |
         if isinstance(v, (dict, list)):
             return json.dumps(v)
         if isinstance(v, float):
-            return repr(v)
+            return repr(float(v))  # numpy's float64 is a float whose repr names its type
         return v
 
     tmp = path.with_name(f".{path.name}.tmp")

@@ -125,6 +125,43 @@ def execute(
     ``live``: a :class:`benchctl.recording.live.LiveServer` that also gets every message recorded.
     ``on_workers_started``: called once when the backend's worker processes have been started
     (none is forked after it), e.g. to prepare the analysis in a thread while they run.
+
+    Parameters
+    ----------
+    plan : Plan
+        The plan to execute, step after step.
+    protocol : dict
+        The validated protocol in JSON form, stored in the manifest; its ``name`` names the run folder
+        (default: the plan's experiment) and the MCAP metadata.
+    protocol_path : str or None
+        The protocol file, stored in the manifest.
+    backend : Backend or str, optional
+        A backend instance, or the name of one (``"sim"`` or ``"rig"``, see
+        :func:`benchctl.backends.get_backend`). Default ``"sim"``. It is closed at the end.
+    backend_options : dict, optional
+        Keyword arguments for the backend's constructor when ``backend`` is a name. Default: none.
+    runs_root : Path, optional
+        Folder under which the run folder is created. Default ``runs``.
+    seed : int, optional
+        The run's seed, stored in the manifest (the plan's steps carry their own seeds). Default 0.
+    argv : list of str, optional
+        The command line, stored in the manifest. Default: none.
+    progress : callable, optional
+        Called by the backend with each increment of recorded bench time, in s. Default: no reporting.
+    unattended : bool, optional
+        True when no operator is present: passed to the backend's plan check and operator steps (the rig
+        refuses operator steps then). Default False.
+    live : LiveServer, optional
+        Also gets every recorded message. Default: none.
+    on_workers_started : callable, optional
+        Called without arguments, at most once. Default: none.
+
+    Returns
+    -------
+    RunOutcome
+        The run folder, the status (``complete``, ``aborted`` after an interrupt or a
+        :class:`~benchctl.backends.BackendFault`, ``failed`` after any other exception, whose traceback is
+        printed to stderr), the reason, the number of samples written and the wall time in s.
     """
     bk = get_backend(backend, **(backend_options or {})) if isinstance(backend, str) else backend
     run_dir = new_run_dir(Path(runs_root), protocol.get("name", plan.experiment))
@@ -133,8 +170,14 @@ def execute(
     prog = progress or (lambda dt: None)
     t0 = time.monotonic()
     outcome = RunOutcome(run_dir, "failed")
-    rec = Recorder(run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": protocol.get("name", "")},
-                   live=live)
+    try:
+        rec = Recorder(run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": protocol.get("name", "")},
+                       live=live)
+    except OSError as e:  # disk full, no permission: the folder must not stay 'running'
+        outcome.reason = f"cannot record: {type(e).__name__}: {e}"
+        finish_manifest(run_dir, outcome.status, reason=outcome.reason, samples=0)
+        bk.close()
+        return outcome
     sink = _RecorderSink(rec, on_workers_started)
     try:
         with _interrupts_between_writes(sink):

@@ -167,3 +167,20 @@ def test_trials_encoded_by_workers_record_the_same_samples_and_events_as_one_pro
     assert len(runs["one"].samples) == 3 * 1000
     key = lambda ev: sorted(zip(ev.kind, ev.trial.fillna(-1), ev.t))  # noqa: E731
     assert key(runs["one"].events) == key(runs["pool"].events)
+
+
+def test_a_run_that_cannot_open_its_recording_ends_failed_not_running(tmp_path, monkeypatch):
+    """A full disk or a read-only folder at the first write: the manifest says failed and why."""
+    import benchctl.runner as runner
+    from benchctl.recording import read_manifest
+
+    def no_space(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(runner, "Recorder", no_space)
+    plan, m = _plan(n=2)
+    out = runner.execute(plan, protocol=m.model_dump(mode="json"), protocol_path=None,
+                         backend=SimBackend(workers=1), runs_root=tmp_path)
+    assert out.status == "failed" and "No space left" in out.reason
+    man = read_manifest(out.run_dir)
+    assert man["status"] == "failed" and "No space left" in man["reason"]

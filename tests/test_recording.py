@@ -343,6 +343,14 @@ def test_load_run_and_outputs(tmp_path):
     assert csv.rise_time_s.iloc[0] == 0.1 and np.isnan(csv.rise_time_s.iloc[1])
 
 
+def test_trials_csv_writes_numpy_floats_as_numbers(tmp_path):
+    """Analysis rows hold numpy scalars; numpy 2's repr of a float64 names its type, a CSV cell must not."""
+    write_trials_csv(tmp_path, [{"trial": np.int64(0), "final_error_deg": np.float64(0.125)}])
+    text = (tmp_path / "trials.csv").read_text()
+    assert "np." not in text
+    assert pd.read_csv(tmp_path / "trials.csv").final_error_deg.iloc[0] == 0.125
+
+
 def test_idle_recorder_flushes_in_background(tmp_path):
     import time
     p = tmp_path / MCAP_NAME

@@ -16,6 +16,7 @@ import numpy as np
 
 from analysis import figures as F
 from analysis import stats
+from analysis.calibration.bench import PITCH as VANE_PITCH
 
 JSON_NAME = "calibration.json"
 DIR_NAME = "calibration"
@@ -28,6 +29,19 @@ def _v(x):
 
 
 def fmt_param(p: dict) -> str:
+    """A parameter as table text: value, standard error and unit.
+
+    Parameters
+    ----------
+    p : dict
+        ``value`` (None shows as ``-``), and optionally ``se`` (1 sigma; None or non-finite is left out)
+        and ``unit``.
+
+    Returns
+    -------
+    str
+        ``"<value> ± <se> <unit>"``, the value to 4 and the standard error to 2 significant digits.
+    """
     v, se = p.get("value"), p.get("se")
     if v is None:
         return "-"
@@ -40,7 +54,21 @@ def fmt_param(p: dict) -> str:
 
 
 def random_effect_rows(result: dict) -> list[list[str]]:
-    """Parameter-table rows of the random effects (per-trial brake levels), nominal and final model."""
+    """Parameter-table rows of the random effects (per-trial brake levels), nominal and final model.
+
+    Parameters
+    ----------
+    result : dict
+        The calibration result (:func:`analysis.calibration.calibrate`); its ``nominal`` and ``final``
+        entries may hold ``random_effects`` (name to ``trials``, ``sd`` and ``prior_sd``, the last two
+        relative to the set-up's level).
+
+    Returns
+    -------
+    list of list of str
+        One row per random effect, sorted by name: ``"<name> (per trial)"``, then the nominal and the final
+        model's cell (trial count, sd and prior sd in %; ``-`` where the model has none).
+    """
     rows = []
     names = set((result["nominal"].get("random_effects") or {})) | set((result["final"].get("random_effects") or {}))
     for name in sorted(names):
@@ -53,7 +81,27 @@ def random_effect_rows(result: dict) -> list[list[str]]:
 
 
 def write_outputs(run_dir: Path, result: dict, problem, res: dict) -> list[Path]:
-    """calibration.json, candidates.csv and the residual figures; returns the files written."""
+    """calibration.json, candidates.csv and the residual figures; returns the files written.
+
+    Parameters
+    ----------
+    run_dir : pathlib.Path
+        The run folder; ``calibration.json`` goes into it, the rest into its ``calibration/`` folder
+        (created if needed).
+    result : dict
+        The calibration result (:func:`analysis.calibration.calibrate`), written as JSON; its ``rounds``
+        fill candidates.csv.
+    problem : object
+        The round-loop problem, for the regressors of the residual figures.
+    res : dict
+        The round loop's output (:func:`.rounds.run_rounds`): its ``nominal`` and ``final`` fit results
+        are plotted.
+
+    Returns
+    -------
+    list of pathlib.Path
+        calibration.json, candidates.csv, residuals_nominal.png and residuals_final.png.
+    """
     d = Path(run_dir) / DIR_NAME
     d.mkdir(parents=True, exist_ok=True)
     files = []
@@ -68,21 +116,44 @@ def write_outputs(run_dir: Path, result: dict, problem, res: dict) -> list[Path]
     files.append(d / "candidates.csv")
     for tag, fr in (("nominal", res["nominal"]), ("final", res["final"])):
         files.append(residual_figure(d / f"residuals_{tag}.png", problem, fr,
-                                     f"validation residual, {tag} model ({', '.join(fr['effects']) or 'thesis model'})"))
+                                     f"validation residual, {tag} model ({', '.join(fr['effects']) or 'thesis model'})",
+                                     dt_s=1.0 / float(result["setup"]["sample_rate_hz"])))
     p = Path(run_dir) / JSON_NAME
     p.write_text(json.dumps(stats.json_safe(result), indent=2, allow_nan=False) + "\n")
     files.insert(0, p)
     return files
 
 
-def residual_figure(path: Path, problem, fr: dict, title: str) -> Path:
+def residual_figure(path: Path, problem, fr: dict, title: str, dt_s: float) -> Path:
+    """Figure of a fit's validation residuals: per output, over time and against the angle or as a histogram.
+
+    Angle outputs are drawn in degrees, ``omega`` in rad/s, ``t_break`` in ms and the pressures in bar.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The PNG file written.
+    problem : object
+        The round-loop problem (its ``regressors`` give the angle of the validation samples).
+    fr : dict
+        A fit result; one row of axes per output of its ``resid_val_full``.
+    title : str
+        Title of each time plot.
+    dt_s : float
+        The record's sample period [s] (the residual arrays hold one value per record sample).
+
+    Returns
+    -------
+    pathlib.Path
+        The written file.
+    """
     outs = list(fr["resid_val_full"])
     fig, axes = F.new_figure(len(outs), 2, figsize=(9, 2.6 * len(outs)), squeeze=False)
     reg = problem.regressors(fr)
     for i, o in enumerate(outs):
         e = fr["resid_val_full"][o]
         m = np.isfinite(e)
-        t = np.nonzero(m)[0] * 1e-3
+        t = np.nonzero(m)[0] * dt_s
         scale, unit = (math.degrees(1), "°") if o.startswith("phi") else ((1.0, "rad/s") if o == "omega" else
                                                                       ((1e3, "ms") if o == "t_break" else (1e-5, "bar")))
         ax = axes[i][0]
@@ -90,11 +161,13 @@ def residual_figure(path: Path, problem, fr: dict, title: str) -> Path:
         ax.set_xlabel("sample time in record [s]"); ax.set_ylabel(f"{o} residual [{unit}]")
         ax.set_title(title, fontsize=8)
         ax = axes[i][1]
-        if o in ("phi", "omega") and "phi" in reg:
-            ph = np.degrees(np.mod(reg["phi"], 2 * np.pi / 5))
-            n = min(len(ph), int(m.sum()))
-            ax.plot(ph[:n], e[m][:n] * scale, ".", ms=1, alpha=0.3)
-            ax.set_xlabel("φ mod 72° [°]")
+        if o in ("phi", "omega") and "phi" in reg and "mask" in reg and len(reg["mask"]) == len(e):
+            # the angle at this output's own residual samples (omega's are a subset of phi's)
+            phi = np.full(len(e), np.nan)
+            phi[reg["mask"]] = reg["phi"]
+            both = m & np.isfinite(phi)
+            ax.plot(np.degrees(np.mod(phi[both], VANE_PITCH)), e[both] * scale, ".", ms=1, alpha=0.3)
+            ax.set_xlabel(f"φ mod {math.degrees(VANE_PITCH):.0f}° [°]")
         else:
             ax.hist(e[m] * scale, bins=60)
             ax.set_xlabel(f"{o} residual [{unit}]")
@@ -102,7 +175,19 @@ def residual_figure(path: Path, problem, fr: dict, title: str) -> Path:
 
 
 def render_section(ctx) -> str:
-    """Report section for a run folder holding ``calibration.json`` (any experiment kind)."""
+    """Report section for a run folder holding ``calibration.json`` (any experiment kind).
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The report's context for the run: its ``run.path`` and the format-aware helpers.
+
+    Returns
+    -------
+    str
+        The section in the report's format: verdict, parameter, validation-error and diagnosis tables and
+        the residual figures; a paragraph saying so when calibration.json cannot be read.
+    """
     p = Path(ctx.run.path) / JSON_NAME
     try:
         r = json.loads(p.read_text())
