@@ -67,6 +67,16 @@ def import_errors() -> dict[str, str]:
 def get(kind: str) -> ModuleType:
     """The analysis module for ``kind``.
 
+    Parameters
+    ----------
+    kind : str
+        Experiment kind (a module's ``KIND``, the protocol's ``experiment``).
+
+    Returns
+    -------
+    module
+        The submodule that defines that ``KIND``.
+
     Raises
     ------
     KeyError
@@ -84,7 +94,19 @@ def get(kind: str) -> ModuleType:
 
 
 def experiment_of(manifest: dict) -> str | None:
-    """The experiment kind a manifest records (``protocol.experiment``, else ``experiment``)."""
+    """The experiment kind a manifest records (``protocol.experiment``, else ``experiment``).
+
+    Parameters
+    ----------
+    manifest : dict
+        A run's ``manifest.json`` content.
+
+    Returns
+    -------
+    str or None
+        The kind, or None when the manifest names none (empty values count
+        as none).
+    """
     proto = manifest.get("protocol")
     if isinstance(proto, dict) and proto.get("experiment"):
         return str(proto["experiment"])
@@ -93,7 +115,25 @@ def experiment_of(manifest: dict) -> str | None:
 
 
 def analyse(run) -> dict:
-    """Dispatch ``run`` (a ``RunData``) to its kind's ``analyse``."""
+    """Dispatch ``run`` (a ``RunData``) to its kind's ``analyse``.
+
+    Parameters
+    ----------
+    run : analysis.runs.RunData
+        The run; its ``manifest`` says the experiment kind.
+
+    Returns
+    -------
+    dict
+        What the kind's ``analyse(run)`` returns (``results``, ``figures``
+        and, for most kinds, ``rows``).
+
+    Raises
+    ------
+    KeyError
+        The manifest names no experiment kind, or no analysis exists for it
+        (see :func:`get`).
+    """
     kind = experiment_of(run.manifest)
     if kind is None:
         raise KeyError("manifest names no experiment kind (protocol.experiment)")

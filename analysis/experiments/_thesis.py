@@ -10,7 +10,20 @@ import numpy as np
 
 
 def trials(samples) -> dict[int, dict[str, np.ndarray]]:
-    """``{trial: {column: array}}`` of a run's samples, each trial sorted by time."""
+    """``{trial: {column: array}}`` of a run's samples, each trial sorted by time.
+
+    Parameters
+    ----------
+    samples : pandas.DataFrame or None
+        A run's samples with columns ``trial`` and ``t`` (s) plus the signals
+        (SI units, pressures in Pa absolute).
+
+    Returns
+    -------
+    dict of int to dict of str to ndarray
+        Per trial number, every column except ``trial`` as a float array,
+        sorted by ``t`` (stable); empty for ``None`` or an empty frame.
+    """
     out: dict[int, dict[str, np.ndarray]] = {}
     if samples is None or len(samples) == 0:
         return out
@@ -21,7 +34,28 @@ def trials(samples) -> dict[int, dict[str, np.ndarray]]:
 
 
 def criterion(name: str, value, op: str, threshold, unit: str = "") -> dict[str, Any]:
-    """One acceptance criterion; ``op`` is ``>=``, ``<=``, ``within`` (threshold = [lo, hi]) or ``is``."""
+    """One acceptance criterion; ``op`` is ``>=``, ``<=``, ``within`` (threshold = [lo, hi]) or ``is``.
+
+    Parameters
+    ----------
+    name : str
+        Criterion name in ``results.json``.
+    value : float, bool or None
+        Measured value; ``None`` or NaN fails the criterion.
+    op : str
+        ``'>='``, ``'<='``, ``'<'``, ``'within'`` (inclusive range) or ``'is'``
+        (equality); any other string fails the criterion.
+    threshold : float, bool or sequence of two floats
+        Limit to compare ``value`` with, ``[lo, hi]`` for ``'within'``.
+    unit : str, optional
+        Unit of ``value`` and ``threshold``, recorded only when non-empty.
+
+    Returns
+    -------
+    dict
+        ``name``, ``value``, ``op``, ``threshold``, ``passed`` (bool) and,
+        when given, ``unit``.
+    """
     ok = False
     if value is not None and not (isinstance(value, float) and math.isnan(value)):
         if op == ">=":
@@ -41,24 +75,88 @@ def criterion(name: str, value, op: str, threshold, unit: str = "") -> dict[str,
 
 
 def acceptance(criteria: Iterable[dict]) -> dict[str, Any]:
+    """Overall verdict of a list of criteria.
+
+    Parameters
+    ----------
+    criteria : iterable of dict
+        Criteria as returned by :func:`criterion` (each with ``passed``).
+
+    Returns
+    -------
+    dict
+        ``passed``: True when there is at least one criterion and all passed;
+        ``criteria``: the criteria as a list.
+    """
     crit = list(criteria)
     return {"passed": bool(crit) and all(c["passed"] for c in crit), "criteria": crit}
 
 
 def speed_rad_s(t: np.ndarray, phi: np.ndarray) -> float:
-    """Mean speed over a window from the encoder angle: least-squares slope of φ(t)."""
+    """Mean speed over a window from the encoder angle: least-squares slope of φ(t).
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times in s.
+    phi : ndarray
+        Shaft angle in rad at those times.
+
+    Returns
+    -------
+    float
+        Speed in rad/s; NaN for fewer than two samples.
+    """
     if t.size < 2:
         return math.nan
     return float(np.polyfit(t - t[0], phi, 1)[0])
 
 
 def save(F, fig, run_path, rel: str) -> str:
+    """Save ``fig`` under the run folder with ``F.save``.
+
+    Parameters
+    ----------
+    F : module
+        :mod:`analysis.figures` (passed in so that it is imported lazily).
+    fig : matplotlib.figure.Figure
+        The figure to write.
+    run_path : str or pathlib.Path
+        Run folder.
+    rel : str
+        Path of the image relative to ``run_path`` (e.g. ``"figures/x.png"``).
+
+    Returns
+    -------
+    str
+        ``rel``, for the list of written figures.
+    """
     F.save(fig, Path(run_path) / rel)
     return rel
 
 
 def section(ctx, title: str, rows: list[list[str]], kind: str, figures: Iterable[str]) -> str:
-    """Report section: key figures, the simulated-vs-target table, the notes, the figures."""
+    """Report section: key figures, the simulated-vs-target table, the notes, the figures.
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The run and the format-aware building blocks.
+    title : str
+        Section heading.
+    rows : list of list of str
+        ``[key figure, value]`` rows; no table when empty.
+    kind : str
+        Experiment kind, to look up the targets with
+        :func:`analysis.targets.compare`.
+    figures : iterable of str
+        Figure paths relative to the run folder.
+
+    Returns
+    -------
+    str
+        The section in ``ctx``'s format.
+    """
     from analysis import targets
 
     r = ctx.results or {}

@@ -70,6 +70,34 @@ def land_compression_ratio() -> float:
 
 
 def compare(p_exh, p_down, fs: float, band: tuple[float, float]) -> dict[str, float]:
+    """Difference, coherence and downstream excess of the exhaust and downstream port pressures.
+
+    Parameters
+    ----------
+    p_exh : array_like
+        Exhaust port pressure in Pa, absolute.
+    p_down : array_like
+        Downstream port (inlet B) pressure in Pa, absolute, same samples.
+    fs : float
+        Sample rate in Hz (Welch segments of ``fs`` samples, i.e. 1 s, or the whole record if shorter).
+    band : tuple of float
+        Chirp band ``(f0, f1)`` in Hz: coherence is averaged over it and the
+        band-limited difference is low-passed (2nd-order Butterworth,
+        zero-phase) at ``min(f1, 0.45 fs)``.
+
+    Returns
+    -------
+    dict
+        ``max_difference_bar``, ``rms_difference_bar``, ``mean_difference_bar``
+        (of ``d = p_exh - p_down``), ``exhaust_swing_bar`` (standard deviation
+        of ``p_exh``), ``rms_difference_band_bar``, ``downstream_excess_bar``
+        (mean of ``-d``) and ``sealed_port_excess_bar`` (eq. 3.8), all in bar
+        (differences, so gauge and absolute agree); ``rms_difference_relative``
+        (RMS over swing), ``land_compression_ratio`` (e_c),
+        ``excess_fraction`` (excess over the sealed-port excess),
+        ``coherence_mean`` and ``coherence_min`` over the band (NaN when no
+        Welch bin falls in it).
+    """
     from scipy import signal
 
     p_exh = np.asarray(p_exh, float)
@@ -96,6 +124,31 @@ def compare(p_exh, p_down, fs: float, band: tuple[float, float]) -> dict[str, fl
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
+    """Exhaust against downstream pressure over the chirp of a run, and the verdict.
+
+    Parameters
+    ----------
+    run : analysis.runs.RunData
+        Needs ``.samples`` (trial 0 at 1 kHz with ``t`` in s, ``phi`` in rad
+        and ``p_exhaust``, ``p_b`` in Pa absolute), ``.manifest`` (the resolved
+        protocol under ``"protocol"``; ``chirp`` and ``acceptance`` override
+        the defaults) and ``.path``.
+    figures : bool, optional
+        Write ``figures/exhaust_downstream.png`` into ``run.path`` (default True).
+
+    Returns
+    -------
+    dict
+        ``results`` (JSON-safe: the :func:`compare` figures of the samples
+        after ``chirp.lead_in_s``, ``speed_max_rpm``, ``acceptance`` and
+        ``pressures_equal``, its verdict), ``rows`` (empty) and ``figures``
+        (paths relative to ``run.path``).
+
+    Raises
+    ------
+    ValueError
+        The run has no samples of trial 0.
+    """
     proto = (run.manifest or {}).get("protocol") or {}
     ch = {"f0_Hz": 0.2, "f1_Hz": 10.0, "duration_s": 8.0, "lead_in_s": 0.5, **(proto.get("chirp") or {})}
     acc = {"max_rms_difference_bar": None, "min_coherence": 0.9, "max_excess_fraction": 0.5,
@@ -145,7 +198,19 @@ def _plot(run_path, c, sel, r) -> list[str]:
 
 
 def render_section(ctx) -> str:
-    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`).
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The run (its ``results.json`` as written by :func:`analyse`) and the
+        format-aware building blocks.
+
+    Returns
+    -------
+    str
+        The section in ``ctx``'s format (see :func:`analysis.experiments._thesis.section`).
+    """
     r = ctx.results or {}
     g = lambda k, d=3: "–" if r.get(k) is None else f"{r[k]:.{d}f}"  # noqa: E731
     rows = [["max / RMS difference", f"{g('max_difference_bar')} / {g('rms_difference_bar')} bar "

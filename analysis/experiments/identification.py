@@ -70,6 +70,27 @@ def uniform(t, *cols) -> tuple[np.ndarray, list[np.ndarray], bool]:
 
     Returns ``(t_uniform, cols_uniform, was_uniform)``; signals already on a
     uniform grid (steps within 1 %) are returned as they are.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times in s, increasing.
+    *cols : array_like
+        Signals sampled at ``t`` (any unit), each of the length of ``t``.
+
+    Returns
+    -------
+    t_uniform : ndarray
+        Grid from ``t[0]`` with the median step, in s, up to ``t[-1]``.
+    cols_uniform : list of ndarray
+        The signals on that grid (float arrays).
+    was_uniform : bool
+        True if ``t`` was already uniform and nothing was interpolated.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 samples, or the median step is not positive.
     """
     t = np.asarray(t, dtype=float)
     dt = np.diff(t)
@@ -93,6 +114,38 @@ def prepare(t, u, y, *, resample_hz: float | None = None, preprocess: str = "mea
     such as a turning shaft's angle) and then removes means. Returns the data
     and an ``info`` dict (``Ts``, ``fs_hz``, ``resampled_from_hz``,
     ``uniform_input``, ``preprocessing``, offsets).
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times in s (made uniform with :func:`uniform`).
+    u : array_like
+        Input samples (e.g. ``u_prop`` in V).
+    y : array_like
+        Output samples (e.g. ``phi`` in rad).
+    resample_hz : float, optional
+        Target sample rate in Hz (:meth:`IOData.resample`); default None keeps
+        the native rate, as does a target equal to it.
+    preprocess : {'mean', 'linear', 'diff'}, optional
+        Pre-processing, see above (default ``'mean'``).
+    integrating : bool, optional
+        Not used by this function.
+
+    Returns
+    -------
+    data : IOData
+        Pre-processed data; for ``'diff'`` the output is the rate Δy/Ts (for
+        an angle in rad/s) and the record is one sample shorter.
+    info : dict
+        ``uniform_input`` (bool, from :func:`uniform`), ``fs_native_hz``
+        (rate of the raw grid, Hz), ``Ts`` (s) and ``fs_hz`` (Hz) after
+        resampling, ``u_mean`` and ``y_mean`` (means removed, in the units of
+        ``u`` and of the possibly differenced ``y``) and ``preprocessing``.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``preprocess``, or ``t`` rejected by :func:`uniform`.
     """
     if preprocess not in ("mean", "linear", "diff"):
         raise ValueError("preprocess must be 'mean', 'linear' or 'diff'")
@@ -117,7 +170,30 @@ def prepare(t, u, y, *, resample_hz: float | None = None, preprocess: str = "mea
 # =========================================================================== models
 
 def parse_orders(structure: str, text: str) -> tuple[int, ...]:
-    """``"2,2,1"`` → ``(2, 2, 1)``, checked against the MATLAB order vector of ``structure``."""
+    """``"2,2,1"`` → ``(2, 2, 1)``, checked against the MATLAB order vector of ``structure``.
+
+    Parameters
+    ----------
+    structure : str
+        Lower-case key of :data:`~analysis.ident.ORDER_NAMES` (``'arx'``,
+        ``'armax'``, ``'oe'``, ``'bj'``, ``'n4sid'``).
+    text : str
+        Comma-separated integers (spaces ignored), as given to
+        ``benchctl identify --orders``.
+
+    Returns
+    -------
+    tuple of int
+        The orders, one per order name of ``structure``.
+
+    Raises
+    ------
+    ValueError
+        Not integers, the wrong number of orders, a negative order, ``nx < 1``
+        for n4sid or ``nb < 1`` for the polynomial structures.
+    KeyError
+        Unknown ``structure``.
+    """
     names = ORDER_NAMES[structure]
     try:
         vals = tuple(int(x) for x in str(text).replace(" ", "").split(",") if x != "")
@@ -138,7 +214,24 @@ def parse_orders(structure: str, text: str) -> tuple[int, ...]:
 
 def delay_estimate(est: IOData, max_nk: int = MAX_DELAY_SAMPLES) -> dict:
     """Input delay in samples: MATLAB ``delayest`` (ARX(2,2,nk) loss) and the first significant
-    coefficient of the prewhitened impulse response (``cra``)."""
+    coefficient of the prewhitened impulse response (``cra``).
+
+    Parameters
+    ----------
+    est : IOData
+        Estimation data.
+    max_nk : int, optional
+        Largest delay searched in samples (default :data:`MAX_DELAY_SAMPLES`),
+        capped at ``est.N // 20`` and at least 1; ``delayest`` searches
+        ``1..max_nk``, the impulse response has ``max_nk + 10`` lags.
+
+    Returns
+    -------
+    dict
+        ``delay_samples`` and ``delay_s`` (in s) from ``delayest``;
+        ``delay_impulse_samples`` (-1 if no lag is significant or the
+        estimate failed) and ``delay_impulse_s`` (in s, None in that case).
+    """
     max_nk = int(max(1, min(max_nk, est.N // 20)))
     nk = delayest(est, 2, 2, range(1, max_nk + 1))
     try:
@@ -186,6 +279,19 @@ def _n4sid_delayed(est: IOData, nx: int, nk: int) -> SSModel:
 
 
 def is_stable(m) -> bool:
+    """Whether every pole of ``m`` lies strictly inside the unit circle.
+
+    Parameters
+    ----------
+    m : IdModel
+        Discrete-time model.
+
+    Returns
+    -------
+    bool
+        True if all poles have ``|z| < 1`` (also for a model without poles);
+        False if the poles cannot be computed.
+    """
     try:
         p = m.pole()
     except (np.linalg.LinAlgError, ValueError):  # no poles to compute: not shown to be stable
@@ -194,7 +300,28 @@ def is_stable(m) -> bool:
 
 
 def continuous(m, *, plant_states: int | None = None) -> dict:
-    """Continuous-time equivalent (ZOH inverse) of the deterministic part: poles [rad/s], DC gain, delay [s]."""
+    """Continuous-time equivalent (ZOH inverse) of the deterministic part: poles [rad/s], DC gain, delay [s].
+
+    For an :class:`SSModel` carrying an input delay as shift-register states
+    (``report['input_delay_samples']``), only the plant states
+    (``report['plant_states']``) are converted and the delay is given as a
+    dead time.
+
+    Parameters
+    ----------
+    m : IdModel
+        Discrete-time model.
+    plant_states : int, optional
+        Not used; the number of plant states is read from ``m.report``.
+
+    Returns
+    -------
+    dict
+        ``poles_rad_s`` (``[re, im]`` pairs in rad/s), ``dc_gain`` (output
+        unit per input unit; inf for a pole at s = 0), ``delay_s`` (in s),
+        ``num`` and ``den`` (transfer-function coefficients in descending
+        powers of s); or only ``error`` (message) if the conversion failed.
+    """
     out: dict[str, Any] = {}
     try:
         if isinstance(m, SSModel) and m.report.get("input_delay_samples"):
@@ -217,7 +344,24 @@ def continuous(m, *, plant_states: int | None = None) -> dict:
 
 
 def bandwidth_hz(m, f_max: float | None = None) -> float | None:
-    """-3 dB frequency of ``m``'s deterministic part relative to its DC gain [Hz] (None if never reached)."""
+    """-3 dB frequency of ``m``'s deterministic part relative to its DC gain [Hz] (None if never reached).
+
+    Parameters
+    ----------
+    m : IdModel
+        Discrete-time model; its gain at 1e-9 rad/s is taken as the DC gain.
+    f_max : float, optional
+        Upper end of the search in Hz (default: the Nyquist frequency
+        ``0.5/m.Ts``); the search grid has 600 logarithmic points from 1 mHz.
+
+    Returns
+    -------
+    float or None
+        First frequency in Hz where the gain falls below DC gain/sqrt(2),
+        log-interpolated between grid points (1 mHz if already below there);
+        None if the DC gain is zero or not finite, or the gain never falls
+        that low up to ``f_max``.
+    """
     f_max = f_max or 0.5 / m.Ts
     f = np.logspace(-3, math.log10(f_max), 600)
     g = np.abs(m.freqresp(2 * np.pi * f))
@@ -238,7 +382,33 @@ def bandwidth_hz(m, f_max: float | None = None) -> float | None:
 
 
 def summarize(m, est: IOData, val: IOData, *, max_lag: int = 25, confidence: float = 0.99) -> dict:
-    """The JSON record of one model (keys of ``benchctl identify --format json``)."""
+    """The JSON record of one model (keys of ``benchctl identify --format json``).
+
+    Parameters
+    ----------
+    m : IdModel
+        Estimated model.
+    est : IOData
+        Estimation data (AIC and the estimation fit).
+    val : IOData
+        Validation data (fit %, residual tests).
+    max_lag : int, optional
+        Lags of the residual tests (default 25).
+    confidence : float, optional
+        Confidence level of the residual tests (default 0.99).
+
+    Returns
+    -------
+    dict
+        JSON-safe record: ``structure``, ``orders``, ``order_names``,
+        ``fit_sim_pct`` and ``fit_1step_pct`` (validation), ``fit_sim_estimation_pct``,
+        ``aic`` (estimation data), residual verdicts and p-values, ``stable``,
+        ``adequate`` (stable, independence passed and, for structures with a
+        noise model, whiteness passed), ``n_params``, ``params``, ``std``,
+        ``poles_z``, ``continuous`` (:func:`continuous`), ``bandwidth_hz``
+        (None if unstable) and, for a delayed n4sid model,
+        ``input_delay_samples``.
+    """
     stable = is_stable(m)
     cmp = compare(m, val)
     r = resid(m, val, max_lag=max_lag, confidence=confidence)
@@ -276,16 +446,29 @@ def identify(est: IOData, val: IOData, specs: Iterable[tuple[str, Sequence[int]]
 
     Parameters
     ----------
+    est : IOData
+        Estimation data.
+    val : IOData
+        Validation data.
     specs : iterable of (structure, orders), optional
         Default: :data:`DEFAULT_SET` with ``nk`` from :func:`delay_estimate`
         (n4sid: its input shifted by ``nk - 1`` and the delay kept as states).
+    max_lag : int, optional
+        Lags of the residual tests (default 25).
+    confidence : float, optional
+        Confidence level of the residual tests (default 0.99).
+    scan : bool, optional
+        Also run the ARX order scan ``na, nb = 1..4`` at the estimated
+        ``nk`` (default True).
 
     Returns
     -------
     dict
         ``models`` (records of :func:`summarize`), ``fitted`` (model objects,
         same order), ``delay`` (see :func:`delay_estimate`), ``order_scan``
-        (ARX table rows), ``chosen`` (index), ``chosen_reason``.
+        (ARX table rows), ``chosen`` (index), ``chosen_reason``; also
+        ``errors`` (structure, orders and message of every model that failed)
+        and ``nk`` (the delay used, at least 1).
     """
     delay = delay_estimate(est)
     nk = max(1, delay["delay_samples"])
@@ -322,7 +505,21 @@ def identify(est: IOData, val: IOData, specs: Iterable[tuple[str, Sequence[int]]
 
 
 def choose(records: Sequence[Mapping]) -> tuple[int | None, str]:
-    """Index of the best validation simulation fit among adequate models (else among stable ones, else any)."""
+    """Index of the best validation simulation fit among adequate models (else among stable ones, else any).
+
+    Parameters
+    ----------
+    records : sequence of mapping
+        Model records of :func:`summarize` (``fit_sim_pct``, ``adequate``,
+        ``stable``); a missing fit counts as the worst.
+
+    Returns
+    -------
+    index : int or None
+        Position of the chosen record; None if ``records`` is empty.
+    reason : str
+        Why it was chosen.
+    """
     def fit(i):
         v = records[i].get("fit_sim_pct")
         return -math.inf if v is None else v
@@ -343,7 +540,26 @@ def choose(records: Sequence[Mapping]) -> tuple[int | None, str]:
 # =========================================================================== integration and saving
 
 def integrate(m, Ts: float | None = None):
-    """φ model from a rate model: ``G = Ts/(1 - z⁻¹) G_ω`` (inverse of y ← Δy/Ts)."""
+    """φ model from a rate model: ``G = Ts/(1 - z⁻¹) G_ω`` (inverse of y ← Δy/Ts).
+
+    Polynomial models get the integrator in A (ARX, ARMAX) or in F (OE, BJ;
+    for BJ also in D) and ``Ts`` in B; state-space models get one extra
+    state. The noise variance is scaled by ``Ts**2``; the parameter covariance
+    is not carried over.
+
+    Parameters
+    ----------
+    m : PolyModel or SSModel
+        Rate model (output in rad/s for an angle).
+    Ts : float, optional
+        Sample time in s of the differencing; default ``m.Ts``.
+
+    Returns
+    -------
+    PolyModel or SSModel
+        The integrated model, same type and sample time, ``report`` with
+        ``integrated: True``.
+    """
     Ts = m.Ts if Ts is None else Ts
     integ = np.array([1.0, -1.0])
     if isinstance(m, PolyModel):
@@ -378,7 +594,25 @@ def integrate(m, Ts: float | None = None):
 
 
 def save_chosen(path: Path | str, m, *, signals: Mapping[str, Any], integrated_from_rate: bool) -> Path:
-    """Write the chosen model with :func:`analysis.ident.save_model`; ``report['signals']`` says what it maps."""
+    """Write the chosen model with :func:`analysis.ident.save_model`; ``report['signals']`` says what it maps.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Output JSON file (``model.json``).
+    m : IdModel
+        Chosen model.
+    signals : mapping
+        Stored as ``report['signals']`` (input and output names and units,
+        operating point, run id, ...).
+    integrated_from_rate : bool
+        ``m`` is a rate model: save :func:`integrate` of it instead.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+    """
     mm = integrate(m) if integrated_from_rate else m
     mm.report = {**mm.report, "signals": dict(signals)}
     return save_model(path, mm)
@@ -390,7 +624,37 @@ def write_figures(run_path: Path, est: IOData, val: IOData, out: Mapping, *, pre
                   y_label: str = "y", u_label: str = "u", band_hz: tuple[float, float] | None = None,
                   raw: Mapping[str, Any] | None = None) -> list[str]:
     """Bode (models vs ETFE of the estimation data), validation comparison, residual correlations,
-    and (``raw``) an overview of the recorded signals. Returns paths relative to ``run_path``."""
+    and (``raw``) an overview of the recorded signals. Returns paths relative to ``run_path``.
+
+    Parameters
+    ----------
+    run_path : pathlib.Path
+        Run folder; images go to ``run_path / "figures"``.
+    est : IOData
+        Estimation data (ETFE in the Bode plot).
+    val : IOData
+        Validation data (simulated comparison, residuals).
+    out : mapping
+        Result of :func:`identify`: ``fitted``, ``models``, ``chosen`` and
+        optionally ``max_lag`` and ``confidence`` for the residual plot
+        (defaults 25 and 0.99).
+    prefix : str, optional
+        Prefix of the file names (default none: ``figures/bode.png`` etc.).
+    y_label, u_label : str, optional
+        Axis labels of output and input.
+    band_hz : tuple of float, optional
+        Excitation band ``(f0, f1)`` in Hz; the ETFE is drawn only from
+        ``0.8 f0`` to ``1.25 f1``. Default: all frequencies.
+    raw : mapping, optional
+        ``t`` (s) and recorded signals for ``data.png``; no overview when
+        absent.
+
+    Returns
+    -------
+    list of str
+        Written images, relative to ``run_path`` (``figures/<prefix>bode.png``,
+        ``compare.png``, and ``data.png``/``resid.png`` when drawn).
+    """
     from analysis import figures as F
 
     written: list[str] = []
@@ -481,7 +745,37 @@ def _segment(cols: Mapping[str, np.ndarray], t0: float, t1: float) -> dict[str, 
 
 
 def experiment_data(run, protocol) -> tuple[IOData, IOData, dict]:
-    """Estimation (averaged chirps, rate) and validation (PRBS, rate) data of an identification run."""
+    """Estimation (averaged chirps, rate) and validation (PRBS, rate) data of an identification run.
+
+    Parameters
+    ----------
+    run : analysis.runs.RunData
+        The run; ``samples`` must hold the chirp and PRBS trials of
+        :func:`benchctl.experiments.identification.layout`.
+    protocol : benchctl.experiments.identification.ProtocolModel
+        The validated protocol (input and output signals, resampling rate,
+        chirp and PRBS layout).
+
+    Returns
+    -------
+    est : IOData
+        Averaged chirp periods after the discarded ones, means removed; the
+        output is the rate in rad/s when the output is ``phi``.
+    val : IOData
+        PRBS after its discarded periods, pre-processed the same way.
+    info : dict
+        ``input``, ``output``, ``resample_hz``, ``preprocessing``, ``layout``,
+        ``chirps_recorded``, ``chirps_averaged``, ``speed_rad_s`` (mean and
+        min of the rate, None unless differenced), ``u_mean_V``,
+        ``stalled_fraction``, ``pressures`` (means in bar, absolute) and
+        ``raw`` (chirp-trial columns for the overview figure).
+
+    Raises
+    ------
+    ValueError
+        A signal is missing, too few chirp periods were recorded, or there is
+        no PRBS data.
+    """
     from benchctl.experiments.identification import layout
 
     lay = layout(protocol)
@@ -537,7 +831,31 @@ def experiment_data(run, protocol) -> tuple[IOData, IOData, dict]:
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
-    """Identification results of a run: models, delay, bandwidth, chosen model in ``model.json``."""
+    """Identification results of a run: models, delay, bandwidth, chosen model in ``model.json``.
+
+    Parameters
+    ----------
+    run : analysis.runs.RunData
+        Needs ``.manifest`` (the protocol under ``"protocol"``, validated with
+        ``ProtocolModel``), ``.samples`` and ``.path``.
+    figures : bool, optional
+        Write the figures of :func:`write_figures` (default True).
+
+    Returns
+    -------
+    dict
+        ``results`` (JSON-safe record for ``results.json``: data description,
+        operating point, delay, model records, order scan, chosen model,
+        ``bandwidth_hz``, ``fit_sim_pct``, ``acceptance``, notes) and
+        ``figures`` (paths relative to ``run.path``).
+
+    Raises
+    ------
+    ValueError
+        From :func:`experiment_data`.
+    pydantic.ValidationError
+        The manifest's protocol is not a valid identification protocol.
+    """
     from benchctl.experiments.identification import ProtocolModel
 
     manifest = run.manifest or {}
@@ -625,6 +943,20 @@ def _f(x, fmt="{:.1f}"):
 
 
 def models_table_rows(models: Sequence[Mapping], chosen: int | None) -> list[list[str]]:
+    """Rows of the report's model table (columns of :data:`MODEL_HEADER`).
+
+    Parameters
+    ----------
+    models : sequence of mapping
+        Model records of :func:`summarize`.
+    chosen : int or None
+        Index of the chosen model, marked with ``*``.
+
+    Returns
+    -------
+    list of list of str
+        One formatted row per model.
+    """
     rows = []
     for i, m in enumerate(models):
         rows.append([("* " if i == chosen else "") + m["structure"], ",".join(str(o) for o in m["orders"]),
@@ -638,7 +970,19 @@ MODEL_HEADER = ["model", "orders", "fit sim %", "fit 1-step %", "AIC", "white", 
 
 
 def render_section(ctx) -> str:
-    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`).
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The run (its ``results.json`` as written by :func:`analyse`) and the
+        format-aware building blocks.
+
+    Returns
+    -------
+    str
+        The section in ``ctx``'s format.
+    """
     r = ctx.results or {}
     out = [ctx.heading("Identification", 3)]
     if not r.get("models"):

@@ -20,6 +20,27 @@ MAX_PLOTTED_SIGNALS = 16
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
+    """Summary of an imported record: per-signal statistics, sample rate, gaps and a signal plot.
+
+    Parameters
+    ----------
+    run : analysis.runs.RunData
+        Needs ``.samples`` (a ``t`` column in s, optionally ``trial``, and any
+        signals), ``.manifest`` (``protocol.name`` and
+        ``protocol.source_file`` are reported) and ``.path``.
+    figures : bool, optional
+        Write ``figures/signals.png`` into ``run.path`` (default True).
+
+    Returns
+    -------
+    dict
+        ``results`` (JSON-safe: per-signal ``samples``, ``nan``, ``min``,
+        ``mean``, ``max``; ``duration_s``, ``sample_period_median_s`` in s,
+        ``sample_rate_hz`` in Hz, ``uniform`` (every step within 1 % of the
+        median), ``gaps`` (steps above 1.5 times the median), ``largest_step_s``,
+        the first 20 ``gap_times_s`` and, when the figure is drawn,
+        ``plotted_signals``) and ``figures`` (paths relative to ``run.path``).
+    """
     s = run.samples
     proto = (run.manifest or {}).get("protocol") or {}
     t = s["t"].to_numpy(dtype=float) if "t" in s else np.empty(0)
@@ -63,7 +84,19 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
 
 
 def render_section(ctx) -> str:
-    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`).
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The run (its ``results.json`` as written by :func:`analyse`) and the
+        format-aware building blocks.
+
+    Returns
+    -------
+    str
+        The section in ``ctx``'s format.
+    """
     r = ctx.results or {}
     out = [ctx.heading("Imported data", 3)]
     out.append(ctx.paragraph(f"{r.get('samples')} samples from {r.get('source_file')}; median sample rate "

@@ -291,7 +291,18 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
 
 
 def analyse_and_write(run) -> dict[str, Any]:
-    """:func:`analyse`, then write ``results.json`` and ``trials.csv`` into the run folder."""
+    """:func:`analyse`, then write ``results.json`` and ``trials.csv`` into the run folder.
+
+    Parameters
+    ----------
+    run : RunData-like
+        As for :func:`analyse`; figures are written too.
+
+    Returns
+    -------
+    dict
+        What :func:`analyse` returns.
+    """
     from analysis.runs import write_results, write_trials_csv  # lazy: colleague's module
 
     out = analyse(run)
@@ -418,7 +429,20 @@ def _num(x, unit: str = "", digits: int = 3) -> str:
 
 
 def render_section(ctx) -> str:
-    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`).
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The run (its ``results.json`` as written by :func:`analyse`, or None)
+        and the format-aware building blocks.
+
+    Returns
+    -------
+    str
+        The section in ``ctx``'s format; only the heading when the run has
+        no results.
+    """
     r = ctx.results
     out = [ctx.heading("Positioning", 3)]
     if r is None:

@@ -27,7 +27,37 @@ THESIS_REFERENCE = ("Thesis §4.3.1 (Fig. 4.7): the torque drops sharply every 7
 
 
 def settled_points(t, phi, torque, *, pressurise_ms: int, dwell_ms: int, settle_ms: int, n_steps: int):
-    """Angle [rad] (encoder, median over the window) and settled torque [N m] of every step."""
+    """Angle [rad] (encoder, median over the window) and settled torque [N m] of every step.
+
+    Sample indices are taken as milliseconds (1 kHz log): step ``i`` is
+    averaged over samples ``pressurise_ms + i*dwell_ms + dwell_ms - settle_ms``
+    up to ``pressurise_ms + (i+1)*dwell_ms``.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times in s (not used; the windows are sample indices).
+    phi : ndarray
+        Encoder shaft angle in rad, one value per 1 ms sample.
+    torque : ndarray
+        Load-cell torque in N m, one value per 1 ms sample.
+    pressurise_ms : int
+        Samples (ms) before the first step.
+    dwell_ms : int
+        Samples (ms) per angle step.
+    settle_ms : int
+        Samples (ms) at the end of each dwell that are averaged.
+    n_steps : int
+        Number of steps planned; steps beyond the end of the record are left
+        out.
+
+    Returns
+    -------
+    angle : ndarray
+        Median angle of each step's window, in rad.
+    torque : ndarray
+        Mean torque of each step's window, in N m.
+    """
     ang, tq = [], []
     for i in range(n_steps):
         a = pressurise_ms + i * dwell_ms + (dwell_ms - settle_ms)
@@ -45,6 +75,28 @@ def amplitude_spectrum(angle_deg, torque, *, pad: int = 32):
     Samples are sorted and resampled onto a uniform grid at the median angle step
     (encoder counts make the raw steps uneven). Returns ``(f_cycles_per_deg,
     spectrum, grid_signal, step_deg)``.
+
+    Parameters
+    ----------
+    angle_deg : array_like
+        Shaft angles in degrees (any order; sorted here).
+    torque : array_like
+        Torque in N m at those angles.
+    pad : int, optional
+        Zero-padding factor: the FFT length is the next power of two of
+        ``pad`` times the number of grid points (default 32).
+
+    Returns
+    -------
+    f_cycles_per_deg : ndarray
+        FFT frequencies in cycles per degree.
+    spectrum : ndarray
+        Magnitude of the FFT of the Hann-windowed, mean-removed grid signal
+        (in N m, not normalised).
+    grid_signal : ndarray
+        Torque on the uniform grid, mean removed, in N m.
+    step_deg : float
+        Grid step (median angle step) in degrees.
     """
     a = np.asarray(angle_deg, float)
     y = np.asarray(torque, float)
@@ -65,6 +117,23 @@ def detect_period(angle_deg, torque, *, pad: int = 32) -> dict[str, float]:
     Samples are resampled onto a uniform grid at the median angle step. Returns
     ``period_deg`` (spectrum peak), ``period_acf_deg`` (first autocorrelation
     peak), ``cycles_per_rev`` and ``amplitude_Nm`` (amplitude of that component).
+
+    Parameters
+    ----------
+    angle_deg : array_like
+        Shaft angles in degrees; the record should span more than one
+        revolution, since the search starts at one cycle per revolution.
+    torque : array_like
+        Torque in N m at those angles.
+    pad : int, optional
+        Zero-padding factor of :func:`amplitude_spectrum` (default 32).
+
+    Returns
+    -------
+    dict
+        ``period_deg`` in degrees, ``period_acf_deg`` in degrees (NaN when
+        the autocorrelation has no zero crossing or too short a search
+        range), ``cycles_per_rev`` and ``amplitude_Nm`` in N m.
 
     Examples
     --------
@@ -100,7 +169,23 @@ def detect_period(angle_deg, torque, *, pad: int = 32) -> dict[str, float]:
 
 
 def harmonic_amplitude(angle_deg, torque, cycles_per_rev: float) -> float:
-    """Least-squares amplitude of the ``cycles_per_rev`` component of torque(angle) [N m]."""
+    """Least-squares amplitude of the ``cycles_per_rev`` component of torque(angle) [N m].
+
+    Parameters
+    ----------
+    angle_deg : array_like
+        Shaft angles in degrees.
+    torque : array_like
+        Torque in N m at those angles.
+    cycles_per_rev : float
+        Harmonic order (cycles per revolution), e.g. 5 for five vanes.
+
+    Returns
+    -------
+    float
+        ``hypot(a, b)`` of the fit ``c + a cos(k x) + b sin(k x)`` (x the angle
+        in rad, k ``cycles_per_rev``), in N m.
+    """
     a = np.radians(np.asarray(angle_deg, float)) * cycles_per_rev
     A = np.column_stack([np.ones_like(a), np.cos(a), np.sin(a)])
     c, *_ = np.linalg.lstsq(A, np.asarray(torque, float), rcond=None)
@@ -108,7 +193,26 @@ def harmonic_amplitude(angle_deg, torque, cycles_per_rev: float) -> float:
 
 
 def sharp_drops(angle_deg, torque, period_deg: float) -> dict[str, float]:
-    """Where the torque drops sharply: the steepest fall in each period, and their spacing [deg]."""
+    """Where the torque drops sharply: the steepest fall in each period, and their spacing [deg].
+
+    Parameters
+    ----------
+    angle_deg : array_like
+        Shaft angles in degrees, increasing.
+    torque : array_like
+        Torque in N m at those angles.
+    period_deg : float
+        Period in degrees; the record is cut into ``round(span / period_deg)``
+        periods from its first angle.
+
+    Returns
+    -------
+    dict
+        ``drop_angles_deg`` (midpoint between the two samples of each
+        period's largest fall, in degrees), ``drop_size_Nm`` (that fall, in
+        N m, positive for a drop) and ``drop_spacing_deg`` (median spacing of
+        the drop angles in degrees, NaN for fewer than two drops).
+    """
     a = np.asarray(angle_deg, float)
     d = np.diff(torque)
     n_per = max(1, int(round((a[-1] - a[0]) / period_deg)))
@@ -125,6 +229,31 @@ def sharp_drops(angle_deg, torque, period_deg: float) -> dict[str, float]:
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
+    """Torque against angle of a run: settled points, detected period, sharp drops, acceptance.
+
+    Parameters
+    ----------
+    run : analysis.runs.RunData
+        Needs ``.samples`` (trial 0 with ``t`` in s, ``phi`` in rad, ``torque``
+        in N m at 1 kHz), ``.manifest`` (the resolved protocol under
+        ``"protocol"``; ``torque_angle`` and ``acceptance`` override the
+        defaults) and ``.path``.
+    figures : bool, optional
+        Write the two PNGs of :data:`FIGURES` into ``run.path`` (default True).
+
+    Returns
+    -------
+    dict
+        ``results`` (JSON-safe, NaN -> None; angles in degrees, torques in
+        N m, ``acceptance``), ``rows`` (one per step: ``step``, ``angle_deg``
+        from the first step, ``torque_Nm``) and ``figures`` (paths relative to
+        ``run.path``).
+
+    Raises
+    ------
+    ValueError
+        The run has no samples of trial 0.
+    """
     proto = (run.manifest or {}).get("protocol") or {}
     cfg = {"turns": 2.0, "step_deg": 1.0, "dwell_ms": 40, "settle_ms": 20, "pressurise_ms": 500,
            **(proto.get("torque_angle") or {})}
@@ -210,7 +339,19 @@ def _plot(run_path, deg, tq, r) -> list[str]:
 
 
 def render_section(ctx) -> str:
-    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`).
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The run (its ``results.json`` as written by :func:`analyse`) and the
+        format-aware building blocks.
+
+    Returns
+    -------
+    str
+        The section in ``ctx``'s format (see :func:`analysis.experiments._thesis.section`).
+    """
     r = ctx.results or {}
     f = lambda v, k=1e3, d=1: "–" if v is None else f"{v * k:.{d}f}"  # noqa: E731
     rows = [["detected period (spectrum / autocorrelation)",

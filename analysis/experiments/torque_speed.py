@@ -29,7 +29,23 @@ RHO0 = 1.185  # ISO 6358 reference density [kg/m^3] (benchctl.sim.gas.RHO0)
 
 
 def linear_fit(speed_rpm, torque_Nm) -> dict[str, float]:
-    """torque = stall + slope · speed; returns stall torque, slope [N m/rpm], no-load speed, r²."""
+    """torque = stall + slope · speed; returns stall torque, slope [N m/rpm], no-load speed, r².
+
+    Parameters
+    ----------
+    speed_rpm : array_like
+        Steady speeds in rpm.
+    torque_Nm : array_like
+        Torques in N m at those speeds.
+
+    Returns
+    -------
+    dict
+        ``stall_torque_Nm`` (intercept, N m), ``slope`` (N m/rpm),
+        ``no_load_speed_rpm`` (zero crossing, rpm) and ``r2``; all NaN for
+        fewer than two points or no spread in speed (``no_load_speed_rpm``
+        also for a zero slope, ``r2`` for constant torque).
+    """
     x, y = np.asarray(speed_rpm, float), np.asarray(torque_Nm, float)
     if x.size < 2 or np.ptp(x) == 0:
         return {"stall_torque_Nm": math.nan, "slope": math.nan, "no_load_speed_rpm": math.nan, "r2": math.nan}
@@ -42,6 +58,33 @@ def linear_fit(speed_rpm, torque_Nm) -> dict[str, float]:
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
+    """Torque–speed lines per supply pressure and free-running speed and air consumption of a run.
+
+    Trials are numbered in protocol order: the loaded runs (supplies, brake
+    settings and repeats, nested in that order), then one free run per
+    ``free_running.supplies_MPa``. The averaging windows are the last
+    ``average_ms`` samples of a trial (1 kHz).
+
+    Parameters
+    ----------
+    run : analysis.runs.RunData
+        Needs ``.samples`` (``t`` in s, ``phi`` in rad, ``torque`` in N m,
+        ``p_supply`` in Pa absolute, optional ``m_supply_cum`` in kg),
+        ``.manifest`` (the resolved protocol under ``"protocol"``;
+        ``torque_speed``, ``free_running`` and ``acceptance`` override the
+        defaults) and ``.path``.
+    figures : bool, optional
+        Write the two PNGs of :data:`FIGURES` into ``run.path`` (default True).
+
+    Returns
+    -------
+    dict
+        ``results`` (JSON-safe: ``points``, ``fits`` per supply in bar (see
+        :func:`linear_fit`), ``free_running`` with ``speed_rpm``,
+        ``air_NL_min`` and ``p_supply_bar`` (gauge), ``acceptance``),
+        ``rows`` (one per loaded or free trial) and ``figures`` (paths
+        relative to ``run.path``).
+    """
     proto = (run.manifest or {}).get("protocol") or {}
     ts = {"supplies_bar": [3.0, 4.0], "brake_kinetic_mNm": [0.5, 6, 12, 18, 24], "repeats": 5, "average_ms": 800,
           **(proto.get("torque_speed") or {})}
@@ -156,7 +199,19 @@ def _plot(run_path, rows, r) -> list[str]:
 
 
 def render_section(ctx) -> str:
-    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`).
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The run (its ``results.json`` as written by :func:`analyse`) and the
+        format-aware building blocks.
+
+    Returns
+    -------
+    str
+        The section in ``ctx``'s format (see :func:`analysis.experiments._thesis.section`).
+    """
     r = ctx.results or {}
     rows = []
     for f in r.get("fits") or []:

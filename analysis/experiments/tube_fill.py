@@ -41,7 +41,30 @@ THESIS_REFERENCE = ("Thesis §3.2.3: the far end follows after the acoustic dela
 
 
 def onset(t, p, p_from: float, p_to: float, frac: float, t_min: float = -math.inf) -> float:
-    """First time after ``t_min`` at which ``p`` has gone ``frac`` of the way from ``p_from`` to ``p_to``."""
+    """First time after ``t_min`` at which ``p`` has gone ``frac`` of the way from ``p_from`` to ``p_to``.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times in s, increasing.
+    p : ndarray
+        Pressure in Pa (absolute) at those times.
+    p_from : float
+        Level before the step, in Pa.
+    p_to : float
+        Level after the step, in Pa; rising or falling steps both work.
+    frac : float
+        Share of the step, e.g. 0.05 for the start and 0.9 for t90.
+    t_min : float, optional
+        Earliest time considered, in s (default: the whole record).
+
+    Returns
+    -------
+    float
+        Crossing time in s, linearly interpolated between the bracketing
+        samples (the first sample's time when the threshold is already met at
+        ``t_min``); NaN if it is never reached.
+    """
     thr = p_from + frac * (p_to - p_from)
     s = np.sign(p_to - p_from)
     ok = (s * (p - thr) >= 0) & (t >= t_min)
@@ -58,6 +81,40 @@ def onset(t, p, p_from: float, p_to: float, frac: float, t_min: float = -math.in
 
 def tube_metrics(t, near, far, *, t_fill: float, t_release: float, frac: float, length_m: float,
                  diameter_m: float) -> dict[str, float]:
+    """Delay, t90, attenuation and fill delay of one tube against the theory of §3.2.3.
+
+    Levels are the means over the 20 ms before the fill, the 20 ms before
+    the release and the last 20 ms of the record.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times in s.
+    near : ndarray
+        Near-end (valve side) pressure in Pa, absolute.
+    far : ndarray
+        Far-end (motor side) pressure in Pa, absolute.
+    t_fill : float
+        Time the supply is opened, in s.
+    t_release : float
+        Time of the release at the inlet, in s.
+    frac : float
+        Share of its own step at which a response starts (e.g. 0.05).
+    length_m : float
+        Tube length in m.
+    diameter_m : float
+        Tube inner diameter in m (for the laminar resistance of ψ).
+
+    Returns
+    -------
+    dict
+        ``length_m``; ``delay_ms``, ``delay_theory_ms`` (L/c), ``t90_ms``,
+        ``near_t90_ms``, ``fill_delay_ms`` in ms; ``delay_rel_error``
+        (measured over L/c minus 1); ``attenuation`` (far end's steepest fall
+        over the near end's, NaN if the near end does not fall) and
+        ``attenuation_theory_psi`` (ψ at the near end's initial absolute
+        pressure); ``p_initial_bar``, that pressure in bar gauge.
+    """
     pre = (t >= t_release - 0.02) & (t < t_release)
     p0n, p0f = float(np.mean(near[pre])), float(np.mean(far[pre]))
     tail = t >= t[-1] - 0.02
@@ -86,6 +143,27 @@ def tube_metrics(t, near, far, *, t_fill: float, t_release: float, frac: float, 
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
+    """Tube delays and attenuation of a run, checked against L/c.
+
+    Parameters
+    ----------
+    run : analysis.runs.RunData
+        Needs ``.samples`` (trial ``i`` for tube ``tube_fill.lengths_m[i]``,
+        with ``t`` in s and ``p_a_valve``, ``p_a`` in Pa absolute),
+        ``.manifest`` (the resolved protocol under ``"protocol"``;
+        ``tube_fill``, ``acceptance`` and ``bench.tubes.inner_diameter_mm``
+        override the defaults) and ``.path``.
+    figures : bool, optional
+        Write ``figures/tube_fill.png`` into ``run.path`` (default True).
+
+    Returns
+    -------
+    dict
+        ``results`` (JSON-safe: ``tubes``, the :func:`tube_metrics` of every
+        recorded tube, ``speed_of_sound_m_s``, ``acceptance``, notes),
+        ``rows`` (the tube metrics) and ``figures`` (paths relative to
+        ``run.path``).
+    """
     proto = (run.manifest or {}).get("protocol") or {}
     cfg = {"lengths_m": [1.0, 2.0, 5.0], "brake_ms": 50, "pressurise_ms": 400, "release_ms": 300, "threshold": 0.05,
            **(proto.get("tube_fill") or {})}
@@ -143,7 +221,19 @@ def _plot(run_path, traces, t_rel, r) -> list[str]:
 
 
 def render_section(ctx) -> str:
-    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`)."""
+    """Report section for this experiment, any format (``ctx``: :class:`analysis.report.SectionContext`).
+
+    Parameters
+    ----------
+    ctx : analysis.report.SectionContext
+        The run (its ``results.json`` as written by :func:`analyse`) and the
+        format-aware building blocks.
+
+    Returns
+    -------
+    str
+        The section in ``ctx``'s format (see :func:`analysis.experiments._thesis.section`).
+    """
     r = ctx.results or {}
     rows = [[f"{m['length_m']:g} m tube",
              f"delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), t90 {m['t90_ms']:.0f} ms, "

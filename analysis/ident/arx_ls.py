@@ -22,10 +22,25 @@ def arx_regressor(y, u, na: int, nb: int, nk: int):
     rows start at ``t0 = max(na, nk+nb-1)`` so no unmeasured sample is used
     (Ljung 1999, §7.3, eq. 7.32).
 
+    Parameters
+    ----------
+    y : array_like, shape (N,)
+        Output samples (flattened).
+    u : array_like, shape (N,)
+        Input samples (flattened), same length as ``y``.
+    na : int
+        Number of past outputs (order of A).
+    nb : int
+        Number of input coefficients (order of B).
+    nk : int
+        Input delay in samples (``nk = 0``: direct feedthrough).
+
     Returns
     -------
     Phi : ndarray, shape (N - t0, na + nb)
+        Regressor rows for ``t = t0 .. N-1``.
     target : ndarray, shape (N - t0,)
+        ``y(t)`` for the same ``t``.
     """
     y = np.asarray(y, dtype=float).ravel()
     u = np.asarray(u, dtype=float).ravel()
@@ -44,6 +59,29 @@ def arx(data: IOData, na: int, nb: int, nk: int = 1) -> PolyModel:
     regressor of :func:`arx_regressor`.  Covariance ``σ²(ΦᵀΦ)⁻¹`` with
     ``σ² = ε'ε/(N₀ - d)``; ``noise_variance`` is that σ², ``report['loss']``
     is ``V = ε'ε/N₀``.
+
+    Parameters
+    ----------
+    data : IOData
+        SISO estimation data (usually detrended).
+    na : int
+        Order of A (number of past outputs).
+    nb : int
+        Order of B (number of input coefficients).
+    nk : int, optional
+        Input delay in samples (default 1: no direct feedthrough).
+
+    Returns
+    -------
+    PolyModel
+        ARX model with orders ``(na, nb, nk)`` and ``data.Ts``; ``cov`` is the
+        parameter covariance, ``noise_variance`` σ², ``report`` holds
+        ``method``, ``loss`` (V) and ``N`` (N₀, the number of regression rows).
+
+    Raises
+    ------
+    ValueError
+        ``data`` is not single-input single-output.
 
     Examples
     --------

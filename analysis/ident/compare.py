@@ -33,11 +33,36 @@ def predict_ic(model, y, u, k=np.inf, initial: str = "estimate"):
     ``M_t = A^{k-1} (A-KC)^{t-k+1}`` (k-step predictor, ``t ≥ k-1``);
     ``x0`` is the least-squares fit of ``y - ŷ_0``.
 
+    Parameters
+    ----------
+    model : IdModel
+        Model with ``simulate``, ``predict`` and ``ss_data`` (innovations form
+        ``A, B, C, D, K``).
+    y : array_like, shape (N,) or (N, ny)
+        Measured output.
+    u : array_like, shape (N,) or (N, nu)
+        Input.
+    k : int or float, optional
+        Prediction horizon in samples; ``numpy.inf`` (default) means pure
+        simulation.
+    initial : {'estimate', 'zero'}, optional
+        ``'estimate'`` (default) fits ``x0`` by least squares; ``'zero'``
+        starts from rest.
+
     Returns
     -------
     yhat : ndarray
+        Simulated or k-step predicted output, shape (N,) for one output,
+        else (N, ny).
     x0 : ndarray
-        Estimated (or zero) initial state.
+        Estimated (or zero) initial state. Zero as well for a model without
+        states, or when the free response overflows (unstable model).
+
+    Raises
+    ------
+    ValueError
+        ``initial`` is neither ``'estimate'`` nor ``'zero'`` (for a model with
+        states).
     """
     y2 = _as2d(y)
     base = model.simulate(u) if np.isinf(k) else model.predict(y, u, int(k))
@@ -73,6 +98,19 @@ def predict_ic(model, y, u, k=np.inf, initial: str = "estimate"):
 def fit_percent(y, yhat) -> float:
     """NRMSE fit in percent, ``100 (1 - ‖y - ŷ‖₂ / ‖y - ȳ‖₂)``.
 
+    Parameters
+    ----------
+    y : array_like
+        Measured output (flattened).
+    yhat : array_like
+        Model output, same number of samples.
+
+    Returns
+    -------
+    float
+        Fit in %: 100 for a perfect match, 0 for the mean of ``y``, negative
+        when worse than the mean; NaN when ``y`` is constant.
+
     Examples
     --------
     >>> round(fit_percent([1.0, 2.0, 3.0], [1.0, 2.0, 4.0]), 6)   # 100 (1 - 1/sqrt(2))
@@ -93,6 +131,7 @@ def compare(model, data: IOData, k: Sequence = (np.inf, 1), skip: int = 0,
     Parameters
     ----------
     model : IdModel
+        Model to validate.
     data : IOData
         Validation data (ideally not the estimation data).
     k : sequence

@@ -31,6 +31,23 @@ def loss(model, data: Optional[IOData] = None) -> tuple:
     """``(V, N)``: determinant of the residual covariance and sample count.
 
     Without ``data`` the estimation loss in ``model.report['loss']`` is used.
+
+    Parameters
+    ----------
+    model : IdModel
+        Identified model; without ``data`` its ``report`` must hold ``loss``
+        and ``N``.
+    data : IOData, optional
+        Data on which the one-step prediction errors (zero initial
+        conditions, :meth:`predict` with ``k=1``) are computed; default: use
+        the estimation loss stored in the model.
+
+    Returns
+    -------
+    V : float
+        ``det(1/N Σ ε εᵀ)`` (for one output the mean squared prediction error).
+    N : int
+        Number of samples ``V`` is averaged over.
     """
     if data is None:
         return float(model.report["loss"]), int(model.report["N"])
@@ -42,6 +59,27 @@ def loss(model, data: Optional[IOData] = None) -> tuple:
 
 def aic(model, data: Optional[IOData] = None, kind: str = "aic") -> float:
     """Akaike information criterion (``kind`` in 'aic', 'naic', 'aicc', 'bic').
+
+    Parameters
+    ----------
+    model : IdModel
+        Identified model (``n_params`` is ``d``).
+    data : IOData, optional
+        Data for the loss, see :func:`loss`; default: the estimation loss in
+        ``model.report``.
+    kind : {'aic', 'naic', 'aicc', 'bic'}, optional
+        Criterion as in the module docstring (case-insensitive); default raw
+        ``'aic'``.
+
+    Returns
+    -------
+    float
+        The criterion value (smaller is better).
+
+    Raises
+    ------
+    ValueError
+        Unknown ``kind``.
 
     Examples
     --------
@@ -67,12 +105,38 @@ def aic(model, data: Optional[IOData] = None, kind: str = "aic") -> float:
 
 
 def bic(model, data: Optional[IOData] = None) -> float:
-    """Bayesian (Schwarz) information criterion, see :func:`aic`."""
+    """Bayesian (Schwarz) information criterion, see :func:`aic`.
+
+    Parameters
+    ----------
+    model : IdModel
+        Identified model.
+    data : IOData, optional
+        Data for the loss, see :func:`loss`; default: the estimation loss.
+
+    Returns
+    -------
+    float
+        ``N log V + d log N + N ny (log 2π + 1)``.
+    """
     return aic(model, data, "bic")
 
 
 def fpe(model, data: Optional[IOData] = None) -> float:
-    """Akaike's final prediction error ``V (1 + d/N)/(1 - d/N)``."""
+    """Akaike's final prediction error ``V (1 + d/N)/(1 - d/N)``.
+
+    Parameters
+    ----------
+    model : IdModel
+        Identified model (``n_params`` is ``d``).
+    data : IOData, optional
+        Data for the loss, see :func:`loss`; default: the estimation loss.
+
+    Returns
+    -------
+    float
+        FPE, in the squared unit of the output.
+    """
     V, N = loss(model, data)
     d = model.n_params
     return float(V * (1 + d / N) / (1 - d / N))
@@ -96,6 +160,8 @@ def order_scan(data: IOData, structure: str, ranges: Dict[str, Iterable[int]],
     validation : IOData, optional
         If given, loss and fit % are also computed on it (cross-validation,
         Ljung 1999 §16.4).
+    **kw
+        Passed to :func:`analysis.ident.estimate.estimate` for every model.
 
     Returns
     -------
@@ -103,7 +169,14 @@ def order_scan(data: IOData, structure: str, ranges: Dict[str, Iterable[int]],
         One row per model: orders, ``n_params``, ``loss``, ``aic``, ``naic``,
         ``bic``, ``fpe``, ``fit_1step_pct``, ``fit_sim_pct`` (estimation data)
         and ``val_loss``, ``val_fit_sim_pct`` when ``validation`` is given;
-        sorted by ``aic``.
+        sorted by ``aic``. A combination whose estimation raised
+        ``ValueError`` or ``LinAlgError`` gives a row with its orders and an
+        ``error`` message instead.
+
+    Raises
+    ------
+    ValueError
+        ``ranges`` lacks an order name of ``structure``.
 
     Examples
     --------

@@ -38,6 +38,9 @@ class IOData:
         Input samples (e.g. valve voltage u_p).
     Ts : float
         Sample time in seconds.
+    offsets : dict, optional
+        Offsets removed by :meth:`detrend` (``'y'``, ``'u'``: one mean per
+        channel); empty by default.
 
     Examples
     --------
@@ -106,6 +109,25 @@ class IOData:
 
         The removed offsets (means) are stored in ``offsets`` so that a model
         can be used on raw signals later (MATLAB ``getTrend``).
+
+        Parameters
+        ----------
+        kind : {'constant', 'linear'}, optional
+            ``'constant'`` (default) subtracts the mean of every channel,
+            ``'linear'`` the least-squares straight line of every channel
+            (:func:`scipy.signal.detrend`).
+
+        Returns
+        -------
+        IOData
+            A new record with the same ``Ts``; its ``offsets`` hold the channel
+            means of this record under ``'y'`` and ``'u'`` (lists, one value per
+            channel) unless those keys were already present, which are kept.
+
+        Raises
+        ------
+        ValueError
+            ``kind`` is neither ``'constant'`` nor ``'linear'``.
         """
         if kind not in ("constant", "linear"):
             raise ValueError("kind must be 'constant' or 'linear'")
@@ -122,6 +144,22 @@ class IOData:
         at the lower Nyquist frequency, zero group delay).  ``padtype='line'``
         extends the ends linearly, which avoids edge transients on drifting
         (integrating) outputs such as an angle.
+
+        Parameters
+        ----------
+        fs_new : float
+            Target sample rate in Hz. The rate ratio ``fs_new * Ts`` is
+            approximated by a fraction ``up/down`` with denominator at most
+            1000, so the resulting rate is ``up/down`` times the current one.
+        padtype : str, optional
+            End extension passed to :func:`scipy.signal.resample_poly`
+            (default ``'line'``; e.g. ``'constant'``, ``'mean'``).
+
+        Returns
+        -------
+        IOData
+            Resampled record with ``Ts = Ts * down / up`` (in s) and the same
+            ``offsets``.
         """
         ratio = Fraction(float(fs_new) * self.Ts).limit_denominator(1000)
         up, down = ratio.numerator, ratio.denominator
@@ -131,7 +169,19 @@ class IOData:
 
     def decimate(self, q: int) -> "IOData":
         """Integer decimation by ``q`` with a zero-phase FIR anti-alias filter
-        (:func:`scipy.signal.decimate`, ``ftype='fir'``)."""
+        (:func:`scipy.signal.decimate`, ``ftype='fir'``).
+
+        Parameters
+        ----------
+        q : int
+            Decimation factor (keep every ``q``-th sample after filtering).
+
+        Returns
+        -------
+        IOData
+            Decimated record with ``Ts * q`` (in s) and the same ``offsets``;
+            for ``q == 1`` this record itself (not a copy).
+        """
         q = int(q)
         if q == 1:
             return self
@@ -140,7 +190,29 @@ class IOData:
         return IOData(y, u, self.Ts * q, dict(self.offsets))
 
     def split(self, fraction: float = 0.5, at: Optional[int] = None) -> Tuple["IOData", "IOData"]:
-        """Split into an estimation part (first) and a validation part (rest)."""
+        """Split into an estimation part (first) and a validation part (rest).
+
+        Parameters
+        ----------
+        fraction : float, optional
+            Share of the samples in the first part (default 0.5); the split
+            index is ``round(N * fraction)``. Ignored when ``at`` is given.
+        at : int, optional
+            Split index in samples: the first part is ``[:at]``, the second
+            ``[at:]``.
+
+        Returns
+        -------
+        est, val : IOData
+            The samples before and from the split index, both with this
+            record's ``Ts`` and ``offsets``.
+
+        Raises
+        ------
+        ValueError
+            The split index is not strictly between 0 and ``N`` (one part
+            would be empty).
+        """
         k = int(round(self.N * fraction)) if at is None else int(at)
         if not 0 < k < self.N:
             raise ValueError("split point outside the record")
@@ -148,7 +220,23 @@ class IOData:
 
     def shift_input(self, nk: int) -> "IOData":
         """Delay the input by ``nk`` samples (drops the first ``nk`` samples);
-        useful to absorb a known dead time before :func:`n4sid`."""
+        useful to absorb a known dead time before :func:`n4sid`.
+
+        Parameters
+        ----------
+        nk : int
+            Shift in samples, ``nk >= 0``: the new record pairs output
+            ``y(t + nk)`` with input ``u(t)``, so a dead time of ``d`` samples
+            in this record becomes ``d - nk``. Negative values are not checked
+            and give a meaningless pairing.
+
+        Returns
+        -------
+        IOData
+            Record of ``N - nk`` samples (the first ``nk`` outputs and the last
+            ``nk`` inputs dropped), same ``Ts`` and ``offsets``; for ``nk == 0``
+            this record itself.
+        """
         nk = int(nk)
         if nk == 0:
             return self
@@ -167,12 +255,24 @@ def average_periods(data: IOData, period: int, discard: int = 0,
     Parameters
     ----------
     data : IOData
+        Periodic record; it must start at the beginning of a period.
     period : int
         Samples per period (chirp plus rest).
     discard : int
         Number of leading periods to drop.
     n_periods : int, optional
         Number of periods to average (default: all complete ones left).
+
+    Returns
+    -------
+    IOData
+        One period (``period`` samples) of the averaged outputs and inputs,
+        with ``data``'s ``Ts`` and ``offsets``.
+
+    Raises
+    ------
+    ValueError
+        No complete period is left after discarding ``discard`` periods.
 
     Examples
     --------

@@ -26,6 +26,24 @@ __all__ = ["delayest", "impulse_estimate", "ImpulseEstimate"]
 def delayest(data: IOData, na: int = 2, nb: int = 2, nk_range: Iterable[int] = range(0, 30)) -> int:
     """Delay (samples) minimising the ARX(na, nb, nk) loss over ``nk_range``.
 
+    Parameters
+    ----------
+    data : IOData
+        SISO data (first output and first input).
+    na : int, optional
+        Order of A of the trial ARX models (default 2).
+    nb : int, optional
+        Number of B coefficients of the trial ARX models (default 2).
+    nk_range : iterable of int, optional
+        Candidate delays in samples (default 0..29). All fits use the same
+        samples, those valid for the largest candidate.
+
+    Returns
+    -------
+    int
+        The candidate ``nk`` with the smallest residual sum of squares (the
+        first one on ties).
+
     Examples
     --------
     >>> rng = np.random.default_rng(0)
@@ -63,6 +81,26 @@ class ImpulseEstimate:
 def impulse_estimate(data: IOData, n: int = 50, prewhiten: int = 10,
                      confidence: float = 0.99) -> ImpulseEstimate:
     """Impulse response by prewhitened correlation analysis (MATLAB ``cra``).
+
+    Parameters
+    ----------
+    data : IOData
+        SISO data; means are removed here.
+    n : int, optional
+        Number of impulse coefficients, lags 0..n-1 samples (default 50).
+    prewhiten : int, optional
+        Order of the AR model of ``u`` whose inverse filters both signals
+        (default 10); the first ``prewhiten`` filtered samples are dropped.
+        0 uses the signals as they are.
+    confidence : float, optional
+        Level of the symmetric bound on ``ĝ(k)`` under ``g(k) = 0``
+        (default 0.99).
+
+    Returns
+    -------
+    ImpulseEstimate
+        ``lags``, ``g`` (output unit per input unit, per sample), ``bound`` and
+        ``delay``: the first lag with ``|ĝ| > bound``, or -1 if there is none.
 
     Examples
     --------

@@ -33,6 +33,25 @@ LFSR_TAPS = {
 def mls(n_bits: int, state: int = 1) -> np.ndarray:
     """One period (``2^n - 1`` bits, values 0/1) of a maximum-length sequence.
 
+    Parameters
+    ----------
+    n_bits : int
+        Register length n, 2..32 (feedback taps from :data:`LFSR_TAPS`).
+    state : int, optional
+        Initial register content (default 1); only its low ``n`` bits are
+        used and they must not all be zero. A different state gives a
+        cyclic shift of the same sequence.
+
+    Returns
+    -------
+    ndarray of int8, shape (2^n - 1,)
+        The output bits (most significant register bit first).
+
+    Raises
+    ------
+    ValueError
+        ``n_bits`` outside 2..32, or the masked ``state`` is zero.
+
     Examples
     --------
     >>> mls(3).tolist()
@@ -72,6 +91,13 @@ def prbs(n_bits: int, clock: int = 1, amplitude: float = 1.0, offset: float = 0.
         Levels ``offset - amplitude`` and ``offset + amplitude``.
     n_periods : int
         Number of repeated periods.
+    state : int
+        Initial LFSR state, see :func:`mls`.
+
+    Returns
+    -------
+    ndarray, shape (n_periods * clock * (2^n - 1),)
+        The PRBS samples (float).
 
     Examples
     --------
@@ -91,13 +117,36 @@ def chirp(f0: float, f1: float, duration: float, Ts: float, method: str = "linea
 
     Parameters
     ----------
+    f0 : float
+        Start frequency in Hz.
+    f1 : float
+        Frequency in Hz reached at the end of the sweep.
+    duration : float
+        Length of one sweep in s.
+    Ts : float
+        Sample time in s.
     method : {'linear', 'logarithmic'}
+        Frequency law of the sweep (:func:`scipy.signal.chirp`).
+    amplitude : float
+        Amplitude of the sweep around ``offset`` (default 1); the sweep starts
+        at ``offset`` (sine phase).
+    offset : float
+        Level the sweep oscillates about and the value during the rests
+        (default 0).
     rest : float
         Seconds at ``offset`` after each sweep.
+    repeats : int
+        Number of sweep-plus-rest periods (default 1).
 
     Returns
     -------
     t, u : ndarray
+        Sample times in s (from 0, step ``Ts``) and the input samples.
+
+    Raises
+    ------
+    ValueError
+        ``method`` is neither ``'linear'`` nor ``'logarithmic'``.
 
     Examples
     --------
@@ -119,6 +168,27 @@ def multisine(freqs: Sequence[float], duration: float, Ts: float, amplitude: flo
               offset: float = 0.0, phases: str = "schroeder") -> Tuple[np.ndarray, np.ndarray]:
     """Sum of equal-amplitude sines at ``freqs`` Hz (Schroeder or zero phases),
     scaled so the peak is ``amplitude``.
+
+    Parameters
+    ----------
+    freqs : sequence of float
+        Frequencies of the sines in Hz.
+    duration : float
+        Signal length in s (``round(duration / Ts)`` samples).
+    Ts : float
+        Sample time in s.
+    amplitude : float, optional
+        Peak of ``|u - offset|`` over the signal (default 1).
+    offset : float, optional
+        Constant added to the sum (default 0).
+    phases : str, optional
+        ``'schroeder'`` (default): Schroeder phases ``-pi k (k-1)/K`` for a low
+        crest factor; any other value gives zero phases.
+
+    Returns
+    -------
+    t, u : ndarray
+        Sample times in s (from 0, step ``Ts``) and the input samples.
 
     Examples
     --------

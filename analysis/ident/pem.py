@@ -138,6 +138,17 @@ def pem(data: IOData, init: PolyModel, maxiter: int = 100, tol: float = 1e-10,
         With ``cov``, ``noise_variance = ε'ε/(N-d)`` and ``report`` (loss
         ``V = ε'ε/N``, iterations, status).
 
+    Raises
+    ------
+    ValueError
+        ``data`` is not SISO, or ``cov_type`` is neither ``'white'`` nor
+        ``'hac'``.
+
+    Warns
+    -----
+    RuntimeWarning
+        The Levenberg–Marquardt search ended with a non-positive status.
+
     Examples
     --------
     >>> rng = np.random.default_rng(1)
@@ -250,6 +261,32 @@ def armax(data: IOData, na: int, nb: int, nc: int, nk: int = 1, **kw) -> PolyMod
 
     Initialised by Hannan–Rissanen.  Extra keyword arguments go to :func:`pem`.
 
+    Parameters
+    ----------
+    data : IOData
+        SISO estimation data (detrended).
+    na : int
+        Order of A.
+    nb : int
+        Number of B coefficients.
+    nc : int
+        Order of C (noise numerator).
+    nk : int, optional
+        Input delay in samples (default 1).
+    **kw
+        ``maxiter``, ``tol``, ``cov_type`` of :func:`pem`.
+
+    Returns
+    -------
+    PolyModel
+        The PEM estimate returned by :func:`pem` (structure ``'armax'``,
+        orders ``(na, nb, nc, nk)``, ``Ts = data.Ts``).
+
+    Raises
+    ------
+    ValueError
+        ``data`` is not single-input single-output.
+
     Examples
     --------
     >>> rng = np.random.default_rng(2)
@@ -268,6 +305,30 @@ def oe(data: IOData, nb: int, nf: int, nk: int = 1, **kw) -> PolyModel:
     """Output-error model ``y = B/F u + e`` by PEM (Ljung 1999, §4.2 eq. 4.25).
 
     Initialised by Steiglitz–McBride iterations (Söderström & Stoica 1989, §7.4).
+
+    Parameters
+    ----------
+    data : IOData
+        SISO estimation data (detrended).
+    nb : int
+        Number of B coefficients.
+    nf : int
+        Order of F (denominator of the input transfer function).
+    nk : int, optional
+        Input delay in samples (default 1).
+    **kw
+        ``maxiter``, ``tol``, ``cov_type`` of :func:`pem`.
+
+    Returns
+    -------
+    PolyModel
+        The PEM estimate returned by :func:`pem` (structure ``'oe'``,
+        orders ``(nb, nf, nk)``, ``Ts = data.Ts``).
+
+    Raises
+    ------
+    ValueError
+        ``data`` is not single-input single-output.
 
     Examples
     --------
@@ -288,6 +349,35 @@ def bj(data: IOData, nb: int, nc: int, nd: int, nf: int, nk: int = 1, **kw) -> P
 
     Initialised by an OE fit for ``B/F`` and a Hannan–Rissanen ARMA(nd, nc)
     fit of its output error for ``C/D``.
+
+    Parameters
+    ----------
+    data : IOData
+        SISO estimation data (detrended).
+    nb : int
+        Number of B coefficients.
+    nc : int
+        Order of C (noise numerator).
+    nd : int
+        Order of D (noise denominator).
+    nf : int
+        Order of F (input denominator).
+    nk : int, optional
+        Input delay in samples (default 1).
+    **kw
+        ``maxiter``, ``tol``, ``cov_type`` of the final :func:`pem` run (the
+        initial OE fit uses ``maxiter=30`` and the other defaults).
+
+    Returns
+    -------
+    PolyModel
+        The PEM estimate returned by :func:`pem` (structure ``'bj'``,
+        orders ``(nb, nc, nd, nf, nk)``, ``Ts = data.Ts``).
+
+    Raises
+    ------
+    ValueError
+        ``data`` is not single-input single-output.
 
     Examples
     --------

@@ -31,7 +31,20 @@ __all__ = ["ResidResult", "resid", "resid_test", "xcorr"]
 
 def xcorr(a, b, max_lag: int) -> np.ndarray:
     """Biased cross-covariance ``R_ab(τ) = 1/N Σ a(t+τ) b(t)`` for τ = -M..M
-    (signals are not demeaned)."""
+    (signals are not demeaned).
+
+    Parameters
+    ----------
+    a, b : array_like, shape (N,)
+        Signals of equal length (flattened).
+    max_lag : int
+        Largest lag M in samples, ``M < N``.
+
+    Returns
+    -------
+    ndarray, shape (2 M + 1,)
+        ``R_ab(τ)`` for τ = -M..M; index ``M`` is lag 0.
+    """
     a = np.asarray(a, dtype=float).ravel()
     b = np.asarray(b, dtype=float).ravel()
     N = len(a)
@@ -68,6 +81,24 @@ class ResidResult:
 
 def resid_test(eps, u, max_lag: int = 25, confidence: float = 0.99) -> ResidResult:
     """Whiteness and independence tests of residuals ``eps`` against input ``u``.
+
+    Parameters
+    ----------
+    eps : array_like, shape (N,)
+        Residuals (prediction errors).
+    u : array_like, shape (N,)
+        Input samples, same length as ``eps``.
+    max_lag : int, optional
+        Number of lags M of the correlations and of the χ² statistics
+        (default 25); the input autocovariance is used up to 2M.
+    confidence : float, optional
+        Confidence level p of the bounds and the tests (default 0.99); a test
+        passes when its p-value exceeds ``1 - confidence``.
+
+    Returns
+    -------
+    ResidResult
+        Correlations, bounds, χ² statistics with p-values and verdicts.
 
     Examples
     --------
@@ -110,6 +141,30 @@ def resid(model, data: IOData, max_lag: int = 25, confidence: float = 0.99,
     as MATLAB ``resid``.  The initial state is estimated by default
     (``initial='zero'`` to start from rest), see
     :func:`analysis.ident.compare.predict_ic`.
+
+    Parameters
+    ----------
+    model : IdModel
+        Model whose one-step prediction errors are tested.
+    data : IOData
+        SISO data (first output and first input are used).
+    max_lag : int, optional
+        Number of lags M (default 25), see :func:`resid_test`.
+    confidence : float, optional
+        Confidence level of bounds and tests (default 0.99).
+    initial : {'estimate', 'zero'}, optional
+        Initial state of the predictor: least-squares estimate (default) or
+        zero.
+
+    Returns
+    -------
+    ResidResult
+        As :func:`resid_test` on the one-step prediction errors ``ε`` and ``u``.
+
+    Raises
+    ------
+    ValueError
+        ``initial`` is neither ``'estimate'`` nor ``'zero'``.
 
     Examples
     --------

@@ -37,6 +37,23 @@ def _cov(a, b, M):
 def spa(data: IOData, M: Optional[int] = None, w=None) -> FreqEstimate:
     """Blackman–Tukey frequency response with Hann lag window of width ``M``.
 
+    Parameters
+    ----------
+    data : IOData
+        SISO data; means are removed here.
+    M : int, optional
+        Lag window width in samples (covariances up to lag M are used);
+        default ``min(30, N // 10)``.
+    w : array_like, optional
+        Frequencies in rad/s at which to evaluate; default 128 points spaced
+        linearly from ``π/(128 Ts)`` to the Nyquist frequency ``π/Ts``.
+
+    Returns
+    -------
+    FreqEstimate
+        ``w`` (rad/s), ``G`` = Φ̂_yu/Φ̂_u (output unit per input unit) and the
+        squared coherence, clipped to [0, 1].
+
     Examples
     --------
     >>> from scipy.signal import lfilter
@@ -67,6 +84,23 @@ def spa(data: IOData, M: Optional[int] = None, w=None) -> FreqEstimate:
 def welch_tf(data: IOData, nperseg: int = 1024, window: str = "hann") -> FreqEstimate:
     """Welch H1 estimate ``P_yu/P_uu`` and magnitude-squared coherence.
 
+    Parameters
+    ----------
+    data : IOData
+        SISO data (first output and first input).
+    nperseg : int, optional
+        Samples per Welch segment (default 1024; at most ``N``); sets the
+        frequency resolution ``1/(nperseg Ts)`` Hz.
+    window : str, optional
+        Window name for :func:`scipy.signal.welch` / :func:`scipy.signal.csd`
+        (default ``'hann'``).
+
+    Returns
+    -------
+    FreqEstimate
+        ``w`` in rad/s on the Welch grid without the zero frequency, up to
+        ``π/Ts``; ``G`` and the magnitude-squared coherence there.
+
     Examples
     --------
     >>> rng = np.random.default_rng(0)
@@ -92,6 +126,21 @@ def etfe(data: IOData, smooth: int = 0) -> FreqEstimate:
     ``smooth`` > 0 applies a Hann frequency window of that half-width to the
     cross/auto periodograms (MATLAB ``etfe(data, M)``); without smoothing the
     coherence is identically 1 and is returned as such.
+
+    Parameters
+    ----------
+    data : IOData
+        SISO data (first output and first input; not demeaned here).
+    smooth : int, optional
+        Half-width, in DFT bins, of the Hann frequency window; 0 (default)
+        means no smoothing.
+
+    Returns
+    -------
+    FreqEstimate
+        ``w = 2π k/(N Ts)`` in rad/s for ``k = 1 .. N//2`` (the zero frequency
+        is dropped), ``G`` and the squared coherence. Bins where the input has
+        no energy give ``inf``/``nan``.
 
     Examples
     --------

@@ -38,6 +38,23 @@ def block_hankel(x: np.ndarray, start: int, rows: int, cols: int) -> np.ndarray:
     """Block-Hankel matrix with ``rows`` block rows of ``x[start + r + c]``.
 
     ``x`` is ``(N, channels)``; the result is ``(rows*channels, cols)``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, channels)
+        Signal samples, one column per channel.
+    start : int
+        Sample index of the top-left block.
+    rows : int
+        Number of block rows.
+    cols : int
+        Number of columns; ``start + rows - 1 + cols <= N`` is needed for
+        full blocks.
+
+    Returns
+    -------
+    ndarray, shape (rows*channels, cols)
+        Block row ``r`` holds ``x[start + r : start + r + cols].T``.
     """
     return np.vstack([x[start + r : start + r + cols].T for r in range(rows)])
 
@@ -84,6 +101,18 @@ def n4sid(data: IOData, nx: int, horizon: Optional[int] = None, feedthrough: boo
     SSModel
         ``A, B, C, D, K``; ``noise_variance`` is the mean square one-step
         prediction error on the estimation data.
+
+    Raises
+    ------
+    ValueError
+        ``horizon`` does not exceed ``nx / ny``, the data are too short for
+        the horizon, or ``weighting`` is unknown.
+
+    Warns
+    -----
+    RuntimeWarning
+        The Kalman gain could not be computed or gave an unstable predictor;
+        ``K`` is set to zero.
 
     Examples
     --------

@@ -37,7 +37,23 @@ ENV_ADDRESS = "DASK_SCHEDULER_ADDRESS"
 
 
 def resolve_kind(kind: str | None) -> str:
-    """``kind`` if given; else ``dask`` when ``DASK_SCHEDULER_ADDRESS`` is set; else ``local``."""
+    """``kind`` if given; else ``dask`` when ``DASK_SCHEDULER_ADDRESS`` is set; else ``local``.
+
+    Parameters
+    ----------
+    kind : str or None
+        ``"local"``, ``"dask"``, or None / ``""`` to choose from the environment.
+
+    Returns
+    -------
+    str
+        ``"local"`` or ``"dask"``.
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is another string.
+    """
     if kind is None or kind == "":
         return "dask" if os.environ.get(ENV_ADDRESS) else "local"
     if kind not in KINDS:
@@ -56,7 +72,27 @@ class LocalExecutor:
     def map(self, fn: Callable, args: Sequence[tuple], started: Callable[[], None] | None = None
             ) -> Iterator[tuple[int, Any]]:
         """``(position, fn(*a))`` as results arrive; ``started()`` is called once every task is
-        submitted (the worker processes exist: the caller may start threads without a fork after them)."""
+        submitted (the worker processes exist: the caller may start threads without a fork after them).
+
+        With one worker or at most one task the tasks run in the calling process, one after another, in
+        order, and ``started`` is not called. Leaving the iteration early cancels the tasks not yet done.
+
+        Parameters
+        ----------
+        fn : callable
+            The task function; picklable (a module-level function) for the process pool.
+        args : sequence of tuple
+            The positional arguments of each task (picklable).
+        started : callable, optional
+            Called without arguments once every task is submitted to the pool; default None.
+
+        Yields
+        ------
+        position : int
+            Index of the task in ``args``.
+        result : object
+            ``fn(*args[position])``; a task's exception is raised here.
+        """
         if self.workers == 1 or len(args) <= 1:
             for i, a in enumerate(args):
                 yield i, fn(*a)
@@ -113,6 +149,25 @@ class DaskExecutor:
 
     def map(self, fn: Callable, args: Sequence[tuple], started: Callable[[], None] | None = None
             ) -> Iterator[tuple[int, Any]]:
+        """``(position, fn(*a))`` as results arrive from the cluster, which is connected (or started) on
+        first use. Leaving the iteration early cancels the tasks not yet done.
+
+        Parameters
+        ----------
+        fn : callable
+            The task function (picklable, sent to the workers).
+        args : sequence of tuple
+            The positional arguments of each task.
+        started : callable, optional
+            Called without arguments once every task is submitted; default None.
+
+        Yields
+        ------
+        position : int
+            Index of the task in ``args``.
+        result : object
+            ``fn(*args[position])``; a task's exception is raised here.
+        """
         from dask.distributed import as_completed
 
         client = self._connect()
@@ -143,7 +198,29 @@ class DaskExecutor:
 
 
 def make_executor(kind: str | None = None, workers: int = 1, address: str | None = None):
-    """An executor of the resolved ``kind`` (see :func:`resolve_kind`)."""
+    """An executor of the resolved ``kind`` (see :func:`resolve_kind`).
+
+    Parameters
+    ----------
+    kind : str or None, optional
+        ``"local"``, ``"dask"``, or None (default) to choose from the environment.
+    workers : int, optional
+        Local worker processes, or the size of a ``LocalCluster`` started for the run; default 1
+        (values below 1 count as 1).
+    address : str or None, optional
+        Dask scheduler address; default None: ``DASK_SCHEDULER_ADDRESS``, else a ``LocalCluster``.
+        Not used by the local executor.
+
+    Returns
+    -------
+    LocalExecutor or DaskExecutor
+        The executor; call its ``close()`` when done.
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is not a known executor.
+    """
     k = resolve_kind(kind)
     if k == "dask":
         return DaskExecutor(workers, address)

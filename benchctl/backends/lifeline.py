@@ -66,6 +66,21 @@ def exit_with_parent(parent_pid: int, sig: int = signal.SIGKILL) -> None:
     (``os.getpid()`` there), so that a parent that died before this call is noticed too. The
     process that forked the helper may be a fork server rather than ``parent_pid``: the signal
     then comes when the fork server ends (it ends with its parent), the check watches ``parent_pid``.
+
+    Parameters
+    ----------
+    parent_pid : int
+        Pid of the process whose end ends this one. A pid that exists but cannot be signalled
+        (owned by another user: reused) counts as gone.
+    sig : int, optional
+        Signal this process sends itself; default ``SIGKILL``. If the process survives it, it exits
+        with status ``128 + sig``.
+
+    Notes
+    -----
+    Does not return when ``parent_pid`` is already gone. The checking thread is started once per
+    process: a later call sets the parent-death signal and checks its ``parent_pid`` once, while the
+    thread keeps watching the first call's ``parent_pid`` with the first call's ``sig``.
     """
     global _started
     _set_pdeathsig(sig)

@@ -66,10 +66,34 @@ OPEN_LOOP_SIGNALS = ("phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", 
 
 
 def log_block(b: int) -> str:
+    """Symbol path of one block of the sample log ring.
+
+    Parameters
+    ----------
+    b : int
+        Block index, 0 to ``LOG_BLOCKS - 1`` (not checked).
+
+    Returns
+    -------
+    str
+        ``GVL_Bench.aLog[b].aVal``: ``BLOCK_LEN`` samples of ``N_LOG_COLS`` LREAL columns.
+    """
     return f"{GVL}.aLog[{b}].aVal"
 
 
 def ol_block(b: int) -> str:
+    """Symbol path of one block of the open-loop input ring.
+
+    Parameters
+    ----------
+    b : int
+        Block index, 0 to ``OL_BLOCKS - 1`` (not checked).
+
+    Returns
+    -------
+    str
+        ``GVL_Bench.aOlIn[b].aVal``: ``BLOCK_LEN`` samples of ``N_OL_COLS`` LREAL columns.
+    """
     return f"{GVL}.aOlIn[{b}].aVal"
 
 
@@ -129,6 +153,18 @@ ERROR_TEXT = {
 
 
 def error_text(code: int) -> str:
+    """Readable text of a PLC error code (``nError`` / ``nCommandResult``).
+
+    Parameters
+    ----------
+    code : int
+        An :class:`Error` value.
+
+    Returns
+    -------
+    str
+        ``"PLC error <code> <NAME>: <text>"``, or ``"PLC error <code> (unknown code)"``.
+    """
     try:
         e = Error(code)
     except ValueError:
@@ -301,7 +337,20 @@ SF_MATRICES = {"aSfA": "A", "aSfB": "B", "aSfC": "C", "aSfL": "L", "aSfK": "K", 
 
 
 def array_shape(iec: str) -> tuple[int, ...] | None:
-    """``(8, 8)`` for ``ARRAY [0..7,0..7] OF LREAL``; None for a scalar type."""
+    """``(8, 8)`` for ``ARRAY [0..7,0..7] OF LREAL``; None for a scalar type.
+
+    Parameters
+    ----------
+    iec : str
+        An IEC 61131-3 type as in :data:`SYMBOLS` (``"LREAL"``, ``"STRING(2047)"``,
+        ``"ARRAY [0..7] OF LREAL"``...).
+
+    Returns
+    -------
+    tuple of int or None
+        The length of each dimension (``upper - lower + 1``), or None for a type that is not an ARRAY
+        (a STRING included).
+    """
     if not iec.startswith("ARRAY"):
         return None
     dims = iec[iec.index("[") + 1:iec.index("]")].split(",")

@@ -174,6 +174,26 @@ class _Server(AdsTestServer):
 
 
 def setup_from_json(text: str) -> BenchSetup:
+    """The :class:`~benchctl.plan.BenchSetup` that ``sSetupJson`` holds.
+
+    Parameters
+    ----------
+    text : str
+        A JSON object of ``BenchSetup`` fields, SI units (as the rig backend writes
+        ``dataclasses.asdict(setup)``); keys that are not fields are ignored.
+
+    Returns
+    -------
+    BenchSetup
+        The set-up.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is not valid JSON (:class:`json.JSONDecodeError`).
+    TypeError
+        If a required field is missing.
+    """
     d = json.loads(text)
     names = {f.name for f in fields(BenchSetup)}
     return BenchSetup(**{k: v for k, v in d.items() if k in names})
@@ -239,6 +259,25 @@ class PlcEmulator:
         self._vars[path] = v
 
     def get(self, name: str):
+        """Current value of a contract symbol, as a PLC program would read it.
+
+        Parameters
+        ----------
+        name : str
+            Symbol name without the GVL prefix (a key of :data:`~benchctl.backends.plc_contract.SYM`,
+            e.g. ``"nReadIdx"``), in the unit the contract gives it.
+
+        Returns
+        -------
+        int or float or bool or str or numpy.ndarray
+            An int, float or bool for a scalar symbol; the text up to the first NUL for a STRING; a float64
+            array of the declared shape (a copy) for an ARRAY.
+
+        Raises
+        ------
+        KeyError
+            If ``name`` is not a contract symbol.
+        """
         s = K.SYM[name]
         raw = self._vars[s.path].value
         if s.iec.startswith("STRING"):
@@ -248,6 +287,23 @@ class PlcEmulator:
         return struct.unpack(_TYPES[s.iec][1], raw)[0]
 
     def set(self, name: str, value) -> None:
+        """Set a scalar contract symbol, as the PLC program writes its outputs (no write is recorded).
+
+        Parameters
+        ----------
+        name : str
+            Symbol name without the GVL prefix (a key of :data:`~benchctl.backends.plc_contract.SYM`).
+        value : int or float or bool
+            The value in the contract's unit; converted to int for UDINT (kept to 32 bits), DINT and INT
+            symbols.
+
+        Raises
+        ------
+        KeyError
+            If ``name`` is not a contract symbol, or is a STRING or ARRAY symbol.
+        struct.error
+            If the value does not fit the symbol's type.
+        """
         s = K.SYM[name]
         fmt = _TYPES[s.iec][1]
         if fmt in ("<I", "<i", "<h"):
@@ -271,6 +327,16 @@ class PlcEmulator:
             self.record("write", name=name, value=val)
 
     def record(self, kind: str, **data) -> None:
+        """Add an entry to :attr:`events` and, with a ``record`` file, write it as one JSON line.
+
+        Parameters
+        ----------
+        kind : str
+            Entry kind (``write``, ``command``, ``safe_state``, ``inject``, ``configured``...).
+        **data
+            Entry fields (JSON-serialisable); the entry also gets ``wall``, the wall-clock time (Unix
+            time, in s, rounded to 0.1 ms).
+        """
         e = {"wall": round(time.time(), 4), "kind": kind, **data}
         self.events.append(e)
         if self._rec:
@@ -372,7 +438,21 @@ class PlcEmulator:
 
     def check_faults(self, now: float) -> None:
         """Fire the injected faults whose ``at_s`` the host's acknowledged read index has reached (called by
-        the PLC task every cycle and by the ADS server after every request, with ``lock`` held)."""
+        the PLC task every cycle and by the ADS server after every request, with ``lock`` held).
+
+        A fault's ``at_s`` (in s of bench log) is reached when ``nReadIdx``, counted in 1 ms samples since
+        the last RESET_LOG, is at least ``at_s * 1000``; each fault fires once.
+
+        Parameters
+        ----------
+        now : float
+            The current :func:`time.monotonic` time, in s (a ``freeze`` lasts from it).
+
+        Raises
+        ------
+        ValueError
+            If a fault's kind is unknown.
+        """
         for f in self._faults:
             kind, at_s, arg = f
             if at_s is not None and self.get("nReadIdx") >= at_s * 1000:
@@ -646,7 +726,25 @@ class PlcEmulator:
 
 
 def parse_fault(spec: str) -> tuple[str, float, Any]:
-    """``KIND@SECONDS`` or ``KIND=ARG@SECONDS`` (seconds of logged bench time), e.g. ``error=7@0.5``."""
+    """``KIND@SECONDS`` or ``KIND=ARG@SECONDS`` (seconds of logged bench time), e.g. ``error=7@0.5``.
+
+    Parameters
+    ----------
+    spec : str
+        The fault: ``KIND`` one of ``kill``, ``freeze``, ``error``, ``stale``, ``stop``; ``ARG`` (optional)
+        the freeze duration in s or the PLC error code; ``SECONDS`` (optional, default 0) the bench
+        seconds of log the host must have acknowledged reading (:meth:`PlcEmulator.check_faults`).
+
+    Returns
+    -------
+    tuple of (str, float, float or None)
+        ``(kind, at_s, arg)``: ``at_s`` in s, ``arg`` None when not given.
+
+    Raises
+    ------
+    ValueError
+        If the kind is unknown or ``SECONDS`` or ``ARG`` is not a number.
+    """
     what, _, at = spec.partition("@")
     kind, _, arg = what.partition("=")
     if kind not in ("kill", "freeze", "error", "stale", "stop"):

@@ -64,7 +64,29 @@ class _Link(Exception):
 
 
 def settings(options: Mapping[str, Any] | None = None, rig: Mapping[str, Any] | None = None) -> dict:
-    """Resolve the connection settings (keyword options > ``rig:`` section > environment > defaults)."""
+    """Resolve the connection settings (keyword options > ``rig:`` section > environment > defaults).
+
+    Parameters
+    ----------
+    options : mapping, optional
+        Keyword options (``ip``, ``ams_net_id``, ``port``, ``tcp_port``, ``timeout_s``); a value of None
+        counts as not given. Default None: none.
+    rig : mapping, optional
+        The protocol's ``rig:`` section, same keys; None values count as not given. Default None: none.
+
+    Returns
+    -------
+    dict
+        ``ip`` (a numeric IP address, str), ``ams_net_id`` (six dot-separated bytes), ``port`` (AMS port of
+        the PLC runtime, int), ``tcp_port`` (ADS router TCP port, int) and ``timeout_s`` (ADS timeout,
+        float, in s). An environment variable that is empty counts as not set.
+
+    Raises
+    ------
+    BackendFault
+        If a port or the timeout is not a number, ``ip`` is not an IP address, ``ams_net_id`` is not an
+        AMS Net ID, or ``timeout_s`` is outside (0, 60] s.
+    """
     options, rig = dict(options or {}), dict(rig or {})
     env = {"ip": "BENCHCTL_RIG_IP", "ams_net_id": "BENCHCTL_RIG_AMS_NET_ID", "port": "BENCHCTL_RIG_PORT",
            "tcp_port": "BENCHCTL_RIG_TCP_PORT", "timeout_s": "BENCHCTL_RIG_TIMEOUT_S"}
@@ -92,14 +114,47 @@ def settings(options: Mapping[str, Any] | None = None, rig: Mapping[str, Any] | 
 
 
 def check_setup(setup: BenchSetup) -> None:
-    """The set-up inside the bench's limits (raises BackendFault)."""
+    """The set-up inside the bench's limits (raises BackendFault).
+
+    Parameters
+    ----------
+    setup : BenchSetup
+        The set-up; its ``p_supply_pa`` (in Pa, absolute) is checked as gauge pressure,
+        ``(p_supply_pa - P_ATM_PA) / 1e5`` in bar, against ``0 < bar <= SUPPLY_MAX_BAR``.
+
+    Raises
+    ------
+    BackendFault
+        If the supply pressure is outside that range.
+    """
     bar = (setup.p_supply_pa - P_ATM_PA) / 1e5
     if not (0 < bar <= K.SUPPLY_MAX_BAR + 1e-9):
         raise BackendFault(f"supply {bar:g} bar gauge is outside 0-{K.SUPPLY_MAX_BAR:g} bar: refused before anything moved")
 
 
 def check_controller(controller: Mapping[str, Any]):
-    """The protocol's controller as a validated config of a kind the PLC implements (raises BackendFault)."""
+    """The protocol's controller as a validated config of a kind the PLC implements (raises BackendFault).
+
+    Parameters
+    ----------
+    controller : mapping
+        The protocol's ``controller:`` section: ``kind`` (``pid``, the default, ``brake`` or
+        ``state_feedback``) and that controller's parameters, with the units their names carry
+        (``kp_V_per_deg``, ``tolerance_deg``, ``u_max_V``...).
+
+    Returns
+    -------
+    PidConfig or BrakeConfig or StateFeedbackConfig
+        The validated config.
+
+    Raises
+    ------
+    BackendFault
+        If the kind has no PLC controller, a parameter is outside its limits, a parameter the contract has
+        no symbol for is set to other than its default, a valve voltage (``u_max_V``, ``u_fast_V``,
+        ``u_slow_V``, ``u_creep_V``) is above ``U_MAX_V`` (10 V), or the state-feedback design fails, has
+        more than ``SF_MAX_STATES`` states or non-finite gains.
+    """
     from benchctl.control.brake import BrakeConfig
     from benchctl.control.pid import PidConfig
     from benchctl.control.state_feedback import StateFeedbackConfig
@@ -153,7 +208,26 @@ check_pid = check_controller  # the name of contract version 1
 
 def controller_symbols(cfg) -> dict[str, Any]:
     """``nCtrlKind`` and the parameter symbols of ``cfg`` (PidConfig, BrakeConfig or StateFeedbackConfig),
-    as written at CONFIGURE; state feedback also gets its host-designed matrices (``aSf*``, ``nSfStates``, ``fSfKi``)."""
+    as written at CONFIGURE; state feedback also gets its host-designed matrices (``aSf*``, ``nSfStates``, ``fSfKi``).
+
+    Parameters
+    ----------
+    cfg : PidConfig or BrakeConfig or StateFeedbackConfig
+        A validated config (:func:`check_controller`); each field mapped in ``plc_contract`` is written
+        in the unit its name carries (V, deg, s, ms...).
+
+    Returns
+    -------
+    dict of str to int or float or list of float
+        Symbol name without the GVL prefix -> value: int for UDINT/DINT/INT symbols, float for the
+        others; each ``aSf*`` matrix as a flat row-major list of the full PLC array (``8 x 8`` or 8 entries),
+        zero beyond the ``nSfStates`` used.
+
+    Raises
+    ------
+    BackendFault
+        If the state-feedback design fails or does not fit the PLC's arrays.
+    """
     fields = _FIELDS[cfg.kind]
     out: dict[str, Any] = {"nCtrlKind": K.CTRL_KIND[cfg.kind]}
     for f, name in fields.items():
@@ -177,7 +251,28 @@ def controller_symbols(cfg) -> dict[str, Any]:
 
 
 def ol_matrix(inputs: Mapping[str, np.ndarray]) -> np.ndarray:
-    """Open-loop inputs as an ``(n, 5)`` array in :data:`plc_contract.OL_COLUMNS` order, limits checked."""
+    """Open-loop inputs as an ``(n, 5)`` array in :data:`plc_contract.OL_COLUMNS` order, limits checked.
+
+    Parameters
+    ----------
+    inputs : mapping of str to array_like
+        Input name -> 1-D sequence, all of the same length ``n``: ``u_prop`` (in V, default 5 V),
+        ``dir`` (+1, -1 or 0, default +1), ``brake`` (0 or 1, default 0), ``torque_drive`` (in N m,
+        default 0) and ``phi_drive`` (in rad, NaN where free, the default); a missing input takes its
+        default.
+
+    Returns
+    -------
+    numpy.ndarray
+        Float array of shape ``(n, 5)``, columns ``u_prop, dir, brake, torque_drive, phi_drive``;
+        ``(0, 5)`` for no inputs.
+
+    Raises
+    ------
+    BackendFault
+        If an input is not in the contract, ``u_prop`` is non-finite or outside ``U_MIN_V``-``U_MAX_V``
+        (0-10 V), ``dir`` is not -1/0/1, ``brake`` not 0/1, or ``torque_drive`` is non-finite.
+    """
     arrs = {k: np.asarray(v, float) for k, v in inputs.items()}
     unknown = set(arrs) - set(K.OL_COLUMNS)
     if unknown:
@@ -226,7 +321,25 @@ class RigBackend:
     # ------------------------------------------------------------------ plan hook
     @staticmethod
     def check_plan(plan: Plan, *, unattended: bool) -> None:
-        """Refuse, before anything moves, a plan that needs a person when nobody can answer."""
+        """Refuse, before anything moves, a plan that needs a person when nobody can answer.
+
+        Also checks every closed-loop controller (:func:`check_controller`), every open-loop input
+        sequence (:func:`ol_matrix`) and every set-up (:func:`check_setup`) of the plan.
+
+        Parameters
+        ----------
+        plan : Plan
+            The plan to run.
+        unattended : bool
+            True for a run nobody attends (``--yes``, ``--quiet``); a run counts as unattended also when
+            ``CI`` is set or stdin is not a terminal.
+
+        Raises
+        ------
+        BackendFault
+            If the plan has an operator step and the run is unattended, or a step's controller, inputs
+            or set-up is refused.
+        """
         ops = [s for s in plan.steps if isinstance(s, OperatorStep)]
         if ops and _unattended(unattended):
             raise BackendFault(_unattended_msg(ops[0]))
@@ -378,6 +491,23 @@ class RigBackend:
 
     # ------------------------------------------------------------------ Backend protocol
     def configure(self, setup: BenchSetup) -> None:
+        """Check the set-up, connect to the PLC if not connected, and run the pre-flight checks.
+
+        The pre-flight: the PLC is in RUN, implements :data:`~benchctl.backends.plc_contract.CONTRACT_VERSION`,
+        its heartbeat advances; the watchdog is armed, a latched fault reset, the PLC stopped (IDLE) and
+        its log reset.
+
+        Parameters
+        ----------
+        setup : BenchSetup
+            The physical set-up of the run (SI units); written to the PLC with each step's configuration.
+
+        Raises
+        ------
+        BackendFault
+            If the set-up is outside the bench's limits, the PLC cannot be reached, or a pre-flight check
+            fails (the safe state is then commanded).
+        """
         check_setup(setup)
         self.setup = setup
         if self.conn is None:
@@ -495,6 +625,33 @@ class RigBackend:
 
     # ------------------------------------------------------------------ closed loop
     def run_closed_loop(self, step: ClosedLoopTrials, sink, progress) -> None:
+        """Configure the step's controller on the PLC, run its trials there and deliver the logged samples.
+
+        Each trial is delivered with the time offset of the trials before it in the step (the sum of their
+        ``timeout_s``), a ``trial_start`` event (detail ``phi_ref``, in rad) before its first samples, a
+        ``trial_end`` event after its last; a ``rig_stats`` event ends the step.
+
+        Parameters
+        ----------
+        step : ClosedLoopTrials
+            The trials and the protocol's controller section (:func:`check_controller`).
+        sink : Sink
+            Receives the samples (:data:`~benchctl.backends.plc_contract.CLOSED_LOOP_SIGNALS`, SI: ``t`` in
+            s since the trial start, angles in rad, ``u_prop`` in V, pressures in Pa absolute, ``torque`` in
+            N m) and the events, including a ``safe_state`` event on a fault.
+        progress : callable
+            Called with the bench seconds (in s) delivered since the last call.
+
+        Raises
+        ------
+        BackendFault
+            On any fault (ADS error or timeout, PLC fault or refusal, PLC left RUN, stale heartbeat, a limit
+            exceeded in the log, lost samples), after the safe state was commanded.
+        KeyboardInterrupt
+            Re-raised after the safe state was commanded.
+        AssertionError
+            If :meth:`configure` was not called first.
+        """
         assert self.setup is not None, "configure() first"
         self._guard(sink, lambda: self._closed(step, sink, progress))
 
@@ -531,6 +688,32 @@ class RigBackend:
 
     # ------------------------------------------------------------------ open loop
     def run_open_loop(self, step: OpenLoopSequence, sink, progress) -> None:
+        """Stream the step's input sequence into the PLC's input ring, run it and deliver the logged samples.
+
+        The PLC is configured with the step's set-up (or the run's) and the last closed-loop controller
+        (a zero-gain PID before any); a ``primed`` start records a ``primed`` event (detail ``duration_s``,
+        in s). A ``continue`` start continues only after a previous open-loop sequence and without its own
+        set-up; otherwise it starts primed. A ``rig_stats`` event ends the step.
+
+        Parameters
+        ----------
+        step : OpenLoopSequence
+            The sequence; its ``inputs`` are checked by :func:`ol_matrix` before anything moves.
+        sink : Sink
+            Receives the samples (:data:`~benchctl.backends.plc_contract.OPEN_LOOP_SIGNALS`, SI, at the
+            time offset of the open-loop sequences run before) and the events.
+        progress : callable
+            Called with the bench seconds (in s) delivered since the last call.
+
+        Raises
+        ------
+        BackendFault
+            If the inputs are refused, or on any fault while it runs (after the safe state was commanded).
+        KeyboardInterrupt
+            Re-raised after the safe state was commanded.
+        AssertionError
+            If :meth:`configure` was not called first.
+        """
         assert self.setup is not None, "configure() first"
         m = ol_matrix(step.inputs)
         self._guard(sink, lambda: self._open(step, m, sink, progress))
@@ -585,6 +768,27 @@ class RigBackend:
 
     # ------------------------------------------------------------------ operator
     def operator(self, step: OperatorStep, sink, *, unattended: bool) -> None:
+        """Stop the PLC (safe outputs), ask the operator to do the manual step and record the confirmation.
+
+        Records an ``operator_prompt`` event, then an ``operator_step`` event with the user name and the
+        UTC time of the confirmation.
+
+        Parameters
+        ----------
+        step : OperatorStep
+            The step; its ``message`` is shown to the operator.
+        sink : Sink
+            Receives the events.
+        unattended : bool
+            True for a run nobody attends; also true when ``CI`` is set or stdin is not a terminal. An
+            unattended run is refused unless the backend was given a ``confirm`` callback.
+
+        Raises
+        ------
+        BackendFault
+            If the run is unattended without ``confirm``, stopping the PLC fails, or the operator does not
+            confirm (an end of input counts as no).
+        """
         if _unattended(unattended) and self.confirm is None:
             raise BackendFault(_unattended_msg(step))
         if self.conn is not None:

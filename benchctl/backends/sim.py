@@ -91,6 +91,20 @@ def trial_setup(setup: BenchSetup, seed: int) -> BenchSetup:
     :data:`benchctl.protocol.common.PRONY_TRIAL_SCATTER_REL`). A trial has the
     same bench whatever its batch or worker.
 
+    Parameters
+    ----------
+    setup : BenchSetup
+        The run's set-up; its ``prony_scatter_rel`` (relative 1σ, dimensionless) sets the scatter.
+    seed : int
+        The trial's own seed (:attr:`benchctl.plan.TrialSpec.seed`); the draw uses the stream
+        ``[seed, TRIAL_SCATTER_STREAM]``, apart from the sensor-noise stream seeded by ``seed`` alone.
+
+    Returns
+    -------
+    BenchSetup
+        A copy of ``setup`` with ``prony_static_Nm`` and ``prony_kinetic_Nm`` (in N m) multiplied by the
+        factor (never below 0); ``setup`` itself when ``prony_scatter_rel`` is 0 or negative.
+
     Examples
     --------
     >>> s = BenchSetup(5.0e5, 5.0, 5.0, 5.0, 2.5e-3, 7.32e-3, 5.37e-3, prony_scatter_rel=0.08)
@@ -135,6 +149,50 @@ def simulate_trials(
     All trials of one call run simultaneously (one row each); for chained trials
     call once per trial with ``carry`` set to the simulator the previous trial
     left (its state continues).
+
+    Parameters
+    ----------
+    setup : BenchSetup
+        The run's set-up; each trial's plant is built from :func:`trial_setup` of it with the trial's seed
+        (not used when ``carry`` is given: the carried simulator keeps its plant).
+    controller_cfg : mapping
+        The protocol's ``controller:`` section (``kind`` and that controller's parameters), passed to
+        :func:`benchctl.control.make_controller`, which runs one controller row per trial.
+    trials : sequence of TrialSpec
+        The trials, one simulator row each. A trial's ``phi_ref_rad`` (in rad) is its set-point; without
+        it the set-point is the encoder angle after priming plus ``move_rad`` (in rad). ``timeout_s``
+        (in s) is the trial's length; the call runs until the longest has ended.
+    params : SimParams, optional
+        Simulator parameters (sensor noise, sub-steps); default ``SimParams()``.
+    chunk_ms : int, optional
+        Length of the chunks yielded, in 1 ms controller periods (default 1000, i.e. 1 s of bench time).
+    priming : Priming, optional
+        How a fresh bench is brought up before the trials start (default ``Priming()``: the pressurised
+        start). Not used when ``carry`` is given.
+    carry : Simulator, optional
+        The simulator a previous call returned: its state continues, without reset or priming. Default
+        None: a fresh simulator is built, reset and primed.
+    sim_factory : callable, optional
+        ``sim_factory(setups, n, params)`` builds the simulator from the list of per-trial set-ups and the
+        number of rows; default :class:`benchctl.sim.Simulator` (a drop-in such as the reference simulator
+        may be passed).
+
+    Yields
+    ------
+    trial_index : int
+        The trial's ``index`` (:attr:`benchctl.plan.TrialSpec.index`).
+    samples_chunk : dict of str to numpy.ndarray
+        That trial's next samples, one 1-D float array of equal length (at most ``chunk_ms``) per key:
+        ``t`` (time since the start of this call, in s), ``phi`` and ``phi_ref`` (in rad), ``u_prop``
+        (in V), ``dir`` (+1, -1 or 0), ``brake`` (1 engaged, 0 released), ``p_supply``, ``p_a``, ``p_b``,
+        ``p_exhaust`` (in Pa, absolute, with the sensor noise of ``params.sensors``) and ``torque``
+        (in N m, with its noise). A trial's samples end at its own ``timeout_s``.
+
+    Returns
+    -------
+    Simulator
+        The simulator at the end of the call (the generator's return value, ``StopIteration.value``),
+        to pass as ``carry`` to the next chained trial.
     """
     params = params or SimParams()
     n = len(trials)
@@ -190,7 +248,26 @@ def simulate_trials(
 
 
 def priming_pressure(setup: BenchSetup, p: Priming) -> float:
-    """Initial pressure of every volume for a priming that starts ``p.start``."""
+    """Initial pressure of every volume for a priming that starts ``p.start``.
+
+    Parameters
+    ----------
+    setup : BenchSetup
+        The set-up; its ``p_supply_pa`` (supply pressure, in Pa, absolute) is the pressurised start.
+    p : Priming
+        The priming; only its ``start`` is used.
+
+    Returns
+    -------
+    float
+        ``setup.p_supply_pa`` for ``start="pressurised"``, atmospheric pressure
+        (:data:`benchctl.sim.gas.P_ATM`) for ``start="vented"``; in Pa, absolute.
+
+    Raises
+    ------
+    ValueError
+        If ``p.start`` is neither ``"pressurised"`` nor ``"vented"``.
+    """
     if p.start not in ("pressurised", "vented"):
         raise ValueError(f"Priming.start must be 'pressurised' or 'vented', not {p.start!r}")
     return setup.p_supply_pa if p.start == "pressurised" else P_ATM
@@ -202,6 +279,22 @@ def prime(sim: Simulator, dir0: np.ndarray, p: Priming = Priming()) -> np.ndarra
     Every row ends at rest (stuck for ``still_ms``) unless a bound is hit: with
     5 m tubes closing the exhaust does not stop a spinning motor at once (the
     exhaust line has to refill first), so the settling waits for standstill.
+
+    Parameters
+    ----------
+    sim : Simulator
+        The simulator, already reset (:meth:`benchctl.sim.Simulator.reset`); every one of its ``sim.n``
+        rows is primed, and a row that has settled keeps its state while the others go on.
+    dir0 : numpy.ndarray
+        Directional valve command per row during the priming: +1 (inlet A supplied) or -1 (inlet B
+        supplied), the side of the coming move; shape ``(sim.n,)`` (a scalar is broadcast).
+    p : Priming, optional
+        Durations, bounds and the run-in command; default ``Priming()``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Duration of the priming per row, in s (bench time, a multiple of the 1 ms period), shape ``(sim.n,)``.
     """
     n = sim.n
     still = np.zeros(n, dtype=int)
@@ -362,7 +455,21 @@ class SpilledChunks:
 
 
 def unspill(result) -> list:
-    """The chunks of a :func:`_batch_worker` result, reading and deleting a spilled file."""
+    """The chunks of a :func:`_batch_worker` result, reading and deleting a spilled file.
+
+    Parameters
+    ----------
+    result : list or SpilledChunks
+        What :func:`_batch_worker` returned: the list of ``(trial_index, samples)`` chunks itself, or a
+        :class:`SpilledChunks` naming the ``.npy`` file that holds them.
+
+    Returns
+    -------
+    list of tuple
+        ``(trial_index, samples)`` per chunk, in the worker's order; ``samples`` maps each signal name to
+        its 1-D array, in the dtype the worker produced. A list passed in is returned as it is; a spilled
+        file is removed (also when reading it fails).
+    """
     if not isinstance(result, SpilledChunks):
         return result
     try:
@@ -398,7 +505,20 @@ def _pid_alive(pid: int) -> bool:
 
 def remove_stale_spill_directories(bases=None) -> list[str]:
     """Remove the spill directories of runs whose process is gone (killed before it could clean up);
-    a directory's name carries its run's pid. Returns the directories removed."""
+    a directory's name carries its run's pid. Returns the directories removed.
+
+    Parameters
+    ----------
+    bases : iterable of str, optional
+        Directories searched for entries named ``SPILL_PREFIX<pid>-...``; default (also for an empty
+        iterable) ``/dev/shm`` and :func:`tempfile.gettempdir`. A base that cannot be listed is skipped.
+
+    Returns
+    -------
+    list of str
+        Paths of the directories removed (removal errors are ignored). A directory whose pid is alive, or
+        whose pid cannot be checked for lack of permission, is kept.
+    """
     removed = []
     for base in bases or ("/dev/shm", tempfile.gettempdir()):
         try:
@@ -441,7 +561,22 @@ than 100. Larger batches only add memory (a batch's samples are returned at once
 
 
 def auto_batch_size(n_trials: int, workers: int) -> int:
-    """Trials per batch: as large as :data:`MAX_BATCH` allows while every worker gets two batches."""
+    """Trials per batch: as large as :data:`MAX_BATCH` allows while every worker gets two batches.
+
+    Parameters
+    ----------
+    n_trials : int
+        Number of independent trials of the step.
+    workers : int
+        Number of workers the batches are spread over; 1 or less: one process, the batch is then only
+        bounded by :data:`MAX_BATCH`.
+
+    Returns
+    -------
+    int
+        Trials per batch, between 1 and :data:`MAX_BATCH`: ``ceil(n_trials / (2 * workers))`` for several
+        workers.
+    """
     if workers <= 1:
         return max(1, min(MAX_BATCH, n_trials))
     return max(1, min(MAX_BATCH, math.ceil(n_trials / (2 * workers))))
@@ -469,11 +604,43 @@ class SimBackend:
         self._open_offset = 0.0
 
     def configure(self, setup: BenchSetup) -> None:
+        """Take the run's set-up for the following steps and remove stale spill directories.
+
+        Parameters
+        ----------
+        setup : BenchSetup
+            The physical set-up of the run (SI units); kept until the next call.
+        """
         self.setup = setup
         remove_stale_spill_directories()  # of runs killed before they could remove theirs
 
     # ---------------------------------------------------------------- closed loop
     def run_closed_loop(self, step: ClosedLoopTrials, sink, progress) -> None:
+        """Simulate the step's trials under its controller and deliver their samples and events to ``sink``.
+
+        Trials that continue from the previous one (``start: previous``) run one after another as a chain;
+        otherwise the trials run in batches (:func:`auto_batch_size` unless ``batch_size`` was given), in
+        this process or spread over the executor's workers. Trial ``i`` is delivered with the time offset
+        of the trials before it in the step (the sum of their ``timeout_s``), with a ``trial_start`` event
+        (detail ``phi_ref``, in rad) before its first samples and a ``trial_end`` event once its last sample
+        is delivered.
+
+        Parameters
+        ----------
+        step : ClosedLoopTrials
+            The trials and the protocol's controller section.
+        sink : Sink
+            Receives ``samples``/``event`` calls; when it has ``state_encoder`` (the recorder's sink), the
+            workers encode and compress their trials and the chunks go to ``sink.chunks``. Its optional
+            ``workers_started`` is called once the worker processes exist.
+        progress : callable
+            Called with the bench seconds (in s) delivered since the last call.
+
+        Raises
+        ------
+        AssertionError
+            If :meth:`configure` was not called first.
+        """
         assert self.setup is not None, "configure() first"
         trials = list(step.trials)
         offsets = np.concatenate([[0.0], np.cumsum([t.timeout_s for t in trials])])
@@ -549,6 +716,33 @@ class SimBackend:
 
     # ---------------------------------------------------------------- open loop
     def run_open_loop(self, step: OpenLoopSequence, sink, progress) -> None:
+        """Simulate the step's input sequence open loop (1 kHz, zero-order hold) and deliver its samples.
+
+        A ``primed`` start (and a ``continue`` without a previous sequence, or with its own set-up) runs
+        the :class:`Priming` sequence first and records a ``primed`` event (detail ``duration_s``, in s);
+        ``vented`` starts with every volume at atmospheric pressure. Samples are delivered in chunks of
+        ``chunk_ms`` at the time offset of the open-loop sequences run before on this backend.
+
+        Parameters
+        ----------
+        step : OpenLoopSequence
+            The sequence: ``inputs`` (``u_prop`` in V, default 5 V; ``dir`` +1/-1/0, default +1; ``brake``
+            0/1, default 0; ``torque_drive`` in N m, default 0; ``phi_drive`` in rad, NaN where free),
+            ``initial``, ``phi0_rad`` (in rad), ``dir0``, ``seed`` (sensor noise), ``trial`` and an optional
+            ``setup`` replacing the run's.
+        sink : Sink
+            Receives the samples (``t`` in s since the start of the sequence, ``phi`` in rad, ``u_prop``
+            in V, ``dir``, ``brake``, pressures in Pa absolute at the motor and at the valve ends,
+            ``torque`` and ``torque_drive`` in N m, ``m_supply_cum`` the supply air delivered since the
+            start, in kg) and the ``primed`` event.
+        progress : callable
+            Called with the bench seconds (in s) delivered since the last call.
+
+        Raises
+        ------
+        AssertionError
+            If :meth:`configure` was not called first.
+        """
         assert self.setup is not None, "configure() first"
         inputs = {k: np.asarray(v, float) for k, v in step.inputs.items()}
         n_ms = len(next(iter(inputs.values())))
@@ -615,6 +809,17 @@ class SimBackend:
         self._open_offset += n_ms * SAMPLE_PERIOD_S
 
     def operator(self, step: OperatorStep, sink, *, unattended: bool) -> None:
+        """Apply an operator step automatically: record an ``operator_step`` event confirmed by the simulator.
+
+        Parameters
+        ----------
+        step : OperatorStep
+            The step; its ``message`` goes into the event.
+        sink : Sink
+            Receives the event.
+        unattended : bool
+            Whether nobody can answer; not used (the simulator needs no one).
+        """
         sink.event("operator_step", 0.0, None, message=step.message, confirmed_by="simulator (automatic)")
 
     def close(self) -> None:

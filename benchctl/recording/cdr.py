@@ -56,6 +56,19 @@ def field_names(names: tuple[str, ...]) -> tuple[str, ...]:
     """ROS 2 field names for the signals ``names``: a valid name is kept, any other is lowercased, every
     run of other characters becomes ``_``, a leading digit gets ``s_`` before it, clashes get ``_2``, ``_3``...
 
+    Parameters
+    ----------
+    names : tuple of str
+        The signal names as recorded.
+
+    Returns
+    -------
+    tuple of str
+        One field name per signal, in order, distinct and distinct from ``trial`` and ``t``; a name
+        left empty becomes ``signal``.
+
+    Examples
+    --------
     >>> field_names(("phi", "Pressure A [bar]", "2nd", "t", "phi"))
     ('phi', 'pressure_a_bar', 's_2nd', 't_2', 'phi_2')
     """
@@ -132,7 +145,28 @@ class StateLayout:
 
     def records(self, channel_id: int, trial: int, t: np.ndarray, cols: list[np.ndarray],
                 log_time: np.ndarray, seq0: int = 0) -> np.ndarray:
-        """Message records of one trial's samples (``cols`` in the order of :attr:`names`) as a structured array."""
+        """Message records of one trial's samples (``cols`` in the order of :attr:`names`) as a structured array.
+
+        Parameters
+        ----------
+        channel_id : int
+            The channel id written in every record.
+        trial : int
+            Index of the trial, the ``trial`` field.
+        t : numpy.ndarray
+            Time since the start of the trial, in s, shape ``(n,)``.
+        cols : list of numpy.ndarray
+            The signals, each shape ``(n,)``, SI units.
+        log_time : numpy.ndarray
+            Log time of each sample, in ns since the Unix epoch, shape ``(n,)``; also the publish time.
+        seq0 : int, optional
+            Sequence number of the first record (the following count up, kept to 32 bits); default 0.
+
+        Returns
+        -------
+        numpy.ndarray
+            Array of ``n`` records of :attr:`record_dtype`, each a complete MCAP message record.
+        """
         n = len(t)
         r = np.empty(n, self.record_dtype)
         r["op"] = _OP_MESSAGE
@@ -152,7 +186,19 @@ class StateLayout:
 
 
 def parse_ros2msg(text: str) -> list[tuple[str, str]] | None:
-    """``[(field, numpy type)]`` of a flat ros2msg definition of fixed-size numeric fields, else ``None``."""
+    """``[(field, numpy type)]`` of a flat ros2msg definition of fixed-size numeric fields, else ``None``.
+
+    Parameters
+    ----------
+    text : str
+        The ros2msg definition; comments and blank lines are skipped, and a ``===`` line ends it.
+
+    Returns
+    -------
+    list of tuple of (str, str) or None
+        ``(field name, numpy type string)`` per field, in order; None if the definition is empty or has
+        a line that is not ``<numeric type> <name>`` (arrays, strings, nested types, constants).
+    """
     out = []
     for line in text.splitlines():
         line = line.split("#", 1)[0].strip()
@@ -168,6 +214,18 @@ def parse_ros2msg(text: str) -> list[tuple[str, str]] | None:
 
 
 def payload_dtype(fields: list[tuple[str, str]]) -> np.dtype:
-    """The dtype of a CDR (little-endian) payload of the fixed-size ``fields``."""
+    """The dtype of a CDR (little-endian) payload of the fixed-size ``fields``.
+
+    Parameters
+    ----------
+    fields : list of tuple of (str, str)
+        ``(field name, numpy type string)`` in schema order, as :func:`parse_ros2msg` returns.
+
+    Returns
+    -------
+    numpy.dtype
+        Structured dtype of the whole payload: ``enc`` (the 4-byte encapsulation header) at offset 0,
+        then each field at its CDR-aligned offset; the item size is the payload size.
+    """
     body, size = _payload_fields(fields, 0)
     return np.dtype({**body, "itemsize": size})

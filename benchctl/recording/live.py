@@ -49,19 +49,54 @@ class LiveServer:
 
     def add_channel(self, cid: int, topic: str, message_encoding: str, schema_name: str, schema_encoding: str,
                     schema_data: bytes) -> None:
-        """Advertise the recorder's channel ``cid``."""
+        """Advertise the recorder's channel ``cid``.
+
+        Parameters
+        ----------
+        cid : int
+            The recorder's channel id; later messages name it.
+        topic : str
+            The topic (``/bench/state``, ``/bench/events``).
+        message_encoding : str
+            ``cdr`` or ``json``.
+        schema_name : str
+            The schema's name.
+        schema_encoding : str
+            ``ros2msg`` or ``jsonschema``.
+        schema_data : bytes
+            The schema text.
+        """
         schema = self._fg.Schema(name=schema_name, encoding=schema_encoding, data=schema_data)
         self._channels[cid] = self._fg.Channel(topic, message_encoding=message_encoding, schema=schema,
                                                context=self._ctx)
 
     def log(self, cid: int, data: bytes, log_time: int) -> None:
-        """Publish one message of channel ``cid``."""
+        """Publish one message of channel ``cid``.
+
+        Parameters
+        ----------
+        cid : int
+            The recorder's channel id; a channel not advertised, or without subscribers, is skipped.
+        data : bytes
+            The message payload.
+        log_time : int
+            Log time, in ns since the Unix epoch.
+        """
         ch = self._channels.get(cid)
         if ch is not None and ch.has_sinks():
             ch.log(data, log_time=int(log_time))
 
     def log_records(self, cid: int, records: np.ndarray) -> None:
-        """Publish fixed-size message records (a structured array with ``log_time``, see :mod:`.cdr`)."""
+        """Publish fixed-size message records (a structured array with ``log_time``, see :mod:`.cdr`).
+
+        Parameters
+        ----------
+        cid : int
+            The recorder's channel id; a channel not advertised, or without subscribers, is skipped.
+        records : numpy.ndarray
+            Whole MCAP message records (:attr:`~benchctl.recording.cdr.StateLayout.record_dtype`); each
+            is published with the payload after its record header, at its ``log_time`` (in ns).
+        """
         ch = self._channels.get(cid)
         if ch is None or not ch.has_sinks() or not len(records):
             return
@@ -71,7 +106,15 @@ class LiveServer:
             log(row.tobytes(), log_time=lt)
 
     def log_chunk(self, chunk, layouts: dict) -> None:
-        """Publish the messages of an encoded chunk of one state channel (what a worker handed back)."""
+        """Publish the messages of an encoded chunk of one state channel (what a worker handed back).
+
+        Parameters
+        ----------
+        chunk : EncodedChunk
+            The chunk; decompressed only for a channel that has subscribers.
+        layouts : dict of int to StateLayout
+            The recorder's state channels, channel id -> layout; a chunk channel without one is skipped.
+        """
         for cid, ix in chunk.index.items():
             ch = self._channels.get(cid)
             layout = layouts.get(cid)

@@ -69,7 +69,19 @@ class ChunkBuilder:
         return self.count
 
     def add_records(self, channel_id: int, records: np.ndarray, log_time: np.ndarray) -> None:
-        """Append fixed-size records (a structured array, one message record per element)."""
+        """Append fixed-size records (a structured array, one message record per element).
+
+        Parameters
+        ----------
+        channel_id : int
+            The channel the records belong to (indexed under it).
+        records : numpy.ndarray
+            Structured array of whole MCAP message records, header included
+            (:attr:`benchctl.recording.cdr.StateLayout.record_dtype`).
+        log_time : numpy.ndarray
+            Log time of each record, in ns since the Unix epoch (the value in the records), shape
+            ``(len(records),)``.
+        """
         n = len(records)
         if n == 0:
             return
@@ -82,7 +94,19 @@ class ChunkBuilder:
         self.count += n
 
     def add_message(self, channel_id: int, sequence: int, log_time: int, data: bytes) -> None:
-        """Append one message record with payload ``data``."""
+        """Append one message record with payload ``data``.
+
+        Parameters
+        ----------
+        channel_id : int
+            The message's channel.
+        sequence : int
+            Its sequence number (kept to 32 bits).
+        log_time : int
+            Its log time, in ns since the Unix epoch; also written as the publish time.
+        data : bytes
+            The message payload.
+        """
         rec = _MSG_HDR.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF,
                             log_time, log_time) + data
         self._index.setdefault(channel_id, []).append(np.array([[log_time, self.size]], dtype=np.uint64))
@@ -91,7 +115,14 @@ class ChunkBuilder:
         self.count += 1
 
     def finish(self) -> EncodedChunk | None:
-        """The compressed chunk of everything added (``None`` if nothing was), and start over."""
+        """The compressed chunk of everything added (``None`` if nothing was), and start over.
+
+        Returns
+        -------
+        EncodedChunk or None
+            The records zstd-compressed at :attr:`level`, with the per-channel message index sorted by
+            log time and the chunk's first and last log times (in ns).
+        """
         if not self.count:
             return None
         raw = b"".join(p.view(np.uint8) if isinstance(p, np.ndarray) else p for p in self._parts)
@@ -138,6 +169,22 @@ class McapFile:
         self._write(self._b.end())
 
     def schema(self, name: str, encoding: str, data: bytes) -> int:
+        """Write a schema record.
+
+        Parameters
+        ----------
+        name : str
+            Schema name (e.g. ``benchctl/msg/BenchState``).
+        encoding : str
+            Schema encoding (``ros2msg``, ``jsonschema``).
+        data : bytes
+            The schema text.
+
+        Returns
+        -------
+        int
+            The schema id, 1 for the first schema, then counting up.
+        """
         s = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(s)
         s.write(self._b)
@@ -145,6 +192,24 @@ class McapFile:
         return s.id
 
     def channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str] | None = None) -> int:
+        """Write a channel record.
+
+        Parameters
+        ----------
+        topic : str
+            The topic (e.g. ``/bench/state``).
+        message_encoding : str
+            Message encoding (``cdr``, ``json``).
+        schema_id : int
+            Id returned by :meth:`schema`.
+        metadata : dict of str to str, optional
+            Channel metadata; default None: none.
+
+        Returns
+        -------
+        int
+            The channel id, 1 for the first channel, then counting up.
+        """
         c = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
                     schema_id=schema_id, metadata=dict(metadata or {}))
         self._channels.append(c)
@@ -154,13 +219,28 @@ class McapFile:
         return c.id
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
+        """Write a metadata record (indexed in the summary).
+
+        Parameters
+        ----------
+        name : str
+            Name of the record.
+        data : dict of str to str
+            Its key-value pairs.
+        """
         start = self._pos
         Metadata(name=name, metadata=data).write(self._b)
         self._emit()
         self._metadata_indexes.append(MetadataIndex(offset=start, length=self._pos - start, name=name))
 
     def chunk(self, c: EncodedChunk) -> None:
-        """Write a chunk record and its message index records."""
+        """Write a chunk record and its message index records.
+
+        Parameters
+        ----------
+        c : EncodedChunk
+            The chunk; its messages count towards the statistics of their channels.
+        """
         start = self._pos
         comp = c.compression.encode()
         head = struct.pack("<BQQQQI", Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + len(comp) + 8 + len(c.data),

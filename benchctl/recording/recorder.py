@@ -55,7 +55,22 @@ CHUNK_BYTES = 4 * 1024 * 1024
 
 def jsonable(obj: Any) -> Any:
     """Return ``obj`` converted to plain JSON types: numpy scalars/arrays to Python,
-    tuples/sets to lists, Paths to str, non-finite floats to ``None``."""
+    tuples/sets to lists, Paths to str, non-finite floats to ``None``.
+
+    Mappings become dicts with ``str`` keys, pydantic models their ``model_dump()``; values converted
+    recursively. Any other object (a dataclass included) becomes ``str(obj)``.
+
+    Parameters
+    ----------
+    obj : object
+        The value to convert.
+
+    Returns
+    -------
+    object
+        A value of ``dict``, ``list``, ``str``, ``int``, ``float``, ``bool`` or ``None``, nested, that
+        :func:`json.dumps` takes with ``allow_nan=False``.
+    """
     if isinstance(obj, Mapping):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple, set, frozenset)):
@@ -127,7 +142,18 @@ class StateEncoder:
     chunk_bytes: int = CHUNK_BYTES
 
     def stream(self, trial: int) -> "TrialStream":
-        """A :class:`TrialStream` for the samples of ``trial``."""
+        """A :class:`TrialStream` for the samples of ``trial``.
+
+        Parameters
+        ----------
+        trial : int
+            Index of the trial, written in every message.
+
+        Returns
+        -------
+        TrialStream
+            An empty stream encoding with this encoder's channel, signals and start time.
+        """
         return TrialStream(self, int(trial))
 
 
@@ -151,7 +177,25 @@ class TrialStream:
         self._size = 0
 
     def add(self, t_offset_s: float, samples: Mapping[str, Any]) -> None:
-        """Append the next piece of the trial (``t`` since the trial start, every signal of the channel)."""
+        """Append the next piece of the trial (``t`` since the trial start, every signal of the channel).
+
+        A chunk is closed whenever the uncompressed records reach the encoder's ``chunk_bytes``.
+
+        Parameters
+        ----------
+        t_offset_s : float
+            Start of the trial within the run, in s; a message's log time is
+            ``start_time_ns + (t_offset_s + t) * 1e9`` ns.
+        samples : mapping of str to array_like
+            ``t`` (time since the trial start, in s, finite) and one 1-D array of the same length per
+            signal of the channel, in any order, SI units.
+
+        Raises
+        ------
+        ValueError
+            If ``t`` is missing or not finite, a ``trial`` key is present, the lengths differ, or the
+            signals are not those of the channel.
+        """
         t, names, cols = _columns(samples)
         if names != self.layout.names:
             if set(names) != set(self.layout.names):
@@ -186,7 +230,14 @@ class TrialStream:
         self._open()
 
     def finish(self) -> list[EncodedChunk]:
-        """The trial's chunks (the last one closed now)."""
+        """The trial's chunks (the last one closed now).
+
+        Returns
+        -------
+        list of EncodedChunk
+            The chunks closed since the last call, in order (empty if no sample was added); the stream
+            starts over empty.
+        """
         self._close()
         out, self._chunks = self._chunks, []
         return out
@@ -276,7 +327,24 @@ class Recorder:
         return cid
 
     def state_encoder(self, names: tuple[str, ...]) -> StateEncoder:
-        """A :class:`StateEncoder` for samples with the signals ``names`` (the channel is registered now)."""
+        """A :class:`StateEncoder` for samples with the signals ``names`` (the channel is registered now).
+
+        Parameters
+        ----------
+        names : tuple of str
+            The signal names (``t`` excluded); a set already registered in another order reuses its
+            channel and that channel's order.
+
+        Returns
+        -------
+        StateEncoder
+            A picklable encoder of that channel with this recorder's start time.
+
+        Raises
+        ------
+        ValueError
+            If the recorder is closed.
+        """
         with self._lock:
             self._check_open()
             cid = self._state_channel(tuple(names))
@@ -288,6 +356,28 @@ class Recorder:
         ``samples["t"]`` is time since the trial start [s]; every other key is a signal
         (standard names from :data:`benchctl.signals.SIGNALS` or any other name, which
         is kept). All arrays must have the same length. Returns the number written.
+
+        Parameters
+        ----------
+        trial : int
+            Index of the trial or sequence, written in every message.
+        samples : mapping of str to array_like
+            ``t`` (in s, finite) and the signals, each converted to a 1-D float64 array; a channel is
+            registered per signal set (in any order).
+        t_offset_s : float, optional
+            Start of the trial within the run, in s; a message's log time is
+            ``start_time_ns + (t_offset_s + t) * 1e9`` ns. Default 0.
+
+        Returns
+        -------
+        int
+            Number of messages (samples) written; 0 for empty arrays.
+
+        Raises
+        ------
+        ValueError
+            If ``t`` is missing or not finite, a ``trial`` key is present, the lengths differ, or the
+            recorder is closed (checked only when there are samples).
         """
         t, names, cols = _columns(samples)
         trial = int(trial)
@@ -317,7 +407,25 @@ class Recorder:
         return n
 
     def write_chunks(self, chunks: Iterable[EncodedChunk], samples: int) -> int:
-        """Write chunks a :class:`StateEncoder` made (``samples`` messages in all) and hand them to the OS."""
+        """Write chunks a :class:`StateEncoder` made (``samples`` messages in all) and hand them to the OS.
+
+        Parameters
+        ----------
+        chunks : iterable of EncodedChunk
+            The chunks (:meth:`TrialStream.finish`), of channels this recorder registered.
+        samples : int
+            Number of messages in the chunks, added to :attr:`samples_written` as given.
+
+        Returns
+        -------
+        int
+            ``samples``.
+
+        Raises
+        ------
+        ValueError
+            If the recorder is closed.
+        """
         with self._lock:
             self._check_open()
             for c in chunks:
@@ -332,7 +440,27 @@ class Recorder:
 
     def write_event(self, kind: str, t: float = 0.0, trial: int | None = None,
                     t_offset_s: float = 0.0, **detail: Any) -> None:
-        """Record one event on ``/bench/events``: ``{"trial", "t", "kind", "detail"}``."""
+        """Record one event on ``/bench/events``: ``{"trial", "t", "kind", "detail"}``.
+
+        Parameters
+        ----------
+        kind : str
+            Event kind.
+        t : float, optional
+            Time since the start of the trial or sequence, in s; default 0.
+        trial : int or None, optional
+            Index of the trial or sequence; default None: outside any trial.
+        t_offset_s : float, optional
+            Start of the trial within the run, in s (log time ``start_time_ns + (t_offset_s + t) * 1e9``
+            ns); default 0.
+        **detail
+            Event-specific data, converted with :func:`jsonable`.
+
+        Raises
+        ------
+        ValueError
+            If ``t`` is not finite or the recorder is closed.
+        """
         msg = {"trial": None if trial is None else int(trial), "t": float(t), "kind": str(kind),
                "detail": jsonable(detail)}
         if not math.isfinite(msg["t"]):
@@ -359,7 +487,14 @@ class Recorder:
 
     def flush(self, fsync: bool = False) -> None:
         """Close the chunks in progress and hand everything to the OS now;
-        ``fsync=True`` also forces it to disk (ignoring the once-per-second limit)."""
+        ``fsync=True`` also forces it to disk (ignoring the once-per-second limit).
+
+        Parameters
+        ----------
+        fsync : bool, optional
+            Default False: ``fsync`` only if the last one is at least a second old. Does nothing on a
+            closed recorder.
+        """
         with self._lock:
             if self._closed:
                 return

@@ -62,7 +62,28 @@ def utc_now_iso() -> str:
 def new_run_dir(runs_root: Path | str, protocol_name: str, now: datetime | None = None) -> Path:
     """Create and return ``runs_root/<YYYYmmdd-HHMMSS>-<protocol-name>-<6 hex>/`` with
     ``figures/`` inside. ``now`` defaults to the local time; ``runs_root`` is created
-    if missing. The protocol name is made filesystem-safe (``[A-Za-z0-9._-]``)."""
+    if missing. The protocol name is made filesystem-safe (``[A-Za-z0-9._-]``).
+
+    Parameters
+    ----------
+    runs_root : path-like
+        Folder that holds the run folders.
+    protocol_name : str
+        Name of the protocol; runs of other characters become ``-``, leading and trailing ``-._`` are
+        dropped, and an empty result becomes ``run``.
+    now : datetime, optional
+        Time stamp of the folder name; default None: the current local time.
+
+    Returns
+    -------
+    pathlib.Path
+        The new, empty run folder (with ``figures/``).
+
+    Raises
+    ------
+    RuntimeError
+        If 100 random suffixes all name existing folders.
+    """
     runs_root = Path(runs_root)
     runs_root.mkdir(parents=True, exist_ok=True)
     now = now or datetime.now()
@@ -80,7 +101,25 @@ def new_run_dir(runs_root: Path | str, protocol_name: str, now: datetime | None 
 
 def write_json_atomic(path: Path | str, obj: Any) -> Path:
     """Write ``obj`` as JSON (indent 2, NaN/inf -> null, numpy -> Python) to ``path``
-    atomically: temporary file in the same folder, fsync, ``os.replace``."""
+    atomically: temporary file in the same folder, fsync, ``os.replace``.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to (re)write; its folder must exist.
+    obj : object
+        The value, converted with :func:`~benchctl.recording.recorder.jsonable`.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written (the temporary file is removed).
+    """
     path = Path(path)
     text = json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n"
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(2)}")
@@ -108,19 +147,62 @@ def write_json_atomic(path: Path | str, obj: Any) -> Path:
 
 
 def write_manifest(run_dir: Path | str, manifest: dict) -> Path:
-    """Atomically (re)write ``run_dir/manifest.json``."""
+    """Atomically (re)write ``run_dir/manifest.json``.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        The run folder.
+    manifest : dict
+        The whole manifest (:func:`write_json_atomic` converts it).
+
+    Returns
+    -------
+    pathlib.Path
+        The manifest's path.
+    """
     return write_json_atomic(Path(run_dir) / MANIFEST_NAME, manifest)
 
 
 def read_manifest(run_dir: Path | str) -> dict:
-    """Read ``run_dir/manifest.json`` (``FileNotFoundError`` if there is none)."""
+    """Read ``run_dir/manifest.json`` (``FileNotFoundError`` if there is none).
+
+    Parameters
+    ----------
+    run_dir : path-like
+        The run folder.
+
+    Returns
+    -------
+    dict
+        The manifest.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder has no manifest.
+    json.JSONDecodeError
+        If the manifest is not valid JSON.
+    """
     with open(Path(run_dir) / MANIFEST_NAME, encoding="utf-8") as f:
         return json.load(f)
 
 
 def git_commit(start: Path | str | None = None) -> str | None:
     """Commit hash of the git work tree containing ``start`` (default: cwd), or ``None``
-    if it is not in a git repository, has no commit, or git is unavailable. Never raises."""
+    if it is not in a git repository, has no commit, or git is unavailable. Never raises.
+
+    Parameters
+    ----------
+    start : path-like, optional
+        A file or folder; a file, or a path that does not exist, is replaced by its nearest existing
+        parent folder. Default None: the current working directory.
+
+    Returns
+    -------
+    str or None
+        The full hash of ``HEAD``, or None.
+    """
     try:
         where = Path(start) if start is not None else Path.cwd()
         if where.is_file() or not where.exists():
@@ -137,7 +219,30 @@ def git_commit(start: Path | str | None = None) -> str | None:
 
 def start_manifest(run_dir: Path | str, *, protocol: dict, protocol_path: str | None,
                    backend: str, seed: int, argv: list[str] | None) -> dict:
-    """Write the initial manifest (``status: "running"``) and return it."""
+    """Write the initial manifest (``status: "running"``) and return it.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        The run folder (:func:`new_run_dir`); its name is the ``run_id``.
+    protocol : dict
+        The protocol as run (resolved).
+    protocol_path : str or None
+        Path of the protocol file, or None; the ``git_commit`` is that of the work tree holding this
+        file (the current directory's when None).
+    backend : str
+        Name of the backend (``sim`` or ``rig``).
+    seed : int
+        The run's seed.
+    argv : list of str or None
+        The command line, or None.
+
+    Returns
+    -------
+    dict
+        The manifest as written (plain JSON types), with ``end_time`` None; also the package version,
+        host, Python and platform, and ``start_time`` (ISO 8601 UTC).
+    """
     run_dir = Path(run_dir)
     manifest = {
         "run_id": run_dir.name,
@@ -161,7 +266,27 @@ def start_manifest(run_dir: Path | str, *, protocol: dict, protocol_path: str | 
 
 def finish_manifest(run_dir: Path | str, status: str, **extra: Any) -> dict:
     """Set the final ``status`` (complete | aborted | failed) and ``end_time``, merge
-    ``extra`` (e.g. ``reason="interrupted by Ctrl-C"``), rewrite atomically, return it."""
+    ``extra`` (e.g. ``reason="interrupted by Ctrl-C"``), rewrite atomically, return it.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        The run folder; without a manifest a new one with only ``run_id`` is started.
+    status : str
+        ``"complete"``, ``"aborted"`` or ``"failed"``.
+    **extra
+        Further keys merged into the manifest before ``status`` and ``end_time`` are set.
+
+    Returns
+    -------
+    dict
+        The manifest as written (plain JSON types).
+
+    Raises
+    ------
+    ValueError
+        If ``status`` is not a final status.
+    """
     if status not in FINAL_STATUSES:
         raise ValueError(f"status must be one of {', '.join(FINAL_STATUSES)}, not {status!r}")
     run_dir = Path(run_dir)
