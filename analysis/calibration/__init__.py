@@ -219,8 +219,9 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
         "rounds": rounds_out,
         "not_applicable": res["skipped"],
         "residual_tests": {
-            "nominal": residuals.diagnose(res["nominal"]["resid_val_full"][problem.outputs[0]], problem.regressors(res["nominal"])),
-            "final": residuals.diagnose(res["final"]["resid_val_full"][problem.outputs[0]], problem.regressors(res["final"])),
+            tag: residuals.diagnose(res[tag]["resid_val_full"][problem.outputs[0]], problem.regressors(res[tag]),
+                                    dt_s=prep.dt_s)
+            for tag in ("nominal", "final")
         },
         "scoring": {"criterion": "BIC on the validation part with N_eff = N / correlation time",
                     "correlation_time_samples": sc.tau, "delta_min": rounds.DELTA_MIN,

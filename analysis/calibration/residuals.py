@@ -22,6 +22,8 @@ import math
 import numpy as np
 from scipy import signal
 
+from benchctl.signals import SAMPLE_PERIOD_S
+
 SIGNATURES = {
     "mean": ["torque_offset"],
     "sign_speed": ["coulomb_friction", "torque_offset"],
@@ -116,20 +118,22 @@ def billings_voon(eps: np.ndarray, u: np.ndarray, max_lag: int = 20) -> dict:
             for k, v in tests.items()}
 
 
-def diagnose(resid_full: np.ndarray, reg: dict, decimate: int = 10) -> dict:
+def diagnose(resid_full: np.ndarray, reg: dict, decimate: int = 10, dt_s: float = SAMPLE_PERIOD_S) -> dict:
     """Structure in a validation residual (angle, full length with NaN outside windows).
 
     Parameters
     ----------
     resid_full : numpy.ndarray
-        Validation angle residual [rad] over the whole record, shape (N,), NaN outside the windows; the
-        speed residual takes the samples as 1 ms apart.
+        Validation angle residual [rad] over the whole record, shape (N,), NaN outside the windows.
     reg : dict
         The problem's regressors (``regressors`` of the problem): ``mask`` (bool, shape (N,), the
         validation samples), and on them ``omega`` [rad/s], ``phi`` [rad], ``input`` (name -> signal),
         optionally ``dp`` (p_a − p_b, in Pa) and ``flow`` (an exhaust flow proxy).
     decimate : int, optional
         The Billings–Voon tests use every ``decimate``-th sample (default 10).
+    dt_s : float, optional
+        The record's sample period [s] (default the bench's 1 ms); the smoothing (±10 ms), the edge trim
+        (15 ms), the reversal window (50 ms), the input lags (0–100 ms by 5 ms) and the spectrum are in time.
 
     Returns
     -------
@@ -143,9 +147,11 @@ def diagnose(resid_full: np.ndarray, reg: dict, decimate: int = 10) -> dict:
     m = reg["mask"]
     e = resid_full[m]
     # speed residual inside windows: derivative of the smoothed residual, window edges dropped
-    es = np.convolve(np.nan_to_num(resid_full), np.ones(21) / 21, mode="same")
-    de_full = np.gradient(es, 1e-3)
-    ok_full = m & np.roll(m, 15) & np.roll(m, -15)
+    k = max(1, int(round(0.010 / dt_s)))
+    es = np.convolve(np.nan_to_num(resid_full), np.ones(2 * k + 1) / (2 * k + 1), mode="same")
+    de_full = np.gradient(es, dt_s)
+    trim = max(1, int(round(0.015 / dt_s)))
+    ok_full = m & np.roll(m, trim) & np.roll(m, -trim)
     de = de_full[m]
     ok = ok_full[m]
     de, om, ph = de[ok], reg["omega"][ok], reg["phi"][ok]
@@ -164,22 +170,22 @@ def diagnose(resid_full: np.ndarray, reg: dict, decimate: int = 10) -> dict:
     r72 = math.hypot(_corr(de[moving], np.sin(5 * ph[moving])), _corr(de[moving], np.cos(5 * ph[moving]))) if moving.sum() > 50 else 0.0
     tests["ripple_72deg"] = r72
     dsign = np.abs(np.diff(np.sign(om), prepend=np.sign(om[:1])))
-    rev = np.convolve((dsign > 0).astype(float), np.ones(50), mode="same") > 0
+    rev = np.convolve((dsign > 0).astype(float), np.ones(max(1, int(round(0.050 / dt_s)))), mode="same") > 0
     tests["reversal"] = _corr(np.abs(de), rev.astype(float))
-    lags = np.arange(0, 101, 5)
+    lags = np.arange(0, int(round(0.100 / dt_s)) + 1, max(1, int(round(0.005 / dt_s))))
     best = {"value": 0.0}
     for name, u in reg.get("input", {}).items():
         uu = u[ok]
         c = _nccf(de, uu, lags)
         i = int(np.argmax(np.abs(c)))
         if abs(c[i]) > abs(best["value"]):
-            best = {"value": float(c[i]), "input": name, "lag_ms": int(lags[i])}
+            best = {"value": float(c[i]), "input": name, "lag_ms": float(lags[i] * dt_s * 1e3)}
     tests["input_lag"] = best["value"]
     if "dp" in reg:
         tests["pressure_difference"] = _corr(de, reg["dp"][ok])
     if "flow" in reg:
         tests["flow"] = _corr(de, reg["flow"][ok])
-    f, pxx = signal.welch(np.nan_to_num(de), fs=1000.0, nperseg=min(1024, n))
+    f, pxx = signal.welch(np.nan_to_num(de), fs=1.0 / dt_s, nperseg=min(1024, n))
     out["spectrum_peak_hz"] = float(f[1 + int(np.argmax(pxx[1:]))]) if len(f) > 1 else None
     flagged = [k for k, v in tests.items() if abs(v) > bound]
     out["tests"] = {k: {"value": float(v), "flagged": abs(v) > bound} for k, v in tests.items()}
