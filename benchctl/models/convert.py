@@ -58,12 +58,44 @@ class ContinuousModel:
 
 
 def qpoly_to_ss(num, den):
-    """Realise ``num(q^-1)/den(q^-1)`` (observer form); returns ``(A, B, C, D)``."""
+    """Realise ``num(q^-1)/den(q^-1)`` (observer form); returns ``(A, B, C, D)``.
+
+    Parameters
+    ----------
+    num : sequence of float
+        Numerator coefficients in ascending powers of ``q^-1``.
+    den : sequence of float
+        Denominator coefficients in ascending powers of ``q^-1``; normalised by ``den[0]``.
+
+    Returns
+    -------
+    A, B, C, D : numpy.ndarray
+        Single-input, single-output realisation (:func:`benchctl.models.lti.observer_form`).
+
+    Raises
+    ------
+    ValueError
+        If ``den[0]`` is 0.
+    """
     return observer_form(den, [num])
 
 
 def ss_to_tf(A, B, C, D):
-    """``(num, den)`` in descending powers of z (or s) via :func:`scipy.signal.ss2tf`."""
+    """``(num, den)`` in descending powers of z (or s) via :func:`scipy.signal.ss2tf`.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, discrete or continuous; the transfer function from the first input to the
+        first output is returned.
+
+    Returns
+    -------
+    num : numpy.ndarray
+        Numerator coefficients, descending powers.
+    den : numpy.ndarray
+        Denominator coefficients, descending powers (the characteristic polynomial of A).
+    """
     from scipy import signal
 
     num, den = signal.ss2tf(A, B, C, D)
@@ -78,6 +110,20 @@ def d2c(model, Ts: float = None) -> ContinuousModel:
     model : IdModel or tuple
         An identified model (its deterministic part G is converted), or a
         discrete ``(A, B, C, D)`` tuple together with ``Ts``.
+    Ts : float, optional
+        Sample time, in s; required with a matrix tuple, ignored for a model (its own ``Ts`` is used).
+
+    Returns
+    -------
+    ContinuousModel
+        The continuous equivalent; for a polynomial model with ``nk > 1`` the extra ``nk - 1`` samples
+        of pure delay are its ``input_delay`` (in s).
+
+    Raises
+    ------
+    ValueError
+        If a tuple is given without ``Ts``, A has a real eigenvalue at or below zero, or the matrix
+        logarithm is not real.
 
     Examples
     --------
@@ -120,7 +166,20 @@ def d2c(model, Ts: float = None) -> ContinuousModel:
 
 
 def c2d(Ac, Bc, Cc, Dc, Ts: float):
-    """ZOH discretisation ``(A, B, C, D)`` (:func:`scipy.signal.cont2discrete`)."""
+    """ZOH discretisation ``(A, B, C, D)`` (:func:`scipy.signal.cont2discrete`).
+
+    Parameters
+    ----------
+    Ac, Bc, Cc, Dc : array_like
+        Continuous-time state-space matrices.
+    Ts : float
+        Sample time, in s.
+
+    Returns
+    -------
+    A, B, C, D : numpy.ndarray
+        Discrete-time matrices for a zero-order-hold input.
+    """
     from scipy import signal
 
     A, B, C, D, _ = signal.cont2discrete((Ac, Bc, Cc, Dc), Ts, method="zoh")
@@ -132,6 +191,25 @@ def bode(model, w=None, n: int = 200):
 
     ``w`` in rad/s; default ``n`` log-spaced points up to Nyquist.  Phase is
     unwrapped.
+
+    Parameters
+    ----------
+    model : IdModel
+        A discrete-time model with ``Ts`` (in s) and :meth:`~benchctl.models.lti.IdModel.freqresp`.
+    w : array_like, optional
+        Angular frequencies, in rad/s; ``None`` takes ``n`` points log-spaced over the three decades up
+        to the Nyquist frequency pi/Ts.
+    n : int, optional
+        Number of default frequencies (default 200); not used when ``w`` is given.
+
+    Returns
+    -------
+    w : numpy.ndarray
+        The frequencies, in rad/s.
+    magnitude : numpy.ndarray
+        Gain |G| (linear, not dB).
+    phase_deg : numpy.ndarray
+        Unwrapped phase, in degrees.
 
     Examples
     --------

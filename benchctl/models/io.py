@@ -42,7 +42,24 @@ def _clean(obj):
 
 
 def model_to_dict(model: IdModel) -> dict:
-    """Serialisable dictionary of ``model`` (see module docstring)."""
+    """Serialisable dictionary of ``model`` (see module docstring).
+
+    Parameters
+    ----------
+    model : IdModel
+        A :class:`~benchctl.models.polynomial.PolyModel` or :class:`~benchctl.models.statespace.SSModel`.
+
+    Returns
+    -------
+    dict
+        The document: arrays as nested lists, numpy scalars as Python numbers, non-finite plain floats
+        as ``None`` (non-finite values inside arrays and numpy scalars are kept).
+
+    Raises
+    ------
+    TypeError
+        If ``model`` is of another kind.
+    """
     d = {"format": FORMAT, "version": VERSION, "structure": model.structure,
          "orders": list(model.orders), "Ts": model.Ts,
          "cov": None if model.cov is None else model.cov,
@@ -59,7 +76,27 @@ def model_to_dict(model: IdModel) -> dict:
 
 
 def model_from_dict(d: dict) -> IdModel:
-    """Inverse of :func:`model_to_dict`."""
+    """Inverse of :func:`model_to_dict`.
+
+    Parameters
+    ----------
+    d : dict
+        A document as written by :func:`model_to_dict` (or read back from JSON).
+
+    Returns
+    -------
+    IdModel
+        A :class:`~benchctl.models.polynomial.PolyModel` (``kind`` ``"poly"``) or a
+        :class:`~benchctl.models.statespace.SSModel` (``kind`` ``"ss"``).
+
+    Raises
+    ------
+    ValueError
+        If ``format`` is not ``"benchctl-idmodel"``, ``version`` is newer than this module's, ``kind`` is
+        unknown, or the model constructor refuses the contents.
+    KeyError
+        If a required key (``kind``, ``structure``, ``orders``, ``Ts``, the matrices) is missing.
+    """
     if d.get("format") != FORMAT:
         raise ValueError("not a benchctl identified-model document")
     if int(d.get("version", 0)) > VERSION:
@@ -80,6 +117,26 @@ def model_from_dict(d: dict) -> IdModel:
 def save_model(path: Union[str, Path], model: IdModel) -> Path:
     """Write ``model`` as JSON to ``path``; returns the path.
 
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        File to write (replaced if it exists).
+    model : IdModel
+        A :class:`~benchctl.models.polynomial.PolyModel` or :class:`~benchctl.models.statespace.SSModel`.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path`` as a ``Path``.
+
+    Raises
+    ------
+    TypeError
+        If ``model`` is of another kind.
+    ValueError
+        If the document still holds a non-finite float (``json.dumps`` with ``allow_nan=False``): a NaN
+        or infinity inside an array such as ``cov``, or a numpy scalar one.
+
     Examples
     --------
     >>> import tempfile, os
@@ -95,5 +152,22 @@ def save_model(path: Union[str, Path], model: IdModel) -> Path:
 
 def load_model(path: Union[str, Path]) -> IdModel:
     """Read a model written by :func:`save_model` (``.to_ss()``/``.to_tf()``
-    give python-control objects)."""
+    give python-control objects).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        JSON file written by :func:`save_model`.
+
+    Returns
+    -------
+    IdModel
+        The model (:func:`model_from_dict`).
+
+    Raises
+    ------
+    ValueError
+        If the file is not valid JSON (``json.JSONDecodeError``) or not a model document
+        (:func:`model_from_dict`).
+    """
     return model_from_dict(json.loads(Path(path).read_text()))

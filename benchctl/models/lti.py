@@ -46,6 +46,11 @@ def observer_form(den: Sequence[float], nums: Sequence[Sequence[float]]):
         Realisation with ``n = max(len(den), len(num)) - 1`` states
         (Kailath 1980, §2.1 observer form, written in ``q^-1``).
 
+    Raises
+    ------
+    ValueError
+        If ``den[0]`` is 0.
+
     Examples
     --------
     >>> A, B, C, D = observer_form([1, -0.5], [[0, 2.0]])
@@ -81,6 +86,26 @@ def ss_simulate(A, B, C, D, u, x0=None) -> np.ndarray:
     """Simulate ``x+ = Ax + Bu, y = Cx + Du`` from ``x0`` (zero by default).
 
     Returns an ``(N, ny)`` array.
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        State matrix, shape (n, n).
+    B : numpy.ndarray
+        Input matrix, shape (n, nu).
+    C : numpy.ndarray
+        Output matrix, shape (ny, n).
+    D : numpy.ndarray
+        Feedthrough matrix, shape (ny, nu).
+    u : array_like
+        Input sequence, shape (N, nu), or (N,) for one input; in the units the model was identified in.
+    x0 : array_like, optional
+        Initial state, shape (n,); ``None`` starts from zero.
+
+    Returns
+    -------
+    numpy.ndarray
+        Output sequence, shape (N, ny); row t is y(t) = C x(t) + D u(t).
     """
     u = _as2d(u)
     N = u.shape[0]
@@ -102,6 +127,38 @@ def ss_predict(A, B, C, D, K, y, u, k: int = 1, x0=None) -> np.ndarray:
     ``x̂(t-k+1|t-k)`` is propagated ``k-1`` steps with the input only.
     Initial state zero unless ``x0`` is given.  ``k = numpy.inf`` gives the
     pure simulation.
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        State matrix, shape (n, n).
+    B : numpy.ndarray
+        Input matrix, shape (n, nu).
+    C : numpy.ndarray
+        Output matrix, shape (ny, n).
+    D : numpy.ndarray
+        Feedthrough matrix, shape (ny, nu).
+    K : numpy.ndarray
+        Innovations (Kalman) gain, shape (n, ny).
+    y : array_like
+        Measured output sequence, shape (N, ny), or (N,) for one output.
+    u : array_like
+        Input sequence, shape (N, nu), or (N,) for one input.
+    k : int or float, optional
+        Prediction horizon in samples, 1 or more (default 1, the one-step predictor); ``numpy.inf``
+        gives the simulation. For ``k > 1`` the first ``k - 1`` samples are simulated from ``x0``.
+    x0 : array_like, optional
+        Initial state estimate, shape (n,); ``None`` starts from zero.
+
+    Returns
+    -------
+    numpy.ndarray
+        Predicted outputs ŷ(t|t-k), shape (N, ny).
+
+    Raises
+    ------
+    ValueError
+        If ``k`` is below 1.
     """
     y = _as2d(y)
     u = _as2d(u)
@@ -130,7 +187,24 @@ def ss_predict(A, B, C, D, K, y, u, k: int = 1, x0=None) -> np.ndarray:
 
 
 def ss_simulate_states(A, B, u, x0=None) -> np.ndarray:
-    """State trajectory of ``x+ = Ax + Bu`` (used for the first k-1 samples)."""
+    """State trajectory of ``x+ = Ax + Bu`` (used for the first k-1 samples).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        State matrix, shape (n, n).
+    B : numpy.ndarray
+        Input matrix, shape (n, nu).
+    u : array_like
+        Input sequence, shape (N, nu), or (N,) for one input.
+    x0 : array_like, optional
+        Initial state, shape (n,); ``None`` starts from zero.
+
+    Returns
+    -------
+    numpy.ndarray
+        States x(0) .. x(N-1), shape (N, n).
+    """
     u = _as2d(u)
     x = np.zeros(A.shape[0]) if x0 is None else np.asarray(x0, dtype=float).ravel()
     X = np.empty((u.shape[0], A.shape[0]))
@@ -206,12 +280,45 @@ class IdModel:
         return out
 
     def simulate(self, u, x0=None) -> np.ndarray:
-        """Noise-free simulated output ``ŷ = G(q) u`` (zero initial state)."""
+        """Noise-free simulated output ``ŷ = G(q) u`` (zero initial state).
+
+        Parameters
+        ----------
+        u : array_like
+            Input sequence, shape (N,).
+        x0 : array_like, optional
+            Initial state of the innovations form :meth:`ss_data`, shape (n,); ``None`` starts from zero.
+
+        Returns
+        -------
+        numpy.ndarray
+            Simulated output, shape (N,) (the first output).
+        """
         A, B, C, D, _ = self.ss_data()
         return ss_simulate(A, B, C, D, u, x0)[:, 0]
 
     def predict(self, y, u, k: int = 1) -> np.ndarray:
-        """k-step-ahead prediction ``ŷ(t|t-k)`` (Ljung 1999 §3.2), zero initial state."""
+        """k-step-ahead prediction ``ŷ(t|t-k)`` (Ljung 1999 §3.2), zero initial state.
+
+        Parameters
+        ----------
+        y : array_like
+            Measured output sequence, shape (N,).
+        u : array_like
+            Input sequence, shape (N,).
+        k : int or float, optional
+            Prediction horizon in samples, 1 or more (default 1); ``numpy.inf`` gives the simulation.
+
+        Returns
+        -------
+        numpy.ndarray
+            Predicted output, shape (N,) (the first output).
+
+        Raises
+        ------
+        ValueError
+            If ``k`` is below 1.
+        """
         A, B, C, D, K = self.ss_data()
         return ss_predict(A, B, C, D, K, y, u, k)[:, 0]
 
@@ -220,7 +327,19 @@ class IdModel:
         return np.linalg.eigvals(self.ss_data()[0])
 
     def freqresp(self, w) -> np.ndarray:
-        """Frequency response ``G(e^{jωTs})`` at ``w`` (rad/s)."""
+        """Frequency response ``G(e^{jωTs})`` at ``w`` (rad/s).
+
+        Parameters
+        ----------
+        w : float or array_like
+            Angular frequencies, in rad/s (the response is periodic in 2 pi/Ts).
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex response of the deterministic part from the first input to the first output, one
+            value per frequency, shape (len(w),).
+        """
         A, B, C, D, _ = self.ss_data()
         w = np.atleast_1d(np.asarray(w, dtype=float))
         z = np.exp(1j * w * self.Ts)

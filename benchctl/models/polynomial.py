@@ -53,6 +53,21 @@ def stabilize(p: np.ndarray, radius: float = 1.0) -> np.ndarray:
     ``|p(e^{jω})|`` up to a constant, i.e. the spectrum of a noise model
     (Ljung 1999, §10.2 / MATLAB ``polystab``).
 
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Coefficients ``[p0, p1, ..., pn]`` in ascending powers of ``q^-1`` (monic: ``p0 = 1``; another
+        ``p0`` is kept as the leading coefficient).
+    radius : float, optional
+        Roots with a larger magnitude are reflected (default 1, the unit circle). The reflection
+        ``1/conj(r)`` lies inside the unit disc only for ``|r| > 1``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The polynomial with the reflected roots, of the length of ``p``; a copy of ``p`` when no root is
+        reflected (and for constants).
+
     Examples
     --------
     >>> stabilize(np.array([1.0, -2.0])).tolist()
@@ -124,7 +139,35 @@ class PolyModel(IdModel):
     # ------------------------------------------------------------------
     @classmethod
     def from_theta(cls, structure, orders, Ts, theta, **kw) -> "PolyModel":
-        """Build from the free-parameter vector ``θ = [a, b, c, d, f]``."""
+        """Build from the free-parameter vector ``θ = [a, b, c, d, f]``.
+
+        Parameters
+        ----------
+        structure : str
+            ``'arx'``, ``'armax'``, ``'oe'`` or ``'bj'`` (lower case: it is looked up in
+            :data:`STRUCTURES` as given).
+        orders : sequence of int
+            MATLAB order vector of the structure (:data:`STRUCTURES`), e.g. ``(na, nb, nk)`` for ARX.
+        Ts : float
+            Sample time, in s.
+        theta : array_like
+            Free parameters: the ``na`` coefficients of A after its leading 1, the ``nb`` of B after its
+            ``nk`` zeros, then those of C, D and F after their leading 1 (length na + nb + nc + nd + nf).
+        **kw
+            Passed on to the constructor (``cov``, ``noise_variance``, ``report``).
+
+        Returns
+        -------
+        PolyModel
+            The model with monic A, C, D, F and B with ``nk`` leading zeros.
+
+        Raises
+        ------
+        KeyError
+            If ``structure`` is not a key of :data:`STRUCTURES` or ``orders`` lacks ``nb`` or ``nk``.
+        ValueError
+            If the constructor refuses the orders.
+        """
         o = dict(zip(STRUCTURES[structure], orders))
         na, nb, nc = o.get("na", 0), o["nb"], o.get("nc", 0)
         nd, nf, nk = o.get("nd", 0), o.get("nf", 0), o["nk"]
@@ -149,7 +192,21 @@ class PolyModel(IdModel):
         return self.B, P.polymul(self.A, self.F)
 
     def simulate(self, u, x0=None) -> np.ndarray:
-        """``ŷ = B/(A F) u`` with zero initial conditions (``lfilter``)."""
+        """``ŷ = B/(A F) u`` with zero initial conditions (``lfilter``).
+
+        Parameters
+        ----------
+        u : array_like
+            Input sequence, shape (N,) (flattened).
+        x0 : object, optional
+            Accepted for the interface of :meth:`IdModel.simulate` and not used: the filter always starts
+            from zero initial conditions.
+
+        Returns
+        -------
+        numpy.ndarray
+            Simulated output, shape (N,).
+        """
         u = np.asarray(u, dtype=float).ravel()
         num, den = self._G()
         return _lfilter(num, den, u)
@@ -158,7 +215,24 @@ class PolyModel(IdModel):
         """k-step predictor ``ŷ = W_k G u + (1 - W_k) y`` with
         ``W_k = H̄_k H^{-1}``, ``H = C/(A D)``, ``H̄_k`` the first k impulse
         coefficients of H (Ljung 1999, §3.2, eq. 3.31).  Zero initial conditions;
-        ``k = inf`` is the simulation."""
+        ``k = inf`` is the simulation.
+
+        Parameters
+        ----------
+        y : array_like
+            Measured output sequence, shape (N,) (flattened).
+        u : array_like
+            Input sequence, shape (N,) (flattened).
+        k : int or float, optional
+            Prediction horizon in samples, 1 or more (default 1); ``numpy.inf`` gives the simulation.
+            Unlike :func:`benchctl.models.lti.ss_predict` the value is not checked; below 1 numpy refuses
+            the impulse-response length.
+
+        Returns
+        -------
+        numpy.ndarray
+            Predicted output ŷ(t|t-k), shape (N,).
+        """
         y = np.asarray(y, dtype=float).ravel()
         u = np.asarray(u, dtype=float).ravel()
         if np.isinf(k):
@@ -172,7 +246,20 @@ class PolyModel(IdModel):
         return yu + yy
 
     def residuals(self, y, u) -> np.ndarray:
-        """Prediction errors ``ε = D/C (A y - B/F u)`` (zero initial conditions)."""
+        """Prediction errors ``ε = D/C (A y - B/F u)`` (zero initial conditions).
+
+        Parameters
+        ----------
+        y : array_like
+            Measured output sequence, shape (N,) (flattened).
+        u : array_like
+            Input sequence, shape (N,).
+
+        Returns
+        -------
+        numpy.ndarray
+            One-step prediction errors, shape (N,).
+        """
         y = np.asarray(y, dtype=float).ravel()
         return y - self.predict(y, u, 1)
 
@@ -205,7 +292,18 @@ class PolyModel(IdModel):
         return np.roots(b) if len(b) > 1 else np.array([])
 
     def freqresp(self, w) -> np.ndarray:
-        """``G(e^{jωTs}) = B/(A F)`` evaluated at ``w`` rad/s."""
+        """``G(e^{jωTs}) = B/(A F)`` evaluated at ``w`` rad/s.
+
+        Parameters
+        ----------
+        w : float or array_like
+            Angular frequencies, in rad/s (the response is periodic in 2 pi/Ts).
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex frequency response, shape (len(w),).
+        """
         zi = np.exp(-1j * np.atleast_1d(np.asarray(w, dtype=float)) * self.Ts)
         num, den = self._G()
         return P.polyval(zi, num) / P.polyval(zi, den)

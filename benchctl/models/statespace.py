@@ -75,16 +75,63 @@ class SSModel(IdModel):
         return names
 
     def simulate(self, u, x0=None) -> np.ndarray:
-        """Simulated output (zero initial state unless ``x0``); 1-D for one output."""
+        """Simulated output (zero initial state unless ``x0``); 1-D for one output.
+
+        Parameters
+        ----------
+        u : array_like
+            Input sequence, shape (N, nu), or (N,) for one input.
+        x0 : array_like, optional
+            Initial state, shape (n,); ``None`` starts from zero (the ``x0`` attribute is not used).
+
+        Returns
+        -------
+        numpy.ndarray
+            Simulated output, shape (N,) for one output, else (N, ny).
+        """
         out = ss_simulate(self.A, self.B, self.C, self.D, u, x0)
         return out[:, 0] if out.shape[1] == 1 else out
 
     def predict(self, y, u, k: int = 1) -> np.ndarray:
-        """k-step prediction with the steady-state Kalman predictor (gain K)."""
+        """k-step prediction with the steady-state Kalman predictor (gain K).
+
+        Parameters
+        ----------
+        y : array_like
+            Measured output sequence, shape (N, ny), or (N,) for one output.
+        u : array_like
+            Input sequence, shape (N, nu), or (N,) for one input.
+        k : int or float, optional
+            Prediction horizon in samples, 1 or more (default 1); ``numpy.inf`` gives the simulation.
+            The predictor starts from a zero state.
+
+        Returns
+        -------
+        numpy.ndarray
+            Predicted output ŷ(t|t-k), shape (N,) for one output, else (N, ny).
+
+        Raises
+        ------
+        ValueError
+            If ``k`` is below 1.
+        """
         out = ss_predict(self.A, self.B, self.C, self.D, self.K, y, u, k)
         return out[:, 0] if out.shape[1] == 1 else out
 
     def residuals(self, y, u) -> np.ndarray:
-        """One-step prediction errors ``ε = y - ŷ(t|t-1)``."""
+        """One-step prediction errors ``ε = y - ŷ(t|t-1)``.
+
+        Parameters
+        ----------
+        y : array_like
+            Measured output sequence, shape (N,) for one output, else (N, ny).
+        u : array_like
+            Input sequence, shape (N, nu), or (N,) for one input.
+
+        Returns
+        -------
+        numpy.ndarray
+            Prediction errors, of the shape of ``y``.
+        """
         y = np.asarray(y, dtype=float)
         return y - self.predict(y, u, 1)

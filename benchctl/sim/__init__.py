@@ -27,7 +27,30 @@ __all__ = ["Simulator", "SimParams", "fill_commands"]
 
 def fill_commands(cmd: np.ndarray, dir, u_prop, brake=None, torque_ext=None, phi_drive=None) -> np.ndarray:
     """Write one period's commands into the (n, N_CMD) array ``cmd``; ``None`` means none
-    (brake released, no external torque, shaft free)."""
+    (brake released, no external torque, shaft free).
+
+    Parameters
+    ----------
+    cmd : numpy.ndarray
+        Command array, shape (n, N_CMD); written in place.
+    dir : float or numpy.ndarray
+        Directional valves, per trial or one for all: +1 energises valve A (supply to inlet A), -1 valve B,
+        0 neither (both inlets vented to the exhaust line); the switch points are +0.5 and -0.5.
+    u_prop : float or numpy.ndarray
+        Proportional exhaust valve's command, in V (closed at and below 5 V, fully open at 10 V).
+    brake : float or numpy.ndarray, optional
+        Disc brake command, engaged above 0.5 (the brake follows after its delay); ``None`` releases it.
+    torque_ext : float or numpy.ndarray, optional
+        External torque on the shaft, in N m, added to the pneumatic torque; ``None`` means 0.
+    phi_drive : float or numpy.ndarray, optional
+        Shaft angle imposed by an external drive, in rad (the shaft is held there); NaN entries leave
+        those trials free, ``None`` leaves every trial free.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``cmd`` itself.
+    """
     cmd[:, _m.C_DIR] = dir
     cmd[:, _m.C_U] = u_prop
     cmd[:, _m.C_BRAKE] = 0.0 if brake is None else brake
@@ -83,7 +106,23 @@ class Simulator:
         self.cpr = self.params.sensors.encoder_counts_per_rev
 
     def reset(self, phi0, p_init, dir0, rows=None) -> None:
-        """Put trials (all, or ``rows``) at rest at ``phi0`` with every volume at ``p_init`` [Pa]."""
+        """Put trials (all, or ``rows``) at rest at ``phi0`` with every volume at ``p_init`` [Pa].
+
+        Parameters
+        ----------
+        phi0 : float or array_like
+            Shaft angle, in rad: a scalar for every row, one value per trial (length ``n``) or one per
+            entry of ``rows``.
+        p_init : float or array_like
+            Pressure of every chamber, port node and tube segment, in Pa, absolute; laid out as ``phi0``.
+        dir0 : int or array_like
+            Directional valve energised at the start (positive A, negative B, 0 neither); laid out as
+            ``phi0``.
+        rows : sequence of int, optional
+            Trials to reset; ``None`` resets all. Arrays of length ``n`` are indexed by trial, others by
+            position in ``rows``; the length of ``phi0`` alone decides (a scalar counts as length
+            ``n``), so a per-row ``p_init`` or ``dir0`` needs a per-row ``phi0``.
+        """
         rows = np.arange(self.n) if rows is None else np.asarray(rows)
         phi0 = np.broadcast_to(np.asarray(phi0, float), (self.n,)) if np.ndim(phi0) == 0 else np.asarray(phi0, float)
         p_init = np.broadcast_to(np.asarray(p_init, float), (self.n,)) if np.ndim(p_init) == 0 else np.asarray(p_init, float)
@@ -93,7 +132,32 @@ class Simulator:
             _m.init_state(self.X[i], self.P[i], self.G, float(phi0[k]), float(p_init[k]), int(dir0[k]))
 
     def step(self, dir, u_prop, brake=None, torque_ext=None, phi_drive=None) -> dict[str, np.ndarray]:
-        """Advance one 1 ms period with the commands held; returns true (noise-free) signals."""
+        """Advance one 1 ms period with the commands held; returns true (noise-free) signals.
+
+        Parameters
+        ----------
+        dir : float or numpy.ndarray
+            Directional valves, per trial or one for all: +1 energises valve A (supply to inlet A), -1 valve B,
+            0 neither (both inlets vented to the exhaust line); the switch points are +0.5 and -0.5.
+        u_prop : float or numpy.ndarray
+            Proportional exhaust valve's command, in V (closed at and below 5 V, fully open at 10 V).
+        brake : float or numpy.ndarray, optional
+            Disc brake command, engaged above 0.5 (the brake follows after its delay); ``None`` releases it.
+        torque_ext : float or numpy.ndarray, optional
+            External torque on the shaft, in N m, added to the pneumatic torque; ``None`` means 0.
+        phi_drive : float or numpy.ndarray, optional
+            Shaft angle imposed by an external drive, in rad (the shaft is held there); NaN entries leave
+            those trials free, ``None`` leaves every trial free.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            As :meth:`signals`:
+            ``phi_true`` shaft angle and ``phi_wheel`` encoder-wheel angle [rad], ``omega`` [rad/s], ``p_a``,
+            ``p_b``, ``p_exhaust`` motor-end and ``p_a_valve``, ``p_b_valve``, ``p_exhaust_valve`` valve-end
+            pressures and ``p_supply`` [Pa abs], ``torque`` the load cell's and ``torque_pneumatic`` [N m],
+            ``m_supply_cum``, ``m_exhaust_cum`` cumulative air masses [kg]; each of shape (n,).
+        """
         c = fill_commands(self._cmd, dir, u_prop, brake, torque_ext, phi_drive)
         _m.advance_ms(self.X, self.P, self.G, c, self.params.min_substeps, self._max_step, self._out)
         return self.signals()

@@ -162,7 +162,23 @@ likely values: a protocol at any corner of them validates and runs.
 
 
 def effect_parameters(name: str) -> list[str]:
-    """Parameter names of effect ``name``."""
+    """Parameter names of effect ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Effect name, a key of :data:`EFFECTS`.
+
+    Returns
+    -------
+    list of str
+        The fields of its parameter dataclass, in declaration order.
+
+    Raises
+    ------
+    KeyError
+        If ``name`` is not a known effect.
+    """
     return [f.name for f in dataclasses.fields(EFFECTS[name])]
 
 
@@ -186,6 +202,26 @@ def resolve_effects(spec: Mapping[str, Mapping[str, float]] | None) -> dict[str,
 
     Raises ``ValueError`` naming the problem. A kinetic level above the static
     one is refused only when both are given (the defaults are consistent).
+
+    Parameters
+    ----------
+    spec : mapping or None
+        Effect name → {parameter name: value}, values in the parameter's SI unit (or the unit its name
+        carries, e.g. ``phase_deg``, ``gap_deg`` in degrees); ``None`` or an empty mapping switches no
+        effect on. An empty or ``None`` parameter mapping switches the effect on with its defaults.
+
+    Returns
+    -------
+    dict of str to object
+        Effect name → instance of its parameter dataclass (:data:`EFFECTS`), the given values as floats,
+        the others at their defaults.
+
+    Raises
+    ------
+    ValueError
+        If an effect or parameter name is unknown, a value is not a number (booleans included), a value
+        lies outside its :data:`BOUNDS` (NaN included), or both friction levels are given with the
+        kinetic above the static one.
     """
     out: dict[str, object] = {}
     for name, params in (spec or {}).items():

@@ -66,7 +66,10 @@ def karnopp_step(omega, stuck, T_drive, T_static, T_kinetic, c, J, dt):
 
     Returns
     -------
-    omega_new, stuck_new
+    omega_new : float
+        Speed at the end of the step [rad/s]; exactly 0 when stuck.
+    stuck_new : bool
+        Whether the shaft is stuck at the end of the step.
     """
     if stuck:
         if abs(T_drive) <= T_static:
@@ -97,6 +100,20 @@ def coupling_play(wheel, phi, gap):
 
     The wheel stays where it is while the shaft angle ``phi`` moves within ±gap/2 of it and is dragged
     along at the edge of the play; without play it is the shaft angle.
+
+    Parameters
+    ----------
+    wheel : float
+        Encoder-wheel angle before the update, in rad.
+    phi : float
+        Shaft angle, in rad.
+    gap : float
+        Total play of the coupling, in rad; 0 or less means none.
+
+    Returns
+    -------
+    float
+        The new encoder-wheel angle, in rad, within ``phi ± gap/2``.
     """
     if gap <= 0.0:
         return phi

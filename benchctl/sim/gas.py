@@ -33,10 +33,32 @@ NL_PER_KG = 1.0 / RHO0 * 1000.0
 
 
 def bar_gauge_to_pa(p_bar_gauge: float) -> float:
-    """Gauge pressure in bar → absolute pressure in Pa."""
+    """Gauge pressure in bar → absolute pressure in Pa.
+
+    Parameters
+    ----------
+    p_bar_gauge : float
+        Pressure above atmosphere, in bar (gauge).
+
+    Returns
+    -------
+    float
+        Absolute pressure, in Pa (``P_ATM`` added).
+    """
     return p_bar_gauge * 1e5 + P_ATM
 
 
 def pa_to_bar_gauge(p_pa: float) -> float:
-    """Absolute pressure in Pa → gauge pressure in bar."""
+    """Absolute pressure in Pa → gauge pressure in bar.
+
+    Parameters
+    ----------
+    p_pa : float
+        Pressure, in Pa, absolute.
+
+    Returns
+    -------
+    float
+        Pressure above atmosphere (``P_ATM``), in bar (gauge).
+    """
     return (p_pa - P_ATM) / 1e5

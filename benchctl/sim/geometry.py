@@ -101,13 +101,43 @@ class VaneMotorGeometry:
 
 @njit(cache=True, error_model="numpy")
 def stator_angle(alpha, R, d):
-    """β = α − asin(d sin α / R): stator-centre angle of the vane tip (eq. 3.1)."""
+    """β = α − asin(d sin α / R): stator-centre angle of the vane tip (eq. 3.1).
+
+    Parameters
+    ----------
+    alpha : float or numpy.ndarray
+        Rotor-centre angle of the vane from top dead centre, in rad.
+    R : float
+        Stator radius, in m.
+    d : float
+        Eccentricity R − r, in m.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        β, in rad, of the shape of ``alpha``.
+    """
     return alpha - np.arcsin(d * np.sin(alpha) / R)
 
 
 @njit(cache=True, error_model="numpy")
 def working_radius(alpha, R, d):
-    """x_p = √(d² sin²β + (R − d cos β)²): rotor centre to vane tip (eq. 3.2)."""
+    """x_p = √(d² sin²β + (R − d cos β)²): rotor centre to vane tip (eq. 3.2).
+
+    Parameters
+    ----------
+    alpha : float or numpy.ndarray
+        Rotor-centre angle of the vane from top dead centre, in rad.
+    R : float
+        Stator radius, in m.
+    d : float
+        Eccentricity R − r, in m.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        x_p, in m, of the shape of ``alpha``.
+    """
     beta = stator_angle(alpha, R, d)
     return np.sqrt(d * d * np.sin(beta) ** 2 + (R - d * np.cos(beta)) ** 2)
 
@@ -118,6 +148,22 @@ def cumulative_volume(alpha, R, d, L):
 
     Valid for 0 ≤ α ≤ 2π; extended periodically with V(α + 2π) = V(α) + V(2π) so
     that chamber volumes are differences of this function (eq. 3.4–3.5).
+
+    Parameters
+    ----------
+    alpha : float or numpy.ndarray
+        Angle from top dead centre, in rad; any value (reduced to [0, 2π) plus whole turns).
+    R : float
+        Stator radius, in m.
+    d : float
+        Eccentricity R − r, in m.
+    L : float
+        Axial length of the motor, in m.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        V_α, in m³, of the shape of ``alpha``.
     """
     r = R - d
     k = np.floor(alpha / TWO_PI)
@@ -133,6 +179,22 @@ def vane_area_moment(alpha, R, d, L):
 
     Force (ΔP)(x_p − r)L acting at the mid-height (x_p + r)/2 of the exposed vane;
     equal to the derivative of eq. 3.3, so pressure work and torque agree exactly.
+
+    Parameters
+    ----------
+    alpha : float or numpy.ndarray
+        Rotor-centre angle of the vane from top dead centre, in rad.
+    R : float
+        Stator radius, in m.
+    d : float
+        Eccentricity R − r, in m.
+    L : float
+        Axial length of the motor, in m.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        dV_α/dα, in m³/rad (torque in N m per Pa of pressure difference), of the shape of ``alpha``.
     """
     r = R - d
     xp = working_radius(alpha, R, d)
@@ -144,6 +206,24 @@ def chamber_volumes(phi, R, d, L, n_vanes):
 
     Chamber k lies between vane k at θ_k = φ + kγ (trailing) and vane k+1 at
     θ_k + γ (leading).
+
+    Parameters
+    ----------
+    phi : float
+        Shaft angle φ, in rad.
+    R : float
+        Stator radius, in m.
+    d : float
+        Eccentricity R − r, in m.
+    L : float
+        Axial length of the motor, in m.
+    n_vanes : int
+        Number of vanes N_v (γ = 2π/N_v).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n_vanes,): the chamber volumes, in m³.
     """
     gamma = TWO_PI / n_vanes
     theta = phi + gamma * np.arange(n_vanes)
@@ -157,6 +237,18 @@ def displacement_per_rev(g: VaneMotorGeometry) -> dict[str, float]:
     chamber is sealed at supply pressure), ``expanded`` when its leading vane
     reaches the exhaust, ``dead`` the smallest chamber volume. The intake per
     revolution at supply pressure is ``N_v · fill``.
+
+    Parameters
+    ----------
+    g : VaneMotorGeometry
+        Motor geometry and port windows.
+
+    Returns
+    -------
+    dict of str to float
+        ``fill_m3``, ``expanded_m3`` and ``dead_m3`` (per chamber, in m³), ``expansion_ratio``
+        (expanded / fill, dimensionless), ``intake_per_rev_m3`` (N_v · fill, in m³) and ``total_m3``
+        (π L (R² − r²), the whole space between rotor and stator, in m³).
     """
     R, d, L, n = g.stator_radius_m, g.eccentricity_m, g.length_m, g.n_vanes
     gamma = TWO_PI / n

@@ -215,7 +215,33 @@ class SimParams:
 
 
 def pack(setup: BenchSetup, params: SimParams | None = None) -> np.ndarray:
-    """Flatten a bench set-up and the model parameters into the kernel's parameter vector."""
+    """Flatten a bench set-up and the model parameters into the kernel's parameter vector.
+
+    Parameters
+    ----------
+    setup : BenchSetup
+        Physical set-up of the bench: supply pressure (in Pa, absolute), tube lengths and inner
+        diameter (in m), Prony brake and NPS load torques (in N m) and the switched effects
+        (validated by :func:`benchctl.sim.effects.resolve_effects`).
+    params : SimParams, optional
+        Model parameters; ``None`` uses the documented defaults (``SimParams()``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Parameter vector of shape (N_PARAM,), one slot per name of ``_PNAMES`` (index it with
+        :data:`PIDX` or the ``P_*`` constants), in SI units: lengths in m, volumes in m^3, angles in rad,
+        torques in N m, pressures in Pa (absolute), conductances in m^3/(s·Pa), times in s. Effects that
+        are off leave their slots at 0.
+
+    Raises
+    ------
+    ValueError
+        If the port layout lets a chamber bridge two ports or the eccentricity is out of range
+        (:meth:`VaneMotorGeometry.check`), the motor does not have 5 vanes, a tube needs more than
+        ``NMAX`` segments, ``setup.effects`` is invalid, or step control is on with
+        ``params.calm_omega_dt`` of 2 or more (:func:`calm_substeps`).
+    """
     p = params or SimParams()
     g = p.geometry
     g.check()
@@ -300,6 +326,17 @@ def highest_mode_rad_s(P: np.ndarray) -> float:
     the node (capacity V_node / (n R T)) rings at ω² = 2 c² / Δx² · (1 + C_seg / C_node); the node is
     taken at its port volume alone (no chamber open to it), the smallest it gets.
 
+    Parameters
+    ----------
+    P : numpy.ndarray
+        Parameter vector of one set-up, shape (N_PARAM,), as made by :func:`pack`.
+
+    Returns
+    -------
+    float
+        The largest, over the three tubes, of the segment-to-segment mode 2 c / Δx and the mode of the
+        half interface into the motor node, in rad/s.
+
     Examples
     --------
     >>> from benchctl.plan import BenchSetup
@@ -324,6 +361,27 @@ def calm_substeps(P: np.ndarray, params: SimParams) -> tuple[int, float]:
     ``params.calm_omega_dt`` or below (symplectic Euler is stable to 2); the control is off when that
     mode is too fast for the check (:data:`CALM_ALIAS_HZ`) or the count would not be below
     ``min_substeps``.
+
+    Parameters
+    ----------
+    P : numpy.ndarray
+        Parameter vector of one set-up, shape (N_PARAM,), as made by :func:`pack` (which calls this with
+        its own, still incomplete vector: only the tube, port-volume and gas slots are read).
+    params : SimParams
+        Model parameters; ``calm_dp_pa`` (in Pa; 0 or less turns step control off), ``calm_omega_dt``
+        (0 or less also turns it off) and ``min_substeps`` are used.
+
+    Returns
+    -------
+    n_sub : int
+        Sub-steps of a calm held period (at least 2), or 0 when step control is off.
+    dp_pa : float
+        The calm threshold ``params.calm_dp_pa``, in Pa, or 0.0 when step control is off.
+
+    Raises
+    ------
+    ValueError
+        If ``params.calm_omega_dt`` is 2 or more while ``params.calm_dp_pa`` is positive.
 
     Examples
     --------
@@ -353,7 +411,23 @@ def calm_substeps(P: np.ndarray, params: SimParams) -> tuple[int, float]:
 
 
 def transport_delay_ms(setup: BenchSetup) -> int:
-    """Extra command delay of the ``transport_delay`` effect, in whole controller periods."""
+    """Extra command delay of the ``transport_delay`` effect, in whole controller periods.
+
+    Parameters
+    ----------
+    setup : BenchSetup
+        Bench set-up whose ``effects`` may switch on ``transport_delay``.
+
+    Returns
+    -------
+    int
+        The effect's ``delay_s`` rounded to whole 1 ms periods; 0 when the effect is off.
+
+    Raises
+    ------
+    ValueError
+        If ``setup.effects`` is invalid (:func:`benchctl.sim.effects.resolve_effects`).
+    """
     eff = fx.resolve_effects(setup.effects)
     if "transport_delay" not in eff:
         return 0
@@ -416,6 +490,17 @@ def geometry_table(g: VaneMotorGeometry) -> np.ndarray:
     linearly in this table instead of evaluating asin/sin/sqrt for ten vane
     positions per sub-step; the relative error is below 1e-6 of the chamber
     volume (checked in the tests).
+
+    Parameters
+    ----------
+    g : VaneMotorGeometry
+        Motor geometry: stator radius, eccentricity and axial length (in m) and the number of vanes.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (2, NTAB + 1), sampled at θ = 2π i / NTAB (in rad) for i = 0 .. NTAB: row 0 the chamber
+        volume in m^3, row 1 the torque arm dV/dφ in m^3/rad (torque in N m per Pa of pressure).
     """
     a = np.linspace(0.0, 2 * math.pi, NTAB + 1)
     R, d, L = g.stator_radius_m, g.eccentricity_m, g.length_m
@@ -427,7 +512,25 @@ def geometry_table(g: VaneMotorGeometry) -> np.ndarray:
 
 @_jit_inl
 def chamber_geometry(phi, P, G, V, dVdphi, port):
-    """Volume, torque arm and port of each chamber at shaft angle ``phi`` (:func:`geometry_table`)."""
+    """Volume, torque arm and port of each chamber at shaft angle ``phi`` (:func:`geometry_table`).
+
+    Parameters
+    ----------
+    phi : float
+        Shaft angle, in rad; any value (each chamber's angle is taken modulo 2π). Chamber k is looked up
+        at ``phi + k γ``.
+    P : numpy.ndarray
+        Parameter vector, shape (N_PARAM,) (:func:`pack`); the vane pitch and the port windows are read.
+    G : numpy.ndarray
+        Geometry table, shape (2, NTAB + 1) (:func:`geometry_table`), interpolated linearly.
+    V : numpy.ndarray
+        Output, shape (NV,): the volume of each chamber, in m^3; written in place.
+    dVdphi : numpy.ndarray
+        Output, shape (NV,): the torque arm dV/dφ of each chamber, in m^3/rad; written in place.
+    port : numpy.ndarray
+        Output, integer, shape (NV,): the port each chamber is open to (0 inlet A, 1 exhaust, 2 inlet B,
+        -1 sealed); written in place.
+    """
     g = P[P_GAMMA]
     two_pi = 2.0 * math.pi
     scale = NTAB / two_pi
@@ -477,6 +580,22 @@ def init_state(X, P, G, phi0, p_init, dir0):
     bench that has been holding position sits with one side energised and the
     exhaust closed, so every line is at supply pressure (``p_init = p_supply``);
     a bench that was vented sits at atmospheric pressure.
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        State row of one trial, shape (N_STATE,); overwritten in place (the supply at the set point,
+        the shaft stuck, no held period seen yet for the step control).
+    P : numpy.ndarray
+        Parameter vector of the trial, shape (N_PARAM,) (:func:`pack`).
+    G : numpy.ndarray
+        Geometry table, shape (2, NTAB + 1) (:func:`geometry_table`).
+    phi0 : float
+        Initial shaft angle, in rad; the encoder wheel starts there too.
+    p_init : float
+        Initial pressure of every chamber, port node and tube segment, in Pa, absolute.
+    dir0 : int
+        Directional valve energised at the start: positive valve A, negative valve B, 0 neither.
     """
     X[:] = 0.0
     if dir0 > 0:
@@ -519,7 +638,27 @@ def init_state(X, P, G, phi0, p_init, dir0):
 
 @_jit_inl
 def friction_levels(P, omega, brake_on):
-    """Total break-away and sliding dry-friction torque at speed ``omega``."""
+    """Total break-away and sliding dry-friction torque at speed ``omega``.
+
+    Parameters
+    ----------
+    P : numpy.ndarray
+        Parameter vector, shape (N_PARAM,) (:func:`pack`).
+    omega : float
+        Shaft speed, in rad/s; only the Stribeck term depends on it.
+    brake_on : bool
+        Whether the disc brake grips: adds its holding torque to the break-away level and 0.8 of it to
+        the sliding level.
+
+    Returns
+    -------
+    T_static : float
+        Break-away torque, in N m: the motor's own friction, the Prony brake, the NPS load and the static
+        levels of the Coulomb and Stribeck effects (plus the brake).
+    T_kinetic : float
+        Sliding torque at ``omega``, in N m: the same sources' kinetic levels, plus
+        (F_s − F_c) exp(−(ω/v_s)²) when the Stribeck effect is on (plus the brake).
+    """
     Ts = P[P_F_MOTOR] + P[P_PRONY_S] + P[P_NPS_S] + P[P_FX_COUL_S] + P[P_FX_STR_S]
     Tk = P[P_F_MOTOR] + P[P_PRONY_K] + P[P_NPS_K] + P[P_FX_COUL_K] + P[P_FX_STR_K]
     if P[P_FX_STR_V] > 0.0:
@@ -626,13 +765,43 @@ the flow is divided by 1 + (λ dt − limit): stable for any volume and conducta
 def leak_divisor(c, inv_v1, inv_v2):
     """Divisor of a vane's leakage flow g Δp over a sub-step: 1 while λ dt ≤ :data:`LEAK_EXPLICIT_LIMIT`,
     1 + (λ dt − limit) beyond; ``c`` = dt g n R T, ``inv_v1``, ``inv_v2`` the reciprocal volumes of the two
-    sides (a port node's for an open chamber), so λ dt = c (1/V₁ + 1/V₂)."""
+    sides (a port node's for an open chamber), so λ dt = c (1/V₁ + 1/V₂).
+
+    Parameters
+    ----------
+    c : float
+        dt g n R T, in m^3 (sub-step dt in s, vane conductance g in kg/(s·Pa), polytropic index n).
+    inv_v1, inv_v2 : float
+        Reciprocal volumes of the two sides of the vane, in 1/m^3.
+
+    Returns
+    -------
+    float
+        The divisor, 1 or more (dimensionless).
+    """
     return 1.0 + max(0.0, c * (inv_v1 + inv_v2) - LEAK_EXPLICIT_LIMIT)
 
 
 @_jit_inl
 def port_node_volume(v_port, V, port, j):
-    """Volume of motor node ``j``: its port volume ``v_port`` and the chamber volumes ``V`` open to it."""
+    """Volume of motor node ``j``: its port volume ``v_port`` and the chamber volumes ``V`` open to it.
+
+    Parameters
+    ----------
+    v_port : float
+        Volume of node ``j``'s port passage and fitting, in m^3.
+    V : numpy.ndarray
+        Chamber volumes, shape (NV,), in m^3.
+    port : numpy.ndarray
+        Integer, shape (NV,): the port each chamber is open to (0 inlet A, 1 exhaust, 2 inlet B, -1 sealed).
+    j : int
+        The node: 0 inlet A, 1 exhaust, 2 inlet B.
+
+    Returns
+    -------
+    float
+        The node's volume, in m^3.
+    """
     v = v_port
     for k in range(NV):
         if port[k] == j:
@@ -1079,6 +1248,30 @@ def advance_ms(X, P, G, cmd, min_sub, max_step_rad, out):
     period (zero-order hold); ``out`` (n_trials, N_OUT) receives the signals at
     the end of the period. Trials run one after another in this call (the GIL is
     released); spreading over cores is done across processes.
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        States, shape (n_trials, N_STATE); advanced in place.
+    P : numpy.ndarray
+        Parameter vectors, shape (n_trials, N_PARAM) (:func:`pack`).
+    G : numpy.ndarray
+        Geometry table, shape (2, NTAB + 1) (:func:`geometry_table`), shared by all trials.
+    cmd : numpy.ndarray
+        Commands, shape (n_trials, N_CMD): ``C_DIR`` the directional valves (above 0.5 energises A,
+        below -0.5 B), ``C_U`` the proportional valve's command in V, ``C_BRAKE`` the brake (above 0.5
+        engaged), ``C_TEXT`` an external torque on the shaft in N m, ``C_PHIDRIVE`` a shaft angle imposed
+        by an external drive in rad (NaN: shaft free).
+    min_sub : int
+        Fewest sub-steps per period (``SimParams.min_substeps``); a calm held period takes the parameter
+        vector's ``calm_sub`` instead.
+    max_step_rad : float
+        Largest shaft rotation per sub-step, in rad; a fast shaft takes more sub-steps (at most 4000 per
+        period).
+    out : numpy.ndarray
+        Output, shape (n_trials, N_OUT): the signals at the end of the period in the ``O_*`` columns
+        (angles in rad, speed in rad/s, pressures in Pa absolute, torques in N m, cumulative masses in
+        kg, the valve command in V); written in place.
     """
     V = np.empty(NV); dV = np.empty(NV); port = np.empty(NV, np.int64)
     Vn = np.empty(NV); dVn = np.empty(NV); portn = np.empty(NV, np.int64)
@@ -1090,7 +1283,21 @@ def advance_ms(X, P, G, cmd, min_sub, max_step_rad, out):
 
 @_jit
 def total_mass(X, P):
-    """Air mass held by one trial's state (chambers, port nodes, tube segments) [kg]."""
+    """Air mass held by one trial's state (chambers, port nodes, tube segments) [kg].
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        State row of one trial, shape (N_STATE,).
+    P : numpy.ndarray
+        The trial's parameter vector, shape (N_PARAM,); gives the tubes' segment counts.
+
+    Returns
+    -------
+    float
+        Mass of the port nodes (each lumped with the chambers open to it), the sealed chambers and the
+        tube segments, in kg.
+    """
     m = 0.0
     for j in range(3):
         m += X[S_ND_M + j]

@@ -608,6 +608,20 @@ class ReferenceSimulator:
         self._cmd = np.zeros((n, _m.N_CMD))
 
     def reset(self, phi0, p_init, dir0, rows=None) -> None:
+        """Put trials (all, or ``rows``) at rest at ``phi0`` with every volume at ``p_init``.
+
+        Parameters
+        ----------
+        phi0 : float or array_like
+            Shaft angle, in rad: a scalar or one value per trial (length ``n``, indexed by trial number
+            also when ``rows`` is given).
+        p_init : float or array_like
+            Pressure of every chamber, port node and tube segment, in Pa, absolute; as ``phi0``.
+        dir0 : int or array_like
+            Directional valve energised at the start (positive A, negative B, 0 neither); as ``phi0``.
+        rows : iterable of int, optional
+            Trials to reset; ``None`` resets all.
+        """
         rows = range(self.n) if rows is None else rows
         phi0 = np.broadcast_to(np.asarray(phi0, float), (self.n,))
         p_init = np.broadcast_to(np.asarray(p_init, float), (self.n,))
@@ -616,12 +630,47 @@ class ReferenceSimulator:
             self.trials[i].reset(phi0[i], p_init[i], dir0[i])
 
     def load_kernel_state(self, X) -> None:
-        """Start every row from the matching row of a kernel state array (see :meth:`_Trial.load_kernel_state`)."""
+        """Start every row from the matching row of a kernel state array (see :meth:`_Trial.load_kernel_state`).
+
+        Parameters
+        ----------
+        X : numpy.ndarray
+            Kernel states (:mod:`benchctl.sim.model` layout), shape (n, N_STATE) with row i for trial i,
+            or (N_STATE,) when there is one trial.
+        """
         X = np.atleast_2d(X)
         for i, tr in enumerate(self.trials):
             tr.load_kernel_state(X[i])
 
     def step(self, dir, u_prop, brake=None, torque_ext=None, phi_drive=None) -> dict[str, np.ndarray]:
+        """Advance every trial by one 1 ms period with the commands held (zero-order hold).
+
+        Parameters
+        ----------
+        dir : float or numpy.ndarray
+            Directional valves, per trial or one for all: +1 energises valve A (supply to inlet A), -1 valve B,
+            0 neither (both inlets vented to the exhaust line); the switch points are +0.5 and -0.5.
+        u_prop : float or numpy.ndarray
+            Proportional exhaust valve's command, in V (closed at and below 5 V, fully open at 10 V).
+        brake : float or numpy.ndarray, optional
+            Disc brake command, engaged above 0.5 (the brake follows after its delay); ``None`` releases it.
+        torque_ext : float or numpy.ndarray, optional
+            External torque on the shaft, in N m, added to the pneumatic torque; ``None`` means 0.
+        phi_drive : float or numpy.ndarray, optional
+            Shaft angle imposed by an external drive, in rad (the shaft is held there); NaN entries leave
+            those trials free, ``None`` leaves every trial free.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            The true (noise-free) signals, with the keys and units of :meth:`benchctl.sim.Simulator.signals`,
+            each of shape (n,).
+
+        Raises
+        ------
+        RuntimeError
+            If ``solve_ivp`` fails or a period needs more than 10000 event restarts.
+        """
         c = fill_commands(self._cmd, dir, u_prop, brake, torque_ext, phi_drive)
         for i, tr in enumerate(self.trials):
             tr.step(c[i].copy())

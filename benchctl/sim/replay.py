@@ -47,6 +47,45 @@ def init_from_measurement(sim, phi, omega, p_a, p_exhaust, p_b, spool_a, spool_b
     proportional valve's effective command [V]; ``brake`` 0/1; ``direction`` sign of the last motion
     (for sealed chambers; default sign(omega)); ``p_valve`` optional (n, 3) valve-end pressures
     (A, E, B); ``p_supply`` optional supply pressure (default the set point).
+
+    Parameters
+    ----------
+    sim : Simulator
+        The kernel simulator (:class:`benchctl.sim.Simulator`); its state ``sim.X`` is written in place
+        (parameters ``sim.P`` and geometry table ``sim.G`` are read).
+    phi : float or array_like
+        Motor shaft angle, in rad; one value per row (a scalar is broadcast).
+    omega : float or array_like
+        Shaft speed, in rad/s; 0 puts the shaft at rest and stuck.
+    p_a, p_exhaust, p_b : float or array_like
+        Motor-end pressures of inlet A, the exhaust and inlet B, in Pa, absolute; the port nodes, the
+        chambers open to them and the motor ends of the tubes take them.
+    spool_a, spool_b : float or array_like
+        Directional spool positions, 0 (vented) to 1 (open to supply).
+    u_eff : float or array_like
+        Proportional valve's effective (spool-lagged) command, in V.
+    brake : float or array_like, optional
+        Brake state, engaged above 0.5 (command and state alike, no switch pending); ``None`` releases it.
+    phi_wheel : float or array_like, optional
+        Encoder-wheel angle, in rad; ``None`` takes ``phi``.
+    direction : float or array_like, optional
+        Sign of the last motion; a sealed chamber takes the pressure of the port it last left looking
+        back against it, and with 0 the mean of ``p_a`` and ``p_b``. ``None`` takes sign(``omega``).
+    p_valve : numpy.ndarray, optional
+        Valve-end pressures of tubes A, E and B, in Pa, absolute, shape (len(rows), 3); each tube's
+        segments lie on a linear profile from it to the motor-end pressure. ``None``: every segment at the
+        motor-end pressure.
+    p_supply : numpy.ndarray, optional
+        Supply pressure, in Pa, absolute, one value per row (indexed, not broadcast); ``None`` takes the
+        set point of the parameter vector.
+    rows : sequence of int, optional
+        Simulator rows to write; ``None`` writes all ``sim.n`` rows.
+
+    Raises
+    ------
+    ValueError
+        If the sum of the written rows' states before the tube slots (shaft, valves, supply, chambers,
+        port nodes) is NaN; the rows have been written by then.
     """
     rows = np.arange(sim.n) if rows is None else np.asarray(rows)
     n = len(rows)

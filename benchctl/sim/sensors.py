@@ -28,6 +28,20 @@ class SensorParams:
 
 
 def quantise_angle(phi_rad, counts_per_rev: int = 2000):
-    """Encoder reading: the angle rounded down to a whole count (a quadrature counter)."""
+    """Encoder reading: the angle rounded down to a whole count (a quadrature counter).
+
+    Parameters
+    ----------
+    phi_rad : float or array_like
+        Angle of the encoder wheel, in rad.
+    counts_per_rev : int, optional
+        Counts per revolution (default 2000: 500 lines in quadrature, 0.18°).
+
+    Returns
+    -------
+    numpy.ndarray
+        The reading, in rad: a whole multiple of 2 pi/``counts_per_rev``, of the shape of ``phi_rad``
+        (an angle less than 1e-9 of a count below a count is read as that count).
+    """
     q = 2.0 * math.pi / counts_per_rev
     return np.floor(np.asarray(phi_rad) / q + 1e-9) * q

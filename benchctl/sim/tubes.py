@@ -66,6 +66,18 @@ def n_segments(length_m: float, disc: TubeDiscretisation) -> int:
     ``min_segments`` of them unless they would be shorter than ``min_segment_length_m``; 2 to
     ``max_segments``.
 
+    Parameters
+    ----------
+    length_m : float
+        Tube length, in m; below ``disc.min_length_m`` the tube is cut as if it had that length.
+    disc : TubeDiscretisation
+        The segment length, count and length bounds.
+
+    Returns
+    -------
+    int
+        Number of segments, 2 to ``disc.max_segments``.
+
     Examples
     --------
     >>> d = TubeDiscretisation()
@@ -91,6 +103,18 @@ def resistance_per_length(q_kg_s, D):
     at once (one multiplication for Re, no division but the constants'), so both
     give the same value to the last bit.
 
+    Parameters
+    ----------
+    q_kg_s : float
+        Mass flow through the tube, in kg/s; only its magnitude matters.
+    D : float
+        Inner diameter of the tube, in m.
+
+    Returns
+    -------
+    float
+        The resistance R_t, in Pa s/m².
+
     Examples
     --------
     >>> D = 2.5e-3
@@ -113,28 +137,90 @@ def resistance_per_length(q_kg_s, D):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def laminar_resistance(D):
-    """32 μ/D², the laminar (Hagen–Poiseuille) resistance of :func:`resistance_per_length` [Pa s/m²]."""
+    """32 μ/D², the laminar (Hagen–Poiseuille) resistance of :func:`resistance_per_length` [Pa s/m²].
+
+    Parameters
+    ----------
+    D : float
+        Inner diameter of the tube, in m.
+
+    Returns
+    -------
+    float
+        The laminar resistance, in Pa s/m².
+    """
     return 32.0 * MU_AIR / (D * D)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def reynolds_per_flow(D):
-    """Re per unit mass flow, D/(A μ) [s/kg]."""
+    """Re per unit mass flow, D/(A μ) [s/kg].
+
+    Parameters
+    ----------
+    D : float
+        Inner diameter of the tube, in m (A = pi D²/4).
+
+    Returns
+    -------
+    float
+        The Reynolds number per kg/s of mass flow, in s/kg.
+    """
     return D / (0.25 * math.pi * D * D * MU_AIR)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def turbulent_coefficient(D):
-    """0.158 μ/D² of the turbulent resistance 0.158 μ Re^0.75/D² [Pa s/m²]."""
+    """0.158 μ/D² of the turbulent resistance 0.158 μ Re^0.75/D² [Pa s/m²].
+
+    Parameters
+    ----------
+    D : float
+        Inner diameter of the tube, in m.
+
+    Returns
+    -------
+    float
+        The coefficient, in Pa s/m².
+    """
     return 0.158 * MU_AIR / (D * D)
 
 
 def delay_s(length_m: float) -> float:
-    """Acoustic delay L/c of §3.2.3 [s]."""
+    """Acoustic delay L/c of §3.2.3 [s].
+
+    Parameters
+    ----------
+    length_m : float
+        Tube length, in m.
+
+    Returns
+    -------
+    float
+        The delay, in s, at the speed of sound at ``T0``.
+    """
     return length_m / SPEED_OF_SOUND
 
 
 def attenuation(length_m: float, D: float, p_pa: float, q_kg_s: float = 0.0) -> float:
-    """ψ = exp(−R_t R T L/(2 P c)) of eq. (3.19), for comparison with the simulated line."""
+    """ψ = exp(−R_t R T L/(2 P c)) of eq. (3.19), for comparison with the simulated line.
+
+    Parameters
+    ----------
+    length_m : float
+        Tube length L, in m.
+    D : float
+        Inner diameter of the tube, in m.
+    p_pa : float
+        Line pressure P, in Pa, absolute.
+    q_kg_s : float, optional
+        Mass flow that sets R_t (:func:`resistance_per_length`), in kg/s; the default 0 gives the
+        laminar resistance.
+
+    Returns
+    -------
+    float
+        The attenuation factor ψ, between 0 and 1 (dimensionless).
+    """
     Rt = resistance_per_length(q_kg_s, D)
     return math.exp(-Rt * R_AIR * T0 * length_m / (2.0 * p_pa * SPEED_OF_SOUND))

@@ -75,6 +75,23 @@ def iso6358_flow(p_up, p_dn, C, b):
     smooth in the pressure difference. Upstream temperature is T₀ (isothermal
     supply assumption, thesis §3.2.2). Flow reverses sign when ``p_dn > p_up``.
     ``C`` in m³/(s·Pa).
+
+    Parameters
+    ----------
+    p_up : float
+        Pressure on the side the flow is counted from, in Pa, absolute.
+    p_dn : float
+        Pressure on the other side, in Pa, absolute.
+    C : float
+        Sonic conductance, in m³/(s·Pa); 0 or less gives no flow.
+    b : float
+        Critical pressure ratio (dimensionless, between 0 and 1).
+
+    Returns
+    -------
+    float
+        Mass flow, in kg/s: positive from ``p_up`` to ``p_dn``, negative the other way, 0 when the higher
+        pressure is not positive.
     """
     sgn = 1.0
     hi, lo = p_up, p_dn
@@ -106,6 +123,28 @@ def iso6358_flow_slope(p_up, p_dn, C, b, wrt_up):
     ∂ṁ/∂p_lo = C ρ₀ φ'(r) and ∂ṁ/∂p_hi = C ρ₀ (φ(r) − r φ'(r)).
     The compiled kernel uses it for the linearly implicit valve-end update.
 
+    Parameters
+    ----------
+    p_up : float
+        Pressure on the side the flow is counted from, in Pa, absolute.
+    p_dn : float
+        Pressure on the other side, in Pa, absolute.
+    C : float
+        Sonic conductance, in m³/(s·Pa); 0 or less gives no flow and no slope.
+    b : float
+        Critical pressure ratio (dimensionless, between 0 and 1).
+    wrt_up : bool
+        True: the derivative with respect to ``p_up``; False: with respect to ``p_dn``.
+
+    Returns
+    -------
+    f : float
+        Mass flow, in kg/s, as :func:`iso6358_flow` (positive from ``p_up`` to ``p_dn``).
+    k : float
+        Magnitude of the flow's derivative with respect to the chosen pressure, in kg/(s·Pa).
+
+    Examples
+    --------
     >>> f, k = iso6358_flow_slope(5e5, 4.9e5, 1e-8, 0.3, False)
     >>> h = 1.0
     >>> round(k / ((iso6358_flow(5e5, 4.9e5, 1e-8, 0.3) - iso6358_flow(5e5, 4.9e5 + h, 1e-8, 0.3)) / h), 4)
@@ -146,7 +185,23 @@ U_FULL_V = 10.0
 
 @njit(cache=True, error_model="numpy")
 def proportional_opening(u_V, poly0, poly1, poly2, u_closed_V=5.0):
-    """Normalised conductance 0…1 of the proportional valve at command ``u_V`` (third order)."""
+    """Normalised conductance 0…1 of the proportional valve at command ``u_V`` (third order).
+
+    Parameters
+    ----------
+    u_V : float
+        Valve command, in V.
+    poly0, poly1, poly2 : float
+        Coefficients a₁, a₂, a₃ of the opening characteristic (``ProportionalValveParams.poly``).
+    u_closed_V : float, optional
+        Command at which the valve is closed, in V (default 5 V).
+
+    Returns
+    -------
+    float
+        C/C_max: 0 at and below ``u_closed_V``, 1 at :data:`U_FULL_V` and above, the normalised
+        polynomial of x = (u − u_closed)/(U_FULL_V − u_closed) between.
+    """
     x = (u_V - u_closed_V) / (U_FULL_V - u_closed_V)
     if x <= 0.0:
         return 0.0
@@ -159,7 +214,23 @@ def proportional_opening(u_V, poly0, poly1, poly2, u_closed_V=5.0):
 def deadband_command(u_V, u_closed_V, threshold_V):
     """The command the spool acts on with a dead band of ``threshold_V`` above the closed point (the
     library's ``valve_deadband``): shut up to ``u_closed_V + threshold_V``, then rising linearly to full
-    opening at :data:`U_FULL_V`, so that the dead band delays the opening without capping it."""
+    opening at :data:`U_FULL_V`, so that the dead band delays the opening without capping it.
+
+    Parameters
+    ----------
+    u_V : float
+        Valve command, in V.
+    u_closed_V : float
+        Command at which the valve is closed, in V.
+    threshold_V : float
+        Width of the dead band above ``u_closed_V``, in V; 0 or less leaves the command unchanged.
+
+    Returns
+    -------
+    float
+        The command the spool acts on, in V (``u_closed_V`` inside the dead band, and for commands below
+        ``u_closed_V`` too).
+    """
     if threshold_V <= 0.0:
         return u_V
     return u_closed_V + max(0.0, u_V - u_closed_V - threshold_V) * (U_FULL_V - u_closed_V) / (
@@ -167,5 +238,17 @@ def deadband_command(u_V, u_closed_V, threshold_V):
 
 
 def normal_litres_per_min(mdot_kg_s):
-    """Mass flow [kg/s] → NL/min at the ISO 6358 reference density."""
+    """Mass flow [kg/s] → NL/min at the ISO 6358 reference density.
+
+    Parameters
+    ----------
+    mdot_kg_s : float or array_like
+        Mass flow, in kg/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Volume flow at the reference conditions (``RHO0``), in NL/min, of the shape of ``mdot_kg_s``
+        (0-d for a scalar).
+    """
     return np.asarray(mdot_kg_s) / RHO0 * 1000.0 * 60.0
