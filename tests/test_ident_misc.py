@@ -158,3 +158,12 @@ def test_spectral_estimates_match_true_G():
         err = np.abs(fe.G[sel] - true(fe.w[sel])) / np.abs(true(fe.w[sel]))
         assert np.median(err) < 0.05
         assert np.median(fe.coherence[sel]) > 0.9
+
+
+def test_a_model_with_an_undetermined_parameter_is_saved_and_read_back(tmp_path):
+    """A covariance with NaN (a parameter the data did not determine) is JSON null on disk, NaN again."""
+    cov = np.array([[1e-4, np.nan], [np.nan, np.inf]])
+    m = PolyModel("oe", (1, 1, 1), 0.002, B=[0, 0.5], F=[1, -0.9], cov=cov, noise_variance=np.float64(np.nan))
+    m2 = load_model(save_model(tmp_path / "m.json", m))
+    assert m2.cov[0, 0] == 1e-4 and np.isnan(m2.cov[0, 1]) and np.isnan(m2.cov[1, 1])
+    assert json.loads((tmp_path / "m.json").read_text())["cov"][0][1] is None

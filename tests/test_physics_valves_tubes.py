@@ -109,3 +109,17 @@ def test_a_discretisation_finer_than_the_kernel_state_is_refused():
     s = BenchSetup(4e5 + P_ATM, 5.0, 5.0, 5.0, 2.5e-3, 7.32e-3, 5.37e-3)
     with pytest.raises(ValueError, match="NMAX"):
         M.pack(s, M.SimParams(tubes=TubeDiscretisation(segment_length_m=0.1, max_segments=100)))
+
+
+@pytest.mark.parametrize("threshold_V", [4.0, 5.0, 6.0])
+def test_a_dead_band_as_wide_as_the_opening_range_keeps_the_valve_shut_not_nan(threshold_V):
+    """The valve_deadband bound allows 5 V: from the 5 V closed point to the 10 V end there is then
+    nothing left to open over; the spool stays at the closed point (no division by a zero span)."""
+    from benchctl.sim.valves import U_FULL_V, deadband_command
+
+    u = [deadband_command(v, 5.0, threshold_V) for v in np.linspace(0.0, U_FULL_V, 41)]
+    assert np.all(np.isfinite(u))
+    if threshold_V >= U_FULL_V - 5.0:
+        assert np.all(np.asarray(u) <= 5.0)
+    else:
+        assert u[-1] == pytest.approx(U_FULL_V)  # full command still opens fully

@@ -29,9 +29,9 @@ FORMAT, VERSION = "benchctl-idmodel", 1
 
 def _clean(obj):
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
+        return _clean(obj.tolist())
     if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
+        return _clean(obj.item())
     if isinstance(obj, dict):
         return {str(k): _clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -133,9 +133,11 @@ def save_model(path: Union[str, Path], model: IdModel) -> Path:
     ------
     TypeError
         If ``model`` is of another kind.
-    ValueError
-        If the document still holds a non-finite float (``json.dumps`` with ``allow_nan=False``): a NaN
-        or infinity inside an array such as ``cov``, or a numpy scalar one.
+
+    Notes
+    -----
+    A non-finite number (a NaN or infinity in ``cov``, a numpy scalar) is written as ``null`` (JSON has
+    no NaN) and read back as NaN.
 
     Examples
     --------

@@ -233,8 +233,10 @@ def deadband_command(u_V, u_closed_V, threshold_V):
     """
     if threshold_V <= 0.0:
         return u_V
-    return u_closed_V + max(0.0, u_V - u_closed_V - threshold_V) * (U_FULL_V - u_closed_V) / (
-        U_FULL_V - u_closed_V - threshold_V)
+    span_V = U_FULL_V - u_closed_V - threshold_V
+    if span_V <= 0.0:  # the dead band covers the whole opening range: the valve never opens
+        return u_closed_V
+    return u_closed_V + max(0.0, u_V - u_closed_V - threshold_V) * (U_FULL_V - u_closed_V) / span_V
 
 
 def normal_litres_per_min(mdot_kg_s):
