@@ -61,6 +61,20 @@ class _RunCommand(TyperCommand):
     """``run``: ``--live`` without a port (no number after it) serves on the default port."""
 
     def parse_args(self, ctx, args):
+        """Rewrite a bare ``--live`` (last, or not followed by a number) to ``--live=8765``, then parse as usual.
+
+        Parameters
+        ----------
+        ctx : click.Context
+            The command's context.
+        args : list of str
+            The command-line arguments of ``run``; those after ``--`` are left alone.
+
+        Returns
+        -------
+        list of str
+            What :meth:`TyperCommand.parse_args` returns: the arguments it did not consume.
+        """
         args = list(args)
         for i, a in enumerate(args):
             if a == "--":

@@ -29,7 +29,34 @@ THESIS = {0.7: "0.5 deg in 100 % (most scenarios)", 5.0: "1 deg within 10 s in 9
 
 def campaign_row(name: str, model, results: dict, controller_label: str | None = None,
                  bench_label: str | None = None) -> dict:
-    """One row of the campaign table from a scenario's protocol model and results."""
+    """One row of the campaign table from a scenario's protocol model and results.
+
+    Parameters
+    ----------
+    name : str
+        The scenario name (:func:`benchctl.experiments.positioning.scenarios`), e.g. ``L0p7m-3bar``.
+    model : ProtocolModel
+        The scenario's positioning protocol (without ``sweep``): its bench, controller and success criterion.
+    results : dict
+        The scenario run's results (:func:`analysis.pipeline.analyse_run`): ``trials_recorded``, ``successes``,
+        ``success_rate``, ``success_ci95``, ``time_to_tolerance_s`` (``median``, ``p90``) and
+        ``final_error_deg`` (``p95``); a missing key gives ``None`` in the row.
+    controller_label : str or None, optional
+        The controller's label (heat-map row); default: the controller kind.
+    bench_label : str or None, optional
+        The bench scenario's label (heat-map column); default: ``name``.
+
+    Returns
+    -------
+    dict
+        ``scenario``, ``bench_label``, ``controller_label``; the set-up: ``tube_m`` (exhaust tube length [m]),
+        ``supply_bar`` (supply pressure [bar gauge]), ``prony_static_mNm`` (static Prony-brake torque
+        [mN m]), ``effects`` (sorted effect names), ``controller`` (kind), ``tolerance_deg`` [deg] and
+        ``within_s`` [s]; the outcome: ``n`` (trials recorded), ``successes``, ``success_rate``, ``ci95``
+        (Wilson 95 % interval as ``[low, high]``, ``[None, None]`` if the results have none), ``median_s`` and
+        ``p90_s`` (time to tolerance [s]), ``final_error_p95_deg`` [deg]; and ``thesis``, the figure of
+        :data:`THESIS` for the exhaust tube length rounded to 0.1 m (``"-"`` for other lengths).
+    """
     b = model.bench
     L = b.tubes.exhaust_m
     ci = results.get("success_ci95") or [None, None]
@@ -49,7 +76,22 @@ def campaign_row(name: str, model, results: dict, controller_label: str | None =
 
 def labels(model, name: str) -> tuple[str, str]:
     """``(controller_label, bench_label)`` of a scenario name: the controller axis is the last part of the
-    name when the sweep lists controllers (labels hold no '-')."""
+    name when the sweep lists controllers (labels hold no '-').
+
+    Parameters
+    ----------
+    model : ProtocolModel
+        The campaign's positioning protocol, with its ``sweep`` section (or none).
+    name : str
+        A scenario name of that sweep (:func:`benchctl.experiments.positioning.scenarios`).
+
+    Returns
+    -------
+    tuple of (str, str)
+        ``(controller_label, bench_label)``: when the sweep lists controllers, the part of ``name`` after
+        its last ``-`` and the part before it, or ``(name, "protocol")`` for a name without ``-`` (only
+        controllers swept); otherwise the protocol's controller kind and ``name``.
+    """
     sw = model.sweep
     if sw is not None and sw.controller and "-" in name:
         bench, ctrl = name.rsplit("-", 1)
@@ -60,7 +102,18 @@ def labels(model, name: str) -> tuple[str, str]:
 
 
 def table_md(rows: list[dict]) -> str:
-    """The campaign table (Markdown), see :func:`analysis.campaign.table_md`."""
+    """The campaign table (Markdown), see :func:`analysis.campaign.table_md`.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The campaign rows (:func:`campaign_row`, each with the ``run`` folder name added), in campaign order.
+
+    Returns
+    -------
+    str
+        The Markdown table: header line, separator line and one line per row, each ending in a newline.
+    """
     from analysis.campaign import table_md as md
 
     return md(rows)

@@ -59,6 +59,24 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
     (:data:`RESERVED_COLUMNS`) column name, a ragged row, a cell that is not a
     number, a non-finite or repeated or decreasing time. Other columns may
     hold ``nan`` (a missing sample).
+
+    Parameters
+    ----------
+    path : Path
+        The CSV file: UTF-8 text (a byte-order mark is dropped), at most :data:`MAX_CSV_BYTES` bytes, a
+        header row and one row per sample; rows whose cells are all blank are skipped.
+
+    Returns
+    -------
+    header : list of str
+        The column names of the header row, stripped of surrounding white space, in file order.
+    columns : dict of str to numpy.ndarray
+        Each column's values as a float array, one per sample row; ``t`` in the file's unit (not converted).
+
+    Raises
+    ------
+    CsvProblem
+        For any of the problems above, as ``file:line: message``.
     """
     name = str(path)
     try:
@@ -137,6 +155,34 @@ def si_columns(header: list[str], cols: dict[str, np.ndarray], where: str) -> tu
     under their own name). Raises :class:`CsvProblem` when a signal is given twice (``phi`` and
     ``phi_deg``).
 
+    Parameters
+    ----------
+    header : list of str
+        The column names, in file order (:func:`read_csv`).
+    cols : dict of str to numpy.ndarray
+        The columns' values by name.
+    where : str
+        Where the columns come from, put before the message of a :class:`CsvProblem` (e.g. ``file.csv:1``).
+
+    Returns
+    -------
+    header : list of str
+        The column names in the same order, a converted column under its signal's name.
+    cols : dict of str to numpy.ndarray
+        The values by those names; a converted column in the signal's SI unit (rad, N*m, Pa, V, ...), as
+        ``value * scale + offset`` (a gauge pressure such as ``p_a_barg`` becomes absolute Pa).
+    conversions : dict of str to str
+        Each converted column's original name and the conversion as text, e.g.
+        ``'phi [rad] = phi_deg × 0.0174533'``.
+    notes : list of str
+        One sentence per column kept under its own name although it starts with a signal's name and ends in
+        a suffix that is not a unit of that signal.
+
+    Raises
+    ------
+    CsvProblem
+        When a signal is given by two columns (``phi`` and ``phi_deg``, or ``phi_deg`` and ``phi_rev``).
+
     Examples
     --------
     >>> import numpy as np
@@ -181,6 +227,29 @@ def time_base(t: np.ndarray, unit: str = "auto", where: str = "t") -> tuple[np.n
     Raises :class:`CsvProblem` when the re-based times do not resolve the steps
     (more than 15 significant digits between start and step).
 
+    Parameters
+    ----------
+    t : numpy.ndarray
+        The ``t`` column as read (strictly increasing, at least one sample), in the unit of ``unit``.
+    unit : str, optional
+        ``"s"``, ``"ms"``, ``"us"``, ``"ns"`` or ``"auto"`` (default): the ``--time-unit`` option.
+    where : str, optional
+        Where ``t`` comes from, put before the message of a :class:`CsvProblem` (default ``"t"``).
+
+    Returns
+    -------
+    t : numpy.ndarray
+        Time since the first sample [s], float, starting at 0.
+    info : dict
+        ``unit`` (the unit ``t`` was read in), ``unit_guessed`` (``True`` for ``"auto"``) and ``t0`` (the first
+        time stamp as given, in that unit).
+
+    Raises
+    ------
+    CsvProblem
+        If ``unit`` is not one of these (the message names ``--time-unit``), if the re-based times do not
+        increase in double precision, or if the record spans more than 1e9 s (about 31.7 years).
+
     Examples
     --------
     >>> ts, info = time_base(np.array([1.7e12, 1.7e12 + 1, 1.7e12 + 2]))
@@ -204,7 +273,18 @@ def time_base(t: np.ndarray, unit: str = "auto", where: str = "t") -> tuple[np.n
 
 
 def bad_input(msg: str) -> typer.Exit:
-    """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line)."""
+    """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line).
+
+    Parameters
+    ----------
+    msg : str
+        The message, printed at once, as is (no rich markup).
+
+    Returns
+    -------
+    typer.Exit
+        An exit with code 2 (:attr:`ExitCode.BAD_INPUT`) for the caller to raise (``raise bad_input(...)``).
+    """
     err.print(msg, markup=False, soft_wrap=True)
     return typer.Exit(ExitCode.BAD_INPUT)
 

@@ -26,7 +26,18 @@ STRUCTURES = ("arx", "armax", "oe", "bj", "n4sid")
 
 
 def bad_input(msg: str) -> typer.Exit:
-    """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line)."""
+    """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line).
+
+    Parameters
+    ----------
+    msg : str
+        The message, printed at once, as is (no rich markup).
+
+    Returns
+    -------
+    typer.Exit
+        An exit with code 2 (:attr:`ExitCode.BAD_INPUT`) for the caller to raise (``raise bad_input(...)``).
+    """
     err.print(msg, markup=False, soft_wrap=True)
     return typer.Exit(ExitCode.BAD_INPUT)
 

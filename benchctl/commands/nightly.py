@@ -24,7 +24,19 @@ from benchctl.commands.common import RUNS_ROOT, app, console, err
 
 
 def campaign_set(protocol_dir: Path) -> list[Path]:
-    """The protocols the nightly runs: every ``*.yaml`` in ``protocol_dir``, positioning first."""
+    """The protocols the nightly runs: every ``*.yaml`` in ``protocol_dir``, positioning first.
+
+    Parameters
+    ----------
+    protocol_dir : Path
+        The folder of protocols (``--protocols``); not searched recursively. A missing folder gives no files.
+
+    Returns
+    -------
+    list of Path
+        The ``*.yaml`` files except ``nightly.yaml``: those whose name starts with ``positioning`` first,
+        each group in order of file name.
+    """
     files = sorted(p for p in protocol_dir.glob("*.yaml") if p.stem != "nightly")
     return sorted(files, key=lambda p: (not p.stem.startswith("positioning"), p.name))
 
