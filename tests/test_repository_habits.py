@@ -4,7 +4,8 @@ Each is a rule a newcomer could break without noticing: the command modules form
 ``benchctl.cli``; analysis uses the simulator's physics through public names only; the bench side does not
 import the analysis side; every command exits
 with :class:`benchctl.exitcodes.ExitCode`; nothing points to a file outside the repository; no handler
-swallows every exception silently; the packages' examples run as doctests.
+swallows every exception silently; the packages' examples run as doctests; every public function documents
+its parameters in numpydoc form.
 """
 from __future__ import annotations
 
@@ -96,3 +97,27 @@ def test_the_packages_examples_run_as_doctests():
     testpaths = re.search(r"^testpaths\s*=\s*\[([^\]]*)\]", text, re.M)
     assert addopts and "--doctest-modules" in addopts.group(1).split()
     assert testpaths and {"benchctl", "analysis", "independent"} <= set(re.findall(r'"([^"]+)"', testpaths.group(1)))
+
+
+def _is_cli_command(fn: ast.FunctionDef) -> bool:
+    """A typer command (``@app.command(...)``): its docstring is the command's ``--help`` text."""
+    return any(isinstance(d, ast.Call) and isinstance(d.func, ast.Attribute) and d.func.attr == "command"
+               for d in fn.decorator_list)
+
+
+def test_every_public_function_documents_its_parameters():
+    """numpydoc ``Parameters`` on each public function and method of ``benchctl`` and ``analysis`` that
+    takes any (the typer commands excepted: their options carry their own help)."""
+    bad = []
+    for p in _tracked("benchctl/*.py", "analysis/*.py"):
+        def walk(body, public=True):
+            for n in body:
+                if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and public and not n.name.startswith("_"):
+                    args = [a.arg for a in n.args.args + n.args.kwonlyargs if a.arg not in ("self", "cls")]
+                    doc = ast.get_docstring(n) or ""
+                    if args and not _is_cli_command(n) and "Parameters\n" not in doc:
+                        bad.append(f"{p.relative_to(ROOT)}:{n.lineno} {n.name}")
+                elif isinstance(n, ast.ClassDef):
+                    walk(n.body, public and not n.name.startswith("_"))
+        walk(ast.parse(p.read_text()).body)
+    assert bad == []
