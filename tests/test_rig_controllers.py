@@ -204,3 +204,36 @@ def test_state_feedback_symbols(tmp_path):
     assert len(sym["aSfA"]) == K.SF_MAX_STATES ** 2 and len(sym["aSfB"]) == K.SF_MAX_STATES
     with pytest.raises(BackendFault, match="at most 8"):  # 2 model states + 10 delay states
         check_controller({"kind": "state_feedback", "model_file": f, "input_delay_ms": 10})
+
+
+IDENT = str(ROOT / "protocols" / "identification_5m.yaml")
+#: a short open-loop sequence: start-up, 1 s settle, one 2 s chirp, one short PRBS period
+IDENT_SHORT = ("--set", "operating_point.settle_s=1.0", "--set", "chirp.f0_hz=1.0", "--set", "chirp.duration_s=2.0",
+               "--set", "chirp.rest_s=0.5", "--set", "chirp.repeats=1", "--set", "chirp.discard=0", "--set", "prbs.n_bits=5",
+               "--set", "prbs.periods=1", "--set", "prbs.discard=0", "--set", "prbs.settle_s=0.5")
+
+
+def test_open_loop_sequence_with_a_transport_delay_on_the_rig_matches_the_simulator(emulator, tmp_path):
+    """The transport_delay effect belongs to the bench, not to who sends the commands: an open-loop
+    sequence over ADS sees its valve commands act as late as on the simulator backend, sample for sample."""
+    from analysis.runs import load_run
+
+    sets = (*IDENT_SHORT, "--set", "bench.effects.transport_delay.delay_s=0.01")
+    emu = emulator("--fast")
+    out = {}
+    for backend in ("rig", "sim"):
+        argv = BENCHCTL + ["run", IDENT, "--backend", backend, "-q", "--out", str(tmp_path / backend), *sets]
+        env = {**os.environ, "BENCHCTL_RIG_TCP_PORT": str(emu.port), "PYTHONUNBUFFERED": "1"}
+        r = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+        assert r.returncode in (0, 1), r.stdout + r.stderr
+        out[backend] = load_run(_run_dir(tmp_path / backend)).samples
+    rig, sim = out["rig"], out["sim"]
+    assert len(rig) == len(sim) > 0
+    for col in ("t", "phi", "dir", "u_prop", "brake"):
+        np.testing.assert_array_equal(rig[col].to_numpy(float), sim[col].to_numpy(float), err_msg=col)
+    # the pressures agree within the sensors' noise, which the emulated PLC draws from its own stream
+    from benchctl.sim.sensors import SensorParams
+
+    six_sigma_pa = 6.0 * np.sqrt(2.0) * SensorParams().pressure_noise_pa
+    for col in ("p_a", "p_b", "p_exhaust"):
+        assert np.max(np.abs(rig[col].to_numpy(float) - sim[col].to_numpy(float))) < six_sigma_pa, col

@@ -597,10 +597,13 @@ class PlcEmulator:
                 self.ctrl = StateFeedbackController(self.ctrl_cfg, 1, gains=self.ctrl_gains)
             else:
                 self.ctrl = make_controller(self.ctrl_cfg, 1)  # the same class the simulator backend runs
-            self.delay = transport_delay_ms(self.setup)
         else:
-            self.delay = 0
             self.set("nOlReadIdx", 0)
+        # the transport_delay effect is the bench's (fieldbus, valve driver), whatever the PLC runs: the
+        # commands act ``delay`` periods late; meanwhile a closed loop's valves are off, an open-loop
+        # sequence's hold the direction it starts from (as the simulator backend)
+        self.delay = transport_delay_ms(self.setup)
+        self.hold = (0, 5.0, 0) if closed else (self.dir0, 5.0, 0)
         self.pending: list[tuple] = []
         self.set("fPrimingS", 0.0)
         if fresh:  # primed by the task thread, outside the lock (ADS keeps answering meanwhile)
@@ -695,7 +698,7 @@ class PlcEmulator:
         self._dirty.add(blk)
         if self.delay:
             self.pending.append((d, u, b))
-            d, u, b = self.pending.pop(0) if len(self.pending) > self.delay else (0, 5.0, 0)
+            d, u, b = self.pending.pop(0) if len(self.pending) > self.delay else self.hold
         if self.closed:
             out = sim.step(np.array([d]), np.array([u]), np.array([b]))
         else:
