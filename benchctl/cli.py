@@ -332,7 +332,10 @@ def report(
     for r in run or ["latest"]:
         camp = Path(r)
         if (camp / "campaign.json").is_file():  # a campaign folder: its scenarios side by side
-            dirs += sorted(d for d in camp.iterdir() if (d / "manifest.json").is_file())
+            scen = sorted(d for d in camp.iterdir() if (d / "manifest.json").is_file())
+            if not scen:
+                raise bad_input(f"{camp}: a campaign folder without any scenario run folder")
+            dirs += scen
         else:
             dirs.append(resolve_run_or_exit(r, runs))
     from analysis.pipeline import analyse_run

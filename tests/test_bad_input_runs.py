@@ -96,3 +96,11 @@ def test_load_run_names_the_damaged_file(runs):
     name = "20261221-100005-notmcap-000005"
     with pytest.raises(DamagedRun, match="run.mcap: not an MCAP file|is not an MCAP file"):
         load_run(runs / name)
+
+
+def test_a_report_of_a_campaign_folder_without_scenarios_exits_2(tmp_path):
+    camp = tmp_path / "20261224-120000-x-campaign"
+    camp.mkdir()
+    (camp / "campaign.json").write_text('{"scenarios": []}')
+    r = runner.invoke(app, ["report", str(camp), "--format", "md"])
+    assert r.exit_code == 2 and "without any scenario run folder" in r.output

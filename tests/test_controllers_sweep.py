@@ -91,3 +91,22 @@ def test_small_campaign_writes_table_heat_map_and_report_section(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     text = out.read_text()
     assert f"## Campaign {camp.name}" in text and "heatmap.png" in text
+
+
+def test_two_campaigns_started_in_the_same_second_get_a_folder_each(tmp_path, monkeypatch):
+    import time
+
+    from typer.testing import CliRunner
+
+    from benchctl.cli import app
+
+    monkeypatch.setattr(time, "strftime", lambda fmt, *a: "20261224-120000")
+    args = ["campaign", "protocols/robustness_5m.yaml", "--out", str(tmp_path), "--workers", "1",
+            "--set", "trials.count=1", "--set", "trials.timeout_s=1", "--set", "positioning.within_s=1",
+            "--set", "sweep.variations=[{name: thesis}]", "--set", "sweep.controller_names=[brake]",
+            "--set", "sweep.controller=[{kind: brake}]"]
+    for _ in range(2):
+        r = CliRunner().invoke(app, args)
+        assert r.exit_code == 0, r.output
+    names = sorted(p.name for p in tmp_path.iterdir() if p.is_dir())
+    assert names == ["20261224-120000-robustness_5m-2-campaign", "20261224-120000-robustness_5m-campaign"]

@@ -149,8 +149,16 @@ def campaign(
     from analysis.pipeline import analyse_run
     from benchctl.runner import execute
 
-    folder = Path(out) / f"{time.strftime('%Y%m%d-%H%M%S')}-{model.name}-campaign"
-    folder.mkdir(parents=True, exist_ok=False)
+    stem = f"{time.strftime('%Y%m%d-%H%M%S')}-{model.name}"
+    for k in range(1, 1000):  # two campaigns started in the same second get folders of their own
+        folder = Path(out) / (f"{stem}-campaign" if k == 1 else f"{stem}-{k}-campaign")
+        try:
+            folder.mkdir(parents=True)
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise bad_input(f"--out {out}: no free campaign folder name for {stem}")
     rows = []
     for name, m in scs:
         data = m.model_dump(mode="json", exclude_none=True)
