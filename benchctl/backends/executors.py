@@ -168,9 +168,8 @@ class DaskExecutor:
         result : object
             ``fn(*args[position])``; a task's exception is raised here.
         """
+        client = self._connect()  # without dask[distributed]: the RuntimeError that says how to install it
         from dask.distributed import as_completed
-
-        client = self._connect()
         futs = [client.submit(fn, *a, pure=False) for a in args]
         if started is not None:
             started()

@@ -671,6 +671,7 @@ class RigBackend:
             self._command(Command.START_TRIAL)
             first = [True]
             off = offset
+            self._last_t = 0.0  # a trial's own end time, not the previous trial's
 
             def deliver(rows, idx=spec.index, off=off):
                 s = self._signals(rows, K.CLOSED_LOOP_SIGNALS)

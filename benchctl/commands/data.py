@@ -29,7 +29,7 @@ import numpy as np
 import typer
 
 from benchctl.exitcodes import ExitCode
-from benchctl.commands.common import RUNS_ROOT, app, console, err
+from benchctl.commands.common import RUNS_ROOT, app, bad_input, console, err
 
 
 class CsvProblem(ValueError):
@@ -270,23 +270,6 @@ def time_base(t: np.ndarray, unit: str = "auto", where: str = "t") -> tuple[np.n
     if len(rel) and rel[-1] > 1e9:
         raise CsvProblem(f"{where}: the record spans {rel[-1]:.3g} s (more than 30 years): is --time-unit right?")
     return rel, {"unit": unit, "unit_guessed": guessed, "t0": float(t[0])}
-
-
-def bad_input(msg: str) -> typer.Exit:
-    """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line).
-
-    Parameters
-    ----------
-    msg : str
-        The message, printed at once, as is (no rich markup).
-
-    Returns
-    -------
-    typer.Exit
-        An exit with code 2 (:attr:`ExitCode.BAD_INPUT`) for the caller to raise (``raise bad_input(...)``).
-    """
-    err.print(msg, markup=False, soft_wrap=True)
-    return typer.Exit(ExitCode.BAD_INPUT)
 
 
 @app.command("import")

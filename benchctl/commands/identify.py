@@ -20,26 +20,9 @@ import typer
 from rich.table import Table
 
 from benchctl.exitcodes import ExitCode
-from benchctl.commands.common import RUNS_ROOT, resolve_run_or_exit, app, console, err
+from benchctl.commands.common import RUNS_ROOT, app, bad_input, console, err, resolve_run_or_exit
 
 STRUCTURES = ("arx", "armax", "oe", "bj", "n4sid")
-
-
-def bad_input(msg: str) -> typer.Exit:
-    """Exit 2 with ``msg`` on stderr, unwrapped (``file:line: message`` stays on one line).
-
-    Parameters
-    ----------
-    msg : str
-        The message, printed at once, as is (no rich markup).
-
-    Returns
-    -------
-    typer.Exit
-        An exit with code 2 (:attr:`ExitCode.BAD_INPUT`) for the caller to raise (``raise bad_input(...)``).
-    """
-    err.print(msg, markup=False, soft_wrap=True)
-    return typer.Exit(ExitCode.BAD_INPUT)
 
 
 @app.command()
