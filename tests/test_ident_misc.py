@@ -167,3 +167,11 @@ def test_a_model_with_an_undetermined_parameter_is_saved_and_read_back(tmp_path)
     m2 = load_model(save_model(tmp_path / "m.json", m))
     assert m2.cov[0, 0] == 1e-4 and np.isnan(m2.cov[0, 1]) and np.isnan(m2.cov[1, 1])
     assert json.loads((tmp_path / "m.json").read_text())["cov"][0][1] is None
+
+
+def test_stabilize_mirrors_roots_into_the_circle_it_is_given():
+    from benchctl.models.polynomial import stabilize
+
+    assert stabilize(np.array([1.0, -2.0])).tolist() == [1.0, -0.5]
+    r = np.roots(stabilize(np.array([1.0, -0.95]), radius=0.9))
+    assert np.all(np.abs(r) <= 0.9 + 1e-12)

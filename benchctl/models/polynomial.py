@@ -47,10 +47,10 @@ def _lfilter(b, a, x):
 
 
 def stabilize(p: np.ndarray, radius: float = 1.0) -> np.ndarray:
-    """Reflect the roots of a monic ``q^-1`` polynomial into the unit disc.
+    """Reflect the roots of a monic ``q^-1`` polynomial into the unit disc (or a smaller one).
 
-    Roots ``r`` with ``|r| > radius`` are replaced by ``1/conj(r)``; this keeps
-    ``|p(e^{jω})|`` up to a constant, i.e. the spectrum of a noise model
+    Roots ``r`` with ``|r| > radius`` are replaced by ``radius²/conj(r)``. With the default radius 1
+    (``1/conj(r)``) this keeps ``|p(e^{jω})|`` up to a constant, i.e. the spectrum of a noise model
     (Ljung 1999, §10.2 / MATLAB ``polystab``).
 
     Parameters
@@ -59,8 +59,8 @@ def stabilize(p: np.ndarray, radius: float = 1.0) -> np.ndarray:
         Coefficients ``[p0, p1, ..., pn]`` in ascending powers of ``q^-1`` (monic: ``p0 = 1``; another
         ``p0`` is kept as the leading coefficient).
     radius : float, optional
-        Roots with a larger magnitude are reflected (default 1, the unit circle). The reflection
-        ``1/conj(r)`` lies inside the unit disc only for ``|r| > 1``.
+        Roots with a larger magnitude are mirrored into the circle of this radius (default 1, the unit
+        circle).
 
     Returns
     -------
@@ -80,7 +80,7 @@ def stabilize(p: np.ndarray, radius: float = 1.0) -> np.ndarray:
     bad = np.abs(r) > radius
     if not bad.any():
         return p.copy()
-    r[bad] = 1.0 / np.conj(r[bad])
+    r[bad] = radius ** 2 / np.conj(r[bad])  # the mirror image in the circle of ``radius``
     return np.real(np.poly(r)) * p[0]
 
 
