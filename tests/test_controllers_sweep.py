@@ -56,7 +56,8 @@ def test_sweep_labels_are_checked(tmp_path):
 def test_small_campaign_writes_table_heat_map_and_report_section(tmp_path):
     """A 2-bench x 2-controller campaign of 2 trials each: one run folder per scenario, the table with
     Wilson intervals, median / p90 time to tolerance and p95 final error, the heat map, and the
-    report's campaign section."""
+    report's campaign section; exit 1, because the brake controller never opens through the dead band
+    and that scenario misses the protocol's 99 % acceptance."""
     import json
     import subprocess
     import sys
@@ -71,7 +72,7 @@ def test_small_campaign_writes_table_heat_map_and_report_section(tmp_path):
             "--set", "sweep.variations=[{name: thesis}, {name: valve_deadband, effects: {valve_deadband: {}}}]",
             "--set", "sweep.controller_names=[brake, brake_learn]", "--set", f"sweep.controller={ctrl}"]
     r = subprocess.run(argv, cwd=root, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.returncode == 1, r.stdout + r.stderr
     (camp,) = [p for p in tmp_path.iterdir() if p.name.endswith("-campaign")]
     rows = json.loads((camp / "campaign.json").read_text())["scenarios"]
     assert [(x["bench_label"], x["controller_label"]) for x in rows] == [
@@ -82,6 +83,7 @@ def test_small_campaign_writes_table_heat_map_and_report_section(tmp_path):
         assert (camp / x["run"] / "results.json").is_file()
     # the brake controller tuned on the thesis model never opens through the dead band
     assert rows[2]["successes"] == 0 and rows[2]["final_error_p95_deg"] > 5
+    assert rows[2]["acceptance_passed"] is False and all(x["status"] == "complete" for x in rows)
     assert (camp / "heatmap.png").stat().st_size > 1000
     md = (camp / "campaign.md").read_text()
     assert "| valve_deadband | brake_learn |" in md and "Wilson 95 %" in md and "final error p95 deg" in md
@@ -104,9 +106,46 @@ def test_two_campaigns_started_in_the_same_second_get_a_folder_each(tmp_path, mo
     args = ["campaign", "protocols/robustness_5m.yaml", "--out", str(tmp_path), "--workers", "1",
             "--set", "trials.count=1", "--set", "trials.timeout_s=1", "--set", "positioning.within_s=1",
             "--set", "sweep.variations=[{name: thesis}]", "--set", "sweep.controller_names=[brake]",
-            "--set", "sweep.controller=[{kind: brake}]"]
+            "--set", "sweep.controller=[{kind: brake}]", "--set", "acceptance.min_success_rate=0"]
     for _ in range(2):
         r = CliRunner().invoke(app, args)
         assert r.exit_code == 0, r.output
     names = sorted(p.name for p in tmp_path.iterdir() if p.is_dir())
     assert names == ["20261224-120000-robustness_5m-2-campaign", "20261224-120000-robustness_5m-campaign"]
+
+
+def test_an_interrupted_scenario_stops_the_campaign_with_exit_3_and_keeps_what_ran(tmp_path, monkeypatch):
+    """Ctrl-C (or a rig fault) in one scenario ends the campaign there: the scenarios not yet run would
+    otherwise run unattended after the operator asked to stop. The table keeps the scenarios recorded
+    and says the campaign is incomplete."""
+    import json
+
+    from typer.testing import CliRunner
+
+    import benchctl.runner as runner
+    from benchctl.cli import app
+
+    real = runner.execute
+    calls = []
+
+    def interrupted_first(*a, **kw):
+        out = real(*a, **kw)
+        calls.append(out.run_dir)
+        if len(calls) == 1:
+            out.status, out.reason = "aborted", "interrupted (SIGINT)"
+        return out
+
+    monkeypatch.setattr(runner, "execute", interrupted_first)
+    args = ["campaign", "protocols/robustness_5m.yaml", "--out", str(tmp_path), "--workers", "1",
+            "--set", "trials.count=1", "--set", "trials.timeout_s=1", "--set", "positioning.within_s=1",
+            "--set", "sweep.variations=[{name: thesis}, {name: supply_droop, effects: {supply_droop: {}}}]",
+            "--set", "sweep.controller_names=[brake]", "--set", "sweep.controller=[{kind: brake}]",
+            "--set", "acceptance.min_success_rate=0"]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 3, r.output
+    assert len(calls) == 1
+    (camp,) = [p for p in tmp_path.iterdir() if p.name.endswith("-campaign")]
+    summary = json.loads((camp / "campaign.json").read_text())
+    assert summary["status"] == "incomplete" and summary["scenarios_planned"] == 2
+    assert [x["bench_label"] for x in summary["scenarios"]] == ["thesis"]
+    assert "Incomplete" in (camp / "campaign.md").read_text()

@@ -160,6 +160,7 @@ def campaign(
     else:
         raise bad_input(f"--out {out}: no free campaign folder name for {stem}")
     rows = []
+    stopped: str | None = None
     for name, m in scs:
         data = m.model_dump(mode="json", exclude_none=True)
         outcome = execute(plan(m), protocol=data, protocol_path=str(protocol), backend=m.backend,
@@ -169,12 +170,57 @@ def campaign(
         res = res.get("results", res) if isinstance(res, dict) else {}
         row = campaign_row(name, m, res, *labels(model, name))
         row["run"] = outcome.run_dir.name
+        row["status"] = outcome.status
+        acc = res.get("acceptance") if isinstance(res, dict) else None
+        row["acceptance_passed"] = acc.get("passed") if isinstance(acc, dict) else None
         rows.append(row)
         console.print(f"{name}: {row['successes']}/{row['n']}  CI {row['ci95']}  median {row['median_s']}  "
                       f"p90 {row['p90_s']}  final error p95 {row['final_error_p95_deg']}", markup=False)
-    (folder / "campaign.json").write_text(json.dumps({"protocol": str(protocol), "scenarios": rows}, indent=2))
+        if outcome.status != "complete":  # Ctrl-C, SIGTERM or a backend fault: the later scenarios are not run
+            stopped = f"scenario {name} {outcome.status}: {outcome.reason}"
+            break
+    summary = {"protocol": str(protocol), "status": "complete" if stopped is None else "incomplete",
+               "scenarios_planned": len(scs), "scenarios": rows}
+    if stopped is not None:
+        summary["reason"] = stopped
+    (folder / "campaign.json").write_text(json.dumps(summary, indent=2))
     from analysis.campaign import HEATMAP, heatmap
 
     heatmap(rows, folder / HEATMAP)
-    (folder / "campaign.md").write_text(f"# campaign {model.name}\n\n" + table_md(rows) + f"\n![heat map]({HEATMAP})\n")
+    head = f"# campaign {model.name}\n\n"
+    if stopped is not None:
+        head += f"**Incomplete**: {stopped}; {len(rows)} of {len(scs)} scenarios recorded.\n\n"
+    (folder / "campaign.md").write_text(head + table_md(rows) + f"\n![heat map]({HEATMAP})\n")
     console.print(f"campaign folder: {folder}")
+    raise typer.Exit(campaign_exit_code(rows, stopped is not None))
+
+
+def campaign_exit_code(rows: list[dict], stopped: bool) -> ExitCode:
+    """The campaign's exit status: incomplete over a verdict, a verdict over success.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One row per scenario run, with ``acceptance_passed`` (True, False, or None for a protocol
+        without acceptance criteria).
+    stopped : bool
+        Whether a scenario ended interrupted or failed, so that the campaign stopped there.
+
+    Returns
+    -------
+    ExitCode
+        ``INCOMPLETE`` (3) if the campaign stopped, else ``ACCEPTANCE_FAILED`` (1) if any scenario's
+        acceptance criteria failed, else ``OK`` (0).
+
+    Examples
+    --------
+    >>> int(campaign_exit_code([{"acceptance_passed": True}, {"acceptance_passed": None}], False))
+    0
+    >>> int(campaign_exit_code([{"acceptance_passed": True}, {"acceptance_passed": False}], False))
+    1
+    >>> int(campaign_exit_code([{"acceptance_passed": False}], True))
+    3
+    """
+    if stopped:
+        return ExitCode.INCOMPLETE
+    return ExitCode.verdict(all(r.get("acceptance_passed") is not False for r in rows))
