@@ -7,8 +7,12 @@ to ``--runs`` as usual (so ``benchctl history`` sees them); the report
 (``report.html``, ``report.json``) and the metrics (``benchmark.json`` for
 github-action-benchmark and ``benchctl compare``) go to ``--report-dir``.
 
-Exit 0 when every run completed, 3 when one did not (2 for bad input).
-Acceptance verdicts are in the report; regressions are ``benchctl compare``'s job.
+Every protocol is validated before the first run starts, so a bad file is
+reported (exit 2) before hours of runs rather than after them. Exit 0 when
+every run completed, 3 when one did not (the set stops there: an interrupt or a
+fault is not followed by more unattended runs). Acceptance verdicts of the
+shortened campaigns are in the report; regressions are ``benchctl compare``'s
+job.
 """
 from __future__ import annotations
 
@@ -86,17 +90,19 @@ def nightly(
     dirs, table = [], Table(title="nightly")
     for c in ("protocol", "status", "trials", "wall s", "verdict"):
         table.add_column(c)
-    incomplete = False
+    loaded_set = []
     for f in files:
         base = ["backend=sim"] + list(set_)
         try:
             first = load_protocol(f, base)
             ov = base + ([f"trials.count={trials}"] if "count" in (first.data.get("trials") or {}) else [])
-            loaded = load_protocol(f, ov) if ov != base else first
+            loaded_set.append((f, load_protocol(f, ov) if ov != base else first))
         except ProtocolError as e:
             for p in e.problems:
                 err.print(str(p), markup=False)
             raise typer.Exit(ExitCode.BAD_INPUT)
+    incomplete = False
+    for f, loaded in loaded_set:
         model = loaded.model
         plan = experiments.get(model.experiment).plan(model)
         outcome = execute(plan, protocol=loaded.data, protocol_path=str(f), backend="sim",
@@ -110,8 +116,11 @@ def nightly(
         except Exception as e:
             verdict = f"analysis failed: {type(e).__name__}: {e}"
         dirs.append(outcome.run_dir)
-        incomplete |= outcome.status != "complete"
         table.add_row(model.name, outcome.status, str(plan.n_trials()), f"{outcome.wall_s:.1f}", verdict)
+        if outcome.status != "complete":
+            incomplete = True
+            err.print(f"{f}: run {outcome.status} ({outcome.reason}); the nightly set stops here", markup=False)
+            break
     console.print(table)
     report_dir.mkdir(parents=True, exist_ok=True)
     write_report(dirs, report_dir / "report.html", "html")
