@@ -98,6 +98,16 @@ def test_broken_files_are_refused_with_their_line(tmp_path, content, message):
     assert res.exit_code == 2 and message in res.output and folders == [], res.output
 
 
+def test_a_bad_value_after_a_quoted_field_spanning_lines_is_named_by_its_file_line(tmp_path):
+    """A quoted header cell with a line break in it (a spreadsheet export's long column name) takes
+    two lines of the file: the bad value on the file's fourth line is line 4, not the third record."""
+    path = tmp_path / "quoted.csv"
+    path.write_text('t,"u_prop\n(V)"\n0,1\n0.001,abc\n')
+    with pytest.raises(CsvProblem) as e:
+        read_csv(path)
+    assert str(e.value).startswith(f"{path}:4: ") and "'abc' is not a number" in str(e.value)
+
+
 def test_two_thousand_columns_import_and_read_back(tmp_path):
     rng = np.random.default_rng(0)
     names = [f"s{i}" for i in range(2000)]

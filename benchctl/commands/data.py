@@ -95,10 +95,16 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
         line = text[: text.index("\x00")].count("\n") + 1
         raise CsvProblem(f"{name}:{line}: a NUL byte: this is not a text CSV file")
     lines = text.splitlines()
+    rows: list[tuple[int, list[str]]] = []
+    reader = csv.reader(lines)
+    start = 1  # a quoted field may span lines: each record is named by the file line it starts on
     try:
-        rows = [(i + 1, r) for i, r in enumerate(csv.reader(lines)) if r and any(c.strip() for c in r)]
+        for r in reader:
+            if r and any(c.strip() for c in r):
+                rows.append((start, r))
+            start = reader.line_num + 1
     except csv.Error as e:
-        raise CsvProblem(f"{name}:1: not a readable CSV file ({e})") from None
+        raise CsvProblem(f"{name}:{reader.line_num}: not a readable CSV file ({e})") from None
     if not rows:
         raise CsvProblem(f"{name}:1: empty file: expected a header row with a 't' column and one row per sample")
     hline, header = rows[0]
