@@ -5,6 +5,7 @@ analysis, as ``benchctl run`` does, and asserts the physics of the result.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -22,13 +23,24 @@ PROTOCOLS = ROOT / "protocols"
 KINDS = ("torque_angle", "torque_speed", "tube_fill", "exhaust_downstream")
 
 
-def _run(tmp_path, name, overrides=()):
+def _record(tmp_path, name, overrides=()):
     lp = load_protocol(PROTOCOLS / f"{name}.yaml", overrides)
     plan = experiments.get(lp.model.experiment).plan(lp.model)
     out = execute(plan, protocol=lp.model.model_dump(mode="json"), protocol_path=str(lp.path), backend="sim",
                   runs_root=tmp_path, seed=lp.model.seed)
     assert out.status == "complete", out.reason
-    return get_analysis(lp.model.experiment).analyse(load_run(out.run_dir))
+    return load_run(out.run_dir)
+
+
+def _run(tmp_path, name, overrides=()):
+    run = _record(tmp_path, name, overrides)
+    return get_analysis(run.manifest["protocol"]["experiment"]).analyse(run)
+
+
+def _every(run, k: int):
+    """The run as if it had been logged at 1/k of its rate: every k-th sample of each trial."""
+    s = run.samples
+    return dataclasses.replace(run, samples=s[s.groupby("trial").cumcount() % k == 0].reset_index(drop=True))
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -84,6 +96,17 @@ def test_torque_angle_finds_the_72_degree_period(tmp_path):
     assert all((Path(tmp_path).glob(f"*/{f}")) for f in out["figures"])
 
 
+def test_torque_angle_windows_are_times_so_a_250_Hz_log_finds_the_same_steps(tmp_path):
+    run = _record(tmp_path, "torque_angle", ["torque_angle.dwell_ms=12", "torque_angle.settle_ms=4",
+                                             "torque_angle.pressurise_ms=300", "torque_angle.turns=0.5"])
+    ana = get_analysis("torque_angle")
+    full = ana.analyse(run, figures=False)["results"]
+    slow = ana.analyse(_every(run, 4), figures=False)["results"]
+    # a step averaged over its last 4 ms is one 250 Hz sample: the same steps, the same settled torque
+    assert slow["n_angles"] == full["n_angles"] == 181
+    assert slow["torque_mean_Nm"] == pytest.approx(full["torque_mean_Nm"], rel=0.03)
+
+
 def test_tube_delay_grows_with_length_and_is_near_L_over_c_for_every_length(tmp_path):
     r = _run(tmp_path, "tube_fill", ["tube_fill.pressurise_ms=300", "tube_fill.release_ms=150"])["results"]
     tubes = sorted(r["tubes"], key=lambda t: t["length_m"])
@@ -112,6 +135,20 @@ def test_torque_speed_slope_is_negative_and_free_running_is_fast(tmp_path):
     assert free["speed_rpm"] > 10000 and free["air_NL_min"] > 15
     loaded = sorted(out["rows"][:4], key=lambda x: x["brake_nominal_mNm"])
     assert loaded[0]["speed_rpm"] > loaded[-1]["speed_rpm"]  # a tighter brake runs slower
+
+
+def test_torque_speed_averages_the_same_time_window_at_any_sample_rate(tmp_path):
+    run = _record(tmp_path, "torque_speed", [
+        "torque_speed.supplies_bar=[4.0]", "torque_speed.brake_kinetic_mNm=[2.0, 20.0]",
+        "torque_speed.repeats=1", "torque_speed.run_ms=1500", "torque_speed.average_ms=300",
+        "free_running.supplies_MPa=[0.25]", "free_running.run_ms=1500", "free_running.average_ms=300"])
+    ana = get_analysis("torque_speed")
+    full = ana.analyse(run, figures=False)
+    slow = ana.analyse(_every(run, 5), figures=False)  # 200 Hz: 300 ms are 60 samples, not 300
+    for a, b in zip(full["rows"], slow["rows"]):
+        assert b["speed_rpm"] == pytest.approx(a["speed_rpm"], rel=0.02)
+    assert slow["results"]["free_running"][0]["speed_rpm"] == pytest.approx(
+        full["results"]["free_running"][0]["speed_rpm"], rel=0.02)
 
 
 def test_downstream_port_follows_the_exhaust_a_flow_driven_drop_above_it(tmp_path):

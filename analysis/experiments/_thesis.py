@@ -112,6 +112,43 @@ def speed_rad_s(t: np.ndarray, phi: np.ndarray) -> float:
     return float(np.polyfit(t - t[0], phi, 1)[0])
 
 
+def sample_rate_hz(t: np.ndarray) -> float:
+    """Sample rate of a uniformly sampled trial: the reciprocal of the median sample interval.
+
+    The analyses take their windows (``average_ms``, ``dwell_ms``, ...) in time and turn them into sample
+    counts with this rate, so a record logged at another rate than the bench's 1 kHz is windowed right.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times in s (at least two, increasing).
+
+    Returns
+    -------
+    float
+        Rate in Hz; NaN for fewer than two samples or no positive interval.
+
+    Examples
+    --------
+    >>> round(sample_rate_hz(np.arange(5) * 0.004), 6)
+    250.0
+    """
+    d = np.diff(np.asarray(t, dtype=float))
+    d = d[d > 0]
+    return float(1.0 / np.median(d)) if d.size else math.nan
+
+
+def samples_in(ms: float, rate_hz: float) -> int:
+    """Number of samples a window of ``ms`` milliseconds spans at ``rate_hz``.
+
+    Examples
+    --------
+    >>> samples_in(800, 1000.0), samples_in(800, 250.0)
+    (800, 200)
+    """
+    return int(round(float(ms) * 1e-3 * rate_hz))
+
+
 def save(F, fig, run_path, rel: str) -> str:
     """Save ``fig`` under the run folder with ``F.save``.
 

@@ -158,7 +158,8 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         raise ValueError("exhaust_downstream run has no samples")
     c = tr[0]
     sel = c["t"] >= ch["lead_in_s"]
-    m = compare(c["p_exhaust"][sel], c["p_b"][sel], 1000.0, (ch["f0_Hz"], ch["f1_Hz"]))
+    fs = H.sample_rate_hz(c["t"])
+    m = compare(c["p_exhaust"][sel], c["p_b"][sel], fs, (ch["f0_Hz"], ch["f1_Hz"]))
     crit = [H.criterion("coherence_mean", m["coherence_mean"], ">=", acc["min_coherence"]),
             H.criterion("excess_fraction", m["excess_fraction"], "<=", acc["max_excess_fraction"])]
     if acc.get("max_rms_difference_bar") is not None:
@@ -188,7 +189,9 @@ def _plot(run_path, c, sel, r) -> list[str]:
         a2.plot(F.decimate(t, 5), (F.decimate(c["p_exhaust"][sel] - c["p_b"][sel], 5)) / 1e5, color=F.COLORS["limit"])
         a2.set_ylabel("p_exhaust − p_b [bar]")
         a2.set_xlabel("time [s]")
-        f, coh = signal.coherence(c["p_exhaust"][sel], c["p_b"][sel], fs=1000.0, nperseg=int(min(sel.sum(), 1000)))
+        fs = H.sample_rate_hz(c["t"])
+        f, coh = signal.coherence(c["p_exhaust"][sel], c["p_b"][sel], fs=fs,
+                                   nperseg=int(min(sel.sum(), round(fs))))
         a3.semilogx(f[1:], coh[1:], color=F.COLORS["data"])
         a3.set_ylim(0, 1.05)
         a3.set_xlabel("frequency [Hz]")

@@ -29,24 +29,25 @@ THESIS_REFERENCE = ("Thesis §4.3.1 (Fig. 4.7): the torque drops sharply every 7
 def settled_points(t, phi, torque, *, pressurise_ms: int, dwell_ms: int, settle_ms: int, n_steps: int):
     """Angle [rad] (encoder, median over the window) and settled torque [N m] of every step.
 
-    Sample indices are taken as milliseconds (1 kHz log): step ``i`` is
-    averaged over samples ``pressurise_ms + i*dwell_ms + dwell_ms - settle_ms``
-    up to ``pressurise_ms + (i+1)*dwell_ms``.
+    Step ``i`` is averaged over the time ``pressurise_ms + i*dwell_ms + dwell_ms - settle_ms`` up to
+    ``pressurise_ms + (i+1)*dwell_ms`` after the trial's first sample, turned into sample indices at the
+    trial's own sample rate (:func:`analysis.experiments._thesis.sample_rate_hz`; at the bench's 1 kHz the
+    indices are the milliseconds).
 
     Parameters
     ----------
     t : ndarray
-        Sample times in s (not used; the windows are sample indices).
+        Sample times in s (uniformly sampled).
     phi : ndarray
-        Encoder shaft angle in rad, one value per 1 ms sample.
+        Encoder shaft angle in rad, one value per sample.
     torque : ndarray
-        Load-cell torque in N m, one value per 1 ms sample.
+        Load-cell torque in N m, one value per sample.
     pressurise_ms : int
-        Samples (ms) before the first step.
+        Time before the first step, in ms.
     dwell_ms : int
-        Samples (ms) per angle step.
+        Time per angle step, in ms.
     settle_ms : int
-        Samples (ms) at the end of each dwell that are averaged.
+        Time at the end of each dwell that is averaged, in ms.
     n_steps : int
         Number of steps planned; steps beyond the end of the record are left
         out.
@@ -58,11 +59,15 @@ def settled_points(t, phi, torque, *, pressurise_ms: int, dwell_ms: int, settle_
     torque : ndarray
         Mean torque of each step's window, in N m.
     """
-    ang, tq = [], []
+    ang: list[float] = []
+    tq: list[float] = []
+    rate = H.sample_rate_hz(t)
+    if not math.isfinite(rate):
+        return np.array(ang), np.array(tq)
     for i in range(n_steps):
-        a = pressurise_ms + i * dwell_ms + (dwell_ms - settle_ms)
-        b = pressurise_ms + (i + 1) * dwell_ms
-        if b > torque.size:
+        a = H.samples_in(pressurise_ms + i * dwell_ms + (dwell_ms - settle_ms), rate)
+        b = H.samples_in(pressurise_ms + (i + 1) * dwell_ms, rate)
+        if b > torque.size or b <= a:
             break
         ang.append(float(np.median(phi[a:b])))
         tq.append(float(np.mean(torque[a:b])))

@@ -63,7 +63,7 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
     Trials are numbered in protocol order: the loaded runs (supplies, brake
     settings and repeats, nested in that order), then one free run per
     ``free_running.supplies_MPa``. The averaging windows are the last
-    ``average_ms`` samples of a trial (1 kHz).
+    ``average_ms`` of a trial (turned into samples at the trial's own sample rate).
 
     Parameters
     ----------
@@ -99,7 +99,7 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
             for r in range(int(ts["repeats"])):
                 c = tr.get(i)
                 if c is not None:
-                    w = slice(max(0, c["t"].size - int(ts["average_ms"])), None)
+                    w = slice(max(0, c["t"].size - H.samples_in(ts["average_ms"], H.sample_rate_hz(c["t"]))), None)
                     rows.append({"trial": i, "kind": "loaded", "supply_bar": p, "setting": j, "repeat": r,
                                  "brake_nominal_mNm": k, "speed_rpm": H.speed_rad_s(c["t"][w], c["phi"][w]) * RPM,
                                  "torque_Nm": float(np.mean(c["torque"][w]))})
@@ -116,7 +116,7 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         if c is None:
             notes.append(f"free run at {pm:g} MPa not recorded")
             continue
-        w = slice(max(0, c["t"].size - int(fr["average_ms"])), None)
+        w = slice(max(0, c["t"].size - H.samples_in(fr["average_ms"], H.sample_rate_hz(c["t"]))), None)
         tt = c["t"][w]
         air = math.nan
         if "m_supply_cum" in c:
