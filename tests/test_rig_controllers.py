@@ -118,6 +118,12 @@ def test_controller_kinds_the_plc_implements():
     sym = controller_symbols(cfg)
     assert sym["nCtrlKind"] == K.CTRL_BRAKE and sym["nBrkSpeedWinMs"] == 7 and isinstance(sym["nBrkSpeedWinMs"], int)
     assert set(sym) == {"nCtrlKind", *K.BRAKE_FIELDS.values()}
+    # every value has the Python type of its IEC symbol: a BOOL is written as a bool, not as 1.0
+    iec_type = {"BOOL": bool, "UDINT": int, "DINT": int, "INT": int, "REAL": float, "LREAL": float}
+    for name, value in sym.items():
+        assert type(value) is iec_type[K.SYM[name].iec], (name, K.SYM[name].iec, value)
+    learning = controller_symbols(check_controller({"kind": "brake", "learn_delay": True}))
+    assert learning["bBrkLearnDelay"] is True
     assert controller_symbols(check_controller({"kind": "pid", "kp_V_per_deg": 0.5}))["nCtrlKind"] == K.CTRL_PID
     with pytest.raises(BackendFault, match="not 'lqg'"):
         check_controller({"kind": "lqg"})

@@ -219,7 +219,7 @@ def controller_symbols(cfg) -> dict[str, Any]:
     Returns
     -------
     dict of str to int or float or list of float
-        Symbol name without the GVL prefix -> value: int for UDINT/DINT/INT symbols, float for the
+        Symbol name without the GVL prefix -> value: bool for BOOL, int for UDINT/DINT/INT symbols, float for the
         others; each ``aSf*`` matrix as a flat row-major list of the full PLC array (``8 x 8`` or 8 entries),
         zero beyond the ``nSfStates`` used.
 
@@ -232,7 +232,8 @@ def controller_symbols(cfg) -> dict[str, Any]:
     out: dict[str, Any] = {"nCtrlKind": K.CTRL_KIND[cfg.kind]}
     for f, name in fields.items():
         v = getattr(cfg, f)
-        out[name] = int(v) if K.SYM[name].iec in ("UDINT", "DINT", "INT") else float(v)
+        iec = K.SYM[name].iec
+        out[name] = bool(v) if iec == "BOOL" else int(v) if iec in ("UDINT", "DINT", "INT") else float(v)
     if cfg.kind == "state_feedback":
         g = _sf_gains(cfg)
         N = g["A"].shape[0]
