@@ -224,9 +224,13 @@ def score_weights(phi: np.ndarray, win, t_star: float, dt: float) -> np.ndarray:
     return w
 
 
-BACKLASH_START_COUNTS = (6.0, 15.0)
-"""Further start values of a play's width, in encoder counts (at 2000 counts/rev: 1.1°, 2.7°), besides
-the library's half a degree (2.8 counts there)."""
+BACKLASH_START_COUNTS = (1.5, 4.0, 6.0, 10.0, 15.0)
+"""Further start values of a play's width, in encoder counts (at 2000 counts/rev: 0.27° … 2.7°), besides
+the library's half a degree (2.8 counts there). The play's cost is flat in the width between count edges,
+so each start ends near where it began: together they are a coarse search over the width, and the fit
+kept is the one with the lowest *weighted* estimation cost (:func:`score_weights`): the play shows in the
+first tens of milliseconds after a reversal, which the unweighted cost, carried by the twice-integrated
+torque noise late in the long slides, does not see (a 0.5° play fitted at 0.12°, below one count)."""
 
 
 class MechanicsProblem:
@@ -328,7 +332,7 @@ class MechanicsProblem:
 
         From ``start``, the fit is also run from the data's own J, c, f and the lower cost kept; a newly
         added Stribeck friction is also started at a slow and a fast Stribeck speed, a newly added play at
-        :data:`BACKLASH_START_COUNTS`.
+        :data:`BACKLASH_START_COUNTS` (the lowest weighted estimation cost kept).
 
         Parameters
         ----------
@@ -374,13 +378,17 @@ class MechanicsProblem:
                     f = g
         if "backlash" in effects[len(start["effects"]) if start else 0:]:
             # the play's cost is flat in the gap over the encoder counts the shaft turns within it: a start
-            # of half a degree settles wherever the nearest count edge leaves it; try a few counts wide too
+            # settles wherever the nearest count edge leaves it; the starts are a search over the width,
+            # judged where the play shows (BACKLASH_START_COUNTS)
             j = 3 + sum(len(ALL_EFFECTS[e]) for e in effects[:effects.index("backlash")])
+            base = f
+            best = self._weighted_est_cost(f)
             for counts in BACKLASH_START_COUNTS:
-                t0 = f.theta.copy(); t0[j] = math.degrees(counts * md.q)
+                t0 = base.theta.copy(); t0[j] = math.degrees(counts * md.q)
                 g = fit(md, tuple(effects), t0)
-                if g.cost < f.cost:
-                    f = g
+                wg = self._weighted_est_cost(g)
+                if wg < best:
+                    f, best = g, wg
         th, se = f.theta, f.se
         params = {"J": {"value": th[0], "se": se[0], "unit": "kg m2"},
                   "c": {"value": th[1], "se": se[1], "unit": "N m s"},
@@ -404,6 +412,10 @@ class MechanicsProblem:
                 "resid_score": {"phi": (f.resid_val * self._w_val)[vm]},
                 "resid_est_score": {"phi": f.resid_est * self._w_est},
                 "resid_est_full": {"phi": f.resid_est}, "resid_val_full": {"phi": f.resid_val}}
+
+    def _weighted_est_cost(self, f) -> float:
+        """Sum of squares of a low-level fit's estimation residual weighted by :func:`score_weights` [rad²]."""
+        return float(np.nansum((f.resid_est * self._w_est) ** 2))
 
     def fit_without(self, fit: dict, effect: str) -> dict:
         """``fit``'s model without ``effect``, refitted from ``fit``'s other parameters (and, as every fit,
