@@ -224,3 +224,17 @@ def test_a_signal_given_in_two_units_is_refused_at_import(tmp_path):
     res = runner.invoke(app, ["import", str(f), "--out", str(tmp_path / "runs")])
     assert res.exit_code == 2
     assert "'phi' and 'phi_deg' both give phi" in res.output
+
+
+def test_a_one_degree_play_is_found_and_sized_within_two_encoder_counts(tmp_path):
+    # the fit's cost is flat in the width between count edges, so the play is started at several widths
+    # and judged where it shows, in the first milliseconds after a reversal (the weighted estimation
+    # cost); three seeds, all must hold. The rate at 0.5° (2.8 counts, near what the windows resolve) is
+    # measured by the benchmark's matrix.
+    for seed in (41, 42, 43):
+        r, truth = _calibrate(tmp_path / str(seed), "play", effect="backlash", size=1.0, seed=seed,
+                              duration_s=20.0, effects=["backlash", "torque_offset"], max_rounds=1)
+        assert r["added"] == ["backlash"], (seed, r["verdict"])
+        gap_deg = r["final"]["effects"]["backlash"]["gap_deg"]["value"]
+        counts = abs(gap_deg - truth["effect_params"]["gap_deg"]) / (360.0 / truth["encoder_cpr"])
+        assert counts <= 2.0, (seed, gap_deg)
