@@ -328,6 +328,17 @@ def test_registry_finds_positioning_by_kind():
         experiments.get("no_such_kind")
 
 
+def test_analysing_a_positioning_run_does_not_import_the_other_kinds():
+    # the module named after the kind is imported alone: discovering every kind would import the system
+    # identification (scipy.signal and its estimators) after every positioning run
+    import subprocess
+
+    code = ("import sys; from analysis import experiments as E; m = E.get('positioning'); "
+            "print(m.KIND, 'analysis.experiments.identification' in sys.modules, 'analysis.ident' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["positioning", "False", "False"]
+
+
 def test_new_experiment_kind_is_discovered_without_editing_the_registry(tmp_path, monkeypatch):
     (tmp_path / "zz_fake_kind.py").write_text("KIND = 'fake_kind'\ndef analyse(run):\n    return {'ok': 1}\n")
     (tmp_path / "zz_helper.py").write_text("X = 1\n")        # no KIND: not an experiment

@@ -67,6 +67,9 @@ def import_errors() -> dict[str, str]:
 def get(kind: str) -> ModuleType:
     """The analysis module for ``kind``.
 
+    The module named after the kind (``analysis/experiments/<kind>.py``) is imported alone when it defines
+    that ``KIND``; otherwise every submodule is discovered and searched.
+
     Parameters
     ----------
     kind : str
@@ -83,6 +86,15 @@ def get(kind: str) -> ModuleType:
         No module defines that ``KIND`` (the message lists the known kinds and
         any submodule that failed to import).
     """
+    if _registry is None and kind.isidentifier() and not kind.startswith("_"):
+        # the module named after its kind is imported alone: discovering every kind imports the system
+        # identification (scipy.signal, ...) after every run, a second on the main job's path
+        try:
+            mod: ModuleType | None = importlib.import_module(f"{__name__}.{kind}")
+        except Exception:  # not a module of that name, or a broken one: discovery records why
+            mod = None
+        if mod is not None and getattr(mod, "KIND", None) == kind and callable(getattr(mod, "analyse", None)):
+            return mod
     reg = _discover()
     try:
         return reg[kind]
