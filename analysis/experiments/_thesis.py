@@ -141,6 +141,18 @@ def sample_rate_hz(t: np.ndarray) -> float:
 def samples_in(ms: float, rate_hz: float) -> int:
     """Number of samples a window of ``ms`` milliseconds spans at ``rate_hz``.
 
+    Parameters
+    ----------
+    ms : float
+        Window length, in ms.
+    rate_hz : float
+        Sample rate, in Hz (:func:`sample_rate_hz`).
+
+    Returns
+    -------
+    int
+        The window's length in samples, rounded to the nearest whole sample.
+
     Examples
     --------
     >>> samples_in(800, 1000.0), samples_in(800, 250.0)
