@@ -41,9 +41,14 @@ def test_the_kernel_reproduces_its_recorded_trajectories_bit_for_bit(name):
 
 
 def test_every_parameter_slot_has_a_name_that_can_be_found():
-    """Each entry of the parameter vector is a module constant ``P_<NAME>`` equal to its index."""
+    """Each entry of the parameter vector is a module constant ``P_<NAME>`` equal to its index: in
+    ``benchctl.sim.model`` for the thesis model's slots, in the effect's own module for an effect's."""
+    import importlib
+
+    from benchctl.sim import effects as fx
+
+    owner = {slot: importlib.import_module(cls.__module__) for cls in fx.EFFECTS.values() for slot in cls.slots}
     for i, n in enumerate(_m._PNAMES):
-        assert getattr(_m, "P_" + n.upper()) == i == _m.PIDX[n]
-    names = {n.upper() for n in _m.PIDX}
-    slots = sorted(v for k, v in vars(_m).items() if k.startswith("P_") and isinstance(v, int) and k[2:] in names)
-    assert slots == list(range(_m.N_PARAM))
+        mod = owner.get(n, _m)
+        assert getattr(mod, "P_" + n.upper()) == i == _m.PIDX[n], n
+    assert len(_m._PNAMES) == _m.N_PARAM == len(set(_m._PNAMES))

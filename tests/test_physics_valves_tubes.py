@@ -115,7 +115,8 @@ def test_a_discretisation_finer_than_the_kernel_state_is_refused():
 def test_a_dead_band_as_wide_as_the_opening_range_keeps_the_valve_shut_not_nan(threshold_V):
     """The valve_deadband bound allows 5 V: from the 5 V closed point to the 10 V end there is then
     nothing left to open over; the spool stays at the closed point (no division by a zero span)."""
-    from benchctl.sim.valves import U_FULL_V, deadband_command
+    from benchctl.sim.effects.valve_deadband import deadband_command
+    from benchctl.sim.valves import U_FULL_V
 
     u = [deadband_command(v, 5.0, threshold_V) for v in np.linspace(0.0, U_FULL_V, 41)]
     assert np.all(np.isfinite(u))

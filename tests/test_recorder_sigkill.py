@@ -118,6 +118,9 @@ def _kill_run_at(tmp_path: Path, delay_s: float) -> dict:
                             text=True, env=env, cwd=str(ROOT))
     try:
         assert proc.stdout.readline().strip() == "start"
+        # the delay counts from the first samples ("running"), not from the start: compiling the kernel
+        # into a cold numba cache takes from seconds to a minute, depending on what else the machine runs
+        assert proc.stdout.readline().strip() == "running", "the run ended before its first samples"
         helpers: set[int] = set()
         t_end = time.monotonic() + delay_s
         while time.monotonic() < t_end and proc.poll() is None:

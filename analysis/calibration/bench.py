@@ -54,7 +54,10 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
 from analysis.calibration.data import DT, Q_ENCODER, CalibrationDataError
-from analysis.calibration.mechanics import MECH_EFFECTS, FitParam
+from analysis.calibration.mechanics import MECH_ABSORBED, MECH_EFFECTS, FitParam
+from benchctl.sim.effects import EFFECTS as LIBRARY
+from benchctl.sim.effects import calibration_effects
+from benchctl.sim.effects.backlash import P_FX_BACKLASH
 from benchctl.sim import Simulator
 from benchctl.sim import model as _m
 from benchctl.sim.model import SimParams
@@ -271,32 +274,18 @@ NOMINAL = (FitParam("f", 0.0, 0.05, 1e-3, 2e-4), FitParam("c", 0.0, 1e-3, 1e-5, 
            FitParam("c_dir", 0.05, 5.0, 0.8, 0.01), FitParam("c_prop", 0.1, 10.0, 2.3, 0.02))
 UNITS = {"f": "N m", "c": "N m s", "c_dir": "dm3/(s bar)", "c_prop": "dm3/(s bar)"}
 
-#: effect → fitted parameters (report name = the library's parameter name unless noted)
+#: effect → fitted parameters (:attr:`benchctl.sim.effects.base.Effect.fit`): the pneumatic effects,
+#: then the mechanical ones with the same parameters as on mechanics-only data
 BENCH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
-    "valve_deadband": (FitParam("threshold_V", 0.0, 2.0, 0.3, 0.02),),
-    "transport_delay": (FitParam("delay_s", 0.0, 0.03, 5e-3, 1e-3),),
-    "vane_leakage": (FitParam("conductance_kg_s_Pa", 0.0, 1e-8, 2e-10, 2e-11),),
-    "supply_droop": (FitParam("resistance_Pa_s_kg", 0.0, 2e9, 1e8, 5e6),
-                     FitParam("time_constant_s", 1e-3, 0.5, 0.02, 2e-3)),
-    **MECH_EFFECTS,  # the mechanical effects are fitted with the same parameters as on mechanics-only data
+    **{n: c.fit for n, c in calibration_effects().items() if not c.mechanical},
+    **MECH_EFFECTS,
 }
-#: starting points tried for an added effect's parameters (the best, by estimation cost, starts the fit)
-#: (geometric grids over each parameter's plausible range, not through the library defaults: a fit that
-#: starts between two grid points can stall there and leave structure a second effect then "explains")
-STARTS = {
-    "valve_deadband": [[0.1 * 1.5 ** k] for k in range(7)],                 # 0.1 … 1.14 V
-    "transport_delay": [[1e-3 * 1.7 ** k] for k in range(6)],               # 1 … 14 ms
-    "vane_leakage": [[3e-11 * 2.5 ** k] for k in range(5)],                 # 3e-11 … 1.2e-9 kg/(s Pa)
-    "supply_droop": [[r, tau] for r in (2e7, 6e7, 1.8e8, 5.4e8) for tau in (0.01, 0.04)],
-    "torque_offset": [[-2e-3], [1e-3], [2e-3]],
-    # the mechanical effects: their absence (the current model exactly) and a grid over size (and phase)
-    "coulomb_friction": [[0.0], [0.5e-3], [1e-3], [2e-3], [4e-3]],
-    "stribeck_friction": [[x, v] for x in (2e-3, 4e-3) for v in (2.0, 5.0, 20.0)],
-    "torque_ripple": [[0.0, 0.0]] + [[a * math.cos(ph), a * math.sin(ph)] for a in (1e-3, 2e-3, 4e-3)
-                                     for ph in (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)],
-    "backlash": [[0.0], [0.3], [1.0], [2.0]],
-}
-ABSORBED = {"viscous_friction": "c"}
+#: starting points tried for an added effect's parameters (the best, by estimation cost, starts the fit):
+#: each effect's :attr:`~benchctl.sim.effects.base.Effect.starts`, geometric grids over each parameter's
+#: plausible range and, for a mechanical effect, its absence — not through the library defaults: a fit
+#: that starts between two grid points can stall there and leave structure a second effect then "explains"
+STARTS = {n: [list(x) for x in c.starts] for n, c in calibration_effects().items()}
+ABSORBED = MECH_ABSORBED
 
 
 @dataclass
@@ -394,14 +383,8 @@ class BenchModel:
             j += len(v)
             if e == "transport_delay":
                 delay = float(v[0]) * 1e3
-            elif e == "coulomb_friction":
-                eff[e] = {"static_Nm": v[0], "kinetic_Nm": 0.0}
-            elif e == "stribeck_friction":
-                eff[e] = {"static_Nm": v[0], "kinetic_Nm": 0.0, "stribeck_speed_rad_s": v[1]}
-            elif e == "torque_ripple":
-                eff[e] = {"amplitude_Nm": math.hypot(v[0], v[1]), "phase_deg": math.degrees(math.atan2(v[1], v[0]))}
             else:
-                eff[e] = dict(zip([q.name for q in BENCH_EFFECTS[e]], map(float, v)))
+                eff[e] = LIBRARY[e].from_fit(v)
         P = _m.pack(dataclasses.replace(self.setup, effects=eff), par)
         return P, delay
 
@@ -482,7 +465,7 @@ class BenchModel:
             br0[sl] = br[s - 1]
             idx = s[:, None] + np.arange(L)[None, :]
             U[sl] = u[idx]; D[sl] = dr[idx]; B[sl] = br[idx]
-            phi0[sl] = wheel0 + last * 0.5 * P[_m.P_FX_BACKLASH]
+            phi0[sl] = wheel0 + last * 0.5 * P[P_FX_BACKLASH]
         tile = lambda a: np.tile(a, R)  # noqa: E731
         init_from_measurement(sim, phi0, tile(om), tile(pm["p_a"]), tile(pm["p_exhaust"]), tile(pm["p_b"]),
                               sa0, sb0, ue0, br0, phi_wheel=tile(wheel0), direction=tile(last))
@@ -966,11 +949,4 @@ def effect_report(name: str, values, se) -> dict:
         ``amplitude_Nm`` and ``phase_deg`` (:func:`.mechanics.effect_report`); the Coulomb and Stribeck
         friction add ``kinetic_Nm`` 0 with a note (the kinetic level is counted in f).
     """
-    if name == "torque_ripple":
-        from analysis.calibration.mechanics import effect_report as mech_report
-        return mech_report(name, np.asarray(values), np.asarray(se))
-    names = [p.name for p in BENCH_EFFECTS[name]]
-    out = {n: {"value": float(v), "se": float(s)} for n, v, s in zip(names, values, se)}
-    if name in ("coulomb_friction", "stribeck_friction"):
-        out["kinetic_Nm"] = {"value": 0.0, "se": None, "note": "not separable from f (kinetic level counted in f)"}
-    return out
+    return LIBRARY[name].report(np.asarray(values), np.asarray(se))

@@ -41,17 +41,15 @@ from analysis.calibration.mechanics import on_bound
 from analysis.calibration.rounds import window_verdict
 from analysis.calibration.shaft import torque_resolution
 from analysis.calibration.shaft_fit import MECH, SHAFT_MS, ShaftFit
+from benchctl.sim.effects import EFFECTS as LIBRARY
 
 #: the parameter that sizes each mechanical effect and its unit (compared with the data's resolution:
 #: the torque of one sample of pressure noise, or one encoder count of play)
-SIZE = {"torque_offset": ("torque_Nm", "N m"), "coulomb_friction": ("static_Nm", "N m"),
-        "stribeck_friction": ("static_Nm", "N m"), "torque_ripple": ("amplitude_Nm", "N m"),
-        "backlash": ("gap_deg", "deg")}
+SIZE = {n: (c.size_param, "deg" if c.size_param.endswith("_deg") else "N m")
+        for n, c in LIBRARY.items() if c.size_param and n in BENCH_EFFECTS}
 #: the value of each effect's fitted parameters at which it is absent (a Stribeck excess of 0 makes its
 #: speed irrelevant, as a droop resistance of 0 its time constant; the ripple's sine and cosine parts)
-NULL = {"torque_offset": (0.0,), "coulomb_friction": (0.0,), "stribeck_friction": (0.0, 5.0),
-        "torque_ripple": (0.0, 0.0), "backlash": (0.0,),
-        "valve_deadband": (0.0,), "transport_delay": (0.0,), "vane_leakage": (0.0,), "supply_droop": (0.0, 0.02)}
+NULL = {n: c.null for n, c in LIBRARY.items() if n in BENCH_EFFECTS}
 SHAFT_SCORED = ("phi_shaft", "omega_shaft")
 #: the shooting windows' outputs that judge a pneumatic candidate: block speed and pressures (their
 #: rest angles and break-away times are reported; the mechanics are judged on the shaft windows)

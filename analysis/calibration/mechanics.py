@@ -25,7 +25,11 @@ from dataclasses import dataclass
 
 import numba as nb
 
-from benchctl.sim.friction import coupling_play, karnopp_step
+from benchctl.sim.effects import EFFECTS as LIBRARY
+from benchctl.sim.effects import FitParam, mechanical_effects
+from benchctl.sim.effects.base import sin_cos_report
+from benchctl.sim.effects.backlash import coupling_play
+from benchctl.sim.friction import karnopp_step
 import numpy as np
 from scipy import sparse
 from scipy.optimize import least_squares
@@ -112,45 +116,6 @@ def _simulate(P, Tin, wstart, wlen, wheel0, sdir0, omega0, stuck0, nsub, dt_samp
 
 
 # ------------------------------------------------------------------ parameter spaces
-@dataclass(frozen=True)
-class FitParam:
-    """One fitted parameter: its report name, kernel slot(s), bounds and typical size."""
-
-    name: str
-    lo: float
-    hi: float
-    typ: float
-    step: float = 0.0
-    """Finite-difference step (0: 1 % of ``typ``). Levels that set a break-away get steps of a few
-    tenths of a mN m: the stick/slip switch happens on the 1 ms grid, so the residual is piecewise
-    constant in them at smaller steps."""
-    kind: str = "torque"
-    """What the parameter measures: ``torque`` [N m], ``speed`` [rad/s], ``angle`` [deg] — how
-    :func:`scaled` carries it to a record of another scale."""
-
-    def scaled(self, torque: float, speed: float) -> "FitParam":
-        """The parameter for a record whose torque unit is ``torque`` times and whose speed unit is
-        ``speed`` times the thesis shaft's (:data:`THESIS_TORQUE_NM`, :data:`THESIS_SPEED_RAD_S`).
-
-        Parameters
-        ----------
-        torque : float
-            The record's torque unit over :data:`THESIS_TORQUE_NM` (dimensionless); the factor on ``lo``,
-            ``hi``, ``typ`` and ``step`` of a parameter of kind ``torque``.
-        speed : float
-            The record's speed unit over :data:`THESIS_SPEED_RAD_S` (dimensionless); the factor on those of
-            a parameter of kind ``speed``.
-
-        Returns
-        -------
-        FitParam
-            A new parameter with the same name and kind and its bounds, typical size and step scaled; a
-            parameter of any other kind (``angle``, ``J``, ``c``) is returned with the same values.
-        """
-        k = {"torque": torque, "speed": speed}.get(self.kind, 1.0)
-        return FitParam(self.name, self.lo * k, self.hi * k, self.typ * k, self.step * k, self.kind)
-
-
 THESIS_TORQUE_NM = 1e-3
 """The torque unit of the thesis shaft [N m]: the vane motor's own dry friction (thesis §3.2.1). The
 bounds, steps and start grids of :data:`MECH_EFFECTS` are written for it; a record's own torque unit
@@ -161,16 +126,9 @@ mechanics excitation (6.3–8.6 rad/s over its seeds), the scale of the Stribeck
 
 
 
-#: mechanical effects on mechanics-only data: fitted parameters (report name = library parameter)
-MECH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
-    "torque_offset": (FitParam("torque_Nm", -0.05, 0.05, 1e-3, 2e-4),),
-    # the kinetic level of extra dry friction is the same term as f (not separable): fit the static excess
-    "coulomb_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),),
-    "stribeck_friction": (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),
-                          FitParam("stribeck_speed_rad_s", 0.05, 200.0, 5.0, 0.2, "speed")),
-    "torque_ripple": (FitParam("sin_Nm", -0.05, 0.05, 1e-3, 1e-4), FitParam("cos_Nm", -0.05, 0.05, 1e-3, 1e-4)),
-    "backlash": (FitParam("gap_deg", 0.0, 20.0, 0.5, 0.1, "angle"),),
-}
+#: the library's mechanical effects on mechanics-only data and their fitted parameters
+#: (:attr:`benchctl.sim.effects.base.Effect.fit`, declared with each effect)
+MECH_EFFECTS: dict[str, tuple[FitParam, ...]] = {n: c.fit for n, c in mechanical_effects().items()}
 #: candidates outside the simulator's library, proposed from the residual's signatures
 #: (:mod:`.signatures`): at the harmonic the spectrum over angle finds, a torque periodic in the angle
 #: (an unbalance at 1/rev, a cogging or a gear mesh) and a dry friction that varies with the angle (an
@@ -187,9 +145,9 @@ GENERIC_EFFECTS: dict[str, tuple[FitParam, ...]] = {
 UNHARMONIC = ("asymmetric_friction",)
 ALL_EFFECTS = {**MECH_EFFECTS, **GENERIC_EFFECTS}
 #: effects that are the same term as a nominal parameter on this kind of data
-MECH_ABSORBED = {"viscous_friction": "c"}
+MECH_ABSORBED = {n: c.absorbed_by for n, c in LIBRARY.items() if c.absorbed_by}
 #: effects that need the pneumatics (not visible on mechanics-only data)
-MECH_NOT_APPLICABLE = ("valve_deadband", "transport_delay", "vane_leakage", "supply_droop")
+MECH_NOT_APPLICABLE = tuple(n for n, c in LIBRARY.items() if c.fit and not c.mechanical)
 
 
 def nominal_values() -> np.ndarray:
@@ -217,13 +175,14 @@ def effect_guess(name: str, torque: float = 1.0, speed: float = 1.0) -> list[flo
     Returns
     -------
     list of float
-        One start value per parameter of the effect, in the order and units of :data:`ALL_EFFECTS`:
-        ``stribeck_friction`` a static excess of 2 mN m × ``torque`` [N m] and a Stribeck speed of
-        5 rad/s × ``speed`` [rad/s], ``coulomb_friction`` a static excess of 1 mN m × ``torque`` [N m],
-        ``backlash`` a gap of 0.5 [deg] (not scaled), every other effect zeros.
+        One start value per parameter of the effect, in the order and units of :data:`ALL_EFFECTS`: a
+        library effect's :meth:`~benchctl.sim.effects.base.Effect.guess` (``stribeck_friction`` a static
+        excess of 2 mN m × ``torque`` and a Stribeck speed of 5 rad/s × ``speed``, ``coulomb_friction``
+        a static excess of 1 mN m × ``torque``, ``backlash`` a gap of 0.5°), a generic one zeros.
     """
-    return {"stribeck_friction": [2e-3 * torque, 5.0 * speed], "coulomb_friction": [1e-3 * torque],
-            "backlash": [0.5]}.get(name, [0.0] * len(ALL_EFFECTS[name]))
+    if name in LIBRARY:
+        return LIBRARY[name].guess(torque, speed)
+    return [0.0] * len(ALL_EFFECTS[name])
 
 
 def kernel_rows(theta: np.ndarray, effects: tuple[str, ...], setup_friction: dict,
@@ -315,25 +274,12 @@ def effect_report(name: str, values: np.ndarray, se: np.ndarray, harmonic: int |
         under its :class:`FitParam` names.
     """
     if name in GENERIC_EFFECTS and name not in UNHARMONIC:
-        rep = effect_report("torque_ripple", values, se)
+        rep = sin_cos_report(values, se)
         rep["harmonic_per_rev"] = {"value": int(harmonic or 1), "se": None,
                                    "note": "from the spectrum over angle of the residual (not fitted)"}
         return rep
-    if name == "torque_ripple":
-        a, b = values
-        amp = math.hypot(a, b)
-        ph = math.degrees(math.atan2(b, a))
-        # A sin(5φ + ph) = A cos(ph) sin 5φ + A sin(ph) cos 5φ
-        s_amp = math.hypot(a * se[0], b * se[1]) / amp if amp > 0 else float(np.hypot(*se))
-        s_ph = math.degrees(math.hypot(b * se[0], a * se[1]) / amp ** 2) if amp > 0 else float("nan")
-        return {"amplitude_Nm": {"value": amp, "se": s_amp}, "phase_deg": {"value": ph, "se": s_ph}}
-    if name == "coulomb_friction":
-        return {"static_Nm": {"value": float(values[0]), "se": float(se[0])},
-                "kinetic_Nm": {"value": 0.0, "se": None, "note": "not separable from f (kinetic part counted in f)"}}
-    if name == "stribeck_friction":
-        return {"static_Nm": {"value": float(values[0]), "se": float(se[0])},
-                "kinetic_Nm": {"value": 0.0, "se": None, "note": "not separable from f (kinetic level counted in f)"},
-                "stribeck_speed_rad_s": {"value": float(values[1]), "se": float(se[1])}}
+    if name in LIBRARY:
+        return LIBRARY[name].report(values, se)
     names = [p.name for p in ALL_EFFECTS[name]]
     return {n: {"value": float(v), "se": float(s)} for n, v, s in zip(names, values, se)}
 

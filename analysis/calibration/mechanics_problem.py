@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from benchctl.sim.effects import EFFECTS as LIBRARY
 from analysis.calibration.mechanics import (ALL_EFFECTS, GENERIC_EFFECTS, KP, MECH_ABSORBED, MECH_EFFECTS,
                                             MECH_NOT_APPLICABLE, SUBSTEP_S, THESIS_SPEED_RAD_S, MechData, Scales,
                                             effect_report, fit, make_windows, on_bound)
@@ -563,8 +564,12 @@ class MechanicsProblem:
         sig = self._signatures(base)
         fam = sig.get("families", {})
         h = self.md.harmonics.get(effect)
-        wanted = {"torque_offset": ["constant"], "asymmetric_friction": ["constant"], "torque_ripple": ["harmonic 5"],
-                  "periodic_torque": [f"harmonic {h}"], "position_friction": [f"friction harmonic {h}"]}.get(effect)
+        lib = LIBRARY.get(effect)
+        evidence = lib.evidence if lib is not None else "family"
+        wanted = {"asymmetric_friction": ["constant"], "periodic_torque": [f"harmonic {h}"],
+                  "position_friction": [f"friction harmonic {h}"]}.get(effect)
+        if lib is not None and evidence == "family":
+            wanted = list(lib.families)
         if wanted is not None:
             hit = [k for k in wanted if fam.get(k, {}).get("significant")]
             if hit:
@@ -574,7 +579,7 @@ class MechanicsProblem:
             v = fam.get(wanted[0], {})
             return {"supported": False, "evidence": f"{wanted[0]} not in the equation error (share "
                                                      f"{100 * v.get('share', 0.0):.1f} %, p {v.get('p', 1.0):.2g})"}
-        if effect in ("coulomb_friction", "stribeck_friction"):
+        if evidence == "held_torque":
             ht = self.held_torque(base)
             need = STATIC_EVIDENCE * self.scales.torque + HELD_NOISE_SIGMAS * ht["noise_Nm"]
             ok = ht["excess_Nm"] > need

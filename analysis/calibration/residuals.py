@@ -23,18 +23,11 @@ import numpy as np
 from scipy import signal
 
 from benchctl.signals import SAMPLE_PERIOD_S
+from benchctl.sim.effects import residual_signatures
 
-SIGNATURES = {
-    "mean": ["torque_offset"],
-    "sign_speed": ["coulomb_friction", "torque_offset"],
-    "speed": ["viscous_friction"],
-    "low_speed": ["stribeck_friction", "coulomb_friction"],
-    "ripple_72deg": ["torque_ripple"],
-    "input_lag": ["transport_delay", "valve_deadband"],
-    "pressure_difference": ["vane_leakage"],
-    "flow": ["supply_droop", "vane_leakage"],
-    "reversal": ["backlash"],
-}
+SIGNATURES = residual_signatures()
+"""Residual test → the library effects it points at, first suspect first (each effect declares its
+tests and its rank among their suspects: :attr:`benchctl.sim.effects.base.Effect.signatures`)."""
 
 
 def correlation_time(e: np.ndarray, max_lag: int = 2000) -> float:

@@ -35,14 +35,17 @@ import numba as nb
 import numpy as np
 
 from benchctl.sim import model as _m
-from benchctl.sim.friction import coupling_play, karnopp_step
+from benchctl.sim.effects.backlash import P_FX_BACKLASH, encoder_wheel
+from benchctl.sim.effects.torque_offset import offset_torque
+from benchctl.sim.effects.torque_ripple import ripple_torque
+from benchctl.sim.effects.vane_leakage import leak_conductance
+from benchctl.sim.effects.viscous_friction import viscous_coefficient
+from benchctl.sim.friction import karnopp_step
 
 NV = _m.NV
-P_N_POLY, P_RT, P_FX_LEAK = _m.P_N_POLY, _m.P_RT, _m.P_FX_LEAK
+P_N_POLY, P_RT = _m.P_N_POLY, _m.P_RT
 P_VPORT_A, P_VPORT_E, P_VPORT_B = _m.P_VPORT_A, _m.P_VPORT_E, _m.P_VPORT_B
-P_FX_OFFSET, P_NPS_SPRING = _m.P_FX_OFFSET, _m.P_NPS_SPRING
-P_FX_RIPPLE_A, P_FX_RIPPLE_PH = _m.P_FX_RIPPLE_A, _m.P_FX_RIPPLE_PH
-P_C_VISC, P_FX_VISC, P_J, P_FX_BACKLASH = _m.P_C_VISC, _m.P_FX_VISC, _m.P_J, _m.P_FX_BACKLASH
+P_NPS_SPRING, P_C_VISC, P_J = _m.P_NPS_SPRING, _m.P_C_VISC, _m.P_J
 P_PRONY_S, P_PRONY_K = _m.P_PRONY_S, _m.P_PRONY_K
 chamber_geometry = _m.chamber_geometry
 friction_levels = _m.friction_levels
@@ -91,7 +94,7 @@ def _chambers_step(phi_new, P, G, V, dV, port, Vn, dVn, portn, ps, pp, dt):
     """
     n = P[P_N_POLY]
     RT = P[P_RT]
-    gl = P[P_FX_LEAK]
+    gl = leak_conductance(P)
     c = dt * gl * n * RT
     chamber_geometry(phi_new, P, G, Vn, dVn, portn)
     # reciprocal volume of each chamber's side of a vane: a port node's (port volume and the chambers
@@ -149,10 +152,9 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
     for r in range(R):
         Pr = P[r]
         gap = Pr[P_FX_BACKLASH]
-        c = Pr[P_C_VISC] + Pr[P_FX_VISC]
+        c = Pr[P_C_VISC] + viscous_coefficient(Pr)
         J = Pr[P_J]
-        off = Pr[P_FX_OFFSET] - Pr[P_NPS_SPRING]
-        ra = Pr[P_FX_RIPPLE_A]; rph = Pr[P_FX_RIPPLE_PH]
+        off = offset_torque(Pr) - Pr[P_NPS_SPRING]
         for w in range(W):
             s0 = wstart[w]
             shift = sdir0[w] * 0.5 * gap
@@ -199,8 +201,7 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
                         pk = pp[port[kk]] if port[kk] >= 0 else ps[kk]
                         Tp += pk * dV[kk]
                     Td = Tp + off
-                    if ra != 0.0:
-                        Td += ra * math.sin(NV * phi + rph)
+                    Td += ripple_torque(Pr, phi)
                     Ts, Tk = friction_levels(Pr, omega, False)
                     Ts += ds
                     Tk += dk
@@ -208,7 +209,7 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
                     omega = wn
                     phi += dt * wn
                     _chambers_step(phi, Pr, G, V, dV, port, Vn, dVn, portn, ps, pp, dt)
-                wheel = coupling_play(wheel, phi, gap)
+                wheel = encoder_wheel(Pr, wheel, phi)
                 out[r, j + 1] = wheel
 
 

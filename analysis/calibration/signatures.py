@@ -38,6 +38,8 @@ from scipy import stats
 
 from analysis.calibration import idim as _idim
 from analysis.calibration.residuals import correlation_time
+from benchctl.sim.effects import signature_families
+from benchctl.sim.effects.torque_ripple import N_PER_REV
 
 MAX_HARMONIC = 12
 """Highest harmonic per revolution scanned. The slides of a record move through a few radians at
@@ -57,7 +59,7 @@ MAX_STEPS = 6
 strongest is in the baseline, the others are judged on what it leaves, so a large offset does not
 make every harmonic look significant through their overlap with it)."""
 
-RIPPLE_HARMONIC = 5
+RIPPLE_HARMONIC = N_PER_REV
 """The vane motor's own ripple harmonic (5 vanes, thesis §3.2.1): the library's ``torque_ripple``."""
 
 
@@ -315,11 +317,11 @@ def harmonics_for(sig: dict) -> dict:
 
 
 #: signatures that an effect of the model accounts for
-EXPLAINED_BY = {
-    "constant": ("torque_offset", "asymmetric_friction"),
-    f"harmonic {RIPPLE_HARMONIC}": ("torque_ripple", "periodic_torque"),
-    "low speed": ("stribeck_friction", "coulomb_friction"),
-}
+#: (the library effects' own :attr:`~benchctl.sim.effects.base.Effect.families`, and the generic
+#: candidates': an asymmetric friction is a constant torque while sliding, a periodic torque at 5 the ripple)
+EXPLAINED_BY = {fam: effects + {"constant": ("asymmetric_friction",),
+                                f"harmonic {RIPPLE_HARMONIC}": ("periodic_torque",)}.get(fam, ())
+                for fam, effects in signature_families().items()}
 
 
 def unexplained(sig: dict, effects: tuple[str, ...], harmonics: dict) -> list[dict]:

@@ -215,17 +215,16 @@ def effects_json_schema(schema: dict) -> None:
     -------
     None
     """
-    import dataclasses
-
     from benchctl.sim import effects as fx
 
     props = {}
     for name, cls in fx.EFFECTS.items():
         params = {}
-        for f in dataclasses.fields(cls):
-            b = fx.BOUNDS[(name, f.name)]
-            params[f.name] = {"type": "number", "minimum": b.lo, "maximum": b.hi, "default": f.default,
-                              "description": f"[{b.unit}] {b.why}"}
+        default = cls()
+        for k in fx.effect_parameters(name):
+            b = fx.BOUNDS[(name, k)]
+            params[k] = {"type": "number", "minimum": b.lo, "maximum": b.hi, "default": getattr(default, k),
+                         "description": f"[{b.unit}] {b.why}"}
         props[name] = {"type": "object", "description": (cls.__doc__ or "").strip().splitlines()[0],
                        "properties": params, "additionalProperties": False}
     schema.pop("propertyNames", None)

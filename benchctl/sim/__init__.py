@@ -6,7 +6,8 @@ reference [T]); the numerics, accuracy and speed in ``docs/simulator.md``.
 One module per physical component, each with its parameter dataclass:
 :mod:`geometry` (vane chambers), :mod:`valves`, :mod:`tubes`, :mod:`friction`
 (shaft, Karnopp stick, disc brake), :mod:`sensors` (encoder, noise),
-:mod:`effects` (the switchable effects library); :mod:`model` assembles them into
+:mod:`effects` (the switchable effects library, one module per effect with its
+parameters, kernel slots, kernel term and calibration parameters); :mod:`model` assembles them into
 the compiled kernel and :mod:`reference` integrates the same equations with
 ``scipy.integrate.solve_ivp`` for checks and benchmarks.
 

@@ -92,35 +92,3 @@ def karnopp_step(omega, stuck, T_drive, T_static, T_kinetic, c, J, dt):
             return 0.0, True
         return w, False
     return w, False
-
-
-@njit(cache=True, error_model="numpy")
-def coupling_play(wheel, phi, gap):
-    """Encoder-wheel angle behind a coupling with play ``gap`` [rad] (the ``backlash`` effect).
-
-    The wheel stays where it is while the shaft angle ``phi`` moves within ±gap/2 of it and is dragged
-    along at the edge of the play; without play it is the shaft angle.
-
-    Parameters
-    ----------
-    wheel : float
-        Encoder-wheel angle before the update, in rad.
-    phi : float
-        Shaft angle, in rad.
-    gap : float
-        Total play of the coupling, in rad; 0 or less means none.
-
-    Returns
-    -------
-    float
-        The new encoder-wheel angle, in rad, within ``phi ± gap/2``.
-    """
-    if gap <= 0.0:
-        return phi
-    lo = phi - 0.5 * gap
-    hi = phi + 0.5 * gap
-    if wheel < lo:
-        return lo
-    if wheel > hi:
-        return hi
-    return wheel

@@ -35,7 +35,16 @@ import numpy as np
 
 from benchctl.plan import BenchSetup
 from benchctl.sim import effects as fx
-from benchctl.sim.friction import DiscBrakeParams, MechanicsParams, coupling_play, karnopp_step
+from benchctl.sim.effects.backlash import encoder_wheel
+from benchctl.sim.effects.coulomb_friction import coulomb_levels
+from benchctl.sim.effects.stribeck_friction import stribeck_excess, stribeck_levels
+from benchctl.sim.effects.supply_droop import droop_on, droop_target, droop_time_constant
+from benchctl.sim.effects.torque_offset import offset_torque
+from benchctl.sim.effects.torque_ripple import ripple_torque
+from benchctl.sim.effects.valve_deadband import spool_command
+from benchctl.sim.effects.vane_leakage import leak_conductance
+from benchctl.sim.effects.viscous_friction import viscous_coefficient
+from benchctl.sim.friction import DiscBrakeParams, MechanicsParams, karnopp_step
 from benchctl.sim.gas import KAPPA, MU_AIR, N_POLY, P_ATM, R_AIR, T0
 from benchctl.sim.geometry import VaneMotorGeometry, cumulative_volume, vane_area_moment
 from benchctl.sim.sensors import SensorParams
@@ -51,7 +60,6 @@ from benchctl.sim.valves import (
     DM3_S_BAR,
     DirectionalValveParams,
     ProportionalValveParams,
-    deadband_command,
     iso6358_flow,
     iso6358_flow_slope,
     proportional_opening,
@@ -139,35 +147,43 @@ P_DX_B = 42
 P_N_POLY = 43
 P_KAPPA = 44
 P_RT = 45
-# effects (zero = off)
-P_FX_OFFSET = 46
-P_FX_COUL_S = 47
-P_FX_COUL_K = 48
-P_FX_STR_S = 49
-P_FX_STR_K = 50
-P_FX_STR_V = 51
-P_FX_VISC = 52
-P_FX_RIPPLE_A = 53
-P_FX_RIPPLE_PH = 54
-P_FX_DEADBAND = 55
-P_FX_LEAK = 56
-P_FX_DROOP_R = 57
-P_FX_DROOP_TAU = 58
-P_FX_BACKLASH = 59
+# effects (zero = off): each effect writes out its own slots in its module under benchctl/sim/effects/
+# (P_FX_OFFSET = 46 in torque_offset.py … P_FX_BACKLASH = 59 in backlash.py); a new effect takes the next
+# free index, N_PARAM
 # numerics: held-shaft step control (calm_dp = 0: off)
 P_CALM_DP = 60
 P_CALM_SUB = 61
 P_CALM_DU = 62
-_PNAMES = [
-    "stator_r", "ecc", "motor_l", "gamma", "wa0", "wa1", "we0", "we1", "wb0", "wb1", "vport_a",
-    "vport_e", "vport_b", "J", "f_motor", "c_visc", "prony_s", "prony_k", "nps_s", "nps_k",
-    "nps_spring", "brake_delay", "brake_hold", "p_set", "p_atm", "c_dir", "b_dir", "t_switch",
-    "c_prop", "b_prop", "poly0", "poly1", "poly2", "tau_spool", "u_closed", "tube_d", "area",
-    "nseg_a", "nseg_e", "nseg_b", "dx_a", "dx_e", "dx_b", "n_poly", "kappa", "RT", "fx_offset",
-    "fx_coul_s", "fx_coul_k", "fx_str_s", "fx_str_k", "fx_str_v", "fx_visc", "fx_ripple_a",
-    "fx_ripple_ph", "fx_deadband", "fx_leak", "fx_droop_r", "fx_droop_tau", "fx_backlash",
-    "calm_dp", "calm_sub", "calm_du",
-]
+_BASE_NAMES = {
+    "stator_r": P_STATOR_R, "ecc": P_ECC, "motor_l": P_MOTOR_L, "gamma": P_GAMMA, "wa0": P_WA0, "wa1": P_WA1,
+    "we0": P_WE0, "we1": P_WE1, "wb0": P_WB0, "wb1": P_WB1, "vport_a": P_VPORT_A, "vport_e": P_VPORT_E,
+    "vport_b": P_VPORT_B, "J": P_J, "f_motor": P_F_MOTOR, "c_visc": P_C_VISC, "prony_s": P_PRONY_S,
+    "prony_k": P_PRONY_K, "nps_s": P_NPS_S, "nps_k": P_NPS_K, "nps_spring": P_NPS_SPRING,
+    "brake_delay": P_BRAKE_DELAY, "brake_hold": P_BRAKE_HOLD, "p_set": P_P_SET, "p_atm": P_P_ATM,
+    "c_dir": P_C_DIR, "b_dir": P_B_DIR, "t_switch": P_T_SWITCH, "c_prop": P_C_PROP, "b_prop": P_B_PROP,
+    "poly0": P_POLY0, "poly1": P_POLY1, "poly2": P_POLY2, "tau_spool": P_TAU_SPOOL, "u_closed": P_U_CLOSED,
+    "tube_d": P_TUBE_D, "area": P_AREA, "nseg_a": P_NSEG_A, "nseg_e": P_NSEG_E, "nseg_b": P_NSEG_B,
+    "dx_a": P_DX_A, "dx_e": P_DX_E, "dx_b": P_DX_B, "n_poly": P_N_POLY, "kappa": P_KAPPA, "RT": P_RT,
+    "calm_dp": P_CALM_DP, "calm_sub": P_CALM_SUB, "calm_du": P_CALM_DU,
+}
+
+
+def _slot_names() -> list[str]:
+    """The parameter vector's slot names by index: the thesis model's and step control's
+    (:data:`_BASE_NAMES`) and every effect's (:data:`benchctl.sim.effects.EFFECT_SLOTS`); two names on
+    one index, or an index without a name, is an error at import."""
+    at: dict[int, str] = {}
+    for name, idx in list(_BASE_NAMES.items()) + list(fx.EFFECT_SLOTS.items()):
+        if idx in at:
+            raise RuntimeError(f"parameter slots '{at[idx]}' and '{name}' share index {idx}")
+        at[idx] = name
+    missing = sorted(set(range(len(at))) - set(at))
+    if missing:
+        raise RuntimeError(f"parameter slots {missing} have no name")
+    return [at[i] for i in range(len(at))]
+
+
+_PNAMES = _slot_names()
 PIDX = {n: i for i, n in enumerate(_PNAMES)}
 N_PARAM = len(_PNAMES)
 
@@ -263,9 +279,6 @@ def pack(setup: BenchSetup, params: SimParams | None = None) -> np.ndarray:
     s("nps_s", nps.get("static_Nm", 0.0)); s("nps_k", nps.get("kinetic_Nm", 0.0))
     s("nps_spring", nps.get("spring_preload_Nm", 0.0))
     s("brake_delay", p.brake.delay_s); s("brake_hold", p.brake.holding_Nm)
-    brake_fx = fx.resolve_effects(setup.effects).get("brake_delay")
-    if brake_fx is not None:
-        s("brake_delay", brake_fx.delay_s)
     s("p_set", setup.p_supply_pa); s("p_atm", P_ATM)
     dv = p.directional
     s("c_dir", dv.conductance_dm3_s_bar * DM3_S_BAR); s("b_dir", dv.critical_ratio); s("t_switch", dv.switching_time_s)
@@ -283,28 +296,9 @@ def pack(setup: BenchSetup, params: SimParams | None = None) -> np.ndarray:
         s("nseg_" + key, n)
         s("dx_" + key, max(L, p.tubes.min_length_m) / n)
     s("n_poly", N_POLY); s("kappa", KAPPA); s("RT", R_AIR * T0)
-    eff = fx.resolve_effects(setup.effects)
-    if "torque_offset" in eff:
-        s("fx_offset", eff["torque_offset"].torque_Nm)
-    if "coulomb_friction" in eff:
-        e = eff["coulomb_friction"]; s("fx_coul_s", e.static_Nm); s("fx_coul_k", e.kinetic_Nm)
-    if "stribeck_friction" in eff:
-        e = eff["stribeck_friction"]
-        s("fx_str_s", e.static_Nm); s("fx_str_k", e.kinetic_Nm); s("fx_str_v", e.stribeck_speed_rad_s)
-    if "viscous_friction" in eff:
-        s("fx_visc", eff["viscous_friction"].coefficient_Nm_s)
-    if "torque_ripple" in eff:
-        e = eff["torque_ripple"]; s("fx_ripple_a", e.amplitude_Nm); s("fx_ripple_ph", math.radians(e.phase_deg))
-    if "valve_deadband" in eff:
-        s("fx_deadband", eff["valve_deadband"].threshold_V)
-    leak = g.clearance_leakage_kg_s_Pa
-    if "vane_leakage" in eff:
-        leak += eff["vane_leakage"].conductance_kg_s_Pa
-    s("fx_leak", leak)
-    if "supply_droop" in eff:
-        e = eff["supply_droop"]; s("fx_droop_r", e.resistance_Pa_s_kg); s("fx_droop_tau", e.time_constant_s)
-    if "backlash" in eff:
-        s("fx_backlash", math.radians(eff["backlash"].gap_deg))
+    s("fx_leak", g.clearance_leakage_kg_s_Pa)
+    for e in fx.resolve_effects(setup.effects).values():
+        e.write(P, PIDX)
     n_calm, dp_calm = calm_substeps(P, p)
     s("calm_sub", n_calm); s("calm_dp", dp_calm); s("calm_du", p.calm_du_V)
     return P
@@ -428,10 +422,8 @@ def transport_delay_ms(setup: BenchSetup) -> int:
     ValueError
         If ``setup.effects`` is invalid (:func:`benchctl.sim.effects.resolve_effects`).
     """
-    eff = fx.resolve_effects(setup.effects)
-    if "transport_delay" not in eff:
-        return 0
-    return int(round(eff["transport_delay"].delay_s / 1e-3))
+    eff = fx.resolve_effects(setup.effects).get("transport_delay")
+    return 0 if eff is None else eff.delay_periods(1e-3)
 
 
 # =====================================================================================
@@ -659,11 +651,11 @@ def friction_levels(P, omega, brake_on):
         Sliding torque at ``omega``, in N m: the same sources' kinetic levels, plus
         (F_s − F_c) exp(−(ω/v_s)²) when the Stribeck effect is on (plus the brake).
     """
-    Ts = P[P_F_MOTOR] + P[P_PRONY_S] + P[P_NPS_S] + P[P_FX_COUL_S] + P[P_FX_STR_S]
-    Tk = P[P_F_MOTOR] + P[P_PRONY_K] + P[P_NPS_K] + P[P_FX_COUL_K] + P[P_FX_STR_K]
-    if P[P_FX_STR_V] > 0.0:
-        x = omega / P[P_FX_STR_V]
-        Tk += (P[P_FX_STR_S] - P[P_FX_STR_K]) * math.exp(-x * x)
+    coul_s, coul_k = coulomb_levels(P)
+    str_s, str_k = stribeck_levels(P)
+    Ts = P[P_F_MOTOR] + P[P_PRONY_S] + P[P_NPS_S] + coul_s + str_s
+    Tk = P[P_F_MOTOR] + P[P_PRONY_K] + P[P_NPS_K] + coul_k + str_k
+    Tk += stribeck_excess(P, omega)
     if brake_on:
         Ts += P[P_BRAKE_HOLD]
         Tk += 0.8 * P[P_BRAKE_HOLD]
@@ -855,7 +847,7 @@ def _valves_stage(X, P, cmd, dt, K):
             s = max(tgt, s - rate)
         X[idx] = s
     X[S_UEFF] += K[K_SPOOL] * (cmd[C_U] - X[S_UEFF])
-    u = deadband_command(X[S_UEFF], P[P_U_CLOSED], P[P_FX_DEADBAND])
+    u = spool_command(P, X[S_UEFF], P[P_U_CLOSED])
     open_frac = _popen(u, P[P_POLY0], P[P_POLY1], P[P_POLY2], P[P_U_CLOSED])
     # brake with its delay
     bc = 1.0 if cmd[C_BRAKE] > 0.5 else 0.0
@@ -883,12 +875,11 @@ def _shaft_stage(X, P, cmd, dt, last, dV, port, out, pch, brake_on):
         Tp += pch[k] * dV[k]
     phi = X[S_PHI]
     omega = X[S_OMEGA]
-    Text = cmd[C_TEXT] + P[P_FX_OFFSET] - P[P_NPS_SPRING]
-    if P[P_FX_RIPPLE_A] != 0.0:
-        Text += P[P_FX_RIPPLE_A] * math.sin(NV * phi + P[P_FX_RIPPLE_PH])
+    Text = cmd[C_TEXT] + offset_torque(P) - P[P_NPS_SPRING]
+    Text += ripple_torque(P, phi)
     Tdrive = Tp + Text
     Ts, Tk = friction_levels(P, omega, brake_on)
-    c = P[P_C_VISC] + P[P_FX_VISC]
+    c = P[P_C_VISC] + viscous_coefficient(P)
     J = P[P_J]
     phid = cmd[C_PHIDRIVE]
     if not math.isnan(phid):
@@ -993,9 +984,9 @@ def _tubes_stage(X, P, dt, K, open_frac, node_in):
     f_ex += k_ex * dpE
     # supply droop: regulator/line sag with flow (effect)
     msup = f_sa + f_sb
-    if P[P_FX_DROOP_R] > 0.0:
-        tau = P[P_FX_DROOP_TAU]
-        target = P[P_P_SET] - P[P_FX_DROOP_R] * msup
+    if droop_on(P):
+        tau = droop_time_constant(P)
+        target = droop_target(P, P[P_P_SET], msup)
         X[S_PSUP] += (1.0 - math.exp(-dt / tau)) * (target - X[S_PSUP])
     X[S_MSUP_CUM] += dt * msup
     X[S_MEXH_CUM] += dt * f_ex
@@ -1025,7 +1016,7 @@ def _leakage_stage(X, P, dt, K, V, port, pch, leak_node, leak_ch):
         for j in range(3):
             K[K_VEN + j] = port_node_volume(vport[j], V, port, j)
         K[K_VEN_OK] = 1.0
-    gl = P[P_FX_LEAK]
+    gl = leak_conductance(P)
     for j in range(3):
         leak_node[j] = 0.0
     for k in range(NV):
@@ -1215,7 +1206,7 @@ def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, d
     X[S_CALM_DP] = max(bend, X[S_CALM_BEND])
     X[S_CALM_BEND] = bend
     # encoder wheel behind the coupling play (backlash effect)
-    X[S_PHIW] = coupling_play(X[S_PHIW], X[S_PHI], P[P_FX_BACKLASH])
+    X[S_PHIW] = encoder_wheel(P, X[S_PHIW], X[S_PHI])
     out[O_PHI] = X[S_PHI]
     out[O_OMEGA] = X[S_OMEGA]
     out[O_PA] = X[S_ND_P + 0]

@@ -49,7 +49,14 @@ from benchctl.sim.geometry import cumulative_volume, vane_area_moment
 from benchctl.sim.model import SimParams
 from benchctl.sim.sensors import quantise_angle
 from benchctl.sim.tubes import resistance_per_length
-from benchctl.sim.valves import deadband_command, iso6358_flow, proportional_opening
+from benchctl.sim.effects.backlash import encoder_wheel
+from benchctl.sim.effects.supply_droop import droop_on, droop_target, droop_time_constant
+from benchctl.sim.effects.torque_offset import offset_torque
+from benchctl.sim.effects.torque_ripple import ripple_torque
+from benchctl.sim.effects.valve_deadband import spool_command
+from benchctl.sim.effects.vane_leakage import leak_conductance
+from benchctl.sim.effects.viscous_friction import viscous_coefficient
+from benchctl.sim.valves import iso6358_flow, proportional_opening
 
 __all__ = ["ReferenceSimulator"]
 
@@ -260,9 +267,8 @@ class _Trial:
         ndp = y[Y_ND_P:Y_ND_P + 3]
         pch = np.where(self.port >= 0, ndp[np.maximum(self.port, 0)], y[Y_CH_P:Y_CH_P + NV])
         Tp = float(pch @ dV)
-        Text = cmd[_m.C_TEXT] + P[_m.P_FX_OFFSET] - P[_m.P_NPS_SPRING]
-        if P[_m.P_FX_RIPPLE_A] != 0.0:
-            Text += P[_m.P_FX_RIPPLE_A] * math.sin(NV * y[Y_PHI] + P[_m.P_FX_RIPPLE_PH])
+        Text = cmd[_m.C_TEXT] + offset_torque(P) - P[_m.P_NPS_SPRING]
+        Text += ripple_torque(P, y[Y_PHI])
         return Tp, Tp + Text, pch
 
     def _spool(self, tau):
@@ -283,7 +289,7 @@ class _Trial:
         dy[Y_UEFF] = (cmd[_m.C_U] - y[Y_UEFF]) / P[_m.P_TAU_SPOOL]
         u = y[Y_UEFF]
         uc = P[_m.P_U_CLOSED]
-        u = deadband_command(u, uc, P[_m.P_FX_DEADBAND])
+        u = spool_command(P, u, uc)
         open_frac = proportional_opening(u, P[_m.P_POLY0], P[_m.P_POLY1], P[_m.P_POLY2], uc)
         V, dV = self.geometry(y[Y_PHI])
         Tp, Tdrive, pch = self._drive(y, cmd, V, dV)
@@ -294,7 +300,7 @@ class _Trial:
             omega = 0.0
         else:
             _, Tk = self._friction(omega, self.brake_on)
-            c = P[_m.P_C_VISC] + P[_m.P_FX_VISC]
+            c = P[_m.P_C_VISC] + viscous_coefficient(P)
             dy[Y_PHI] = omega
             dy[Y_OMEGA] = (Tdrive - self.slip * Tk - c * omega) / P[_m.P_J]
         # orifices
@@ -307,8 +313,8 @@ class _Trial:
                      np.array([bd, bd, bd, bd, P[_m.P_B_PROP]]))
         f_sa, f_sb, f_ve_a, f_ve_b, f_ex = f
         msup = f_sa + f_sb
-        if P[_m.P_FX_DROOP_R] > 0.0:
-            dy[Y_PSUP] = (P[_m.P_P_SET] - P[_m.P_FX_DROOP_R] * msup - psup) / P[_m.P_FX_DROOP_TAU]
+        if droop_on(P):
+            dy[Y_PSUP] = (droop_target(P, P[_m.P_P_SET], msup) - psup) / droop_time_constant(P)
         dy[Y_MSUP] = msup
         dy[Y_MEXH] = f_ex
         ext_in = (f_sa - f_ve_a, f_ve_a + f_ve_b - f_ex, f_sb - f_ve_b)
@@ -332,7 +338,7 @@ class _Trial:
         # vane leakage (effect)
         leak_node = np.zeros(3)
         leak_ch = np.zeros(NV)
-        gl = P[_m.P_FX_LEAK]
+        gl = leak_conductance(P)
         if gl > 0.0:
             for k in range(NV):
                 km = (k - 1) % NV
@@ -545,11 +551,7 @@ class _Trial:
         self.t = t1
         y = self.y
         # encoder wheel behind the coupling play (backlash effect)
-        gap = P[_m.P_FX_BACKLASH]
-        if gap > 0.0:
-            self.phiw = min(max(self.phiw, y[Y_PHI] - 0.5 * gap), y[Y_PHI] + 0.5 * gap)
-        else:
-            self.phiw = y[Y_PHI]
+        self.phiw = encoder_wheel(P, self.phiw, y[Y_PHI])
         V, dV = self.geometry(y[Y_PHI])
         Tp, Td, _ = self._drive(y, cmd, V, dV)
         Ts, _ = self._friction(y[Y_OMEGA], self.brake_on)

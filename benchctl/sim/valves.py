@@ -210,35 +210,6 @@ def proportional_opening(u_V, poly0, poly1, poly2, u_closed_V=5.0):
     return (poly0 * x + poly1 * x * x + poly2 * x * x * x) / (poly0 + poly1 + poly2)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def deadband_command(u_V, u_closed_V, threshold_V):
-    """The command the spool acts on with a dead band of ``threshold_V`` above the closed point (the
-    library's ``valve_deadband``): shut up to ``u_closed_V + threshold_V``, then rising linearly to full
-    opening at :data:`U_FULL_V`, so that the dead band delays the opening without capping it.
-
-    Parameters
-    ----------
-    u_V : float
-        Valve command, in V.
-    u_closed_V : float
-        Command at which the valve is closed, in V.
-    threshold_V : float
-        Width of the dead band above ``u_closed_V``, in V; 0 or less leaves the command unchanged.
-
-    Returns
-    -------
-    float
-        The command the spool acts on, in V (``u_closed_V`` inside the dead band, and for commands below
-        ``u_closed_V`` too).
-    """
-    if threshold_V <= 0.0:
-        return u_V
-    span_V = U_FULL_V - u_closed_V - threshold_V
-    if span_V <= 0.0:  # the dead band covers the whole opening range: the valve never opens
-        return u_closed_V
-    return u_closed_V + max(0.0, u_V - u_closed_V - threshold_V) * (U_FULL_V - u_closed_V) / span_V
-
-
 def normal_litres_per_min(mdot_kg_s):
     """Mass flow [kg/s] → NL/min at the ISO 6358 reference density.
 
