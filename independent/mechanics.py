@@ -59,7 +59,7 @@ EFFECTS = {
     "stribeck_friction": "friction excess 0.5 T_ref at rest, decaying as exp(−(φ̇/2 rad/s)²)",
     "torque_ripple": "0.25 T_ref · sin(5 φ + ψ)",
     "periodic_torque": "0.25 T_ref · sin(n φ + ψ), n = 3 (or --harmonic)",
-    "position_friction": "dry friction × (1 + 0.3 cos(2 φ + ψ))",
+    "position_friction": "dry friction × (1 + 0.3 cos(n φ + ψ)), n = 2 (or --harmonic)",
     "asymmetric_friction": "dry friction × 1.3 moving towards +φ",
     "backlash": "1° play between shaft and encoder wheel",
     "sqrt_friction": "torque −k sign(φ̇)|φ̇|^½, k·√(4 rad/s) = 0.2 T_ref",
