@@ -54,9 +54,9 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
 from analysis.calibration.data import DT, Q_ENCODER, CalibrationDataError
-from analysis.calibration.mechanics import MECH_ABSORBED, MECH_EFFECTS, FitParam
+from analysis.calibration.mechanics import MECH_ABSORBED, MECH_EFFECTS
 from benchctl.sim.effects import EFFECTS as LIBRARY
-from benchctl.sim.effects import calibration_effects
+from benchctl.sim.effects import FitParam, calibration_effects
 from benchctl.sim.effects.backlash import P_FX_BACKLASH
 from benchctl.sim import Simulator
 from benchctl.sim import model as _m
@@ -285,7 +285,6 @@ BENCH_EFFECTS: dict[str, tuple[FitParam, ...]] = {
 #: plausible range and, for a mechanical effect, its absence — not through the library defaults: a fit
 #: that starts between two grid points can stall there and leave structure a second effect then "explains"
 STARTS = {n: [list(x) for x in c.starts] for n, c in calibration_effects().items()}
-ABSORBED = MECH_ABSORBED
 
 
 @dataclass
@@ -677,7 +676,7 @@ class BenchProblem:
         return list(BENCH_EFFECTS)
 
     def not_applicable(self) -> dict[str, str]:
-        return {e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}" for e, p in ABSORBED.items()}
+        return {e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}" for e, p in MECH_ABSORBED.items()}
 
     def _cost_rows(self, thetas, effects, win):
         key = id(win)
@@ -945,8 +944,9 @@ def effect_report(name: str, values, se) -> dict:
     Returns
     -------
     dict
-        Parameter name to ``{"value", "se"}``. The torque ripple's sine and cosine parts are reported as
-        ``amplitude_Nm`` and ``phase_deg`` (:func:`.mechanics.effect_report`); the Coulomb and Stribeck
-        friction add ``kinetic_Nm`` 0 with a note (the kinetic level is counted in f).
+        Parameter name to ``{"value", "se"}``: the effect's own
+        :meth:`~benchctl.sim.effects.base.Effect.report` (the torque ripple's sine and cosine parts as
+        ``amplitude_Nm`` and ``phase_deg``; the Coulomb and Stribeck friction with ``kinetic_Nm`` 0 and a
+        note, the kinetic level being counted in f).
     """
     return LIBRARY[name].report(np.asarray(values), np.asarray(se))

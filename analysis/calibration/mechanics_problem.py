@@ -565,11 +565,13 @@ class MechanicsProblem:
         fam = sig.get("families", {})
         h = self.md.harmonics.get(effect)
         lib = LIBRARY.get(effect)
-        evidence = lib.evidence if lib is not None else "family"
-        wanted = {"asymmetric_friction": ["constant"], "periodic_torque": [f"harmonic {h}"],
-                  "position_friction": [f"friction harmonic {h}"]}.get(effect)
-        if lib is not None and evidence == "family":
-            wanted = list(lib.families)
+        if lib is not None:
+            evidence = lib.evidence
+            wanted = list(lib.families) if evidence == "family" else None
+        else:  # the generic candidates: each is called for by its own family
+            evidence = "family"
+            wanted = {"asymmetric_friction": ["constant"], "periodic_torque": [f"harmonic {h}"],
+                      "position_friction": [f"friction harmonic {h}"]}.get(effect)
         if wanted is not None:
             hit = [k for k in wanted if fam.get(k, {}).get("significant")]
             if hit:

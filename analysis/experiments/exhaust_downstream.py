@@ -169,11 +169,11 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
                "acceptance": H.acceptance(crit), "thesis_reference": THESIS_REFERENCE, "notes": []}
     results["pressures_equal"] = results["acceptance"]["passed"]
     results = stats.json_safe(results)
-    written = _plot(run.path, c, sel, results) if figures else []
+    written = _plot(run.path, c, sel, results, fs) if figures else []
     return {"results": results, "rows": [], "figures": written}
 
 
-def _plot(run_path, c, sel, r) -> list[str]:
+def _plot(run_path, c, sel, r, fs: float) -> list[str]:
     from scipy import signal
 
     from analysis import figures as F
@@ -189,7 +189,6 @@ def _plot(run_path, c, sel, r) -> list[str]:
         a2.plot(F.decimate(t, 5), (F.decimate(c["p_exhaust"][sel] - c["p_b"][sel], 5)) / 1e5, color=F.COLORS["limit"])
         a2.set_ylabel("p_exhaust − p_b [bar]")
         a2.set_xlabel("time [s]")
-        fs = H.sample_rate_hz(c["t"])
         f, coh = signal.coherence(c["p_exhaust"][sel], c["p_b"][sel], fs=fs,
                                    nperseg=int(min(sel.sum(), round(fs))))
         a3.semilogx(f[1:], coh[1:], color=F.COLORS["data"])

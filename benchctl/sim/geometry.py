@@ -19,6 +19,11 @@ import numpy as np
 TWO_PI = 2.0 * math.pi
 
 
+N_VANES = 5
+"""The motor's vane count, N_v (NSK EX-203c, thesis §3.3.1): the compiled kernel is built for it, the
+torque ripple repeats at it per revolution."""
+
+
 @dataclass(frozen=True)
 class VaneMotorGeometry:
     """Internal dimensions and port layout of the NSK EX-203c vane motor.
@@ -46,7 +51,7 @@ class VaneMotorGeometry:
     """L, axial length — estimate, set to meet the datasheet air consumption (42 NL/min at
     0.25 MPa, 72 NL/min at 0.4 MPa, free running) in ``protocols/torque_speed.yaml``
     (:mod:`benchctl.sim.calibration_record` has the figures)."""
-    n_vanes: int = 5
+    n_vanes: int = N_VANES
     """N_v, NSK EX-203c has five vanes (thesis §3.3.1)."""
     inlet_a_deg: tuple[float, float] = (37.0, 57.0)
     """Inlet A window [start, end] — estimate."""

@@ -38,7 +38,7 @@ from benchctl.sim import effects as fx
 from benchctl.sim.effects.backlash import encoder_wheel
 from benchctl.sim.effects.coulomb_friction import coulomb_levels
 from benchctl.sim.effects.stribeck_friction import stribeck_excess, stribeck_levels
-from benchctl.sim.effects.supply_droop import droop_on, droop_target, droop_time_constant
+from benchctl.sim.effects.supply_droop import droop
 from benchctl.sim.effects.torque_offset import offset_torque
 from benchctl.sim.effects.torque_ripple import ripple_torque
 from benchctl.sim.effects.valve_deadband import spool_command
@@ -46,7 +46,7 @@ from benchctl.sim.effects.vane_leakage import leak_conductance
 from benchctl.sim.effects.viscous_friction import viscous_coefficient
 from benchctl.sim.friction import DiscBrakeParams, MechanicsParams, karnopp_step
 from benchctl.sim.gas import KAPPA, MU_AIR, N_POLY, P_ATM, R_AIR, T0
-from benchctl.sim.geometry import VaneMotorGeometry, cumulative_volume, vane_area_moment
+from benchctl.sim.geometry import N_VANES, VaneMotorGeometry, cumulative_volume, vane_area_moment
 from benchctl.sim.sensors import SensorParams
 from benchctl.sim.tubes import (
     TubeDiscretisation,
@@ -65,7 +65,7 @@ from benchctl.sim.valves import (
     proportional_opening,
 )
 
-NV = 5
+NV = N_VANES
 NMAX = 24
 # ---- state layout -------------------------------------------------------------------------
 S_PHI, S_OMEGA, S_STUCK, S_UEFF, S_SA, S_SB, S_BRAKE, S_BTIMER, S_BCMD, S_PSUP, S_PHIW = range(11)
@@ -984,9 +984,8 @@ def _tubes_stage(X, P, dt, K, open_frac, node_in):
     f_ex += k_ex * dpE
     # supply droop: regulator/line sag with flow (effect)
     msup = f_sa + f_sb
-    if droop_on(P):
-        tau = droop_time_constant(P)
-        target = droop_target(P, P[P_P_SET], msup)
+    target, tau = droop(P, P[P_P_SET], msup)
+    if tau > 0.0:
         X[S_PSUP] += (1.0 - math.exp(-dt / tau)) * (target - X[S_PSUP])
     X[S_MSUP_CUM] += dt * msup
     X[S_MEXH_CUM] += dt * f_ex

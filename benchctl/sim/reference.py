@@ -50,7 +50,7 @@ from benchctl.sim.model import SimParams
 from benchctl.sim.sensors import quantise_angle
 from benchctl.sim.tubes import resistance_per_length
 from benchctl.sim.effects.backlash import encoder_wheel
-from benchctl.sim.effects.supply_droop import droop_on, droop_target, droop_time_constant
+from benchctl.sim.effects.supply_droop import droop
 from benchctl.sim.effects.torque_offset import offset_torque
 from benchctl.sim.effects.torque_ripple import ripple_torque
 from benchctl.sim.effects.valve_deadband import spool_command
@@ -313,8 +313,9 @@ class _Trial:
                      np.array([bd, bd, bd, bd, P[_m.P_B_PROP]]))
         f_sa, f_sb, f_ve_a, f_ve_b, f_ex = f
         msup = f_sa + f_sb
-        if droop_on(P):
-            dy[Y_PSUP] = (droop_target(P, P[_m.P_P_SET], msup) - psup) / droop_time_constant(P)
+        target, tau = droop(P, P[_m.P_P_SET], msup)
+        if tau > 0.0:
+            dy[Y_PSUP] = (target - psup) / tau
         dy[Y_MSUP] = msup
         dy[Y_MEXH] = f_ex
         ext_in = (f_sa - f_ve_a, f_ve_a + f_ve_b - f_ex, f_sb - f_ve_b)

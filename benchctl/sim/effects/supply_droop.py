@@ -37,25 +37,8 @@ class SupplyDroop(Effect):
 
 
 @kernel_term
-def droop_on(P):
-    """Whether the supply droops (the resistance is positive).
-
-    Parameters
-    ----------
-    P : numpy.ndarray
-        The simulator's parameter vector (:func:`benchctl.sim.model.pack`).
-
-    Returns
-    -------
-    bool
-        ``P[P_FX_DROOP_R] > 0``.
-    """
-    return P[P_FX_DROOP_R] > 0.0
-
-
-@kernel_term
-def droop_target(P, p_set, m_supply):
-    """The supply pressure the regulator relaxes towards, p_set − R ṁ [Pa].
+def droop(P, p_set, m_supply):
+    """The supply pressure the regulator relaxes towards, p_set − R ṁ, and its time constant τ.
 
     Parameters
     ----------
@@ -68,25 +51,13 @@ def droop_target(P, p_set, m_supply):
 
     Returns
     -------
-    float
-        The target pressure [Pa abs]; the supply follows it with the time constant
-        ``P[P_FX_DROOP_TAU]``.
+    target : float
+        The pressure the supply follows [Pa abs] (``p_set`` when the effect is off).
+    tau : float
+        Its time constant [s] (at least 1 ms, :attr:`SupplyDroop.bounds`); 0 when the effect is off
+        (the resistance is not positive): the supply then holds its pressure.
     """
-    return p_set - P[P_FX_DROOP_R] * m_supply
-
-
-@kernel_term
-def droop_time_constant(P):
-    """The supply's recovery time constant τ [s].
-
-    Parameters
-    ----------
-    P : numpy.ndarray
-        The simulator's parameter vector (:func:`benchctl.sim.model.pack`).
-
-    Returns
-    -------
-    float
-        ``P[P_FX_DROOP_TAU]``.
-    """
-    return P[P_FX_DROOP_TAU]
+    r = P[P_FX_DROOP_R]
+    if r > 0.0:
+        return p_set - r * m_supply, P[P_FX_DROOP_TAU]
+    return p_set, 0.0

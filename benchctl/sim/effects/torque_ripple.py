@@ -8,12 +8,13 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from benchctl.sim.effects.base import TORQUE_MAX_NM, Bound, Effect, FitParam, kernel_term, sin_cos_report
+from benchctl.sim.geometry import N_VANES
 
 P_FX_RIPPLE_A = 53
 """Kernel slot: the amplitude A [N m]; 0: the effect is off."""
 P_FX_RIPPLE_PH = 54
 """Kernel slot: the phase [rad]."""
-N_PER_REV = 5
+N_PER_REV = N_VANES
 """Harmonic per revolution: the motor's vane count (thesis §3.2.1)."""
 
 
