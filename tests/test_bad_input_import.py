@@ -113,7 +113,7 @@ def test_two_thousand_columns_import_and_read_back(tmp_path):
     names = [f"s{i}" for i in range(2000)]
     cols = [T[:200]] + list(rng.standard_normal((2000, 200)))
     csv = write_csv(tmp_path / "wide.csv", ["t", *names], cols)
-    header, data = read_csv(csv)
+    header, data, _ = read_csv(csv)
     assert len(header) == 2001 and data["s1999"][5] == cols[2000][5]
     res, (d,) = do_import(tmp_path, csv)
     assert res.exit_code == 0, res.output

@@ -55,9 +55,16 @@ def _bad(run, msg):
 
 def test_bad_data_is_refused_with_a_reason(tmp_path):
     base = synth.mechanics_run({}, seed=5, duration_s=8)
+    # a mechanics record's missing angles and pauses are put on a grid (analysis.calibration.gaps); the
+    # full bench's commands are replayed cycle by cycle, so there a hole is refused
     r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples.loc[100:120, "phi"] = np.nan
-    _bad(r, "NaN")
+    notes = " ".join(prepare(r).notes)
+    assert "21 sample(s) with a non-finite angle" in notes and "cut into segments at 1 longer gap" in notes
     r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.drop(index=range(2000, 2300))
+    assert [len(g) for g in prepare(r).trials] == [2000, 5700]
+    r = synth.bench_run({}, seed=5, n_trials=3, trial_s=1.5); r.samples.loc[100:120, "p_a"] = np.nan
+    _bad(r, "NaN")
+    r = synth.bench_run({}, seed=5, n_trials=3, trial_s=1.5); r.samples = r.samples.drop(index=range(200, 230))
     _bad(r, "gap")
     r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.iloc[::10].reset_index(drop=True)
     _bad(r, "sampled at 100 Hz")         # below the slowest rate that resolves a break-away, not "gaps"

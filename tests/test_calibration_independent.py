@@ -238,3 +238,31 @@ def test_a_one_degree_play_is_found_and_sized_within_two_encoder_counts(tmp_path
         gap_deg = r["final"]["effects"]["backlash"]["gap_deg"]["value"]
         counts = abs(gap_deg - truth["effect_params"]["gap_deg"]) / (360.0 / truth["encoder_cpr"])
         assert counts <= 2.0, (seed, gap_deg)
+
+
+def test_a_logged_record_with_jitter_dropped_samples_empty_cells_and_a_pause_keeps_its_verdict(tmp_path):
+    # the logger's faults (40 µs jitter, 0.3 % dropped samples, empty torque cells, a 0.4 s pause) put
+    # on a grid by the calibration: the offset is still found and sized, J still read, for two seeds
+    import numpy as np
+
+    for seed in (14, 15):
+        cols, setup, truth = make_record(effect="torque_offset", seed=seed, duration_s=20.0)
+        rng = np.random.default_rng(seed)
+        n = len(cols["t"])
+        keep = rng.random(n) > 0.003
+        keep[8000:8400] = False
+        t = cols["t"] + rng.normal(0.0, 40e-6, n)
+        torque = np.where(rng.random(n) < 0.001, np.nan, cols["torque_drive"])
+        logged = {"t": t[keep], "phi": cols["phi"][keep], "torque_drive": torque[keep]}
+        paths = write_record(tmp_path / str(seed), "logged", logged, setup, truth)
+        res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
+                                  "--out", str(tmp_path / str(seed) / "runs"), "--name", "logged"])
+        assert res.exit_code == 0, res.output
+        (run,) = (tmp_path / str(seed) / "runs").iterdir()
+        r = calibrate(run, ["torque_offset", "torque_ripple", "coulomb_friction"], write=False, max_rounds=2)
+        assert r["added"] == ["torque_offset"], r["verdict"]
+        got = r["final"]["effects"]["torque_offset"]["torque_Nm"]["value"]
+        assert got == pytest.approx(truth["effect_params"]["torque_Nm"], rel=0.15)
+        assert abs(_rel(r, truth, "J")) < 0.05
+        notes = " ".join(r["notes"])
+        assert "interpolated" in notes and "cut into segments at 1 longer gap" in notes and "jitter" in notes

@@ -291,10 +291,34 @@ def prepare(run, kind: str | None = None) -> Prepared:
     trials = []
     steps: list[float] = []
     groups = df.groupby("trial", sort=True) if "trial" in df.columns else [(0, df)]
+    if kind == "mechanics":
+        from analysis.calibration.gaps import SEGMENT_MIN_S, uniform_segments
+
+        q_raw, quantised_raw = encoder_quantum(df["phi"].to_numpy(float))
     for tr, g in groups:
         g = g.sort_values("t", kind="stable").reset_index(drop=True)
         t = g["t"].to_numpy(float)
         if len(t) < 2:
+            continue
+        if kind == "mechanics":  # a logger's record: jitter, dropped samples, pauses (see .gaps)
+            segs, grid = uniform_segments(g, ["phi", "torque_drive"], q_raw, quantised_raw)
+            if grid.problem:
+                problems.append(f"trial {tr}: {grid.problem}")
+                continue
+            notes.extend(grid.notes(tr))
+            if not segs:
+                problems.append(f"trial {tr}: no segment of at least {SEGMENT_MIN_S:g} s without a long gap")
+                continue
+            med = grid.interval_s if grid.jitter_max_s > 1e-6 * grid.interval_s else float(np.median(np.diff(t)))
+            if not RATE_MIN_HZ * 0.999 <= 1.0 / med <= RATE_MAX_HZ * 1.001:
+                problems.append(f"trial {tr}: sampled at {1.0 / med:.4g} Hz (interval {med * 1e3:.3g} ms); "
+                                f"mechanics calibration takes uniform records of {RATE_MIN_HZ:g} Hz to {RATE_MAX_HZ:g} Hz")
+            else:
+                steps.append(med)
+            for seg in segs:
+                for name in ["phi"] + need:
+                    _check_signal(seg, name, tr, problems)
+                trials.append(seg)
             continue
         dt = np.diff(t)
         med = float(np.median(dt))

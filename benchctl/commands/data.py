@@ -45,20 +45,30 @@ TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 #: Start times at or above this many seconds are taken for epoch time stamps in a finer unit (``auto``):
 #: 1e11 s is the year 5138 in epoch seconds; epoch ms, µs and ns of today are 1.7e12, 1.7e15, 1.7e18.
 EPOCH_SECONDS_MAX = 1e11
+#: Lines before the header that start with one of these are comments (a logger's or scope's preamble).
+COMMENT_PREFIXES = ("#", "%", "//")
+#: Delimiters a measured CSV may use; the one the header line holds most of is taken (``,`` on a tie).
+DELIMITERS = (",", ";", "\t")
 
 
 def _short(text: str, limit: int = 60) -> str:
     return text if len(text) <= limit else f"{text[:limit]}...({len(text)} characters)"
 
 
-def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
+def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
     """Columns of a measured-data CSV, checked (raises :class:`CsvProblem`).
 
     Every problem is ``file:line: message``: an unreadable, empty or binary
     file, a header without ``t``, an empty, duplicate or reserved
     (:data:`RESERVED_COLUMNS`) column name, a ragged row, a cell that is not a
     number, a non-finite or repeated or decreasing time. Other columns may
-    hold ``nan`` (a missing sample).
+    hold ``nan`` or an empty cell (a missing sample).
+
+    The dialect is read from the file as a lab's logger or spreadsheet writes it: comment lines before
+    the header (:data:`COMMENT_PREFIXES`) are skipped; the delimiter is the one of ``,``, ``;`` and tab
+    the header line holds most of; with ``;`` or tab, a decimal comma (``0,125``) is read as a point.
+    Units written in the header (``phi [deg]``, ``t (ms)``) are renamed to benchctl's suffixes
+    (:func:`benchctl.commands.columns.header_units`), and a ``time`` column is ``t``.
 
     Parameters
     ----------
@@ -69,9 +79,13 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
     Returns
     -------
     header : list of str
-        The column names of the header row, stripped of surrounding white space, in file order.
+        The column names of the header row, stripped of surrounding white space and renamed as above, in
+        file order.
     columns : dict of str to numpy.ndarray
         Each column's values as a float array, one per sample row; ``t`` in the file's unit (not converted).
+    dialect : dict
+        How the file was read: ``delimiter``, ``decimal`` (``"."`` or ``","``), ``comment_lines`` skipped,
+        ``renamed`` (original header name to the name used) and ``time_unit`` (from the header, or None).
 
     Raises
     ------
@@ -95,20 +109,29 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
         line = text[: text.index("\x00")].count("\n") + 1
         raise CsvProblem(f"{name}:{line}: a NUL byte: this is not a text CSV file")
     lines = text.splitlines()
+    skip = 0
+    while skip < len(lines) and (not lines[skip].strip() or lines[skip].lstrip().startswith(COMMENT_PREFIXES)):
+        skip += 1
+    comments = sum(1 for ln in lines[:skip] if ln.strip())
+    first = lines[skip] if skip < len(lines) else ""
+    delimiter = max(DELIMITERS, key=lambda d: (first.count(d), d == ","))
     rows: list[tuple[int, list[str]]] = []
-    reader = csv.reader(lines)
-    start = 1  # a quoted field may span lines: each record is named by the file line it starts on
+    reader = csv.reader(lines[skip:], delimiter=delimiter)
+    start = skip + 1  # a quoted field may span lines: each record is named by the file line it starts on
     try:
         for r in reader:
             if r and any(c.strip() for c in r):
                 rows.append((start, r))
-            start = reader.line_num + 1
+            start = skip + reader.line_num + 1
     except csv.Error as e:
-        raise CsvProblem(f"{name}:{reader.line_num}: not a readable CSV file ({e})") from None
+        raise CsvProblem(f"{name}:{skip + reader.line_num}: not a readable CSV file ({e})") from None
     if not rows:
         raise CsvProblem(f"{name}:1: empty file: expected a header row with a 't' column and one row per sample")
     hline, header = rows[0]
-    header = [h.strip() for h in header]
+    from benchctl.commands.columns import header_units
+    from benchctl.signals import SIGNALS, UNIT_SUFFIXES
+
+    header, renamed, time_unit = header_units([h.strip() for h in header], SIGNALS, UNIT_SUFFIXES, TIME_UNITS)
     if "t" not in header:
         shown = ", ".join(_short(h, 30) for h in header[:20]) + (f", ... ({len(header)} columns)" if len(header) > 20 else "")
         raise CsvProblem(f"{name}:{hline}: no 't' column (time [s] is required); columns: {shown}")
@@ -128,14 +151,22 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
     for ln, row in data:
         if len(row) != len(header):
             raise CsvProblem(f"{name}:{ln}: {len(row)} cells, the header has {len(header)} columns")
+    decimal = "."
+    if delimiter != "," and any("," in cell for _, row in data[:1000] for cell in row):
+        decimal = ","
+        data = [(ln, [cell.replace(",", ".") for cell in row]) for ln, row in data]
     try:  # fast path: every cell a number (2000 columns x 200 rows in ~0.1 s)
         vals = np.array([row for _, row in data], dtype=float)
     except ValueError:
         vals = np.empty((len(data), len(header)))
         for r, (ln, row) in enumerate(data):
             for c, cell in enumerate(row):
+                cell = cell.strip()
+                if not cell and header[c] != "t":  # an empty cell: a sample the logger did not take
+                    vals[r, c] = np.nan
+                    continue
                 try:
-                    vals[r, c] = float(cell.strip())
+                    vals[r, c] = float(cell)
                 except ValueError:
                     raise CsvProblem(f"{name}:{ln}: column '{_short(header[c], 30)}': {_short(repr(cell))} "
                                      f"is not a number") from None
@@ -151,7 +182,9 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
         what = "a repeated time stamp" if t[k] == t[k - 1] else "time goes back"
         raise CsvProblem(f"{name}:{data[k][0]}: time does not increase ({what}): t = {t[k]:.10g} after "
                          f"t = {t[k - 1]:.10g} (line {data[k - 1][0]}); sort the rows or drop the duplicates")
-    return header, {h: vals[:, i] for i, h in enumerate(header)}
+    dialect = {"delimiter": delimiter, "decimal": decimal, "comment_lines": comments, "renamed": renamed,
+               "time_unit": time_unit}
+    return header, {h: vals[:, i] for i, h in enumerate(header)}, dialect
 
 
 def si_columns(header: list[str], cols: dict[str, np.ndarray], where: str) -> tuple[list[str], dict, dict, list[str]]:
@@ -307,12 +340,36 @@ def import_(
             measured = load_setup(setup, sets)
         except ProtocolError as e:
             raise bad_input(str(e))
+    from benchctl.commands.columns import unwrap_angle
+
     try:
-        header, cols = read_csv(file)
+        header, cols, dialect = read_csv(file)
+        if dialect["time_unit"] is not None:
+            if time_unit not in ("auto", dialect["time_unit"]):
+                raise CsvProblem(f"{file}:1: the header gives t in {dialect['time_unit']}, --time-unit says "
+                                 f"{time_unit}: drop one")
+            time_unit = dialect["time_unit"]
         cols["t"], tbase = time_base(cols["t"], time_unit, where=f"{file}: column 't'")
         header, cols, converted, unit_notes = si_columns(header, cols, where=f"{file}:1")
     except CsvProblem as e:
         raise bad_input(str(e))
+    read_notes = []
+    if dialect["comment_lines"]:
+        read_notes.append(f"skipped {dialect['comment_lines']} comment line(s) before the header")
+    if dialect["delimiter"] != "," or dialect["decimal"] != ".":
+        read_notes.append(f"read with delimiter {dialect['delimiter']!r} and decimal {dialect['decimal']!r}")
+    for old_name, new_name in dialect["renamed"].items():
+        read_notes.append(f"column '{old_name}' read as '{new_name}'")
+    for h in header:
+        missing = int(np.count_nonzero(~np.isfinite(cols[h]))) if h != "t" else 0
+        if missing:
+            read_notes.append(f"column '{h}': {missing} empty or NaN cell(s), kept as missing samples")
+    unwrapped = 0
+    if "phi" in cols:
+        cols["phi"], unwrapped = unwrap_angle(cols["phi"])
+        if unwrapped:
+            converted["phi (unwrapped)"] = (f"phi read modulo one revolution: {unwrapped} step(s) of more than half "
+                                            "a turn between two samples taken for wraps and undone")
     from benchctl.commands.common import check_out_dir
 
     check_out_dir(out)
@@ -325,6 +382,7 @@ def import_(
                 "columns": header,
                 "known_signals": [h for h in header if h in SIGNALS and h != "t"],
                 "other_signals": [h for h in header if h not in SIGNALS], "time_base": tbase,
+                "dialect": dialect,
                 **({"converted": converted} if converted else {})}
     if measured is not None:
         protocol["bench"] = measured.data
@@ -350,6 +408,8 @@ def import_(
         analyse_run(run_dir)
     except Exception as e:  # the data are on disk whatever the summary does
         err.print(f"summary failed: {type(e).__name__}: {e}", markup=False)
+    for note in read_notes:
+        console.print(f"read: {note}", markup=False)
     for c in converted.values():
         console.print(f"converted: {c}", markup=False)
     for note in unit_notes:
