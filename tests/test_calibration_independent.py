@@ -266,3 +266,27 @@ def test_a_logged_record_with_jitter_dropped_samples_empty_cells_and_a_pause_kee
         assert abs(_rel(r, truth, "J")) < 0.05
         notes = " ".join(r["notes"])
         assert "interpolated" in notes and "cut into segments at 1 longer gap" in notes and "jitter" in notes
+
+
+def test_a_torque_counted_against_the_angle_is_refused_with_the_mend_and_the_mend_works(tmp_path):
+    # a load cell mounted the other way round: no positive J, c, f fits, and calibrate says which column
+    # to negate instead of a "no conclusion" that leaves the user guessing
+    from analysis.calibration.data import prepare
+    from analysis.calibration.mechanics_problem import MechanicsProblem
+    from analysis.runs import load_run
+
+    cols, setup, truth = make_record(effect="clean", size=0.0, seed=11, duration_s=20.0)
+    flipped = dict(cols, torque_drive=-cols["torque_drive"])
+    p = write_record(tmp_path, "flipped", flipped, setup, truth)
+    runs = []
+    for name, extra in (("as_logged", []), ("negated", ["--negate", "torque_drive"])):
+        res = runner.invoke(app, ["import", str(p["csv"]), "--setup", str(p["setup"]),
+                                  "--out", str(tmp_path / name), "--name", name, *extra])
+        assert res.exit_code == 0, res.output
+        runs.append(next((tmp_path / name).iterdir()))
+    res = runner.invoke(app, ["calibrate", str(runs[0])])
+    assert res.exit_code == 2 and "--negate torque_drive" in res.output, res.output
+    est = MechanicsProblem(prepare(load_run(runs[1]), None)).idim
+    assert abs(est.J / truth["shaft"]["J"] - 1) < 0.05
+    manifest = json.loads((runs[1] / "manifest.json").read_text())
+    assert "torque_drive (negated)" in manifest["protocol"]["converted"]

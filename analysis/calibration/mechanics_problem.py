@@ -234,6 +234,35 @@ first tens of milliseconds after a reversal, which the unweighted cost, carried 
 torque noise late in the long slides, does not see (a 0.5° play fitted at 0.12°, below one count)."""
 
 
+SIGN_EVIDENCE = 0.25
+"""A record is taken for one whose drive torque is counted the other way round than its angle when the
+equation error of eq. (3.15) fitted to the negated torque is below this fraction of the one fitted to the
+torque as recorded (RMS, IDIM-LS). A record of the right sign leaves a negated torque no way to
+explain the slides: on 200 records of the independent generator (every effect, with and without the
+Prony brake and the NPS load, 200 Hz to 10 kHz) the negated torque's equation error is 4.9 to several
+hundred times the recorded one's, on the simulator's records 22–27 times; a record counted the other
+way round shows the inverse (1/59 on the torque-offset record of seed 71, scale 3)."""
+
+
+def _check_sign_convention(as_recorded, negated) -> None:
+    """Refuse, saying how to mend it, a record whose torque turns the shaft against its angle's sense.
+
+    benchctl counts ``torque_drive`` positive in the sense ``phi`` increases (eq. 3.15); a logger whose
+    load cell or encoder counts the other way gives a record no positive J, c, f can fit. The IDIM-LS
+    estimate of both signs tells which one the record holds (:data:`SIGN_EVIDENCE`).
+    """
+    from analysis.calibration.data import CalibrationDataError
+
+    rms = lambda e: float(np.sqrt(np.mean(np.square(e.residual)))) if len(e.residual) else math.inf  # noqa: E731
+    r_rec, r_neg = rms(as_recorded), rms(negated)
+    if np.isfinite(negated.J) and negated.J > 0 and r_neg < SIGN_EVIDENCE * r_rec:
+        raise CalibrationDataError(
+            f"the drive torque turns the shaft against the sense its angle is counted in: with torque_drive negated "
+            f"eq. (3.15) fits the slides with J {negated.J:.4g} kg m2 and an equation error of {r_neg:.3g} N m RMS, "
+            f"as recorded only with J {as_recorded.J:.3g} kg m2 and {r_rec:.3g} N m. benchctl counts torque_drive "
+            "positive where phi increases: import the record again with `--negate torque_drive` (or `--negate phi`)")
+
+
 class MechanicsProblem:
     """Mechanics-only calibration problem: (3.15) + mechanical effects on drive-torque data."""
 
@@ -270,6 +299,7 @@ class MechanicsProblem:
         fr = {"prony_s": s.prony_static_Nm, "prony_k": s.prony_kinetic_Nm, "nps_s": nps.get("static_Nm", 0.0),
               "nps_k": nps.get("kinetic_Nm", 0.0), "nps_spring": nps.get("spring_preload_Nm", 0.0)}
         est = idim.idim_ls(phi, Traw, dt, q, fr, segs)
+        _check_sign_convention(est, idim.idim_ls(phi, -Traw, dt, q, fr, segs))
         if not (np.isfinite(est.J) and est.J > 0):
             raise CalibrationDataError(
                 f"the record has {est.slides} slide(s) from rest to estimate the shaft's inertia from: the drive "

@@ -322,6 +322,8 @@ def import_(
     sets: list[str] = typer.Option([], "--set", help="override a set-up key, e.g. --set bench.prony_brake=null"),
     time_unit: str = typer.Option("auto", "--time-unit", help="unit of the t column: s | ms | us | ns | auto "
                                   "(seconds, or epoch ms/us/ns recognised by their size); t is re-based to start at 0"),
+    negate: list[str] = typer.Option([], "--negate", help="a signal counted the other way round (e.g. --negate "
+                                     "torque_drive when the load cell's positive turns the shaft towards -phi)"),
 ):
     """Turn a measured-data CSV into a run folder (exit 0 ok, 2 bad file).
 
@@ -353,6 +355,12 @@ def import_(
         header, cols, converted, unit_notes = si_columns(header, cols, where=f"{file}:1")
     except CsvProblem as e:
         raise bad_input(str(e))
+    for sig in negate:
+        if sig not in cols or sig == "t":
+            raise bad_input(f"--negate {sig}: the file has no signal {sig!r} (signals: "
+                            f"{', '.join(h for h in header if h != 't')})")
+        cols[sig] = -cols[sig]
+        converted[f"{sig} (negated)"] = f"{sig} = -({sig} as logged): counted the other way round (--negate)"
     read_notes = []
     if dialect["comment_lines"]:
         read_notes.append(f"skipped {dialect['comment_lines']} comment line(s) before the header")
@@ -390,7 +398,8 @@ def import_(
     run_dir = new_run_dir(out, run_name)
     start_manifest(run_dir, protocol=protocol, protocol_path=None, backend="import", seed=0,
                    argv=["benchctl", "import", str(file)] + (["--name", name] if name else [])
-                   + (["--setup", str(setup)] if setup else []) + [a for o in sets for a in ("--set", o)])
+                   + (["--setup", str(setup)] if setup else []) + [a for o in sets for a in ("--set", o)]
+                   + [a for o in negate for a in ("--negate", o)])
     try:
         with Recorder(run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": run_name,
                                                        "source_file": str(file)}) as rec:
