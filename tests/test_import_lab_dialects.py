@@ -157,3 +157,23 @@ def test_a_record_already_on_its_grid_is_kept_sample_for_sample():
     (seg,), rep = uniform_segments(g, ["phi", "torque_drive"], Q, True)
     assert rep.notes(0) == []
     pd.testing.assert_frame_equal(seg, g)
+
+
+def test_wall_clock_date_times_are_read_as_seconds_since_the_first_stamp(tmp_path):
+    t, phi, torque = _record(500)
+    stamps = pd.Timestamp("2026-12-25 10:00:00", tz="+01:00") + pd.to_timedelta(t, unit="s")
+    f = tmp_path / "wall.csv"
+    pd.DataFrame({"Time": [s.isoformat(sep=" ") for s in stamps], "phi": phi, "torque_drive": torque}).to_csv(
+        f, index=False)
+    run, out = _import(tmp_path, f)
+    got = load_run(run).samples["t"].to_numpy()
+    assert np.allclose(got, t, rtol=0, atol=1e-9)
+    dialect = json.loads((run / "manifest.json").read_text())["protocol"]["dialect"]
+    assert dialect["time_start_iso"] == "2026-12-25T09:00:00+00:00"   # kept, in UTC
+
+
+def test_a_date_time_column_with_a_stamp_that_is_not_one_is_refused_at_its_line(tmp_path):
+    f = tmp_path / "bad.csv"
+    f.write_text("t,phi\n2026-12-25T10:00:00.000,0\n2026-12-25T10:00:00.001,0\nsoon,0\n")
+    res = runner.invoke(app, ["import", str(f), "--out", str(tmp_path / "runs")])
+    assert res.exit_code == 2 and res.output.startswith(f"{f}:4: column 't': 'soon' is not a date-time"), res.output

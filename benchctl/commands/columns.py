@@ -104,9 +104,9 @@ def header_units(header: list[str], signals: dict[str, tuple[str, str]],
     has_t = any(_split(h)[0] == "t" or h == "t" for h in header)
     for h in header:
         name, unit = _split(h)
-        if not has_t and name.lower() in TIME_ALIASES:
-            name = "t"
         new = h
+        if not has_t and name.lower() in TIME_ALIASES:
+            name = new = "t"
         if name == "t" and unit is not None:
             u = normalise_unit(unit)
             if u in time_units:

@@ -47,6 +47,9 @@ TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 EPOCH_SECONDS_MAX = 1e11
 #: Lines before the header that start with one of these are comments (a logger's or scope's preamble).
 COMMENT_PREFIXES = ("#", "%", "//")
+#: A ``t`` cell that is a date-time (ISO 8601, ``T`` or a space between date and time, an optional fraction
+#: and zone): the column is read as seconds since its first stamp, the first stamp kept in the manifest.
+ISO_TIME = re.compile(r"^\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}([.,]\d+)?)?\s*(Z|[+-]\d{2}(:?\d{2})?)?$")
 #: Delimiters a measured CSV may use; the one the header line holds most of is taken (``,`` on a tie).
 DELIMITERS = (",", ";", "\t")
 
@@ -68,7 +71,8 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
     the header (:data:`COMMENT_PREFIXES`) are skipped; the delimiter is the one of ``,``, ``;`` and tab
     the header line holds most of; with ``;`` or tab, a decimal comma (``0,125``) is read as a point.
     Units written in the header (``phi [deg]``, ``t (ms)``) are renamed to benchctl's suffixes
-    (:func:`benchctl.commands.columns.header_units`), and a ``time`` column is ``t``.
+    (:func:`benchctl.commands.columns.header_units`), and a ``time`` column is ``t``. A ``t`` of ISO 8601
+    date-times (:data:`ISO_TIME`, ``2026-12-25 10:00:00.125``) is read as seconds since its first stamp.
 
     Parameters
     ----------
@@ -85,7 +89,8 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
         Each column's values as a float array, one per sample row; ``t`` in the file's unit (not converted).
     dialect : dict
         How the file was read: ``delimiter``, ``decimal`` (``"."`` or ``","``), ``comment_lines`` skipped,
-        ``renamed`` (original header name to the name used) and ``time_unit`` (from the header, or None).
+        ``renamed`` (original header name to the name used), ``time_unit`` (from the header, or None; ``"s"``
+        for date-time stamps, which are read as seconds since the first) and, for those, ``time_start_iso``.
 
     Raises
     ------
@@ -155,6 +160,21 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
     if delimiter != "," and any("," in cell for _, row in data[:1000] for cell in row):
         decimal = ","
         data = [(ln, [cell.replace(",", ".") for cell in row]) for ln, row in data]
+    ti = header.index("t")
+    t_iso = None
+    if ISO_TIME.match(data[0][1][ti].strip()):  # date-time stamps (a logger's wall clock): seconds since the first
+        import pandas as pd
+
+        cells = [row[ti].strip() for _, row in data]
+        try:
+            stamps = pd.to_datetime(cells, format="ISO8601", utc=True)
+        except (ValueError, TypeError) as e:
+            bad_at = next((k for k, c in enumerate(cells) if not ISO_TIME.match(c)), 0)
+            raise CsvProblem(f"{name}:{data[bad_at][0]}: column 't': {_short(repr(cells[bad_at]))} is not a date-time "
+                             f"like the first one ({e})") from None
+        ns = np.asarray(stamps.tz_convert(None).values.astype("datetime64[ns]").astype(np.int64))
+        t_iso = (stamps[0].isoformat(), (ns - ns[0]) * 1e-9)
+        data = [(ln, row[:ti] + ["0"] + row[ti + 1:]) for ln, row in data]
     try:  # fast path: every cell a number (2000 columns x 200 rows in ~0.1 s)
         vals = np.array([row for _, row in data], dtype=float)
     except ValueError:
@@ -170,7 +190,8 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
                 except ValueError:
                     raise CsvProblem(f"{name}:{ln}: column '{_short(header[c], 30)}': {_short(repr(cell))} "
                                      f"is not a number") from None
-    ti = header.index("t")
+    if t_iso is not None:
+        vals[:, ti] = t_iso[1]
     t = vals[:, ti]
     nonfinite = np.nonzero(~np.isfinite(t))[0]
     if len(nonfinite):
@@ -182,8 +203,10 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
         what = "a repeated time stamp" if t[k] == t[k - 1] else "time goes back"
         raise CsvProblem(f"{name}:{data[k][0]}: time does not increase ({what}): t = {t[k]:.10g} after "
                          f"t = {t[k - 1]:.10g} (line {data[k - 1][0]}); sort the rows or drop the duplicates")
+    if t_iso is not None:
+        time_unit = "s"
     dialect = {"delimiter": delimiter, "decimal": decimal, "comment_lines": comments, "renamed": renamed,
-               "time_unit": time_unit}
+               "time_unit": time_unit, **({"time_start_iso": t_iso[0]} if t_iso is not None else {})}
     return header, {h: vals[:, i] for i, h in enumerate(header)}, dialect
 
 
