@@ -65,7 +65,7 @@ def test_an_explicit_time_unit_reads_milliseconds_since_start(tmp_path):
 @pytest.mark.parametrize("header, message", [
     (["t", "trial", "u_prop"], "column 'trial' is reserved"),
     (["t", "u_prop", "u_prop"], "duplicate column(s) u_prop"),
-    (["time", "u_prop", "phi"], "no 't' column"),
+    (["clock", "u_prop", "phi"], "no 't' column"),
 ])
 def test_reserved_duplicate_or_missing_columns_are_refused_leaving_no_folder(tmp_path, header, message):
     csv = write_csv(tmp_path / "bad.csv", header, [T, U, Y])
