@@ -290,3 +290,26 @@ def test_a_torque_counted_against_the_angle_is_refused_with_the_mend_and_the_men
     assert abs(est.J / truth["shaft"]["J"] - 1) < 0.05
     manifest = json.loads((runs[1] / "manifest.json").read_text())
     assert "torque_drive (negated)" in manifest["protocol"]["converted"]
+
+
+def test_a_low_passed_torque_sensor_is_compensated_and_J_still_read(tmp_path):
+    # a load cell behind a 30 Hz first-order filter (time constant 5.3 ms): the recorded torque lags the
+    # shaft by five samples; taken for a shift, J came out 9-12 % low and the model did not fit
+    import numpy as np
+    from scipy.signal import lfilter
+
+    for seed in (21, 22):
+        cols, setup, truth = make_record(effect="clean", size=0.0, seed=seed, duration_s=20.0)
+        a = np.exp(-2 * np.pi * 30.0 * 1e-3)
+        T = lfilter([1 - a], [1, -a], cols["torque_drive"], zi=[a * cols["torque_drive"][0]])[0]
+        paths = write_record(tmp_path / str(seed), "lp", dict(cols, torque_drive=T), setup, truth)
+        res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
+                                  "--out", str(tmp_path / str(seed) / "runs"), "--name", "lp"])
+        assert res.exit_code == 0, res.output
+        (run,) = (tmp_path / str(seed) / "runs").iterdir()
+        r = calibrate(run, ["torque_offset"], write=False, max_rounds=1)
+        assert r["warnings"] == [] and r["added"] == [], r["verdict"]
+        assert abs(_rel(r, truth, "J")) < 0.05
+        note = next(n for n in r["notes"] if "low-pass" in n)
+        tau_ms = float(note.split("time constant ")[1].split(" ms")[0])
+        assert 4.0 < tau_ms < 5.5   # the discrete filter's 4.8 ms

@@ -47,6 +47,54 @@ MAX_LAG_SAMPLES = 3.0
 """The drive's estimated lag is held within this many samples either way: more is not a lag of the
 torque's measurement but a missing term (reported by :mod:`.signatures` as such)."""
 
+SENSOR_TAU_MAX_S = 0.05
+"""Largest torque-sensor time constant compensated [s]: a 3 Hz filter, slower than any load cell's
+amplifier or an analogue terminal's filter setting; beyond it the torque record no longer shows the
+drive's pulses (~15 ms) at all."""
+
+
+def lead_compensate(T: np.ndarray, tau_s: float, dt: float, segments: list[tuple[int, int]]) -> np.ndarray:
+    """The torque a first-order sensor of time constant ``tau_s`` saw, from what it recorded: ``T + τ dT/dt``.
+
+    A load cell behind an amplifier's or an analogue terminal's low-pass records ``τ Ṫ_rec + T_rec = T``,
+    so the torque that acted is ``T_rec + τ Ṫ_rec`` exactly. Integrated over a slide the lead term is
+    ``τ ΔT_rec``, the form of the lag column of the IDIM-LS regression (:data:`.idim.NCOL`), which is what
+    estimates τ; the shaft integrates the compensated torque, so the derivative's noise enters the
+    predicted angle only as ``τ`` times the torque noise at a window's ends.
+
+    Parameters
+    ----------
+    T : numpy.ndarray
+        The recorded (denoised) drive torque [N m], the segments concatenated.
+    tau_s : float
+        The sensor's time constant [s].
+    dt : float
+        Sample interval [s].
+    segments : list of (int, int)
+        Contiguous segments as sample ranges [start, stop); the derivative does not cross them.
+
+    Returns
+    -------
+    numpy.ndarray
+        The compensated torque [N m], same shape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.signal import lfilter
+    >>> t = np.arange(4000) * 1e-3; T = np.sin(2 * np.pi * 2 * t)
+    >>> a = np.exp(-1e-3 / 0.01); rec = lfilter([1 - a], [1, -a], T)
+    >>> tau = 1e-3 * a / (1 - a)                      # the discrete filter's time constant
+    >>> bool(np.max(np.abs(lead_compensate(rec, tau, 1e-3, [(0, 4000)])[100:] - T[100:])) < 2e-3)
+    True
+    """
+    out = np.array(T, dtype=float)
+    for a, b in segments:
+        if b - a >= 2:
+            out[a:b] = T[a:b] + tau_s * np.gradient(T[a:b], dt)
+    return out
+
+
 def estimation_bic(fr: dict, base: dict) -> float:
     """ΔBIC of fit ``fr`` against ``base`` on the estimation part (in-sample; Schwarz 1978):
     ``N_eff ln(SSE_fr / SSE_base) + (k_fr − k_base) ln N_eff`` with ``N_eff`` = the estimation sample
@@ -307,7 +355,13 @@ class MechanicsProblem:
         self.idim = est
         self.scales = Scales(est.J, est.c, est.f, est.torque_ref, max(est.omega_ref, 1e-9))
         nsub = max(1, int(math.ceil(dt / SUBSTEP_S - 1e-9)))
-        self.lag_s = float(np.clip(est.lag_s, -MAX_LAG_SAMPLES * dt, MAX_LAG_SAMPLES * dt))
+        self.sensor_tau_s = 0.0
+        if est.lag_s < -MAX_LAG_SAMPLES * dt:  # the recorded torque lags the shaft: a filtered sensor
+            self.sensor_tau_s = float(min(-est.lag_s, SENSOR_TAU_MAX_S))
+            T = lead_compensate(T, self.sensor_tau_s, dt, segs)
+            self.lag_s = 0.0
+        else:
+            self.lag_s = float(np.clip(est.lag_s, -MAX_LAG_SAMPLES * dt, MAX_LAG_SAMPLES * dt))
         self.md = MechData(np.concatenate(t), T, phi, q, fr, wins.take(wins.start < cut),
                            wins.take(wins.start >= cut), nsub=nsub, dt=dt, scales=self.scales, harmonics={},
                            lag_s=self.lag_s, zoh=bool(abs(self.lag_s / dt - 0.5) < ZOH_TOLERANCE))
@@ -318,6 +372,12 @@ class MechanicsProblem:
                       f"the drive torque acts {self.lag_s * 1e3:.3g} ms after its samples (estimated with J, c, f: "
                       f"{self.lag_s / dt:.2f} samples): " + ("held between samples (zero-order hold)"
                                                               if self.md.zoh else "interpolated between samples")]
+        if self.sensor_tau_s:
+            self.notes[-1] = (f"the recorded drive torque lags the shaft by {-est.lag_s * 1e3:.3g} ms (IDIM-LS, "
+                              f"{-est.lag_s / dt:.2f} samples, beyond the {MAX_LAG_SAMPLES:g} samples of a sampling "
+                              f"offset): taken for the torque sensor's low-pass filter, time constant "
+                              f"{self.sensor_tau_s * 1e3:.3g} ms, and compensated (T + τ dT/dt; a pure delay of the "
+                              f"torque is compensated by the same term to first order)")
         if s.prony_static_Nm or s.prony_kinetic_Nm or nps:
             self.notes.append("the Prony brake / NPS load of the set-up is part of the model (known, not fitted)")
         if self.md.est.n < 5 or self.md.val.n < 3:
