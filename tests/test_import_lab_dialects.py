@@ -177,3 +177,67 @@ def test_a_date_time_column_with_a_stamp_that_is_not_one_is_refused_at_its_line(
     f.write_text("t,phi\n2026-12-25T10:00:00.000,0\n2026-12-25T10:00:00.001,0\nsoon,0\n")
     res = runner.invoke(app, ["import", str(f), "--out", str(tmp_path / "runs")])
     assert res.exit_code == 2 and res.output.startswith(f"{f}:4: column 't': 'soon' is not a date-time"), res.output
+
+
+def test_a_loggers_own_column_names_are_given_their_signals_and_their_units_still_read(tmp_path):
+    # a logger names its channels as its owner does ("Angle [deg]", "M2"): --column maps each to a signal;
+    # the unit beside the logger's name is read, a suffixed signal names the unit of a bare column
+    t, phi, torque = _record()
+    si = tmp_path / "si.csv"
+    pd.DataFrame({"t": t, "phi": phi, "torque_drive": torque}).to_csv(si, index=False, float_format="%.10g")
+    own = tmp_path / "own.csv"
+    pd.DataFrame({"Zeit [ms]": t * 1e3, "Angle [deg]": np.degrees(phi), "M2": torque * 1e3, "Temp [C]": 21.0}).to_csv(
+        own, index=False, float_format="%.12g")
+    a, _ = _import(tmp_path, si)
+    b, out = _import(tmp_path, own, "--column", "t=Zeit [ms]", "--column", "phi=angle [deg]",
+                     "--column", "torque_drive_mNm=M2")
+    assert "column 'Angle [deg]' read as 'phi_deg'" in out and "column 'M2' read as 'torque_drive_mNm'" in out
+    sa, sb = load_run(a).samples, load_run(b).samples
+    assert list(sb.columns) == ["trial", "t", "phi", "torque_drive", "Temp [C]"]
+    assert np.allclose(sb["t"], sa["t"], atol=1e-12) and np.allclose(sb["phi"], sa["phi"], atol=1e-9)
+    assert np.allclose(sb["torque_drive"], sa["torque_drive"], rtol=1e-9)
+    manifest = json.loads((b / "manifest.json").read_text())
+    assert manifest["argv"].count("--column") == 3
+
+
+@pytest.mark.parametrize("option,message", [
+    ("phi=Angel", "the header has no column 'Angel'"),
+    ("angle=Angle [deg]", "'angle' is not a signal benchctl knows"),
+    ("phi", "write SIGNAL=HEADER"),
+])
+def test_a_column_named_wrongly_is_a_clear_error_with_the_columns_there_are(tmp_path, option, message):
+    t, phi, torque = _record(n=50)
+    own = tmp_path / "own.csv"
+    pd.DataFrame({"t": t, "Angle [deg]": np.degrees(phi)}).to_csv(own, index=False)
+    res = runner.invoke(app, ["import", str(own), "--out", str(tmp_path / "runs"), "--column", option])
+    assert res.exit_code == 2 and message in res.output, res.output
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+def test_an_angle_logged_in_encoder_counts_needs_the_counts_per_rev_and_then_reads_as_radians(tmp_path):
+    # an incremental encoder's counter, and a single-turn one that restarts at every revolution
+    t, phi, torque = _record()
+    counts = np.round((phi - phi[0]) / Q).astype(int)
+    si = tmp_path / "si.csv"
+    pd.DataFrame({"t": t, "phi": counts * Q, "torque_drive": torque}).to_csv(si, index=False, float_format="%.12g")
+    a, _ = _import(tmp_path, si)
+    for name, col in (("cnt", counts), ("single", np.mod(counts, 2000))):
+        path = tmp_path / f"{name}.csv"
+        pd.DataFrame({"t": t, "phi [counts]": col, "torque_drive": torque}).to_csv(path, index=False,
+                                                                                   float_format="%.12g")
+        res = runner.invoke(app, ["import", str(path), "--out", str(tmp_path / "refused")])
+        assert res.exit_code == 2 and "--counts-per-rev" in res.output, res.output
+        b, out = _import(tmp_path, path, "--counts-per-rev", "2000")
+        assert "× 2π / 2000" in out
+        assert np.allclose(load_run(b).samples["phi"], load_run(a).samples["phi"], atol=1e-9)
+    assert counts.min() < 0  # the shaft turns back past its start: the single-turn counter wrapped to 1999
+
+
+def test_a_record_without_the_angle_says_how_to_name_it_and_calibrate_names_the_mend(tmp_path):
+    t, phi, torque = _record(n=4000)
+    own = tmp_path / "own.csv"
+    pd.DataFrame({"t": t, "Angle [deg]": np.degrees(phi), "torque_drive": torque}).to_csv(own, index=False)
+    run, out = _import(tmp_path, own, "--set", "bench.prony_brake=null")
+    assert "no column is the shaft angle phi" in out and "--column phi=" in out
+    res = runner.invoke(app, ["calibrate", str(run)])
+    assert res.exit_code == 2 and "--column phi=HEADER" in res.output and "Angle [deg]" in res.output, res.output

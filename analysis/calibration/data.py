@@ -252,8 +252,11 @@ def prepare(run, kind: str | None = None) -> Prepared:
         raise CalibrationDataError("the run has no samples")
     for need in ("t", "phi"):
         if need not in df.columns:
+            others = [c for c in df.columns if c not in ("t", "trial")]
             raise CalibrationDataError(f"the run has no '{need}' signal; calibration needs the shaft angle 'phi' "
-                                       "and the time 't'")
+                                       "and the time 't'" + (f" (its signals: {', '.join(others[:12])}; name a "
+                                       f"logger's column with `benchctl import FILE --column {need}=HEADER`)"
+                                       if others else ""))
     has_drive = "torque_drive" in df.columns and np.nanstd(df["torque_drive"].to_numpy(float)) > 0
     if kind is None:
         valves_idle = "dir" not in df.columns or np.nanmax(np.abs(df["dir"].to_numpy(float))) < 0.5

@@ -14,7 +14,8 @@ import re
 
 import numpy as np
 
-__all__ = ["header_units", "normalise_unit", "unwrap_angle", "TIME_ALIASES"]
+__all__ = ["header_units", "normalise_unit", "unwrap_angle", "column_map", "count_column", "TIME_ALIASES",
+           "COUNT_UNITS"]
 
 #: Header names read as the time column ``t`` when the file has no ``t`` (compared in lower case).
 TIME_ALIASES = ("time", "timestamp", "zeit")
@@ -124,6 +125,102 @@ def header_units(header: list[str], signals: dict[str, tuple[str, str]],
             renamed[h] = new
         out.append(new)
     return out, renamed, time_unit
+
+
+def column_map(header: list[str], names: dict[str, str], signals: dict[str, tuple[str, str]],
+               suffixes: dict[str, dict[str, tuple[float, float]]]) -> tuple[list[str], dict[str, str]]:
+    """A logger's own column names given benchctl's signal names (``import --column phi="Angle [deg]"``).
+
+    Each header named in ``names`` (exactly, else ignoring case and surrounding blanks) is renamed to its
+    signal. A unit written beside the logger's name is kept, so ``Angle [deg]`` given as ``phi`` becomes
+    ``phi [deg]`` and :func:`header_units` converts it; a signal given with a unit suffix (``phi_deg``,
+    ``torque_drive_mNm``) names the unit of a header that carries none.
+
+    Parameters
+    ----------
+    header : list of str
+        The column names as read, stripped.
+    names : dict of str to str
+        Signal (``t``, a :data:`benchctl.signals.SIGNALS` name, or one with a unit suffix) to the header
+        column that holds it.
+    signals : dict
+        The known signals, name to ``(SI unit, meaning)``.
+    suffixes : dict
+        Per SI unit, the other units benchctl converts.
+
+    Returns
+    -------
+    header : list of str
+        The names to use, in file order.
+    renamed : dict of str to str
+        Each renamed column's original name to its new name.
+
+    Raises
+    ------
+    ValueError
+        When a signal is not one benchctl knows, a header is not in the file, or a column is named twice.
+
+    Examples
+    --------
+    >>> from benchctl.signals import SIGNALS, UNIT_SUFFIXES
+    >>> column_map(["Zeit [ms]", "Angle [deg]", "M"], {"t": "zeit [ms]", "phi": "Angle [deg]",
+    ...            "torque_drive_mNm": "M"}, SIGNALS, UNIT_SUFFIXES)[0]
+    ['t [ms]', 'phi [deg]', 'torque_drive_mNm']
+    """
+    out = list(header)
+    renamed: dict[str, str] = {}
+    for sig, col in names.items():
+        base, _, suffix = sig.rpartition("_")
+        with_unit = base in signals and (suffix in suffixes.get(signals[base][0], {})
+                                         or (base == "phi" and suffix.lower() in COUNT_UNITS))
+        if sig != "t" and sig not in signals and not with_unit:
+            raise ValueError(f"--column {sig}={col}: {sig!r} is not a signal benchctl knows (t, "
+                             f"{', '.join(k for k in signals if k != 't')}, or one with a unit suffix such as phi_deg)")
+        hits = [i for i, h in enumerate(header) if h == col.strip()] or \
+               [i for i, h in enumerate(header) if h.lower() == col.strip().lower()]
+        if len(hits) != 1:
+            what = "no column" if not hits else f"{len(hits)} columns"
+            raise ValueError(f"--column {sig}={col}: the header has {what} {col.strip()!r} (columns: "
+                             f"{', '.join(repr(h) for h in header[:20])})")
+        i = hits[0]
+        if header[i] in renamed:
+            raise ValueError(f"--column: column {header[i]!r} is named twice")
+        _, unit = _split(header[i])
+        new = f"{sig} [{unit}]" if unit is not None and sig in signals else sig
+        renamed[header[i]] = new
+        out[i] = new
+    return out, renamed
+
+
+#: Units of an angle logged as encoder counts (compared after :func:`normalise_unit`).
+COUNT_UNITS = ("counts", "count", "cnt", "cts", "inc", "incr", "increments", "ticks")
+
+
+def count_column(header: list[str]) -> tuple[int, str] | None:
+    """The column that gives the shaft angle in encoder counts (``phi [counts]``, ``phi_cnt``), if any.
+
+    Parameters
+    ----------
+    header : list of str
+        The column names after :func:`header_units`.
+
+    Returns
+    -------
+    (int, str) or None
+        The column's index and its unit as written, or None when no ``phi`` column is in counts.
+
+    Examples
+    --------
+    >>> count_column(["t", "phi [counts]", "torque_drive"]), count_column(["t", "phi_deg"])
+    ((1, 'counts'), None)
+    """
+    for i, h in enumerate(header):
+        name, unit = _split(h)
+        if unit is None and "_" in h:
+            name, _, unit = h.rpartition("_")
+        if name == "phi" and unit is not None and normalise_unit(unit).lower() in COUNT_UNITS:
+            return i, unit
+    return None
 
 
 def _split(h: str) -> tuple[str, str | None]:

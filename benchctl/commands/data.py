@@ -21,6 +21,7 @@ time, a non-numeric cell, a ragged row, an empty file).
 from __future__ import annotations
 
 import csv
+import math
 import re
 from pathlib import Path
 from typing import Optional
@@ -58,7 +59,7 @@ def _short(text: str, limit: int = 60) -> str:
     return text if len(text) <= limit else f"{text[:limit]}...({len(text)} characters)"
 
 
-def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
+def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[str], dict[str, np.ndarray], dict]:
     """Columns of a measured-data CSV, checked (raises :class:`CsvProblem`).
 
     Every problem is ``file:line: message``: an unreadable, empty or binary
@@ -79,6 +80,9 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
     path : Path
         The CSV file: UTF-8 text (a byte-order mark is dropped), at most :data:`MAX_CSV_BYTES` bytes, a
         header row and one row per sample; rows whose cells are all blank are skipped.
+    columns : dict of str to str, optional
+        Signal name to the header column that holds it, for a logger's own names (``{"phi": "Angle [deg]"}``,
+        :func:`benchctl.commands.columns.column_map`); applied before the units are read.
 
     Returns
     -------
@@ -133,10 +137,19 @@ def read_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
     if not rows:
         raise CsvProblem(f"{name}:1: empty file: expected a header row with a 't' column and one row per sample")
     hline, header = rows[0]
-    from benchctl.commands.columns import header_units
+    from benchctl.commands.columns import column_map, header_units
     from benchctl.signals import SIGNALS, UNIT_SUFFIXES
 
-    header, renamed, time_unit = header_units([h.strip() for h in header], SIGNALS, UNIT_SUFFIXES, TIME_UNITS)
+    header = [h.strip() for h in header]
+    mapped: dict[str, str] = {}
+    if columns:
+        try:
+            header, mapped = column_map(header, columns, SIGNALS, UNIT_SUFFIXES)
+        except ValueError as e:
+            raise CsvProblem(f"{name}:{hline}: {e}") from None
+    header, renamed, time_unit = header_units(header, SIGNALS, UNIT_SUFFIXES, TIME_UNITS)
+    renamed = {orig: renamed.get(new, new) for orig, new in mapped.items()} | \
+              {k: v for k, v in renamed.items() if k not in mapped.values()}
     if "t" not in header:
         shown = ", ".join(_short(h, 30) for h in header[:20]) + (f", ... ({len(header)} columns)" if len(header) > 20 else "")
         raise CsvProblem(f"{name}:{hline}: no 't' column (time [s] is required); columns: {shown}")
@@ -345,6 +358,11 @@ def import_(
     sets: list[str] = typer.Option([], "--set", help="override a set-up key, e.g. --set bench.prony_brake=null"),
     time_unit: str = typer.Option("auto", "--time-unit", help="unit of the t column: s | ms | us | ns | auto "
                                   "(seconds, or epoch ms/us/ns recognised by their size); t is re-based to start at 0"),
+    column: list[str] = typer.Option([], "--column", help="SIGNAL=HEADER: the file's column HEADER holds SIGNAL, "
+                                     "e.g. --column phi='Angle [deg]' (a unit beside the name is read) or "
+                                     "--column torque_drive_mNm=M2"),
+    counts_per_rev: Optional[int] = typer.Option(None, "--counts-per-rev", min=1, help="encoder counts per revolution, "
+                                                 "for an angle logged in counts (phi [counts], phi_cnt)"),
     negate: list[str] = typer.Option([], "--negate", help="a signal counted the other way round (e.g. --negate "
                                      "torque_drive when the load cell's positive turns the shaft towards -phi)"),
 ):
@@ -365,17 +383,39 @@ def import_(
             measured = load_setup(setup, sets)
         except ProtocolError as e:
             raise bad_input(str(e))
-    from benchctl.commands.columns import unwrap_angle
+    from benchctl.commands.columns import count_column, unwrap_angle
 
+    names: dict[str, str] = {}
+    for opt in column:
+        sig, eq, col = opt.partition("=")
+        if not eq or not sig.strip() or not col.strip():
+            raise bad_input(f"--column {opt}: write SIGNAL=HEADER, e.g. --column phi='Angle [deg]'")
+        if sig.strip() in names:
+            raise bad_input(f"--column {opt}: {sig.strip()} is given twice")
+        names[sig.strip()] = col
     try:
-        header, cols, dialect = read_csv(file)
+        header, cols, dialect = read_csv(file, names)
         if dialect["time_unit"] is not None:
             if time_unit not in ("auto", dialect["time_unit"]):
                 raise CsvProblem(f"{file}:1: the header gives t in {dialect['time_unit']}, --time-unit says "
                                  f"{time_unit}: drop one")
             time_unit = dialect["time_unit"]
         cols["t"], tbase = time_base(cols["t"], time_unit, where=f"{file}: column 't'")
+        counted = count_column(header)
+        count_note = None
+        if counted is not None:
+            i, unit = counted
+            if counts_per_rev is None:
+                raise CsvProblem(f"{file}:1: column '{header[i]}' gives the angle in encoder {unit}: say how many "
+                                 "make a revolution with --counts-per-rev N")
+            if "phi" in header:
+                raise CsvProblem(f"{file}:1: columns 'phi' and '{header[i]}' both give phi; keep one")
+            cols["phi"] = cols.pop(header[i]) * (2 * math.pi / counts_per_rev)
+            count_note = (header[i], f"phi [rad] = {header[i]} × 2π / {counts_per_rev} (--counts-per-rev)")
+            header[i] = "phi"
         header, cols, converted, unit_notes = si_columns(header, cols, where=f"{file}:1")
+        if count_note is not None:
+            converted[count_note[0]] = count_note[1]
     except CsvProblem as e:
         raise bad_input(str(e))
     for sig in negate:
@@ -422,7 +462,8 @@ def import_(
     start_manifest(run_dir, protocol=protocol, protocol_path=None, backend="import", seed=0,
                    argv=["benchctl", "import", str(file)] + (["--name", name] if name else [])
                    + (["--setup", str(setup)] if setup else []) + [a for o in sets for a in ("--set", o)]
-                   + [a for o in negate for a in ("--negate", o)])
+                   + [a for o in column for a in ("--column", o)]
+                   + (["--counts-per-rev", str(counts_per_rev)] if counts_per_rev else []) + [a for o in negate for a in ("--negate", o)])
     try:
         with Recorder(run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": run_name,
                                                        "source_file": str(file)}) as rec:
@@ -448,6 +489,10 @@ def import_(
         console.print(f"note: {note}", markup=False)
     console.print(f"imported {n} samples of {len(header) - 1} signal(s) ({', '.join(h for h in header if h != 't')})",
                   markup=False)
+    if "phi" not in header:
+        console.print("note: no column is the shaft angle phi (calibrate and the analyses need it; the signals are "
+                      "tabled in docs/architecture.md): import again naming the logger's columns, e.g. "
+                      "--column phi='Angle [deg]' --column torque_drive='Torque [N*m]'", markup=False)
     if measured is None:
         console.print("no set-up declared: `benchctl calibrate` needs one (import again with --setup SETUP.yaml "
                       "or --set bench.prony_brake=null ...)", markup=False)
