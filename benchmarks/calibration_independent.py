@@ -131,6 +131,17 @@ SETUPS = [
     ("1/rev", dict(effect="periodic_torque", size=1.0, scale=1.0, seed=40, prony=True), dict(harmonic=1)),
     ("200 Hz", dict(effect="torque_offset", size=1.0, scale=1.0, seed=19, prony=True, rate_hz=200.0), {}),
     ("10 kHz", dict(effect="torque_ripple", size=1.0, scale=100.0, seed=20, prony=True, rate_hz=10_000.0), {}),
+    ("sine drive", dict(effect="clean", size=0.0, scale=1.0, seed=51, prony=True), dict(drive="sine")),
+    ("sine drive", dict(effect="coulomb_friction", size=1.0, scale=1.0, seed=52, prony=True), dict(drive="sine")),
+    ("sine drive", dict(effect="torque_ripple", size=1.0, scale=100.0, seed=53, prony=True), dict(drive="sine")),
+    ("sine drive", dict(effect="asymmetric_friction", size=1.0, scale=1.0, seed=54, prony=False), dict(drive="sine")),
+    ("multisine drive", dict(effect="clean", size=0.0, scale=1.0, seed=55, prony=False), dict(drive="multisine")),
+    ("multisine drive", dict(effect="torque_offset", size=1.0, scale=1.0, seed=56, prony=True), dict(drive="multisine")),
+    ("multisine drive", dict(effect="periodic_torque", size=1.0, scale=1.0, seed=57, prony=True),
+     dict(drive="multisine", harmonic=3)),
+    ("3-level drive", dict(effect="clean", size=0.0, scale=1.0, seed=58, prony=True), dict(drive="prbs")),
+    ("3-level drive", dict(effect="coulomb_friction", size=1.0, scale=1.0, seed=59, prony=True), dict(drive="prbs")),
+    ("3-level drive", dict(effect="torque_ripple", size=1.0, scale=1.0, seed=60, prony=False), dict(drive="prbs")),
 ]
 
 
@@ -150,7 +161,8 @@ def run_case(case: dict, benchctl: str, legacy: bool, keep: Path | None = None) 
     tmp = Path(tempfile.mkdtemp(prefix="calib-indep-"))
     name = record_name(case["effect"], case["size"], case["scale"], case["seed"], case["rate_hz"], case["prony"])
     if case.get("options"):
-        name += "_" + "_".join(f"{k}{v:g}" if not isinstance(v, bool) else k for k, v in sorted(case["options"].items()))
+        name += "_" + "_".join(k if v is True else f"{k}-{v}" if isinstance(v, str) else f"{k}{v:g}"
+                               for k, v in sorted(case["options"].items()))
     out = {"case": case, "name": name}
     try:
         cols, setup, truth = make_record(case["effect"], case["size"], case["scale"], case["seed"], case["rate_hz"],
@@ -463,7 +475,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="one effect size; effects at 1x, with and without the brake")
     ap.add_argument("--setups", action="store_true",
                     help="instead of the matrix, the set-ups and records outside it (SETUPS: an NPS load, a load "
-                         "cell, other encoders, more noise, ...), one record each")
+                         "cell, other encoders, more noise, other drives, ...), one record each")
     ap.add_argument("--sizes", default=None, help="effect sizes, comma-separated (default 0.5,1)")
     ap.add_argument("--effect-scales", default=None, help="scales the effect cases cycle through (default 1,100,1e4)")
     ap.add_argument("--duration-s", type=float, default=DURATION_S, help="record length (20 … 40 s)")

@@ -14,6 +14,10 @@ friction ``T_k`` (both from the declared set-up) and wants stick–slip in both 
 
 Every level is relative to ``T_s``/``T_k``, so the same design gives the same angles at any scale.
 
+Besides that programme (:func:`friction_test`), a lab drives a shaft with what its signal generator
+makes: a sine (:func:`sine`), a sum of sines (:func:`multisine`), a random three-level sequence
+(:func:`prbs`); :data:`PROGRAMMES` names them all.
+
 Band limit: the drive has a finite bandwidth. The piecewise-linear programme ``u(t)`` (pulses
 are steps, ramps are lines) is passed through a moving-average filter of width
 :data:`EDGE_S`, ``T(t) = (1/w) ∫_{t−w}^{t} u(τ) dτ``, evaluated exactly from the piecewise-quadratic
@@ -159,3 +163,52 @@ def friction_test(T_s: float, T_k: float, duration_s: float, rng: np.random.Gene
         hold(rng.uniform(-REST_REL, REST_REL) * T_s, rng.uniform(REST_MIN_S, REST_MAX_S))
     hold(u[-1], max(0.0, duration_s - t[-1]))
     return Drive(np.array(t), np.array(u))
+
+
+#: sinusoid of a function generator: frequency [Hz] and amplitude relative to ``T_s`` (through
+#: break-away near each crest, where the drive is slow: the start's instant is sensitive to the level)
+SINE_HZ, SINE_REL = 0.5, 1.6
+#: random three-level sequence: levels ``{-1, 0, +1}·PRBS_REL·T_s``, each held for a uniform time in
+#: PRBS_HOLD_S (a random binary sequence with rests, as a lab's signal generator makes one)
+PRBS_REL, PRBS_HOLD_S = 1.7, (0.04, 0.25)
+#: sum of sines: frequencies [Hz], each of amplitude MULTISINE_REL·T_s, random phases
+MULTISINE_HZ, MULTISINE_REL = (0.3, 0.7, 1.3, 2.1), 0.8
+#: the sampled programmes (sine, multisine) are piecewise-linear through knots this far apart [s]
+KNOT_S = 1e-3
+#: the periodic programmes fade in and out over this time [s], so that the record starts and ends at rest
+FADE_S = 0.3
+
+
+def _faded(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    fade = np.clip(np.minimum(t, t[-1] - t) / FADE_S, 0.0, 1.0)
+    return u * fade
+
+
+def sine(T_s: float, T_k: float, duration_s: float, rng: np.random.Generator) -> Drive:
+    """A sinusoidal drive of :data:`SINE_HZ` and :data:`SINE_REL` ``· T_s``, faded in and out (``rng`` sets the
+    phase). The shaft sticks at every reversal and breaks away near each crest."""
+    t = np.arange(0.0, duration_s + KNOT_S, KNOT_S)
+    return Drive(t, _faded(t, SINE_REL * T_s * np.sin(2 * np.pi * SINE_HZ * t + rng.uniform(0, 2 * np.pi))))
+
+
+def multisine(T_s: float, T_k: float, duration_s: float, rng: np.random.Generator) -> Drive:
+    """A sum of sines (:data:`MULTISINE_HZ`, each :data:`MULTISINE_REL` ``· T_s``, random phases), faded in and out."""
+    t = np.arange(0.0, duration_s + KNOT_S, KNOT_S)
+    u = sum(MULTISINE_REL * T_s * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) for f in MULTISINE_HZ)
+    return Drive(t, _faded(t, u))
+
+
+def prbs(T_s: float, T_k: float, duration_s: float, rng: np.random.Generator) -> Drive:
+    """A random three-level sequence: ``{-1, 0, +1} · PRBS_REL · T_s``, each level held for a uniform time in
+    :data:`PRBS_HOLD_S`, starting and ending at zero."""
+    t, u = [0.0, 0.3], [0.0, 0.0]
+    while t[-1] < duration_s - 0.5:
+        level = float(rng.choice([-1.0, 0.0, 1.0])) * PRBS_REL * T_s
+        hold = float(rng.uniform(*PRBS_HOLD_S))
+        t.extend([t[-1], t[-1] + hold]); u.extend([level, level])
+    t.extend([t[-1], duration_s + 1.0]); u.extend([0.0, 0.0])
+    return Drive(np.array(t), np.array(u))
+
+
+#: the drive programmes by name (``make_record(drive=...)``, ``--drive``)
+PROGRAMMES = {"friction_test": friction_test, "sine": sine, "multisine": multisine, "prbs": prbs}

@@ -7,7 +7,7 @@ event-driven stick–slip integrator), its own drive (:mod:`independent.drive`),
 Usage::
 
     python -m independent.mechanics --out DIR --effect coulomb_friction --size 1.0 --scale 100 \\
-        --seed 3 --rate-hz 1000 [--no-prony] [--nps] [--load-cell] [--harmonic 7]
+        --seed 3 --rate-hz 1000 [--no-prony] [--nps] [--load-cell] [--harmonic 7] [--drive sine]
 
 writes ``DIR/<name>.csv`` (``t`` [s], ``phi`` [rad], ``torque_drive`` [N m], with ``--load-cell``
 also ``torque``, the Prony brake's load cell [N m]), ``DIR/<name>.setup.yaml`` (a ``bench:``
@@ -110,10 +110,12 @@ def make_record(effect: str = "clean", size: float = 1.0, scale: float = 1.0, se
                 rate_hz: float = 1000.0, prony: bool = True, nps: bool = False, duration_s: float = 30.0,
                 cpr: int = sensors.CPR, sigma_Nm: float = sensors.TORQUE_SIGMA_NM,
                 colored_rel: float = sensors.COLORED_REL, load_cell: bool = False,
-                harmonic: int | None = None) -> tuple[dict, dict, dict]:
+                harmonic: int | None = None, drive: str = "friction_test") -> tuple[dict, dict, dict]:
     """One record: ``(columns, setup, truth)``; ``columns`` maps CSV column names to arrays.
 
-    ``sigma_Nm`` is the torque sensors' white noise at scale 1 (scaled with ``scale``).
+    ``sigma_Nm`` is the torque sensors' white noise at scale 1 (scaled with ``scale``); ``drive`` names the
+    drive programme (:data:`independent.drive.PROGRAMMES`: the friction test, a sine, a sum of sines, a
+    random three-level sequence).
     """
     if not (SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]):
         raise ValueError(f"scale {scale:g} outside {SCALE_RANGE[0]:g} … {SCALE_RANGE[1]:g}")
@@ -123,6 +125,8 @@ def make_record(effect: str = "clean", size: float = 1.0, scale: float = 1.0, se
         raise ValueError(f"duration {duration_s:g} s outside 20 … 40 s")
     if size < 0:
         raise ValueError(f"size {size:g} must be >= 0")
+    if drive not in _drive.PROGRAMMES:
+        raise ValueError(f"unknown drive {drive!r}; choose one of {', '.join(_drive.PROGRAMMES)}")
     ss = np.random.SeedSequence(seed)
     r_drive, r_eff, r_noise, r_phi = (np.random.default_rng(s) for s in ss.spawn(4))
     shaft = replace(SHAFT_1)
@@ -136,7 +140,7 @@ def make_record(effect: str = "clean", size: float = 1.0, scale: float = 1.0, se
     # the engineer designs the test from the declared set-up (no knowledge of the effect); the NPS
     # pre-load is declared, so the drive is centred on it
     bias = shaft.nps_preload_Nm
-    prog = _drive.friction_test(shaft.static_Nm, shaft.kinetic_Nm, duration_s, r_drive)
+    prog = _drive.PROGRAMMES[drive](shaft.static_Nm, shaft.kinetic_Nm, duration_s, r_drive)
     prog = _drive.Drive(prog.knots_t, prog.knots_T + bias, prog.edge_s)
     phi0 = float(r_phi.uniform(0, 2 * math.pi))
     n = int(math.floor(duration_s * rate_hz + 1e-9)) + 1
@@ -160,7 +164,7 @@ def make_record(effect: str = "clean", size: float = 1.0, scale: float = 1.0, se
     truth = {
         "generator": "independent.mechanics", "effect": effect, "size": size, "effect_params": eff_truth,
         "description": EFFECTS[effect], "scale": scale, "seed": seed, "rate_hz": rate_hz,
-        "duration_s": duration_s, "samples": n, "phi0_rad": phi0,
+        "duration_s": duration_s, "samples": n, "phi0_rad": phi0, "drive": drive,
         "shaft": asdict(shaft), "T_ref_Nm": T_ref, "break_away_Nm": shaft.static_Nm,
         "prony": prony, "nps": nps, "encoder_cpr": cpr, "torque_sigma_Nm": sig, "colored_rel": colored_rel,
         "phases": len(phases), "breakaways": sum(1 for a, b in zip(phases, phases[1:]) if a.kind == "stick"),
@@ -255,6 +259,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-prony", action="store_true", help="a shaft without the Prony brake")
     ap.add_argument("--nps", action="store_true", help="add the NPS-like load (spring pre-load + friction)")
     ap.add_argument("--load-cell", action="store_true", help="also log the Prony brake's load cell 'torque'")
+    ap.add_argument("--drive", default="friction_test", choices=list(_drive.PROGRAMMES),
+                    help="drive programme: the friction test (pulses, ramps, rests), a sine, a sum of sines or a "
+                         "random three-level sequence")
     ap.add_argument("--name", default=None, help="file name stem (default from the parameters)")
     a = ap.parse_args(argv)
     if a.harmonic is not None and a.effect == "periodic_torque" and a.harmonic == RIPPLE_HARMONIC:
@@ -264,7 +271,7 @@ def main(argv=None) -> int:
     try:
         cols, setup, truth = make_record(a.effect, a.size, a.scale, a.seed, a.rate_hz, not a.no_prony, a.nps,
                                          a.duration_s, a.cpr, a.sigma_mNm * 1e-3, load_cell=a.load_cell,
-                                         harmonic=a.harmonic)
+                                         harmonic=a.harmonic, drive=a.drive)
     except ValueError as e:
         ap.error(str(e))
     name = a.name or record_name(a.effect, a.size, a.scale, a.seed, a.rate_hz, not a.no_prony)

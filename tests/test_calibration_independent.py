@@ -313,3 +313,27 @@ def test_a_low_passed_torque_sensor_is_compensated_and_J_still_read(tmp_path):
         note = next(n for n in r["notes"] if "low-pass" in n)
         tau_ms = float(note.split("time constant ")[1].split(" ms")[0])
         assert 4.0 < tau_ms < 5.5   # the discrete filter's 4.8 ms
+
+
+@pytest.mark.parametrize("drive", ["sine", "multisine", "prbs"])
+def test_a_clean_shaft_driven_by_a_signal_generator_gets_nothing_added_and_its_own_J_c_f(tmp_path, drive):
+    # the start values, windows and scores do not assume the friction test's pulses and rests: a sine
+    # (sticking at each reversal), a sum of sines and a random three-level sequence are read the same way
+    for seed in (1, 2):
+        r, truth = _calibrate(tmp_path / str(seed), f"{drive}{seed}", ["torque_offset", "coulomb_friction"],
+                              max_rounds=1, effect="clean", size=0.0, seed=seed, duration_s=20.0, drive=drive)
+        assert r["warnings"] == [] and r["added"] == [], (seed, r["verdict"])
+        assert abs(_rel(r, truth, "J")) < 0.05 and abs(_rel(r, truth, "f")) < 0.10, seed
+
+
+def test_a_slow_sinusoid_through_break_away_is_judged_by_the_spread_its_noise_causes(tmp_path):
+    # a 0.5 Hz sine crosses a raised break-away level near its crest, where it is slow: the torque
+    # sensor's noise moves the instant of each start by tens of ms and the slide after it by tens of
+    # degrees. The Monte-Carlo term of the sensors' floor measures that (10-14° here, against the 1°
+    # of a 250 ms random walk); judged by the random walk alone the right model was "no conclusion"
+    for seed in (1, 2):
+        r, truth = _calibrate(tmp_path / str(seed), f"sine{seed}", ["coulomb_friction", "torque_offset"],
+                              max_rounds=1, effect="coulomb_friction", size=1.0, seed=seed, duration_s=20.0,
+                              drive="sine")
+        assert r["warnings"] == [] and r["added"] == ["coulomb_friction"], (seed, r["verdict"])
+        assert abs(_rel(r, truth, "J")) < 0.05, seed

@@ -199,3 +199,19 @@ def test_the_generator_imports_nothing_from_benchctl_or_analysis():
             for n in names:
                 assert n.split(".")[0] in {"independent", "numpy", "scipy", "pandas", "yaml", "__future__", "argparse",
                                            "json", "math", "sys", "dataclasses", "pathlib", "bisect"}, (path, n)
+
+
+@pytest.mark.parametrize("drive", ["sine", "multisine", "prbs"])
+def test_a_signal_generator_drive_starts_and_ends_at_rest_and_turns_the_shaft_both_ways(drive):
+    cols, _, truth = make_record(effect="clean", size=0.0, seed=3, duration_s=20.0, drive=drive)
+    T, phi = cols["torque_drive"], cols["phi"]
+    assert truth["drive"] == drive
+    assert abs(np.median(T[:100])) < 0.3 * truth["break_away_Nm"] and abs(np.median(T[-100:])) < 0.3 * truth["break_away_Nm"]
+    steps = np.diff(phi)
+    assert (steps > 0).sum() > 500 and (steps < 0).sum() > 500   # driven both ways, many counts each
+    assert truth["breakaways"] >= 1 and truth["travel_rad"] > 4 * math.pi
+
+
+def test_an_unknown_drive_is_refused():
+    with pytest.raises(ValueError, match="unknown drive"):
+        make_record(drive="square")

@@ -65,7 +65,7 @@ def _warnings(problem, res) -> tuple[list[str], list[str]]:
             if w not in warns:
                 warns.append(w)
     if hasattr(problem, "resolution"):
-        floor = problem.resolution()["angle_rad"]
+        floor = problem.resolution(res["final"])["angle_rad"]
         rms = res["final"]["resid_val"][problem.outputs[0]]
         rms = float(np.sqrt(np.mean(rms ** 2))) if len(rms) else float("nan")
         fit_pct = rounds.error_summary(res["final"])["fit_pct"].get(problem.outputs[0], float("nan"))

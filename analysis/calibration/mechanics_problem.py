@@ -154,6 +154,12 @@ independent generator's clean records at 200 Hz (3 ms edges, 5 ms samples, no se
 shooting J is 5–10 % low and the IDIM-LS J within 2 %, and with the same angles at 1 kHz and only the
 torque sampled at 200 Hz the shooting J is 8.5 % low (docs/calibration.md)."""
 
+NOISE_FLOOR_DRAWS = 3
+"""Noise draws of :meth:`MechanicsProblem.resolution`'s Monte-Carlo term: each a validation of the fitted
+model on the recorded torque plus a fresh white-noise record of the torque sensor's level (fixed seeds, so
+a result is reproducible). Three draws give the spread's RMS within about 20 % (the RMS of 3N residuals
+of N samples each, correlated within a window), enough for a gate of :data:`analysis.calibration.MISFIT_FACTOR`."""
+
 TORQUE_MEDIAN_SAMPLES = 11
 """Running-median length [samples of 1 ms] applied to the recorded drive torque before it drives the
 model. The load cell's noise enters a stick–slip model as an errors-in-variables bias: fed the raw
@@ -340,6 +346,7 @@ class MechanicsProblem:
             t.append(g["t"].to_numpy(float))
             segs.append((n0, n0 + n)); n0 += n
         T = np.concatenate(T); phi = np.concatenate(phi); Traw = np.concatenate(Traw)
+        self._Traw, self._nmed = Traw, nmed
         wins = make_windows(phi, segs, q, window_ms, dt=dt)
         cut = int(round(est_fraction * n0))
         s = prep.setup
@@ -711,18 +718,75 @@ class MechanicsProblem:
                 f"changes faster than the {self.md.dt * 1e3:.3g} ms between its samples, its course between them is "
                 "not in the record and the shooting fit's J errs; record faster, or read J from both"]
 
-    def resolution(self) -> dict:
-        """What the sensors explain of an angle error [rad]: the quantisation of the encoder (q/√12)
-        and the drive torque's noise carried through the shaft over a window (σ_T·t_w²/(2J)·1/√(t_w/dt),
-        the angle of a random-walk torque impulse), whichever is larger. σ_T is the recorded torque's white
-        noise per sample (``torque_noise_Nm``: 1.4826 × the median absolute deviation of its second
-        differences over √6, so that the drive's own steps and ramps do not count)."""
+    def model_torque(self, T_raw: np.ndarray) -> np.ndarray:
+        """The torque the shaft model is driven by, from a recorded one: the running median of each segment
+        (:func:`denoise_torque`) and, for a low-passed sensor, its compensation (:func:`lead_compensate`).
+
+        Parameters
+        ----------
+        T_raw : numpy.ndarray
+            A drive torque record [N m] of the record's length, the segments concatenated.
+
+        Returns
+        -------
+        numpy.ndarray
+            The model's drive torque [N m], same shape.
+        """
+        T = np.concatenate([denoise_torque(T_raw[a:b], self._nmed) for a, b in self.segments])
+        if self.sensor_tau_s:
+            T = lead_compensate(T, self.sensor_tau_s, self.md.dt, self.segments)
+        return T
+
+    def resolution(self, fit: dict | None = None, draws: int = NOISE_FLOOR_DRAWS) -> dict:
+        """What the sensors explain of an angle error [rad]: the largest of the encoder's quantisation
+        (q/√12), the drive torque's noise carried through the shaft over a window (σ_T·t_w²/(2J)·1/√(t_w/dt),
+        the angle of a random-walk torque impulse, t_w = 0.25 s) and, given a fitted model, the spread that
+        noise causes in this record's validation (Monte Carlo).
+
+        σ_T is the recorded torque's white noise per sample (``torque_noise_Nm``: 1.4826 × the median absolute
+        deviation of its second differences over √6, so that the drive's own steps and ramps do not count).
+        The random walk is the spread of a slide; where the drive passes slowly through break-away (a slow
+        sinusoid near its crest) the noise moves the instant the model breaks away and the whole slide after
+        it, which only a simulation measures: the model is validated ``draws`` times on the recorded torque
+        plus fresh white noise of σ_T, through the same median and compensation (:meth:`model_torque`), and
+        the RMS of the predicted angle's change over the validation samples is the spread (a model that
+        fits leaves an error of about that size: the recorded torque's own noise moved it the same way).
+
+        Parameters
+        ----------
+        fit : dict, optional
+            A fit result of :meth:`fit` (``theta``, ``effects``); None leaves out the Monte-Carlo term.
+        draws : int, optional
+            Noise draws of the Monte-Carlo term (default :data:`NOISE_FLOOR_DRAWS`).
+
+        Returns
+        -------
+        dict
+            ``angle_rad`` (the floor), ``quantisation_rad``, ``random_walk_rad``, ``noise_spread_rad`` (NaN
+            without a fit) [rad] and ``torque_noise_Nm``.
+        """
         md = self.md
         sig_T = self.torque_noise_Nm
         tw = 0.25
         from_torque = sig_T * math.sqrt(tw * md.dt) * tw / (2 * max(self.scales.J, 1e-300))
-        return {"angle_rad": max(md.q / math.sqrt(12.0), from_torque), "quantisation_rad": md.q / math.sqrt(12.0),
-                "torque_noise_Nm": sig_T}
+        spread = float("nan")
+        if fit is not None and sig_T > 0 and draws > 0:
+            import dataclasses
+
+            from analysis.calibration.mechanics import validate
+
+            _, pred0 = validate(md, fit["theta"], tuple(fit["effects"]))
+            sq, n = 0.0, 0
+            for k in range(draws):
+                noise = np.random.default_rng(1000 + k).standard_normal(len(self._Traw)) * sig_T
+                mdk = dataclasses.replace(md, torque=self.model_torque(self._Traw + noise))
+                _, pk = validate(mdk, fit["theta"], tuple(fit["effects"]))
+                d = (pk - pred0)[np.isfinite(pk) & np.isfinite(pred0)]
+                sq += float(np.sum(d ** 2)); n += len(d)
+            spread = math.sqrt(sq / n) if n else float("nan")
+        floor = max(md.q / math.sqrt(12.0), from_torque, spread if math.isfinite(spread) else 0.0)
+        return {"angle_rad": floor, "quantisation_rad": md.q / math.sqrt(12.0), "random_walk_rad": from_torque,
+                "noise_spread_rad": spread, "torque_noise_Nm": sig_T}
 
     def consistent(self, fr: dict, current: dict, effect: str, scale: dict) -> dict:
         """Tests besides the validation score, all required:
