@@ -77,3 +77,30 @@ def test_calibrate_refuses_an_import_without_setup_and_says_how_to_declare_it(tm
     res = runner.invoke(app, ["calibrate", "latest", "--runs", str(tmp_path / "runs")])
     assert res.exit_code == 2
     assert "--setup SETUP.yaml" in res.output and "prony_brake=null" in res.output
+
+
+def test_the_protocol_a_record_was_run_with_declares_its_set_up(tmp_path):
+    # the protocol file a run used carries the bench section the set-up needs; its other sections
+    # (controller, trials, ...) say nothing about the shaft and are not read
+    from pathlib import Path
+
+    import yaml
+
+    proto = Path(__file__).resolve().parents[1] / "protocols" / "positioning_5m.yaml"
+    res = runner.invoke(app, ["import", str(_csv(tmp_path)), "--setup", str(proto), "--out", str(tmp_path / "runs")])
+    assert res.exit_code == 0, res.output
+    bench = _manifest(tmp_path)["protocol"]["bench"]
+    declared = yaml.safe_load(proto.read_text())["bench"]
+    assert bench["prony_brake"]["static_mNm"] == declared["prony_brake"]["static_mNm"]
+    assert bench["supply_bar"] == declared["supply_bar"]
+
+
+def test_no_brake_may_be_written_none_as_well_as_null(tmp_path):
+    for i, word in enumerate(("none", "None", "no", "null")):
+        s = tmp_path / f"setup{i}.yaml"
+        s.write_text(f"bench:\n  prony_brake: {word}\n")
+        out = tmp_path / f"runs{i}"
+        res = runner.invoke(app, ["import", str(_csv(tmp_path)), "--setup", str(s), "--out", str(out)])
+        assert res.exit_code == 0, (word, res.output)
+        (d,) = [p for p in out.iterdir() if p.is_dir()]
+        assert json.loads((d / "manifest.json").read_text())["protocol"]["bench"]["prony_brake"] is None

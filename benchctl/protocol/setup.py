@@ -89,6 +89,14 @@ class MeasuredBenchConfig(BenchConfig):
     nps_load: Optional[MeasuredNpsLoad] = Field(
         None, description="NPS load (spring pre-load and friction) at the motor; absent or null: none attached")
 
+    @field_validator("prony_brake", "nps_load", mode="before")
+    @classmethod
+    def _none_spelled_out(cls, v):
+        # "none" (any case) and YAML's `no`/`false` say what null says: nothing attached
+        if v is False or (isinstance(v, str) and v.strip().lower() in ("none", "no")):
+            return None
+        return v
+
     @field_validator("effects")
     @classmethod
     def _no_effects(cls, v: dict) -> dict:
@@ -135,7 +143,8 @@ def load_setup(path: str | os.PathLike | None, overrides: Sequence[str] = ()) ->
     Parameters
     ----------
     path : str, os.PathLike or None
-        The set-up YAML file. None: no file, the set-up is built from the defaults and ``overrides``.
+        The set-up YAML file: a ``bench:`` section, or a whole protocol (its ``bench:`` is taken, the rest
+        ignored). None: no file, the set-up is built from the defaults and ``overrides``.
     overrides : sequence of str, optional
         ``bench.KEY=VALUE`` strings applied on top of the file, in order. Default: none.
 
@@ -171,6 +180,8 @@ def load_setup(path: str | os.PathLike | None, overrides: Sequence[str] = ()) ->
             data = self._read()
             if data is None:
                 raise self._fail()
+            if isinstance(data, dict) and "experiment" in data and "bench" in data:
+                data = {"bench": data["bench"]}  # a protocol file: its bench section is the set-up
             self._apply_overrides(data)
             model = self._validate(SetupDocument, data)
             if self.problems or model is None:
