@@ -174,8 +174,13 @@ class Model:
         return 0
 
 
-def _break_away(model: Model, t0: float, phi: float, t_end: float):
-    """First instant after ``t0`` at which the shaft stuck at ``phi`` breaks away, and the direction."""
+def _break_away(model: Model, t0: float, phi: float, t_end: float, rearm: bool = False):
+    """First instant after ``t0`` at which the shaft stuck at ``phi`` breaks away, and the direction.
+
+    ``rearm``: the shaft came to rest at ``t0`` with the applied torque at its break-away level to
+    rounding (a shaft whose static and kinetic levels are equal, decelerated to rest by a falling
+    drive): it stays stuck until the torque has first fallen below the level and then crosses it.
+    """
     sp, sm = model.static(phi, 1), model.static(phi, -1)
     tp = float(model.t_pos(phi))
 
@@ -184,6 +189,17 @@ def _break_away(model: Model, t0: float, phi: float, t_end: float):
         return np.maximum(Ta - sp, -Ta - sm)
 
     a = t0
+    if rearm:
+        while a < t_end:
+            b = min(a + 0.25, t_end)
+            grid = np.linspace(a, b, max(2, int(math.ceil((b - a) / SCAN_S)) + 1))
+            below = np.nonzero(g(grid) <= 0)[0]
+            if len(below):
+                a = float(grid[below[0]])
+                break
+            a = b
+        else:
+            return t_end, 0
     chunk = 0.25
     while a < t_end:
         b = min(a + chunk, t_end)
@@ -210,11 +226,12 @@ def simulate(shaft: Shaft, effects: Effects, drive, t_end: float, phi0: float = 
     phases: list[Phase] = []
     t, phi = 0.0, float(phi0)
     d = model.slip_direction(0.0, phi)
+    rearm = False
     while t < t_end:
         if d == 0:
-            tb, d = _break_away(model, t, phi, t_end)
+            tb, d = _break_away(model, t, phi, t_end, rearm)
             phases.append(Phase("stick", t, tb, phi))
-            t = tb
+            t, rearm = tb, False
             continue
         ev = lambda tt, y: y[1]  # noqa: E731
         ev.terminal = True
@@ -229,7 +246,9 @@ def simulate(shaft: Shaft, effects: Effects, drive, t_end: float, phi0: float = 
         if sol.status == 1:
             nd = model.slip_direction(t1, phi)
             if nd == d and t1 - t < 1e-9:
-                raise RuntimeError(f"slip phase of zero length at t = {t1:.9f} s")
+                # at rest with the torque at the break-away level to rounding (static = kinetic): the
+                # shaft is stuck until the torque crosses the level again
+                nd, rearm = 0, True
             d = nd
         t = t1
     return phases

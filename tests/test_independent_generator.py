@@ -215,3 +215,12 @@ def test_a_signal_generator_drive_starts_and_ends_at_rest_and_turns_the_shaft_bo
 def test_an_unknown_drive_is_refused():
     with pytest.raises(ValueError, match="unknown drive"):
         make_record(drive="square")
+
+
+def test_a_shaft_without_a_stiction_gap_comes_to_rest_at_its_break_away_level_and_sticks():
+    # no brake: the shaft's static and kinetic levels are equal, and a three-level drive falling off a step
+    # brought it to rest with the torque at that level to rounding; the integrator then restarted a slide
+    # of zero length and gave up. It holds the shaft until the torque crosses the level again.
+    cols, _, truth = make_record(effect="torque_ripple", size=1.0, seed=60, prony=False, drive="prbs", duration_s=20.0)
+    assert truth["shaft"]["static_Nm"] == truth["shaft"]["kinetic_Nm"]
+    assert truth["breakaways"] > 10 and np.all(np.isfinite(cols["phi"]))
