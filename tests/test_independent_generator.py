@@ -222,5 +222,5 @@ def test_a_shaft_without_a_stiction_gap_comes_to_rest_at_its_break_away_level_an
     # brought it to rest with the torque at that level to rounding; the integrator then restarted a slide
     # of zero length and gave up. It holds the shaft until the torque crosses the level again.
     cols, _, truth = make_record(effect="torque_ripple", size=1.0, seed=60, prony=False, drive="prbs", duration_s=20.0)
-    assert truth["shaft"]["static_Nm"] == truth["shaft"]["kinetic_Nm"]
+    assert truth["shaft"]["prony_static_Nm"] == 0 and truth["break_away_Nm"] == truth["T_ref_Nm"]
     assert truth["breakaways"] > 10 and np.all(np.isfinite(cols["phi"]))
