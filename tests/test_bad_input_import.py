@@ -1,11 +1,12 @@
 """Odd CSVs for ``benchctl import`` and records ``benchctl identify`` cannot fit.
 
 An import either re-bases time (epoch seconds, milli-, micro-, nanoseconds: a
-log time in ns of an epoch-millisecond stamp overflows 64 bits, which once left
-the folder at ``running``) or is refused with exit 2 at the line, leaving no run
-folder. ``identify`` refuses a constant, too short, non-finite, huge or gapped
-record with exit 2 (constant signals once exited 1, 1e308 raised ``LinAlgError``,
-a gap allocated 7.5 GiB).
+log time in ns of an epoch-millisecond stamp would overflow 64 bits, and a run
+folder is never left at ``running``) or is refused with exit 2 at the line,
+leaving no run folder. ``identify`` refuses a constant, too short, non-finite,
+huge or gapped record with exit 2, naming what is wrong (a constant signal has
+nothing to fit, 1e308 overflows the regression, and a gap is not resampled into
+gigabytes of samples).
 """
 from __future__ import annotations
 
