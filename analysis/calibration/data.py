@@ -295,7 +295,7 @@ def prepare(run, kind: str | None = None) -> Prepared:
     steps: list[float] = []
     groups = df.groupby("trial", sort=True) if "trial" in df.columns else [(0, df)]
     if kind == "mechanics":
-        from analysis.calibration.gaps import SEGMENT_MIN_S, uniform_segments
+        from analysis.calibration.gaps import EXACT_FRACTION, SEGMENT_MIN_S, uniform_segments
 
         q_raw, quantised_raw = encoder_quantum(df["phi"].to_numpy(float))
     for tr, g in groups:
@@ -312,7 +312,7 @@ def prepare(run, kind: str | None = None) -> Prepared:
             if not segs:
                 problems.append(f"trial {tr}: no segment of at least {SEGMENT_MIN_S:g} s without a long gap")
                 continue
-            med = grid.interval_s if grid.jitter_max_s > 1e-6 * grid.interval_s else float(np.median(np.diff(t)))
+            med = grid.interval_s if grid.jitter_max_s > EXACT_FRACTION * grid.interval_s else float(np.median(np.diff(t)))
             if not RATE_MIN_HZ * 0.999 <= 1.0 / med <= RATE_MAX_HZ * 1.001:
                 problems.append(f"trial {tr}: sampled at {1.0 / med:.4g} Hz (interval {med * 1e3:.3g} ms); "
                                 f"mechanics calibration takes uniform records of {RATE_MIN_HZ:g} Hz to {RATE_MAX_HZ:g} Hz")
@@ -323,16 +323,14 @@ def prepare(run, kind: str | None = None) -> Prepared:
                     _check_signal(seg, name, tr, problems)
                 trials.append(seg)
             continue
+        # full bench: its commands are replayed cycle by cycle at the PLC's period, so no grid is made
         dt = np.diff(t)
         med = float(np.median(dt))
-        step = DT if kind == "bench" else med
+        step = DT
         gaps = np.nonzero(dt > 1.5 * step)[0]
-        if kind == "bench" and abs(med - DT) > 0.05 * DT:
+        if abs(med - DT) > 0.05 * DT:
             problems.append(f"trial {tr}: sampled every {med * 1e3:.3g} ms (median); full-bench calibration replays "
                             "records through the simulator at the PLC's 1 kHz cycle: record (or resample) at 1 ms")
-        elif kind != "bench" and not RATE_MIN_HZ * 0.999 <= 1.0 / med <= RATE_MAX_HZ * 1.001:
-            problems.append(f"trial {tr}: sampled at {1.0 / med:.4g} Hz (median interval {med * 1e3:.3g} ms); "
-                            f"mechanics calibration takes uniform records of {RATE_MIN_HZ:g} Hz to {RATE_MAX_HZ:g} Hz")
         elif len(gaps):
             problems.append(f"trial {tr}: {len(gaps)} gap(s) in time (the largest {dt.max() * 1e3:.3g} ms at "
                             f"t = {t[gaps[np.argmax(dt[gaps])]]:.3f} s); calibration replays uniform records without gaps")
@@ -340,7 +338,7 @@ def prepare(run, kind: str | None = None) -> Prepared:
             problems.append(f"trial {tr}: samples closer than {step * 1e3:.3g} ms or repeated (t not uniform)")
         else:
             steps.append(med)
-        for name in ["phi"] + need + [c for c in ("p_exhaust", "p_supply") if c in g.columns and kind == "bench"]:
+        for name in ["phi"] + need + [c for c in ("p_exhaust", "p_supply") if c in g.columns]:
             _check_signal(g, name, tr, problems)
         trials.append(g)
     if problems:
