@@ -158,3 +158,45 @@ def test_the_final_check_keeps_every_effect_the_data_need():
         return (0.0 if "torque_offset" in eff else 1.0) * STRUCTURE + (0.0 if "torque_ripple" in eff else 0.7) * S2
     res = rounds.run_rounds(WithBackwardStep(error))
     assert set(res["added"]) == {"torque_offset", "torque_ripple"} and res["eliminated"] == []
+
+
+def _equivalent_rows(offset_val, offset_est, asym_val, asym_est):
+    """Candidate rows of a torque offset and an asymmetric friction, both significant, sorted as the round
+    loop sorts them (by validation score)."""
+    rows = [{"effect": "torque_offset", "significant": True, "score": offset_val, "delta_score": offset_val,
+             "delta_score_est": offset_est},
+            {"effect": "asymmetric_friction", "significant": True, "score": asym_val, "delta_score": asym_val,
+             "delta_score_est": asym_est}]
+    return sorted(rows, key=lambda r: r["score"])
+
+
+def test_an_asymmetry_that_fits_the_break_aways_far_better_wins_over_an_offset_the_validation_prefers():
+    # the two are one model while sliding; only break-aways tell them apart and most lie in the
+    # estimation part: validation favours the offset by 43, the whole record the asymmetry by 295
+    rows = rounds._prefer_library(_equivalent_rows(-350.7, -715.8, -308.0, -1054.1))
+    assert rows[0]["effect"] == "asymmetric_friction"
+
+
+def test_an_offset_stays_first_when_the_whole_record_favours_it():
+    rows = rounds._prefer_library(_equivalent_rows(-469.3, -997.6, -81.8, -394.2))
+    assert rows[0]["effect"] == "torque_offset"
+
+
+def test_the_library_offset_is_named_when_the_pooled_evidence_is_within_the_margin():
+    # the asymmetry ahead on validation and by 5 on the whole record: not enough to prefer it
+    rows = rounds._prefer_library(_equivalent_rows(-300.0, -600.0, -303.0, -602.0))
+    assert rows[0]["effect"] == "torque_offset"
+
+
+def test_without_estimation_evidence_the_validation_score_alone_decides():
+    rows = [{"effect": "asymmetric_friction", "significant": True, "score": -320.0, "delta_score": -320.0},
+            {"effect": "torque_offset", "significant": True, "score": -300.0, "delta_score": -300.0}]
+    assert rounds._prefer_library(rows)[0]["effect"] == "asymmetric_friction"
+    rows[0]["score"] = rows[0]["delta_score"] = -305.0
+    assert rounds._prefer_library(rows)[0]["effect"] == "torque_offset"
+
+
+def test_a_third_effect_ranked_first_is_not_displaced_by_the_equivalent_pair():
+    rows = [{"effect": "torque_ripple", "significant": True, "score": -900.0, "delta_score": -900.0}]
+    rows += _equivalent_rows(-350.7, -715.8, -308.0, -1054.1)
+    assert rounds._prefer_library(rows)[0]["effect"] == "torque_ripple"

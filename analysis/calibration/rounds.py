@@ -371,24 +371,53 @@ NESTED = [("stribeck_friction", "coulomb_friction",
            lambda p: (p.get("stribeck_speed_rad_s") or {}).get("value", 1e9) < 1.0)]
 
 
-#: (library effect, generic effect that equals it on part of the data): the generic one is ranked first
-#: only when it scores better by more than ``DELTA_MIN``. A dry friction stronger towards +φ is, while
-#: the shaft slides, a constant torque plus a symmetric friction; only break-away, where a load's static
-#: level exceeds its sliding one, tells them apart (without such a load the mechanics problem does not
-#: propose the asymmetry at all: the two are the same model there).
+#: (library effect, generic effect that equals it on part of the data). A dry friction stronger towards
+#: +φ is, while the shaft slides, a constant torque plus a symmetric friction; only break-away, where a
+#: load's static level exceeds its sliding one, tells them apart (without such a load the mechanics
+#: problem does not propose the asymmetry at all: the two are the same model there).
 EQUIVALENT = [("torque_offset", "asymmetric_friction")]
 
 
+def pooled_score(row: dict) -> float:
+    """The evidence of a candidate row on all the data: its validation ΔBIC plus, where the problem gives
+    one, its estimation ΔBIC (``delta_score_est``, :func:`.mechanics_problem.estimation_bic`).
+
+    Parameters
+    ----------
+    row : dict
+        A candidate row of :func:`run_rounds` (``delta_score``, optionally ``delta_score_est``).
+
+    Returns
+    -------
+    float
+        The sum of the two ΔBICs against the same base (dimensionless; lower is better).
+    """
+    return float(row["delta_score"] + row.get("delta_score_est", 0.0))
+
+
 def _prefer_library(rows: list[dict]) -> list[dict]:
-    """Rank a library effect before a generic one that equals it on this data (:data:`EQUIVALENT`) when
-    both are significant and the generic one does not score better by more than ``DELTA_MIN``."""
+    """Choose between a library effect and a generic one that equals it while the shaft slides
+    (:data:`EQUIVALENT`), when both are significant.
+
+    The two have the same number of parameters, so the comparison between them needs no guard against
+    the extra freedom of one: it is a likelihood ratio, and the more data it uses the better. The data
+    that tell them apart are the break-aways, spread over the record, and the validation part holds a
+    third of them: on 16 records of an asymmetric friction with the Prony brake (independent generator,
+    seeds 0–7, sizes 0.5 and 1, scales 1, 100, 10⁴) the validation score alone named the offset on 7,
+    while the validation and estimation ΔBICs together (:func:`pooled_score`) favour the asymmetry on
+    all 16 by 75–657, and the offset on all 16 offset records of the same seeds and sizes by 108–991.
+    So the one with the lower pooled score is ranked first, the library effect when they are within
+    ``DELTA_MIN`` of each other."""
     for lib, gen in EQUIVALENT:
         names = [r["effect"] for r in rows]
-        if names and names[0] == gen and lib in names:
-            g, b = rows[0], rows[names.index(lib)]
-            if b["significant"] and b["score"] - g["score"] <= DELTA_MIN:
-                rows.remove(b)
-                rows.insert(0, b)
+        if lib not in names or gen not in names:
+            continue
+        b, g = rows[names.index(lib)], rows[names.index(gen)]
+        if not (b["significant"] and g["significant"]) or rows[0] not in (b, g):
+            continue
+        first = g if pooled_score(g) < pooled_score(b) - DELTA_MIN else b
+        rows.remove(first)
+        rows.insert(0, first)
     return rows
 
 
