@@ -69,7 +69,7 @@ def styled() -> Iterator[None]:
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None,
-               squeeze: bool = True, **subplot_kw) -> tuple[Figure, object]:
+               squeeze: bool = True, margins: dict | None = None, **subplot_kw) -> tuple[Figure, object]:
     """A new Agg-backed figure and its axes (``Figure.subplots`` semantics).
 
     Parameters
@@ -80,13 +80,22 @@ def new_figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] |
         Inches; default from :data:`STYLE`.
     squeeze : bool
         As in :meth:`matplotlib.figure.Figure.subplots`.
+    margins : dict, optional
+        Fixed subplot parameters (``left``, ``right``, ``bottom``, ``top``, ``hspace``, ``wspace``: fractions
+        of the figure) instead of matplotlib's constrained layout. The constrained layout measures every
+        label's extent in an extra drawing pass before the real one: a third of the time of saving the
+        main job's three figures. A figure whose labels are known (the positioning figures, drawn after
+        every run) gives its margins; others keep the layout.
     **subplot_kw
         Passed on to ``Figure.subplots`` (``sharex``, ``gridspec_kw``, ...).
     """
     with styled():
-        fig = Figure(figsize=figsize or STYLE["figure.figsize"], dpi=DPI, layout="constrained")
+        fig = Figure(figsize=figsize or STYLE["figure.figsize"], dpi=DPI,
+                     layout=None if margins else "constrained")
         FigureCanvasAgg(fig)
         axes = fig.subplots(nrows, ncols, squeeze=squeeze, **subplot_kw)
+        if margins:
+            fig.subplots_adjust(**margins)
     return fig, axes
 
 

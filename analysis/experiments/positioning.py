@@ -41,6 +41,11 @@ FIGURES = ("figures/trajectories.png", "figures/error_histogram.png", "figures/t
 #: Plot every n-th sample of a trajectory (plots only; metrics use every sample).
 PLOT_DECIMATION = 10
 
+#: Fixed subplot margins of the figures (fractions of the figure; :func:`analysis.figures.new_figure`): their
+#: labels are the same on every run, and a fixed layout saves the constrained layout's extra drawing pass.
+MARGINS = {"trajectories": dict(left=0.095, right=0.91, bottom=0.075, top=0.955, hspace=0.1),
+           "small": dict(left=0.115, right=0.97, bottom=0.12, top=0.925)}
+
 #: Trials whose control signals are drawn in the second panel of trajectories.png.
 N_CONTROL_TRACES = 3
 
@@ -323,7 +328,7 @@ def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -
     written = []
 
     # trajectories: error vs time, all trials; control signals of a few
-    fig, (ax, axu) = F.new_figure(2, 1, sharex=True, figsize=(8.0, 6.0),
+    fig, (ax, axu) = F.new_figure(2, 1, sharex=True, figsize=(8.0, 6.0), margins=MARGINS["trajectories"],
                                   gridspec_kw={"height_ratios": [2.2, 1.0]})
     with F.styled():
         groups = {"success": [], "fail": [], "incomplete": []}
@@ -370,7 +375,7 @@ def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -
     done = [r for r in rows if r["complete"]]
 
     # histogram of |final error|
-    fig, ax = F.new_figure(figsize=(6.0, 4.0))
+    fig, ax = F.new_figure(figsize=(6.0, 4.0), margins=MARGINS["small"])
     with F.styled():
         errs = np.array([r["final_error_deg"] for r in done], dtype=float)
         if errs.size:
@@ -387,7 +392,7 @@ def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -
     written.append(_save(F, fig, run_path, FIGURES[1]))
 
     # empirical CDF of settling time
-    fig, ax = F.new_figure(figsize=(6.0, 4.0))
+    fig, ax = F.new_figure(figsize=(6.0, 4.0), margins=MARGINS["small"])
     with F.styled():
         ts = np.array([np.nan if r["t_settle_s"] is None else r["t_settle_s"] for r in done], dtype=float)
         x, cdf = stats.empirical_cdf(ts, n_total=len(done))
