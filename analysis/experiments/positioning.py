@@ -42,7 +42,9 @@ FIGURES = ("figures/trajectories.png", "figures/error_histogram.png", "figures/t
 PLOT_DECIMATION = 10
 
 #: Fixed subplot margins of the figures (fractions of the figure; :func:`analysis.figures.new_figure`): their
-#: labels are the same on every run, and a fixed layout saves the constrained layout's extra drawing pass.
+#: labels differ little from run to run (symlog degrees, volts up to 10, trial counts, fractions), and a
+#: fixed layout saves the constrained layout's extra drawing pass (the tests check that nothing drawn
+#: reaches outside the picture).
 MARGINS = {"trajectories": dict(left=0.095, right=0.91, bottom=0.075, top=0.955, hspace=0.1),
            "small": dict(left=0.115, right=0.97, bottom=0.12, top=0.925)}
 
