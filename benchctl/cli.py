@@ -61,7 +61,10 @@ class _RunCommand(TyperCommand):
     """``run``: ``--live`` without a port (no number after it) serves on the default port."""
 
     def parse_args(self, ctx, args):
-        """Rewrite a bare ``--live`` (last, or not followed by a number) to ``--live=8765``, then parse as usual.
+        """Rewrite a bare ``--live`` (last, or not followed by a port) to ``--live=8765``, then parse as usual.
+
+        A number after ``--live`` is its port unless it names an existing file (a protocol saved as
+        ``2024``, say): then it is the protocol, and ``--live=PORT`` gives a port explicitly.
 
         Parameters
         ----------
@@ -79,7 +82,7 @@ class _RunCommand(TyperCommand):
         for i, a in enumerate(args):
             if a == "--":
                 break
-            if a == "--live" and (i + 1 == len(args) or not args[i + 1].isdigit()):
+            if a == "--live" and (i + 1 == len(args) or not args[i + 1].isdigit() or Path(args[i + 1]).is_file()):
                 args[i] = "--live=8765"
         return super().parse_args(ctx, args)
 

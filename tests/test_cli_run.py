@@ -90,6 +90,19 @@ def test_dry_run_prints_the_plan_without_running(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+def test_a_number_after_live_is_its_port_unless_it_names_the_protocol_file(tmp_path, monkeypatch):
+    # `--live` takes an optional port: a protocol saved under an all-digit name is the protocol, not a port
+    import shutil
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(ROOT / "protocols/positioning_5m.yaml", tmp_path / "2024")
+    res = runner.invoke(app, ["run", "--dry-run", "--live", "2024", "--out", str(tmp_path / "runs")])
+    assert res.exit_code == 0 and "closed-loop trials" in res.output, res.output
+    res = runner.invoke(app, ["run", "--dry-run", "--live", "8080", "2024", "--out", str(tmp_path / "runs")])
+    assert res.exit_code == 0 and "closed-loop trials" in res.output, res.output
+    res = runner.invoke(app, ["run", "--live", "70000", "2024", "--out", str(tmp_path / "runs")])
+    assert res.exit_code == 2 and "a port is 0-65535" in res.output
+
+
 def _spawn(tmp_path, count=2000):
     # long enough (4000 bench seconds, tens of seconds even on a fast simulator) to be still
     # running when the signal comes; it is interrupted after its first recorded chunks
