@@ -401,8 +401,8 @@ def _cdr_pieces(mc: McapContents, cid: int) -> list[dict[str, np.ndarray]]:
 
 
 TRANSPOSE_TILE_ROWS = 1024
-"""Rows of a chunk's record block copied per step by :func:`_transpose_tiled`: a tile of 1024 records
-(about 200 kB for the recorder's state message) stays in the cache while its columns are written."""
+"""Rows of a chunk's record block copied per step by :func:`_transpose_into`: a tile of 1024 records
+(134 kB of the recorder's 131-byte state records) stays in the cache while its columns are written."""
 
 
 _BLOCK, _BLOCK_NAMES = "\0block", "\0block_names"  # keys of a CDR piece's whole-block view (not signals)
@@ -565,7 +565,7 @@ def samples_frame(mc: McapContents) -> pd.DataFrame:
             n = len(p["t"])
             _transpose_into(big[:, a:a + n], p[_BLOCK])
             a += n
-        data = {"trial": np.concatenate([p["trial"] for p in pieces]).astype(np.float64), **dict(zip(names, big))}
+        data = {"trial": np.concatenate([p["trial"] for p in pieces]), **dict(zip(names, big))}
     else:
         columns: dict[str, list[np.ndarray]] = {"trial": [], "t": []}
         total = 0

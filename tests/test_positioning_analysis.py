@@ -295,21 +295,28 @@ def test_figures_are_written_into_the_run_folder(tmp_path):
         assert (tmp_path / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_analysis_of_100_trials_of_10_s_judges_every_sample_and_plots_a_decimated_trace(tmp_path, monkeypatch):
-    # 1e6 samples: the metrics see every sample, the trajectories figure every PLOT_DECIMATION-th
-    rng = np.random.default_rng(0)
-    trajs = [exp_approach(rng.uniform(-90, 90), rng.uniform(0.2, 4.0)) for _ in range(100)]
-    run = make_run(tmp_path, trajs, protocol(count=100))
-    drawn = {}
+def _on_every_save(monkeypatch, check):
+    """Call ``check(fig, file name)`` on each figure the analysis saves, before it is written."""
     from analysis import figures
     save = figures.save
 
     def spy(fig, path):
-        from matplotlib.collections import LineCollection
-        drawn[Path(path).name] = [len(seg) for ax in fig.axes for c in ax.collections
-                                  if isinstance(c, LineCollection) for seg in c.get_segments()]
+        check(fig, Path(path).name)
         return save(fig, path)
     monkeypatch.setattr(figures, "save", spy)
+
+
+def test_analysis_of_100_trials_of_10_s_judges_every_trial_and_plots_a_decimated_trace(tmp_path, monkeypatch):
+    # 1e6 samples: every trial judged, the trajectories figure drawn from every PLOT_DECIMATION-th sample
+    from matplotlib.collections import LineCollection
+
+    rng = np.random.default_rng(0)
+    trajs = [exp_approach(rng.uniform(-90, 90), rng.uniform(0.2, 4.0)) for _ in range(100)]
+    run = make_run(tmp_path, trajs, protocol(count=100))
+    drawn = {}
+    _on_every_save(monkeypatch, lambda fig, name: drawn.__setitem__(name, [
+        len(seg) for ax in fig.axes for c in ax.collections if isinstance(c, LineCollection)
+        for seg in c.get_segments()]))
     out = positioning.analyse(run)
     assert out["results"]["trials"] == 100
     n = len(trajs[0][0])
@@ -322,21 +329,18 @@ def test_the_figures_keep_every_label_inside_the_picture(tmp_path, monkeypatch):
     rng = np.random.default_rng(1)
     trajs = [exp_approach(rng.uniform(-300, 300), rng.uniform(0.2, 4.0)) for _ in range(40)] + [stalled(0)]
     run = make_run(tmp_path, trajs, protocol(count=41))
-    from analysis import figures
-    save = figures.save
     checked = []
 
-    def spy(fig, path):
+    def inside(fig, name):
         r = fig.canvas.get_renderer()
         fig.draw(r)
         # what is drawn (tick labels within the view, axis labels, titles, legends), in inches
         drawn, box = fig.get_tightbbox(r), fig.bbox_inches
         assert (box.x0 - 0.01 <= drawn.x0 and drawn.x1 <= box.x1 + 0.01
                 and box.y0 - 0.01 <= drawn.y0 and drawn.y1 <= box.y1 + 0.01), (
-            f"{Path(path).name}: the drawing {drawn} reaches outside the figure {box}")
-        checked.append(Path(path).name)
-        return save(fig, path)
-    monkeypatch.setattr(figures, "save", spy)
+            f"{name}: the drawing {drawn} reaches outside the figure {box}")
+        checked.append(name)
+    _on_every_save(monkeypatch, inside)
     positioning.analyse(run)
     assert checked == ["trajectories.png", "error_histogram.png", "time_to_tolerance_cdf.png"]
 

@@ -491,6 +491,12 @@ class MechData:
     lag_s: float = 0.0
     zoh: bool = False
 
+    @property
+    def phi_mid(self) -> np.ndarray:
+        """The measured angle at the middle of its encoder count [rad]: what a predicted angle is compared
+        with (a floor-quantised reading lies half a count below the true angle on average)."""
+        return self.phi + 0.5 * self.q
+
     def specs(self, effects: tuple[str, ...]) -> list[FitParam]:
         """The fitted parameters of a model: J, c, f and the effects' parameters, in the data's units.
 
@@ -615,7 +621,7 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
     free = np.nonzero(~win.rest)[0]
     m = _mask(md, win)
     widx = _win_index(md, win)[m]
-    y = md.phi[m] + 0.5 * md.q
+    y = md.phi_mid[m]
     zs = np.concatenate([typ, np.full(len(free), 1.0)])
     z_lo = np.concatenate([lo, np.full(len(free), -1e4)])
     z_hi = np.concatenate([hi, np.full(len(free), 1e4)])
@@ -681,7 +687,7 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
     om = np.zeros(win.n); om[free] = z[p:]
     P = md.rows(th, effects)
     full = _predict(md, P, win, om[None])[0]
-    resid_est = full - (md.phi + 0.5 * md.q)
+    resid_est = full - md.phi_mid
     vres, vpred = validate(md, th, effects)
     return MechFit(effects, th, se, [s.name for s in specs], om, resid_est, vres, vpred, p, float(r @ r))
 
@@ -862,7 +868,7 @@ def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple
     free = np.nonzero(~win.rest)[0]
     m = _mask(md, win)
     widx = _win_index(md, win)[m]
-    y = md.phi[m] + 0.5 * md.q
+    y = md.phi_mid[m]
     P = md.rows(theta, effects)
     free_pos = np.full(win.n, -1); free_pos[free] = np.arange(len(free))
 
@@ -884,4 +890,4 @@ def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple
             return sparse.csr_matrix((d[ok], (ok, cols[ok])), shape=(len(d), len(free)))
         om[free] = sparse_least_squares(fun, om[free], jac, max_nfev=20).x
     pred = _predict(md, P, win, om[None])[0]
-    return pred - (md.phi + 0.5 * md.q), pred
+    return pred - md.phi_mid, pred

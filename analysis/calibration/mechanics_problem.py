@@ -498,7 +498,7 @@ class MechanicsProblem:
             eff[e] = effect_report(e, th[j:j + k], se[j:j + k], md.harmonics.get(e))
             j += k
         vm = np.isfinite(f.resid_val)
-        y = md.phi + 0.5 * md.q
+        y = md.phi_mid
         # fit % on the angle increment within each window (the absolute angle would flatter the fit)
         start_val = np.full(len(y), np.nan)
         for s, L in zip(md.val.start, md.val.length):
@@ -775,7 +775,7 @@ class MechanicsProblem:
 
             from analysis.calibration.mechanics import validate
 
-            pred0 = fit["resid_val_full"]["phi"] + (md.phi + 0.5 * md.q)  # the fit's own validation, predicted
+            pred0 = fit["resid_val_full"]["phi"] + md.phi_mid  # the fit's own validation, predicted
             sq, n = 0.0, 0
             for k in range(draws):
                 noise = np.random.default_rng(1000 + k).standard_normal(len(self._Traw)) * sig_T

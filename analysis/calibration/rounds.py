@@ -413,7 +413,8 @@ def _prefer_library(rows: list[dict]) -> list[dict]:
         if lib not in names or gen not in names:
             continue
         b, g = rows[names.index(lib)], rows[names.index(gen)]
-        if not (b["significant"] and g["significant"]) or rows[0] not in (b, g):
+        # by identity: comparing rows by value would compare their fits
+        if not (b["significant"] and g["significant"]) or (rows[0] is not b and rows[0] is not g):
             continue
         first = g if pooled_score(g) < pooled_score(b) - DELTA_MIN else b
         rows.remove(first)
