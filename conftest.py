@@ -1,4 +1,5 @@
 """Repository root on ``sys.path`` so that tests import the plain packages beside ``benchctl`` (``independent``)."""
+
 import sys
 from pathlib import Path
 

@@ -8,6 +8,7 @@ map (success rate of each controller in each bench scenario) and the report's
 campaign section. It reads the rows only; every number in them comes from the
 scenario's analysed run.
 """
+
 from __future__ import annotations
 
 import base64
@@ -43,20 +44,41 @@ def table_rows(rows: Sequence[dict]) -> tuple[list[str], list[list[str]]]:
     cells : list of list of str
         The formatted cells, one list per row (``-`` where a value is missing).
     """
-    header = ["scenario", "controller", "tube m", "supply bar", "Prony mN m", "effects", "tol deg / s", "success",
-              "Wilson 95 %", "median s", "p90 s", "final error p95 deg", "thesis"]
+    header = [
+        "scenario",
+        "controller",
+        "tube m",
+        "supply bar",
+        "Prony mN m",
+        "effects",
+        "tol deg / s",
+        "success",
+        "Wilson 95 %",
+        "median s",
+        "p90 s",
+        "final error p95 deg",
+        "thesis",
+    ]
     out = []
     for r in rows:
         ci = r.get("ci95") or [None, None]
-        out.append([
-            r.get("bench_label") or r["scenario"], r.get("controller_label") or r.get("controller"),
-            f"{r['tube_m']:g}", f"{r['supply_bar']:g}", f"{r['prony_static_mNm']:g}",
-            ", ".join(r.get("effects") or []) or "-",
-            f"{r['tolerance_deg']:g} / {r['within_s']:g}",
-            f"{r.get('successes')}/{r.get('n')} = {_f(r.get('success_rate'), 3)}",
-            f"[{_f(ci[0], 3)}, {_f(ci[1], 3)}]", _f(r.get("median_s")), _f(r.get("p90_s")),
-            _f(r.get("final_error_p95_deg")), r.get("thesis", "-"),
-        ])
+        out.append(
+            [
+                r.get("bench_label") or r["scenario"],
+                r.get("controller_label") or r.get("controller"),
+                f"{r['tube_m']:g}",
+                f"{r['supply_bar']:g}",
+                f"{r['prony_static_mNm']:g}",
+                ", ".join(r.get("effects") or []) or "-",
+                f"{r['tolerance_deg']:g} / {r['within_s']:g}",
+                f"{r.get('successes')}/{r.get('n')} = {_f(r.get('success_rate'), 3)}",
+                f"[{_f(ci[0], 3)}, {_f(ci[1], 3)}]",
+                _f(r.get("median_s")),
+                _f(r.get("p90_s")),
+                _f(r.get("final_error_p95_deg")),
+                r.get("thesis", "-"),
+            ]
+        )
     return header, out
 
 
@@ -152,8 +174,15 @@ def heatmap(rows: Sequence[dict], path: str | Path, title: str = "") -> Path:
                     continue
                 lo = (r.get("ci95") or [None])[0]
                 text = f"{100 * r['success_rate']:.0f}" + (f"\n≥{100 * lo:.0f}" if lo is not None else "")
-                ax.text(j, i, text, ha="center", va="center", fontsize=6.5,
-                        color="white" if r["success_rate"] < 0.35 or r["success_rate"] > 0.85 else "black")
+                ax.text(
+                    j,
+                    i,
+                    text,
+                    ha="center",
+                    va="center",
+                    fontsize=6.5,
+                    color="white" if r["success_rate"] < 0.35 or r["success_rate"] > 0.85 else "black",
+                )
         ax.set_xticks(range(len(benches)))
         ax.set_xticklabels(benches, rotation=60, ha="right", fontsize=7)
         ax.set_yticks(range(len(ctrls)))
@@ -161,8 +190,9 @@ def heatmap(rows: Sequence[dict], path: str | Path, title: str = "") -> Path:
         ax.grid(False)
         tol = rows[0]["tolerance_deg"] if rows else None
         within = rows[0]["within_s"] if rows else None
-        ax.set_title(title or f"success rate [%] (lower Wilson 95 % bound below): ±{tol:g}° within {within:g} s",
-                     fontsize=9)
+        ax.set_title(
+            title or f"success rate [%] (lower Wilson 95 % bound below): ±{tol:g}° within {within:g} s", fontsize=9
+        )
         fig.colorbar(im, ax=ax, fraction=0.03, pad=0.01)
         return F.save(fig, path)
 
@@ -234,14 +264,19 @@ def render_section(folder: str | Path, fmt: str, base_dir: str | Path | None = N
     fig = Path(folder) / HEATMAP
     name = Path(folder).name
     if fmt == "html":
-        out = [f"<h2>Campaign {html.escape(name)}</h2>\n<table><tr>"
-               + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>\n"]
+        out = [
+            f"<h2>Campaign {html.escape(name)}</h2>\n<table><tr>"
+            + "".join(f"<th>{html.escape(h)}</th>" for h in header)
+            + "</tr>\n"
+        ]
         out += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in line) + "</tr>\n" for line in cells]
         out.append("</table>\n")
         if fig.is_file():
             data = base64.b64encode(fig.read_bytes()).decode("ascii")
-            out.append(f'<figure><img alt="controller x scenario heat map" src="data:image/png;base64,{data}"/>'
-                       "<figcaption>success rate, controller × scenario</figcaption></figure>\n")
+            out.append(
+                f'<figure><img alt="controller x scenario heat map" src="data:image/png;base64,{data}"/>'
+                "<figcaption>success rate, controller × scenario</figcaption></figure>\n"
+            )
         return "".join(out)
     out = f"## Campaign {name}\n\n" + table_md(rows) + "\n"
     if fig.is_file():

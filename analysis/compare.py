@@ -19,6 +19,7 @@ Verdicts (:func:`compare`), per metric present on both sides:
   ``precision_floor_deg`` (default 0.05°, below encoder resolution);
 * anything else is reported, never a regression.
 """
+
 from __future__ import annotations
 
 import json
@@ -125,8 +126,14 @@ def _ci_text(m: dict, x: dict) -> str:
     return m.get("range") or ""
 
 
-def compare(base: dict[str, dict], cur: dict[str, dict], *, speed_threshold: float = 0.2,
-            precision_floor_deg: float = 0.05, z: float = 1.96) -> Comparison:
+def compare(
+    base: dict[str, dict],
+    cur: dict[str, dict],
+    *,
+    speed_threshold: float = 0.2,
+    precision_floor_deg: float = 0.05,
+    z: float = 1.96,
+) -> Comparison:
     """Compare the metrics present in both ``base`` and ``cur`` (verdicts as in the module docstring).
 
     Parameters
@@ -161,14 +168,19 @@ def compare(base: dict[str, dict], cur: dict[str, dict], *, speed_threshold: flo
             lo_c, hi_c = stats.wilson_interval(kc, nc)
             differ = stats.success_rates_differ(kb, nb, kc, nc)
             verdict = ("regression" if kc / nc < kb / nb else "improvement") if differ else "unchanged"
-            detail = (f"{kb}/{nb} CI [{100 * lo_b:.1f}, {100 * hi_b:.1f}] % -> {kc}/{nc} CI "
-                      f"[{100 * lo_c:.1f}, {100 * hi_c:.1f}] %: intervals {'separate' if differ else 'overlap'}")
+            detail = (
+                f"{kb}/{nb} CI [{100 * lo_b:.1f}, {100 * hi_b:.1f}] % -> {kc}/{nc} CI "
+                f"[{100 * lo_c:.1f}, {100 * hi_c:.1f}] %: intervals {'separate' if differ else 'overlap'}"
+            )
         elif kind == "speed":
             if vb > 0:
                 rel = vc / vb - 1.0
                 worse = -rel if direction == "bigger" else rel
-                verdict = "regression" if worse > speed_threshold else (
-                    "improvement" if -worse > speed_threshold else "unchanged")
+                verdict = (
+                    "regression"
+                    if worse > speed_threshold
+                    else ("improvement" if -worse > speed_threshold else "unchanged")
+                )
                 detail = f"{100 * rel:+.1f} % (threshold {100 * speed_threshold:.0f} % slower)"
         elif kind == "precision" and "sem" in xb and "sem" in xc:
             se = math.hypot(xb["sem"], xc["sem"])
@@ -176,10 +188,13 @@ def compare(base: dict[str, dict], cur: dict[str, dict], *, speed_threshold: flo
             worse = d if direction == "smaller" else -d
             sig = abs(d) > z * se and abs(d) > precision_floor_deg
             verdict = ("regression" if worse > 0 else "improvement") if sig else "unchanged"
-            detail = (f"{d:+.3g} {c.get('unit', '')} vs ± {z * se:.3g} ({z:g} combined s.e.), floor "
-                      f"{precision_floor_deg:g}")
+            detail = (
+                f"{d:+.3g} {c.get('unit', '')} vs ± {z * se:.3g} ({z:g} combined s.e.), floor {precision_floor_deg:g}"
+            )
         else:
-            detail = f"base {_ci_text(b, xb)} cur {_ci_text(c, xc)}".strip() if (b.get("range") or c.get("range")) else ""
+            detail = (
+                f"base {_ci_text(b, xb)} cur {_ci_text(c, xc)}".strip() if (b.get("range") or c.get("range")) else ""
+            )
         out.changes.append(Change(name, str(c.get("unit", "")), vb, vc, kind, direction, verdict, detail))
     return out
 
@@ -199,6 +214,7 @@ def as_rows(cmp: Comparison) -> list[list[str]]:
     """
     rows = []
     for c in cmp.changes:
-        rows.append([c.name, f"{c.baseline:.4g}", f"{c.current:.4g}", f"{c.delta:+.3g} {c.unit}".strip(),
-                     c.verdict, c.detail])
+        rows.append(
+            [c.name, f"{c.baseline:.4g}", f"{c.current:.4g}", f"{c.delta:+.3g} {c.unit}".strip(), c.verdict, c.detail]
+        )
     return rows

@@ -11,6 +11,7 @@ threads. Use::
         ...
     figures.save(fig, run.path / "figures" / "name.png")
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -68,8 +69,15 @@ def styled() -> Iterator[None]:
         yield
 
 
-def new_figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None,
-               squeeze: bool = True, margins: dict | None = None, **subplot_kw) -> tuple[Figure, object]:
+def new_figure(
+    nrows: int = 1,
+    ncols: int = 1,
+    *,
+    figsize: tuple[float, float] | None = None,
+    squeeze: bool = True,
+    margins: dict | None = None,
+    **subplot_kw,
+) -> tuple[Figure, object]:
     """A new Agg-backed figure and its axes (``Figure.subplots`` semantics).
 
     Parameters
@@ -90,8 +98,7 @@ def new_figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] |
         Passed on to ``Figure.subplots`` (``sharex``, ``gridspec_kw``, ...).
     """
     with styled():
-        fig = Figure(figsize=figsize or STYLE["figure.figsize"], dpi=DPI,
-                     layout=None if margins else "constrained")
+        fig = Figure(figsize=figsize or STYLE["figure.figsize"], dpi=DPI, layout=None if margins else "constrained")
         FigureCanvasAgg(fig)
         axes = fig.subplots(nrows, ncols, squeeze=squeeze, **subplot_kw)
         if margins:

@@ -5,6 +5,7 @@ The metric is a key of ``results.json`` (nested keys with dots, e.g.
 per wall second, from the manifest). Success rates carry their Wilson 95 %
 interval, drawn as error bars.
 """
+
 from __future__ import annotations
 
 import json
@@ -61,16 +62,29 @@ def history(runs_root: Path | str = "runs", protocol: str | None = None, metric:
         lo = hi = None
         if metric == "realtime_factor":
             s, w = man.get("samples"), man.get("wall_s")
-            value = s * SAMPLE_PERIOD_S / w if isinstance(s, (int, float)) and isinstance(w, (int, float)) and w > 0 else None
+            value = (
+                s * SAMPLE_PERIOD_S / w
+                if isinstance(s, (int, float)) and isinstance(w, (int, float)) and w > 0
+                else None
+            )
         else:
             value = _get(res, metric) if res else None
             if metric == "success_rate" and res and isinstance(res.get("successes"), int) and res.get("trials"):
                 lo, hi = stats.wilson_interval(res["successes"], res["trials"])
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             value = None
-        rows.append({"run": d.name, "protocol": name, "start": man.get("start_time", ""),
-                     "status": man.get("status", ""), "backend": man.get("backend", ""),
-                     "value": value, "ci_lo": lo, "ci_hi": hi})
+        rows.append(
+            {
+                "run": d.name,
+                "protocol": name,
+                "start": man.get("start_time", ""),
+                "status": man.get("status", ""),
+                "backend": man.get("backend", ""),
+                "value": value,
+                "ci_lo": lo,
+                "ci_hi": hi,
+            }
+        )
     return rows
 
 
@@ -108,9 +122,16 @@ def plot_history(rows: list[dict], metric: str, out: Path | str, title: str | No
         ax.plot(xs, ys, "o-", color="C0")
         ci = [(i, r) for i, r in pts if r["ci_lo"] is not None]
         if ci:
-            ax.errorbar([i for i, _ in ci], [r["value"] for _, r in ci],
-                        yerr=[[r["value"] - r["ci_lo"] for _, r in ci], [r["ci_hi"] - r["value"] for _, r in ci]],
-                        fmt="none", ecolor="C0", alpha=0.5, capsize=3, label="Wilson 95 %")
+            ax.errorbar(
+                [i for i, _ in ci],
+                [r["value"] for _, r in ci],
+                yerr=[[r["value"] - r["ci_lo"] for _, r in ci], [r["ci_hi"] - r["value"] for _, r in ci]],
+                fmt="none",
+                ecolor="C0",
+                alpha=0.5,
+                capsize=3,
+                label="Wilson 95 %",
+            )
             ax.legend(loc="best")
     ax.set_xticks(range(len(rows)))
     ax.set_xticklabels([r["run"][:15] for r in rows], rotation=45, ha="right", fontsize=7)

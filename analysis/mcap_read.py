@@ -6,6 +6,7 @@ a time). The record loop is tolerant: a file whose writer was killed (no summary
 last record, a chunk that does not decompress) is read up to the damage and flagged ``recovered=True``;
 everything before is kept. Format: the MCAP specification (https://mcap.dev/spec).
 """
+
 from __future__ import annotations
 
 import io
@@ -51,6 +52,7 @@ class _Corrupt(Exception):
 @dataclass
 class McapContents:
     """Raw contents of one MCAP file: messages grouped by channel."""
+
     channels: dict[int, tuple[str, str, int]] = field(default_factory=dict)  # id -> topic, enc, schema
     channel_metadata: dict[int, dict[str, str]] = field(default_factory=dict)
     schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)  # id -> name, enc, data
@@ -68,7 +70,7 @@ def _str(buf, pos: int) -> tuple[str, int]:
     pos += 4
     if pos + n > len(buf):
         raise _Corrupt("string past end of record")
-    return bytes(buf[pos:pos + n]).decode("utf-8"), pos + n
+    return bytes(buf[pos : pos + n]).decode("utf-8"), pos + n
 
 
 def _map(buf, pos: int) -> tuple[dict[str, str], int]:
@@ -83,8 +85,9 @@ def _map(buf, pos: int) -> tuple[dict[str, str], int]:
     return out, end
 
 
-def _records(buf, pos: int, end: int, out: McapContents, in_chunk: bool, chunks: list | None = None
-             ) -> tuple[int, bool]:
+def _records(
+    buf, pos: int, end: int, out: McapContents, in_chunk: bool, chunks: list | None = None
+) -> tuple[int, bool]:
     """Parse records in ``buf[pos:end]`` into ``out``. Returns (stop position, footer seen).
     Stops (without raising) at a record that runs past ``end``; raises _Corrupt on
     malformed content. With ``chunks`` a chunk is decompressed in a thread and its future
@@ -108,7 +111,7 @@ def _records(buf, pos: int, end: int, out: McapContents, in_chunk: bool, chunks:
             if entry is None:
                 entry = messages[cid] = ([], [])
             entry[0].append(log_time)
-            entry[1].append(bytes(buf[body + 22:rec_end]))
+            entry[1].append(bytes(buf[body + 22 : rec_end]))
         elif op == _OP_CHUNK:
             if chunks is None:
                 _add_chunk(_inflate(buf, body, rec_end), out)
@@ -119,7 +122,7 @@ def _records(buf, pos: int, end: int, out: McapContents, in_chunk: bool, chunks:
             name, p = _str(buf, body + 2)
             enc, p = _str(buf, p)
             (n,) = struct.unpack_from("<I", buf, p)
-            out.schemas.setdefault(sid, (name, enc, bytes(buf[p + 4:p + 4 + n])))
+            out.schemas.setdefault(sid, (name, enc, bytes(buf[p + 4 : p + 4 + n])))
         elif op == _OP_CHANNEL:
             cid, sid = struct.unpack_from("<HH", buf, body)
             topic, p = _str(buf, body + 4)
@@ -146,8 +149,9 @@ def _pool():
     if _POOL is None:
         from concurrent.futures import ThreadPoolExecutor
 
-        _POOL = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)),
-                                   thread_name_prefix="benchctl-mcap-read")
+        _POOL = ThreadPoolExecutor(
+            max_workers=max(1, min(4, os.cpu_count() or 1)), thread_name_prefix="benchctl-mcap-read"
+        )
     return _POOL
 
 
@@ -159,7 +163,7 @@ def _inflate(buf, body: int, rec_end: int) -> bytes:
     p += 8
     if p + rlen > rec_end:
         raise _Corrupt("chunk records run past the chunk")
-    data = buf[p:p + rlen]
+    data = buf[p : p + rlen]
     try:
         if comp == "zstd":
             if zstandard is None:
@@ -185,8 +189,9 @@ def _inflate(buf, body: int, rec_end: int) -> bytes:
 def _add_chunk(data: bytes, out: McapContents) -> None:
     """Add the records of a decompressed chunk to ``out``; raises _Corrupt (adding nothing) if malformed."""
     # Parse into a scratch object first so a corrupt chunk adds nothing half-way.
-    scratch = McapContents(channels=out.channels, schemas=out.schemas, metadata=out.metadata,
-                           channel_metadata=out.channel_metadata)
+    scratch = McapContents(
+        channels=out.channels, schemas=out.schemas, metadata=out.metadata, channel_metadata=out.channel_metadata
+    )
     if _fixed_records(data, scratch):
         for cid, blocks in scratch.blocks.items():
             out.blocks.setdefault(cid, []).extend(blocks)
@@ -248,7 +253,7 @@ def _chunk_records(data: bytes, out: McapContents) -> None:
             lts_append, datas_append = entry[0].append, entry[1].append
             last_cid = cid
         lts_append(log_time)
-        datas_append(data[pos + 31:rec_end])
+        datas_append(data[pos + 31 : rec_end])
         pos = rec_end
     if pos != end:
         nxt, _ = _records(data, pos, end, out, in_chunk=True)
@@ -297,7 +302,7 @@ def read_mcap(path: Path | str) -> McapContents:
             _add_chunk(fut.result(), out)
         except (_Corrupt, struct.error, UnicodeDecodeError) as exc:
             problem = f"corrupt record: {exc}"
-            for f in chunks[i + 1:]:
+            for f in chunks[i + 1 :]:
                 f.cancel()
             break
     if problem is not None:
@@ -306,7 +311,7 @@ def read_mcap(path: Path | str) -> McapContents:
     if not footer:
         out.recovered = True
         out.problem = ("truncated record at byte %d" % pos) if pos < len(buf) else "no footer"
-    elif bytes(buf[pos:pos + 8]) != MAGIC:
+    elif bytes(buf[pos : pos + 8]) != MAGIC:
         out.recovered, out.problem = True, "no closing magic"
     return out
 
@@ -340,8 +345,11 @@ def _json_rows(datas: list[bytes]) -> list[dict]:
 
 
 def _channel_ids(mc: McapContents, topic: str, encodings=("json",)) -> list[int]:
-    return sorted(cid for cid, (tp, enc, _s) in mc.channels.items()
-                  if tp == topic and enc in encodings and (cid in mc.messages or cid in mc.blocks))
+    return sorted(
+        cid
+        for cid, (tp, enc, _s) in mc.channels.items()
+        if tp == topic and enc in encodings and (cid in mc.messages or cid in mc.blocks)
+    )
 
 
 def _cdr_pieces(mc: McapContents, cid: int) -> list[dict[str, np.ndarray]]:
@@ -363,9 +371,14 @@ def _cdr_pieces(mc: McapContents, cid: int) -> list[dict[str, np.ndarray]]:
         pass
     body = payload_dtype(fields)
     size = body.itemsize
-    rec = np.dtype({"names": list(body.names), "formats": [body.fields[n][0] for n in body.names],
-                    "offsets": [body.fields[n][1] + RECORD_HEADER_BYTES for n in body.names],
-                    "itemsize": RECORD_HEADER_BYTES + size})
+    rec = np.dtype(
+        {
+            "names": list(body.names),
+            "formats": [body.fields[n][0] for n in body.names],
+            "offsets": [body.fields[n][1] + RECORD_HEADER_BYTES for n in body.names],
+            "itemsize": RECORD_HEADER_BYTES + size,
+        }
+    )
     out = []
     offs = [body.fields[f][1] for f, _ in fields]
     floats = all(ty == "<f8" for _, ty in fields[1:]) and offs[1:] == [offs[1] + 8 * k for k in range(len(fields) - 1)]
@@ -373,10 +386,19 @@ def _cdr_pieces(mc: McapContents, cid: int) -> list[dict[str, np.ndarray]]:
     if floats:  # t and the signals are consecutive float64: one strided 2-D view per chunk, no copy yet
         for b in blocks:
             n = b.shape[0]
-            v = np.ndarray((n, len(fields) - 1), dtype="<f8", buffer=b, offset=RECORD_HEADER_BYTES + offs[1],
-                           strides=(rec.itemsize, 8))
-            cols = {"trial": np.ndarray((n,), dtype=fields[0][1], buffer=b, offset=RECORD_HEADER_BYTES + offs[0],
-                                        strides=(rec.itemsize,)), "t": v[:, 0]}
+            v = np.ndarray(
+                (n, len(fields) - 1),
+                dtype="<f8",
+                buffer=b,
+                offset=RECORD_HEADER_BYTES + offs[1],
+                strides=(rec.itemsize, 8),
+            )
+            cols = {
+                "trial": np.ndarray(
+                    (n,), dtype=fields[0][1], buffer=b, offset=RECORD_HEADER_BYTES + offs[0], strides=(rec.itemsize,)
+                ),
+                "t": v[:, 0],
+            }
             for j, name in enumerate(names):
                 cols[name] = v[:, j + 1]
             # the whole block as one view too: samples_frame copies it into the frame's columns in one pass
@@ -388,8 +410,9 @@ def _cdr_pieces(mc: McapContents, cid: int) -> list[dict[str, np.ndarray]]:
     if cid in mc.messages:
         datas = [d for d in mc.messages[cid][1] if len(d) == size]
         if len(datas) != len(mc.messages[cid][1]):
-            warnings.warn(f"skipped {len(mc.messages[cid][1]) - len(datas)} state messages of the wrong size",
-                          stacklevel=3)
+            warnings.warn(
+                f"skipped {len(mc.messages[cid][1]) - len(datas)} state messages of the wrong size", stacklevel=3
+            )
         if datas:
             arrays.append(np.frombuffer(b"".join(datas), dtype=body))
     for a in arrays:
@@ -425,7 +448,7 @@ def _transpose_into(out: np.ndarray, v: np.ndarray) -> None:
     """
     n = v.shape[0]
     for s in range(0, n, TRANSPOSE_TILE_ROWS):
-        out[:, s:s + TRANSPOSE_TILE_ROWS] = v[s:s + TRANSPOSE_TILE_ROWS].T
+        out[:, s : s + TRANSPOSE_TILE_ROWS] = v[s : s + TRANSPOSE_TILE_ROWS].T
 
 
 _FAST_BATCH = 10_000  # messages per vectorised parse batch (bounds memory; measured best)
@@ -440,7 +463,7 @@ def _fast_columns(datas: list[bytes], keys: list[str]) -> tuple[dict[str, np.nda
     parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     irregular: list[bytes] = []
     for b0 in range(0, len(datas), _FAST_BATCH):
-        batch = datas[b0:b0 + _FAST_BATCH]
+        batch = datas[b0 : b0 + _FAST_BATCH]
         lengths = np.fromiter(map(len, batch), dtype=np.int64, count=len(batch))
         if lengths.min() < 2:
             return None
@@ -471,8 +494,9 @@ def _fast_columns(datas: list[bytes], keys: list[str]) -> tuple[dict[str, np.nda
         text = arr[idx]
         text[text == 125] = 10  # '}' -> newline
         try:
-            df = pd.read_csv(io.BytesIO(text.tobytes()), header=None, names=keys,
-                             dtype=np.float64, na_filter=False, engine="c")
+            df = pd.read_csv(
+                io.BytesIO(text.tobytes()), header=None, names=keys, dtype=np.float64, na_filter=False, engine="c"
+            )
         except (ValueError, pd.errors.ParserError):
             return None
         if len(df) != int(regular.sum()):
@@ -495,8 +519,10 @@ def _rows_to_columns(rows: list[dict], first: list[str] | None = None) -> dict[s
         try:
             cols[k] = np.array(vals, dtype=np.float64)  # None -> NaN
         except (TypeError, ValueError):
-            cols[k] = np.array([v if isinstance(v, (int, float)) and not isinstance(v, bool)
-                                else np.nan for v in vals], dtype=np.float64)
+            cols[k] = np.array(
+                [v if isinstance(v, (int, float)) and not isinstance(v, bool) else np.nan for v in vals],
+                dtype=np.float64,
+            )
     return cols
 
 
@@ -563,7 +589,7 @@ def samples_frame(mc: McapContents) -> pd.DataFrame:
         a = 0
         for p in pieces:
             n = len(p["t"])
-            _transpose_into(big[:, a:a + n], p[_BLOCK])
+            _transpose_into(big[:, a : a + n], p[_BLOCK])
             a += n
         data = {"trial": np.concatenate([p["trial"] for p in pieces]), **dict(zip(names, big))}
     else:
@@ -621,12 +647,14 @@ def events_frame(mc: McapContents) -> pd.DataFrame:
             kinds.append(r.get("kind"))
             details.append(r.get("detail") or {})
             lts.append(lt)
-    df = pd.DataFrame({
-        "trial": pd.array(trials, dtype="Int64"),
-        "t": np.array(ts, dtype=np.float64),
-        "kind": pd.Series(kinds, dtype=object),
-        "detail": pd.Series(details, dtype=object),
-    })
+    df = pd.DataFrame(
+        {
+            "trial": pd.array(trials, dtype="Int64"),
+            "t": np.array(ts, dtype=np.float64),
+            "kind": pd.Series(kinds, dtype=object),
+            "detail": pd.Series(details, dtype=object),
+        }
+    )
     if len(df):
         order = np.argsort(np.array(lts, dtype=np.int64), kind="stable")
         df = df.iloc[order].reset_index(drop=True)

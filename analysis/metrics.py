@@ -22,6 +22,7 @@ file serves both the action and ``benchctl compare``.
 :func:`write_benchmark_json` writes ``benchmark.json`` (all metrics) plus
 ``benchmark-bigger.json`` / ``benchmark-smaller.json`` (one per action tool).
 """
+
 from __future__ import annotations
 
 import csv
@@ -67,8 +68,13 @@ def parse_extra(extra: str | None) -> dict[str, Any]:
 
 
 def _metric(name, unit, value, direction, kind, range_="", **extra) -> dict[str, Any]:
-    return {"name": name, "unit": unit, "value": value, "range": range_,
-            "extra": _extra(direction=direction, kind=kind, **extra)}
+    return {
+        "name": name,
+        "unit": unit,
+        "value": value,
+        "range": range_,
+        "extra": _extra(direction=direction, kind=kind, **extra),
+    }
 
 
 def _final_errors(run_dir: Path) -> list[float]:
@@ -123,15 +129,36 @@ def run_metrics(run_dir: Path | str, name: str | None = None) -> list[dict[str, 
     k, n = results.get("successes"), results.get("trials")
     if isinstance(k, (int, float)) and isinstance(n, (int, float)) and n:
         lo, hi = stats.wilson_interval(int(k), int(n))
-        out.append(_metric(f"{proto}/success_rate", "%", round(100.0 * k / n, 4), "bigger", "rate",
-                           f"95% CI {100 * lo:.1f}-{100 * hi:.1f}", successes=int(k), trials=int(n),
-                           ci_lo=round(lo, 6), ci_hi=round(hi, 6)))
+        out.append(
+            _metric(
+                f"{proto}/success_rate",
+                "%",
+                round(100.0 * k / n, 4),
+                "bigger",
+                "rate",
+                f"95% CI {100 * lo:.1f}-{100 * hi:.1f}",
+                successes=int(k),
+                trials=int(n),
+                ci_lo=round(lo, 6),
+                ci_hi=round(hi, 6),
+            )
+        )
     fe = _final_errors(d)
     if fe:
         m = sum(fe) / len(fe)
         sem = (math.sqrt(sum((x - m) ** 2 for x in fe) / (len(fe) - 1)) / math.sqrt(len(fe))) if len(fe) > 1 else 0.0
-        out.append(_metric(f"{proto}/final_error_mean_deg", "deg", round(m, 6), "smaller", "precision",
-                           f"± {1.96 * sem:.3g}", sem=round(sem, 8), n=len(fe)))
+        out.append(
+            _metric(
+                f"{proto}/final_error_mean_deg",
+                "deg",
+                round(m, 6),
+                "smaller",
+                "precision",
+                f"± {1.96 * sem:.3g}",
+                sem=round(sem, 8),
+                n=len(fe),
+            )
+        )
     fed = results.get("final_error_deg") or {}
     if isinstance(fed, dict) and isinstance(fed.get("p95"), (int, float)):
         out.append(_metric(f"{proto}/final_error_p95_deg", "deg", fed["p95"], "smaller", "info"))
@@ -139,8 +166,15 @@ def run_metrics(run_dir: Path | str, name: str | None = None) -> list[dict[str, 
     if isinstance(ttt, dict) and isinstance(ttt.get("median"), (int, float)):
         out.append(_metric(f"{proto}/time_to_tolerance_median_s", "s", ttt["median"], "smaller", "info"))
     samples, wall = manifest.get("samples"), manifest.get("wall_s")
-    if manifest.get("backend") == "sim" and isinstance(samples, (int, float)) and isinstance(wall, (int, float)) and wall > 0:
-        out.append(_metric(f"{proto}/sim_realtime_factor", "x", round(samples * SAMPLE_PERIOD_S / wall, 4), "bigger", "speed"))
+    if (
+        manifest.get("backend") == "sim"
+        and isinstance(samples, (int, float))
+        and isinstance(wall, (int, float))
+        and wall > 0
+    ):
+        out.append(
+            _metric(f"{proto}/sim_realtime_factor", "x", round(samples * SAMPLE_PERIOD_S / wall, 4), "bigger", "speed")
+        )
     return out
 
 
@@ -171,8 +205,9 @@ def metrics_for_runs(run_dirs: Iterable[Path | str]) -> list[dict[str, Any]]:
     return out
 
 
-def write_benchmark_json(run_dirs: Sequence[Path | str], out_dir: Path | str,
-                         extra_metrics: Sequence[dict] = ()) -> Path:
+def write_benchmark_json(
+    run_dirs: Sequence[Path | str], out_dir: Path | str, extra_metrics: Sequence[dict] = ()
+) -> Path:
     """Write ``benchmark.json`` (+ ``-bigger``/``-smaller`` splits) into ``out_dir``; returns the main file.
 
     Parameters

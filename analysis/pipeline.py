@@ -3,6 +3,7 @@
 The one entry point the CLI calls after a run (and ``benchctl report`` on runs
 that were never analysed). It reads the run folder only.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -38,7 +39,9 @@ def analyse_run(run_dir: str | Path) -> dict:
     results.setdefault("run_id", Path(run_dir).name)
     results.setdefault("run_status", run.manifest.get("status"))
     if run.recovered:
-        results.setdefault("notes", []).append("run.mcap was not finished; samples recovered up to the last flushed chunk")
+        results.setdefault("notes", []).append(
+            "run.mcap was not finished; samples recovered up to the last flushed chunk"
+        )
     write_results(run.path, results)
     if out.get("rows"):
         write_trials_csv(run.path, out["rows"])

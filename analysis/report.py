@@ -17,6 +17,7 @@ is a :class:`SectionContext`; a renderer builds its section only through the
 context's helpers (``heading``, ``paragraph``, ``table``, ``figure``), so one
 function serves both HTML and Markdown and escaping is done in one place.
 """
+
 from __future__ import annotations
 
 import base64
@@ -32,8 +33,17 @@ from typing import Any, Iterable, Sequence
 
 from analysis import stats
 
-__all__ = ["render", "write_report", "load_view", "RunView", "SectionContext", "generic_section",
-           "manifest_summary", "flatten_scalars", "comparison"]
+__all__ = [
+    "render",
+    "write_report",
+    "load_view",
+    "RunView",
+    "SectionContext",
+    "generic_section",
+    "manifest_summary",
+    "flatten_scalars",
+    "comparison",
+]
 
 FORMATS = ("html", "md", "json")
 
@@ -42,6 +52,7 @@ _NON_METRIC = ("experiment", "protocol", "thesis_reference", "notes", "run_statu
 
 
 # --------------------------------------------------------------------------- loading
+
 
 @dataclass
 class RunView:
@@ -145,8 +156,9 @@ def manifest_summary(manifest: dict) -> dict[str, Any]:
         git = f"{commit}{' (dirty)' if git.get('dirty') else ''}" if commit else None
     seed = manifest.get("seed", proto.get("seed"))
     return {
-        "protocol": proto.get("name") or _first(manifest, "protocol_name") or (
-            manifest.get("protocol") if isinstance(manifest.get("protocol"), str) else None),
+        "protocol": proto.get("name")
+        or _first(manifest, "protocol_name")
+        or (manifest.get("protocol") if isinstance(manifest.get("protocol"), str) else None),
         "experiment": proto.get("experiment") or manifest.get("experiment"),
         "backend": backend,
         "status": manifest.get("status"),
@@ -159,6 +171,7 @@ def manifest_summary(manifest: dict) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- metrics tables
+
 
 def _is_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -247,10 +260,9 @@ def key_figures(results: dict) -> list[list[str]]:
     for k, v in results.items():
         if k in _NON_METRIC:
             continue
-        if (_is_num(v) or isinstance(v, bool) or v is None or _is_interval(v)):
+        if _is_num(v) or isinstance(v, bool) or v is None or _is_interval(v):
             rows.append([k, fmt_value(v)])
-        elif isinstance(v, dict) and k != "acceptance" and all(
-                _is_num(x) or x is None for x in v.values()) and v:
+        elif isinstance(v, dict) and k != "acceptance" and all(_is_num(x) or x is None for x in v.values()) and v:
             rows.append([k, ", ".join(f"{kk} {fmt_value(x)}" for kk, x in v.items())])
     return rows
 
@@ -279,8 +291,7 @@ def comparison(views: Sequence[RunView]) -> dict[str, Any]:
             flat.append(None)
             continue
         f = flatten_scalars(v.results, skip=_NON_METRIC)
-        flat.append({k: x for k, x in f.items()
-                     if (_is_num(x) or isinstance(x, bool) or x is None or _is_interval(x))})
+        flat.append({k: x for k, x in f.items() if (_is_num(x) or isinstance(x, bool) or x is None or _is_interval(x))})
     present = [f for f in flat if f is not None]
     common: list[str] = []
     if present:
@@ -293,24 +304,28 @@ def comparison(views: Sequence[RunView]) -> dict[str, Any]:
     for (i, a), (j, b) in itertools.combinations(enumerate(views), 2):
         ra, rb = a.results or {}, b.results or {}
         if all(_is_num(r.get(x)) for r in (ra, rb) for x in ("successes", "trials")):
-            tests.append({
-                "a": a.run_id, "b": b.run_id,
-                "a_ci95": list(stats.wilson_interval(ra["successes"], ra["trials"])),
-                "b_ci95": list(stats.wilson_interval(rb["successes"], rb["trials"])),
-                "significant": stats.success_rates_differ(ra["successes"], ra["trials"],
-                                                          rb["successes"], rb["trials"]),
-            })
+            tests.append(
+                {
+                    "a": a.run_id,
+                    "b": b.run_id,
+                    "a_ci95": list(stats.wilson_interval(ra["successes"], ra["trials"])),
+                    "b_ci95": list(stats.wilson_interval(rb["successes"], rb["trials"])),
+                    "significant": stats.success_rates_differ(
+                        ra["successes"], ra["trials"], rb["successes"], rb["trials"]
+                    ),
+                }
+            )
     return {"run_ids": [v.run_id for v in views], "metrics": metrics, "success_rate_tests": tests}
 
 
 # --------------------------------------------------------------------------- format helpers
 
+
 def _md_cell(s: str) -> str:
     return str(s).replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
 
 
-def _html_table(rows: Iterable[Sequence[Any]], header: Sequence[Any] | None = None,
-                cell_class=None) -> str:
+def _html_table(rows: Iterable[Sequence[Any]], header: Sequence[Any] | None = None, cell_class=None) -> str:
     out = ["<table>"]
     if header:
         out.append("<thead><tr>" + "".join(f"<th>{html.escape(str(h))}</th>" for h in header) + "</tr></thead>")
@@ -331,8 +346,7 @@ def _md_table(rows: Iterable[Sequence[Any]], header: Sequence[Any] | None = None
     if not header:
         width = max((len(r) for r in rows), default=1)
         header = [""] * width
-    lines = ["| " + " | ".join(_md_cell(h) for h in header) + " |",
-             "|" + "|".join("---" for _ in header) + "|"]
+    lines = ["| " + " | ".join(_md_cell(h) for h in header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(_md_cell(c) for c in r) + " |" for r in rows]
     return "\n".join(lines) + "\n\n"
 
@@ -440,9 +454,11 @@ class SectionContext:
             return self.paragraph(f"(figure {p.name} not found)", css="missing")
         if self.fmt == "html":
             data = base64.b64encode(p.read_bytes()).decode("ascii")
-            return (f'<figure><img alt="{html.escape(caption, quote=True)}" '
-                    f'src="data:image/png;base64,{data}"/>'
-                    f"<figcaption>{html.escape(caption)}</figcaption></figure>\n")
+            return (
+                f'<figure><img alt="{html.escape(caption, quote=True)}" '
+                f'src="data:image/png;base64,{data}"/>'
+                f"<figcaption>{html.escape(caption)}</figcaption></figure>\n"
+            )
         return f"![{_md_cell(caption)}]({_link(p, self.base_dir)})\n\n"
 
     def notes_and_figures(self, notes: Sequence[str] | None, first: Sequence[str | Path] = ()) -> str:
@@ -507,6 +523,7 @@ def _section_renderer(kind: str | None, fmt: str):
     if kind:
         try:
             from analysis import experiments
+
             mod = experiments.get(kind)
         except Exception:
             mod = None
@@ -521,8 +538,7 @@ def _run_body(view: RunView, fmt: str, base_dir: Path | None) -> str:
     ctx = SectionContext(view, fmt, base_dir)
     out = [ctx.heading(f"Run {view.run_id}", 2)]
     summ = manifest_summary(view.manifest)
-    out.append(ctx.table([[k.replace("_", " "), fmt_value(v)] for k, v in summ.items()],
-                         header=["run", view.run_id]))
+    out.append(ctx.table([[k.replace("_", " "), fmt_value(v)] for k, v in summ.items()], header=["run", view.run_id]))
     if view.results is None:
         out.append(ctx.paragraph(f"No results: {view.results_error}.", css="missing"))
         for p in view.figures:
@@ -537,8 +553,13 @@ def _run_body(view: RunView, fmt: str, base_dir: Path | None) -> str:
     try:
         out.append(renderer(ctx))
     except Exception as exc:  # a buggy kind renderer must not lose the report
-        out.append(ctx.paragraph(f"(section renderer for {view.kind!r} failed: {type(exc).__name__}: {exc}; "
-                                 "showing the generic section)", css="missing"))
+        out.append(
+            ctx.paragraph(
+                f"(section renderer for {view.kind!r} failed: {type(exc).__name__}: {exc}; "
+                "showing the generic section)",
+                css="missing",
+            )
+        )
         out.append(generic_section(ctx))
     out.append(_calibration_section(ctx))
     return "".join(out)
@@ -550,6 +571,7 @@ def _calibration_section(ctx: SectionContext) -> str:
         return ""
     try:
         from analysis.calibration.report import render_section
+
         return render_section(ctx)
     except Exception as exc:  # never lose the report
         return ctx.paragraph(f"(calibration section failed: {type(exc).__name__}: {exc})", css="missing")
@@ -562,13 +584,27 @@ def _verdict(ctx: SectionContext) -> str:
     passed = bool(acc["passed"])
     word = "PASSED" if passed else "FAILED"
     crit = acc.get("criteria") or []
-    rows = [[c.get("name"), fmt_value(c.get("value")), c.get("op", ""), fmt_value(c.get("threshold")),
-             "pass" if c.get("passed") else "FAIL"] for c in crit if isinstance(c, dict)]
+    rows = [
+        [
+            c.get("name"),
+            fmt_value(c.get("value")),
+            c.get("op", ""),
+            fmt_value(c.get("threshold")),
+            "pass" if c.get("passed") else "FAIL",
+        ]
+        for c in crit
+        if isinstance(c, dict)
+    ]
     header = ["criterion", "value", "op", "threshold", "result"]
     if ctx.fmt == "html":
         cls = "pass" if passed else "fail"
-        table = _html_table(rows, header, cell_class=lambda r, j: (
-            ("pass" if r[4] == "pass" else "fail") if j == 4 else None)) if rows else ""
+        table = (
+            _html_table(
+                rows, header, cell_class=lambda r, j: ("pass" if r[4] == "pass" else "fail") if j == 4 else None
+            )
+            if rows
+            else ""
+        )
         return f'<div class="verdict {cls}">Acceptance: {word}</div>\n{table}'
     out = f"**Acceptance: {word}**\n\n"
     return out + (_md_table(rows, header) if rows else "")
@@ -588,13 +624,19 @@ def _comparison_body(views: Sequence[RunView], fmt: str) -> str:
         return "".join(out)
     lines = []
     for t in comp["success_rate_tests"]:
-        verdict = ("differ significantly (95 % Wilson intervals do not overlap)" if t["significant"]
-                   else "do not differ significantly (95 % Wilson intervals overlap)")
-        lines.append(f"Success rates of {t['a']} {fmt_value(t['a_ci95'])} and {t['b']} "
-                     f"{fmt_value(t['b_ci95'])} {verdict}.")
+        verdict = (
+            "differ significantly (95 % Wilson intervals do not overlap)"
+            if t["significant"]
+            else "do not differ significantly (95 % Wilson intervals overlap)"
+        )
+        lines.append(
+            f"Success rates of {t['a']} {fmt_value(t['a_ci95'])} and {t['b']} {fmt_value(t['b_ci95'])} {verdict}."
+        )
     if fmt == "html":
-        out += [f'<p class="{"sig" if t["significant"] else "nosig"}">{html.escape(line)}</p>\n'
-                for t, line in zip(comp["success_rate_tests"], lines)]
+        out += [
+            f'<p class="{"sig" if t["significant"] else "nosig"}">{html.escape(line)}</p>\n'
+            for t, line in zip(comp["success_rate_tests"], lines)
+        ]
     else:
         out += [line + "\n\n" for line in lines]
     return "".join(out)
@@ -639,8 +681,13 @@ def render(runs: Sequence[Any], fmt: str = "html", *, base_dir: str | Path | Non
     if fmt == "json":
         doc: dict[str, Any] = {"runs": []}
         for v in views:
-            entry = {"run_id": v.run_id, "path": str(v.path), "manifest": manifest_summary(v.manifest),
-                     "results": v.results, "figures": [f"figures/{p.name}" for p in v.figures]}
+            entry = {
+                "run_id": v.run_id,
+                "path": str(v.path),
+                "manifest": manifest_summary(v.manifest),
+                "results": v.results,
+                "figures": [f"figures/{p.name}" for p in v.figures],
+            }
             if v.results_error:
                 entry["results_error"] = v.results_error
             doc["runs"].append(entry)
@@ -661,12 +708,19 @@ def render(runs: Sequence[Any], fmt: str = "html", *, base_dir: str | Path | Non
     bodies = [_run_body(v, fmt, base) for v in views]
     if fmt == "html":
         sections = "".join(f"<section>{b}</section>\n" for b in bodies)
-        return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-                f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
-                f"<h1>{html.escape(title)}</h1>\n<p>Generated {stamp}, {len(views)} run(s).</p>\n"
-                + "".join(parts) + (sections or "<p>No runs.</p>\n") + "</body></html>\n")
-    return (f"# {title}\n\nGenerated {stamp}, {len(views)} run(s).\n\n" + "".join(parts)
-            + ("".join(bodies) if bodies else "No runs.\n"))
+        return (
+            '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+            f"<h1>{html.escape(title)}</h1>\n<p>Generated {stamp}, {len(views)} run(s).</p>\n"
+            + "".join(parts)
+            + (sections or "<p>No runs.</p>\n")
+            + "</body></html>\n"
+        )
+    return (
+        f"# {title}\n\nGenerated {stamp}, {len(views)} run(s).\n\n"
+        + "".join(parts)
+        + ("".join(bodies) if bodies else "No runs.\n")
+    )
 
 
 def write_report(runs: Sequence[Any], out: str | Path, fmt: str | None = None) -> Path:

@@ -4,6 +4,7 @@
 :mod:`analysis.mcap_read` (either encoding the recorder writes; a file whose writer
 was killed is read up to the damage and flagged ``recovered=True``).
 """
+
 from __future__ import annotations
 
 import csv
@@ -17,16 +18,32 @@ import pandas as pd
 
 from benchctl.recording.recorder import METADATA_NAME, jsonable
 from benchctl.recording.runfolder import (
-    MANIFEST_NAME, MCAP_NAME, RESULTS_NAME, RUN_ID_RE, TRIALS_NAME,
+    MANIFEST_NAME,
+    MCAP_NAME,
+    RESULTS_NAME,
+    RUN_ID_RE,
+    TRIALS_NAME,
     write_json_atomic,
 )
 from analysis.mcap_read import MAGIC, McapContents, events_frame, read_events, read_mcap, read_samples, samples_frame
 
 
 __all__ = [
-    "RunNotFound", "DamagedRun", "RunData", "McapContents", "list_runs", "resolve_run", "load_run",
-    "read_run_manifest", "read_json_file", "run_problem",
-    "read_samples", "read_events", "read_mcap", "write_results", "write_trials_csv",
+    "RunNotFound",
+    "DamagedRun",
+    "RunData",
+    "McapContents",
+    "list_runs",
+    "resolve_run",
+    "load_run",
+    "read_run_manifest",
+    "read_json_file",
+    "run_problem",
+    "read_samples",
+    "read_events",
+    "read_mcap",
+    "write_results",
+    "write_trials_csv",
 ]
 
 
@@ -192,9 +209,14 @@ def load_run(run_dir: Path | str) -> RunData:
             raise DamagedRun(str(e) if str(e).startswith(str(mpath)) else f"{mpath}: {e}") from None
     else:
         mc = McapContents()
-    return RunData(path=run_dir, manifest=manifest, samples=samples_frame(mc),
-                   events=events_frame(mc), recovered=mc.recovered,
-                   mcap_metadata=dict(mc.metadata.get(METADATA_NAME, {})))
+    return RunData(
+        path=run_dir,
+        manifest=manifest,
+        samples=samples_frame(mc),
+        events=events_frame(mc),
+        recovered=mc.recovered,
+        mcap_metadata=dict(mc.metadata.get(METADATA_NAME, {})),
+    )
 
 
 def _sort_key(run_dir: Path) -> tuple:
@@ -222,8 +244,7 @@ def _sort_key(run_dir: Path) -> tuple:
 
 
 def _is_run(d: Path) -> bool:
-    return (d.is_dir() and not d.name.startswith(".")
-            and ((d / MANIFEST_NAME).is_file() or (d / MCAP_NAME).is_file()))
+    return d.is_dir() and not d.name.startswith(".") and ((d / MANIFEST_NAME).is_file() or (d / MCAP_NAME).is_file())
 
 
 def list_runs(runs_root: Path | str = Path("runs"), damaged: list[tuple[Path, str]] | None = None) -> list[Path]:
@@ -314,14 +335,14 @@ def resolve_run(arg: str | Path, runs_root: Path | str = Path("runs")) -> Path:
         return matches[0]
     names = [r.name for r in runs]
     if len(matches) > 1:
-        raise RunNotFound(f"run {s!r} is ambiguous under {runs_root}/; it matches: "
-                          + ", ".join(r.name for r in matches))
+        raise RunNotFound(
+            f"run {s!r} is ambiguous under {runs_root}/; it matches: " + ", ".join(r.name for r in matches)
+        )
     if not names:
         raise RunNotFound(f"no run {s!r}: there are no runs under {runs_root}/")
     shown = names[-20:]
     more = f" (and {len(names) - len(shown)} older)" if len(names) > len(shown) else ""
-    raise RunNotFound(f"no run {s!r} under {runs_root}/; runs there: "
-                      + ", ".join(shown) + more + "; or use 'latest'")
+    raise RunNotFound(f"no run {s!r} under {runs_root}/; runs there: " + ", ".join(shown) + more + "; or use 'latest'")
 
 
 # --------------------------------------------------------------------------- outputs

@@ -12,6 +12,7 @@ Everything here is a pure function of plain numbers or arrays. Conventions:
 * Results meant for ``results.json`` pass through :func:`json_safe`, which
   turns NaN/inf into ``None`` (JSON ``null``) and numpy scalars into Python ones.
 """
+
 from __future__ import annotations
 
 import math
@@ -160,7 +161,9 @@ def quantile(values: Sequence[float] | np.ndarray, q: float) -> float:
     return float(np.quantile(a, q, method="linear"))
 
 
-def summary(values: Sequence[float] | np.ndarray, stats: Sequence[str] = ("n", "mean", "median", "p90", "p95", "max")) -> dict[str, float]:
+def summary(
+    values: Sequence[float] | np.ndarray, stats: Sequence[str] = ("n", "mean", "median", "p90", "p95", "max")
+) -> dict[str, float]:
     """Named summary statistics of a sample (NaNs dropped).
 
     Parameters

@@ -5,6 +5,7 @@ a getter, the target value and its tolerance. :func:`compare` gives the rows
 the report prints: simulated figure beside target, pass or fail. Nothing here
 feeds back into the simulator: the values come from running the protocols.
 """
+
 from __future__ import annotations
 
 import math
@@ -13,14 +14,13 @@ from typing import Any, Callable
 from benchctl.sim.gas import SPEED_OF_SOUND
 
 
-
-
 def _free(p_mpa: float, key: str) -> Callable[[dict], Any]:
     def get(r: dict):
         for f in r.get("free_running") or []:
             if abs(f.get("supply_MPa", -1) - p_mpa) < 1e-9:
                 return f.get(key)
         return None
+
     return get
 
 
@@ -30,24 +30,69 @@ def _tube(length: float, key: str) -> Callable[[dict], Any]:
             if abs(t.get("length_m", -1) - length) < 1e-9:
                 return t.get(key)
         return None
+
     return get
 
 
 #: (figure, source, experiment kind, getter, target, relative or absolute tolerance, unit)
 TARGETS: list[dict[str, Any]] = [
-    {"figure": "torque–angle period", "source": "thesis §4.3.1", "experiment": "torque_angle",
-     "get": lambda r: r.get("period_deg"), "target": 72.0, "abs_tol": 5.0, "unit": "deg"},
-    {"figure": "free-running speed at 0.25 MPa", "source": "NSK EX-203c datasheet", "experiment": "torque_speed",
-     "get": _free(0.25, "speed_rpm"), "target": 22000.0, "rel_tol": 0.15, "unit": "rpm"},
-    {"figure": "air consumption at 0.25 MPa", "source": "NSK EX-203c datasheet", "experiment": "torque_speed",
-     "get": _free(0.25, "air_NL_min"), "target": 42.0, "rel_tol": 0.20, "unit": "NL/min"},
-    {"figure": "free-running speed at 0.4 MPa", "source": "NSK EX-203c datasheet", "experiment": "torque_speed",
-     "get": _free(0.4, "speed_rpm"), "target": 27000.0, "rel_tol": 0.15, "unit": "rpm"},
-    {"figure": "air consumption at 0.4 MPa", "source": "NSK EX-203c datasheet", "experiment": "torque_speed",
-     "get": _free(0.4, "air_NL_min"), "target": 72.0, "rel_tol": 0.20, "unit": "NL/min"},
-    *({"figure": f"far-end delay, {L:g} m tube", "source": "thesis §3.2.3 (L/c)", "experiment": "tube_fill",
-       "get": _tube(L, "delay_ms"), "target": L / SPEED_OF_SOUND * 1e3, "rel_tol": 0.15, "unit": "ms"}
-      for L in (1.0, 2.0, 5.0)),
+    {
+        "figure": "torque–angle period",
+        "source": "thesis §4.3.1",
+        "experiment": "torque_angle",
+        "get": lambda r: r.get("period_deg"),
+        "target": 72.0,
+        "abs_tol": 5.0,
+        "unit": "deg",
+    },
+    {
+        "figure": "free-running speed at 0.25 MPa",
+        "source": "NSK EX-203c datasheet",
+        "experiment": "torque_speed",
+        "get": _free(0.25, "speed_rpm"),
+        "target": 22000.0,
+        "rel_tol": 0.15,
+        "unit": "rpm",
+    },
+    {
+        "figure": "air consumption at 0.25 MPa",
+        "source": "NSK EX-203c datasheet",
+        "experiment": "torque_speed",
+        "get": _free(0.25, "air_NL_min"),
+        "target": 42.0,
+        "rel_tol": 0.20,
+        "unit": "NL/min",
+    },
+    {
+        "figure": "free-running speed at 0.4 MPa",
+        "source": "NSK EX-203c datasheet",
+        "experiment": "torque_speed",
+        "get": _free(0.4, "speed_rpm"),
+        "target": 27000.0,
+        "rel_tol": 0.15,
+        "unit": "rpm",
+    },
+    {
+        "figure": "air consumption at 0.4 MPa",
+        "source": "NSK EX-203c datasheet",
+        "experiment": "torque_speed",
+        "get": _free(0.4, "air_NL_min"),
+        "target": 72.0,
+        "rel_tol": 0.20,
+        "unit": "NL/min",
+    },
+    *(
+        {
+            "figure": f"far-end delay, {L:g} m tube",
+            "source": "thesis §3.2.3 (L/c)",
+            "experiment": "tube_fill",
+            "get": _tube(L, "delay_ms"),
+            "target": L / SPEED_OF_SOUND * 1e3,
+            "rel_tol": 0.15,
+            "unit": "ms",
+        }
+        for L in (1.0, 2.0, 5.0)
+    ),
 ]
 
 
@@ -87,6 +132,14 @@ def compare(kind: str, results: dict) -> list[dict[str, Any]]:
             lo, hi = t["target"] * (1 - t["rel_tol"]), t["target"] * (1 + t["rel_tol"])
             tgt = f"{_fmt(t['target'], t['unit'])} ± {t['rel_tol'] * 100:.0f} %"
         ok = isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi
-        rows.append({"figure": t["figure"], "source": t["source"], "target": tgt,
-                     "value": "–" if v is None else _fmt(float(v), t["unit"]), "simulated": v, "passed": bool(ok)})
+        rows.append(
+            {
+                "figure": t["figure"],
+                "source": t["source"],
+                "target": tgt,
+                "value": "–" if v is None else _fmt(float(v), t["unit"]),
+                "simulated": v,
+                "passed": bool(ok),
+            }
+        )
     return rows

@@ -4,6 +4,7 @@ Exit codes (``docs/architecture.md``): 0 acceptance met / success, 1 acceptance 
 2 bad input (protocol, options, data), 3 run did not complete (interrupted,
 backend fault). Bad input never prints a traceback.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,9 +18,19 @@ from typer.core import TyperCommand
 from rich.table import Table
 
 from benchctl import __version__
-from benchctl.commands.common import (RUNS_ROOT, app, bad_input, check_out_dir, check_out_file, console,
-                                     dask_available, err, load_protocol_or_exit, resolve_run_or_exit,
-                                     write_text)
+from benchctl.commands.common import (
+    RUNS_ROOT,
+    app,
+    bad_input,
+    check_out_dir,
+    check_out_file,
+    console,
+    dask_available,
+    err,
+    load_protocol_or_exit,
+    resolve_run_or_exit,
+    write_text,
+)
 from benchctl.exitcodes import ExitCode
 
 
@@ -95,13 +106,22 @@ def run(
     seed: Optional[int] = typer.Option(None, "--seed", help="override the protocol's seed"),
     out: Path = typer.Option(RUNS_ROOT, "--out", help="folder the run folder is written into"),
     workers: Optional[int] = typer.Option(None, "--workers", help="simulator processes (default: all cores)"),
-    executor: Optional[str] = typer.Option(None, "--executor", help="local | dask (default: dask if DASK_SCHEDULER_ADDRESS is set, else local; dask without an address starts a LocalCluster)"),
+    executor: Optional[str] = typer.Option(
+        None,
+        "--executor",
+        help="local | dask (default: dask if DASK_SCHEDULER_ADDRESS is set, else local; dask without an address starts a LocalCluster)",
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar (for CI)"),
     yes: bool = typer.Option(False, "--yes", "-y", help="unattended: never prompt an operator"),
     dry_run: bool = typer.Option(False, "--dry-run", help="print the plan and stop"),
-    live: Optional[int] = typer.Option(None, "--live", show_default=False, metavar="[PORT]",
-                                       help="serve the samples and events as they are recorded over the Foxglove "
-                                            "WebSocket protocol on 127.0.0.1:PORT (PORT 8765 if left out)"),
+    live: Optional[int] = typer.Option(
+        None,
+        "--live",
+        show_default=False,
+        metavar="[PORT]",
+        help="serve the samples and events as they are recorded over the Foxglove "
+        "WebSocket protocol on 127.0.0.1:PORT (PORT 8765 if left out)",
+    ),
 ):
     """Run a protocol, write a run folder, print the summary (exit 0 met, 1 not met, 2 bad input, 3 incomplete)."""
     overrides = list(set_)
@@ -129,8 +149,10 @@ def run(
         from benchctl.backends.executors import resolve_kind
 
         if resolve_kind(executor) == "dask" and not dask_available():
-            raise bad_input("--executor dask: dask.distributed is not installed; install it with "
-                             "pip install -e \".[dask]\" (or run with --executor local)")
+            raise bad_input(
+                "--executor dask: dask.distributed is not installed; install it with "
+                'pip install -e ".[dask]" (or run with --executor local)'
+            )
     check_out_dir(out)
     from benchctl.runner import execute
 
@@ -144,20 +166,46 @@ def run(
     live_server = _live_server(live) if live is not None else None
     warm = lambda: _import_in_background(model.experiment)  # noqa: E731
     if quiet or not sys.stdout.isatty() and os.environ.get("CI"):
-        outcome = execute(plan, protocol=loaded.data, protocol_path=str(protocol), backend=model.backend,
-                          backend_options=opts, runs_root=out, seed=model.seed, argv=argv, unattended=yes or quiet,
-                          live=live_server, on_workers_started=warm)
+        outcome = execute(
+            plan,
+            protocol=loaded.data,
+            protocol_path=str(protocol),
+            backend=model.backend,
+            backend_options=opts,
+            runs_root=out,
+            seed=model.seed,
+            argv=argv,
+            unattended=yes or quiet,
+            live=live_server,
+            on_workers_started=warm,
+        )
     else:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                      TextColumn("{task.completed:.0f}/{task.total:.0f} bench s"),
-                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=err) as prog:
+        with Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed:.0f}/{task.total:.0f} bench s"),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+            console=err,
+        ) as prog:
             task = prog.add_task(f"{model.name} on {model.backend}", total=max(total, 1e-9))
-            outcome = execute(plan, protocol=loaded.data, protocol_path=str(protocol), backend=model.backend,
-                              backend_options=opts, runs_root=out, seed=model.seed, argv=argv,
-                              progress=lambda dt: prog.advance(task, dt), unattended=yes, live=live_server,
-                              on_workers_started=warm)
+            outcome = execute(
+                plan,
+                protocol=loaded.data,
+                protocol_path=str(protocol),
+                backend=model.backend,
+                backend_options=opts,
+                runs_root=out,
+                seed=model.seed,
+                argv=argv,
+                progress=lambda dt: prog.advance(task, dt),
+                unattended=yes,
+                live=live_server,
+                on_workers_started=warm,
+            )
     if live_server is not None:
         live_server.close()
     from analysis.pipeline import analyse_run
@@ -169,8 +217,9 @@ def run(
         err.print(f"analysis failed: {type(e).__name__}: {e}", markup=False)
     _print_summary(outcome, results)
     if outcome.status != "complete":
-        err.print(f"run {outcome.status}: {outcome.reason}; {outcome.samples} samples kept in {outcome.run_dir}",
-                  markup=False)
+        err.print(
+            f"run {outcome.status}: {outcome.reason}; {outcome.samples} samples kept in {outcome.run_dir}", markup=False
+        )
         raise typer.Exit(ExitCode.INCOMPLETE)
     if results is None:
         raise typer.Exit(ExitCode.INCOMPLETE)
@@ -203,8 +252,9 @@ def _live_server(port: int):
         server = LiveServer(port)
     except Exception as e:  # port taken, foxglove-sdk missing
         raise bad_input(f"--live {port}: cannot serve: {e}")
-    err.print(f"live view on {server.url}: in Foxglove, Open connection -> Foxglove WebSocket -> {server.url}",
-              markup=False)
+    err.print(
+        f"live view on {server.url}: in Foxglove, Open connection -> Foxglove WebSocket -> {server.url}", markup=False
+    )
     return server
 
 
@@ -214,7 +264,10 @@ def _print_plan(plan) -> None:
     t.add_column("what")
     for i, s in enumerate(plan.steps):
         if hasattr(s, "trials"):
-            t.add_row(str(i), f"{len(s.trials)} closed-loop trials, {sum(x.timeout_s for x in s.trials):.1f} bench s, controller {s.controller.get('kind')}")
+            t.add_row(
+                str(i),
+                f"{len(s.trials)} closed-loop trials, {sum(x.timeout_s for x in s.trials):.1f} bench s, controller {s.controller.get('kind')}",
+            )
         elif hasattr(s, "inputs"):
             n = len(next(iter(s.inputs.values()))) if s.inputs else 0
             t.add_row(str(i), f"open-loop sequence '{s.name}', {n} samples ({', '.join(s.inputs)})")
@@ -252,8 +305,10 @@ def _print_summary(outcome, results) -> None:
                 t.add_row(key, _fmt(v))
         acc = results.get("acceptance") or {}
         for c in acc.get("criteria", []):
-            t.add_row(f"criterion {c.get('name')}", f"{_fmt(c.get('value'))} {c.get('op')} {c.get('threshold')}: "
-                      f"{'pass' if c.get('passed') else 'FAIL'}")
+            t.add_row(
+                f"criterion {c.get('name')}",
+                f"{_fmt(c.get('value'))} {c.get('op')} {c.get('threshold')}: {'pass' if c.get('passed') else 'FAIL'}",
+            )
         if acc:
             t.add_row("acceptance", "[green]passed[/green]" if acc.get("passed") else "[red]failed[/red]")
     console.print(t)
@@ -261,8 +316,10 @@ def _print_summary(outcome, results) -> None:
 
 
 @app.command("list")
-def list_(runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
-          fmt: str = typer.Option("table", "--format", help="table | json")):
+def list_(
+    runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
+    fmt: str = typer.Option("table", "--format", help="table | json"),
+):
     """List the runs in runs/ (a damaged run folder is reported on stderr and left out)."""
     from analysis.runs import DamagedRun, read_json_file, read_run_manifest, list_runs
 
@@ -284,13 +341,22 @@ def list_(runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
             except (OSError, DamagedRun):
                 verdict = "?"
         proto = m.get("protocol") if isinstance(m.get("protocol"), dict) else {}
-        rows.append({"run": d.name, "experiment": str(proto.get("experiment", "")), "backend": str(m.get("backend", "")),
-                     "status": str(m.get("status", "")), "start": str(m.get("start_time", "")), "verdict": verdict})
+        rows.append(
+            {
+                "run": d.name,
+                "experiment": str(proto.get("experiment", "")),
+                "backend": str(m.get("backend", "")),
+                "status": str(m.get("status", "")),
+                "start": str(m.get("start_time", "")),
+                "verdict": verdict,
+            }
+        )
     for d, problem in damaged:
         err.print(f"{problem} (run folder {d.name} skipped)", markup=False, soft_wrap=True)
     if fmt == "json":
-        sys.stdout.write(json.dumps({"runs": rows, "damaged": [{"run": d.name, "problem": p} for d, p in damaged]},
-                                    indent=2) + "\n")
+        sys.stdout.write(
+            json.dumps({"runs": rows, "damaged": [{"run": d.name, "problem": p} for d, p in damaged]}, indent=2) + "\n"
+        )
         return
     t = Table(title=str(runs))
     for c in ("run", "experiment", "backend", "status", "start", "verdict"):
@@ -301,8 +367,10 @@ def list_(runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
 
 
 @app.command()
-def show(run: str = typer.Argument("latest", help="run folder, run id or 'latest'"),
-         runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder")):
+def show(
+    run: str = typer.Argument("latest", help="run folder, run id or 'latest'"),
+    runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
+):
     """Print one run's manifest and results."""
     d = resolve_run_or_exit(run, runs)
     from analysis.runs import DamagedRun, read_json_file, read_run_manifest
@@ -321,7 +389,9 @@ def show(run: str = typer.Argument("latest", help="run folder, run id or 'latest
 
 @app.command()
 def report(
-    run: List[str] = typer.Argument(None, help="runs (folders, ids, 'latest' or a campaign folder); default: the latest"),
+    run: List[str] = typer.Argument(
+        None, help="runs (folders, ids, 'latest' or a campaign folder); default: the latest"
+    ),
     out: Optional[Path] = typer.Option(None, "--out", help="output file (default: report.<fmt> in the run folder)"),
     fmt: str = typer.Option("html", "--format", help="html | md | json"),
     runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),

@@ -3,6 +3,7 @@
 A nightly CI job reads them: 0 and 1 are verdicts on a run that completed, 2 and 3 say that no verdict
 could be reached, and why.
 """
+
 from __future__ import annotations
 
 from enum import IntEnum

@@ -6,6 +6,7 @@ steps) without touching any backend. :mod:`benchctl.runner` executes the steps o
 whichever backend was chosen; a plan can be printed, checked and tested without
 running it (``benchctl run --dry-run``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

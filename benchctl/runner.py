@@ -7,6 +7,7 @@ Whatever happens, the run folder is left readable: the recorder is closed (or,
 on a hard kill, its last flushed chunk survives), and ``manifest.json`` says
 ``complete``, ``aborted`` (interrupted or a backend fault) or ``failed`` (a bug).
 """
+
 from __future__ import annotations
 
 import signal
@@ -21,7 +22,6 @@ from typing import Callable
 from benchctl.backends import Backend, BackendFault, get_backend
 from benchctl.plan import ClosedLoopTrials, OpenLoopSequence, OperatorStep, Plan
 from benchctl.recording import Recorder, finish_manifest, new_run_dir, start_manifest
-
 
 
 @dataclass
@@ -87,12 +87,14 @@ def _interrupts_between_writes(sink: _RecorderSink):
     The interrupt is raised at once, unless the sink is in the middle of a
     recorder write; then it is raised as soon as that write is done.
     """
+
     def handler(signum, frame):
         reason = "Ctrl-C" if signum == signal.SIGINT else f"signal {signum}"
         if sink.writing:
             sink.pending = reason
             return
         raise KeyboardInterrupt(reason)
+
     try:
         old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not in the main thread
@@ -165,14 +167,14 @@ def execute(
     """
     bk = get_backend(backend, **(backend_options or {})) if isinstance(backend, str) else backend
     run_dir = new_run_dir(Path(runs_root), protocol.get("name", plan.experiment))
-    start_manifest(run_dir, protocol=protocol, protocol_path=protocol_path, backend=bk.name,
-                   seed=seed, argv=argv)
+    start_manifest(run_dir, protocol=protocol, protocol_path=protocol_path, backend=bk.name, seed=seed, argv=argv)
     prog = progress or (lambda dt: None)
     t0 = time.monotonic()
     outcome = RunOutcome(run_dir, "failed")
     try:
-        rec = Recorder(run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": protocol.get("name", "")},
-                       live=live)
+        rec = Recorder(
+            run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": protocol.get("name", "")}, live=live
+        )
     except OSError as e:  # disk full, no permission: the folder must not stay 'running'
         outcome.reason = f"cannot record: {type(e).__name__}: {e}"
         finish_manifest(run_dir, outcome.status, reason=outcome.reason, samples=0)
@@ -214,8 +216,7 @@ def execute(
         try:
             bk.close()
         except Exception as e:  # noqa: BLE001 - a backend that does not close cleanly must not cost the data
-            print(f"warning: the {type(bk).__name__} did not close cleanly: {type(e).__name__}: {e}",
-                  file=sys.stderr)
+            print(f"warning: the {type(bk).__name__} did not close cleanly: {type(e).__name__}: {e}", file=sys.stderr)
         rec.close()
         outcome.samples = sink.samples_written
         outcome.wall_s = time.monotonic() - t0

@@ -4,6 +4,7 @@ These names are a contract (``docs/architecture.md``, "Signals"): MCAP
 fields, CSV columns and analysis keys all use them. All values are SI; pressures
 are absolute pascal.
 """
+
 from __future__ import annotations
 
 #: Topic carrying one message per 1 kHz sample: ``{"trial", "t", <signals>...}``.
@@ -29,8 +30,16 @@ SIGNALS: dict[str, tuple[str, str]] = {
 
 #: Signals every backend delivers for a closed-loop or open-loop trial.
 BENCH_SIGNALS: tuple[str, ...] = (
-    "phi", "phi_ref", "u_prop", "dir", "brake",
-    "p_supply", "p_a", "p_b", "p_exhaust", "torque",
+    "phi",
+    "phi_ref",
+    "u_prop",
+    "dir",
+    "brake",
+    "p_supply",
+    "p_a",
+    "p_b",
+    "p_exhaust",
+    "torque",
 )
 
 #: Standard atmosphere [Pa]: the pressure an absolute-pascal signal reads at ambient, and what a gauge
@@ -44,9 +53,16 @@ P_ATM_PA = 101_325.0
 UNIT_SUFFIXES: dict[str, dict[str, tuple[float, float]]] = {
     "rad": {"deg": (0.017453292519943295, 0.0), "mrad": (1e-3, 0.0), "rev": (6.283185307179586, 0.0)},
     "N*m": {"mNm": (1e-3, 0.0), "Nmm": (1e-3, 0.0), "Ncm": (1e-2, 0.0), "kNm": (1e3, 0.0)},
-    "Pa": {"kPa": (1e3, 0.0), "MPa": (1e6, 0.0), "bar": (1e5, 0.0), "mbar": (1e2, 0.0),
-           "psi": (6894.757293168361, 0.0), "barg": (1e5, P_ATM_PA), "kPag": (1e3, P_ATM_PA),
-           "psig": (6894.757293168361, P_ATM_PA)},
+    "Pa": {
+        "kPa": (1e3, 0.0),
+        "MPa": (1e6, 0.0),
+        "bar": (1e5, 0.0),
+        "mbar": (1e2, 0.0),
+        "psi": (6894.757293168361, 0.0),
+        "barg": (1e5, P_ATM_PA),
+        "kPag": (1e3, P_ATM_PA),
+        "psig": (6894.757293168361, P_ATM_PA),
+    },
     "V": {"mV": (1e-3, 0.0)},
 }
 

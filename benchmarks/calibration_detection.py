@@ -6,6 +6,7 @@ applicable candidate. Usage: ``python benchmarks/calibration_detection.py [--wri
 ``--independent [options]`` runs :mod:`calibration_independent` instead (records of the independent
 generator through ``benchctl import --setup`` and ``benchctl calibrate``).
 """
+
 from __future__ import annotations
 
 import math
@@ -61,19 +62,26 @@ def row(kind, eff, seed=3):
     r = calibrate(run, write=False)
     e0 = math.degrees(r["nominal"]["validation_error"]["rms"]["phi"])
     e1 = math.degrees(r["final"]["validation_error"]["rms"]["phi"])
-    name = " + ".join(f"{k}" + (f" ({', '.join(f'{a}={b:g}' for a, b in v.items())})" if v else "") for k, v in eff.items()) or "none (clean)"
+    name = (
+        " + ".join(
+            f"{k}" + (f" ({', '.join(f'{a}={b:g}' for a, b in v.items())})" if v else "") for k, v in eff.items()
+        )
+        or "none (clean)"
+    )
     want = list(eff)
     if not want:
         ok = "yes (nothing added)" if not r["added"] else "FALSE ALARM"
-    elif set(want) <= set(r["added"][:len(want)]):
+    elif set(want) <= set(r["added"][: len(want)]):
         ok = "yes"
     elif "viscous_friction" in want:
         ok = "no: absorbed by c (same term), c = %.3g N m s" % r["final"]["params"]["c"]["value"]
     else:
         ok = "no"
-    return (f"| {kind} | {name} | {ok} | {', '.join(r['added']) or '-'} | "
-            f"{r['diagnosis'][0]['effect'] if r['diagnosis'] else '-'} | {e0:.3f}° → {e1:.3f}° | "
-            f"{time.process_time() - t:.0f} s |")
+    return (
+        f"| {kind} | {name} | {ok} | {', '.join(r['added']) or '-'} | "
+        f"{r['diagnosis'][0]['effect'] if r['diagnosis'] else '-'} | {e0:.3f}° → {e1:.3f}° | "
+        f"{time.process_time() - t:.0f} s |"
+    )
 
 
 def bench_row(eff, seed=3, max_rounds=None):
@@ -82,24 +90,37 @@ def bench_row(eff, seed=3, max_rounds=None):
     t = time.process_time()
     r = calibrate(run, write=False, max_rounds=max_rounds)
     v0, v1 = r["nominal"]["validation_error"]["rms"], r["final"]["validation_error"]["rms"]
-    name = " + ".join(f"{k}" + (f" ({', '.join(f'{a}={b:g}' for a, b in v.items())})" if v else "")
-                      for k, v in eff.items()) or "none (clean)"
+    name = (
+        " + ".join(
+            f"{k}" + (f" ({', '.join(f'{a}={b:g}' for a, b in v.items())})" if v else "") for k, v in eff.items()
+        )
+        or "none (clean)"
+    )
     want = list(eff)
     if not want:
         ok = "yes (nothing added)" if not r["added"] else "FALSE ALARM"
-    elif set(want) <= set(r["added"][:len(want)]):
+    elif set(want) <= set(r["added"][: len(want)]):
         ok = "yes"
     else:
         ok = "no"
-    err = (f"ω {v0['omega']:.2f} → {v1['omega']:.2f} rad/s; p_a {v0['p_a'] * 1e-5:.3f} → {v1['p_a'] * 1e-5:.3f} bar; "
-           f"p_ex {v0['p_exhaust'] * 1e-5:.3f} → {v1['p_exhaust'] * 1e-5:.3f} bar; φ {math.degrees(v0['phi']):.1f}° → "
-           f"{math.degrees(v1['phi']):.1f}°; φ_rest {math.degrees(v0['phi_rest']):.2f}° → "
-           f"{math.degrees(v1['phi_rest']):.2f}°; t_break {v0['t_break'] * 1e3:.1f} → {v1['t_break'] * 1e3:.1f} ms; "
-           + (f"shaft φ {math.degrees(v0['phi_shaft']):.2f}° → {math.degrees(v1['phi_shaft']):.2f}°, ω "
-              f"{v0['omega_shaft']:.2f} → {v1['omega_shaft']:.2f} rad/s; " if "phi_shaft" in v0 else "shaft: no windows; ")
-           + f"total {r['improvement_pct']:.1f} %" + "".join(f", {k} {v:.1f} %" for k, v in (r.get("improvement_pct_by_subsystem") or {}).items()))
-    return (f"| bench | {name} | {ok} | {', '.join(r['added']) or '-'} | "
-            f"{r['diagnosis'][0]['effect'] if r['diagnosis'] else '-'} | {err} | {time.process_time() - t:.0f} s |")
+    err = (
+        f"ω {v0['omega']:.2f} → {v1['omega']:.2f} rad/s; p_a {v0['p_a'] * 1e-5:.3f} → {v1['p_a'] * 1e-5:.3f} bar; "
+        f"p_ex {v0['p_exhaust'] * 1e-5:.3f} → {v1['p_exhaust'] * 1e-5:.3f} bar; φ {math.degrees(v0['phi']):.1f}° → "
+        f"{math.degrees(v1['phi']):.1f}°; φ_rest {math.degrees(v0['phi_rest']):.2f}° → "
+        f"{math.degrees(v1['phi_rest']):.2f}°; t_break {v0['t_break'] * 1e3:.1f} → {v1['t_break'] * 1e3:.1f} ms; "
+        + (
+            f"shaft φ {math.degrees(v0['phi_shaft']):.2f}° → {math.degrees(v1['phi_shaft']):.2f}°, ω "
+            f"{v0['omega_shaft']:.2f} → {v1['omega_shaft']:.2f} rad/s; "
+            if "phi_shaft" in v0
+            else "shaft: no windows; "
+        )
+        + f"total {r['improvement_pct']:.1f} %"
+        + "".join(f", {k} {v:.1f} %" for k, v in (r.get("improvement_pct_by_subsystem") or {}).items())
+    )
+    return (
+        f"| bench | {name} | {ok} | {', '.join(r['added']) or '-'} | "
+        f"{r['diagnosis'][0]['effect'] if r['diagnosis'] else '-'} | {err} | {time.process_time() - t:.0f} s |"
+    )
 
 
 def _replace(text, begin, end, lines):
@@ -114,8 +135,11 @@ def main(argv):
         main_mechanics(argv)
     if "--mechanics-only" in argv:
         return
-    lines = ["| data | effect in the data (default size unless given, SI) | detected | added | ranked first | "
-             "validation RMS before → after | CPU |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| data | effect in the data (default size unless given, SI) | detected | added | ranked first | "
+        "validation RMS before → after | CPU |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for kind, eff in BENCH_CASES:
         lines.append(bench_row(eff))
         print(lines[-1], flush=True)
@@ -124,8 +148,11 @@ def main(argv):
 
 
 def main_mechanics(argv):
-    lines = ["| data | effect in the data (default size unless given, SI) | detected | added | ranked first | "
-             "validation RMS before → after | CPU |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| data | effect in the data (default size unless given, SI) | detected | added | ranked first | "
+        "validation RMS before → after | CPU |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for kind, eff in CASES:
         lines.append(row(kind, eff))
         print(lines[-1], flush=True)

@@ -27,6 +27,7 @@ measures a benchctl without ``import --setup``: the record is imported bare and 
 into the run's ``manifest.json`` under ``protocol.bench`` (no brake: levels 0). The per-case table
 goes to stdout, then the summary; the last line is the summary as JSON.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -66,8 +67,14 @@ TARGETS = {"J": 0.05, "c": 0.10, "f": 0.10}
 COVERAGE_SIGMAS = 2.0
 
 
-def matrix(seeds: int, quick: bool = False, only: set[str] | None = None, sizes=SIZES, effect_scales=SCALES,
-           duration_s: float = DURATION_S) -> list[dict]:
+def matrix(
+    seeds: int,
+    quick: bool = False,
+    only: set[str] | None = None,
+    sizes=SIZES,
+    effect_scales=SCALES,
+    duration_s: float = DURATION_S,
+) -> list[dict]:
     """The case matrix.
 
     Clean: every scale, ``seeds`` seeds each, with the brake for even ``seed + scale index`` (so both
@@ -80,18 +87,19 @@ def matrix(seeds: int, quick: bool = False, only: set[str] | None = None, sizes=
     cases = []
 
     def case(effect, size, scale, seed, rate, prony):
-        cases.append(dict(effect=effect, size=size, scale=scale, seed=seed, rate_hz=rate, prony=prony,
-                          duration_s=duration_s))
+        cases.append(
+            dict(effect=effect, size=size, scale=scale, seed=seed, rate_hz=rate, prony=prony, duration_s=duration_s)
+        )
 
     for i, scale in enumerate(SCALES):
         for s in range(seeds):
-            for prony in ((True, False) if quick else ((s + i) % 2 == 0,)):
+            for prony in (True, False) if quick else ((s + i) % 2 == 0,):
                 case("clean", 0.0, scale, s, 1000.0, prony)
     for rate in (200.0, 10_000.0):
         for s in range(seeds):
             case("clean", 0.0, 1.0, s, rate, s % 2 == 0)
     for e in EFFECT_NAMES:
-        for size in ((1.0,) if quick else sizes):
+        for size in (1.0,) if quick else sizes:
             for s in range(seeds):
                 if quick:
                     for prony in (True, False):
@@ -114,8 +122,11 @@ SETUPS = [
     ("NPS load", dict(effect="coulomb_friction", size=1.0, scale=1.0, seed=32, prony=False), dict(nps=True)),
     ("NPS load", dict(effect="torque_ripple", size=1.0, scale=1.0, seed=33, prony=False), dict(nps=True)),
     ("NPS load", dict(effect="asymmetric_friction", size=1.0, scale=1.0, seed=34, prony=False), dict(nps=True)),
-    ("NPS load, 4/rev", dict(effect="position_friction", size=1.0, scale=1.0, seed=21, prony=False),
-     dict(nps=True, harmonic=4)),
+    (
+        "NPS load, 4/rev",
+        dict(effect="position_friction", size=1.0, scale=1.0, seed=21, prony=False),
+        dict(nps=True, harmonic=4),
+    ),
     ("load cell", dict(effect="clean", size=0.0, scale=1.0, seed=12, prony=True), dict(load_cell=True)),
     ("load cell", dict(effect="clean", size=0.0, scale=100.0, seed=39, prony=True), dict(load_cell=True)),
     ("load cell", dict(effect="stribeck_friction", size=1.0, scale=1000.0, seed=22, prony=True), dict(load_cell=True)),
@@ -136,9 +147,16 @@ SETUPS = [
     ("sine drive", dict(effect="torque_ripple", size=1.0, scale=100.0, seed=53, prony=True), dict(drive="sine")),
     ("sine drive", dict(effect="asymmetric_friction", size=1.0, scale=1.0, seed=54, prony=False), dict(drive="sine")),
     ("multisine drive", dict(effect="clean", size=0.0, scale=1.0, seed=55, prony=False), dict(drive="multisine")),
-    ("multisine drive", dict(effect="torque_offset", size=1.0, scale=1.0, seed=56, prony=True), dict(drive="multisine")),
-    ("multisine drive", dict(effect="periodic_torque", size=1.0, scale=1.0, seed=57, prony=True),
-     dict(drive="multisine", harmonic=3)),
+    (
+        "multisine drive",
+        dict(effect="torque_offset", size=1.0, scale=1.0, seed=56, prony=True),
+        dict(drive="multisine"),
+    ),
+    (
+        "multisine drive",
+        dict(effect="periodic_torque", size=1.0, scale=1.0, seed=57, prony=True),
+        dict(drive="multisine", harmonic=3),
+    ),
     ("3-level drive", dict(effect="clean", size=0.0, scale=1.0, seed=58, prony=True), dict(drive="prbs")),
     ("3-level drive", dict(effect="coulomb_friction", size=1.0, scale=1.0, seed=59, prony=True), dict(drive="prbs")),
     ("3-level drive", dict(effect="torque_ripple", size=1.0, scale=1.0, seed=60, prony=False), dict(drive="prbs")),
@@ -161,17 +179,34 @@ def run_case(case: dict, benchctl: str, legacy: bool, keep: Path | None = None) 
     tmp = Path(tempfile.mkdtemp(prefix="calib-indep-"))
     name = record_name(case["effect"], case["size"], case["scale"], case["seed"], case["rate_hz"], case["prony"])
     if case.get("options"):
-        name += "_" + "_".join(k if v is True else f"{k}-{v}" if isinstance(v, str) else f"{k}{v:g}"
-                               for k, v in sorted(case["options"].items()))
+        name += "_" + "_".join(
+            k if v is True else f"{k}-{v}" if isinstance(v, str) else f"{k}{v:g}"
+            for k, v in sorted(case["options"].items())
+        )
     out = {"case": case, "name": name}
     try:
-        cols, setup, truth = make_record(case["effect"], case["size"], case["scale"], case["seed"], case["rate_hz"],
-                                         case["prony"], duration_s=case.get("duration_s", DURATION_S),
-                                         **case.get("options", {}))
+        cols, setup, truth = make_record(
+            case["effect"],
+            case["size"],
+            case["scale"],
+            case["seed"],
+            case["rate_hz"],
+            case["prony"],
+            duration_s=case.get("duration_s", DURATION_S),
+            **case.get("options", {}),
+        )
         out["truth"] = truth
         paths = write_record(keep or tmp, name, cols, setup, truth)
         runs = tmp / "runs"
-        cmd = [benchctl, "import", str(paths["csv"]), "--out", str(runs), "--name", re.sub(r"[^A-Za-z0-9_.-]", "-", name)]
+        cmd = [
+            benchctl,
+            "import",
+            str(paths["csv"]),
+            "--out",
+            str(runs),
+            "--name",
+            re.sub(r"[^A-Za-z0-9_.-]", "-", name),
+        ]
         if not legacy:
             cmd[3:3] = ["--setup", str(paths["setup"])]
         p = subprocess.run(cmd, capture_output=True, text=True)
@@ -182,7 +217,9 @@ def run_case(case: dict, benchctl: str, legacy: bool, keep: Path | None = None) 
         if legacy:
             _legacy_manifest(run_dir, setup)
         for attempt in range(1 + SIGNAL_RETRIES):
-            p = subprocess.run([benchctl, "calibrate", str(run_dir), "--format", "json"], capture_output=True, text=True)
+            p = subprocess.run(
+                [benchctl, "calibrate", str(run_dir), "--format", "json"], capture_output=True, text=True
+            )
             if p.returncode >= 0:
                 break
             out["killed"] = attempt + 1  # ended by a signal from outside (a shared machine): run it again
@@ -258,7 +295,9 @@ def judge(r: dict) -> dict:
     case, truth = r["case"], r.get("truth") or {}
     j = {"right": False, "added": [], "false_alarm": False, "detail": ""}
     if r.get("rc") != 0 or "result" not in r:
-        j["detail"] = f"exit {r.get('rc')} at {r.get('stage')}: " + " ".join(x.strip() for x in r.get("error") or [])[:300]
+        j["detail"] = (
+            f"exit {r.get('rc')} at {r.get('stage')}: " + " ".join(x.strip() for x in r.get("error") or [])[:300]
+        )
         return j
     res = r["result"]
     added = list(res.get("added") or [])
@@ -269,11 +308,17 @@ def judge(r: dict) -> dict:
     j["unexplained"] = list(res.get("unexplained") or [])
     params = (res.get("final") or {}).get("params") or {}
     sh = truth["shaft"]
-    j["param_err"] = {k: (_num(params[k]) / sh[k] - 1.0) if k in params and _num(params[k]) is not None and sh[k]
-                      else None for k in ("J", "c", "f")}
+    j["param_err"] = {
+        k: (_num(params[k]) / sh[k] - 1.0) if k in params and _num(params[k]) is not None and sh[k] else None
+        for k in ("J", "c", "f")
+    }
     # the reported 1σ relative to the truth: an error within 2σ is one the user was told to expect
-    j["param_se"] = {k: (float(params[k]["se"]) / sh[k]) if isinstance(params.get(k), dict)
-                     and params[k].get("se") is not None and sh[k] else None for k in ("J", "c", "f")}
+    j["param_se"] = {
+        k: (float(params[k]["se"]) / sh[k])
+        if isinstance(params.get(k), dict) and params[k].get("se") is not None and sh[k]
+        else None
+        for k in ("J", "c", "f")
+    }
     if case["effect"] == "clean":
         j["false_alarm"] = bool(added)
         j["right"] = not added
@@ -308,42 +353,66 @@ def _err(j: dict, k: str) -> str:
 def case_row(r: dict, j: dict) -> str:
     c = r["case"]
     ok = "yes" if j["right"] else ("FALSE ALARM" if j["false_alarm"] else "no")
-    extra = j["detail"] or "; ".join(filter(None, [
-        f"set-up: {c['setup']}" if c.get("setup") else "",
-        f"verdict {j.get('verdict')}" if j.get("verdict") else "",
-        "unexplained: " + "; ".join(u.get("text", str(u)) if isinstance(u, dict) else str(u) for u in j["unexplained"])
-        if j.get("unexplained") else "",
-        f"{len(j.get('warnings') or [])} warning(s)" if j.get("warnings") else ""]))
-    return (f"| {c['effect']} | {c['size']:g} | {c['scale']:g} | {'yes' if c['prony'] else 'no'} | {c['rate_hz']:g} | "
-            f"{c['seed']} | {ok} | {', '.join(j['added']) or '-'} | {_err(j, 'J')} | {_err(j, 'c')} | "
-            f"{_err(j, 'f')} | {_pct(j.get('size_err'))} | {r.get('cpu_s', 0):.0f} s | {extra[:300]} |")
+    extra = j["detail"] or "; ".join(
+        filter(
+            None,
+            [
+                f"set-up: {c['setup']}" if c.get("setup") else "",
+                f"verdict {j.get('verdict')}" if j.get("verdict") else "",
+                "unexplained: "
+                + "; ".join(u.get("text", str(u)) if isinstance(u, dict) else str(u) for u in j["unexplained"])
+                if j.get("unexplained")
+                else "",
+                f"{len(j.get('warnings') or [])} warning(s)" if j.get("warnings") else "",
+            ],
+        )
+    )
+    return (
+        f"| {c['effect']} | {c['size']:g} | {c['scale']:g} | {'yes' if c['prony'] else 'no'} | {c['rate_hz']:g} | "
+        f"{c['seed']} | {ok} | {', '.join(j['added']) or '-'} | {_err(j, 'J')} | {_err(j, 'c')} | "
+        f"{_err(j, 'f')} | {_pct(j.get('size_err'))} | {r.get('cpu_s', 0):.0f} s | {extra[:300]} |"
+    )
 
 
-CASE_HEAD = ["| effect | size | scale | brake | rate Hz | seed | right | added | J err | c err | f err | size err | CPU | notes |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+CASE_HEAD = [
+    "| effect | size | scale | brake | rate Hz | seed | right | added | J err | c err | f err | size err | CPU | notes |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+]
 
 
 def summary(rows: list[tuple[dict, dict]]) -> dict:
     eff = [(r, j) for r, j in rows if r["case"]["effect"] != "clean"]
     clean = [(r, j) for r, j in rows if r["case"]["effect"] == "clean"]
-    s = {"cases": len(rows),
-         "detection_rate": (sum(j["right"] for _, j in eff) / len(eff)) if eff else None,
-         "detection_right": sum(j["right"] for _, j in eff), "detection_cases": len(eff),
-         "false_alarm_rate": (sum(j["false_alarm"] for _, j in clean) / len(clean)) if clean else None,
-         "false_alarms": sum(j["false_alarm"] for _, j in clean), "clean_cases": len(clean),
-         "failed_runs": sum(1 for r, _ in rows if r.get("rc") != 0),
-         "cpu_s": sum(r.get("cpu_s", 0) for r, _ in rows)}
+    s = {
+        "cases": len(rows),
+        "detection_rate": (sum(j["right"] for _, j in eff) / len(eff)) if eff else None,
+        "detection_right": sum(j["right"] for _, j in eff),
+        "detection_cases": len(eff),
+        "false_alarm_rate": (sum(j["false_alarm"] for _, j in clean) / len(clean)) if clean else None,
+        "false_alarms": sum(j["false_alarm"] for _, j in clean),
+        "clean_cases": len(clean),
+        "failed_runs": sum(1 for r, _ in rows if r.get("rc") != 0),
+        "cpu_s": sum(r.get("cpu_s", 0) for r, _ in rows),
+    }
     per_scale = {}
-    for (r, j) in clean:
+    for r, j in clean:
         key = f"{r['case']['scale']:g}x"
         for k, v in (j.get("param_err") or {}).items():
             if v is not None:
                 per_scale.setdefault(key, {}).setdefault(k, []).append(abs(v))
     s["clean_param_err_max"] = {sc: {k: max(v) for k, v in d.items()} for sc, d in per_scale.items()}
     s["clean_param_err_median"] = {sc: {k: sorted(v)[len(v) // 2] for k, v in d.items()} for sc, d in per_scale.items()}
-    s["clean_within_targets"] = (sum(1 for _, j in clean if j.get("param_err") and all(
-        j["param_err"].get(k) is not None and abs(j["param_err"][k]) <= t for k, t in TARGETS.items())) / len(clean)
-        if clean else None)
+    s["clean_within_targets"] = (
+        sum(
+            1
+            for _, j in clean
+            if j.get("param_err")
+            and all(j["param_err"].get(k) is not None and abs(j["param_err"][k]) <= t for k, t in TARGETS.items())
+        )
+        / len(clean)
+        if clean
+        else None
+    )
     cover = {}
     for _, j in clean:
         for k, e in (j.get("param_err") or {}).items():
@@ -354,11 +423,19 @@ def summary(rows: list[tuple[dict, dict]]) -> dict:
     by = defaultdict(list)
     for r, j in eff:
         by[f"{r['case']['effect']}@{r['case']['size']:g}"].append(j)
-    s["by_effect"] = {k: {"right": sum(j["right"] for j in v), "n": len(v),
-                          "added": dict(Counter(a for j in v for a in j["added"])),
-                          "size_err_median": (sorted(abs(j["size_err"]) for j in v if "size_err" in j)[
-                              len([j for j in v if "size_err" in j]) // 2] if any("size_err" in j for j in v) else None)}
-                      for k, v in by.items()}
+    s["by_effect"] = {
+        k: {
+            "right": sum(j["right"] for j in v),
+            "n": len(v),
+            "added": dict(Counter(a for j in v for a in j["added"])),
+            "size_err_median": (
+                sorted(abs(j["size_err"]) for j in v if "size_err" in j)[len([j for j in v if "size_err" in j]) // 2]
+                if any("size_err" in j for j in v)
+                else None
+            ),
+        }
+        for k, v in by.items()
+    }
     return s
 
 
@@ -367,45 +444,64 @@ def group_table(rows: list[tuple[dict, dict]]) -> list[str]:
     g = defaultdict(list)
     for r, j in rows:
         c = r["case"]
-        g[(c["effect"], c["size"], c["prony"], c["scale"] if c["effect"] == "clean" else None, c["rate_hz"])].append((r, j))
-    lines = ["| effect | size | brake | scale | rate Hz | right / seeds | added (count) | max abs J / c / f err | "
-             "median abs size err | failed runs |", "|---|---|---|---|---|---|---|---|---|---|"]
+        g[(c["effect"], c["size"], c["prony"], c["scale"] if c["effect"] == "clean" else None, c["rate_hz"])].append(
+            (r, j)
+        )
+    lines = [
+        "| effect | size | brake | scale | rate Hz | right / seeds | added (count) | max abs J / c / f err | "
+        "median abs size err | failed runs |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for (e, size, prony, scale, rate), v in g.items():
         added = Counter(a for _, j in v for a in j["added"])
-        errs = {k: [abs(j["param_err"][k]) for _, j in v if (j.get("param_err") or {}).get(k) is not None]
-                for k in ("J", "c", "f")}
+        errs = {
+            k: [abs(j["param_err"][k]) for _, j in v if (j.get("param_err") or {}).get(k) is not None]
+            for k in ("J", "c", "f")
+        }
         pe = " / ".join(f"{100 * max(x):.1f} %" if x else "-" for x in errs.values()) if e == "clean" else "-"
         se = sorted(abs(j["size_err"]) for _, j in v if "size_err" in j)
         scales = sorted({r["case"]["scale"] for r, _ in v})
-        lines.append(f"| {e} | {size:g} | {'yes' if prony else 'no'} | {', '.join(f'{x:g}' for x in scales)} | {rate:g} | "
-                     f"{sum(j['right'] for _, j in v)} / {len(v)} | "
-                     f"{', '.join(f'{a} ({n})' for a, n in added.most_common()) or '-'} | {pe} | "
-                     f"{f'{100 * se[len(se) // 2]:.0f} %' if se else '-'} | {sum(1 for r, _ in v if r.get('rc') != 0)} |")
+        lines.append(
+            f"| {e} | {size:g} | {'yes' if prony else 'no'} | {', '.join(f'{x:g}' for x in scales)} | {rate:g} | "
+            f"{sum(j['right'] for _, j in v)} / {len(v)} | "
+            f"{', '.join(f'{a} ({n})' for a, n in added.most_common()) or '-'} | {pe} | "
+            f"{f'{100 * se[len(se) // 2]:.0f} %' if se else '-'} | {sum(1 for r, _ in v if r.get('rc') != 0)} |"
+        )
     return lines
 
 
 def summary_lines(s: dict) -> list[str]:
     def rate(a, b):
         return f"{a}/{b} ({100 * a / b:.0f} %)" if b else "-"
-    out = [f"detection: {rate(s['detection_right'], s['detection_cases'])} right (target ≥ 90 %); "
-           f"false alarms on clean records: {rate(s['false_alarms'], s['clean_cases'])} (target 0); "
-           f"runs that did not complete: {s['failed_runs']}; CPU {s['cpu_s'] / 60:.1f} min"]
+
+    out = [
+        f"detection: {rate(s['detection_right'], s['detection_cases'])} right (target ≥ 90 %); "
+        f"false alarms on clean records: {rate(s['false_alarms'], s['clean_cases'])} (target 0); "
+        f"runs that did not complete: {s['failed_runs']}; CPU {s['cpu_s'] / 60:.1f} min"
+    ]
     for sc, d in s["clean_param_err_max"].items():
-        out.append(f"clean {sc}: max |error| " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in d.items())
-                   + " (targets J 5 %, c 10 %, f 10 %)")
+        out.append(
+            f"clean {sc}: max |error| "
+            + ", ".join(f"{k} {100 * v:.1f} %" for k, v in d.items())
+            + " (targets J 5 %, c 10 %, f 10 %)"
+        )
     if s["clean_within_targets"] is not None:
         out.append(f"clean records with J, c, f all within targets: {100 * s['clean_within_targets']:.0f} %")
     if s.get("clean_within_2se"):
-        out.append("clean records whose error is within 2 reported σ: " + ", ".join(
-            f"{k} {100 * v:.0f} %" for k, v in s["clean_within_2se"].items()))
+        out.append(
+            "clean records whose error is within 2 reported σ: "
+            + ", ".join(f"{k} {100 * v:.0f} %" for k, v in s["clean_within_2se"].items())
+        )
     return out
 
 
 def _measured_line(argv, n: int, cpu_s: float, wall_s: float | None) -> str:
     args = " ".join(sys.argv[1:] if argv is None else argv)
     wall = f", {wall_s / 60:.0f} min wall" if wall_s else ""
-    return (f"Measured with `python benchmarks/calibration_independent.py {args}` on {time.strftime('%Y-%m-%d')}: "
-            f"{n} cases, {cpu_s / 60:.0f} CPU min{wall}.")
+    return (
+        f"Measured with `python benchmarks/calibration_independent.py {args}` on {time.strftime('%Y-%m-%d')}: "
+        f"{n} cases, {cpu_s / 60:.0f} CPU min{wall}."
+    )
 
 
 def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> int:
@@ -427,9 +523,11 @@ def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> in
     # what the measuring runs were, from the cases themselves
     seeds = sorted({r["case"]["seed"] for r, _ in rows})
     durations = sorted({f"{r['case']['duration_s']:g}" for r, _ in rows})
-    head = (f"Built with `python benchmarks/calibration_independent.py --from-results FILE...` from the "
-            f"`--results` files of the measuring runs (seeds {seeds[0]}–{seeds[-1]}, {'/'.join(durations)} s "
-            f"records): {len(rows)} cases, {s['cpu_s'] / 60:.0f} CPU min, on {time.strftime('%Y-%m-%d')}.")
+    head = (
+        f"Built with `python benchmarks/calibration_independent.py --from-results FILE...` from the "
+        f"`--results` files of the measuring runs (seeds {seeds[0]}–{seeds[-1]}, {'/'.join(durations)} s "
+        f"records): {len(rows)} cases, {s['cpu_s'] / 60:.0f} CPU min, on {time.strftime('%Y-%m-%d')}."
+    )
     _write_tables([head, ""] + glines + [""] + slines, rows, out, write)
     print(json.dumps(s, default=float))
     return 0
@@ -438,18 +536,25 @@ def _tables_from_results(files: list[Path], write: bool, out: Path | None) -> in
 def _setups_tables(rows: list, s: dict, write: bool, out: Path | None, how: str) -> int:
     """The per-case table of a ``--setups`` run (one record per set-up) and its summary."""
     durations = sorted({r["case"]["duration_s"] for r, _ in rows})
-    lines = [f"Measured with `python benchmarks/calibration_independent.py --setups` ({how}) on "
-             f"{time.strftime('%Y-%m-%d')}: {len(rows)} records of {'/'.join(f'{d:g}' for d in durations)} s, one "
-             f"seed each, {s['cpu_s'] / 60:.0f} CPU min.", "", *CASE_HEAD, *[case_row(r, j) for r, j in rows], "",
-             *summary_lines(s)[:1]]
+    lines = [
+        f"Measured with `python benchmarks/calibration_independent.py --setups` ({how}) on "
+        f"{time.strftime('%Y-%m-%d')}: {len(rows)} records of {'/'.join(f'{d:g}' for d in durations)} s, one "
+        f"seed each, {s['cpu_s'] / 60:.0f} CPU min.",
+        "",
+        *CASE_HEAD,
+        *[case_row(r, j) for r, j in rows],
+        "",
+        *summary_lines(s)[:1],
+    ]
     print("\n".join(lines))
     _write_tables(lines, rows, out, write, (SETUPS_BEGIN, SETUPS_END), per_case=False)
     print(json.dumps(s, default=float))
     return 0
 
 
-def _write_tables(doc_lines: list[str], rows: list, out: Path | None, write: bool, markers=(BEGIN, END),
-                  per_case: bool = True) -> None:
+def _write_tables(
+    doc_lines: list[str], rows: list, out: Path | None, write: bool, markers=(BEGIN, END), per_case: bool = True
+) -> None:
     """The tables to ``out`` (with the per-case rows unless ``doc_lines`` are those already) and, with
     ``write``, between the ``markers`` of the doc."""
     if out:
@@ -473,23 +578,39 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", default=None, help="effects to run, comma-separated (clean and/or effect names)")
     ap.add_argument("--jobs", type=int, default=1, help="cases in parallel")
     ap.add_argument("--quick", action="store_true", help="one effect size; effects at 1x, with and without the brake")
-    ap.add_argument("--setups", action="store_true",
-                    help="instead of the matrix, the set-ups and records outside it (SETUPS: an NPS load, a load "
-                         "cell, other encoders, more noise, other drives, ...), one record each")
+    ap.add_argument(
+        "--setups",
+        action="store_true",
+        help="instead of the matrix, the set-ups and records outside it (SETUPS: an NPS load, a load "
+        "cell, other encoders, more noise, other drives, ...), one record each",
+    )
     ap.add_argument("--sizes", default=None, help="effect sizes, comma-separated (default 0.5,1)")
     ap.add_argument("--effect-scales", default=None, help="scales the effect cases cycle through (default 1,100,1e4)")
     ap.add_argument("--duration-s", type=float, default=DURATION_S, help="record length (20 … 40 s)")
     ap.add_argument("--write", action="store_true", help="regenerate the marked table in docs/calibration.md")
     ap.add_argument("--benchctl", default=None, help="benchctl executable (default: the one beside this Python)")
-    ap.add_argument("--legacy-setup", action="store_true",
-                    help="import without --setup and write the set-up into manifest.json (a benchctl without it)")
+    ap.add_argument(
+        "--legacy-setup",
+        action="store_true",
+        help="import without --setup and write the set-up into manifest.json (a benchctl without it)",
+    )
     ap.add_argument("--out", type=Path, default=None, help="also write the tables (markdown) to this file")
     ap.add_argument("--keep", type=Path, default=None, help="keep the records in this folder")
-    ap.add_argument("--results", type=Path, default=None,
-                    help="append each case's judgement as a JSON line to this file as it completes")
-    ap.add_argument("--from-results", type=Path, nargs="+", default=None, metavar="FILE",
-                    help="build the tables from --results files instead of running (a case in a later file "
-                         "replaces the same case in an earlier one)")
+    ap.add_argument(
+        "--results",
+        type=Path,
+        default=None,
+        help="append each case's judgement as a JSON line to this file as it completes",
+    )
+    ap.add_argument(
+        "--from-results",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="FILE",
+        help="build the tables from --results files instead of running (a case in a later file "
+        "replaces the same case in an earlier one)",
+    )
     a = ap.parse_args(argv)
     if a.from_results:
         return _tables_from_results(a.from_results, a.write, a.out)
@@ -511,8 +632,10 @@ def main(argv=None) -> int:
     cases = setup_cases(a.duration_s) if a.setups else matrix(a.seeds, a.quick, only, sizes, escales, a.duration_s)
     if a.setups and only:
         cases = [c for c in cases if c["effect"] in only]
-    print(f"{len(cases)} cases, benchctl {benchctl}{' (legacy set-up in the manifest)' if a.legacy_setup else ''}",
-          flush=True)
+    print(
+        f"{len(cases)} cases, benchctl {benchctl}{' (legacy set-up in the manifest)' if a.legacy_setup else ''}",
+        flush=True,
+    )
     print("\n".join(CASE_HEAD), flush=True)
     t0 = time.time()
     rows = []
@@ -539,8 +662,9 @@ def main(argv=None) -> int:
     print()
     slines = summary_lines(s)
     print("\n".join(slines))
-    _write_tables([_measured_line(argv, len(rows), s["cpu_s"], s["wall_s"]), ""] + glines + [""] + slines, rows,
-                  a.out, a.write)
+    _write_tables(
+        [_measured_line(argv, len(rows), s["cpu_s"], s["wall_s"]), ""] + glines + [""] + slines, rows, a.out, a.write
+    )
     print(json.dumps(s, default=float))
     return 0
 

@@ -10,6 +10,7 @@ the faults cost (:mod:`analysis.calibration.gaps`).
 
     PYTHONPATH=. python benchmarks/calibration_logger_faults.py [--seeds 14 15 16]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,7 +38,7 @@ def mangle(cols: dict, seed: int, jitter_s: float, drop: float, empty: float, pa
     dt = float(np.median(np.diff(t)))
     keep = rng.random(n) > drop
     a = int(round(8.0 / dt))
-    keep[a:a + int(round(pause_s / dt))] = False
+    keep[a : a + int(round(pause_s / dt))] = False
     torque = np.where(rng.random(n) < empty, np.nan, cols["torque_drive"])
     return {"t": (t + rng.normal(0.0, jitter_s, n))[keep], "phi": cols["phi"][keep], "torque_drive": torque[keep]}
 
@@ -60,18 +61,24 @@ def main() -> None:
             for name, c in (("complete", cols), ("logged", logged)):
                 d = Path(tmp) / f"{seed}-{name}"
                 p = write_record(d, name, c, setup, truth)
-                res = runner.invoke(app, ["import", str(p["csv"]), "--setup", str(p["setup"]),
-                                          "--out", str(d / "runs"), "--name", name])
+                res = runner.invoke(
+                    app, ["import", str(p["csv"]), "--setup", str(p["setup"]), "--out", str(d / "runs"), "--name", name]
+                )
                 if res.exit_code != 0:
                     raise SystemExit(res.output)
                 (run,) = (d / "runs").iterdir()
                 r = calibrate(run, ["torque_offset", "torque_ripple", "coulomb_friction"], write=False, max_rounds=2)
                 fp = r["final"]["params"]
                 off = r["final"]["effects"].get("torque_offset", {}).get("torque_Nm", {}).get("value", float("nan"))
-                errs = [off / truth["effect_params"]["torque_Nm"] - 1] + [fp[k]["value"] / truth["shaft"][k] - 1
-                                                                       for k in ("J", "c", "f")]
-                print(f"| {seed} | {name} | {', '.join(r['added']) or '-'} | "
-                      + " | ".join(f"{100 * e:+.2f} %" for e in errs) + " |", flush=True)
+                errs = [off / truth["effect_params"]["torque_Nm"] - 1] + [
+                    fp[k]["value"] / truth["shaft"][k] - 1 for k in ("J", "c", "f")
+                ]
+                print(
+                    f"| {seed} | {name} | {', '.join(r['added']) or '-'} | "
+                    + " | ".join(f"{100 * e:+.2f} %" for e in errs)
+                    + " |",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ Usage::
     python benchmarks/calibration_spread.py [--seed 2] [--draws 8] [--no-prony] [--scale 1]
         [--rate-hz 1000] [--torque-rate-hz R] [--sigma-nm 1e-4] [--colored-rel 0.3]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,9 +47,12 @@ def fit_record(csv: Path, setup: Path, runs: Path, benchctl: str) -> tuple[np.nd
     from analysis.calibration.mechanics_problem import MechanicsProblem
     from analysis.runs import load_run
 
-    runs = runs / csv.stem                     # one folder per record: its run folder is the only one there
-    subprocess.run([benchctl, "import", str(csv), "--setup", str(setup), "--out", str(runs), "--name", csv.stem],
-                   check=True, capture_output=True)
+    runs = runs / csv.stem  # one folder per record: its run folder is the only one there
+    subprocess.run(
+        [benchctl, "import", str(csv), "--setup", str(setup), "--out", str(runs), "--name", csv.stem],
+        check=True,
+        capture_output=True,
+    )
     (run_dir,) = list(runs.iterdir())
     problem = MechanicsProblem(prepare(load_run(run_dir), None))
     fr = mechanics.fit(problem.md, ())
@@ -63,12 +67,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--rate-hz", type=float, default=1000.0)
     ap.add_argument("--duration-s", type=float, default=20.0)
-    ap.add_argument("--torque-rate-hz", type=float, default=None,
-                    help="record the drive torque at this lower rate (linearly interpolated back)")
-    ap.add_argument("--sigma-nm", type=float, default=sensors.TORQUE_SIGMA_NM,
-                    help="torque sensor's white noise at scale 1 [N m]")
-    ap.add_argument("--colored-rel", type=float, default=sensors.COLORED_REL,
-                    help="its drift's σ relative to the white σ (0: white only)")
+    ap.add_argument(
+        "--torque-rate-hz",
+        type=float,
+        default=None,
+        help="record the drive torque at this lower rate (linearly interpolated back)",
+    )
+    ap.add_argument(
+        "--sigma-nm", type=float, default=sensors.TORQUE_SIGMA_NM, help="torque sensor's white noise at scale 1 [N m]"
+    )
+    ap.add_argument(
+        "--colored-rel",
+        type=float,
+        default=sensors.COLORED_REL,
+        help="its drift's σ relative to the white σ (0: white only)",
+    )
     ap.add_argument("--benchctl", default=None)
     a = ap.parse_args(argv)
     import shutil
@@ -76,8 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     benchctl = a.benchctl or shutil.which("benchctl", path=str(Path(sys.executable).parent)) or shutil.which("benchctl")
     if not benchctl:
         ap.error("no benchctl executable found: pass --benchctl PATH")
-    cols, setup, truth = make_record("clean", 0.0, a.scale, a.seed, a.rate_hz, not a.no_prony,
-                                     duration_s=a.duration_s, sigma_Nm=0.0, colored_rel=0.0)
+    cols, setup, truth = make_record(
+        "clean", 0.0, a.scale, a.seed, a.rate_hz, not a.no_prony, duration_s=a.duration_s, sigma_Nm=0.0, colored_rel=0.0
+    )
     true = np.array([truth["shaft"][k] for k in NAMES])
     if a.torque_rate_hz:
         every = int(round(a.rate_hz / a.torque_rate_hz))
@@ -96,8 +110,12 @@ def main(argv: list[str] | None = None) -> int:
         try:
             th, se, j_idim = fit_record(paths["csv"], paths["setup"], tmp / "runs", benchctl)
             free_err = th / true - 1.0
-            print("noise free: " + "  ".join(f"{k} {100 * e:+.1f} %" for k, e in zip(NAMES, free_err))
-                  + f"  (IDIM-LS J {100 * (j_idim / true[0] - 1):+.1f} %)", flush=True)
+            print(
+                "noise free: "
+                + "  ".join(f"{k} {100 * e:+.1f} %" for k, e in zip(NAMES, free_err))
+                + f"  (IDIM-LS J {100 * (j_idim / true[0] - 1):+.1f} %)",
+                flush=True,
+            )
         except CalibrationDataError as e:
             # a drive held exactly at its peak, with no noise, reads as a clipped sensor
             free_err = np.full(3, np.nan)
@@ -105,27 +123,41 @@ def main(argv: list[str] | None = None) -> int:
         for d in range(a.draws):
             noisy = dict(cols)
             noisy["torque_drive"] = cols["torque_drive"] + sensors.torque_noise(
-                len(cols["t"]), a.rate_hz, a.sigma_nm * a.scale, rng, colored_rel=a.colored_rel)
+                len(cols["t"]), a.rate_hz, a.sigma_nm * a.scale, rng, colored_rel=a.colored_rel
+            )
             p = write_record(tmp, f"draw{d}", noisy, setup, truth)
             th, se, _ = fit_record(p["csv"], p["setup"], tmp / "runs", benchctl)
             errs.append(th / true - 1.0)
             ses.append(se / true)
-            print(f"draw {d}: " + "  ".join(f"{k} {100 * e:+.1f} % (σ {100 * s:.1f} %)"
-                                            for k, e, s in zip(NAMES, errs[-1], ses[-1])), flush=True)
+            print(
+                f"draw {d}: "
+                + "  ".join(f"{k} {100 * e:+.1f} % (σ {100 * s:.1f} %)" for k, e, s in zip(NAMES, errs[-1], ses[-1])),
+                flush=True,
+            )
     E, S = np.array(errs).reshape(-1, 3), np.array(ses).reshape(-1, 3)
     spread = E.std(axis=0, ddof=1) if len(E) > 1 else np.full(3, np.nan)
     med_se = np.median(S, axis=0)
-    summary = {"seed": a.seed, "draws": a.draws, "prony": not a.no_prony, "scale": a.scale, "rate_hz": a.rate_hz,
-               "torque_rate_hz": a.torque_rate_hz,
-               "sigma_Nm": a.sigma_nm, "colored_rel": a.colored_rel,
-               "noise_free_err": dict(zip(NAMES, [float(x) if np.isfinite(x) else None for x in free_err])),
-               "spread": dict(zip(NAMES, spread.tolist())), "mean_err": dict(zip(NAMES, E.mean(axis=0).tolist())),
-               "median_reported_se": dict(zip(NAMES, med_se.tolist())),
-               "reported_over_spread": dict(zip(NAMES, (med_se / spread).tolist()))}
+    summary = {
+        "seed": a.seed,
+        "draws": a.draws,
+        "prony": not a.no_prony,
+        "scale": a.scale,
+        "rate_hz": a.rate_hz,
+        "torque_rate_hz": a.torque_rate_hz,
+        "sigma_Nm": a.sigma_nm,
+        "colored_rel": a.colored_rel,
+        "noise_free_err": dict(zip(NAMES, [float(x) if np.isfinite(x) else None for x in free_err])),
+        "spread": dict(zip(NAMES, spread.tolist())),
+        "mean_err": dict(zip(NAMES, E.mean(axis=0).tolist())),
+        "median_reported_se": dict(zip(NAMES, med_se.tolist())),
+        "reported_over_spread": dict(zip(NAMES, (med_se / spread).tolist())),
+    }
     for k in NAMES:
-        print(f"{k}: spread {100 * summary['spread'][k]:.1f} %, mean error {100 * summary['mean_err'][k]:+.1f} %, "
-              f"median reported σ {100 * summary['median_reported_se'][k]:.1f} % "
-              f"(ratio {summary['reported_over_spread'][k]:.2f})")
+        print(
+            f"{k}: spread {100 * summary['spread'][k]:.1f} %, mean error {100 * summary['mean_err'][k]:+.1f} %, "
+            f"median reported σ {100 * summary['median_reported_se'][k]:.1f} % "
+            f"(ratio {summary['reported_over_spread'][k]:.2f})"
+        )
     print(json.dumps(summary))
     return 0
 

@@ -23,6 +23,7 @@ error, the re-approach steps between consecutive stops (their size, and how ofte
 tolerance band), and which failed trials never settled by the deadline though they passed through
 the band.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,8 +54,13 @@ def rate(protocol, tol_deg: float) -> tuple[int, int]:
             cols[idx][k].append(s[k])
     ok = 0
     for c in cols.values():
-        m = trial_metrics(np.concatenate(c["t"]), np.concatenate(c["phi"]), np.concatenate(c["phi_ref"]),
-                          math.radians(tol_deg), protocol.positioning.within_s)
+        m = trial_metrics(
+            np.concatenate(c["t"]),
+            np.concatenate(c["phi"]),
+            np.concatenate(c["phi_ref"]),
+            math.radians(tol_deg),
+            protocol.positioning.within_s,
+        )
         ok += m["success"]
     return ok, len(cols)
 
@@ -83,8 +89,14 @@ def stops_report(paths: list[str]) -> int:
 
     dirs = []
     for p in map(Path, paths):
-        dirs += sorted(d for d in p.iterdir() if (d / "manifest.json").is_file()) if (p / "campaign.json").is_file() else [p]
-    print(f"{'run':58s} {'fail':>9s} {'steps':>6s} {'|step| median / p90 deg':>24s} {'steps in band':>13s}  failed trials")
+        dirs += (
+            sorted(d for d in p.iterdir() if (d / "manifest.json").is_file())
+            if (p / "campaign.json").is_file()
+            else [p]
+        )
+    print(
+        f"{'run':58s} {'fail':>9s} {'steps':>6s} {'|step| median / p90 deg':>24s} {'steps in band':>13s}  failed trials"
+    )
     for d in dirs:
         run = load_run(d)
         pos = run.manifest["protocol"]["positioning"]
@@ -101,12 +113,21 @@ def stops_report(paths: list[str]) -> int:
                 hits += abs(e1) <= tol
             m = trial_metrics(t, phi, g["phi_ref"].to_numpy(), math.radians(tol), within)
             if not m["success"]:
-                kind = ("settled late" if m["t_settle_s"] == m["t_settle_s"] else
-                        "passed the band, never settled" if m["t_first_in_s"] == m["t_first_in_s"] else "never in the band")
-                fails.append(f"{trial}: {len(st)} stops, last {st[-1][1]:+.2f} deg, {kind}" if st else f"{trial}: no stop")
+                kind = (
+                    "settled late"
+                    if m["t_settle_s"] == m["t_settle_s"]
+                    else "passed the band, never settled"
+                    if m["t_first_in_s"] == m["t_first_in_s"]
+                    else "never in the band"
+                )
+                fails.append(
+                    f"{trial}: {len(st)} stops, last {st[-1][1]:+.2f} deg, {kind}" if st else f"{trial}: no stop"
+                )
         a = np.array(steps) if steps else np.array([np.nan])
-        print(f"{d.name[-58:]:58s} {len(fails):4d}/{n:<4d} {len(steps):6d} {np.median(a):11.2f} / {np.percentile(a, 90):5.2f} "
-              f"{(hits / len(steps) if steps else float('nan')):13.2f}  " + "; ".join(fails[:6]))
+        print(
+            f"{d.name[-58:]:58s} {len(fails):4d}/{n:<4d} {len(steps):6d} {np.median(a):11.2f} / {np.percentile(a, 90):5.2f} "
+            f"{(hits / len(steps) if steps else float('nan')):13.2f}  " + "; ".join(fails[:6])
+        )
     return 0
 
 
@@ -117,11 +138,21 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="100,101", help="plan seeds, comma-separated")
     ap.add_argument("--controllers", default="brake,brake_learn", help="controller labels of the sweep")
     ap.add_argument("--benches", default="", help="bench labels of the sweep (default: all)")
-    ap.add_argument("--tolerance-deg", type=float, default=None, help="success tolerance (default: the protocol's); "
-                    "the controllers' own tolerance_deg is set to it as well")
+    ap.add_argument(
+        "--tolerance-deg",
+        type=float,
+        default=None,
+        help="success tolerance (default: the protocol's); the controllers' own tolerance_deg is set to it as well",
+    )
     ap.add_argument("--reference", default=None, help="controller label compared against (default: the first)")
-    ap.add_argument("--stops", nargs="+", default=None, metavar="RUN", help="recorded runs or campaign folders: "
-                    "stops, re-approach steps and failures of their brake-controller runs (no simulation)")
+    ap.add_argument(
+        "--stops",
+        nargs="+",
+        default=None,
+        metavar="RUN",
+        help="recorded runs or campaign folders: "
+        "stops, re-approach steps and failures of their brake-controller runs (no simulation)",
+    )
     a = ap.parse_args(argv)
     if a.stops:
         return stops_report(a.stops)
@@ -144,8 +175,9 @@ def main(argv=None) -> int:
             if ctrl not in ctrls or (benches and bench not in benches):
                 continue
             if a.tolerance_deg is not None and hasattr(sc.controller, "tolerance_deg"):
-                sc = sc.model_copy(update={"controller": sc.controller.model_copy(
-                    update={"tolerance_deg": a.tolerance_deg})})
+                sc = sc.model_copy(
+                    update={"controller": sc.controller.model_copy(update={"tolerance_deg": a.tolerance_deg})}
+                )
             ok, n = rate(sc, sc.positioning.tolerance_deg)
             acc = table.setdefault((bench, ctrl), [0, 0])
             acc[0] += ok

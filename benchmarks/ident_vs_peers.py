@@ -13,6 +13,7 @@ Order conventions: SIPPY's delay ``theta`` puts the first B coefficient at
 SIPPY's θ printed here holds only the G parameters (its noise polynomials are
 not compared); polynomial fits use zero initial state for both libraries.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -82,7 +83,7 @@ def poly_case(title, structure, orders, est, val, truth, sippy_kw):
             dt = time.perf_counter() - t0
             num, den = _sippy_G(sm)
             fit = fit_percent(val.y1, lfilter(num, den, val.u1))
-            bs = num[np.nonzero(num)[0][0]:][: orders[0] if structure in ("oe", "bj") else orders[1]]
+            bs = num[np.nonzero(num)[0][0] :][: orders[0] if structure in ("oe", "bj") else orders[1]]
             th_s = np.r_[bs, den[1:]] if structure in ("oe", "bj") else np.r_[den[1:], bs]
             _row("sippy-unipi", th_s, fit, dt)  # G parameters only
             print(f"  {'':<14s} sippy G: num={np.round(num, 4).tolist()} den={np.round(den, 4).tolist()}")
@@ -103,8 +104,10 @@ def ss_case():
     t0 = time.perf_counter()
     m = n4sid(est, 3)
     dt = time.perf_counter() - t0
-    print(f"  analysis.ident  eig={np.round(srt(m.pole()), 4).tolist()}  "
-          f"fit_val={compare(m, val)['fit_sim_pct']:.3f}%  t={dt * 1e3:.1f} ms")
+    print(
+        f"  analysis.ident  eig={np.round(srt(m.pole()), 4).tolist()}  "
+        f"fit_val={compare(m, val)['fit_sim_pct']:.3f}%  t={dt * 1e3:.1f} ms"
+    )
     if sippy_id is not None:
         for meth in ("N4SID", "MOESP", "CVA"):
             t0 = time.perf_counter()
@@ -113,8 +116,10 @@ def ss_case():
             from analysis.ident import SSModel
 
             pm = SSModel(sm.A, sm.B, sm.C, sm.D, Ts=est.Ts)
-            print(f"  sippy {meth:<8s} eig={np.round(srt(np.linalg.eigvals(sm.A)), 4).tolist()}  "
-                  f"fit_val={compare(pm, val)['fit_sim_pct']:.3f}%  t={dt * 1e3:.1f} ms")
+            print(
+                f"  sippy {meth:<8s} eig={np.round(srt(np.linalg.eigvals(sm.A)), 4).tolist()}  "
+                f"fit_val={compare(pm, val)['fit_sim_pct']:.3f}%  t={dt * 1e3:.1f} ms"
+            )
     if NFourSID is not None:
         df = pd.DataFrame({"u": est.u1, "y": est.y1})
         t0 = time.perf_counter()
@@ -125,24 +130,32 @@ def ss_case():
         from analysis.ident import SSModel
 
         pm = SSModel(ssm.a, ssm.b, ssm.c, ssm.d, Ts=est.Ts)
-        print(f"  nfoursid        eig={np.round(srt(np.linalg.eigvals(ssm.a)), 4).tolist()}  "
-              f"fit_val={compare(pm, val)['fit_sim_pct']:.3f}%  t={dt * 1e3:.1f} ms")
+        print(
+            f"  nfoursid        eig={np.round(srt(np.linalg.eigvals(ssm.a)), 4).tolist()}  "
+            f"fit_val={compare(pm, val)['fit_sim_pct']:.3f}%  t={dt * 1e3:.1f} ms"
+        )
 
 
 def main():
     b, f = [0, 0.5, 0.3], [1, -1.5, 0.7]
     est, val = make(1, b, [1.0], [1.0], [1.0], 0.3, a=f)
-    poly_case("ARX system", "arx", (2, 2, 1), est, val, [-1.5, 0.7, 0.5, 0.3],
-              dict(ARX_orders=[2, 2, 0]))
+    poly_case("ARX system", "arx", (2, 2, 1), est, val, [-1.5, 0.7, 0.5, 0.3], dict(ARX_orders=[2, 2, 0]))
     est, val = make(2, b, [1.0], [1, 0.6, 0.2], [1.0], 0.3, a=f)
-    poly_case("ARMAX system", "armax", (2, 2, 2, 1), est, val, [-1.5, 0.7, 0.5, 0.3, 0.6, 0.2],
-              dict(ARMAX_orders=[2, 2, 2, 0]))
+    poly_case(
+        "ARMAX system",
+        "armax",
+        (2, 2, 2, 1),
+        est,
+        val,
+        [-1.5, 0.7, 0.5, 0.3, 0.6, 0.2],
+        dict(ARMAX_orders=[2, 2, 2, 0]),
+    )
     est, val = make(3, b, f, [1.0], [1, -0.8], 0.2)
-    poly_case("OE, coloured noise", "oe", (2, 2, 1), est, val, [0.5, 0.3, -1.5, 0.7],
-              dict(OE_orders=[2, 2, 0]))
+    poly_case("OE, coloured noise", "oe", (2, 2, 1), est, val, [0.5, 0.3, -1.5, 0.7], dict(OE_orders=[2, 2, 0]))
     est, val = make(4, b, f, [1, 0.5], [1, -0.85], 0.2)
-    poly_case("BJ system", "bj", (2, 1, 1, 2, 1), est, val, [0.5, 0.3, 0.5, -0.85, -1.5, 0.7],
-              dict(BJ_orders=[2, 1, 1, 2, 0]))
+    poly_case(
+        "BJ system", "bj", (2, 1, 1, 2, 1), est, val, [0.5, 0.3, 0.5, -0.85, -1.5, 0.7], dict(BJ_orders=[2, 1, 1, 2, 0])
+    )
     ss_case()
 
 

@@ -23,6 +23,7 @@ says little (the load average is printed): the CPU seconds of each process tree
 ``--profile FILE`` samples the end-to-end run with py-spy (``pip install py-spy``), its
 worker processes included, and writes a flame graph (``.svg``) or a speedscope file (``.json``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -106,21 +107,27 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="benchctl-run-speed-"))
     try:
         print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores", flush=True)
-        end_to_end(a.protocol, ["trials.count=2", "trials.timeout_s=1", "positioning.within_s=1"], a.workers,
-                   tmp / "warm")  # numba cache, imports in the page cache
+        end_to_end(
+            a.protocol, ["trials.count=2", "trials.timeout_s=1", "positioning.within_s=1"], a.workers, tmp / "warm"
+        )  # numba cache, imports in the page cache
         k_walls, e_walls, k_cpus, e_cpus = [], [], [], []
         for _ in range(a.repeat):
             wall, n, bench_s, cpu = kernel_only(a.protocol, overrides, a.workers)
             k_walls.append(wall)
             k_cpus.append(cpu)
-            print(f"kernel only: {wall:7.2f} s wall  ({bench_s / wall:6.1f}x real time, {n} samples), "
-                  f"{cpu:7.2f} CPU s", flush=True)
+            print(
+                f"kernel only: {wall:7.2f} s wall  ({bench_s / wall:6.1f}x real time, {n} samples), {cpu:7.2f} CPU s",
+                flush=True,
+            )
             out = tmp / f"e2e{len(e_walls)}"
             wall, run_dir, cpu = end_to_end(a.protocol, overrides, a.workers, out)
             e_walls.append(wall)
             e_cpus.append(cpu)
-            print(f"end to end : {wall:7.2f} s wall  ({bench_s / wall:6.1f}x real time), {cpu:7.2f} CPU s "
-                  f"(load average {os.getloadavg()[0]:.2f})", flush=True)
+            print(
+                f"end to end : {wall:7.2f} s wall  ({bench_s / wall:6.1f}x real time), {cpu:7.2f} CPU s "
+                f"(load average {os.getloadavg()[0]:.2f})",
+                flush=True,
+            )
         from analysis.runs import load_run
 
         mcap = run_dir / "run.mcap"
@@ -131,21 +138,40 @@ def main() -> None:
         nsamp = len(run.samples)
         k, e = min(k_walls), min(e_walls)
         kc, ec = min(k_cpus), min(e_cpus)
-        print(f"run.mcap: {size / 1e6:.1f} MB, {size / max(nsamp, 1):.1f} bytes per sample; load_run {t_load:.2f} s",
-              flush=True)
-        print(f"end to end / kernel only: {e / k:.2f} wall, {ec / kc:.2f} CPU  "
-              f"(goal <= 1.5; end to end goal >= 250x real time)", flush=True)
+        print(
+            f"run.mcap: {size / 1e6:.1f} MB, {size / max(nsamp, 1):.1f} bytes per sample; load_run {t_load:.2f} s",
+            flush=True,
+        )
+        print(
+            f"end to end / kernel only: {e / k:.2f} wall, {ec / kc:.2f} CPU  "
+            f"(goal <= 1.5; end to end goal >= 250x real time)",
+            flush=True,
+        )
         if a.profile:
             end_to_end(a.protocol, overrides, a.workers, tmp / "profile", a.profile)
             print(f"profile written to {a.profile}", flush=True)
-        print(json.dumps({
-            "protocol": a.protocol, "bench_s": bench_s, "workers": a.workers, "samples": nsamp,
-            "kernel_only_s": round(k, 3), "end_to_end_s": round(e, 3), "ratio": round(e / k, 3),
-            "kernel_only_cpu_s": round(kc, 2), "end_to_end_cpu_s": round(ec, 2), "cpu_ratio": round(ec / kc, 3),
-            "realtime_kernel": round(bench_s / k, 1), "realtime_end_to_end": round(bench_s / e, 1),
-            "mcap_bytes": size, "mcap_bytes_per_sample": round(size / max(nsamp, 1), 2),
-            "load_run_s": round(t_load, 3), "load_average": round(os.getloadavg()[0], 2),
-        }))
+        print(
+            json.dumps(
+                {
+                    "protocol": a.protocol,
+                    "bench_s": bench_s,
+                    "workers": a.workers,
+                    "samples": nsamp,
+                    "kernel_only_s": round(k, 3),
+                    "end_to_end_s": round(e, 3),
+                    "ratio": round(e / k, 3),
+                    "kernel_only_cpu_s": round(kc, 2),
+                    "end_to_end_cpu_s": round(ec, 2),
+                    "cpu_ratio": round(ec / kc, 3),
+                    "realtime_kernel": round(bench_s / k, 1),
+                    "realtime_end_to_end": round(bench_s / e, 1),
+                    "mcap_bytes": size,
+                    "mcap_bytes_per_sample": round(size / max(nsamp, 1), 2),
+                    "load_run_s": round(t_load, 3),
+                    "load_average": round(os.getloadavg()[0], 2),
+                }
+            )
+        )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

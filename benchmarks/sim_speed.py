@@ -34,6 +34,7 @@ reference trial of 0.5 s). The reference runs in ``--workers`` processes.
 
     python benchmarks/sim_speed.py [--quick] [--trials 1000] [--workers 2]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -74,9 +75,10 @@ class NullSink:
 
 def campaign(trials: int, timeout: float):
     within = min(10.0, timeout)
-    m = load_protocol(ROOT / "protocols" / "positioning_5m.yaml",
-                      [f"trials.count={trials}", f"trials.timeout_s={timeout}",
-                       f"positioning.within_s={within}"]).model
+    m = load_protocol(
+        ROOT / "protocols" / "positioning_5m.yaml",
+        [f"trials.count={trials}", f"trials.timeout_s={timeout}", f"positioning.within_s={within}"],
+    ).model
     return experiments.get(m.experiment).plan(m)
 
 
@@ -112,7 +114,9 @@ class Recording:
         return getattr(self.sim, name)
 
     def step(self, dir, u_prop, brake=None, torque_ext=None, phi_drive=None):
-        self.cmds.append(fill_commands(np.zeros((self.sim.n, _m.N_CMD)), dir, u_prop, brake, torque_ext, phi_drive).copy())
+        self.cmds.append(
+            fill_commands(np.zeros((self.sim.n, _m.N_CMD)), dir, u_prop, brake, torque_ext, phi_drive).copy()
+        )
         return self.sim.step(dir, u_prop, brake, torque_ext, phi_drive)
 
 
@@ -155,8 +159,12 @@ def scaled_params(substeps: int, step_control: bool = True) -> SimParams:
     calm step must stay stable); ``step_control=False`` takes every period at ``substeps``."""
     d = SimParams()
     r = d.min_substeps / substeps
-    return SimParams(min_substeps=substeps, max_step_deg=d.max_step_deg * r,
-                     calm_omega_dt=d.calm_omega_dt * min(1.0, r), calm_dp_pa=d.calm_dp_pa if step_control else 0.0)
+    return SimParams(
+        min_substeps=substeps,
+        max_step_deg=d.max_step_deg * r,
+        calm_omega_dt=d.calm_omega_dt * min(1.0, r),
+        calm_dp_pa=d.calm_dp_pa if step_control else 0.0,
+    )
 
 
 def replay(setup, X0, cmds, kind: str, params: SimParams | None = None):
@@ -189,9 +197,13 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=None, help="bench seconds per trial (default 10)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes for the all-cores figure")
     ap.add_argument("--executor", default="local", choices=("local", "dask"))
-    ap.add_argument("--batch-size", type=int, default=None, help="trials per batch (default: SimBackend's automatic size)")
+    ap.add_argument(
+        "--batch-size", type=int, default=None, help="trials per batch (default: SimBackend's automatic size)"
+    )
     ap.add_argument("--ref-trials", type=int, default=None, help="reference trials (default 2)")
-    ap.add_argument("--ref-timeout", type=float, default=None, help="bench seconds per reference trial (default 10; --quick 0.5)")
+    ap.add_argument(
+        "--ref-timeout", type=float, default=None, help="bench seconds per reference trial (default 10; --quick 0.5)"
+    )
     ap.add_argument("--substeps", default="10,20,40,80", help="kernel sub-step counts for the open-loop error table")
     a = ap.parse_args(argv)
     trials = a.trials or (20 if a.quick else 1000)
@@ -206,13 +218,19 @@ def main(argv=None) -> int:
 
     print(f"kernel: {trials} trials x {timeout:g} s of positioning_5m", flush=True)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"  (load average {load:.2f} on {os.cpu_count()} cores: wall-clock figures suffer when the machine is shared;"
-          " the *_cpu figures are per CPU second)", flush=True)
+    print(
+        f"  (load average {load:.2f} on {os.cpu_count()} cores: wall-clock figures suffer when the machine is shared;"
+        " the *_cpu figures are per CPU second)",
+        flush=True,
+    )
     rtf1, wall1, final1, cpu1 = kernel_rtf(plan, 1, batch_size=a.batch_size)
     print(f"  single process: {wall1:8.2f} s wall  ->  {rtf1:8.2f}x real time ({cpu1:.2f}x per CPU second)", flush=True)
     rtfn, walln, finaln, cpun = kernel_rtf(plan, a.workers, a.executor, batch_size=a.batch_size)
-    print(f"  {a.workers} workers ({a.executor}): {walln:8.2f} s wall  ->  {rtfn:8.2f}x real time "
-          f"({cpun:.2f}x per CPU second, local workers only)", flush=True)
+    print(
+        f"  {a.workers} workers ({a.executor}): {walln:8.2f} s wall  ->  {rtfn:8.2f}x real time "
+        f"({cpun:.2f}x per CPU second, local workers only)",
+        flush=True,
+    )
     same = all(final1[i] == finaln[i] for i in final1)
     print(f"  final angles identical single vs {a.workers} workers: {same}", flush=True)
 
@@ -221,7 +239,10 @@ def main(argv=None) -> int:
     rtrials = rplan.steps[0].trials[:ref_trials]
     ctrl = rplan.steps[0].controller
     setup = rplan.setup
-    print(f"reference (solve_ivp BDF): {ref_trials} trial(s) x {ref_timeout:g} s from the kernel's primed bench", flush=True)
+    print(
+        f"reference (solve_ivp BDF): {ref_trials} trial(s) x {ref_timeout:g} s from the kernel's primed bench",
+        flush=True,
+    )
     X0s = [primed_state(setup, t) for t in rtrials]
     ker = [closed_loop_from(setup, ctrl, t, x, "kernel") for t, x in zip(rtrials, X0s)]
     per = [closed_loop_from(setup, ctrl, t, x, "perturbed") for t, x in zip(rtrials, X0s)]
@@ -239,8 +260,11 @@ def main(argv=None) -> int:
         row = {
             "trial": t.index,
             "travelled_deg": math.degrees(travelled),
-            "closed_loop_final_encoder_deg": {"kernel": math.degrees(k[0]), "reference": math.degrees(rcl[0]),
-                                              "kernel_perturbed": math.degrees(p[0])},
+            "closed_loop_final_encoder_deg": {
+                "kernel": math.degrees(k[0]),
+                "reference": math.degrees(rcl[0]),
+                "kernel_perturbed": math.degrees(p[0]),
+            },
             "closed_loop_final_diff_deg": abs(math.degrees(k[0] - rcl[0])),
             "conditioning_floor_deg": abs(math.degrees(k[0] - p[0])),
             "cpu_s": {"kernel": k[3], "reference": rcl[3]},
@@ -257,24 +281,36 @@ def main(argv=None) -> int:
         row["open_loop_reference_cpu_s"] = rol[1]
         rows.append(row)
         print(f"  trial {t.index}: {row['travelled_deg']:.0f} deg travelled after priming", flush=True)
-        print(f"    closed loop, final encoder angle: kernel {row['closed_loop_final_encoder_deg']['kernel']:.3f}, "
-              f"reference {row['closed_loop_final_encoder_deg']['reference']:.3f} -> {row['closed_loop_final_diff_deg']:.3f} deg apart; "
-              f"kernel with the angle moved by {PERTURB_RAD:g} rad: {row['conditioning_floor_deg']:.3f} deg from the kernel", flush=True)
+        print(
+            f"    closed loop, final encoder angle: kernel {row['closed_loop_final_encoder_deg']['kernel']:.3f}, "
+            f"reference {row['closed_loop_final_encoder_deg']['reference']:.3f} -> {row['closed_loop_final_diff_deg']:.3f} deg apart; "
+            f"kernel with the angle moved by {PERTURB_RAD:g} rad: {row['conditioning_floor_deg']:.3f} deg from the kernel",
+            flush=True,
+        )
         for ns, r in row["open_loop"].items():
-            print(f"    open loop, same commands, kernel at {ns:3d} sub-steps/ms: final true angle {r['final_diff_deg']:.4f} deg "
-                  f"from the reference (max over the trial {r['max_diff_deg']:.4f}), {r['cpu_s']:.3f} s CPU", flush=True)
+            print(
+                f"    open loop, same commands, kernel at {ns:3d} sub-steps/ms: final true angle {r['final_diff_deg']:.4f} deg "
+                f"from the reference (max over the trial {r['max_diff_deg']:.4f}), {r['cpu_s']:.3f} s CPU",
+                flush=True,
+            )
         r = row["open_loop_fixed_step"]
-        print(f"    open loop, same commands, kernel at {SimParams().min_substeps:3d} sub-steps/ms in every period (no held-shaft "
-              f"step control): final true angle {r['final_diff_deg']:.4f} deg (max {r['max_diff_deg']:.4f}), "
-              f"{r['cpu_s']:.3f} s CPU", flush=True)
+        print(
+            f"    open loop, same commands, kernel at {SimParams().min_substeps:3d} sub-steps/ms in every period (no held-shaft "
+            f"step control): final true angle {r['final_diff_deg']:.4f} deg (max {r['max_diff_deg']:.4f}), "
+            f"{r['cpu_s']:.3f} s CPU",
+            flush=True,
+        )
         print(f"    reference: {rcl[3]:.1f} s CPU closed loop, {rol[1]:.1f} s open loop", flush=True)
     ker_cpu = sum(r["cpu_s"]["kernel"] for r in rows)
     ref_cpu = sum(r["cpu_s"]["reference"] for r in rows)
     same_trials = ref_cpu / ker_cpu if ker_cpu > 0 else float("nan")
     cpu_rtf_ref = ref_trials * ref_timeout / ref_cpu
     speedup = cpu1 / cpu_rtf_ref
-    print(f"  closed loop, same trials one at a time, per CPU second: kernel {ref_trials * ref_timeout / ker_cpu:.1f}x, "
-          f"reference {cpu_rtf_ref:.4f}x real time -> {same_trials:.0f}x", flush=True)
+    print(
+        f"  closed loop, same trials one at a time, per CPU second: kernel {ref_trials * ref_timeout / ker_cpu:.1f}x, "
+        f"reference {cpu_rtf_ref:.4f}x real time -> {same_trials:.0f}x",
+        flush=True,
+    )
     print(f"speed-up of the kernel (campaign, one process, per CPU second) over solve_ivp: {speedup:.0f}x", flush=True)
     default = SimParams().min_substeps
     ol = [r["open_loop"][default]["final_diff_deg"] for r in rows if default in r["open_loop"]]

@@ -25,6 +25,7 @@ antiderivative of ``u``: a continuous, piecewise-quadratic, C¹-almost-everywher
 rise linearly over ``w`` (first spectral null at ``1/w``). It can be evaluated at any instant,
 which the integrator's break-away root search needs.
 """
+
 from __future__ import annotations
 
 from bisect import bisect_right
@@ -205,8 +206,10 @@ def prbs(T_s: float, T_k: float, duration_s: float, rng: np.random.Generator) ->
     while t[-1] < duration_s - 0.5:
         level = float(rng.choice([-1.0, 0.0, 1.0])) * PRBS_REL * T_s
         hold = float(rng.uniform(*PRBS_HOLD_S))
-        t.extend([t[-1], t[-1] + hold]); u.extend([level, level])
-    t.extend([t[-1], duration_s + 1.0]); u.extend([0.0, 0.0])
+        t.extend([t[-1], t[-1] + hold])
+        u.extend([level, level])
+    t.extend([t[-1], duration_s + 1.0])
+    u.extend([0.0, 0.0])
     return Drive(np.array(t), np.array(u))
 
 

@@ -21,6 +21,7 @@ scaled record has the same angles.
 Effect sizes are relative to ``T_ref``, the clean shaft's kinetic dry friction (motor + brake +
 load): ``size`` 1 is the nominal size of :data:`EFFECTS` (e.g. a torque offset of 0.3 T_ref).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -68,7 +69,9 @@ RATE_RANGE_HZ = (200.0, 10_000.0)
 SCALE_RANGE = (1e-2, 1e4)
 
 
-def _effects(effect: str, size: float, T_ref: float, rng: np.random.Generator, harmonic: int | None) -> tuple[Effects, dict]:
+def _effects(
+    effect: str, size: float, T_ref: float, rng: np.random.Generator, harmonic: int | None
+) -> tuple[Effects, dict]:
     """The effect's parameters (SI) and their truth record."""
     psi = float(rng.uniform(0, 2 * math.pi))
     sgn = float(rng.choice([-1.0, 1.0]))
@@ -82,18 +85,21 @@ def _effects(effect: str, size: float, T_ref: float, rng: np.random.Generator, h
         return Effects(static_excess_Nm=v), {"static_excess_Nm": v}
     if effect == "stribeck_friction":
         v = 0.5 * size * T_ref
-        return (Effects(stribeck_excess_Nm=v, stribeck_speed_rad_s=2.0),
-                {"static_excess_Nm": v, "stribeck_speed_rad_s": 2.0})
+        return (
+            Effects(stribeck_excess_Nm=v, stribeck_speed_rad_s=2.0),
+            {"static_excess_Nm": v, "stribeck_speed_rad_s": 2.0},
+        )
     if effect in ("torque_ripple", "periodic_torque"):
         n = RIPPLE_HARMONIC if effect == "torque_ripple" else (harmonic or PERIODIC_HARMONIC)
         A = 0.25 * size * T_ref
-        return (Effects(periodic=((A, n, psi),)),
-                {"amplitude_Nm": A, "harmonic": n, "phase_deg": math.degrees(psi)})
+        return (Effects(periodic=((A, n, psi),)), {"amplitude_Nm": A, "harmonic": n, "phase_deg": math.degrees(psi)})
     if effect == "position_friction":
         n = harmonic or POS_FRICTION_HARMONIC
         a = 0.3 * size
-        return (Effects(pos_friction=(a, n, psi)),
-                {"rel_amplitude": a, "amplitude_Nm": a * T_ref, "harmonic": n, "phase_deg": math.degrees(psi)})
+        return (
+            Effects(pos_friction=(a, n, psi)),
+            {"rel_amplitude": a, "amplitude_Nm": a * T_ref, "harmonic": n, "phase_deg": math.degrees(psi)},
+        )
     if effect == "asymmetric_friction":
         a = 0.3 * size
         return Effects(asym_rel=a), {"rel_excess_positive": a, "excess_Nm": a * T_ref}
@@ -106,11 +112,22 @@ def _effects(effect: str, size: float, T_ref: float, rng: np.random.Generator, h
     raise ValueError(f"unknown effect {effect!r}; choose one of {', '.join(EFFECTS)}")
 
 
-def make_record(effect: str = "clean", size: float = 1.0, scale: float = 1.0, seed: int = 0,
-                rate_hz: float = 1000.0, prony: bool = True, nps: bool = False, duration_s: float = 30.0,
-                cpr: int = sensors.CPR, sigma_Nm: float = sensors.TORQUE_SIGMA_NM,
-                colored_rel: float = sensors.COLORED_REL, load_cell: bool = False,
-                harmonic: int | None = None, drive: str = "friction_test") -> tuple[dict, dict, dict]:
+def make_record(
+    effect: str = "clean",
+    size: float = 1.0,
+    scale: float = 1.0,
+    seed: int = 0,
+    rate_hz: float = 1000.0,
+    prony: bool = True,
+    nps: bool = False,
+    duration_s: float = 30.0,
+    cpr: int = sensors.CPR,
+    sigma_Nm: float = sensors.TORQUE_SIGMA_NM,
+    colored_rel: float = sensors.COLORED_REL,
+    load_cell: bool = False,
+    harmonic: int | None = None,
+    drive: str = "friction_test",
+) -> tuple[dict, dict, dict]:
     """One record: ``(columns, setup, truth)``; ``columns`` maps CSV column names to arrays.
 
     ``sigma_Nm`` is the torque sensors' white noise at scale 1 (scaled with ``scale``); ``drive`` names the
@@ -149,26 +166,64 @@ def make_record(effect: str = "clean", size: float = 1.0, scale: float = 1.0, se
     phases = simulate(shaft, eff, prog, t_end, phi0)
     wheel = wheel_angle(phases, t, eff.backlash_rad)
     sig = sigma_Nm * scale
-    cols = {"t": t, "phi": sensors.encoder(wheel, cpr),
-            "torque_drive": prog(t) + sensors.torque_noise(n, rate_hz, sig, r_noise, colored_rel)}
+    cols = {
+        "t": t,
+        "phi": sensors.encoder(wheel, cpr),
+        "torque_drive": prog(t) + sensors.torque_noise(n, rate_hz, sig, r_noise, colored_rel),
+    }
     if load_cell and prony:
-        cols["torque"] = _brake_torque(phases, t, shaft, eff, prog) + sensors.torque_noise(n, rate_hz, sig, r_noise, colored_rel)
-    setup = {"bench": {
-        "supply_bar": 4.0,
-        "prony_brake": ({"static_mNm": shaft.prony_static_Nm * 1e3, "kinetic_mNm": shaft.prony_kinetic_Nm * 1e3,
-                         "trial_scatter_rel": 0.0} if prony else None),
-        "nps_load": ({"spring_preload_mNm": shaft.nps_preload_Nm * 1e3, "static_mNm": shaft.nps_static_Nm * 1e3,
-                      "kinetic_mNm": shaft.nps_kinetic_Nm * 1e3} if nps else None),
-    }}
+        cols["torque"] = _brake_torque(phases, t, shaft, eff, prog) + sensors.torque_noise(
+            n, rate_hz, sig, r_noise, colored_rel
+        )
+    setup = {
+        "bench": {
+            "supply_bar": 4.0,
+            "prony_brake": (
+                {
+                    "static_mNm": shaft.prony_static_Nm * 1e3,
+                    "kinetic_mNm": shaft.prony_kinetic_Nm * 1e3,
+                    "trial_scatter_rel": 0.0,
+                }
+                if prony
+                else None
+            ),
+            "nps_load": (
+                {
+                    "spring_preload_mNm": shaft.nps_preload_Nm * 1e3,
+                    "static_mNm": shaft.nps_static_Nm * 1e3,
+                    "kinetic_mNm": shaft.nps_kinetic_Nm * 1e3,
+                }
+                if nps
+                else None
+            ),
+        }
+    }
     slip = sum(p.t1 - p.t0 for p in phases if p.kind == "slip")
     truth = {
-        "generator": "independent.mechanics", "effect": effect, "size": size, "effect_params": eff_truth,
-        "description": EFFECTS[effect], "scale": scale, "seed": seed, "rate_hz": rate_hz,
-        "duration_s": duration_s, "samples": n, "phi0_rad": phi0, "drive": drive,
-        "shaft": asdict(shaft), "T_ref_Nm": T_ref, "break_away_Nm": shaft.static_Nm,
-        "prony": prony, "nps": nps, "encoder_cpr": cpr, "torque_sigma_Nm": sig, "colored_rel": colored_rel,
-        "phases": len(phases), "breakaways": sum(1 for a, b in zip(phases, phases[1:]) if a.kind == "stick"),
-        "slip_fraction": slip / t_end, "travel_rad": float(np.sum(np.abs(np.diff(wheel)))),
+        "generator": "independent.mechanics",
+        "effect": effect,
+        "size": size,
+        "effect_params": eff_truth,
+        "description": EFFECTS[effect],
+        "scale": scale,
+        "seed": seed,
+        "rate_hz": rate_hz,
+        "duration_s": duration_s,
+        "samples": n,
+        "phi0_rad": phi0,
+        "drive": drive,
+        "shaft": asdict(shaft),
+        "T_ref_Nm": T_ref,
+        "break_away_Nm": shaft.static_Nm,
+        "prony": prony,
+        "nps": nps,
+        "encoder_cpr": cpr,
+        "torque_sigma_Nm": sig,
+        "colored_rel": colored_rel,
+        "phases": len(phases),
+        "breakaways": sum(1 for a, b in zip(phases, phases[1:]) if a.kind == "stick"),
+        "slip_fraction": slip / t_end,
+        "travel_rad": float(np.sum(np.abs(np.diff(wheel)))),
         "expected": expected_fit(effect, eff_truth, shaft, prony or nps),
     }
     return cols, setup, truth
@@ -187,11 +242,14 @@ def expected_fit(effect: str, p: dict, shaft: Shaft, external_load: bool) -> dic
     if effect == "coulomb_friction":
         return {"coulomb_friction": {"static_Nm": p["static_excess_Nm"]}}
     if effect == "stribeck_friction":
-        return {"stribeck_friction": {"static_Nm": p["static_excess_Nm"],
-                                      "stribeck_speed_rad_s": p["stribeck_speed_rad_s"]}}
+        return {
+            "stribeck_friction": {"static_Nm": p["static_excess_Nm"], "stribeck_speed_rad_s": p["stribeck_speed_rad_s"]}
+        }
     if effect == "torque_ripple":
-        return {"torque_ripple": {"amplitude_Nm": p["amplitude_Nm"]},
-                "periodic_torque": {"amplitude_Nm": p["amplitude_Nm"], "harmonic": 5}}
+        return {
+            "torque_ripple": {"amplitude_Nm": p["amplitude_Nm"]},
+            "periodic_torque": {"amplitude_Nm": p["amplitude_Nm"], "harmonic": 5},
+        }
     if effect == "periodic_torque":
         return {"periodic_torque": {"amplitude_Nm": p["amplitude_Nm"], "harmonic": p["harmonic"]}}
     if effect == "position_friction":
@@ -235,8 +293,9 @@ def write_record(out: Path, name: str, cols: dict, setup: dict, truth: dict) -> 
     fmts = {"t": "%.7f", "phi": "%.9f"}
     arr = np.column_stack([cols[k] for k in keys])
     paths = {"csv": out / f"{name}.csv", "setup": out / f"{name}.setup.yaml", "truth": out / f"{name}.truth.json"}
-    np.savetxt(paths["csv"], arr, fmt=[fmts.get(k, "%.6e") for k in keys], delimiter=",",
-               header=",".join(keys), comments="")
+    np.savetxt(
+        paths["csv"], arr, fmt=[fmts.get(k, "%.6e") for k in keys], delimiter=",", header=",".join(keys), comments=""
+    )
     paths["setup"].write_text(yaml.safe_dump(setup, sort_keys=False))
     paths["truth"].write_text(json.dumps(truth, indent=2) + "\n")
     return paths
@@ -252,16 +311,25 @@ def main(argv=None) -> int:
     ap.add_argument("--rate-hz", type=float, default=1000.0, help="logger sample rate (200 … 10000 Hz)")
     ap.add_argument("--duration-s", type=float, default=30.0, help="record length (20 … 40 s)")
     ap.add_argument("--cpr", type=int, default=sensors.CPR, help="encoder counts per revolution")
-    ap.add_argument("--sigma-mNm", type=float, default=sensors.TORQUE_SIGMA_NM * 1e3,
-                    help="torque sensor white noise at scale 1 [mN m]")
-    ap.add_argument("--harmonic", type=int, default=None, help="harmonic per rev of periodic_torque (3 or 7) "
-                    "or position_friction")
+    ap.add_argument(
+        "--sigma-mNm",
+        type=float,
+        default=sensors.TORQUE_SIGMA_NM * 1e3,
+        help="torque sensor white noise at scale 1 [mN m]",
+    )
+    ap.add_argument(
+        "--harmonic", type=int, default=None, help="harmonic per rev of periodic_torque (3 or 7) or position_friction"
+    )
     ap.add_argument("--no-prony", action="store_true", help="a shaft without the Prony brake")
     ap.add_argument("--nps", action="store_true", help="add the NPS-like load (spring pre-load + friction)")
     ap.add_argument("--load-cell", action="store_true", help="also log the Prony brake's load cell 'torque'")
-    ap.add_argument("--drive", default="friction_test", choices=list(_drive.PROGRAMMES),
-                    help="drive programme: the friction test (pulses, ramps, rests), a sine, a sum of sines or a "
-                         "random three-level sequence")
+    ap.add_argument(
+        "--drive",
+        default="friction_test",
+        choices=list(_drive.PROGRAMMES),
+        help="drive programme: the friction test (pulses, ramps, rests), a sine, a sum of sines or a "
+        "random three-level sequence",
+    )
     ap.add_argument("--name", default=None, help="file name stem (default from the parameters)")
     a = ap.parse_args(argv)
     if a.harmonic is not None and a.effect == "periodic_torque" and a.harmonic == RIPPLE_HARMONIC:
@@ -269,15 +337,29 @@ def main(argv=None) -> int:
     if a.cpr < 1:
         ap.error(f"--cpr {a.cpr}: must be >= 1")
     try:
-        cols, setup, truth = make_record(a.effect, a.size, a.scale, a.seed, a.rate_hz, not a.no_prony, a.nps,
-                                         a.duration_s, a.cpr, a.sigma_mNm * 1e-3, load_cell=a.load_cell,
-                                         harmonic=a.harmonic, drive=a.drive)
+        cols, setup, truth = make_record(
+            a.effect,
+            a.size,
+            a.scale,
+            a.seed,
+            a.rate_hz,
+            not a.no_prony,
+            a.nps,
+            a.duration_s,
+            a.cpr,
+            a.sigma_mNm * 1e-3,
+            load_cell=a.load_cell,
+            harmonic=a.harmonic,
+            drive=a.drive,
+        )
     except ValueError as e:
         ap.error(str(e))
     name = a.name or record_name(a.effect, a.size, a.scale, a.seed, a.rate_hz, not a.no_prony)
     paths = write_record(a.out, name, cols, setup, truth)
-    print(f"{paths['csv']}: {truth['samples']} samples, {truth['breakaways']} break-aways, "
-          f"slipping {truth['slip_fraction']:.0%} of the time")
+    print(
+        f"{paths['csv']}: {truth['samples']} samples, {truth['breakaways']} break-aways, "
+        f"slipping {truth['slip_fraction']:.0%} of the time"
+    )
     return 0
 
 

@@ -7,6 +7,7 @@
   standard deviation ``colored_rel · sigma_Nm`` and correlation time ``tau_s`` (drift of a strain
   gauge bridge amplifier), both at the logger's sample instants.
 """
+
 from __future__ import annotations
 
 import math
@@ -31,8 +32,14 @@ def encoder(theta: np.ndarray, cpr: int = CPR) -> np.ndarray:
     return np.floor(np.asarray(theta, float) / q) * q
 
 
-def torque_noise(n: int, rate_hz: float, sigma_Nm: float, rng: np.random.Generator,
-                 colored_rel: float = COLORED_REL, tau_s: float = COLORED_TAU_S) -> np.ndarray:
+def torque_noise(
+    n: int,
+    rate_hz: float,
+    sigma_Nm: float,
+    rng: np.random.Generator,
+    colored_rel: float = COLORED_REL,
+    tau_s: float = COLORED_TAU_S,
+) -> np.ndarray:
     """Sensor noise at ``n`` samples taken at ``rate_hz``: white σ plus an AR(1) part of σ·colored_rel."""
     white = rng.normal(0.0, sigma_Nm, n)
     if colored_rel <= 0 or n == 0:

@@ -26,6 +26,7 @@ Steen, "Stick-slip vibrations induced by alternate friction models", Nonlinear D
 Within a slip phase ``φ`` is monotonic, which the encoder-wheel backlash uses (:func:`wheel_angle`).
 No time grid is involved: the samples are read off the phases' dense output afterwards.
 """
+
 from __future__ import annotations
 
 import math
@@ -145,7 +146,7 @@ class Model:
         e = self.e
         level = self.s.kinetic_Nm
         if e.stribeck_excess_Nm:
-            level = level + e.stribeck_excess_Nm * math.exp(-(omega / e.stribeck_speed_rad_s) ** 2)
+            level = level + e.stribeck_excess_Nm * math.exp(-((omega / e.stribeck_speed_rad_s) ** 2))
         return level * self._mod(phi, d)
 
     def applied(self, t, phi):
@@ -236,8 +237,17 @@ def simulate(shaft: Shaft, effects: Effects, drive, t_end: float, phi0: float = 
         ev = lambda tt, y: y[1]  # noqa: E731
         ev.terminal = True
         ev.direction = -d
-        sol = solve_ivp(model.rhs(d), (t, t_end), [phi, 0.0], method="DOP853", rtol=RTOL, atol=ATOL,
-                        max_step=MAX_STEP_S, events=ev, dense_output=True)
+        sol = solve_ivp(
+            model.rhs(d),
+            (t, t_end),
+            [phi, 0.0],
+            method="DOP853",
+            rtol=RTOL,
+            atol=ATOL,
+            max_step=MAX_STEP_S,
+            events=ev,
+            dense_output=True,
+        )
         if sol.status == -1:
             raise RuntimeError(f"integration failed at t = {sol.t[-1]:.6f} s: {sol.message}")
         t1 = float(sol.t[-1])

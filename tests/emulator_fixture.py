@@ -1,4 +1,5 @@
 """The PLC emulator as a test fixture: ``benchctl emulate-plc`` on a free loopback port."""
+
 from __future__ import annotations
 
 import json
@@ -26,9 +27,12 @@ class Emulator:
         self.port = _free_port()
         self.record = tmp / f"emu-{self.port}.jsonl"
         self.proc = subprocess.Popen(
-            BENCHCTL + ["emulate-plc", "--port", str(self.port), "--record", str(self.record), "--exit-with-parent",
-                        *args],
-            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            BENCHCTL
+            + ["emulate-plc", "--port", str(self.port), "--record", str(self.record), "--exit-with-parent", *args],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
         t_end = time.monotonic() + 30
         while time.monotonic() < t_end:
             if self.record.exists() and '"start"' in self.record.read_text():

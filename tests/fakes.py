@@ -1,4 +1,5 @@
 """Test doubles shared by the test modules."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -6,6 +6,7 @@ their ``file:line:col``), cut run ids in ``list`` to ``20261221-115…`` and
 squeezed ``compare``'s columns to five characters. These tests run the real
 ``benchctl`` with its output on a pipe.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,9 +28,14 @@ runner = CliRunner()
 def benchctl(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     env = {**os.environ, "COLUMNS": "80"}
     env.pop("FORCE_COLOR", None)
-    return subprocess.run([sys.executable, "-c", "from benchctl.cli import main; main()", *args],
-                          capture_output=True, text=True,
-                          cwd=cwd or ROOT, env=env, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-c", "from benchctl.cli import main; main()", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd or ROOT,
+        env=env,
+        timeout=300,
+    )
 
 
 def test_problem_messages_on_a_pipe_are_one_line_each_with_their_position(tmp_path):
@@ -51,9 +57,17 @@ def test_list_on_a_pipe_prints_whole_run_ids(tmp_path):
     names = [f"20261221-11{i:04d}-positioning_5m_with_a_long_name-abcdef{i}" for i in range(3)]
     for n in names:
         (tmp_path / n).mkdir()
-        (tmp_path / n / "manifest.json").write_text(json.dumps({"run_id": n, "status": "complete", "backend": "sim",
-                                                                "start_time": "2026-12-21T11:00:00+00:00",
-                                                                "protocol": {"experiment": "positioning"}}))
+        (tmp_path / n / "manifest.json").write_text(
+            json.dumps(
+                {
+                    "run_id": n,
+                    "status": "complete",
+                    "backend": "sim",
+                    "start_time": "2026-12-21T11:00:00+00:00",
+                    "protocol": {"experiment": "positioning"},
+                }
+            )
+        )
     res = benchctl("list", "--runs", str(tmp_path))
     assert res.returncode == 0, res.stderr
     for n in names:
@@ -63,22 +77,26 @@ def test_list_on_a_pipe_prints_whole_run_ids(tmp_path):
 def test_compare_on_a_pipe_is_as_wide_as_its_content(tmp_path):
     metric = "positioning_5m_with_a_long_name/success_rate_within_tolerance"
     for side, value in (("a", 0.9), ("b", 0.91)):
-        (tmp_path / f"{side}.json").write_text(json.dumps([{"name": metric, "unit": "fraction", "value": value,
-                                                             "n": 200}]))
+        (tmp_path / f"{side}.json").write_text(
+            json.dumps([{"name": metric, "unit": "fraction", "value": value, "n": 200}])
+        )
     res = benchctl("compare", str(tmp_path / "a.json"), str(tmp_path / "b.json"))
     assert res.returncode in (0, 1), res.stderr
     row = next(line for line in res.stdout.splitlines() if metric in line)
     assert "0.9" in row and "0.91" in row  # one row, every column whole
 
 
-@pytest.mark.parametrize("args, named", [
-    (["schema", "--out", "/nonexistent/dir/schema.json"], "--out /nonexistent/dir/schema.json"),
-    (["run", "protocols/positioning_0.7m.yaml", "-q", "--out", "/etc/passwd/x"], "--out /etc/passwd/x"),
-    (["report", "latest", "--out", "/nonexistent/dir/r.html"], "--out /nonexistent/dir/r.html"),
-    (["import", "protocols/../README.md", "--out", "/etc/passwd/x"], "protocols/../README.md:1: no 't' column"),
-    (["history", "--plot", "/nonexistent/dir/h.png"], "--plot /nonexistent/dir/h.png"),
-    (["identify", "latest", "--save", "/nonexistent/dir/m.json"], "--save /nonexistent/dir/m.json"),
-])
+@pytest.mark.parametrize(
+    "args, named",
+    [
+        (["schema", "--out", "/nonexistent/dir/schema.json"], "--out /nonexistent/dir/schema.json"),
+        (["run", "protocols/positioning_0.7m.yaml", "-q", "--out", "/etc/passwd/x"], "--out /etc/passwd/x"),
+        (["report", "latest", "--out", "/nonexistent/dir/r.html"], "--out /nonexistent/dir/r.html"),
+        (["import", "protocols/../README.md", "--out", "/etc/passwd/x"], "protocols/../README.md:1: no 't' column"),
+        (["history", "--plot", "/nonexistent/dir/h.png"], "--plot /nonexistent/dir/h.png"),
+        (["identify", "latest", "--save", "/nonexistent/dir/m.json"], "--save /nonexistent/dir/m.json"),
+    ],
+)
 def test_an_output_path_that_cannot_be_written_is_exit_2_naming_it(args, named, monkeypatch):
     monkeypatch.chdir(ROOT)
     res = runner.invoke(app, args)
@@ -91,8 +109,10 @@ def test_executor_dask_without_dask_is_exit_2_before_any_run_folder(tmp_path, mo
     monkeypatch.setitem(sys.modules, "dask", None)
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     assert dask_available() is False
-    res = runner.invoke(app, ["run", str(ROOT / "protocols" / "positioning_0.7m.yaml"), "--executor", "dask",
-                              "--out", str(tmp_path), "-q"])
+    res = runner.invoke(
+        app,
+        ["run", str(ROOT / "protocols" / "positioning_0.7m.yaml"), "--executor", "dask", "--out", str(tmp_path), "-q"],
+    )
     assert res.exit_code == 2
     assert 'pip install -e ".[dask]"' in res.output
     assert list(tmp_path.iterdir()) == []
@@ -104,11 +124,13 @@ def test_the_dask_extra_is_declared():
 
 
 def test_an_unknown_set_key_is_reported_at_the_option(tmp_path):
-    res = runner.invoke(app, ["run", str(ROOT / "protocols" / "positioning_0.7m.yaml"), "--dry-run",
-                              "--set", "bench.supply_barr=4"])
+    res = runner.invoke(
+        app, ["run", str(ROOT / "protocols" / "positioning_0.7m.yaml"), "--dry-run", "--set", "bench.supply_barr=4"]
+    )
     assert res.exit_code == 2
-    assert res.output.startswith("--set:1:1: --set bench.supply_barr=4: unknown key 'supply_barr' in bench "
-                                 "(did you mean 'supply_bar'?)")
+    assert res.output.startswith(
+        "--set:1:1: --set bench.supply_barr=4: unknown key 'supply_barr' in bench (did you mean 'supply_bar'?)"
+    )
 
 
 def test_import_into_an_unwritable_folder_is_exit_2_naming_it(tmp_path):
@@ -123,8 +145,12 @@ def test_a_usage_error_on_a_pipe_is_one_plain_line_not_a_box():
     import subprocess
     import sys as _sys
 
-    res = subprocess.run([_sys.executable, "-c", "from benchctl.cli import main; main()", "run", "--bogus"],
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [_sys.executable, "-c", "from benchctl.cli import main; main()", "run", "--bogus"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 2
     assert "Error: No such option: --bogus" in res.stderr
     assert "╭" not in res.stderr and "│" not in res.stderr

@@ -8,6 +8,7 @@ huge or gapped record with exit 2, naming what is wrong (a constant signal has
 nothing to fit, 1e308 overflows the regression, and a gap is not resampled into
 gigabytes of samples).
 """
+
 from __future__ import annotations
 
 import json
@@ -63,11 +64,14 @@ def test_an_explicit_time_unit_reads_milliseconds_since_start(tmp_path):
     assert load_run(d).samples["t"].to_numpy()[-1] == pytest.approx(T[-1])
 
 
-@pytest.mark.parametrize("header, message", [
-    (["t", "trial", "u_prop"], "column 'trial' is reserved"),
-    (["t", "u_prop", "u_prop"], "duplicate column(s) u_prop"),
-    (["clock", "u_prop", "phi"], "no 't' column"),
-])
+@pytest.mark.parametrize(
+    "header, message",
+    [
+        (["t", "trial", "u_prop"], "column 'trial' is reserved"),
+        (["t", "u_prop", "u_prop"], "duplicate column(s) u_prop"),
+        (["clock", "u_prop", "phi"], "no 't' column"),
+    ],
+)
 def test_reserved_duplicate_or_missing_columns_are_refused_leaving_no_folder(tmp_path, header, message):
     csv = write_csv(tmp_path / "bad.csv", header, [T, U, Y])
     res, folders = do_import(tmp_path, csv)
@@ -84,14 +88,17 @@ def test_a_repeated_time_stamp_is_refused_at_its_line(tmp_path):
     assert res.output.startswith(f"{csv}:12: time does not increase (a repeated time stamp)")
 
 
-@pytest.mark.parametrize("content, message", [
-    (b"t,u\n0,1\n\x00\x00\x00", "a NUL byte"),
-    (b"\xff\xfe\x00t", "not a UTF-8 text file"),
-    (b"", "empty file"),
-    (b"t,u\n0,abc\n", "'abc' is not a number"),
-    (b"t,u\n0,1\n1\n", "1 cells, the header has 2 columns"),
-    (b"t,u\n0,1\ninf,2\n", "is not a finite time"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (b"t,u\n0,1\n\x00\x00\x00", "a NUL byte"),
+        (b"\xff\xfe\x00t", "not a UTF-8 text file"),
+        (b"", "empty file"),
+        (b"t,u\n0,abc\n", "'abc' is not a number"),
+        (b"t,u\n0,1\n1\n", "1 cells, the header has 2 columns"),
+        (b"t,u\n0,1\ninf,2\n", "is not a finite time"),
+    ],
+)
 def test_broken_files_are_refused_with_their_line(tmp_path, content, message):
     path = tmp_path / "x.csv"
     path.write_bytes(content)
@@ -131,6 +138,7 @@ def test_time_stamps_too_large_for_their_steps_are_refused():
 
 # ----------------------------------------------------------------------------- identify
 
+
 def _imported(tmp_path, u, y, t=T) -> str:
     csv = write_csv(tmp_path / "rec.csv", ["t", "u_prop", "phi"], [t, u, y])
     res, (d,) = do_import(tmp_path, csv)
@@ -138,14 +146,17 @@ def _imported(tmp_path, u, y, t=T) -> str:
     return str(d)
 
 
-@pytest.mark.parametrize("case, message", [
-    ("constant_input", "u_prop is constant"),
-    ("constant_output", "phi is constant"),
-    ("huge", "overflow when squared"),
-    ("inf", "identification needs finite values"),
-    ("gap", "identification needs one sampling interval"),
-    ("short", "need at least 50"),
-])
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("constant_input", "u_prop is constant"),
+        ("constant_output", "phi is constant"),
+        ("huge", "overflow when squared"),
+        ("inf", "identification needs finite values"),
+        ("gap", "identification needs one sampling interval"),
+        ("short", "need at least 50"),
+    ],
+)
 def test_identify_refuses_what_it_cannot_fit_with_exit_2(tmp_path, case, message):
     u, y, t = U.copy(), Y.copy(), T.copy()
     if case == "constant_input":

@@ -7,6 +7,7 @@ crashed ``show`` and ``calibrate``. Now: ``list`` and ``latest`` skip such a
 folder (``list`` says why on stderr), and a command pointed at it exits 2 naming
 the damaged file.
 """
+
 from __future__ import annotations
 
 import json
@@ -36,8 +37,9 @@ NEWEST_DAMAGED = "20261221-100010-list-000010"
 def runs(tmp_path) -> Path:
     good = tmp_path / GOOD
     good.mkdir()
-    (good / "manifest.json").write_text(json.dumps({"run_id": GOOD, "status": "complete", "backend": "sim",
-                                                    "protocol": {"experiment": "positioning"}}))
+    (good / "manifest.json").write_text(
+        json.dumps({"run_id": GOOD, "status": "complete", "backend": "sim", "protocol": {"experiment": "positioning"}})
+    )
     for name, (fname, content) in DAMAGE.items():
         d = tmp_path / name
         d.mkdir()
@@ -72,7 +74,7 @@ def test_list_prints_every_run_id_whole_and_names_each_damaged_file(runs):
 
 def test_list_as_json(runs):
     res = runner.invoke(app, ["list", "--runs", str(runs), "--format", "json"])
-    doc = json.loads(res.stdout[res.stdout.index("{"):])
+    doc = json.loads(res.stdout[res.stdout.index("{") :])
     assert [r["run"] for r in doc["runs"]] == [GOOD]
     assert len(doc["damaged"]) == len(DAMAGE) + 1
 

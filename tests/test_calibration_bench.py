@@ -3,6 +3,7 @@ from the simulator backend: clean data gets nothing added; pneumatic effects are
 the validation error of the shooting windows; mechanical effects are named first and lower the error of
 the shaft driven by the measured pressures. The candidate sets are one subsystem's and one round only
 (CPU); the full candidate set is run by ``benchmarks/calibration_detection.py``."""
+
 from __future__ import annotations
 
 import pytest
@@ -54,8 +55,11 @@ def test_a_set_up_the_bench_record_was_not_made_on_gives_no_conclusion(wrong):
     if wrong == "supply":
         bench["supply_bar"] = 2.5
     else:
-        bench["prony_brake"] = {**bench["prony_brake"], "static_mNm": 3 * bench["prony_brake"]["static_mNm"],
-                                "kinetic_mNm": 3 * bench["prony_brake"]["kinetic_mNm"]}
+        bench["prony_brake"] = {
+            **bench["prony_brake"],
+            "static_mNm": 3 * bench["prony_brake"]["static_mNm"],
+            "kinetic_mNm": 3 * bench["prony_brake"]["kinetic_mNm"],
+        }
     r = calibrate(run, CANDS[:1], write=False, max_rounds=1)
     assert r["verdict"].startswith("no conclusion"), r["verdict"]
     assert r["added"] == []
@@ -78,13 +82,17 @@ def test_bench_data_without_pressures_is_refused():
 def test_clean_bench_data_adds_no_mechanical_effect():
     r = calibrate(bench_run({}, seed=SEEDS[1], duration_s=20), MECH, write=False, max_rounds=1)
     assert r["added"] == []
-    assert r["nominal"]["params"]["f"]["value"] == pytest.approx(1e-3, rel=0.1)   # the thesis' f is in the data
+    assert r["nominal"]["params"]["f"]["value"] == pytest.approx(1e-3, rel=0.1)  # the thesis' f is in the data
 
 
 #: (effect, fitted parameter, true value, tolerance): the library's default sizes
-TRUTH = [("torque_offset", "torque_Nm", 2e-3, 0.3e-3), ("coulomb_friction", "static_Nm", 1e-3, 0.4e-3),
-         ("stribeck_friction", "static_Nm", 4e-3, 1.5e-3), ("torque_ripple", "amplitude_Nm", 2e-3, 0.4e-3),
-         ("backlash", "gap_deg", 1.0, 0.3)]
+TRUTH = [
+    ("torque_offset", "torque_Nm", 2e-3, 0.3e-3),
+    ("coulomb_friction", "static_Nm", 1e-3, 0.4e-3),
+    ("stribeck_friction", "static_Nm", 4e-3, 1.5e-3),
+    ("torque_ripple", "amplitude_Nm", 2e-3, 0.4e-3),
+    ("backlash", "gap_deg", 1.0, 0.3),
+]
 
 #: Validation phi_shaft RMS after / before adding the effect must be below this. The ratio depends on the
 #: record's stick-slip history, not only on the fit: over seeds 3-6 of this record, measured with the
@@ -102,10 +110,13 @@ def test_mechanical_effects_are_named_first_with_their_size_on_at_least_8_of_10_
             r = calibrate(bench_run({effect: {}}, seed=seed, duration_s=20), MECH, write=False, max_rounds=1)
             before = r["nominal"]["validation_error"]["rms"]["phi_shaft"]
             after = r["final"]["validation_error"]["rms"]["phi_shaft"]
-            right.append(r["diagnosis"][0]["effect"] == effect and r["added"] == [effect]
-                         and r["diagnosis"][0]["windows_better"] > r["diagnosis"][0]["windows_worse"]
-                         and abs(r["final"]["effects"][effect][param]["value"] - true) <= tol
-                         and after < IMPROVEMENT.get(effect, 0.5) * before)
+            right.append(
+                r["diagnosis"][0]["effect"] == effect
+                and r["added"] == [effect]
+                and r["diagnosis"][0]["windows_better"] > r["diagnosis"][0]["windows_worse"]
+                and abs(r["final"]["effects"][effect][param]["value"] - true) <= tol
+                and after < IMPROVEMENT.get(effect, 0.5) * before
+            )
     assert sum(right) >= 8, right
 
 

@@ -1,4 +1,5 @@
 """benchctl calibrate on a run folder: JSON contract, files, report section, bad data → exit 2."""
+
 from __future__ import annotations
 
 import json
@@ -30,8 +31,7 @@ def _write_run(tmp_path, run, name="run1"):
 
 def test_cli_json_files_and_report(tmp_path):
     d = _write_run(tmp_path, synth.mechanics_run({"torque_offset": {}}, seed=4, duration_s=20))
-    res = CliRunner().invoke(app, ["calibrate", str(d), "--format", "json",
-                                   "--effects", "torque_offset,torque_ripple"])
+    res = CliRunner().invoke(app, ["calibrate", str(d), "--format", "json", "--effects", "torque_offset,torque_ripple"])
     assert res.exit_code == 0, res.output
     r = json.loads(res.stdout)
     for k in ("nominal", "diagnosis", "added", "final", "improvement_pct", "formulation"):
@@ -44,6 +44,7 @@ def test_cli_json_files_and_report(tmp_path):
     assert (d / "calibration" / "residuals_nominal.png").is_file()
     assert (d / "calibration" / "candidates.csv").is_file()
     from analysis.report import render
+
     md = render([d], "md")
     assert "### Calibration" in md and "torque_offset" in md
 
@@ -57,28 +58,36 @@ def test_bad_data_is_refused_with_a_reason(tmp_path):
     base = synth.mechanics_run({}, seed=5, duration_s=8)
     # a mechanics record's missing angles and pauses are put on a grid (analysis.calibration.gaps); the
     # full bench's commands are replayed cycle by cycle, so there a hole is refused
-    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples.loc[100:120, "phi"] = np.nan
+    r = synth.mechanics_run({}, seed=5, duration_s=8)
+    r.samples.loc[100:120, "phi"] = np.nan
     notes = " ".join(prepare(r).notes)
     assert "21 sample(s) with a non-finite angle" in notes and "cut into segments at 1 longer gap" in notes
-    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.drop(index=range(2000, 2300))
+    r = synth.mechanics_run({}, seed=5, duration_s=8)
+    r.samples = r.samples.drop(index=range(2000, 2300))
     assert [len(g) for g in prepare(r).trials] == [2000, 5700]
-    r = synth.bench_run({}, seed=5, n_trials=3, trial_s=1.5); r.samples.loc[100:120, "p_a"] = np.nan
+    r = synth.bench_run({}, seed=5, n_trials=3, trial_s=1.5)
+    r.samples.loc[100:120, "p_a"] = np.nan
     _bad(r, "NaN")
-    r = synth.bench_run({}, seed=5, n_trials=3, trial_s=1.5); r.samples = r.samples.drop(index=range(200, 230))
+    r = synth.bench_run({}, seed=5, n_trials=3, trial_s=1.5)
+    r.samples = r.samples.drop(index=range(200, 230))
     _bad(r, "gap")
-    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.iloc[::10].reset_index(drop=True)
-    _bad(r, "sampled at 100 Hz")         # below the slowest rate that resolves a break-away, not "gaps"
-    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.iloc[::2].reset_index(drop=True)
-    assert prepare(r).dt_s == pytest.approx(2e-3)   # a uniform 500 Hz mechanics record is taken as it is
+    r = synth.mechanics_run({}, seed=5, duration_s=8)
+    r.samples = r.samples.iloc[::10].reset_index(drop=True)
+    _bad(r, "sampled at 100 Hz")  # below the slowest rate that resolves a break-away, not "gaps"
+    r = synth.mechanics_run({}, seed=5, duration_s=8)
+    r.samples = r.samples.iloc[::2].reset_index(drop=True)
+    assert prepare(r).dt_s == pytest.approx(2e-3)  # a uniform 500 Hz mechanics record is taken as it is
     r = synth.mechanics_run({}, seed=5, duration_s=8)
     r.samples["torque_drive"] = np.clip(r.samples["torque_drive"], -0.005, 0.005)
     _bad(r, "clipped")
-    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples["torque_drive"] *= 0.05
+    r = synth.mechanics_run({}, seed=5, duration_s=8)
+    r.samples["torque_drive"] *= 0.05
     r.samples["phi"] = r.samples["phi"].iloc[0]
     _bad(r, "excitation")
     r = synth.mechanics_run({}, seed=5, duration_s=2)
     _bad(r, "at least 3 s")
-    r = synth.mechanics_run({}, seed=5, duration_s=8); r.samples = r.samples.drop(columns=["torque_drive", "p_a"])
+    r = synth.mechanics_run({}, seed=5, duration_s=8)
+    r.samples = r.samples.drop(columns=["torque_drive", "p_a"])
     r.samples["dir"] = 1.0
     _bad(r, "missing signal")
     d = _write_run(tmp_path, base)

@@ -1,5 +1,6 @@
 """The calibration's residual figures draw each residual at its own sample: the record's time at the
 record's rate, and the angle of the very sample the residual belongs to."""
+
 from __future__ import annotations
 
 import math
@@ -31,10 +32,9 @@ def _figure(monkeypatch, tmp_path, fr, problem, dt_s):
 def test_time_axis_spans_the_record_at_its_own_sample_rate(monkeypatch, tmp_path, rate_hz):
     n = 4000
     e = np.full(n, np.nan)
-    e[n // 2:] = 1e-3
+    e[n // 2 :] = 1e-3
     phi = np.linspace(0, 20, n)
-    axes = _figure(monkeypatch, tmp_path, {"resid_val_full": {"phi": e}}, _Problem(phi, np.isfinite(e)),
-                   1.0 / rate_hz)
+    axes = _figure(monkeypatch, tmp_path, {"resid_val_full": {"phi": e}}, _Problem(phi, np.isfinite(e)), 1.0 / rate_hz)
     t = axes[0].lines[0].get_xdata()
     assert t[0] == pytest.approx((n // 2) / rate_hz)
     assert t[-1] == pytest.approx((n - 1) / rate_hz)
@@ -47,7 +47,7 @@ def test_speed_residual_is_drawn_against_the_angle_of_its_own_samples(monkeypatc
     pitch = 2 * math.pi / 5
     phi = np.linspace(0.0, 3 * pitch, n)
     mask = np.zeros(n, bool)
-    mask[n // 2:] = True
+    mask[n // 2 :] = True
     e_phi = np.where(mask, 0.0, np.nan)
     e_om = np.full(n, np.nan)
     ends = np.arange(n // 2 + 19, n, 20)

@@ -6,6 +6,7 @@ model) and enter as a user's would: a CSV and a set-up YAML through ``benchctl i
 property is asserted over several seeds as a floor; the rates over many seeds, scales, rates and effect
 sizes are measured by ``python benchmarks/calibration_detection.py --independent`` (docs/calibration.md).
 """
+
 from __future__ import annotations
 
 import json
@@ -24,8 +25,10 @@ def _imported(tmp_path, name, **kw):
     """An independent record imported as a user would: its run folder and the generator's truth."""
     cols, setup, truth = make_record(**kw)
     paths = write_record(tmp_path, name, cols, setup, truth)
-    res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
-                              "--out", str(tmp_path / "runs"), "--name", name])
+    res = runner.invoke(
+        app,
+        ["import", str(paths["csv"]), "--setup", str(paths["setup"]), "--out", str(tmp_path / "runs"), "--name", name],
+    )
     assert res.exit_code == 0, res.output
     (run,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir() and name in p.name]
     return run, truth
@@ -54,8 +57,15 @@ def test_a_torque_periodic_at_3_per_rev_is_found_from_the_spectrum_over_angle(tm
     # not a library effect: the signature analysis finds the harmonic, proposes periodic_torque there and
     # the shooting fit sizes it; two seeds, both must hold
     for seed in (12, 13):
-        r, truth = _calibrate(tmp_path / str(seed), "p3", effect="periodic_torque", harmonic=3, seed=seed,
-                              effects=["periodic_torque", "torque_ripple", "torque_offset"], max_rounds=1)
+        r, truth = _calibrate(
+            tmp_path / str(seed),
+            "p3",
+            effect="periodic_torque",
+            harmonic=3,
+            seed=seed,
+            effects=["periodic_torque", "torque_ripple", "torque_offset"],
+            max_rounds=1,
+        )
         assert r["added"] == ["periodic_torque"], r["verdict"]
         fit = r["final"]["effects"]["periodic_torque"]
         assert fit["harmonic_per_rev"]["value"] == 3
@@ -64,8 +74,14 @@ def test_a_torque_periodic_at_3_per_rev_is_found_from_the_spectrum_over_angle(tm
 
 def test_a_torque_offset_is_named_from_the_constant_signature_and_sized(tmp_path):
     for seed in (14, 15):
-        r, truth = _calibrate(tmp_path / str(seed), "off", effect="torque_offset", seed=seed,
-                              effects=["torque_offset", "torque_ripple", "coulomb_friction"], max_rounds=2)
+        r, truth = _calibrate(
+            tmp_path / str(seed),
+            "off",
+            effect="torque_offset",
+            seed=seed,
+            effects=["torque_offset", "torque_ripple", "coulomb_friction"],
+            max_rounds=2,
+        )
         assert r["added"] == ["torque_offset"], r["verdict"]
         assert r["signatures"]["nominal"]["significant"][0] == "constant"
         got = r["final"]["effects"]["torque_offset"]["torque_Nm"]["value"]
@@ -74,8 +90,15 @@ def test_a_torque_offset_is_named_from_the_constant_signature_and_sized(tmp_path
 
 def test_structure_no_candidate_models_is_reported_as_unexplained(tmp_path):
     # a friction growing with the square root of the speed: no candidate has that shape
-    r, _ = _calibrate(tmp_path, "sq", effect="sqrt_friction", size=2.0, seed=16,
-                      effects=["torque_offset", "torque_ripple"], max_rounds=1)
+    r, _ = _calibrate(
+        tmp_path,
+        "sq",
+        effect="sqrt_friction",
+        size=2.0,
+        seed=16,
+        effects=["torque_offset", "torque_ripple"],
+        max_rounds=1,
+    )
     assert r["added"] == []
     assert any("speed" in u["signature"] for u in r["unexplained"]), r["unexplained"]
     json.dumps(r["unexplained"])
@@ -83,8 +106,9 @@ def test_structure_no_candidate_models_is_reported_as_unexplained(tmp_path):
 
 @pytest.mark.parametrize("rate_hz", [200.0, 10_000.0])
 def test_any_uniform_rate_from_200_hz_to_10_khz(tmp_path, rate_hz):
-    r, truth = _calibrate(tmp_path, "rate", seed=17, rate_hz=rate_hz, duration_s=20.0,
-                          effects=["torque_offset"], max_rounds=1)
+    r, truth = _calibrate(
+        tmp_path, "rate", seed=17, rate_hz=rate_hz, duration_s=20.0, effects=["torque_offset"], max_rounds=1
+    )
     assert r["setup"]["sample_rate_hz"] == pytest.approx(rate_hz)
     assert r["added"] == [] and r["warnings"] == []
     assert abs(_rel(r, truth, "J")) < 0.05 and abs(_rel(r, truth, "f")) < 0.10
@@ -97,8 +121,19 @@ def test_the_wrong_set_up_gives_no_conclusion_instead_of_an_effect(tmp_path):
     cols, setup, truth = make_record(seed=18, prony=False)
     setup["bench"]["prony_brake"] = {"static_mNm": 7.32, "kinetic_mNm": 5.37}
     paths = write_record(tmp_path, "wrong", cols, setup, truth)
-    res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
-                              "--out", str(tmp_path / "runs"), "--name", "wrong"])
+    res = runner.invoke(
+        app,
+        [
+            "import",
+            str(paths["csv"]),
+            "--setup",
+            str(paths["setup"]),
+            "--out",
+            str(tmp_path / "runs"),
+            "--name",
+            "wrong",
+        ],
+    )
     assert res.exit_code == 0
     (run,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir()]
     r = calibrate(run, ["torque_ripple", "torque_offset"], write=False, max_rounds=1)
@@ -157,8 +192,7 @@ def test_a_declared_spring_preload_leaves_no_constant_torque_in_the_equation_err
     from analysis.calibration.mechanics_problem import MechanicsProblem
     from analysis.runs import load_run
 
-    run, truth = _imported(tmp_path, "nps", effect="clean", size=0.0, seed=seed, prony=False, nps=True,
-                           duration_s=20.0)
+    run, truth = _imported(tmp_path, "nps", effect="clean", size=0.0, seed=seed, prony=False, nps=True, duration_s=20.0)
     problem = MechanicsProblem(prepare(load_run(run), None))
     sig = problem.signatures_nominal
     assert "constant" not in sig["significant"], sig["families"]["constant"]
@@ -182,8 +216,8 @@ def test_a_shooting_inertia_far_from_the_equation_error_inertia_is_noted(tmp_pat
     off = 2 * J_AGREEMENT
     assert note(-off, 0.01) and "below" in note(-off, 0.01)[0]
     assert note(off, 0.01) and "above" in note(off, 0.01)[0]
-    assert note(0.5 * J_AGREEMENT, 0.001) == []       # within the agreement
-    assert note(-off, off) == []                      # within twice the fit's own σ
+    assert note(0.5 * J_AGREEMENT, 0.001) == []  # within the agreement
+    assert note(-off, off) == []  # within twice the fit's own σ
 
 
 def test_a_record_logged_in_degrees_and_millinewton_metres_reads_as_its_si_twin(tmp_path):
@@ -203,8 +237,19 @@ def test_a_record_logged_in_degrees_and_millinewton_metres_reads_as_its_si_twin(
     od = write_record(tmp_path / "od", "od", other, setup, truth)
     runs = []
     for p, name in ((si, "si"), (od, "od")):
-        res = runner.invoke(app, ["import", str(p["csv"]), "--setup", str(p["setup"]),
-                                  "--out", str(tmp_path / "runs" / name), "--name", name])
+        res = runner.invoke(
+            app,
+            [
+                "import",
+                str(p["csv"]),
+                "--setup",
+                str(p["setup"]),
+                "--out",
+                str(tmp_path / "runs" / name),
+                "--name",
+                name,
+            ],
+        )
         assert res.exit_code == 0, res.output
         runs.append(next((tmp_path / "runs" / name).iterdir()))
     assert "converted: phi [rad] = phi_deg" in res.output
@@ -232,8 +277,16 @@ def test_a_one_degree_play_is_found_and_sized_within_two_encoder_counts(tmp_path
     # cost); three seeds, all must hold. The rate at 0.5° (2.8 counts, near what the windows resolve) is
     # measured by the benchmark's matrix.
     for seed in (41, 42, 43):
-        r, truth = _calibrate(tmp_path / str(seed), "play", effect="backlash", size=1.0, seed=seed,
-                              duration_s=20.0, effects=["backlash", "torque_offset"], max_rounds=1)
+        r, truth = _calibrate(
+            tmp_path / str(seed),
+            "play",
+            effect="backlash",
+            size=1.0,
+            seed=seed,
+            duration_s=20.0,
+            effects=["backlash", "torque_offset"],
+            max_rounds=1,
+        )
         assert r["added"] == ["backlash"], (seed, r["verdict"])
         gap_deg = r["final"]["effects"]["backlash"]["gap_deg"]["value"]
         counts = abs(gap_deg - truth["effect_params"]["gap_deg"]) / (360.0 / truth["encoder_cpr"])
@@ -255,8 +308,19 @@ def test_a_logged_record_with_jitter_dropped_samples_empty_cells_and_a_pause_kee
         torque = np.where(rng.random(n) < 0.001, np.nan, cols["torque_drive"])
         logged = {"t": t[keep], "phi": cols["phi"][keep], "torque_drive": torque[keep]}
         paths = write_record(tmp_path / str(seed), "logged", logged, setup, truth)
-        res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
-                                  "--out", str(tmp_path / str(seed) / "runs"), "--name", "logged"])
+        res = runner.invoke(
+            app,
+            [
+                "import",
+                str(paths["csv"]),
+                "--setup",
+                str(paths["setup"]),
+                "--out",
+                str(tmp_path / str(seed) / "runs"),
+                "--name",
+                "logged",
+            ],
+        )
         assert res.exit_code == 0, res.output
         (run,) = (tmp_path / str(seed) / "runs").iterdir()
         r = calibrate(run, ["torque_offset", "torque_ripple", "coulomb_friction"], write=False, max_rounds=2)
@@ -280,8 +344,20 @@ def test_a_torque_counted_against_the_angle_is_refused_with_the_mend_and_the_men
     p = write_record(tmp_path, "flipped", flipped, setup, truth)
     runs = []
     for name, extra in (("as_logged", []), ("negated", ["--negate", "torque_drive"])):
-        res = runner.invoke(app, ["import", str(p["csv"]), "--setup", str(p["setup"]),
-                                  "--out", str(tmp_path / name), "--name", name, *extra])
+        res = runner.invoke(
+            app,
+            [
+                "import",
+                str(p["csv"]),
+                "--setup",
+                str(p["setup"]),
+                "--out",
+                str(tmp_path / name),
+                "--name",
+                name,
+                *extra,
+            ],
+        )
         assert res.exit_code == 0, res.output
         runs.append(next((tmp_path / name).iterdir()))
     res = runner.invoke(app, ["calibrate", str(runs[0])])
@@ -303,8 +379,19 @@ def test_a_low_passed_torque_sensor_is_compensated_and_J_still_read(tmp_path):
         a = np.exp(-2 * np.pi * 30.0 * 1e-3)
         T = lfilter([1 - a], [1, -a], cols["torque_drive"], zi=[a * cols["torque_drive"][0]])[0]
         paths = write_record(tmp_path / str(seed), "lp", dict(cols, torque_drive=T), setup, truth)
-        res = runner.invoke(app, ["import", str(paths["csv"]), "--setup", str(paths["setup"]),
-                                  "--out", str(tmp_path / str(seed) / "runs"), "--name", "lp"])
+        res = runner.invoke(
+            app,
+            [
+                "import",
+                str(paths["csv"]),
+                "--setup",
+                str(paths["setup"]),
+                "--out",
+                str(tmp_path / str(seed) / "runs"),
+                "--name",
+                "lp",
+            ],
+        )
         assert res.exit_code == 0, res.output
         (run,) = (tmp_path / str(seed) / "runs").iterdir()
         r = calibrate(run, ["torque_offset"], write=False, max_rounds=1)
@@ -312,7 +399,7 @@ def test_a_low_passed_torque_sensor_is_compensated_and_J_still_read(tmp_path):
         assert abs(_rel(r, truth, "J")) < 0.05
         note = next(n for n in r["notes"] if "low-pass" in n)
         tau_ms = float(note.split("time constant ")[1].split(" ms")[0])
-        assert 4.0 < tau_ms < 5.5   # the discrete filter's 4.8 ms
+        assert 4.0 < tau_ms < 5.5  # the discrete filter's 4.8 ms
 
 
 @pytest.mark.parametrize("drive", ["sine", "multisine", "prbs"])
@@ -320,8 +407,17 @@ def test_a_clean_shaft_driven_by_a_signal_generator_gets_nothing_added_and_its_o
     # the start values, windows and scores do not assume the friction test's pulses and rests: a sine
     # (sticking at each reversal), a sum of sines and a random three-level sequence are read the same way
     for seed in (1, 2):
-        r, truth = _calibrate(tmp_path / str(seed), f"{drive}{seed}", ["torque_offset", "coulomb_friction"],
-                              max_rounds=1, effect="clean", size=0.0, seed=seed, duration_s=20.0, drive=drive)
+        r, truth = _calibrate(
+            tmp_path / str(seed),
+            f"{drive}{seed}",
+            ["torque_offset", "coulomb_friction"],
+            max_rounds=1,
+            effect="clean",
+            size=0.0,
+            seed=seed,
+            duration_s=20.0,
+            drive=drive,
+        )
         assert r["warnings"] == [] and r["added"] == [], (seed, r["verdict"])
         assert abs(_rel(r, truth, "J")) < 0.05 and abs(_rel(r, truth, "f")) < 0.10, seed
 
@@ -332,8 +428,16 @@ def test_a_slow_sinusoid_through_break_away_is_judged_by_the_spread_its_noise_ca
     # degrees. The Monte-Carlo term of the sensors' floor measures that (10-14° here, against the 1°
     # of a 250 ms random walk); judged by the random walk alone the right model was "no conclusion"
     for seed in (1, 2):
-        r, truth = _calibrate(tmp_path / str(seed), f"sine{seed}", ["coulomb_friction", "torque_offset"],
-                              max_rounds=1, effect="coulomb_friction", size=1.0, seed=seed, duration_s=20.0,
-                              drive="sine")
+        r, truth = _calibrate(
+            tmp_path / str(seed),
+            f"sine{seed}",
+            ["coulomb_friction", "torque_offset"],
+            max_rounds=1,
+            effect="coulomb_friction",
+            size=1.0,
+            seed=seed,
+            duration_s=20.0,
+            drive="sine",
+        )
         assert r["warnings"] == [] and r["added"] == ["coulomb_friction"], (seed, r["verdict"])
         assert abs(_rel(r, truth, "J")) < 0.05, seed

@@ -1,5 +1,6 @@
 """Calibration on mechanics-only data (drive torque in, angle out): every mechanical effect of the
 library is found first and lowers the validation error; clean data gets nothing added."""
+
 from __future__ import annotations
 
 import json
@@ -30,8 +31,12 @@ def test_each_mechanical_effect_is_named_first_and_alone_on_at_least_9_of_10_rec
     for seed in SEEDS:
         for effect in MECH:
             r = _cal({effect: {}}, seed=seed)
-            right.append(r["diagnosis"][0]["effect"] == effect and r["added"] == [effect]
-                         and _rms(r, "final") < 0.7 * _rms(r, "nominal") and r["improvement_pct"] > 30)
+            right.append(
+                r["diagnosis"][0]["effect"] == effect
+                and r["added"] == [effect]
+                and _rms(r, "final") < 0.7 * _rms(r, "nominal")
+                and r["improvement_pct"] > 30
+            )
     assert sum(right) >= 9, list(zip([(s, e) for s in SEEDS for e in MECH], right))
 
 
@@ -61,7 +66,9 @@ def test_running_median_keeps_drive_steps_and_cuts_load_cell_noise():
     from analysis.calibration.mechanics_problem import denoise_torque
 
     rng = np.random.default_rng(1)
-    clean = np.r_[np.zeros(100), np.linspace(0, 0.02, 300), np.full(50, 0.02), np.zeros(100), np.full(20, -0.015), np.zeros(100)]
+    clean = np.r_[
+        np.zeros(100), np.linspace(0, 0.02, 300), np.full(50, 0.02), np.zeros(100), np.full(20, -0.015), np.zeros(100)
+    ]
     noisy = clean + rng.normal(0, 1e-4, len(clean))
     out = denoise_torque(noisy)
     assert np.std(out - clean) < 0.5 * np.std(noisy - clean)
@@ -99,8 +106,12 @@ def test_initial_speed_fit_on_one_free_window_does_not_hit_the_lsmr_subspace():
 
     from analysis.calibration.mechanics import sparse_least_squares
 
-    res = sparse_least_squares(lambda x: np.array([x[0] - 3.0, 0.5 * (x[0] - 3.0)]), np.array([0.0]),
-                               lambda x: sparse.csr_matrix([[1.0], [0.5]]), max_nfev=20)
+    res = sparse_least_squares(
+        lambda x: np.array([x[0] - 3.0, 0.5 * (x[0] - 3.0)]),
+        np.array([0.0]),
+        lambda x: sparse.csr_matrix([[1.0], [0.5]]),
+        max_nfev=20,
+    )
     assert res.x[0] == pytest.approx(3.0)
 
 
@@ -119,6 +130,7 @@ def test_the_true_play_fits_better_than_none_because_rest_windows_start_before_t
         P = kernel_rows(np.r_[nominal_values(), gap_deg], ("backlash",), md.setup_friction)
         e = _predict(md, P, md.est, np.zeros((1, md.est.n)))[0, m] - (md.phi[m] + 0.5 * md.q)
         return float(e @ e)
+
     assert cost(1.0) < cost(0.0)
     assert cost(1.0) < 0.5  # noise and quantisation only (0.07)
 

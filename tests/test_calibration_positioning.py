@@ -2,6 +2,7 @@
 `benchctl calibrate`): each trial moves for a few hundred milliseconds and then holds for seconds, so
 most of the record is still. The calibration must find the moves, must not read the valve switches of
 the controller as a mechanical effect, and must still name an effect that is in the data."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -50,14 +51,15 @@ def test_a_campaign_of_short_moves_and_long_holds_keeps_the_moves_in_both_parts(
 
 def test_an_even_pick_that_is_mostly_still_gives_way_to_the_turning_windows():
     starts = np.arange(0, 100_000, 200)
-    turning = (starts % 10_000) < 400            # two windows in fifty turn
+    turning = (starts % 10_000) < 400  # two windows in fifty turn
     w = pick_windows(starts, turning, 24)
     assert len(w) == 24 and np.all(np.diff(w) > 0)
     assert int(((w % 10_000) < 400).sum()) == 18  # three quarters of the budget
     # an excitation that turns most of the time keeps the plain even pick
     busy = (starts % 10_000) >= 1000
-    assert np.array_equal(pick_windows(starts, busy, 24),
-                          starts[np.round(np.linspace(0, len(starts) - 1, 24)).astype(int)])
+    assert np.array_equal(
+        pick_windows(starts, busy, 24), starts[np.round(np.linspace(0, len(starts) - 1, 24)).astype(int)]
+    )
 
 
 def test_the_controllers_valve_switches_are_not_read_as_a_coupling_play(tmp_path):
@@ -113,18 +115,18 @@ def test_vane_leakage_in_a_positioning_campaign_is_named_and_lowers_the_error(tm
     assert r["added"] == ["vane_leakage"]
     assert r["improvement_pct"] > 20
     g = r["final"]["effects"]["vane_leakage"]["conductance_kg_s_Pa"]["value"]
-    assert g == pytest.approx(2e-10, rel=0.1)       # the library's default
+    assert g == pytest.approx(2e-10, rel=0.1)  # the library's default
 
 
 def _true_brake_levels(run, prep, pb, part="est"):
     """Each trial's Prony brake factor (the trials with shaft windows in ``part``) as the simulator drew it
     from the trial's seed."""
-    seeds = {t.index: t.seed for st in _plan_of(run.manifest).steps if isinstance(st, ClosedLoopTrials)
-             for t in st.trials}
+    seeds = {
+        t.index: t.seed for st in _plan_of(run.manifest).steps if isinstance(st, ClosedLoopTrials) for t in st.trials
+    }
     first_of = dict(zip(np.unique(pb.bd.seg_first), (int(g["trial"].iloc[0]) for g in prep.trials)))
     trials = [first_of[f] for f in np.unique(pb.bd.seg_first[pb.sh[part][0]])]
-    return np.array([trial_setup(prep.setup, seeds[t]).prony_static_Nm / prep.setup.prony_static_Nm
-                     for t in trials])
+    return np.array([trial_setup(prep.setup, seeds[t]).prony_static_Nm / prep.setup.prony_static_Nm for t in trials])
 
 
 def test_each_trials_brake_level_is_fitted_so_f_is_the_motors_dry_friction(tmp_path):
@@ -139,7 +141,7 @@ def test_each_trials_brake_level_is_fitted_so_f_is_the_motors_dry_friction(tmp_p
     th, _, _, u = pb._shaft_fit((), pb._shaft_cands((), None))
     levels, true = 1.0 + pb.scatter * u, _true_brake_levels(run, prep, pb)
     assert np.corrcoef(levels, true)[0, 1] > 0.9
-    assert abs(levels.mean() - 1.0) < 1e-12   # centred: the set-up's level is the estimation trials' mean
+    assert abs(levels.mean() - 1.0) < 1e-12  # centred: the set-up's level is the estimation trials' mean
     one = FullBenchProblem(dataclasses.replace(prep, brake_scatter_rel=0.0))
     assert one.n_re == 0
     th1, _, _, _ = one._shaft_fit((), one._shaft_cands((), None))
@@ -154,4 +156,4 @@ def test_each_trials_brake_level_is_fitted_so_f_is_the_motors_dry_friction(tmp_p
     assert np.corrcoef(v, _true_brake_levels(run, prep, pb, "val"))[0, 1] > 0.9
     held = pb.shaft_error(th, (), "val")[0]
     # (16 trials: 0.17 against 0.35 rad)
-    assert np.sqrt(np.mean(parts["resid_val"]["phi_shaft"] ** 2)) < 0.7 * np.sqrt(np.mean(held ** 2))
+    assert np.sqrt(np.mean(parts["resid_val"]["phi_shaft"] ** 2)) < 0.7 * np.sqrt(np.mean(held**2))

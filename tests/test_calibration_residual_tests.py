@@ -1,4 +1,5 @@
 """The residual tests of a calibration read time in seconds, whatever the record's sample rate."""
+
 from __future__ import annotations
 
 import numpy as np

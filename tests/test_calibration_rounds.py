@@ -1,6 +1,7 @@
 """The round loop's selection rules, on a problem whose residuals are made to order: alternative
 shapes of one friction term are not stacked, and two effects that only together explain the data
 are found as a pair."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -35,8 +36,15 @@ class MadeToOrder:
         self.fitted.append(effects)
         e = NOISE + self.error(set(effects))
         k = 3 + 2 * len(effects)
-        return {"effects": effects, "params": {}, "effect_params": {x: {} for x in effects}, "n_params": k,
-                "cost_est": float(e @ e), "resid_val": {"phi": e}, "y_val": {"phi": 10 * NOISE}}
+        return {
+            "effects": effects,
+            "params": {},
+            "effect_params": {x: {} for x in effects},
+            "n_params": k,
+            "cost_est": float(e @ e),
+            "resid_val": {"phi": e},
+            "y_val": {"phi": 10 * NOISE},
+        }
 
 
 STRUCTURE = 3.0 * np.sin(np.arange(2000) / 40.0)
@@ -52,6 +60,7 @@ def test_friction_shapes_are_alternatives_not_stacked():
         if "stribeck_friction" in eff:
             return 0.6 * STRUCTURE
         return STRUCTURE
+
     p = MadeToOrder(error)
     res = rounds.run_rounds(p)
     assert res["added"] == ["coulomb_friction"]
@@ -64,6 +73,7 @@ def test_two_effects_that_only_together_explain_the_data_are_added_as_a_pair():
         if {"torque_offset", "torque_ripple"} <= eff:
             return 0.0 * STRUCTURE
         return (0.9 if eff & {"torque_offset", "torque_ripple"} else 1.0) * STRUCTURE  # each alone: a little
+
     res = rounds.run_rounds(MadeToOrder(error, pair_search=True))
     assert not any(c["significant"] for c in res["rounds"][0]["candidates"])
     assert set(res["added"]) == {"torque_offset", "torque_ripple"}
@@ -73,6 +83,7 @@ def test_two_effects_that_only_together_explain_the_data_are_added_as_a_pair():
 def test_without_pair_search_forward_selection_misses_such_a_pair():
     def error(eff):
         return 0.0 * STRUCTURE if {"torque_offset", "torque_ripple"} <= eff else STRUCTURE
+
     assert rounds.run_rounds(MadeToOrder(error))["added"] == []
 
 
@@ -92,6 +103,7 @@ def test_a_pair_is_found_even_when_one_of_its_effects_alone_ranks_last():
         if "torque_ripple" in eff:
             return 1.05 * STRUCTURE
         return (0.95 if eff else 1.0) * STRUCTURE
+
     p = MadeToOrder(error, pair_search=True)
     res = rounds.run_rounds(p)
     ranked = [c["effect"] for c in sorted(res["rounds"][0]["candidates"], key=lambda c: c["score"])]
@@ -110,6 +122,7 @@ class FailsAgainstNominal(MadeToOrder):
 def test_stribeck_is_added_instead_of_coulomb_when_it_is_significant_against_the_coulomb_fit():
     def error(eff):
         return {"stribeck_friction": 0.1, "coulomb_friction": 0.6}.get(next(iter(eff), ""), 1.0) * STRUCTURE
+
     res = rounds.run_rounds(FailsAgainstNominal(error))
     assert res["added"] == ["stribeck_friction"]
     row = res["rounds"][0]["candidates"][0]
@@ -120,6 +133,7 @@ def test_coulomb_stays_when_stribeck_does_not_beat_it_by_the_tests():
     # Stribeck a little better than Coulomb (less than its extra parameter's worth): Coulomb is kept
     def error(eff):
         return {"stribeck_friction": 0.499, "coulomb_friction": 0.5}.get(next(iter(eff), ""), 1.0) * STRUCTURE
+
     res = rounds.run_rounds(FailsAgainstNominal(error))
     assert res["added"] == ["coulomb_friction"]
     assert not res["rounds"][0]["candidates"][1]["significant"]
@@ -156,6 +170,7 @@ def test_an_effect_made_redundant_by_later_ones_is_removed_in_the_final_check():
 def test_the_final_check_keeps_every_effect_the_data_need():
     def error(eff):
         return (0.0 if "torque_offset" in eff else 1.0) * STRUCTURE + (0.0 if "torque_ripple" in eff else 0.7) * S2
+
     res = rounds.run_rounds(WithBackwardStep(error))
     assert set(res["added"]) == {"torque_offset", "torque_ripple"} and res["eliminated"] == []
 
@@ -163,10 +178,22 @@ def test_the_final_check_keeps_every_effect_the_data_need():
 def _equivalent_rows(offset_val, offset_est, asym_val, asym_est):
     """Candidate rows of a torque offset and an asymmetric friction, both significant, sorted as the round
     loop sorts them (by validation score)."""
-    rows = [{"effect": "torque_offset", "significant": True, "score": offset_val, "delta_score": offset_val,
-             "delta_score_est": offset_est},
-            {"effect": "asymmetric_friction", "significant": True, "score": asym_val, "delta_score": asym_val,
-             "delta_score_est": asym_est}]
+    rows = [
+        {
+            "effect": "torque_offset",
+            "significant": True,
+            "score": offset_val,
+            "delta_score": offset_val,
+            "delta_score_est": offset_est,
+        },
+        {
+            "effect": "asymmetric_friction",
+            "significant": True,
+            "score": asym_val,
+            "delta_score": asym_val,
+            "delta_score_est": asym_est,
+        },
+    ]
     return sorted(rows, key=lambda r: r["score"])
 
 
@@ -189,8 +216,10 @@ def test_the_library_offset_is_named_when_the_pooled_evidence_is_within_the_marg
 
 
 def test_without_estimation_evidence_the_validation_score_alone_decides():
-    rows = [{"effect": "asymmetric_friction", "significant": True, "score": -320.0, "delta_score": -320.0},
-            {"effect": "torque_offset", "significant": True, "score": -300.0, "delta_score": -300.0}]
+    rows = [
+        {"effect": "asymmetric_friction", "significant": True, "score": -320.0, "delta_score": -320.0},
+        {"effect": "torque_offset", "significant": True, "score": -300.0, "delta_score": -300.0},
+    ]
     assert rounds._prefer_library(rows)[0]["effect"] == "asymmetric_friction"
     rows[0]["score"] = rows[0]["delta_score"] = -305.0
     assert rounds._prefer_library(rows)[0]["effect"] == "torque_offset"

@@ -1,6 +1,7 @@
 """The set-up travels with a measured record: declared at import, validated like a protocol's bench
 section, stored in the manifest, used by calibration and shown with its source; a record without one is
 refused (a default Prony brake assumed for a shaft that had none is a wrong model)."""
+
 from __future__ import annotations
 
 import json
@@ -17,8 +18,11 @@ def _csv(tmp_path, n=4000, dt=1e-3):
     t = np.arange(n) * dt
     phi = np.floor(np.cumsum(np.sin(t) * 0.01) / (2 * np.pi / 2000)) * (2 * np.pi / 2000)
     p = tmp_path / "rec.csv"
-    p.write_text("t,phi,torque_drive\n" + "\n".join(f"{a:.6f},{b:.6f},{c:.6g}" for a, b, c in
-                                                     zip(t, phi, 0.01 * np.sin(3 * t))) + "\n")
+    p.write_text(
+        "t,phi,torque_drive\n"
+        + "\n".join(f"{a:.6f},{b:.6f},{c:.6g}" for a, b, c in zip(t, phi, 0.01 * np.sin(3 * t)))
+        + "\n"
+    )
     return p
 
 
@@ -39,8 +43,9 @@ def test_setup_file_is_validated_and_stored_with_its_source(tmp_path):
 
 
 def test_a_shaft_without_the_brake_is_expressible_on_the_command_line(tmp_path):
-    res = runner.invoke(app, ["import", str(_csv(tmp_path)), "--set", "bench.prony_brake=null",
-                              "--out", str(tmp_path / "runs")])
+    res = runner.invoke(
+        app, ["import", str(_csv(tmp_path)), "--set", "bench.prony_brake=null", "--out", str(tmp_path / "runs")]
+    )
     assert res.exit_code == 0, res.output
     proto = _manifest(tmp_path)["protocol"]
     assert proto["bench"]["prony_brake"] is None and proto["bench"]["nps_load"] is None
@@ -65,9 +70,19 @@ def test_the_brake_must_be_declared_not_assumed(tmp_path):
 
 
 def test_a_measured_setup_declares_no_simulator_effects(tmp_path):
-    res = runner.invoke(app, ["import", str(_csv(tmp_path)), "--set", "bench.prony_brake=null",
-                              "--set", "bench.effects.torque_ripple.amplitude_Nm=0.002",
-                              "--out", str(tmp_path / "runs")])
+    res = runner.invoke(
+        app,
+        [
+            "import",
+            str(_csv(tmp_path)),
+            "--set",
+            "bench.prony_brake=null",
+            "--set",
+            "bench.effects.torque_ripple.amplitude_Nm=0.002",
+            "--out",
+            str(tmp_path / "runs"),
+        ],
+    )
     assert res.exit_code == 2 and "declares no simulator effects" in res.output
 
 

@@ -1,6 +1,7 @@
 """The shaft driven by measured port pressures (analysis.calibration.shaft) against the compiled kernel:
 fed with the kernel's own (noise-free) port pressures and angle, the sealed chambers follow the kernel's
 and the shaft follows the kernel's shaft; break-away timing in slow creep is the one sensitive part."""
+
 from __future__ import annotations
 
 import math
@@ -41,15 +42,19 @@ def kernel_record():
 
 def test_sealed_chamber_pressure_follows_the_kernel_along_the_true_angle_in_slow_motion(kernel_record):
     X, pm, phi, P, G = (kernel_record[k] for k in ("X", "pm", "phi", "P", "G"))
-    V = np.empty(5); dV = np.empty(5); port = np.empty(5, np.int64)
-    Vn = np.empty(5); dVn = np.empty(5); portn = np.empty(5, np.int64)
-    ps = X[1000, _m.S_CH_P:_m.S_CH_P + 5].copy()
+    V = np.empty(5)
+    dV = np.empty(5)
+    port = np.empty(5, np.int64)
+    Vn = np.empty(5)
+    dVn = np.empty(5)
+    portn = np.empty(5, np.int64)
+    ps = X[1000, _m.S_CH_P : _m.S_CH_P + 5].copy()
     _m.chamber_geometry(phi[1000], P[0], G, V, dV, port)
     pp = np.empty(3)
     errs = []
     # slow: below OMEGA_MAX over the last 200 ms (a chamber's whole sealed passage), where the shaft model is used
     slow = np.zeros(len(phi), bool)
-    slow[200:] = [np.max(np.abs(np.diff(phi[j - 200:j + 1]))) < sh.OMEGA_MAX * 1e-3 for j in range(200, len(phi))]
+    slow[200:] = [np.max(np.abs(np.diff(phi[j - 200 : j + 1]))) < sh.OMEGA_MAX * 1e-3 for j in range(200, len(phi))]
     for j in range(1000, 9000):
         for i in range(20):
             fr = (i + 1.0) / 20
@@ -74,7 +79,9 @@ def test_shaft_driven_by_the_kernels_pressures_follows_the_kernels_shaft(kernel_
     assert len(st) >= 5
     out = np.full((1, n), np.nan)
     sh.simulate_shaft(P, G, pm, phi, st, ln, sd, sh.BURN_MS, 20, out, np.ones((1, len(st))))
-    rms = np.array([np.sqrt(np.mean((out[0, a + 1:a + L + 1] - phi[a + 1:a + L + 1]) ** 2)) for a, L in zip(st, ln)])
+    rms = np.array(
+        [np.sqrt(np.mean((out[0, a + 1 : a + L + 1] - phi[a + 1 : a + L + 1]) ** 2)) for a, L in zip(st, ln)]
+    )
     # most windows to a fraction of an encoder count; a break-away in slow creep may come a few ms
     # early or late (the pressure between samples), which shows as degrees in that window
     assert np.median(np.degrees(rms)) < 0.3
@@ -87,10 +94,10 @@ def test_windows_start_at_rest_and_stay_slow(kernel_record):
     enc = np.floor(phi / Q) * Q
     st, ln, _ = sh.shaft_windows(enc, np.zeros(n, np.int64), np.full(n, n, np.int64), Q, 300)
     for a, L in zip(st, ln):
-        assert np.ptp(enc[a - sh.REST_MS + 1:a + 1]) == 0.0           # still before the start
-        seg = enc[a:a + L + 1]
-        assert np.max(np.abs(seg[10:] - seg[:-10])) <= sh.OMEGA_MAX * 10e-3 + 1e-12   # never fast
-    assert np.all(st[1:] >= st[:-1] + ln[:-1])                         # no overlap
+        assert np.ptp(enc[a - sh.REST_MS + 1 : a + 1]) == 0.0  # still before the start
+        seg = enc[a : a + L + 1]
+        assert np.max(np.abs(seg[10:] - seg[:-10])) <= sh.OMEGA_MAX * 10e-3 + 1e-12  # never fast
+    assert np.all(st[1:] >= st[:-1] + ln[:-1])  # no overlap
 
 
 def test_wrong_friction_shows_in_the_shaft_error(kernel_record):

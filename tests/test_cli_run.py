@@ -1,4 +1,5 @@
 """`benchctl run` end to end: run folders, exit codes, determinism, interruption."""
+
 import json
 import os
 import signal
@@ -14,8 +15,17 @@ from benchctl.cli import app
 from analysis.runs import load_run
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = ["--set", "trials.count=3", "--set", "trials.timeout_s=1.5", "--set", "positioning.within_s=1.5",
-         "--quiet", "--workers", "1"]
+SMALL = [
+    "--set",
+    "trials.count=3",
+    "--set",
+    "trials.timeout_s=1.5",
+    "--set",
+    "positioning.within_s=1.5",
+    "--quiet",
+    "--workers",
+    "1",
+]
 runner = CliRunner()
 
 
@@ -35,13 +45,25 @@ def test_small_campaign_writes_the_whole_run_folder_and_exits_by_acceptance(tmp_
     (d,) = dirs
     for f in ("manifest.json", "run.mcap", "results.json", "trials.csv"):
         assert (d / f).exists(), f
-    assert {p.name for p in (d / "figures").iterdir()} >= {"trajectories.png", "error_histogram.png",
-                                                           "time_to_tolerance_cdf.png"}
+    assert {p.name for p in (d / "figures").iterdir()} >= {
+        "trajectories.png",
+        "error_histogram.png",
+        "time_to_tolerance_cdf.png",
+    }
     man = json.loads((d / "manifest.json").read_text())
     assert man["status"] == "complete" and man["backend"] == "sim"
     r = json.loads((d / "results.json").read_text())
-    for key in ("experiment", "trials", "tolerance_deg", "within_s", "success_rate", "success_ci95",
-                "time_to_tolerance_s", "final_error_deg", "acceptance"):
+    for key in (
+        "experiment",
+        "trials",
+        "tolerance_deg",
+        "within_s",
+        "success_rate",
+        "success_ci95",
+        "time_to_tolerance_s",
+        "final_error_deg",
+        "acceptance",
+    ):
         assert key in r
     assert r["trials"] == 3
     assert res.exit_code == (0 if r["acceptance"]["passed"] else 1)
@@ -53,7 +75,8 @@ def test_small_campaign_writes_the_whole_run_folder_and_exits_by_acceptance(tmp_
 def test_same_seed_gives_identical_results(tmp_path):
     a = tmp_path / "a"
     b = tmp_path / "b"
-    a.mkdir(); b.mkdir()
+    a.mkdir()
+    b.mkdir()
     _, (da,) = _run(a)
     _, (db,) = _run(b)
     ra = json.loads((da / "results.json").read_text())
@@ -65,15 +88,26 @@ def test_same_seed_gives_identical_results(tmp_path):
 def test_a_different_seed_changes_the_campaign(tmp_path):
     a = tmp_path / "a"
     b = tmp_path / "b"
-    a.mkdir(); b.mkdir()
+    a.mkdir()
+    b.mkdir()
     _, (da,) = _run(a)
     _, (db,) = _run(b, "--seed", "7")
     assert (da / "trials.csv").read_text() != (db / "trials.csv").read_text()
 
 
 def test_bad_override_is_exit_2_with_the_override_named_and_no_traceback(tmp_path):
-    res = runner.invoke(app, ["run", str(ROOT / "protocols/positioning_5m.yaml"), "--out", str(tmp_path),
-                              "--set", "bench.supply_bar=9", "--quiet"])
+    res = runner.invoke(
+        app,
+        [
+            "run",
+            str(ROOT / "protocols/positioning_5m.yaml"),
+            "--out",
+            str(tmp_path),
+            "--set",
+            "bench.supply_bar=9",
+            "--quiet",
+        ],
+    )
     assert res.exit_code == 2
     assert "--set bench.supply_bar=9" in res.output and "Traceback" not in res.output
     assert not any(tmp_path.iterdir())  # nothing ran, no run folder
@@ -93,6 +127,7 @@ def test_dry_run_prints_the_plan_without_running(tmp_path):
 def test_a_number_after_live_is_its_port_unless_it_names_the_protocol_file(tmp_path, monkeypatch):
     # `--live` takes an optional port: a protocol saved under an all-digit name is the protocol, not a port
     import shutil
+
     monkeypatch.chdir(tmp_path)
     shutil.copy(ROOT / "protocols/positioning_5m.yaml", tmp_path / "2024")
     res = runner.invoke(app, ["run", "--dry-run", "--live", "2024", "--out", str(tmp_path / "runs")])
@@ -107,9 +142,24 @@ def _spawn(tmp_path, count=2000):
     # long enough (4000 bench seconds, tens of seconds even on a fast simulator) to be still
     # running when the signal comes; it is interrupted after its first recorded chunks
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    cmd = [sys.executable, "-m", "benchctl.cli", "run", str(ROOT / "protocols/positioning_0.7m.yaml"),
-           "--out", str(tmp_path), "--quiet", "--workers", "1", "--set", f"trials.count={count}",
-           "--set", "trials.timeout_s=2", "--set", "positioning.within_s=2"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "benchctl.cli",
+        "run",
+        str(ROOT / "protocols/positioning_0.7m.yaml"),
+        "--out",
+        str(tmp_path),
+        "--quiet",
+        "--workers",
+        "1",
+        "--set",
+        f"trials.count={count}",
+        "--set",
+        "trials.timeout_s=2",
+        "--set",
+        "positioning.within_s=2",
+    ]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -1,4 +1,5 @@
 """Brake controller (thesis 5.2.3): engages the brake and reaches the set-point on the simulator."""
+
 import math
 
 import numpy as np
@@ -19,8 +20,8 @@ def test_brake_controller_engages_brake_and_reaches_setpoint():
     for idx, chunks in data.items():
         brake = np.concatenate([c["brake"] for c in chunks])
         e = chunks[-1]["phi_ref"][-1] - chunks[-1]["phi"][-1]
-        assert brake.max() == 1.0          # the brake is commanded
-        assert brake[-1] == 1.0            # and holds at the end
+        assert brake.max() == 1.0  # the brake is commanded
+        assert brake[-1] == 1.0  # and holds at the end
         ok += abs(math.degrees(e)) <= 0.5
     assert ok >= 3
 
@@ -37,8 +38,10 @@ def test_brake_config_validation():
 
 
 def _trials(protocol: str, n: int, seed: int, timeout_s: float):
-    m = load_protocol(protocol, [f"trials.count={n}", f"seed={seed}", f"trials.timeout_s={timeout_s}",
-                                 f"positioning.within_s={timeout_s}"]).model
+    m = load_protocol(
+        protocol,
+        [f"trials.count={n}", f"seed={seed}", f"trials.timeout_s={timeout_s}", f"positioning.within_s={timeout_s}"],
+    ).model
     p = plan(m)
     return m, p.setup, p.steps[0].trials
 
@@ -50,12 +53,23 @@ def _successes(setup, ctrl, trials, tol_deg=0.5):
     for idx, s in simulate_trials(setup, ctrl, trials):
         for k in cols[idx]:
             cols[idx][k].append(s[k])
-    return sum(trial_metrics(*(np.concatenate(c[k]) for k in ("t", "phi", "phi_ref")), math.radians(tol_deg),
-                             trials[0].timeout_s)["success"] for c in cols.values())
+    return sum(
+        trial_metrics(
+            *(np.concatenate(c[k]) for k in ("t", "phi", "phi_ref")), math.radians(tol_deg), trials[0].timeout_s
+        )["success"]
+        for c in cols.values()
+    )
 
 
-LEARN = {"kind": "brake", "tolerance_deg": 0.5, "settle_ms": 20, "learn_delay": True, "stall_ms": 50,
-         "stall_ramp_V_per_s": 2.0, "still_ms": 3}
+LEARN = {
+    "kind": "brake",
+    "tolerance_deg": 0.5,
+    "settle_ms": 20,
+    "learn_delay": True,
+    "stall_ms": 50,
+    "stall_ramp_V_per_s": 2.0,
+    "still_ms": 3,
+}
 
 
 def test_learning_brake_controller_opens_through_a_valve_dead_band():

@@ -1,4 +1,5 @@
 """PID positioning on the simulator (benchctl.control.pid) and controller validation at its line."""
+
 import math
 
 import pytest

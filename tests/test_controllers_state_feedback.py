@@ -1,4 +1,5 @@
 """State feedback (thesis 5.2.2): designed from an identified model; needs one."""
+
 import math
 
 import numpy as np

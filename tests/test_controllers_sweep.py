@@ -1,13 +1,17 @@
 """sweep: section expands into the product of scenarios."""
+
 from benchctl.experiments.positioning import SweepConfig, plan, scenarios
 from benchctl.protocol import load_protocol
 
 
 def test_sweep_product():
     m = load_protocol("protocols/positioning_5m.yaml").model
-    sw = SweepConfig(tube_length_m=[0.7, 5.0], supply_bar=[3.0, 4.0],
-                     prony_brake=[{"static_mNm": 7.32, "kinetic_mNm": 5.37}, {"static_mNm": 12, "kinetic_mNm": 9}],
-                     controller=[{"kind": "pid", "kp_V_per_deg": 0.1}, {"kind": "brake"}])
+    sw = SweepConfig(
+        tube_length_m=[0.7, 5.0],
+        supply_bar=[3.0, 4.0],
+        prony_brake=[{"static_mNm": 7.32, "kinetic_mNm": 5.37}, {"static_mNm": 12, "kinetic_mNm": 9}],
+        controller=[{"kind": "pid", "kp_V_per_deg": 0.1}, {"kind": "brake"}],
+    )
     sc = scenarios(m.model_copy(update={"sweep": sw}))
     assert len(sc) == 16
     names = [n for n, _ in sc]
@@ -46,9 +50,11 @@ def test_sweep_labels_are_checked(tmp_path):
 
     from benchctl.protocol import ProtocolError
 
-    for bad, why in ((["--set", "sweep.controller_names=[a, b]"], "4 controllers"),
-                     (["--set", "sweep.variations=[{name: x}, {name: x}]"], "x repeated"),
-                     (["--set", "sweep.variations=[{name: x, effects: {valve_deadbnd: {}}}]"], "valve_deadband")):
+    for bad, why in (
+        (["--set", "sweep.controller_names=[a, b]"], "4 controllers"),
+        (["--set", "sweep.variations=[{name: x}, {name: x}]"], "x repeated"),
+        (["--set", "sweep.variations=[{name: x, effects: {valve_deadbnd: {}}}]"], "valve_deadband"),
+    ):
         with pytest.raises(ProtocolError, match=why):
             load_protocol("protocols/robustness_5m.yaml", [bad[1]])
 
@@ -64,19 +70,41 @@ def test_small_campaign_writes_table_heat_map_and_report_section(tmp_path):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    ctrl = ("[{kind: brake, tolerance_deg: 0.5, settle_ms: 20}, {kind: brake, tolerance_deg: 0.5, settle_ms: 20, "
-            "learn_delay: true, stall_ms: 50, stall_ramp_V_per_s: 2.0, still_ms: 3}]")
-    argv = [sys.executable, "-c", "from benchctl.cli import main; main()", "campaign", "protocols/robustness_5m.yaml",
-            "--out", str(tmp_path), "--set", "trials.count=2", "--set", "trials.timeout_s=2",
-            "--set", "positioning.within_s=2",
-            "--set", "sweep.variations=[{name: thesis}, {name: valve_deadband, effects: {valve_deadband: {}}}]",
-            "--set", "sweep.controller_names=[brake, brake_learn]", "--set", f"sweep.controller={ctrl}"]
+    ctrl = (
+        "[{kind: brake, tolerance_deg: 0.5, settle_ms: 20}, {kind: brake, tolerance_deg: 0.5, settle_ms: 20, "
+        "learn_delay: true, stall_ms: 50, stall_ramp_V_per_s: 2.0, still_ms: 3}]"
+    )
+    argv = [
+        sys.executable,
+        "-c",
+        "from benchctl.cli import main; main()",
+        "campaign",
+        "protocols/robustness_5m.yaml",
+        "--out",
+        str(tmp_path),
+        "--set",
+        "trials.count=2",
+        "--set",
+        "trials.timeout_s=2",
+        "--set",
+        "positioning.within_s=2",
+        "--set",
+        "sweep.variations=[{name: thesis}, {name: valve_deadband, effects: {valve_deadband: {}}}]",
+        "--set",
+        "sweep.controller_names=[brake, brake_learn]",
+        "--set",
+        f"sweep.controller={ctrl}",
+    ]
     r = subprocess.run(argv, cwd=root, capture_output=True, text=True, timeout=300)
     assert r.returncode == 1, r.stdout + r.stderr
     (camp,) = [p for p in tmp_path.iterdir() if p.name.endswith("-campaign")]
     rows = json.loads((camp / "campaign.json").read_text())["scenarios"]
     assert [(x["bench_label"], x["controller_label"]) for x in rows] == [
-        ("thesis", "brake"), ("thesis", "brake_learn"), ("valve_deadband", "brake"), ("valve_deadband", "brake_learn")]
+        ("thesis", "brake"),
+        ("thesis", "brake_learn"),
+        ("valve_deadband", "brake"),
+        ("valve_deadband", "brake_learn"),
+    ]
     for x in rows:
         assert x["n"] == 2 and len(x["ci95"]) == 2 and x["ci95"][0] <= x["success_rate"] <= x["ci95"][1]
         assert "median_s" in x and "p90_s" in x and x["final_error_p95_deg"] is not None
@@ -88,8 +116,23 @@ def test_small_campaign_writes_table_heat_map_and_report_section(tmp_path):
     md = (camp / "campaign.md").read_text()
     assert "| valve_deadband | brake_learn |" in md and "Wilson 95 %" in md and "final error p95 deg" in md
     out = tmp_path / "report.md"
-    r = subprocess.run([sys.executable, "-c", "from benchctl.cli import main; main()", "report", str(camp),
-                        "--format", "md", "--out", str(out)], cwd=root, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from benchctl.cli import main; main()",
+            "report",
+            str(camp),
+            "--format",
+            "md",
+            "--out",
+            str(out),
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     text = out.read_text()
     assert f"## Campaign {camp.name}" in text and "heatmap.png" in text
@@ -103,10 +146,28 @@ def test_two_campaigns_started_in_the_same_second_get_a_folder_each(tmp_path, mo
     from benchctl.cli import app
 
     monkeypatch.setattr(time, "strftime", lambda fmt, *a: "20261224-120000")
-    args = ["campaign", "protocols/robustness_5m.yaml", "--out", str(tmp_path), "--workers", "1",
-            "--set", "trials.count=1", "--set", "trials.timeout_s=1", "--set", "positioning.within_s=1",
-            "--set", "sweep.variations=[{name: thesis}]", "--set", "sweep.controller_names=[brake]",
-            "--set", "sweep.controller=[{kind: brake}]", "--set", "acceptance.min_success_rate=0"]
+    args = [
+        "campaign",
+        "protocols/robustness_5m.yaml",
+        "--out",
+        str(tmp_path),
+        "--workers",
+        "1",
+        "--set",
+        "trials.count=1",
+        "--set",
+        "trials.timeout_s=1",
+        "--set",
+        "positioning.within_s=1",
+        "--set",
+        "sweep.variations=[{name: thesis}]",
+        "--set",
+        "sweep.controller_names=[brake]",
+        "--set",
+        "sweep.controller=[{kind: brake}]",
+        "--set",
+        "acceptance.min_success_rate=0",
+    ]
     for _ in range(2):
         r = CliRunner().invoke(app, args)
         assert r.exit_code == 0, r.output
@@ -136,11 +197,28 @@ def test_an_interrupted_scenario_stops_the_campaign_with_exit_3_and_keeps_what_r
         return out
 
     monkeypatch.setattr(runner, "execute", interrupted_first)
-    args = ["campaign", "protocols/robustness_5m.yaml", "--out", str(tmp_path), "--workers", "1",
-            "--set", "trials.count=1", "--set", "trials.timeout_s=1", "--set", "positioning.within_s=1",
-            "--set", "sweep.variations=[{name: thesis}, {name: supply_droop, effects: {supply_droop: {}}}]",
-            "--set", "sweep.controller_names=[brake]", "--set", "sweep.controller=[{kind: brake}]",
-            "--set", "acceptance.min_success_rate=0"]
+    args = [
+        "campaign",
+        "protocols/robustness_5m.yaml",
+        "--out",
+        str(tmp_path),
+        "--workers",
+        "1",
+        "--set",
+        "trials.count=1",
+        "--set",
+        "trials.timeout_s=1",
+        "--set",
+        "positioning.within_s=1",
+        "--set",
+        "sweep.variations=[{name: thesis}, {name: supply_droop, effects: {supply_droop: {}}}]",
+        "--set",
+        "sweep.controller_names=[brake]",
+        "--set",
+        "sweep.controller=[{kind: brake}]",
+        "--set",
+        "acceptance.min_success_rate=0",
+    ]
     r = CliRunner().invoke(app, args)
     assert r.exit_code == 3, r.output
     assert len(calls) == 1

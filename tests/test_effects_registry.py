@@ -2,6 +2,7 @@
 and signatures live together in its module under ``benchctl/sim/effects/``, and everything that loops
 over effects (the simulator's ``pack``, the calibration's candidate tables, the residual tests) reads
 them from the registry."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -54,6 +55,7 @@ def test_the_ripple_slot_holds_its_phase_in_radians():
     P = _m.pack(_setup(torque_ripple={"amplitude_Nm": 1e-3, "phase_deg": 90.0}))
     assert P[_m.PIDX["fx_ripple_ph"]] == pytest.approx(math.pi / 2)
     from benchctl.sim.effects.torque_ripple import ripple_torque
+
     # A sin(5φ + 90°) = A cos 5φ: the full amplitude at φ = 0
     assert ripple_torque(P, 0.0) == pytest.approx(1e-3)
     assert ripple_torque(P, math.pi / 10) == pytest.approx(0.0, abs=1e-15)
@@ -97,7 +99,9 @@ def test_the_calibration_tables_are_the_registrys():
 
     assert list(mechanics.MECH_EFFECTS) == list(fx.mechanical_effects())
     assert set(bench.BENCH_EFFECTS) == set(fx.calibration_effects())
-    assert {n: [tuple(s) for s in v] for n, v in bench.STARTS.items()} == {n: list(c.starts) for n, c in fx.calibration_effects().items()}
+    assert {n: [tuple(s) for s in v] for n, v in bench.STARTS.items()} == {
+        n: list(c.starts) for n, c in fx.calibration_effects().items()
+    }
     assert set(full_bench.NULL) == set(fx.calibration_effects())
     assert residuals.SIGNATURES["sign_speed"] == ["coulomb_friction", "torque_offset"]
     for test, effects in residuals.SIGNATURES.items():

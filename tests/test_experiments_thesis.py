@@ -3,6 +3,7 @@
 Each end-to-end test runs a protocol through plan → sim backend → recorder →
 analysis, as ``benchctl run`` does, and asserts the physics of the result.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -26,8 +27,14 @@ KINDS = ("torque_angle", "torque_speed", "tube_fill", "exhaust_downstream")
 def _record(tmp_path, name, overrides=()):
     lp = load_protocol(PROTOCOLS / f"{name}.yaml", overrides)
     plan = experiments.get(lp.model.experiment).plan(lp.model)
-    out = execute(plan, protocol=lp.model.model_dump(mode="json"), protocol_path=str(lp.path), backend="sim",
-                  runs_root=tmp_path, seed=lp.model.seed)
+    out = execute(
+        plan,
+        protocol=lp.model.model_dump(mode="json"),
+        protocol_path=str(lp.path),
+        backend="sim",
+        runs_root=tmp_path,
+        seed=lp.model.seed,
+    )
     assert out.status == "complete", out.reason
     return load_run(out.run_dir)
 
@@ -54,8 +61,9 @@ def test_protocol_file_validates_and_kind_is_registered(kind):
 
 def test_torque_angle_rejects_a_brake_below_stall_torque():
     with pytest.raises(ProtocolError) as e:
-        load_protocol(PROTOCOLS / "torque_angle.yaml", ["bench.prony_brake.static_mNm=7.32",
-                                                        "bench.prony_brake.kinetic_mNm=5.37"])
+        load_protocol(
+            PROTOCOLS / "torque_angle.yaml", ["bench.prony_brake.static_mNm=7.32", "bench.prony_brake.kinetic_mNm=5.37"]
+        )
     assert "stall torque" in str(e.value)
 
 
@@ -66,8 +74,11 @@ def test_torque_speed_rejects_settings_not_loose_to_tight():
 
 
 def test_unknown_effect_is_reported_at_its_line_with_a_suggestion(tmp_path):
-    text = (PROTOCOLS / "tube_fill.yaml").read_text().replace(
-        "  effects: {}", "  effects:\n    vane_leakge: {conductance_kg_s_Pa: 1.0e-10}")
+    text = (
+        (PROTOCOLS / "tube_fill.yaml")
+        .read_text()
+        .replace("  effects: {}", "  effects:\n    vane_leakge: {conductance_kg_s_Pa: 1.0e-10}")
+    )
     p = tmp_path / "bad.yaml"
     p.write_text(text)
     with pytest.raises(ProtocolError) as e:
@@ -84,8 +95,11 @@ def test_unknown_effect_parameter_is_an_error():
 
 
 def test_torque_angle_finds_the_72_degree_period(tmp_path):
-    out = _run(tmp_path, "torque_angle", ["torque_angle.dwell_ms=12", "torque_angle.settle_ms=4",
-                                          "torque_angle.pressurise_ms=300"])
+    out = _run(
+        tmp_path,
+        "torque_angle",
+        ["torque_angle.dwell_ms=12", "torque_angle.settle_ms=4", "torque_angle.pressurise_ms=300"],
+    )
     r = out["results"]
     assert r["period_deg"] == pytest.approx(72.0, abs=2.0)
     assert r["drop_spacing_deg"] == pytest.approx(72.0, abs=3.0)
@@ -97,8 +111,16 @@ def test_torque_angle_finds_the_72_degree_period(tmp_path):
 
 
 def test_torque_angle_windows_are_times_so_a_250_Hz_log_finds_the_same_steps(tmp_path):
-    run = _record(tmp_path, "torque_angle", ["torque_angle.dwell_ms=12", "torque_angle.settle_ms=4",
-                                             "torque_angle.pressurise_ms=300", "torque_angle.turns=0.5"])
+    run = _record(
+        tmp_path,
+        "torque_angle",
+        [
+            "torque_angle.dwell_ms=12",
+            "torque_angle.settle_ms=4",
+            "torque_angle.pressurise_ms=300",
+            "torque_angle.turns=0.5",
+        ],
+    )
     ana = get_analysis("torque_angle")
     full = ana.analyse(run, figures=False)["results"]
     slow = ana.analyse(_every(run, 4), figures=False)["results"]
@@ -122,10 +144,20 @@ def test_tube_delay_grows_with_length_and_is_near_L_over_c_for_every_length(tmp_
 
 
 def test_torque_speed_slope_is_negative_and_free_running_is_fast(tmp_path):
-    out = _run(tmp_path, "torque_speed", [
-        "torque_speed.supplies_bar=[4.0]", "torque_speed.brake_kinetic_mNm=[2.0, 20.0]",
-        "torque_speed.repeats=2", "torque_speed.run_ms=1500", "torque_speed.average_ms=300",
-        "free_running.supplies_MPa=[0.25]", "free_running.run_ms=1500", "free_running.average_ms=300"])
+    out = _run(
+        tmp_path,
+        "torque_speed",
+        [
+            "torque_speed.supplies_bar=[4.0]",
+            "torque_speed.brake_kinetic_mNm=[2.0, 20.0]",
+            "torque_speed.repeats=2",
+            "torque_speed.run_ms=1500",
+            "torque_speed.average_ms=300",
+            "free_running.supplies_MPa=[0.25]",
+            "free_running.run_ms=1500",
+            "free_running.average_ms=300",
+        ],
+    )
     r = out["results"]
     (fit,) = r["fits"]
     assert fit["slope"] < 0 and fit["n_points"] == 4
@@ -138,22 +170,36 @@ def test_torque_speed_slope_is_negative_and_free_running_is_fast(tmp_path):
 
 
 def test_torque_speed_averages_the_same_time_window_at_any_sample_rate(tmp_path):
-    run = _record(tmp_path, "torque_speed", [
-        "torque_speed.supplies_bar=[4.0]", "torque_speed.brake_kinetic_mNm=[2.0, 20.0]",
-        "torque_speed.repeats=1", "torque_speed.run_ms=1500", "torque_speed.average_ms=300",
-        "free_running.supplies_MPa=[0.25]", "free_running.run_ms=1500", "free_running.average_ms=300"])
+    run = _record(
+        tmp_path,
+        "torque_speed",
+        [
+            "torque_speed.supplies_bar=[4.0]",
+            "torque_speed.brake_kinetic_mNm=[2.0, 20.0]",
+            "torque_speed.repeats=1",
+            "torque_speed.run_ms=1500",
+            "torque_speed.average_ms=300",
+            "free_running.supplies_MPa=[0.25]",
+            "free_running.run_ms=1500",
+            "free_running.average_ms=300",
+        ],
+    )
     ana = get_analysis("torque_speed")
     full = ana.analyse(run, figures=False)
     slow = ana.analyse(_every(run, 5), figures=False)  # 200 Hz: 300 ms are 60 samples, not 300
     for a, b in zip(full["rows"], slow["rows"]):
         assert b["speed_rpm"] == pytest.approx(a["speed_rpm"], rel=0.02)
     assert slow["results"]["free_running"][0]["speed_rpm"] == pytest.approx(
-        full["results"]["free_running"][0]["speed_rpm"], rel=0.02)
+        full["results"]["free_running"][0]["speed_rpm"], rel=0.02
+    )
 
 
 def test_downstream_port_follows_the_exhaust_a_flow_driven_drop_above_it(tmp_path):
-    r = _run(tmp_path, "exhaust_downstream", ["chirp.duration_s=1.5", "chirp.lead_in_s=0.5",
-                                               "chirp.f0_Hz=1.0", "chirp.f1_Hz=5.0"])["results"]
+    r = _run(
+        tmp_path,
+        "exhaust_downstream",
+        ["chirp.duration_s=1.5", "chirp.lead_in_s=0.5", "chirp.f0_Hz=1.0", "chirp.f1_Hz=5.0"],
+    )["results"]
     assert r["coherence_mean"] > 0.9  # the two ports move together ...
     assert r["rms_difference_bar"] >= 0 and r["max_difference_bar"] >= r["rms_difference_bar"]
     # ... inlet B sits above the exhaust (the motor pumps air into it, which flows back through

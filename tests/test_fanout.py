@@ -1,4 +1,5 @@
 """Trials fanned out over executors give identical samples, trial by trial; Ctrl-C aborts cleanly."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -11,8 +12,10 @@ from benchctl.protocol import load_protocol
 
 
 def _plan(n=3, timeout=1.0):
-    m = load_protocol("protocols/positioning_0.7m.yaml",
-                      [f"trials.count={n}", f"trials.timeout_s={timeout}", f"positioning.within_s={timeout}"]).model
+    m = load_protocol(
+        "protocols/positioning_0.7m.yaml",
+        [f"trials.count={n}", f"trials.timeout_s={timeout}", f"positioning.within_s={timeout}"],
+    ).model
     return experiments.get(m.experiment).plan(m), m
 
 
@@ -55,8 +58,8 @@ def reference():
 
 def test_local_batching_and_workers_identical(reference):
     plan, ref = reference
-    _assert_same(ref, _run(plan, workers=1, batch_size=1))       # batch composition does not matter
-    _assert_same(ref, _run(plan, workers=2, batch_size=1))       # two local processes
+    _assert_same(ref, _run(plan, workers=1, batch_size=1))  # batch composition does not matter
+    _assert_same(ref, _run(plan, workers=2, batch_size=1))  # two local processes
 
 
 def test_local_workers_hand_samples_over_through_files_that_are_then_deleted(reference, tmp_path, monkeypatch):
@@ -81,8 +84,8 @@ def test_local_workers_hand_samples_over_through_files_that_are_then_deleted(ref
     monkeypatch.setattr(bs, "unspill", watching_unspill)
     plan, ref = reference
     _assert_same(ref, _run(plan, workers=2, batch_size=1))
-    assert len(made) == 1 and seen and all(seen)   # every batch came through a file ...
-    assert not made[0].exists()                     # ... and nothing is left behind
+    assert len(made) == 1 and seen and all(seen)  # every batch came through a file ...
+    assert not made[0].exists()  # ... and nothing is left behind
 
 
 def test_a_worker_whose_file_does_not_fit_returns_its_samples_through_the_pipe(reference, tmp_path, monkeypatch):
@@ -127,8 +130,14 @@ def test_interrupt_leaves_run_aborted_and_readable(tmp_path, monkeypatch):
 
     spill = tmp_path / "spill"
     monkeypatch.setattr(bs, "spill_directory", lambda: (spill.mkdir(), str(spill))[1])
-    out = execute(plan, protocol=m.model_dump(mode="json"), protocol_path=None,
-                  backend=SimBackend(workers=2, batch_size=1), runs_root=tmp_path / "runs", progress=progress)
+    out = execute(
+        plan,
+        protocol=m.model_dump(mode="json"),
+        protocol_path=None,
+        backend=SimBackend(workers=2, batch_size=1),
+        runs_root=tmp_path / "runs",
+        progress=progress,
+    )
     assert out.status == "aborted"
     assert not spill.exists()  # the batches still in flight leave no files
     assert read_manifest(out.run_dir)["status"] == "aborted"
@@ -157,8 +166,9 @@ def test_trials_encoded_by_workers_record_the_same_samples_and_events_as_one_pro
     plan, m = _plan(n=3)
     runs = {}
     for name, bk in (("one", SimBackend(workers=1)), ("pool", SimBackend(workers=2, batch_size=1))):
-        out = execute(plan, protocol=m.model_dump(mode="json"), protocol_path=None, backend=bk,
-                      runs_root=tmp_path / name)
+        out = execute(
+            plan, protocol=m.model_dump(mode="json"), protocol_path=None, backend=bk, runs_root=tmp_path / name
+        )
         assert out.status == "complete"
         runs[name] = load_run(out.run_dir)
     import pandas as pd
@@ -179,8 +189,9 @@ def test_a_run_that_cannot_open_its_recording_ends_failed_not_running(tmp_path, 
 
     monkeypatch.setattr(runner, "Recorder", no_space)
     plan, m = _plan(n=2)
-    out = runner.execute(plan, protocol=m.model_dump(mode="json"), protocol_path=None,
-                         backend=SimBackend(workers=1), runs_root=tmp_path)
+    out = runner.execute(
+        plan, protocol=m.model_dump(mode="json"), protocol_path=None, backend=SimBackend(workers=1), runs_root=tmp_path
+    )
     assert out.status == "failed" and "No space left" in out.reason
     man = read_manifest(out.run_dir)
     assert man["status"] == "failed" and "No space left" in man["reason"]

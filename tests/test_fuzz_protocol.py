@@ -13,6 +13,7 @@ with random keys and values exits 0 or 2.
 CI runs :data:`EXAMPLES` cases per property (a few hundred in all); set
 ``BENCHCTL_FUZZ_EXAMPLES`` (e.g. 5000) for a longer search.
 """
+
 from __future__ import annotations
 
 import os
@@ -38,26 +39,111 @@ MAX_MESSAGE_CHARS = 600
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 
 scalars = st.one_of(
-    st.sampled_from(["yes", "no", "on", "off", "~", "null", "true", "False", "1:30", "0777", "0x1F", "0o17", "1_000",
-                     "1e308", "-1e308", "1e-324", "5e-324", ".inf", "-.inf", ".nan", "2024-01-01", "''", '""',
-                     "!!bool 0", "!!int abc", "!!float x", "!!str 1", "!!null x", "!!binary aGk=", "!foo 1",
-                     "!!python/object:os.system x", "&a 1", "*a", "*undefined", "<<: *a", "[]", "{}", "[1, [2, [3]]]",
-                     "{a: 1, a: 2}", "&r [*r]", "? [a]", "|", ">", "'unclosed", "\"unclosed", "- x", "x: y: z", "\t1",
-                     "1" * 5000, "a" * 2000, "-0", "+.5", "9" * 400]),
-    st.integers(min_value=-(10 ** 30), max_value=10 ** 30).map(str),
+    st.sampled_from(
+        [
+            "yes",
+            "no",
+            "on",
+            "off",
+            "~",
+            "null",
+            "true",
+            "False",
+            "1:30",
+            "0777",
+            "0x1F",
+            "0o17",
+            "1_000",
+            "1e308",
+            "-1e308",
+            "1e-324",
+            "5e-324",
+            ".inf",
+            "-.inf",
+            ".nan",
+            "2024-01-01",
+            "''",
+            '""',
+            "!!bool 0",
+            "!!int abc",
+            "!!float x",
+            "!!str 1",
+            "!!null x",
+            "!!binary aGk=",
+            "!foo 1",
+            "!!python/object:os.system x",
+            "&a 1",
+            "*a",
+            "*undefined",
+            "<<: *a",
+            "[]",
+            "{}",
+            "[1, [2, [3]]]",
+            "{a: 1, a: 2}",
+            "&r [*r]",
+            "? [a]",
+            "|",
+            ">",
+            "'unclosed",
+            '"unclosed',
+            "- x",
+            "x: y: z",
+            "\t1",
+            "1" * 5000,
+            "a" * 2000,
+            "-0",
+            "+.5",
+            "9" * 400,
+        ]
+    ),
+    st.integers(min_value=-(10**30), max_value=10**30).map(str),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
     st.text(max_size=40).map(lambda s: repr(s)),
 )
-chars = st.sampled_from(["\x00", "\x07", "\x1b", "\x7f", "\x85", "\u2028", "\ufeff", "\ud7ff", "é", "\t", "\r", "\n",
-                         ":", "-", "#", "&", "*", "!", "%", "@", "`", "{", "[", "'", '"', "|", ">", "?", ","])
+chars = st.sampled_from(
+    [
+        "\x00",
+        "\x07",
+        "\x1b",
+        "\x7f",
+        "\x85",
+        "\u2028",
+        "\ufeff",
+        "\ud7ff",
+        "é",
+        "\t",
+        "\r",
+        "\n",
+        ":",
+        "-",
+        "#",
+        "&",
+        "*",
+        "!",
+        "%",
+        "@",
+        "`",
+        "{",
+        "[",
+        "'",
+        '"',
+        "|",
+        ">",
+        "?",
+        ",",
+    ]
+)
 
 
 @st.composite
 def mutated(draw) -> str:
     lines = draw(st.sampled_from(TEXTS)).splitlines()
     for _ in range(draw(st.integers(1, 4))):
-        op = draw(st.sampled_from(["value", "value", "delete", "duplicate", "swap", "char", "rename", "cut", "nest",
-                                   "indent", "bomb"]))
+        op = draw(
+            st.sampled_from(
+                ["value", "value", "delete", "duplicate", "swap", "char", "rename", "cut", "nest", "indent", "bomb"]
+            )
+        )
         if not lines:
             lines = ["x"]
         i = draw(st.integers(0, len(lines) - 1))
@@ -127,11 +213,34 @@ def test_arbitrary_bytes_load_or_report_located_problems(tmp_path_factory, data)
 
 
 keys = st.one_of(
-    st.sampled_from(["seed", "name", "backend", "bench.supply_bar", "bench.tubes.exhaust_m", "bench.effects",
-                     "bench.effects.coulomb_friction.static_Nm", "bench.effects.transport_delay.delay_s",
-                     "bench.effects.nope.x", "bench.nope", "trials.count", "trials.setpoints_deg", "trials.move_deg.max",
-                     "positioning.tolerance_deg", "controller.kind", "controller", "acceptance", "sweep",
-                     "trials.setpoints_deg.0", "trials.setpoints_deg.99", "a..b", ".", "", "x" * 300]),
+    st.sampled_from(
+        [
+            "seed",
+            "name",
+            "backend",
+            "bench.supply_bar",
+            "bench.tubes.exhaust_m",
+            "bench.effects",
+            "bench.effects.coulomb_friction.static_Nm",
+            "bench.effects.transport_delay.delay_s",
+            "bench.effects.nope.x",
+            "bench.nope",
+            "trials.count",
+            "trials.setpoints_deg",
+            "trials.move_deg.max",
+            "positioning.tolerance_deg",
+            "controller.kind",
+            "controller",
+            "acceptance",
+            "sweep",
+            "trials.setpoints_deg.0",
+            "trials.setpoints_deg.99",
+            "a..b",
+            ".",
+            "",
+            "x" * 300,
+        ]
+    ),
     st.text(alphabet="abcdefghijklmnopqrstuvwxyz_.0123456789", max_size=30),
 )
 
@@ -163,7 +272,8 @@ def test_validate_on_a_mutated_file_exits_0_or_2_without_a_traceback(tmp_path_fa
 @settings(max_examples=max(10, EXAMPLES // 4), deadline=None, suppress_health_check=list(HealthCheck))
 @given(key=keys, value=scalars)
 def test_run_dry_run_with_any_set_exits_0_or_2(key, value):
-    res = runner.invoke(app, ["run", str(ROOT / "protocols" / "positioning_0.7m.yaml"), "--dry-run",
-                              "--set", f"{key}={value}"])
+    res = runner.invoke(
+        app, ["run", str(ROOT / "protocols" / "positioning_0.7m.yaml"), "--dry-run", "--set", f"{key}={value}"]
+    )
     assert res.exit_code in (0, 2), (res.exit_code, res.output[-2000:], res.exception)
     assert res.exception is None or isinstance(res.exception, SystemExit)

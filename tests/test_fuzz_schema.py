@@ -9,6 +9,7 @@ complete and be analysed (exit 0 or 1, never 3). Values such as a 5e-324 deg
 tolerance, a 1e308 s delay or a 1e-300 bar supply once validated and then
 failed after the run.
 """
+
 from __future__ import annotations
 
 import math
@@ -137,8 +138,9 @@ def test_a_protocol_that_validates_gives_a_plan(drawn):
         return  # a cross-field check refused the combination: fine, it was refused before running
     plan = experiments.get(loaded.model.experiment).plan(loaded.model)
     assert math.isfinite(plan.simulated_seconds()) and plan.simulated_seconds() > 0
-    res = runner.invoke(app, ["run", str(ROOT / "protocols" / name), "--dry-run",
-                              *[a for o in overrides for a in ("--set", o)]])
+    res = runner.invoke(
+        app, ["run", str(ROOT / "protocols" / name), "--dry-run", *[a for o in overrides for a in ("--set", o)]]
+    )
     assert res.exit_code == 0, (res.exit_code, res.output[-1500:])
 
 
@@ -150,14 +152,29 @@ SHORT = ["trials.count=1", "trials.timeout_s=1.5", "positioning.within_s=1.5"]
 @given(drawn=drawn_protocol(names=("positioning_0.7m.yaml", "positioning_5m.yaml")))
 def test_a_positioning_protocol_that_validates_runs_one_trial_and_is_analysed(tmp_path_factory, drawn):
     name, overrides = drawn
-    overrides = [o for o in overrides if not o.startswith(("trials.count=", "trials.timeout_s=", "positioning.within_s="))]
+    overrides = [
+        o for o in overrides if not o.startswith(("trials.count=", "trials.timeout_s=", "positioning.within_s="))
+    ]
     overrides += SHORT
     try:
         load_protocol(ROOT / "protocols" / name, overrides)
     except ProtocolError:
         return
     out = tmp_path_factory.mktemp("run")
-    res = runner.invoke(app, ["run", str(ROOT / "protocols" / name), "--out", str(out), "-q", "--workers", "1",
-                              "--executor", "local", *[a for o in overrides for a in ("--set", o)]])
+    res = runner.invoke(
+        app,
+        [
+            "run",
+            str(ROOT / "protocols" / name),
+            "--out",
+            str(out),
+            "-q",
+            "--workers",
+            "1",
+            "--executor",
+            "local",
+            *[a for o in overrides for a in ("--set", o)],
+        ],
+    )
     assert res.exit_code in (0, 1), (overrides, res.exit_code, res.output[-2000:])
     assert "analysis failed" not in res.output

@@ -1,4 +1,5 @@
 """``benchctl history`` lists the runs of a protocol with the metric, and plots it."""
+
 from __future__ import annotations
 
 import json
@@ -14,11 +15,22 @@ runner = CliRunner()
 def _run(root, stamp, proto, k, n):
     d = root / f"{stamp}-{proto}-abcdef"
     d.mkdir(parents=True)
-    (d / "manifest.json").write_text(json.dumps({"status": "complete", "backend": "sim", "samples": 5000,
-                                                 "wall_s": 1.0, "protocol": {"name": proto}}))
-    (d / "results.json").write_text(json.dumps({"protocol": proto, "successes": k, "trials": n,
-                                                "success_rate": k / n,
-                                                "time_to_tolerance_s": {"median": 1.0 + k}}))
+    (d / "manifest.json").write_text(
+        json.dumps(
+            {"status": "complete", "backend": "sim", "samples": 5000, "wall_s": 1.0, "protocol": {"name": proto}}
+        )
+    )
+    (d / "results.json").write_text(
+        json.dumps(
+            {
+                "protocol": proto,
+                "successes": k,
+                "trials": n,
+                "success_rate": k / n,
+                "time_to_tolerance_s": {"median": 1.0 + k},
+            }
+        )
+    )
     return d
 
 

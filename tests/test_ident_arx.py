@@ -1,4 +1,5 @@
 """ARX estimator equals plain least squares; predictor/representation consistency."""
+
 import numpy as np
 import pytest
 from scipy.signal import lfilter
@@ -51,14 +52,12 @@ def test_predictor_poly_equals_state_space():
     """k-step predictor: polynomial formula vs innovations state space."""
     from benchctl.models.lti import ss_predict
 
-    m = PolyModel("bj", (2, 1, 1, 2, 1), 1.0, B=[0, 0.5, 0.2], C=[1, 0.5], D=[1, -0.7],
-                  F=[1, -1.2, 0.5])
+    m = PolyModel("bj", (2, 1, 1, 2, 1), 1.0, B=[0, 0.5, 0.2], C=[1, 0.5], D=[1, -0.7], F=[1, -1.2, 0.5])
     rng = np.random.default_rng(1)
     u, y = rng.standard_normal(300), rng.standard_normal(300)
     A, B, C, D, K = m.ss_data()
     for k in (1, 2, 5):
-        np.testing.assert_allclose(m.predict(y, u, k), ss_predict(A, B, C, D, K, y, u, k)[:, 0],
-                                   atol=1e-9)
+        np.testing.assert_allclose(m.predict(y, u, k), ss_predict(A, B, C, D, K, y, u, k)[:, 0], atol=1e-9)
     np.testing.assert_allclose(m.simulate(u), lfilter([0, 0.5, 0.2], [1, -1.2, 0.5], u), atol=1e-12)
     # large k tends to simulation
     np.testing.assert_allclose(m.predict(y, u, 200)[250:], m.simulate(u)[250:], atol=1e-6)
@@ -76,5 +75,4 @@ def test_freqresp_and_tf():
     Gss = np.array([complex(m.to_ss()(np.exp(1j * wi * 0.01))) for wi in w])
     np.testing.assert_allclose(G, Gtf, rtol=1e-10)
     np.testing.assert_allclose(G, Gss, rtol=1e-10)
-    np.testing.assert_allclose(np.sort_complex(m.pole()),
-                               np.sort_complex(np.roots([1, -1.2, 0.5])), rtol=1e-12)
+    np.testing.assert_allclose(np.sort_complex(m.pole()), np.sort_complex(np.roots([1, -1.2, 0.5])), rtol=1e-12)

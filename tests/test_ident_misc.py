@@ -1,4 +1,5 @@
 """Delay estimation, d2c, save/load, input design, data handling, spectral estimates."""
+
 import json
 
 import numpy as np
@@ -6,9 +7,25 @@ import pytest
 from scipy import signal
 from scipy.signal import lfilter
 
-from analysis.ident import (IOData, average_periods, bj, chirp, d2c, delayest, etfe,
-                            impulse_estimate, load_model, mls, multisine, n4sid, prbs,
-                            save_model, spa, welch_tf, PolyModel)
+from analysis.ident import (
+    IOData,
+    average_periods,
+    bj,
+    chirp,
+    d2c,
+    delayest,
+    etfe,
+    impulse_estimate,
+    load_model,
+    mls,
+    multisine,
+    n4sid,
+    prbs,
+    save_model,
+    spa,
+    welch_tf,
+    PolyModel,
+)
 
 
 @pytest.mark.parametrize("delay", [0, 3, 12])
@@ -71,7 +88,7 @@ def test_prbs_maximum_length(n):
     assert len(s) == P
     # every non-zero n-bit window occurs exactly once over one (circular) period
     ext = np.r_[s, s[: n - 1]]
-    words = {tuple(ext[i:i + n]) for i in range(P)}
+    words = {tuple(ext[i : i + n]) for i in range(P)}
     assert len(words) == P and (0,) * n not in words
     assert s.sum() == 2 ** (n - 1)  # balance: one more 1 than 0
 
@@ -95,7 +112,7 @@ def test_chirp_spans_band():
         t, u = chirp(f0, f1, 20.0, Ts, method=method, rest=5.0, repeats=3, offset=7.5)
         assert len(u) == 3 * int(25.0 / Ts)
         sweep = u[: int(20.0 / Ts)] - 7.5
-        assert np.all(u[int(20.0 / Ts): int(25.0 / Ts)] == 7.5)
+        assert np.all(u[int(20.0 / Ts) : int(25.0 / Ts)] == 7.5)
         # instantaneous frequency (from zero crossings) follows the sweep law f0 → f1
         i = np.nonzero(np.diff(np.signbit(sweep)))[0]
         zc = i + sweep[i] / (sweep[i] - sweep[i + 1])  # sub-sample crossing times

@@ -1,4 +1,5 @@
 """PEM (ARMAX, OE, BJ) recovers true polynomials within ~3 standard errors."""
+
 import numpy as np
 import pytest
 from scipy.signal import lfilter

@@ -1,4 +1,5 @@
 """n4sid recovers system eigenvalues; Kalman gain whitens coloured noise."""
+
 import numpy as np
 import pytest
 from scipy.signal import lfilter

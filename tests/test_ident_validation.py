@@ -1,11 +1,11 @@
 """compare / fit %, resid bounds and verdicts, AIC and order scans."""
+
 import numpy as np
 import pytest
 from scipy import stats
 from scipy.signal import lfilter
 
-from analysis.ident import (IOData, PolyModel, aic, arx, compare, fit_percent, fpe,
-                            order_scan, resid, resid_test, oe)
+from analysis.ident import IOData, PolyModel, aic, arx, compare, fit_percent, fpe, order_scan, resid, resid_test, oe
 
 
 def test_fit_percent_hand():
@@ -80,7 +80,7 @@ def test_resid_cross_bound_coloured_input():
     u = lfilter([1.0], [1, -0.9], rng.standard_normal(N))
     eps = lfilter([1.0], [1, -0.9], rng.standard_normal(N))
     r = resid_test(eps, u)
-    P = np.sum(r.acf * (np.correlate(u, u, "full")[N - 26:N + 25] / (u @ u)))
+    P = np.sum(r.acf * (np.correlate(u, u, "full")[N - 26 : N + 25] / (u @ u)))
     assert r.xcf_bound == pytest.approx(2.5758293 * np.sqrt(P) / np.sqrt(N), rel=1e-6)
     assert r.xcf_bound > 2 * r.acf_bound
 

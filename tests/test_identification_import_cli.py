@@ -1,4 +1,5 @@
 """`benchctl import` (measured CSV -> run folder) and `benchctl identify` on imported data."""
+
 import json
 
 import numpy as np
@@ -26,15 +27,20 @@ def _only_run(tmp_path):
 def test_import_keeps_known_and_unknown_columns_and_non_uniform_time_as_recorded(tmp_path):
     from analysis.runs import load_run
 
-    res = _import(tmp_path, "t,u_prop,phi,my_sensor\n0,6,0,0\n0.001,6.1,0.5,1\n0.002,6.2,1.0,2\n0.005,6.2,1.5,3\n",
-                  "m.csv", "--name", "bench_day1")
+    res = _import(
+        tmp_path,
+        "t,u_prop,phi,my_sensor\n0,6,0,0\n0.001,6.1,0.5,1\n0.002,6.2,1.0,2\n0.005,6.2,1.5,3\n",
+        "m.csv",
+        "--name",
+        "bench_day1",
+    )
     assert res.exit_code == 0, res.output
     d = _only_run(tmp_path)
     assert "bench_day1" in d.name
     run = load_run(d)
     assert run.manifest["protocol"]["experiment"] == "imported" and run.manifest["status"] == "complete"
-    assert list(run.samples["t"]) == [0.0, 0.001, 0.002, 0.005]          # recorded as is, not resampled
-    assert list(run.samples["my_sensor"]) == [0.0, 1.0, 2.0, 3.0]       # an unknown column is kept, not dropped
+    assert list(run.samples["t"]) == [0.0, 0.001, 0.002, 0.005]  # recorded as is, not resampled
+    assert list(run.samples["my_sensor"]) == [0.0, 1.0, 2.0, 3.0]  # an unknown column is kept, not dropped
     res = json.loads((d / "results.json").read_text())
     assert res["samples"] == 4 and res["uniform"] is False and res["gaps"] == 1
     assert (d / "figures" / "signals.png").is_file()
@@ -43,13 +49,16 @@ def test_import_keeps_known_and_unknown_columns_and_non_uniform_time_as_recorded
     assert "Imported data" in (d / "report.md").read_text()
 
 
-@pytest.mark.parametrize("text,line,words", [
-    ("u,phi\n1,2\n", 1, "no 't' column"),
-    ("t,u\n0,1\n0.002,1\n0.001,2\n", 4, "time does not increase"),
-    ("t,u\n0,1\n0.001,abc\n", 3, "not a number"),
-    ("t,u\n0,1\n0.001,2,3\n", 3, "cells"),
-    ("", 1, "empty file"),
-])
+@pytest.mark.parametrize(
+    "text,line,words",
+    [
+        ("u,phi\n1,2\n", 1, "no 't' column"),
+        ("t,u\n0,1\n0.002,1\n0.001,2\n", 4, "time does not increase"),
+        ("t,u\n0,1\n0.001,abc\n", 3, "not a number"),
+        ("t,u\n0,1\n0.001,2,3\n", 3, "cells"),
+        ("", 1, "empty file"),
+    ],
+)
 def test_bad_csv_is_refused_with_its_line_and_exit_2_without_traceback(tmp_path, text, line, words):
     res = _import(tmp_path, text, "bad.csv")
     assert res.exit_code == 2
@@ -68,21 +77,22 @@ def known_system_run(tmp_path_factory):
     u = np.sign(rng.standard_normal(N))
     y = lfilter([0, 0, 0.5, 0.3], [1, -1.2, 0.5], u) + 0.02 * rng.standard_normal(N)
     p = tmp / "known.csv"
-    np.savetxt(p, np.c_[np.arange(N) * Ts, u, y, rng.standard_normal(N)], delimiter=",",
-               header="t,volt,resp,aux", comments="")
+    np.savetxt(
+        p, np.c_[np.arange(N) * Ts, u, y, rng.standard_normal(N)], delimiter=",", header="t,volt,resp,aux", comments=""
+    )
     res = runner.invoke(app, ["import", str(p), "--out", str(tmp / "runs")])
     assert res.exit_code == 0, res.output
     return next(d for d in (tmp / "runs").iterdir() if d.is_dir())
 
 
 def _identify(run_dir, *args):
-    return runner.invoke(app, ["identify", str(run_dir), "--input", "volt", "--output", "resp",
-                               "--no-figures", *args])
+    return runner.invoke(app, ["identify", str(run_dir), "--input", "volt", "--output", "resp", "--no-figures", *args])
 
 
 def test_identify_recovers_the_known_oe_system_within_its_standard_errors(known_system_run, tmp_path):
-    res = _identify(known_system_run, "--model", "oe", "--orders", "2,2,2", "--format", "json",
-                    "--save", str(tmp_path / "m.json"))
+    res = _identify(
+        known_system_run, "--model", "oe", "--orders", "2,2,2", "--format", "json", "--save", str(tmp_path / "m.json")
+    )
     assert res.exit_code == 0, res.output
     doc = json.loads(res.stdout)
     (m,) = doc["models"]
@@ -102,17 +112,27 @@ def test_identify_default_set_reports_every_structure_with_the_contract_keys_and
     doc = json.loads(res.stdout)
     assert {m["structure"] for m in doc["models"]} == {"arx", "armax", "oe", "bj", "n4sid"}
     for m in doc["models"]:
-        assert {"structure", "orders", "fit_sim_pct", "fit_1step_pct", "aic", "whiteness_passed",
-                "independence_passed", "params"} <= set(m)
-    assert doc["delay_samples"] == 2                       # the true system's two-sample delay
+        assert {
+            "structure",
+            "orders",
+            "fit_sim_pct",
+            "fit_1step_pct",
+            "aic",
+            "whiteness_passed",
+            "independence_passed",
+            "params",
+        } <= set(m)
+    assert doc["delay_samples"] == 2  # the true system's two-sample delay
     assert doc["chosen"] is not None and doc["order_scan"]
     assert (known_system_run / "model.json").is_file()
 
 
-@pytest.mark.parametrize("model,orders", [("arx", "2,2"), ("armax", "2,2,1"), ("oe", "1,2,3,4"),
-                                          ("bj", "1,1,1,1"), ("n4sid", "2,1")])
-def test_wrong_number_of_orders_for_the_structure_is_exit_2_naming_the_matlab_order_vector(known_system_run, model,
-                                                                                            orders):
+@pytest.mark.parametrize(
+    "model,orders", [("arx", "2,2"), ("armax", "2,2,1"), ("oe", "1,2,3,4"), ("bj", "1,1,1,1"), ("n4sid", "2,1")]
+)
+def test_wrong_number_of_orders_for_the_structure_is_exit_2_naming_the_matlab_order_vector(
+    known_system_run, model, orders
+):
     res = _identify(known_system_run, "--model", model, "--orders", orders)
     assert res.exit_code == 2
     assert model in res.output and "orders" in res.output

@@ -1,4 +1,5 @@
 """Identification protocols: physical validation of the excitation, and the plan's shape (thesis §4.2.4)."""
+
 from pathlib import Path
 
 import numpy as np
@@ -94,24 +95,24 @@ def test_chirp_train_holds_the_operating_point_in_every_rest_and_sweeps_the_ampl
     assert len(u) == k0 + 4 * per
     u0, amp = m.operating_point.u_prop_V, m.chirp.amplitude_V
     for i in range(4):
-        seg = u[k0 + i * per: k0 + (i + 1) * per]
-        assert np.allclose(seg[sw:], u0)                    # rest at the operating point
+        seg = u[k0 + i * per : k0 + (i + 1) * per]
+        assert np.allclose(seg[sw:], u0)  # rest at the operating point
         assert seg[:sw].max() == pytest.approx(u0 + amp, abs=1e-3)
         assert seg[:sw].min() == pytest.approx(u0 - amp, abs=1e-3)
     # the sweeps are identical (they can be averaged)
-    assert np.array_equal(u[k0:k0 + per], u[k0 + 3 * per:k0 + 4 * per])
+    assert np.array_equal(u[k0 : k0 + per], u[k0 + 3 * per : k0 + 4 * per])
     # the directional valve is held except for the start-up reversal
     d = np.asarray(p.steps[0].inputs["dir"])
-    assert np.all(d[int(m.operating_point.start.reverse_s * 1000):] == m.operating_point.dir)
+    assert np.all(d[int(m.operating_point.start.reverse_s * 1000) :] == m.operating_point.dir)
 
 
 def test_prbs_has_the_maximum_length_period_of_its_register_and_two_levels():
     m, p = _plan(["prbs.n_bits=7", "prbs.bit_ms=10", "prbs.periods=2", "prbs.discard=1"])
     u = np.asarray(p.steps[1].inputs["u_prop"])
     settle = int(round(m.prbs.settle_s * 1000))
-    assert len(u) == settle + 2 * (2 ** 7 - 1) * 10
+    assert len(u) == settle + 2 * (2**7 - 1) * 10
     u0, amp = m.operating_point.u_prop_V, m.prbs.amplitude_V
     exc = u[settle:]
     assert set(np.round(exc, 9)) == {round(u0 - amp, 9), round(u0 + amp, 9)}
-    assert np.array_equal(exc[:1270], exc[1270:])          # periodic
+    assert np.array_equal(exc[:1270], exc[1270:])  # periodic
     assert abs(np.mean(exc[:1270] - u0)) <= amp / 127 + 1e-12  # MLS: one more +1 than -1

@@ -5,6 +5,7 @@ of the tube volume, docs/model.md "Tubes"): the 5 m model must show the larger
 input delay and the lower bandwidth. The slowest identification test (about 25 s): short chirps and a
 short PRBS, not the thesis' full-size excitation.
 """
+
 from pathlib import Path
 
 import pytest
@@ -16,16 +17,34 @@ from benchctl.protocol import load_protocol
 from benchctl.runner import execute
 
 PROTOCOLS = Path(__file__).resolve().parents[1] / "protocols"
-SHORT = ["chirp.f0_hz=0.5", "chirp.f1_hz=15", "chirp.duration_s=3", "chirp.rest_s=1", "chirp.repeats=3",
-         "chirp.discard=1", "operating_point.settle_s=1.5", "prbs.n_bits=7", "prbs.bit_ms=20", "prbs.periods=2",
-         "prbs.discard=1", "prbs.settle_s=1.0"]
+SHORT = [
+    "chirp.f0_hz=0.5",
+    "chirp.f1_hz=15",
+    "chirp.duration_s=3",
+    "chirp.rest_s=1",
+    "chirp.repeats=3",
+    "chirp.discard=1",
+    "operating_point.settle_s=1.5",
+    "prbs.n_bits=7",
+    "prbs.bit_ms=20",
+    "prbs.periods=2",
+    "prbs.discard=1",
+    "prbs.settle_s=1.0",
+]
 
 
 def _identified(tmp_path, name):
     lp = load_protocol(PROTOCOLS / f"{name}.yaml", SHORT)
     plan = experiments.get("identification").plan(lp.model)
-    out = execute(plan, protocol=lp.data, protocol_path=None, backend="sim", backend_options={"workers": 1},
-                  runs_root=tmp_path, seed=lp.model.seed)
+    out = execute(
+        plan,
+        protocol=lp.data,
+        protocol_path=None,
+        backend="sim",
+        backend_options={"workers": 1},
+        runs_root=tmp_path,
+        seed=lp.model.seed,
+    )
     assert out.status == "complete", out.reason
     run = load_run(out.run_dir)
     res = ident.analyse(run, figures=False)["results"]
@@ -54,8 +73,16 @@ def test_identification_run_reports_every_model_and_saves_a_loadable_phi_model_t
     assert res["preprocessing"] == "diff" and res["operating_point"]["speed_min_rad_s"] > 0  # shaft kept turning
     assert {m["structure"] for m in res["models"]} == set(ident.DEFAULT_SET)
     for m in res["models"]:
-        assert {"structure", "orders", "fit_sim_pct", "fit_1step_pct", "aic", "whiteness_passed",
-                "independence_passed", "params"} <= set(m)
+        assert {
+            "structure",
+            "orders",
+            "fit_sim_pct",
+            "fit_1step_pct",
+            "aic",
+            "whiteness_passed",
+            "independence_passed",
+            "params",
+        } <= set(m)
     chosen = res["models"][res["chosen"]]
     assert chosen["fit_sim_pct"] > 0
     m = load_model(run_dir / "model.json")

@@ -6,6 +6,7 @@ an absolute encoder reads the angle modulo a turn. ``benchctl import`` reads all
 run folder as the plain SI file; the calibration puts a record with jitter, dropped samples and pauses
 on a uniform grid (:mod:`analysis.calibration.gaps`) instead of refusing it.
 """
+
 from __future__ import annotations
 
 import json
@@ -49,7 +50,8 @@ def test_a_scope_export_with_preamble_semicolons_decimal_commas_and_bracketed_un
     with open(scope, "w") as fh:
         fh.write("# TwinCAT Scope export\n% sampled every 1 ms\n\n")
         pd.DataFrame({"Time [ms]": t * 1e3, "phi (°)": np.degrees(phi), "torque_drive [mN·m]": torque * 1e3}).to_csv(
-            fh, index=False, sep=";", decimal=",", float_format="%.12g")
+            fh, index=False, sep=";", decimal=",", float_format="%.12g"
+        )
     a, _ = _import(tmp_path, si)
     b, out = _import(tmp_path, scope)
     assert "skipped 2 comment line(s)" in out and "delimiter ';' and decimal ','" in out
@@ -84,8 +86,9 @@ def test_an_angle_that_never_jumps_half_a_turn_is_left_as_recorded():
 def test_empty_cells_are_missing_samples_counted_at_import(tmp_path):
     t, phi, torque = _record(300)
     f = tmp_path / "holes.csv"
-    lines = ["t,phi,torque_drive"] + [f"{a:.6f},{b:.9f},{'' if i in (7, 99) else f'{c:.6e}'}"
-                                      for i, (a, b, c) in enumerate(zip(t, phi, torque))]
+    lines = ["t,phi,torque_drive"] + [
+        f"{a:.6f},{b:.9f},{'' if i in (7, 99) else f'{c:.6e}'}" for i, (a, b, c) in enumerate(zip(t, phi, torque))
+    ]
     f.write_text("\n".join(lines) + "\n")
     run, out = _import(tmp_path, f)
     assert "column 'torque_drive': 2 empty or NaN cell(s)" in out
@@ -99,11 +102,21 @@ def test_a_time_unit_in_the_header_that_contradicts_the_option_is_refused(tmp_pa
     assert res.exit_code == 2 and "the header gives t in ms, --time-unit says s" in res.output
 
 
-@pytest.mark.parametrize("name, expected", [
-    ("phi [rad]", "phi"), ("phi [deg]", "phi_deg"), ("p_a / kPa", "p_a_kPa"), ("p_b [bar(g)]", "p_b_barg"),
-    ("torque (N m)", "torque"), ("torque_drive [Ncm]", "torque_drive_Ncm"), ("dir [-]", "dir"),
-    ("phi [furlong]", "phi [furlong]"), ("Pressure A [bar]", "Pressure A [bar]"), ("t_us", "t"),
-])
+@pytest.mark.parametrize(
+    "name, expected",
+    [
+        ("phi [rad]", "phi"),
+        ("phi [deg]", "phi_deg"),
+        ("p_a / kPa", "p_a_kPa"),
+        ("p_b [bar(g)]", "p_b_barg"),
+        ("torque (N m)", "torque"),
+        ("torque_drive [Ncm]", "torque_drive_Ncm"),
+        ("dir [-]", "dir"),
+        ("phi [furlong]", "phi [furlong]"),
+        ("Pressure A [bar]", "Pressure A [bar]"),
+        ("t_us", "t"),
+    ],
+)
 def test_a_unit_written_beside_a_signal_becomes_the_suffix_benchctl_converts(name, expected):
     header, _, _ = header_units([name], SIGNALS, UNIT_SUFFIXES, {"s": 1, "ms": 1e-3, "us": 1e-6})
     assert header == [expected]
@@ -120,22 +133,22 @@ def _frame(t, phi, torque):
 
 def test_short_gaps_are_bridged_on_the_encoder_lattice_and_long_ones_cut_the_record():
     t, phi, torque = _record(4000)
-    drop = np.r_[100, 700:700 + FILL_MAX_SAMPLES, 2000:2000 + FILL_MAX_SAMPLES + 1]
+    drop = np.r_[100, 700 : 700 + FILL_MAX_SAMPLES, 2000 : 2000 + FILL_MAX_SAMPLES + 1]
     g = _frame(np.delete(t, drop), np.delete(phi, drop), np.delete(torque, drop))
     segs, rep = uniform_segments(g, ["phi", "torque_drive"], Q, True)
     assert rep.filled_gaps == 2 and rep.filled == 1 + FILL_MAX_SAMPLES and rep.cuts == 1
     assert [len(s) for s in segs] == [2000, 4000 - 2000 - FILL_MAX_SAMPLES - 1]
     first = segs[0]["phi"].to_numpy()
     counts = (first - phi[0]) / Q
-    assert np.allclose(counts, np.round(counts), atol=1e-6)            # every filled angle a whole count
-    assert np.max(np.abs(first - phi[:2000])) <= Q * (1 + 1e-9)         # within a count of the truth
+    assert np.allclose(counts, np.round(counts), atol=1e-6)  # every filled angle a whole count
+    assert np.max(np.abs(first - phi[:2000])) <= Q * (1 + 1e-9)  # within a count of the truth
     assert np.allclose(segs[0]["t"].to_numpy(), t[:2000], rtol=0, atol=1e-12)
 
 
 def test_jittered_time_stamps_of_a_clock_off_its_nominal_rate_are_put_on_its_own_grid():
     rng = np.random.default_rng(4)
     t, phi, torque = _record(3000)
-    t_log = t * 1.0004 + rng.normal(0, 40e-6, len(t))   # a logger clock 400 ppm fast, 40 µs jitter
+    t_log = t * 1.0004 + rng.normal(0, 40e-6, len(t))  # a logger clock 400 ppm fast, 40 µs jitter
     segs, rep = uniform_segments(_frame(t_log, phi, torque), ["phi", "torque_drive"], Q, True)
     assert len(segs) == 1 and rep.filled == 0
     assert abs(rep.interval_s / 1.0004e-3 - 1) < 1e-5
@@ -164,12 +177,13 @@ def test_wall_clock_date_times_are_read_as_seconds_since_the_first_stamp(tmp_pat
     stamps = pd.Timestamp("2026-12-25 10:00:00", tz="+01:00") + pd.to_timedelta(t, unit="s")
     f = tmp_path / "wall.csv"
     pd.DataFrame({"Time": [s.isoformat(sep=" ") for s in stamps], "phi": phi, "torque_drive": torque}).to_csv(
-        f, index=False)
+        f, index=False
+    )
     run, out = _import(tmp_path, f)
     got = load_run(run).samples["t"].to_numpy()
     assert np.allclose(got, t, rtol=0, atol=1e-9)
     dialect = json.loads((run / "manifest.json").read_text())["protocol"]["dialect"]
-    assert dialect["time_start_iso"] == "2026-12-25T09:00:00+00:00"   # kept, in UTC
+    assert dialect["time_start_iso"] == "2026-12-25T09:00:00+00:00"  # kept, in UTC
 
 
 def test_a_date_time_column_with_a_stamp_that_is_not_one_is_refused_at_its_line(tmp_path):
@@ -187,10 +201,12 @@ def test_a_loggers_own_column_names_are_given_their_signals_and_their_units_stil
     pd.DataFrame({"t": t, "phi": phi, "torque_drive": torque}).to_csv(si, index=False, float_format="%.10g")
     own = tmp_path / "own.csv"
     pd.DataFrame({"Zeit [ms]": t * 1e3, "Angle [deg]": np.degrees(phi), "M2": torque * 1e3, "Temp [C]": 21.0}).to_csv(
-        own, index=False, float_format="%.12g")
+        own, index=False, float_format="%.12g"
+    )
     a, _ = _import(tmp_path, si)
-    b, out = _import(tmp_path, own, "--column", "t=Zeit [ms]", "--column", "phi=angle [deg]",
-                     "--column", "torque_drive_mNm=M2")
+    b, out = _import(
+        tmp_path, own, "--column", "t=Zeit [ms]", "--column", "phi=angle [deg]", "--column", "torque_drive_mNm=M2"
+    )
     assert "column 'Angle [deg]' read as 'phi_deg'" in out and "column 'M2' read as 'torque_drive_mNm'" in out
     sa, sb = load_run(a).samples, load_run(b).samples
     assert list(sb.columns) == ["trial", "t", "phi", "torque_drive", "Temp [C]"]
@@ -200,11 +216,14 @@ def test_a_loggers_own_column_names_are_given_their_signals_and_their_units_stil
     assert manifest["argv"].count("--column") == 3
 
 
-@pytest.mark.parametrize("option,message", [
-    ("phi=Angel", "the header has no column 'Angel'"),
-    ("angle=Angle [deg]", "'angle' is not a signal benchctl knows"),
-    ("phi", "write SIGNAL=HEADER"),
-])
+@pytest.mark.parametrize(
+    "option,message",
+    [
+        ("phi=Angel", "the header has no column 'Angel'"),
+        ("angle=Angle [deg]", "'angle' is not a signal benchctl knows"),
+        ("phi", "write SIGNAL=HEADER"),
+    ],
+)
 def test_a_column_named_wrongly_is_a_clear_error_with_the_columns_there_are(tmp_path, option, message):
     t, phi, torque = _record(n=50)
     own = tmp_path / "own.csv"
@@ -223,8 +242,9 @@ def test_an_angle_logged_in_encoder_counts_needs_the_counts_per_rev_and_then_rea
     a, _ = _import(tmp_path, si)
     for name, col in (("cnt", counts), ("single", np.mod(counts, 2000))):
         path = tmp_path / f"{name}.csv"
-        pd.DataFrame({"t": t, "phi [counts]": col, "torque_drive": torque}).to_csv(path, index=False,
-                                                                                   float_format="%.12g")
+        pd.DataFrame({"t": t, "phi [counts]": col, "torque_drive": torque}).to_csv(
+            path, index=False, float_format="%.12g"
+        )
         res = runner.invoke(app, ["import", str(path), "--out", str(tmp_path / "refused")])
         assert res.exit_code == 2 and "--counts-per-rev" in res.output, res.output
         b, out = _import(tmp_path, path, "--counts-per-rev", "2000")

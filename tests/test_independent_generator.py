@@ -4,6 +4,7 @@ It judges ``benchctl calibrate``, so it must be right on its own terms: true sti
 the static level, momentum and energy balances of a slide, the encoder's floor quantiser, exact
 scale invariance, rate handling and the backlash wheel; and it must share no code with benchctl.
 """
+
 from __future__ import annotations
 
 import ast
@@ -86,8 +87,9 @@ def test_a_free_slide_keeps_the_impulse_and_energy_balance():
 
 
 def test_a_driven_reversal_passes_through_zero_speed_without_sticking():
-    d = dr.Drive(np.array([0.0, 0.05, 0.05, 0.08, 0.08, 0.2, 0.2, 1.0]),
-                 np.array([0, 0, 3e-3, 3e-3, -3e-3, -3e-3, 0, 0]))
+    d = dr.Drive(
+        np.array([0.0, 0.05, 0.05, 0.08, 0.08, 0.2, 0.2, 1.0]), np.array([0, 0, 3e-3, 3e-3, -3e-3, -3e-3, 0, 0])
+    )
     ph = simulate(SHAFT, Effects(), d, 1.0)
     kinds = [(p.kind, p.d) for p in ph]
     assert kinds[:3] == [("stick", 0), ("slip", 1), ("slip", -1)]
@@ -97,7 +99,9 @@ def test_the_encoder_reads_the_floor_of_counts():
     q = 2 * math.pi / 2000
     theta = np.array([0.0, 0.999999 * q, q, 2.5 * q, -0.1 * q, -q, -1.000001 * q])
     assert np.array_equal(np.round(sensors.encoder(theta, 2000) / q), [0, 0, 1, 2, -1, -1, -2])
-    assert sensors.encoder(np.array([1.0]), 500)[0] == pytest.approx(math.floor(1.0 / (2 * math.pi / 500)) * 2 * math.pi / 500)
+    assert sensors.encoder(np.array([1.0]), 500)[0] == pytest.approx(
+        math.floor(1.0 / (2 * math.pi / 500)) * 2 * math.pi / 500
+    )
 
 
 def test_a_scaled_shaft_moves_through_the_same_angles():
@@ -144,8 +148,10 @@ def test_the_logger_rate_sets_the_sample_instants_and_not_the_motion():
 
 def test_the_backlash_wheel_follows_the_shaft_only_at_the_ends_of_the_play():
     gap = math.radians(2.0)
-    d = dr.Drive(np.array([0.0, 0.05, 0.05, 0.075, 0.075, 0.4, 0.4, 0.425, 0.425, 1.0]),
-                 np.array([0, 0, 3e-3, 3e-3, 0, 0, -3e-3, -3e-3, 0, 0]))
+    d = dr.Drive(
+        np.array([0.0, 0.05, 0.05, 0.075, 0.075, 0.4, 0.4, 0.425, 0.425, 1.0]),
+        np.array([0, 0, 3e-3, 3e-3, 0, 0, -3e-3, -3e-3, 0, 0]),
+    )
     ph = simulate(SHAFT, Effects(backlash_rad=gap), d, 1.0)
     t = np.arange(0, 1.0, 1e-4)
     phi, _ = shaft_angle(ph, t)
@@ -173,8 +179,27 @@ def test_the_drive_is_band_limited_and_its_rests_stay_below_break_away():
 
 
 def test_the_command_line_writes_csv_setup_and_truth(tmp_path):
-    rc = gen_main(["--out", str(tmp_path), "--effect", "periodic_torque", "--harmonic", "7", "--size", "0.5",
-                   "--scale", "100", "--seed", "3", "--duration-s", "20", "--no-prony", "--name", "rec"])
+    rc = gen_main(
+        [
+            "--out",
+            str(tmp_path),
+            "--effect",
+            "periodic_torque",
+            "--harmonic",
+            "7",
+            "--size",
+            "0.5",
+            "--scale",
+            "100",
+            "--seed",
+            "3",
+            "--duration-s",
+            "20",
+            "--no-prony",
+            "--name",
+            "rec",
+        ]
+    )
     assert rc == 0
     head = (tmp_path / "rec.csv").read_text().splitlines()[:2]
     assert head[0] == "t,phi,torque_drive" and len(head[1].split(",")) == 3
@@ -186,19 +211,41 @@ def test_the_command_line_writes_csv_setup_and_truth(tmp_path):
 
 
 def test_bad_arguments_exit_2_with_a_message():
-    p = subprocess.run([sys.executable, "-m", "independent.mechanics", "--out", "/nonexistent/x", "--rate-hz", "50"],
-                       cwd=ROOT, capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "independent.mechanics", "--out", "/nonexistent/x", "--rate-hz", "50"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and "rate 50 Hz outside" in p.stderr
 
 
 def test_the_generator_imports_nothing_from_benchctl_or_analysis():
     for path in (ROOT / "independent").glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
             for n in names:
-                assert n.split(".")[0] in {"independent", "numpy", "scipy", "pandas", "yaml", "__future__", "argparse",
-                                           "json", "math", "sys", "dataclasses", "pathlib", "bisect"}, (path, n)
+                assert n.split(".")[0] in {
+                    "independent",
+                    "numpy",
+                    "scipy",
+                    "pandas",
+                    "yaml",
+                    "__future__",
+                    "argparse",
+                    "json",
+                    "math",
+                    "sys",
+                    "dataclasses",
+                    "pathlib",
+                    "bisect",
+                }, (path, n)
 
 
 @pytest.mark.parametrize("drive", ["sine", "multisine", "prbs"])
@@ -206,9 +253,12 @@ def test_a_signal_generator_drive_starts_and_ends_at_rest_and_turns_the_shaft_bo
     cols, _, truth = make_record(effect="clean", size=0.0, seed=3, duration_s=20.0, drive=drive)
     T, phi = cols["torque_drive"], cols["phi"]
     assert truth["drive"] == drive
-    assert abs(np.median(T[:100])) < 0.3 * truth["break_away_Nm"] and abs(np.median(T[-100:])) < 0.3 * truth["break_away_Nm"]
+    assert (
+        abs(np.median(T[:100])) < 0.3 * truth["break_away_Nm"]
+        and abs(np.median(T[-100:])) < 0.3 * truth["break_away_Nm"]
+    )
     steps = np.diff(phi)
-    assert (steps > 0).sum() > 500 and (steps < 0).sum() > 500   # driven both ways, many counts each
+    assert (steps > 0).sum() > 500 and (steps < 0).sum() > 500  # driven both ways, many counts each
     assert truth["breakaways"] >= 1 and truth["travel_rad"] > 4 * math.pi
 
 

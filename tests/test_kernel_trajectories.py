@@ -6,6 +6,7 @@ throttled move with a brake stop on 5 m tubes, and the same with every kernel ef
 A refactoring of the kernel (its stages, its parameter slots, the effects' terms) must leave them
 unchanged; a change of the physics regenerates the file on purpose.
 """
+
 from __future__ import annotations
 
 import importlib.util

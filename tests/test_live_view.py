@@ -1,5 +1,6 @@
 """The live view: a Foxglove WebSocket client on loopback subscribes to what the recorder writes and
 receives it with the recorded schema — samples written in-process and chunks a worker encoded alike."""
+
 from __future__ import annotations
 
 import asyncio
@@ -59,7 +60,9 @@ def test_a_client_subscribes_and_receives_samples_and_events_in_the_recorded_sch
             ready = asyncio.Event()
             client = asyncio.create_task(_client(server.url, ready, 200))
             with rec:
-                rec.write_samples(0, {"t": [0.0], "phi": [0.0], "u_prop": [5.0], "p_a": [4e5]})  # advertises the channel
+                rec.write_samples(
+                    0, {"t": [0.0], "phi": [0.0], "u_prop": [5.0], "p_a": [4e5]}
+                )  # advertises the channel
                 await asyncio.wait_for(ready.wait(), 20)
                 await asyncio.sleep(0.3)  # the subscription reaches the server
                 rec.write_event("trial_start", 0.0, 1)
@@ -108,8 +111,23 @@ def test_run_with_live_serves_during_the_run_and_says_where(tmp_path):
 
     from benchctl.cli import app
 
-    r = CliRunner().invoke(app, ["run", "protocols/positioning_0.7m.yaml", "--set", "trials.count=1",
-                                 "--set", "trials.timeout_s=0.5", "--set", "positioning.within_s=0.5",
-                                 "--quiet", "--out", str(tmp_path), "--live", "0"])
+    r = CliRunner().invoke(
+        app,
+        [
+            "run",
+            "protocols/positioning_0.7m.yaml",
+            "--set",
+            "trials.count=1",
+            "--set",
+            "trials.timeout_s=0.5",
+            "--set",
+            "positioning.within_s=0.5",
+            "--quiet",
+            "--out",
+            str(tmp_path),
+            "--live",
+            "0",
+        ],
+    )
     assert r.exit_code in (0, 1), r.output
     assert "live view on ws://127.0.0.1:" in r.output

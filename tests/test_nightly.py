@@ -1,5 +1,6 @@
 """``benchctl nightly``: the protocol set on the simulator, a report and the metrics file, with exit
 codes a scheduler can act on."""
+
 from __future__ import annotations
 
 import json
@@ -23,8 +24,22 @@ def _set(tmp_path: Path, *names: str) -> Path:
 
 def test_nightly_runs_the_set_and_writes_report_and_metrics(tmp_path):
     d = _set(tmp_path, "positioning_5m.yaml")
-    r = CliRunner().invoke(app, ["nightly", "--protocols", str(d), "--trials", "2", "--workers", "1",
-                                 "--runs", str(tmp_path / "runs"), "--report-dir", str(tmp_path / "rep")])
+    r = CliRunner().invoke(
+        app,
+        [
+            "nightly",
+            "--protocols",
+            str(d),
+            "--trials",
+            "2",
+            "--workers",
+            "1",
+            "--runs",
+            str(tmp_path / "runs"),
+            "--report-dir",
+            str(tmp_path / "rep"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     (run,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir()]
     manifest = json.loads((run / "manifest.json").read_text())
@@ -39,8 +54,22 @@ def test_a_bad_protocol_anywhere_in_the_set_is_refused_before_the_first_run(tmp_
     campaigns before it their hours and then exit 2 anyway."""
     d = _set(tmp_path, "positioning_5m.yaml")
     (d / "zz_broken.yaml").write_text("name: broken\nexperiment: positioning\ntrials:\n  count: -3\n")
-    r = CliRunner().invoke(app, ["nightly", "--protocols", str(d), "--trials", "2", "--workers", "1",
-                                 "--runs", str(tmp_path / "runs"), "--report-dir", str(tmp_path / "rep")])
+    r = CliRunner().invoke(
+        app,
+        [
+            "nightly",
+            "--protocols",
+            str(d),
+            "--trials",
+            "2",
+            "--workers",
+            "1",
+            "--runs",
+            str(tmp_path / "runs"),
+            "--report-dir",
+            str(tmp_path / "rep"),
+        ],
+    )
     assert r.exit_code == 2, r.output
     assert "zz_broken.yaml:" in r.output
     runs = tmp_path / "runs"
@@ -61,7 +90,21 @@ def test_an_interrupted_run_stops_the_nightly_set_with_exit_3(tmp_path, monkeypa
 
     monkeypatch.setattr(runner, "execute", interrupted)
     d = _set(tmp_path, "positioning_5m.yaml", "positioning_0.7m.yaml")
-    r = CliRunner().invoke(app, ["nightly", "--protocols", str(d), "--trials", "1", "--workers", "1",
-                                 "--runs", str(tmp_path / "runs"), "--report-dir", str(tmp_path / "rep")])
+    r = CliRunner().invoke(
+        app,
+        [
+            "nightly",
+            "--protocols",
+            str(d),
+            "--trials",
+            "1",
+            "--workers",
+            "1",
+            "--runs",
+            str(tmp_path / "runs"),
+            "--report-dir",
+            str(tmp_path / "rep"),
+        ],
+    )
     assert r.exit_code == 3, r.output
     assert len(calls) == 1 and "stops here" in r.output

@@ -3,6 +3,7 @@ pool workers, a Dask LocalCluster's workers and the PLC emulator started by a ha
 
 Each test starts a parent in a fresh interpreter, waits until its helpers run, kills the
 parent with SIGKILL and looks for every process that descended from it."""
+
 from __future__ import annotations
 
 import os
@@ -39,7 +40,7 @@ def _children() -> dict[int, int]:
             stat = Path(f"/proc/{d}/stat").read_text()
         except OSError:
             continue
-        rest = stat[stat.rindex(")") + 2:].split()
+        rest = stat[stat.rindex(")") + 2 :].split()
         if rest[0] != "Z":
             out[int(d)] = int(rest[1])
     return out
@@ -83,8 +84,14 @@ def _start(tmp_path: Path, code: str, env_extra=None) -> subprocess.Popen:
     (tmp_path / "helper_mod.py").write_text(HELPER)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT), os.environ.get("PYTHONPATH", "")]))
     env.update(env_extra or {})
-    return subprocess.Popen([sys.executable, "-c", textwrap.dedent(code), str(tmp_path)], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", textwrap.dedent(code), str(tmp_path)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
 
 
 def _wait_for_files(d: Path, n: int, proc, timeout_s: float = 60.0) -> set[int]:
@@ -99,13 +106,16 @@ def _wait_for_files(d: Path, n: int, proc, timeout_s: float = 60.0) -> set[int]:
 
 
 def test_pool_workers_end_when_their_parent_is_killed(tmp_path):
-    proc = _start(tmp_path, """
+    proc = _start(
+        tmp_path,
+        """
         import sys
         from benchctl.backends.executors import make_executor
         from helper_mod import work
         for _ in make_executor("local", 2).map(work, [(sys.argv[1], 0), (sys.argv[1], 1)]):
             pass
-    """)
+    """,
+    )
     try:
         workers = _wait_for_files(tmp_path, 2, proc)
         helpers = _descendants(proc.pid)
@@ -118,13 +128,17 @@ def test_pool_workers_end_when_their_parent_is_killed(tmp_path):
 
 def test_dask_localcluster_workers_end_when_their_parent_is_killed(tmp_path):
     pytest.importorskip("distributed")
-    proc = _start(tmp_path, """
+    proc = _start(
+        tmp_path,
+        """
         import sys
         from benchctl.backends.executors import make_executor
         from helper_mod import work
         for _ in make_executor("dask", 2).map(work, [(sys.argv[1], 0), (sys.argv[1], 1)]):
             pass
-    """, {"DASK_SCHEDULER_ADDRESS": ""})
+    """,
+        {"DASK_SCHEDULER_ADDRESS": ""},
+    )
     try:
         workers = _wait_for_files(tmp_path, 2, proc)
         time.sleep(0.2)
@@ -137,7 +151,9 @@ def test_dask_localcluster_workers_end_when_their_parent_is_killed(tmp_path):
 
 
 def test_plc_emulator_started_with_exit_with_parent_ends_with_its_parent(tmp_path):
-    proc = _start(tmp_path, """
+    proc = _start(
+        tmp_path,
+        """
         import socket, subprocess, sys, time
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
@@ -147,7 +163,8 @@ def test_plc_emulator_started_with_exit_with_parent_ends_with_its_parent(tmp_pat
         emu.stderr.readline()  # "emulated PLC on ..." once it serves
         print(emu.pid, flush=True)
         time.sleep(120)
-    """)
+    """,
+    )
     try:
         line = proc.stdout.readline()
         assert line.strip().isdigit(), "emulator did not start"

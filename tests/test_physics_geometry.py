@@ -1,4 +1,5 @@
 """Vane-chamber geometry (thesis §3.2.2, eqs. 3.1–3.5, 3.17)."""
+
 import math
 
 import numpy as np

@@ -3,6 +3,7 @@
 Trajectories are synthetic (exponential approach, under-damped overshoot,
 sustained oscillation) so the expected metrics are known in closed form.
 """
+
 from __future__ import annotations
 
 import json
@@ -42,10 +43,11 @@ def underdamped(move_deg, zeta, wn, T=10.0):
     t = tgrid(T)
     wd = wn * math.sqrt(1 - zeta**2)
     e = math.radians(move_deg) * np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
-    return t, -e, np.zeros_like(t)   # phi_ref = 0, phi = -e
+    return t, -e, np.zeros_like(t)  # phi_ref = 0, phi = -e
 
 
 # ------------------------------------------------------------------ one trial
+
 
 def test_trial_that_enters_tolerance_and_stays_counts_as_success():
     # 30 deg move, tau 0.5 s: |e| = 30 exp(-t/tau) <= 0.5 at t = tau ln 60 = 2.047 s
@@ -56,7 +58,7 @@ def test_trial_that_enters_tolerance_and_stays_counts_as_success():
     assert m["t_settle_s"] == m["t_first_in_s"]
     assert m["move_deg"] == pytest.approx(30.0)
     assert m["final_error_deg"] == pytest.approx(30 * math.exp(-9.999 / 0.5), abs=1e-9)
-    assert m["overshoot_deg"] == 0.0                       # a first-order approach never crosses
+    assert m["overshoot_deg"] == 0.0  # a first-order approach never crosses
 
 
 def test_trial_settling_after_the_deadline_is_not_a_success():
@@ -81,7 +83,7 @@ def test_trial_that_leaves_tolerance_again_is_settled_at_the_last_entry():
 
 def test_trial_ending_outside_tolerance_has_no_settling_time():
     t = tgrid(4.0)
-    e_deg = np.where(t < 3.9, 0.1, 0.8)       # inside most of the time, out at the end
+    e_deg = np.where(t < 3.9, 0.1, 0.8)  # inside most of the time, out at the end
     m = trial_metrics(t, -np.radians(e_deg), np.zeros_like(t), TOL, within_s=10.0)
     assert m["t_first_in_s"] == 0.0
     assert math.isnan(m["t_settle_s"])
@@ -115,7 +117,7 @@ def test_overshoot_measured_past_setpoint_in_move_direction(move_deg):
 def test_falling_short_of_setpoint_is_not_overshoot():
     # a Prony brake stalls the shaft 1 deg before the set-point: under-shoot, not overshoot
     t, phi, ref = exp_approach(20.0, 0.3)
-    phi = np.minimum(phi, ref - np.radians(1.0))     # approach from below, stuck short
+    phi = np.minimum(phi, ref - np.radians(1.0))  # approach from below, stuck short
     m = trial_metrics(t, phi, ref, TOL, within_s=10.0)
     assert m["overshoot_deg"] == 0.0
     assert m["final_error_deg"] == pytest.approx(1.0)
@@ -125,7 +127,7 @@ def test_falling_short_of_setpoint_is_not_overshoot():
 def test_setpoint_is_the_value_at_the_first_sample():
     t, phi, _ = exp_approach(10.0, 0.2, T=2.0)
     ref = np.zeros_like(t)
-    ref[1:] = 0.0                       # the set-point may only change at t = 0
+    ref[1:] = 0.0  # the set-point may only change at t = 0
     m = trial_metrics(t, phi, ref, TOL, within_s=2.0)
     m_scalar = trial_metrics(t, phi, 0.0, TOL, within_s=2.0)
     assert m == m_scalar
@@ -146,8 +148,13 @@ def test_trial_metrics_rejects_empty_or_mismatched_arrays():
         trial_metrics([0, 1], [0.0], [0.0], TOL, 1.0)
 
 
-@given(move=st.floats(-90, 90).filter(lambda m: abs(m) > 0.01), tau=st.floats(0.05, 5),
-       zeta=st.floats(0.05, 2.0), noise=st.floats(0, 1.0), seed=st.integers(0, 2**16))
+@given(
+    move=st.floats(-90, 90).filter(lambda m: abs(m) > 0.01),
+    tau=st.floats(0.05, 5),
+    zeta=st.floats(0.05, 2.0),
+    noise=st.floats(0, 1.0),
+    seed=st.integers(0, 2**16),
+)
 @settings(max_examples=60, deadline=None)
 def test_metrics_are_consistent_for_any_trajectory(move, tau, zeta, noise, seed):
     rng = np.random.default_rng(seed)
@@ -169,6 +176,7 @@ def test_metrics_are_consistent_for_any_trajectory(move, tau, zeta, noise, seed)
 
 # ------------------------------------------------------------------ a run
 
+
 @dataclass
 class FakeRun:
     path: Path
@@ -181,22 +189,45 @@ class FakeRun:
 def protocol(count=10, timeout_s=10.0, tol_deg=0.5, within_s=10.0, **acceptance):
     acc = {"min_success_rate": 0.9, "max_time_to_tolerance_p90_s": None, "max_final_error_p95_deg": None}
     acc.update(acceptance)
-    return {"name": "positioning-test", "experiment": "positioning", "seed": 1,
-            "bench": {"supply_bar": 6.0}, "controller": {"kind": "pid"},
-            "trials": {"count": count, "start": "random", "move_deg": {"min": 10, "max": 90},
-                       "direction": "random", "timeout_s": timeout_s},
-            "positioning": {"tolerance_deg": tol_deg, "within_s": within_s},
-            "acceptance": acc}
+    return {
+        "name": "positioning-test",
+        "experiment": "positioning",
+        "seed": 1,
+        "bench": {"supply_bar": 6.0},
+        "controller": {"kind": "pid"},
+        "trials": {
+            "count": count,
+            "start": "random",
+            "move_deg": {"min": 10, "max": 90},
+            "direction": "random",
+            "timeout_s": timeout_s,
+        },
+        "positioning": {"tolerance_deg": tol_deg, "within_s": within_s},
+        "acceptance": acc,
+    }
 
 
 def make_run(tmp_path, trajectories, proto, status="complete"):
     frames = []
     for i, (t, phi, ref) in enumerate(trajectories):
-        frames.append(pd.DataFrame({"trial": i, "t": t, "phi": phi, "phi_ref": ref,
-                                    "u_prop": 5.0 + np.clip(ref - phi, -5, 5), "dir": np.sign(ref - phi),
-                                    "brake": 0}))
-    samples = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
-        columns=["trial", "t", "phi", "phi_ref", "u_prop", "dir", "brake"])
+        frames.append(
+            pd.DataFrame(
+                {
+                    "trial": i,
+                    "t": t,
+                    "phi": phi,
+                    "phi_ref": ref,
+                    "u_prop": 5.0 + np.clip(ref - phi, -5, 5),
+                    "dir": np.sign(ref - phi),
+                    "brake": 0,
+                }
+            )
+        )
+    samples = (
+        pd.concat(frames, ignore_index=True)
+        if frames
+        else pd.DataFrame(columns=["trial", "t", "phi", "phi_ref", "u_prop", "dir", "brake"])
+    )
     return FakeRun(tmp_path, {"protocol": proto, "status": status, "backend": "sim", "seed": 1}, samples)
 
 
@@ -220,15 +251,16 @@ def test_acceptance_fails_when_success_rate_below_minimum(tmp_path):
 
 
 def test_acceptance_passes_when_every_criterion_is_met_and_none_thresholds_are_skipped(tmp_path):
-    run = make_run(tmp_path, [good(i) for i in range(10)],
-                   protocol(max_time_to_tolerance_p90_s=5.0, max_final_error_p95_deg=0.5))
+    run = make_run(
+        tmp_path, [good(i) for i in range(10)], protocol(max_time_to_tolerance_p90_s=5.0, max_final_error_p95_deg=0.5)
+    )
     res = positioning.analyse(run, figures=False)["results"]
     names = [c["name"] for c in res["acceptance"]["criteria"]]
     assert names == ["success_rate", "time_to_tolerance_p90_s", "final_error_p95_deg"]
     assert res["acceptance"]["passed"] is True
     run = make_run(tmp_path, [good(i) for i in range(10)], protocol(max_time_to_tolerance_p90_s=1.0))
     res = positioning.analyse(run, figures=False)["results"]
-    assert res["acceptance"]["passed"] is False   # settling takes ~ 0.4 ln(40) = 1.5 s
+    assert res["acceptance"]["passed"] is False  # settling takes ~ 0.4 ln(40) = 1.5 s
 
 
 def test_incomplete_trial_excluded_from_success_rate(tmp_path):
@@ -262,7 +294,7 @@ def test_results_carry_wilson_interval_and_summary_statistics(tmp_path):
 def test_run_without_any_success_writes_null_not_nan(tmp_path):
     run = make_run(tmp_path, [stalled(i) for i in range(3)], protocol(max_time_to_tolerance_p90_s=10.0))
     out = positioning.analyse(run, figures=False)
-    text = json.dumps(out["results"], allow_nan=False)          # strict JSON
+    text = json.dumps(out["results"], allow_nan=False)  # strict JSON
     assert out["results"]["time_to_tolerance_s"]["median"] is None
     assert out["results"]["acceptance"]["passed"] is False
     json.dumps(out["rows"], allow_nan=False)
@@ -281,8 +313,16 @@ def test_rows_have_the_trials_csv_columns(tmp_path):
     run = make_run(tmp_path, [good(0), stalled(1)], protocol(count=2))
     rows = positioning.analyse(run, figures=False)["rows"]
     assert [r["trial"] for r in rows] == [0, 1]
-    for col in ("trial", "move_deg", "final_error_deg", "t_first_in_s", "t_settle_s", "overshoot_deg",
-                "success", "complete"):
+    for col in (
+        "trial",
+        "move_deg",
+        "final_error_deg",
+        "t_first_in_s",
+        "t_settle_s",
+        "overshoot_deg",
+        "success",
+        "complete",
+    ):
         assert col in rows[0]
     assert rows[0]["success"] is True and rows[1]["success"] is False
 
@@ -298,11 +338,13 @@ def test_figures_are_written_into_the_run_folder(tmp_path):
 def _on_every_save(monkeypatch, check):
     """Call ``check(fig, file name)`` on each figure the analysis saves, before it is written."""
     from analysis import figures
+
     save = figures.save
 
     def spy(fig, path):
         check(fig, Path(path).name)
         return save(fig, path)
+
     monkeypatch.setattr(figures, "save", spy)
 
 
@@ -314,9 +356,19 @@ def test_analysis_of_100_trials_of_10_s_judges_every_trial_and_plots_a_decimated
     trajs = [exp_approach(rng.uniform(-90, 90), rng.uniform(0.2, 4.0)) for _ in range(100)]
     run = make_run(tmp_path, trajs, protocol(count=100))
     drawn = {}
-    _on_every_save(monkeypatch, lambda fig, name: drawn.__setitem__(name, [
-        len(seg) for ax in fig.axes for c in ax.collections if isinstance(c, LineCollection)
-        for seg in c.get_segments()]))
+    _on_every_save(
+        monkeypatch,
+        lambda fig, name: drawn.__setitem__(
+            name,
+            [
+                len(seg)
+                for ax in fig.axes
+                for c in ax.collections
+                if isinstance(c, LineCollection)
+                for seg in c.get_segments()
+            ],
+        ),
+    )
     out = positioning.analyse(run)
     assert out["results"]["trials"] == 100
     n = len(trajs[0][0])
@@ -336,10 +388,14 @@ def test_the_figures_keep_every_label_inside_the_picture(tmp_path, monkeypatch):
         fig.draw(r)
         # what is drawn (tick labels within the view, axis labels, titles, legends), in inches
         drawn, box = fig.get_tightbbox(r), fig.bbox_inches
-        assert (box.x0 - 0.01 <= drawn.x0 and drawn.x1 <= box.x1 + 0.01
-                and box.y0 - 0.01 <= drawn.y0 and drawn.y1 <= box.y1 + 0.01), (
-            f"{name}: the drawing {drawn} reaches outside the figure {box}")
+        assert (
+            box.x0 - 0.01 <= drawn.x0
+            and drawn.x1 <= box.x1 + 0.01
+            and box.y0 - 0.01 <= drawn.y0
+            and drawn.y1 <= box.y1 + 0.01
+        ), f"{name}: the drawing {drawn} reaches outside the figure {box}"
         checked.append(name)
+
     _on_every_save(monkeypatch, inside)
     positioning.analyse(run)
     assert checked == ["trajectories.png", "error_histogram.png", "time_to_tolerance_cdf.png"]
@@ -359,6 +415,7 @@ def test_analyse_and_write_hands_results_to_the_run_folder_writers(tmp_path, mon
 
 # ------------------------------------------------------------------ registry
 
+
 def test_registry_finds_positioning_by_kind():
     assert experiments.get("positioning") is positioning
     assert "positioning" in experiments.kinds()
@@ -371,15 +428,17 @@ def test_analysing_a_positioning_run_does_not_import_the_other_kinds():
     # identification (scipy.signal and its estimators) after every positioning run
     import subprocess
 
-    code = ("import sys; from analysis import experiments as E; m = E.get('positioning'); "
-            "print(m.KIND, 'analysis.experiments.identification' in sys.modules, 'analysis.ident' in sys.modules)")
+    code = (
+        "import sys; from analysis import experiments as E; m = E.get('positioning'); "
+        "print(m.KIND, 'analysis.experiments.identification' in sys.modules, 'analysis.ident' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["positioning", "False", "False"]
 
 
 def test_new_experiment_kind_is_discovered_without_editing_the_registry(tmp_path, monkeypatch):
     (tmp_path / "zz_fake_kind.py").write_text("KIND = 'fake_kind'\ndef analyse(run):\n    return {'ok': 1}\n")
-    (tmp_path / "zz_helper.py").write_text("X = 1\n")        # no KIND: not an experiment
+    (tmp_path / "zz_helper.py").write_text("X = 1\n")  # no KIND: not an experiment
     monkeypatch.setattr(experiments, "__path__", list(experiments.__path__) + [str(tmp_path)])
     monkeypatch.setattr(experiments, "_registry", None)
     try:

@@ -3,6 +3,7 @@
 It must be a valid draft-07 schema with nothing from later drafts, accept every
 protocol in ``protocols/``, reject wrong files, and document every key.
 """
+
 from __future__ import annotations
 
 import json
@@ -20,9 +21,21 @@ from benchctl.protocol.schema import main
 PROTOCOLS = sorted(Path("protocols").glob("*.yaml"))
 
 LATER_DRAFT_KEYWORDS = {
-    "$defs", "$anchor", "$dynamicRef", "$dynamicAnchor", "$recursiveRef", "$recursiveAnchor", "$vocabulary",
-    "prefixItems", "unevaluatedProperties", "unevaluatedItems", "dependentRequired", "dependentSchemas",
-    "minContains", "maxContains", "discriminator",
+    "$defs",
+    "$anchor",
+    "$dynamicRef",
+    "$dynamicAnchor",
+    "$recursiveRef",
+    "$recursiveAnchor",
+    "$vocabulary",
+    "prefixItems",
+    "unevaluatedProperties",
+    "unevaluatedItems",
+    "dependentRequired",
+    "dependentSchemas",
+    "minContains",
+    "maxContains",
+    "discriminator",
 }
 
 
@@ -74,7 +87,7 @@ def test_every_ref_points_into_definitions(schema):
     assert refs
     for ref in refs:
         assert ref.startswith("#/definitions/"), ref
-        assert ref[len("#/definitions/"):] in schema["definitions"], ref
+        assert ref[len("#/definitions/") :] in schema["definitions"], ref
 
 
 def test_ref_has_no_sibling_keywords_that_draft_07_would_ignore(schema):
@@ -110,20 +123,23 @@ def _broken(change):
     return data
 
 
-@pytest.mark.parametrize("what, change", [
-    ("unknown key", lambda d: d["positioning"].update(tolerence_deg=1.0)),
-    ("supply above 6 bar gauge", lambda d: d["bench"].update(supply_bar=7.0)),
-    ("negative tube", lambda d: d["bench"]["tubes"].update(exhaust_m=-1.0)),
-    ("zero tolerance", lambda d: d["positioning"].update(tolerance_deg=0)),
-    ("missing count", lambda d: d["trials"].pop("count")),
-    ("count as text", lambda d: d["trials"].update(count="ten")),
-    ("unknown experiment", lambda d: d.update(experiment="positoning")),
-    ("missing experiment", lambda d: d.pop("experiment")),
-    ("controller without kind", lambda d: d["controller"].pop("kind")),
-    ("both move_deg and setpoints_deg", lambda d: d["trials"].update(setpoints_deg=[10.0])),
-    ("bad effect name", lambda d: d["bench"].update(effects={"Bad-Name": {}})),
-    ("only unrelated keys", lambda d: d.clear() or d.update({"x": 1})),
-])
+@pytest.mark.parametrize(
+    "what, change",
+    [
+        ("unknown key", lambda d: d["positioning"].update(tolerence_deg=1.0)),
+        ("supply above 6 bar gauge", lambda d: d["bench"].update(supply_bar=7.0)),
+        ("negative tube", lambda d: d["bench"]["tubes"].update(exhaust_m=-1.0)),
+        ("zero tolerance", lambda d: d["positioning"].update(tolerance_deg=0)),
+        ("missing count", lambda d: d["trials"].pop("count")),
+        ("count as text", lambda d: d["trials"].update(count="ten")),
+        ("unknown experiment", lambda d: d.update(experiment="positoning")),
+        ("missing experiment", lambda d: d.pop("experiment")),
+        ("controller without kind", lambda d: d["controller"].pop("kind")),
+        ("both move_deg and setpoints_deg", lambda d: d["trials"].update(setpoints_deg=[10.0])),
+        ("bad effect name", lambda d: d["bench"].update(effects={"Bad-Name": {}})),
+        ("only unrelated keys", lambda d: d.clear() or d.update({"x": 1})),
+    ],
+)
 def test_a_wrong_protocol_fails_the_schema(validator, what, change):
     assert not validator.is_valid(_broken(change)), what
 
@@ -184,5 +200,5 @@ def test_a_new_kind_appears_in_the_schema_and_clashing_section_names_are_kept_ap
     toy = {"name": "t", "experiment": "toy", "bench": {"supply_bar": 3}, "trials": {"repeats": 2}}
     assert validator.is_valid(toy)
     assert not validator.is_valid({**toy, "trials": {"repeats": 0}})
-    assert validator.is_valid(_valid_protocol())       # positioning's TrialsConfig is untouched
+    assert validator.is_valid(_valid_protocol())  # positioning's TrialsConfig is untouched
     assert not validator.is_valid({**_valid_protocol(), "trials": {"repeats": 2}})

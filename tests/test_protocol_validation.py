@@ -4,6 +4,7 @@ Each test writes a protocol to ``tmp_path`` and checks the exact position
 prefix and the wording the user sees. ``VALID`` below is a correct protocol;
 tests change single lines of it, so its line numbers are the ones asserted.
 """
+
 from __future__ import annotations
 
 import sys
@@ -83,12 +84,13 @@ def only_problem(path: str, overrides=()) -> str:
 
 # ----------------------------------------------------------------------------- valid protocols
 
+
 def test_valid_protocol_loads_into_the_positioning_model_with_defaults_resolved(tmp_path):
     path = write(tmp_path, VALID)
     loaded = load_protocol(path)
     assert isinstance(loaded, LoadedProtocol)
     assert loaded.model.experiment == "positioning"
-    assert loaded.data["trials"]["start"] == "random"          # default filled in
+    assert loaded.data["trials"]["start"] == "random"  # default filled in
     assert loaded.data["bench"]["tubes"]["inner_diameter_mm"] == 2.5
     assert loaded.data["controller"]["kind"] == "pid"
     assert str(loaded.path) == path
@@ -102,13 +104,15 @@ def test_example_protocols_are_valid(name):
 
 
 def test_bench_converts_to_si_setup_with_absolute_supply_pressure():
-    bench = BenchConfig.model_validate({
-        "supply_bar": 4.0,
-        "tubes": {"inlet_a_m": 5, "inlet_b_m": 5, "exhaust_m": 1, "inner_diameter_mm": 2.5},
-        "prony_brake": {"static_mNm": 7.32, "kinetic_mNm": 5.37},
-        "nps_load": {},
-        "effects": {"coulomb_friction": {"static_Nm": 0.001}},
-    })
+    bench = BenchConfig.model_validate(
+        {
+            "supply_bar": 4.0,
+            "tubes": {"inlet_a_m": 5, "inlet_b_m": 5, "exhaust_m": 1, "inner_diameter_mm": 2.5},
+            "prony_brake": {"static_mNm": 7.32, "kinetic_mNm": 5.37},
+            "nps_load": {},
+            "effects": {"coulomb_friction": {"static_Nm": 0.001}},
+        }
+    )
     setup = bench.to_setup()
     assert isinstance(setup, BenchSetup)
     assert setup.p_supply_pa == pytest.approx(4.0e5 + 101325)
@@ -126,6 +130,7 @@ def test_problem_prints_as_file_line_col_message():
 
 # ----------------------------------------------------------------------------- unknown keys, types, missing keys
 
+
 def test_unknown_key_is_reported_at_the_key_with_did_you_mean(tmp_path):
     path = write(tmp_path, edit("tolerance_deg: 1.0", "tolerence_deg: 1.0"))
     found = problems_of(path)
@@ -137,8 +142,7 @@ def test_unknown_key_is_reported_at_the_key_with_did_you_mean(tmp_path):
 def test_unknown_key_without_close_match_lists_the_valid_keys(tmp_path):
     path = write(tmp_path, edit("supply_bar: 4.0", "supply_bar: 4.0\ncolour: blue"))
     assert only_problem(path) == (
-        f"{path}:5:3: unknown key 'colour' in bench "
-        "(valid keys: supply_bar, tubes, prony_brake, nps_load, effects)"
+        f"{path}:5:3: unknown key 'colour' in bench (valid keys: supply_bar, tubes, prony_brake, nps_load, effects)"
     )
 
 
@@ -147,8 +151,9 @@ def test_wrong_type_is_reported_at_the_value(tmp_path):
     assert only_problem(path) == f"{path}:16:10: trials.count: expected an integer, got 'ten'"
 
 
-@pytest.mark.parametrize("text, got", [('"10"', "'10'"), ("true", "true"), ("yes", "'yes'"), ("1:30", "'1:30'"),
-                                       ("10.5", "10.5")])
+@pytest.mark.parametrize(
+    "text, got", [('"10"', "'10'"), ("true", "true"), ("yes", "'yes'"), ("1:30", "'1:30'"), ("10.5", "10.5")]
+)
 def test_count_is_not_silently_coerced_from_other_types(tmp_path, text, got):
     path = write(tmp_path, edit("count: 10", f"count: {text}"))
     assert only_problem(path) == f"{path}:16:10: trials.count: expected an integer, got {got}"
@@ -204,10 +209,12 @@ def test_bad_effect_name_is_reported_at_the_name(tmp_path):
 
 # ----------------------------------------------------------------------------- physical ranges
 
+
 def test_supply_above_6_bar_gauge_is_rejected_at_its_line(tmp_path):
     path = write(tmp_path, edit("supply_bar: 4.0", "supply_bar: 7.0"))
     assert only_problem(path).startswith(
-        f"{path}:4:15: bench.supply_bar: 7.0 bar gauge is above the 6 bar limit of the bench")
+        f"{path}:4:15: bench.supply_bar: 7.0 bar gauge is above the 6 bar limit of the bench"
+    )
 
 
 def test_supply_of_6_bar_gauge_is_accepted(tmp_path):
@@ -227,7 +234,8 @@ def test_supply_at_or_near_atmospheric_is_rejected(tmp_path, value):
 def test_tube_length_outside_0_to_20_m_is_rejected_at_its_line(tmp_path, value):
     path = write(tmp_path, edit("exhaust_m: 0.7", f"exhaust_m: {value}"))
     assert only_problem(path) == (
-        f"{path}:8:16: bench.tubes.exhaust_m: {value} m: tube length must be between 0 and 20 m")
+        f"{path}:8:16: bench.tubes.exhaust_m: {value} m: tube length must be between 0 and 20 m"
+    )
 
 
 @pytest.mark.parametrize("value", ["0", "0.0", "-0.5", "5e-324", "0.001"])
@@ -235,7 +243,8 @@ def test_tolerance_below_a_hundredth_of_a_degree_is_rejected(tmp_path, value):
     # the encoder resolves 0.18 deg; 5e-324 deg was accepted and the run's analysis then failed
     path = write(tmp_path, edit("tolerance_deg: 1.0", f"tolerance_deg: {value}"))
     assert only_problem(path).startswith(
-        f"{path}:20:18: positioning.tolerance_deg: {value} deg: the positioning tolerance must be at least 0.01 deg")
+        f"{path}:20:18: positioning.tolerance_deg: {value} deg: the positioning tolerance must be at least 0.01 deg"
+    )
 
 
 def test_prony_kinetic_above_static_is_rejected_at_kinetic(tmp_path):
@@ -255,7 +264,8 @@ def test_prony_default_kinetic_above_a_low_static_is_reported_at_the_brake(tmp_p
 def test_within_s_longer_than_the_trial_timeout_is_rejected(tmp_path):
     path = write(tmp_path, edit("within_s: 10.0", "within_s: 20.0"))
     assert only_problem(path).startswith(
-        f"{path}:21:13: positioning.within_s: 20 s is longer than trials.timeout_s = 15 s")
+        f"{path}:21:13: positioning.within_s: 20 s is longer than trials.timeout_s = 15 s"
+    )
 
 
 def test_trials_need_exactly_one_of_move_deg_and_setpoints_deg(tmp_path):
@@ -263,7 +273,8 @@ def test_trials_need_exactly_one_of_move_deg_and_setpoints_deg(tmp_path):
     assert only_problem(neither).startswith(f"{neither}:15:1: trials: needs one of 'move_deg'")
     both = write(tmp_path, edit("timeout_s: 15.0", "timeout_s: 15.0\nsetpoints_deg: [10, 20]"), "both.yaml")
     assert only_problem(both) == (
-        f"{both}:19:18: trials.setpoints_deg: give either 'move_deg' or 'setpoints_deg', not both")
+        f"{both}:19:18: trials.setpoints_deg: give either 'move_deg' or 'setpoints_deg', not both"
+    )
 
 
 def test_move_range_with_max_below_min_is_rejected_at_max(tmp_path):
@@ -272,6 +283,7 @@ def test_move_range_with_max_below_min_is_rejected_at_max(tmp_path):
 
 
 # ----------------------------------------------------------------------------- YAML-level problems
+
 
 def test_yaml_syntax_error_is_reported_at_the_error_mark(tmp_path):
     path = write(tmp_path, edit("count: 10", "count: [10"))
@@ -291,25 +303,29 @@ def test_duplicate_key_is_reported_at_the_second_occurrence(tmp_path):
     path = write(tmp_path, edit("count: 10", "count: 10\ncount: 20"))
     assert only_problem(path) == (
         f"{path}:17:3: duplicate key 'count' in trials "
-        "(first given on line 16; YAML would silently keep only the last one)")
+        "(first given on line 16; YAML would silently keep only the last one)"
+    )
 
 
 def test_top_level_that_is_not_a_mapping_is_rejected(tmp_path):
     path = write(tmp_path, "- name: x\n- experiment: positioning\n")
     assert only_problem(path) == (
-        f"{path}:1:1: the top level of a protocol must be a mapping (name:, experiment:, bench:, ...), got a list")
+        f"{path}:1:1: the top level of a protocol must be a mapping (name:, experiment:, bench:, ...), got a list"
+    )
 
 
 def test_empty_file_is_rejected(tmp_path):
-    assert only_problem(write(tmp_path, "# nothing\n")).endswith("the file is empty; a protocol is a mapping "
-                                                                 "with keys such as name:, experiment:, bench:")
+    assert only_problem(write(tmp_path, "# nothing\n")).endswith(
+        "the file is empty; a protocol is a mapping with keys such as name:, experiment:, bench:"
+    )
 
 
 def test_unknown_experiment_gets_did_you_mean(tmp_path):
     path = write(tmp_path, edit("experiment: positioning", "experiment: positoning"))
     msg = only_problem(path)
     assert msg.startswith(
-        f"{path}:2:13: experiment: unknown experiment kind 'positoning' (did you mean 'positioning'?); known kinds: ")
+        f"{path}:2:13: experiment: unknown experiment kind 'positoning' (did you mean 'positioning'?); known kinds: "
+    )
     assert "'positioning'" in msg.split("known kinds:")[1]
 
 
@@ -341,6 +357,7 @@ def test_problems_never_surface_as_a_traceback_for_non_string_keys(tmp_path):
 
 # ----------------------------------------------------------------------------- --set overrides
 
+
 def test_set_override_is_applied_and_typed_by_yaml(tmp_path):
     path = write(tmp_path, VALID)
     loaded = load_protocol(path, ["trials.count=20", "bench.tubes.exhaust_m=5", "trials.direction=positive"])
@@ -364,21 +381,26 @@ def test_set_creating_an_unknown_key_is_reported_with_did_you_mean(tmp_path):
     path = write(tmp_path, VALID)
     assert only_problem(path, ["positioning.tolerence_deg=0.5"]) == (
         "--set:1:1: --set positioning.tolerence_deg=0.5: "
-        "unknown key 'tolerence_deg' in positioning (did you mean 'tolerance_deg'?)")
+        "unknown key 'tolerence_deg' in positioning (did you mean 'tolerance_deg'?)"
+    )
 
 
 def test_set_bad_value_is_reported_against_the_override_not_the_file(tmp_path):
     path = write(tmp_path, VALID)
-    assert only_problem(path, ["trials.count=abc"]) == "--set:1:1: --set trials.count=abc: expected an integer, got 'abc'"
+    assert (
+        only_problem(path, ["trials.count=abc"]) == "--set:1:1: --set trials.count=abc: expected an integer, got 'abc'"
+    )
     assert only_problem(path, ["bench.supply_bar=7"]).startswith(
-        "--set:1:1: --set bench.supply_bar=7: 7 bar gauge is above the 6 bar limit of the bench")
+        "--set:1:1: --set bench.supply_bar=7: 7 bar gauge is above the 6 bar limit of the bench"
+    )
 
 
 def test_set_of_a_whole_section_names_the_inner_key(tmp_path):
     path = write(tmp_path, VALID)
     assert only_problem(path, ["bench.tubes={exhaust_m: 30}"]) == (
         "--set:1:1: --set bench.tubes={exhaust_m: 30}: bench.tubes.exhaust_m: 30 m: "
-        "tube length must be between 0 and 20 m")
+        "tube length must be between 0 and 20 m"
+    )
 
 
 def test_file_problems_come_before_override_problems(tmp_path):
@@ -388,13 +410,16 @@ def test_file_problems_come_before_override_problems(tmp_path):
     assert found[1] == "--set:1:1: --set trials.count=0: 0 is below the minimum of 1"
 
 
-@pytest.mark.parametrize("override, reason", [
-    ("trials.count", "no '='"),
-    ("=20", "key before '=' is empty"),
-    ("trials..count=20", "empty part"),
-    ("trials.count.max=20", "trials.count is not a mapping (it is 10)"),
-    ("trials.count=[20", "is not valid YAML"),
-])
+@pytest.mark.parametrize(
+    "override, reason",
+    [
+        ("trials.count", "no '='"),
+        ("=20", "key before '=' is empty"),
+        ("trials..count=20", "empty part"),
+        ("trials.count.max=20", "trials.count is not a mapping (it is 10)"),
+        ("trials.count=[20", "is not valid YAML"),
+    ],
+)
 def test_malformed_set_is_reported_quoting_the_override(tmp_path, override, reason):
     message = only_problem(write(tmp_path, VALID), [override])
     assert message.startswith(f"--set:1:1: --set {override}: ")
@@ -422,6 +447,7 @@ def test_supply_override_is_accepted_exactly_in_the_0_5_to_6_bar_gauge_window(tm
 
 # ----------------------------------------------------------------------------- validate_files
 
+
 def test_validate_files_reports_every_file(tmp_path):
     good = write(tmp_path, VALID, "good.yaml")
     bad = write(tmp_path, edit("supply_bar: 4.0", "supply_bar: 7.0"), "bad.yaml")
@@ -439,6 +465,7 @@ def test_validate_files_reports_a_file_that_is_not_text(tmp_path):
 
 
 # ----------------------------------------------------------------------------- registry
+
 
 def test_registry_discovers_positioning():
     assert experiments.get("positioning").KIND == "positioning"
@@ -480,22 +507,30 @@ def toy_kind(tmp_path, monkeypatch):
 
 def test_a_new_experiment_module_is_discovered_and_validated_without_other_edits(tmp_path, toy_kind):
     assert set(experiments.kinds()) >= {"positioning", "toy"}
-    path = write(tmp_path, textwrap.dedent("""\
+    path = write(
+        tmp_path,
+        textwrap.dedent("""\
         name: toy1
         experiment: toy
         bench: {supply_bar: 3}
         toy:
           repeats: 0
-        """))
+        """),
+    )
     assert only_problem(path) == f"{path}:5:12: toy.repeats: 0 is below the minimum of 1"
 
 
 # ----------------------------------------------------------------------------- YAML number quirks
 
+
 def test_exponent_numbers_without_a_dot_are_read_as_numbers(tmp_path):
     # PyYAML alone (YAML 1.1) would read 1e1 as the string '1e1'
-    loaded = load_protocol(write(tmp_path, edit("count: 10", "count: 10\nsetpoints_deg: [1e1, -2E1]",
-                                                edit("move_deg: {min: 5.0, max: 90.0}", ""))))
+    loaded = load_protocol(
+        write(
+            tmp_path,
+            edit("count: 10", "count: 10\nsetpoints_deg: [1e1, -2E1]", edit("move_deg: {min: 5.0, max: 90.0}", "")),
+        )
+    )
     assert loaded.model.trials.setpoints_deg == [10.0, -20.0]
 
 

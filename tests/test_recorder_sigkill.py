@@ -1,4 +1,5 @@
 """A recorder killed with SIGKILL mid-run loses at most the last ~second of samples."""
+
 from __future__ import annotations
 
 import os
@@ -37,8 +38,9 @@ CHILD = textwrap.dedent("""
 def test_sigkill_loses_at_most_the_last_second(tmp_path):
     path = tmp_path / "run.mcap"
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE,
-                            text=True, env=env, cwd=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, text=True, env=env, cwd=str(ROOT)
+    )
     counts: list[tuple[float, int]] = []
     try:
         deadline = time.monotonic() + 20.0
@@ -114,8 +116,13 @@ def _kill_run_at(tmp_path: Path, delay_s: float) -> dict:
 
     log, runs = tmp_path / "done.log", tmp_path / "runs"
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-c", RUN_CHILD, str(log), str(runs)], stdout=subprocess.PIPE,
-                            text=True, env=env, cwd=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", RUN_CHILD, str(log), str(runs)],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=str(ROOT),
+    )
     try:
         assert proc.stdout.readline().strip() == "start"
         # the delay counts from the first samples ("running"), not from the start: compiling the kernel
@@ -141,15 +148,21 @@ def _kill_run_at(tmp_path: Path, delay_s: float) -> dict:
     for p in left:
         os.kill(p, signal.SIGKILL)
     done = {}
-    for line in (log.read_text().splitlines() if log.exists() else []):
+    for line in log.read_text().splitlines() if log.exists() else []:
         *idx, t = line.split()
         for i in idx:
             done[int(i)] = float(t)
     (run_dir,) = list(runs.iterdir())
     df = read_samples(run_dir)
     counts = df.groupby("trial").size().to_dict() if len(df) else {}
-    return {"killed": proc.returncode == -signal.SIGKILL, "left": left, "helpers": helpers,
-            "must": sorted(i for i, t in done.items() if t < kill_time - 1.0), "counts": counts, "pid": proc.pid}
+    return {
+        "killed": proc.returncode == -signal.SIGKILL,
+        "left": left,
+        "helpers": helpers,
+        "must": sorted(i for i, t in done.items() if t < kill_time - 1.0),
+        "counts": counts,
+        "pid": proc.pid,
+    }
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -175,8 +188,10 @@ def test_kill_9_at_random_times_keeps_every_finished_trial_and_leaves_no_process
         assert r["helpers"], "the run had no worker processes"
         assert not r["left"], f"workers alive 2 s after the kill at {delay:.2f} s: {r['left']}"
         for i in r["must"]:
-            assert r["counts"].get(i) == 4000, f"trial {i} finished > 1 s before the kill at {delay:.2f} s, " \
-                                                 f"has {r['counts'].get(i, 0)} of 4000 samples"
+            assert r["counts"].get(i) == 4000, (
+                f"trial {i} finished > 1 s before the kill at {delay:.2f} s, "
+                f"has {r['counts'].get(i, 0)} of 4000 samples"
+            )
         kept += len(r["must"])
         late = 0.0 if r["must"] else late + 4.0  # a loaded machine: kill a later one next
         remove_stale_spill_directories()  # what the next run does first
@@ -189,8 +204,9 @@ def test_kill_9_at_random_times_keeps_every_finished_trial_and_leaves_no_process
 def test_stale_spill_directories_of_dead_runs_are_removed_and_live_ones_kept(tmp_path):
     from benchctl.backends.sim import SPILL_PREFIX, remove_stale_spill_directories
 
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
-                          text=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
     stale = tmp_path / f"{SPILL_PREFIX}{dead}-abc"
     live = tmp_path / f"{SPILL_PREFIX}{os.getpid()}-def"
     other = tmp_path / "benchctl-something-else"
@@ -208,8 +224,9 @@ def test_a_new_simulator_run_removes_the_spill_directories_a_killed_run_left(tmp
     from benchctl.backends.sim import SPILL_PREFIX, SimBackend
     from benchctl.protocol import load_protocol
 
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
-                          text=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
     stale = Path(tempfile.gettempdir()) / f"{SPILL_PREFIX}{dead}-left"
     stale.mkdir(exist_ok=True)
     (stale / "batch.npy").write_bytes(b"0" * 100)

@@ -1,4 +1,5 @@
 """Recorder (MCAP writer), run folders/manifests and the tolerant reader."""
+
 from __future__ import annotations
 
 import json
@@ -13,13 +14,25 @@ import pandas as pd
 import pytest
 
 from analysis.runs import (
-    RunNotFound, list_runs, load_run, read_events, read_samples, resolve_run,
-    write_results, write_trials_csv,
+    RunNotFound,
+    list_runs,
+    load_run,
+    read_events,
+    read_samples,
+    resolve_run,
+    write_results,
+    write_trials_csv,
 )
 from benchctl import __version__
 from benchctl.recording import (
-    MANIFEST_NAME, MCAP_NAME, Recorder, finish_manifest, new_run_dir, read_manifest,
-    start_manifest, write_manifest,
+    MANIFEST_NAME,
+    MCAP_NAME,
+    Recorder,
+    finish_manifest,
+    new_run_dir,
+    read_manifest,
+    start_manifest,
+    write_manifest,
 )
 from benchctl.signals import BENCH_SIGNALS, EVENT_TOPIC, STATE_TOPIC
 
@@ -45,11 +58,15 @@ def test_round_trip_samples_and_events(tmp_path):
     p = tmp_path / MCAP_NAME
     s0 = _trial_samples(500, 0)
     s1 = _trial_samples(300, 1)
-    _record(p, {0: s0, 1: s1}, events=[
-        dict(kind="trial_start", t=0.0, trial=0, setpoint_rad=1.5),
-        dict(kind="fault", t=0.25, trial=1, message="brake", values=np.array([1.0, 2.0])),
-        dict(kind="sequence_end", t=3.0),
-    ])
+    _record(
+        p,
+        {0: s0, 1: s1},
+        events=[
+            dict(kind="trial_start", t=0.0, trial=0, setpoint_rad=1.5),
+            dict(kind="fault", t=0.25, trial=1, message="brake", values=np.array([1.0, 2.0])),
+            dict(kind="sequence_end", t=3.0),
+        ],
+    )
     df = read_samples(p)
     assert list(df.columns[:2]) == ["trial", "t"]
     assert set(BENCH_SIGNALS) <= set(df.columns)
@@ -79,8 +96,9 @@ def test_finished_file_is_standard_mcap_with_ros2_cdr_samples_any_reader_decodes
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         assert summary is not None and summary.statistics.message_count == 51
-        assert summary.statistics.channel_message_counts == {c.id: (50 if c.topic == STATE_TOPIC else 1)
-                                                             for c in summary.channels.values()}
+        assert summary.statistics.channel_message_counts == {
+            c.id: (50 if c.topic == STATE_TOPIC else 1) for c in summary.channels.values()
+        }
         topics = {c.topic: c for c in summary.channels.values()}
         assert set(topics) == {STATE_TOPIC, EVENT_TOPIC}
         schema = summary.schemas[topics[STATE_TOPIC].schema_id]
@@ -109,8 +127,7 @@ def test_finished_file_is_standard_mcap_with_ros2_cdr_samples_any_reader_decodes
 def test_extra_signal_names_and_two_signal_sets(tmp_path):
     p = tmp_path / MCAP_NAME
     a = {"t": np.arange(10) * 1e-3, "phi": np.linspace(0, 1, 10), "u_prop": np.full(10, 5.0)}
-    b = {"t": np.arange(5) * 1e-3, "phi": np.ones(5), "my_col [x]": np.arange(5.0),
-         'we"ird,na:me}': np.arange(5.0) * 2}
+    b = {"t": np.arange(5) * 1e-3, "phi": np.ones(5), "my_col [x]": np.arange(5.0), 'we"ird,na:me}': np.arange(5.0) * 2}
     with Recorder(p) as rec:
         rec.write_samples(0, a)
         rec.write_samples(1, b)
@@ -125,6 +142,7 @@ def test_extra_signal_names_and_two_signal_sets(tmp_path):
     assert df[df.trial == 0]["my_col [x]"].isna().all()
     np.testing.assert_array_equal(df[df.trial == 2]["u_prop"].to_numpy(), a["u_prop"])
     from mcap.reader import make_reader
+
     with open(p, "rb") as f:
         chans = [c for c in make_reader(f).get_summary().channels.values() if c.topic == STATE_TOPIC]
     assert len(chans) == 2  # one channel per signal set, same topic
@@ -219,7 +237,7 @@ def test_truncated_file_is_read_up_to_the_cut(tmp_path):
         assert len(df) >= prev
         prev = len(df)
         if len(df):
-            pd.testing.assert_frame_equal(df, full.iloc[:len(df)].reset_index(drop=True))
+            pd.testing.assert_frame_equal(df, full.iloc[: len(df)].reset_index(drop=True))
     assert prev > 1000  # most of the file survives a cut near the end
     # garbage after a valid prefix (torn write) is also tolerated
     q = tmp_path / "garbage.mcap"
@@ -248,9 +266,14 @@ def test_run_id_format(tmp_path):
 
 def test_manifest_lifecycle(tmp_path):
     d = new_run_dir(tmp_path, "step")
-    m = start_manifest(d, protocol={"name": "step", "trials": {"count": 3}},
-                       protocol_path=str(tmp_path / "step.yaml"), backend="sim", seed=7,
-                       argv=["benchctl", "run", "step.yaml"])
+    m = start_manifest(
+        d,
+        protocol={"name": "step", "trials": {"count": 3}},
+        protocol_path=str(tmp_path / "step.yaml"),
+        backend="sim",
+        seed=7,
+        argv=["benchctl", "run", "step.yaml"],
+    )
     assert m["status"] == "running" and m["end_time"] is None
     assert m["run_id"] == d.name and m["benchctl_version"] == __version__
     assert m["seed"] == 7 and m["backend"] == "sim" and m["protocol"]["trials"]["count"] == 3
@@ -272,6 +295,7 @@ def test_manifest_lifecycle(tmp_path):
 
 def test_git_commit_none_outside_repo(tmp_path):
     from benchctl.recording import git_commit
+
     assert git_commit(tmp_path) is None
     assert git_commit(tmp_path / "does" / "not" / "exist.yaml") is None
 
@@ -296,8 +320,9 @@ def test_manifest_write_is_atomic(tmp_path, monkeypatch):
 # ---------------------------------------------------------------- resolve_run
 def _make_runs(root: Path) -> list[Path]:
     out = []
-    for i, (stamp, name) in enumerate([("20240101-100000", "step"), ("20240301-100000", "friction"),
-                                       ("20240201-100000", "step")]):
+    for i, (stamp, name) in enumerate(
+        [("20240101-100000", "step"), ("20240301-100000", "friction"), ("20240201-100000", "step")]
+    ):
         d = new_run_dir(root, name, now=datetime.strptime(stamp, "%Y%m%d-%H%M%S"))
         start_manifest(d, protocol={}, protocol_path=None, backend="sim", seed=i, argv=None)
         out.append(d)
@@ -353,6 +378,7 @@ def test_trials_csv_writes_numpy_floats_as_numbers(tmp_path):
 
 def test_idle_recorder_flushes_in_background(tmp_path):
     import time
+
     p = tmp_path / MCAP_NAME
     rec = Recorder(p, flush_interval_s=0.2)
     try:

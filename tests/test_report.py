@@ -1,4 +1,5 @@
 """Reports: self-contained HTML, Markdown with links, JSON for machines, side by side."""
+
 from __future__ import annotations
 
 import json
@@ -24,13 +25,21 @@ class FakeRun:
 def _manifest(name="positioning-close-valves", status="complete"):
     return {
         "run_id": None,
-        "protocol": {"name": name, "experiment": "positioning", "seed": 7,
-                     "trials": {"count": 0, "timeout_s": 2.0},
-                     "positioning": {"tolerance_deg": 0.5, "within_s": 2.0},
-                     "acceptance": {"min_success_rate": 0.9}},
-        "backend": "sim", "status": status, "seed": 7,
-        "start_time": "2026-01-02T03:04:05Z", "end_time": "2026-01-02T03:05:00Z",
-        "version": "0.1.0", "git_commit": "abc1234",
+        "protocol": {
+            "name": name,
+            "experiment": "positioning",
+            "seed": 7,
+            "trials": {"count": 0, "timeout_s": 2.0},
+            "positioning": {"tolerance_deg": 0.5, "within_s": 2.0},
+            "acceptance": {"min_success_rate": 0.9},
+        },
+        "backend": "sim",
+        "status": status,
+        "seed": 7,
+        "start_time": "2026-01-02T03:04:05Z",
+        "end_time": "2026-01-02T03:05:00Z",
+        "version": "0.1.0",
+        "git_commit": "abc1234",
     }
 
 
@@ -41,7 +50,7 @@ def positioning_run(folder: Path, successes: int, n: int, name="positioning-clos
     for i in range(n):
         phi = -np.radians(10.0) * np.exp(-t / 0.2)
         if i >= successes:
-            phi = np.minimum(phi, -np.radians(1.0))     # stalled 1 deg short
+            phi = np.minimum(phi, -np.radians(1.0))  # stalled 1 deg short
         frames.append(pd.DataFrame({"trial": i, "t": t, "phi": phi, "phi_ref": 0.0, "u_prop": 5.0, "dir": 1}))
     man = _manifest(name)
     man["protocol"]["trials"]["count"] = n
@@ -66,13 +75,20 @@ def runs(tmp_path_factory):
 def test_report_html_embeds_figures_and_verdict(runs):
     page = report.render([runs["good"]], "html")
     assert page.startswith("<!DOCTYPE html>")
-    assert page.count('src="data:image/png;base64,') == 3             # self-contained: all three figures
-    assert not re.search(r'src="(?!data:)', page)                     # nothing fetched from disk or net
+    assert page.count('src="data:image/png;base64,') == 3  # self-contained: all three figures
+    assert not re.search(r'src="(?!data:)', page)  # nothing fetched from disk or net
     assert 'class="verdict pass">Acceptance: PASSED' in page
-    for field in ("positioning-close-valves", "positioning", "sim", "complete", "abc1234", "0.1.0",
-                  "2026-01-02T03:04:05Z"):
+    for field in (
+        "positioning-close-valves",
+        "positioning",
+        "sim",
+        "complete",
+        "abc1234",
+        "0.1.0",
+        "2026-01-02T03:04:05Z",
+    ):
         assert field in page
-    assert "Wilson" in page and "Thesis" in page                      # kind-specific section
+    assert "Wilson" in page and "Thesis" in page  # kind-specific section
 
 
 def test_report_html_shows_failed_acceptance_in_red(runs):
@@ -152,8 +168,11 @@ def test_unknown_kind_gets_generic_section_with_every_scalar_and_figure(tmp_path
     fig, ax = figures.new_figure()
     ax.plot([0, 1], [0, 1])
     figures.save(fig, folder / "figures" / "fill.png")
-    results = {"experiment": "unregistered_kind", "fill_time_s": {"tube_0.7m": 0.12, "tube_5m": 1.9},
-               "acceptance": {"passed": True, "criteria": []}}
+    results = {
+        "experiment": "unregistered_kind",
+        "fill_time_s": {"tube_0.7m": 0.12, "tube_5m": 1.9},
+        "acceptance": {"passed": True, "criteria": []},
+    }
     (folder / "results.json").write_text(json.dumps(results))
     man = {"protocol": {"name": "tube-fill", "experiment": "unregistered_kind"}, "status": "complete"}
     page = report.render([FakeRun(folder, man)], "html")

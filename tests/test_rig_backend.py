@@ -4,6 +4,7 @@ Each test starts ``benchctl emulate-plc`` in a subprocess on a free loopback
 port (``--record`` keeps what benchctl wrote and every safe-state change) and
 runs ``benchctl run ... --backend rig`` against it with a short protocol.
 """
+
 from __future__ import annotations
 
 import json
@@ -19,9 +20,8 @@ pytest.importorskip("pyads")
 
 ROOT = Path(__file__).resolve().parents[1]
 from emulator_fixture import BENCHCTL, _free_port
+
 PROTOCOL = str(ROOT / "protocols" / "positioning_5m.yaml")
-
-
 
 
 #: ADS timeout of the runs [s]: short, so that the link-loss tests end quickly
@@ -32,9 +32,24 @@ ADS_TIMEOUT_COMPLETE_S = 10.0
 
 
 def _argv(emu, tmp_path, count=2, timeout_s=1.0, extra=(), ads_timeout_s=ADS_TIMEOUT_S):
-    return BENCHCTL + ["run", PROTOCOL, "--backend", "rig", "-q", "--out", str(tmp_path / "runs"),
-                       "--set", f"trials.count={count}", "--set", f"trials.timeout_s={timeout_s}",
-                       "--set", f"positioning.within_s={timeout_s}", "--set", f"rig.timeout_s={ads_timeout_s}", *extra]
+    return BENCHCTL + [
+        "run",
+        PROTOCOL,
+        "--backend",
+        "rig",
+        "-q",
+        "--out",
+        str(tmp_path / "runs"),
+        "--set",
+        f"trials.count={count}",
+        "--set",
+        f"trials.timeout_s={timeout_s}",
+        "--set",
+        f"positioning.within_s={timeout_s}",
+        "--set",
+        f"rig.timeout_s={ads_timeout_s}",
+        *extra,
+    ]
 
 
 def _env(emu):
@@ -42,8 +57,9 @@ def _env(emu):
 
 
 def _run(emu, tmp_path, **kw):
-    return subprocess.run(_argv(emu, tmp_path, **kw), cwd=ROOT, env=_env(emu), capture_output=True, text=True,
-                          timeout=90)
+    return subprocess.run(
+        _argv(emu, tmp_path, **kw), cwd=ROOT, env=_env(emu), capture_output=True, text=True, timeout=90
+    )
 
 
 def _run_dir(tmp_path) -> Path:
@@ -149,8 +165,14 @@ def test_plc_leaves_run(emulator, tmp_path):
 
 
 def _start_and_wait(emu, tmp_path):
-    p = subprocess.Popen(_argv(emu, tmp_path, count=1, timeout_s=4.0), cwd=ROOT, env=_env(emu),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        _argv(emu, tmp_path, count=1, timeout_s=4.0),
+        cwd=ROOT,
+        env=_env(emu),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     t_end = time.monotonic() + 30
     while not any(e["kind"] == "command" and e["command"] == "START_TRIAL" for e in emu.events()):
         assert time.monotonic() < t_end and p.poll() is None, "the run did not start a trial"
@@ -216,8 +238,16 @@ def test_limits_refused_before_anything_moves():
 
     with pytest.raises(BackendFault, match="supply"):
         RigBackend(tcp_port=_free_port()).configure(
-            BenchSetup(p_supply_pa=8e5 + 101325.0, tube_a_m=1, tube_b_m=1, tube_exhaust_m=1,
-                       tube_inner_diameter_m=0.0025, prony_static_Nm=0.007, prony_kinetic_Nm=0.005))
+            BenchSetup(
+                p_supply_pa=8e5 + 101325.0,
+                tube_a_m=1,
+                tube_b_m=1,
+                tube_exhaust_m=1,
+                tube_inner_diameter_m=0.0025,
+                prony_static_Nm=0.007,
+                prony_kinetic_Nm=0.005,
+            )
+        )
     with pytest.raises(BackendFault, match="u_prop"):
         ol_matrix({"u_prop": np.array([5.0, 11.0])})
     with pytest.raises(BackendFault):

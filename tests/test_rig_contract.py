@@ -6,6 +6,7 @@ its type, array bounds and string length, and nothing the table does not know; t
 version, ring sizes, limits, the safe output) are the table's; the log and input blocks have the
 table's shape; the enumerations have the table's members, values and base types.
 """
+
 from __future__ import annotations
 
 import operator
@@ -98,8 +99,16 @@ def test_every_structured_text_file_parses(path):
 
 
 def test_the_structured_text_files_are_there():
-    assert {p.name for p in ST_FILES} >= {"GVL_Bench.st", "DUT_Bench.st", "MAIN.st", "FB_Pid.st", "FB_Brake.st",
-                                          "FB_StateFeedback.st", "FB_RingLogger.st", "FB_Watchdog.st"}
+    assert {p.name for p in ST_FILES} >= {
+        "GVL_Bench.st",
+        "DUT_Bench.st",
+        "MAIN.st",
+        "FB_Pid.st",
+        "FB_Brake.st",
+        "FB_StateFeedback.st",
+        "FB_RingLogger.st",
+        "FB_Watchdog.st",
+    }
 
 
 def test_the_parser_refuses_a_broken_declaration():
@@ -115,7 +124,7 @@ def test_gvl_declares_every_contract_symbol_with_its_type_and_bounds(gvl):
 
 
 def test_gvl_declares_nothing_the_contract_does_not_know(gvl):
-    known = {s.name for s in K.SYMBOLS} | {"aLog", "aOlIn"}   # the rings, addressed by log_block / ol_block
+    known = {s.name for s in K.SYMBOLS} | {"aLog", "aOlIn"}  # the rings, addressed by log_block / ol_block
     extra = set(gvl["variables"]) - known
     assert not extra, f"declared in GVL_Bench.st, missing from the contract table: {sorted(extra)}"
 
@@ -143,8 +152,10 @@ def test_a_block_is_block_len_samples_of_every_column_in_lreal(duts, name, cols)
     assert _type(elem.init, {}) == ("LREAL", ((0, K.BLOCK_LEN - 1), (0, cols - 1)))
 
 
-@pytest.mark.parametrize("name, enum, base", [("E_BenchState", K.State, "INT"), ("E_BenchCommand", K.Command, "UDINT"),
-                                              ("E_BenchError", K.Error, "UDINT")])
+@pytest.mark.parametrize(
+    "name, enum, base",
+    [("E_BenchState", K.State, "INT"), ("E_BenchCommand", K.Command, "UDINT"), ("E_BenchError", K.Error, "UDINT")],
+)
 def test_enumerations_have_the_contracts_members_values_and_base_type(duts, name, enum, base):
     spec = duts[name].init.spec
     assert str(spec.type_name) == base

@@ -4,6 +4,7 @@ The emulated PLC (``benchctl emulate-plc``) runs the controller class selected b
 ``nCtrlKind`` benchctl wrote, built from the parameters read back over ADS; the run
 must give the same trajectories as the simulator backend for the same plan.
 """
+
 from __future__ import annotations
 
 import json
@@ -18,19 +19,27 @@ pytest.importorskip("pyads")
 
 ROOT = Path(__file__).resolve().parents[1]
 from emulator_fixture import BENCHCTL
+
 BRAKE = str(ROOT / "protocols" / "positioning_5m_brake.yaml")
 # the emulated PLC's plant is the nominal bench: it has no trial seed to draw the simulator's
 # trial-to-trial brake scatter from (a real rig brings its own), so both runs go without it
-SHORT = ("--set", "trials.count=2", "--set", "trials.timeout_s=1.5", "--set", "positioning.within_s=1.5",
-         "--set", "bench.prony_brake.trial_scatter_rel=0")
-
-
+SHORT = (
+    "--set",
+    "trials.count=2",
+    "--set",
+    "trials.timeout_s=1.5",
+    "--set",
+    "positioning.within_s=1.5",
+    "--set",
+    "bench.prony_brake.trial_scatter_rel=0",
+)
 
 
 def _run(backend: str, out: Path, env=None):
     argv = BENCHCTL + ["run", BRAKE, "--backend", backend, "-q", "--out", str(out), *SHORT]
-    return subprocess.run(argv, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True,
-                          timeout=120)
+    return subprocess.run(
+        argv, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True, timeout=120
+    )
 
 
 def _run_dir(out: Path) -> Path:
@@ -81,13 +90,24 @@ def test_learning_brake_controller_on_the_rig_matches_the_simulator(emulator, tm
     from benchctl.backends import plc_contract as K
     from benchctl.protocol import load_protocol
 
-    short = ("--set", "trials.count=1", "--set", "trials.timeout_s=2", "--set", "positioning.within_s=2",
-             "--set", "bench.prony_brake.trial_scatter_rel=0", "--set", "bench.effects={valve_deadband: {}}")
+    short = (
+        "--set",
+        "trials.count=1",
+        "--set",
+        "trials.timeout_s=2",
+        "--set",
+        "positioning.within_s=2",
+        "--set",
+        "bench.prony_brake.trial_scatter_rel=0",
+        "--set",
+        "bench.effects={valve_deadband: {}}",
+    )
 
     def run(backend, out, env=None):
         argv = BENCHCTL + ["run", LEARN, "--backend", backend, "-q", "--out", str(out), *short]
-        return subprocess.run(argv, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True,
-                              timeout=120)
+        return subprocess.run(
+            argv, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True, timeout=120
+        )
 
     emu = emulator("--fast")
     r = run("rig", tmp_path / "rig", env={"BENCHCTL_RIG_TCP_PORT": str(emu.port), "PYTHONUNBUFFERED": "1"})
@@ -159,8 +179,9 @@ def test_state_feedback_on_the_rig_matches_the_simulator(emulator, tmp_path):
 
     def run(backend, out, env=None):
         argv = BENCHCTL + ["run", proto, "--backend", backend, "-q", "--out", str(out), *SHORT]
-        return subprocess.run(argv, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True,
-                              timeout=120)
+        return subprocess.run(
+            argv, cwd=ROOT, env={**os.environ, **(env or {})}, capture_output=True, text=True, timeout=120
+        )
 
     r = run("rig", tmp_path / "rig", env={"BENCHCTL_RIG_TCP_PORT": str(emu.port), "PYTHONUNBUFFERED": "1"})
     assert r.returncode in (0, 1), r.stdout + r.stderr
@@ -207,16 +228,35 @@ def test_state_feedback_symbols(tmp_path):
     sym = controller_symbols(check_controller({"kind": "state_feedback", "model_file": f, "deadband_deg": 0.2}))
     assert sym["nCtrlKind"] == K.CTRL_STATE_FEEDBACK and sym["fSfDeadbandDeg"] == 0.2
     assert set(sym) == {"nCtrlKind", "nSfStates", "fSfKi", *K.SF_FIELDS.values(), *K.SF_MATRICES}
-    assert len(sym["aSfA"]) == K.SF_MAX_STATES ** 2 and len(sym["aSfB"]) == K.SF_MAX_STATES
+    assert len(sym["aSfA"]) == K.SF_MAX_STATES**2 and len(sym["aSfB"]) == K.SF_MAX_STATES
     with pytest.raises(BackendFault, match="at most 8"):  # 2 model states + 10 delay states
         check_controller({"kind": "state_feedback", "model_file": f, "input_delay_ms": 10})
 
 
 IDENT = str(ROOT / "protocols" / "identification_5m.yaml")
 #: a short open-loop sequence: start-up, 1 s settle, one 2 s chirp, one short PRBS period
-IDENT_SHORT = ("--set", "operating_point.settle_s=1.0", "--set", "chirp.f0_hz=1.0", "--set", "chirp.duration_s=2.0",
-               "--set", "chirp.rest_s=0.5", "--set", "chirp.repeats=1", "--set", "chirp.discard=0", "--set", "prbs.n_bits=5",
-               "--set", "prbs.periods=1", "--set", "prbs.discard=0", "--set", "prbs.settle_s=0.5")
+IDENT_SHORT = (
+    "--set",
+    "operating_point.settle_s=1.0",
+    "--set",
+    "chirp.f0_hz=1.0",
+    "--set",
+    "chirp.duration_s=2.0",
+    "--set",
+    "chirp.rest_s=0.5",
+    "--set",
+    "chirp.repeats=1",
+    "--set",
+    "chirp.discard=0",
+    "--set",
+    "prbs.n_bits=5",
+    "--set",
+    "prbs.periods=1",
+    "--set",
+    "prbs.discard=0",
+    "--set",
+    "prbs.settle_s=0.5",
+)
 
 
 def test_open_loop_sequence_with_a_transport_delay_on_the_rig_matches_the_simulator(emulator, tmp_path):

@@ -27,6 +27,7 @@ clearance leakage 2e-11 kg/(s Pa)):
   1.7 % (p_a), 3.7 % (p_b, the inlet that is switched to supply at the
   reversal), 1.8 % (p_exhaust); valve ends ≤ 0.6 %. Asserted 5 % at the ports.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -57,8 +58,14 @@ def test_kernel_matches_reference_exhaust_closed():
     dphi = np.abs(k["phi_true"] - r["phi_true"]).max()
     assert dphi <= 0.02 * travelled, np.degrees(dphi)
     ps = SETUP.p_supply_pa
-    for key, tol in (("p_a", 0.05), ("p_b", 0.05), ("p_exhaust", 0.05),
-                     ("p_a_valve", 0.015), ("p_b_valve", 0.015), ("p_exhaust_valve", 0.015)):
+    for key, tol in (
+        ("p_a", 0.05),
+        ("p_b", 0.05),
+        ("p_exhaust", 0.05),
+        ("p_a_valve", 0.015),
+        ("p_b_valve", 0.015),
+        ("p_exhaust_valve", 0.015),
+    ):
         rms = np.sqrt(np.mean((k[key] - r[key]) ** 2)) / ps
         assert rms <= tol, (key, rms)
         if key.endswith("_valve"):  # smooth signals; the port nodes' instantaneous values follow the phase
@@ -76,8 +83,14 @@ def test_kernel_matches_reference_throttled_exhaust():
     err20 = np.abs(k["phi_true"] - r["phi_true"]).max()
     assert err20 <= 0.01 * travelled
     ps = SETUP.p_supply_pa
-    for key, tol in (("p_a", 0.04), ("p_b", 0.04), ("p_exhaust", 0.04),
-                     ("p_a_valve", 0.01), ("p_b_valve", 0.01), ("p_exhaust_valve", 0.01)):
+    for key, tol in (
+        ("p_a", 0.04),
+        ("p_b", 0.04),
+        ("p_exhaust", 0.04),
+        ("p_a_valve", 0.01),
+        ("p_b_valve", 0.01),
+        ("p_exhaust_valve", 0.01),
+    ):
         assert np.sqrt(np.mean((k[key] - r[key]) ** 2)) / ps <= tol, key
     # the fixed-step kernel converges to the reference: 4x the sub-steps, ~4x less angle error
     # (measured 10.4 deg at 20 sub-steps/ms, 2.5 deg at 80, of ~5100 deg travelled)

@@ -4,6 +4,7 @@ A held bench whose tube waves have died down is stepped at a few sub-steps per 1
 These tests pin down when that happens, that it does not move the pressures off the fine steps'
 values, and that the slow creep through the vane clearances does not depend on the sub-step.
 """
+
 import dataclasses
 
 import numpy as np

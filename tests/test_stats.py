@@ -1,4 +1,5 @@
 """Statistics behind the bench's verdicts: Wilson intervals, quantiles, comparisons."""
+
 from __future__ import annotations
 
 import math
@@ -8,8 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis.stats import (empirical_cdf, json_safe, quantile, success_rates_differ, summary,
-                            wilson_interval)
+from analysis.stats import empirical_cdf, json_safe, quantile, success_rates_differ, summary, wilson_interval
 
 
 def _wilson_by_hand(k, n, z=1.959963984540054):
@@ -68,9 +68,9 @@ def test_wilson_interval_narrows_with_more_trials_and_widens_with_confidence(n, 
 
 
 def test_success_rates_differ_only_when_intervals_do_not_overlap():
-    assert success_rates_differ(20, 20, 5, 20)          # [0.84, 1] vs [0.11, 0.47]
-    assert not success_rates_differ(9, 10, 8, 10)       # a 10 % gap over 10 trials is noise
-    assert not success_rates_differ(5, 5, 0, 0)         # no trials: nothing is significant
+    assert success_rates_differ(20, 20, 5, 20)  # [0.84, 1] vs [0.11, 0.47]
+    assert not success_rates_differ(9, 10, 8, 10)  # a 10 % gap over 10 trials is noise
+    assert not success_rates_differ(5, 5, 0, 0)  # no trials: nothing is significant
 
 
 @given(k1=st.integers(0, 60), n1=st.integers(0, 60), k2=st.integers(0, 60), n2=st.integers(0, 60))
@@ -82,7 +82,7 @@ def test_success_rate_comparison_is_symmetric(k1, n1, k2, n2):
 
 def test_quantiles_use_numpy_linear_interpolation_and_ignore_nan():
     x = [1.0, 2.0, 3.0, 4.0, np.nan]
-    assert quantile(x, 0.9) == pytest.approx(3.7)      # (n-1) q = 2.7 -> 3 + 0.7
+    assert quantile(x, 0.9) == pytest.approx(3.7)  # (n-1) q = 2.7 -> 3 + 0.7
     assert quantile(x, 0.5) == pytest.approx(2.5)
     assert math.isnan(quantile([], 0.9))
     s = summary(x, ("n", "mean", "median", "p90", "p95", "max"))

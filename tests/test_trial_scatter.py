@@ -4,6 +4,7 @@ Each independent positioning trial meets the brake at its own friction level (th
 normal force is not the same at every stop), drawn from the trial's seed, so the
 figures do not depend on batching and the sensor-noise stream is untouched.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -46,8 +47,9 @@ def test_protocols_carry_the_same_scatter_estimate_as_the_torque_speed_repeats()
 
 
 def test_a_trial_meets_the_same_bench_alone_or_in_a_batch():
-    m = load_protocol("protocols/positioning_0.7m.yaml", ["trials.count=3", "trials.timeout_s=0.3",
-                                                         "positioning.within_s=0.3"]).model
+    m = load_protocol(
+        "protocols/positioning_0.7m.yaml", ["trials.count=3", "trials.timeout_s=0.3", "positioning.within_s=0.3"]
+    ).model
     pl = P.plan(m)
     trials = pl.steps[0].trials
     ctrl = pl.steps[0].controller

@@ -18,6 +18,7 @@ pneumatics by :mod:`.bench`, multiple shooting through the simulator), :mod:`.re
 round loop), :mod:`.report` (JSON, figures, report section), :mod:`.synth`
 (synthetic runs with one effect on, for tests and the benchmark).
 """
+
 from __future__ import annotations
 
 import math
@@ -30,8 +31,20 @@ from analysis.calibration.data import CalibrationDataError, prepare
 __all__ = ["calibrate", "CalibrationDataError", "known_effects"]
 
 #: per-candidate checks besides the score a problem may report (:meth:`.full_bench.FullBenchProblem.consistent`)
-CONSISTENCY_KEYS = ("windows_better", "windows_worse", "windows", "size", "resolution", "size_unit", "est_cost_ratio",
-                    "delta_score_est", "fits_estimation", "over", "supported", "support")
+CONSISTENCY_KEYS = (
+    "windows_better",
+    "windows_worse",
+    "windows",
+    "size",
+    "resolution",
+    "size_unit",
+    "est_cost_ratio",
+    "delta_score_est",
+    "fits_estimation",
+    "over",
+    "supported",
+    "support",
+)
 
 
 MISFIT_FACTOR = 20.0
@@ -67,21 +80,27 @@ def _warnings(problem, res) -> tuple[list[str], list[str]]:
     if hasattr(problem, "resolution"):
         floor = problem.resolution(res["final"])["angle_rad"]
         rms = res["final"]["resid_val"][problem.outputs[0]]
-        rms = float(np.sqrt(np.mean(rms ** 2))) if len(rms) else float("nan")
+        rms = float(np.sqrt(np.mean(rms**2))) if len(rms) else float("nan")
         fit_pct = rounds.error_summary(res["final"])["fit_pct"].get(problem.outputs[0], float("nan"))
         if math.isfinite(rms) and rms > MISFIT_FACTOR * floor:
-            warns.append(f"the model does not fit the record: validation error {math.degrees(rms):.3g}° RMS, "
-                         f"{rms / floor:.0f} times what the sensors explain ({math.degrees(floor):.3g}°)")
+            warns.append(
+                f"the model does not fit the record: validation error {math.degrees(rms):.3g}° RMS, "
+                f"{rms / floor:.0f} times what the sensors explain ({math.degrees(floor):.3g}°)"
+            )
         elif math.isfinite(fit_pct) and fit_pct < MIN_FIT_PCT:
-            warns.append(f"the model does not fit the record: it explains {fit_pct:.0f} % of the angle's course "
-                         f"within the validation windows (a fitting model explains over {MIN_FIT_PCT:.0f} %; is the "
-                         "declared set-up the record's?)")
+            warns.append(
+                f"the model does not fit the record: it explains {fit_pct:.0f} % of the angle's course "
+                f"within the validation windows (a fitting model explains over {MIN_FIT_PCT:.0f} %; is the "
+                "declared set-up the record's?)"
+            )
     if hasattr(problem, "misfit"):
         low = problem.misfit(res["final"], MIN_FIT_PCT)
         if low:
-            warns.append(f"the model does not fit the record: it explains {', '.join(low)} of the validation "
-                         f"part (a fitting model explains over {MIN_FIT_PCT:.0f} % of each; is the declared set-up "
-                         "the record's?)")
+            warns.append(
+                f"the model does not fit the record: it explains {', '.join(low)} of the validation "
+                f"part (a fitting model explains over {MIN_FIT_PCT:.0f} % of each; is the declared set-up "
+                "the record's?)"
+            )
     return warns, (list(res["added"]) if warns else [])
 
 
@@ -103,8 +122,15 @@ def _problem(prep):
     return FullBenchProblem(prep)
 
 
-def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=None, kind: str | None = None,
-              max_rounds: int | None = None) -> dict:
+def calibrate(
+    run,
+    effects: list[str] | None = None,
+    *,
+    write: bool = True,
+    log=None,
+    kind: str | None = None,
+    max_rounds: int | None = None,
+) -> dict:
     """Calibrate a run: fit the thesis model, add the effects the rounds find significant, report.
 
     Parameters
@@ -152,8 +178,12 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
         if unknown:
             import difflib
 
-            hints = [f"{u} (did you mean {difflib.get_close_matches(u, known_effects(), 1)[0]}?)"
-                     if difflib.get_close_matches(u, known_effects(), 1) else u for u in unknown]
+            hints = [
+                f"{u} (did you mean {difflib.get_close_matches(u, known_effects(), 1)[0]}?)"
+                if difflib.get_close_matches(u, known_effects(), 1)
+                else u
+                for u in unknown
+            ]
             raise CalibrationDataError(f"unknown effect(s): {', '.join(hints)}; known: {', '.join(known_effects())}")
     prep = prepare(run, kind)
     problem = _problem(prep)
@@ -169,21 +199,37 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
 
     def judged(c):
         """A candidate's (or a pair's) fit and the verdict of :func:`.rounds._judge` on it, as JSON."""
-        return {"params": c["fit"]["effect_params"], "validation_error": err_summary(c["fit"]), "score": c["score"],
-                "delta_score": c["delta_score"], "improvement_pct": c["improvement_pct"],
-                "significant": c["significant"], **{k: c[k] for k in CONSISTENCY_KEYS if k in c}}
+        return {
+            "params": c["fit"]["effect_params"],
+            "validation_error": err_summary(c["fit"]),
+            "score": c["score"],
+            "delta_score": c["delta_score"],
+            "improvement_pct": c["improvement_pct"],
+            "significant": c["significant"],
+            **{k: c[k] for k in CONSISTENCY_KEYS if k in c},
+        }
 
     rounds_out = []
     for rd in res["rounds"]:
-        rounds_out.append({"round": rd["round"], "base": rd["base"], "added": rd["added"], "candidates": [
-            {"effect": c["effect"], "model_params": c["fit"]["params"], **judged(c)} for c in rd["candidates"]],
-            **({"excluded": rd["excluded"]} if rd.get("excluded") else {}),
-            **({"pair": {"effects": rd["pair"]["effects"], **judged(rd["pair"])}} if rd.get("pair") else {})})
+        rounds_out.append(
+            {
+                "round": rd["round"],
+                "base": rd["base"],
+                "added": rd["added"],
+                "candidates": [
+                    {"effect": c["effect"], "model_params": c["fit"]["params"], **judged(c)} for c in rd["candidates"]
+                ],
+                **({"excluded": rd["excluded"]} if rd.get("excluded") else {}),
+                **({"pair": {"effects": rd["pair"]["effects"], **judged(rd["pair"])}} if rd.get("pair") else {}),
+            }
+        )
     diag = []
     if rounds_out:
         # round 1's candidates, each with its own effect's parameters only
-        diag = [{**{k: v for k, v in c.items() if k != "model_params"}, "params": c["params"].get(c["effect"], {})}
-                for c in rounds_out[0]["candidates"]]
+        diag = [
+            {**{k: v for k, v in c.items() if k != "model_params"}, "params": c["params"].get(c["effect"], {})}
+            for c in rounds_out[0]["candidates"]
+        ]
     # the headline error drop: over the outputs that judge the candidates (all, for mechanics data); a
     # full bench's reported-only outputs (rest angles, break-away times of the shooting windows) could
     # otherwise outweigh them (a positioning campaign with vane leakage: every judged output 6-7x better,
@@ -192,20 +238,30 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
     imp = 100.0 * (1.0 - sc.combined_rms(res["final"], judged_outs) / sc.combined_rms(res["nominal"], judged_outs))
     # per subsystem (full bench: a mechanical effect improves the shaft windows and may worsen the
     # stall-sensitive shooting windows, see docs/calibration.md)
-    imp_sub = {name: 100.0 * (1.0 - sc.combined_rms(res["final"], outs) / sc.combined_rms(res["nominal"], outs))
-               for name, outs in getattr(problem, "subsystems", {}).items()
-               if any(o in sc.scale for o in outs)}
+    imp_sub = {
+        name: 100.0 * (1.0 - sc.combined_rms(res["final"], outs) / sc.combined_rms(res["nominal"], outs))
+        for name, outs in getattr(problem, "subsystems", {}).items()
+        if any(o in sc.scale for o in outs)
+    }
     warnings, tentative = _warnings(problem, res)
     added = [] if warnings else list(res["added"])
-    verdict = ("no conclusion: " + "; ".join(warnings)) if warnings else (
-        ("added " + ", ".join(added)) if added else "no significant deficiency")
+    verdict = (
+        ("no conclusion: " + "; ".join(warnings))
+        if warnings
+        else (("added " + ", ".join(added)) if added else "no significant deficiency")
+    )
     out = {
         "kind": prep.kind,
-        "setup": {"source": prep.setup_source, "bench": prep.bench_config, "sample_rate_hz": 1.0 / prep.dt_s,
-                  "angle_resolution_deg": math.degrees(prep.q_rad)},
+        "setup": {
+            "source": prep.setup_source,
+            "bench": prep.bench_config,
+            "sample_rate_hz": 1.0 / prep.dt_s,
+            "angle_resolution_deg": math.degrees(prep.q_rad),
+        },
         "warnings": warnings,
         "formulation": problem.formulation,
-        "notes": prep.notes + list(getattr(problem, "notes", []))
+        "notes": prep.notes
+        + list(getattr(problem, "notes", []))
         + (problem.inertia_note(res["final"]) if hasattr(problem, "inertia_note") else []),
         "nominal": summary(res["nominal"]) | {"score": res["nominal_score"]},
         "diagnosis": diag,
@@ -219,17 +275,25 @@ def calibrate(run, effects: list[str] | None = None, *, write: bool = True, log=
         "rounds": rounds_out,
         "not_applicable": res["skipped"],
         "residual_tests": {
-            tag: residuals.diagnose(res[tag]["resid_val_full"][problem.outputs[0]], problem.regressors(res[tag]),
-                                    dt_s=prep.dt_s)
+            tag: residuals.diagnose(
+                res[tag]["resid_val_full"][problem.outputs[0]], problem.regressors(res[tag]), dt_s=prep.dt_s
+            )
             for tag in ("nominal", "final")
         },
-        "scoring": {"criterion": "BIC on the validation part with N_eff = N / correlation time",
-                    "correlation_time_samples": sc.tau, "delta_min": rounds.DELTA_MIN,
-                    "min_improvement_pct": rounds.MIN_IMPROVEMENT_PCT},
-        "units": {"rms": getattr(problem, "units", None) or {"phi": "rad", "omega": "rad/s", "p_a": "Pa", "p_b": "Pa",
-                                                               "p_exhaust": "Pa"},
-                  "params": ("SI (J kg m2, c N m s, f N m; valve conductances c_dir, c_prop in dm3/(s bar)); "
-                             "effect parameters as in benchctl.sim.effects")},
+        "scoring": {
+            "criterion": "BIC on the validation part with N_eff = N / correlation time",
+            "correlation_time_samples": sc.tau,
+            "delta_min": rounds.DELTA_MIN,
+            "min_improvement_pct": rounds.MIN_IMPROVEMENT_PCT,
+        },
+        "units": {
+            "rms": getattr(problem, "units", None)
+            or {"phi": "rad", "omega": "rad/s", "p_a": "Pa", "p_b": "Pa", "p_exhaust": "Pa"},
+            "params": (
+                "SI (J kg m2, c N m s, f N m; valve conductances c_dir, c_prop in dm3/(s bar)); "
+                "effect parameters as in benchctl.sim.effects"
+            ),
+        },
     }
     if hasattr(problem, "signatures_nominal"):
         from analysis.calibration import signatures

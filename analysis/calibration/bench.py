@@ -43,6 +43,7 @@ full-bench calibration (:mod:`.full_bench`) this is the pneumatic half: ``f``,
 ``c`` and the mechanical effects are held (``fit(..., fixed=...)``) at the fit
 of the shaft driven by the measured pressures (:mod:`.shaft`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -115,15 +116,15 @@ def breakaway_starts(phi: np.ndarray, first: int, end: int, length: int) -> tupl
         Measured break-away time of each window, in samples (ms at the 1 kHz cycle) after its start.
     """
     cnt = np.round(phi[first:end] / Q_ENCODER).astype(np.int64)
-    moved = np.nonzero(np.diff(cnt))[0] + 1          # samples where the count changes
+    moved = np.nonzero(np.diff(cnt))[0] + 1  # samples where the count changes
     out_s, out_t = [], []
     prev = 0
     for k in moved:
-        still = k - 1 - prev                        # samples the count stayed at cnt[prev .. k-1]
+        still = k - 1 - prev  # samples the count stayed at cnt[prev .. k-1]
         if still >= REST_MS:
             s = k - 1 - min(PRE_MS, still - 20)
             if s >= 50 and s + length + 10 < len(cnt):
-                far = np.nonzero(np.abs(cnt[s + 1:s + 1 + length] - cnt[s]) >= 2)[0]
+                far = np.nonzero(np.abs(cnt[s + 1 : s + 1 + length] - cnt[s]) >= 2)[0]
                 if len(far):
                     out_s.append(first + s)
                     out_t.append(far[0] + 0.5)
@@ -179,7 +180,7 @@ def turning(phi: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
         One entry per window: True where the angle's range (max - min) over ``phi[start:start + length]``
         exceeds 10 encoder counts (``10 * Q_ENCODER``).
     """
-    return np.array([np.ptp(phi[a:a + length]) > 10 * Q_ENCODER for a in starts], bool)
+    return np.array([np.ptp(phi[a : a + length]) > 10 * Q_ENCODER for a in starts], bool)
 
 
 def even_subset(mask: np.ndarray, k: int) -> np.ndarray:
@@ -268,10 +269,16 @@ def _blocks(a: np.ndarray) -> np.ndarray:
     5 × the shaft speed, is phase-sensitive to any angle drift; its block mean is not)."""
     n = a.shape[-1] // PBLOCK * PBLOCK
     return a[..., :n].reshape(a.shape[:-1] + (n // PBLOCK, PBLOCK)).mean(-1)
+
+
 P_OUT = ("p_a", "p_b", "p_exhaust")
 
-NOMINAL = (FitParam("f", 0.0, 0.05, 1e-3, 2e-4), FitParam("c", 0.0, 1e-3, 1e-5, 1e-6),
-           FitParam("c_dir", 0.05, 5.0, 0.8, 0.01), FitParam("c_prop", 0.1, 10.0, 2.3, 0.02))
+NOMINAL = (
+    FitParam("f", 0.0, 0.05, 1e-3, 2e-4),
+    FitParam("c", 0.0, 1e-3, 1e-5, 1e-6),
+    FitParam("c_dir", 0.05, 5.0, 0.8, 0.01),
+    FitParam("c_prop", 0.1, 10.0, 2.3, 0.02),
+)
 UNITS = {"f": "N m", "c": "N m s", "c_dir": "dm3/(s bar)", "c_prop": "dm3/(s bar)"}
 
 #: effect → fitted parameters (:attr:`benchctl.sim.effects.base.Effect.fit`): the pneumatic effects,
@@ -289,8 +296,8 @@ STARTS = {n: [list(x) for x in c.starts] for n, c in calibration_effects().items
 
 @dataclass
 class Windows:
-    start: np.ndarray      # sample index of the window's initial state
-    length: int            # samples simulated (predictions at start+1 .. start+length)
+    start: np.ndarray  # sample index of the window's initial state
+    length: int  # samples simulated (predictions at start+1 .. start+length)
     #: measured break-away time [ms after the start] of a break-away window, NaN for a grid window
     t_break: np.ndarray | None = None
 
@@ -309,8 +316,8 @@ class BenchData:
     dir: np.ndarray
     u: np.ndarray
     brake: np.ndarray
-    p: dict                  # output name → measured pressure [Pa]
-    seg_first: np.ndarray    # first sample of the segment each sample belongs to
+    p: dict  # output name → measured pressure [Pa]
+    seg_first: np.ndarray  # first sample of the segment each sample belongs to
     est: Windows
     val: Windows
     burn: int
@@ -324,8 +331,8 @@ class BenchModel:
         self.setup = dataclasses.replace(setup, effects={})
         self.params = params or SimParams()
         self.sig_p = self.params.sensors.pressure_noise_pa
-        self.sig_w = Q_ENCODER / math.sqrt(6.0) / (BLOCK * DT)   # block speed noise [rad/s]
-        self.sig_rest = Q_ENCODER / math.sqrt(12.0)             # rest angle: encoder quantisation [rad]
+        self.sig_w = Q_ENCODER / math.sqrt(6.0) / (BLOCK * DT)  # block speed noise [rad/s]
+        self.sig_rest = Q_ENCODER / math.sqrt(12.0)  # rest angle: encoder quantisation [rad]
 
     # ---------------------------------------------------------------- parameters
     def specs(self, effects):
@@ -346,8 +353,14 @@ class BenchModel:
     def thesis(self) -> np.ndarray:
         """The nominal parameters' values in the model (thesis §3.2): f, c, c_dir, c_prop."""
         p = self.params
-        return np.array([p.mechanics.dry_friction_Nm, p.mechanics.viscous_Nm_s,
-                         p.directional.conductance_dm3_s_bar, p.proportional.conductance_dm3_s_bar])
+        return np.array(
+            [
+                p.mechanics.dry_friction_Nm,
+                p.mechanics.viscous_Nm_s,
+                p.directional.conductance_dm3_s_bar,
+                p.proportional.conductance_dm3_s_bar,
+            ]
+        )
 
     def row(self, th: np.ndarray, effects) -> tuple[np.ndarray, float]:
         """Kernel parameter row (via ``dataclasses.replace`` on the SimParams components and
@@ -372,13 +385,15 @@ class BenchModel:
         """
         p = self.params
         par = dataclasses.replace(
-            p, mechanics=dataclasses.replace(p.mechanics, dry_friction_Nm=th[0], viscous_Nm_s=th[1]),
+            p,
+            mechanics=dataclasses.replace(p.mechanics, dry_friction_Nm=th[0], viscous_Nm_s=th[1]),
             directional=dataclasses.replace(p.directional, conductance_dm3_s_bar=th[2]),
-            proportional=dataclasses.replace(p.proportional, conductance_dm3_s_bar=th[3]))
+            proportional=dataclasses.replace(p.proportional, conductance_dm3_s_bar=th[3]),
+        )
         eff, delay = {}, 0.0
         j = len(NOMINAL)
         for e in effects:
-            v = th[j:j + len(BENCH_EFFECTS[e])]
+            v = th[j : j + len(BENCH_EFFECTS[e])]
             j += len(v)
             if e == "transport_delay":
                 delay = float(v[0]) * 1e3
@@ -392,8 +407,10 @@ class BenchModel:
         bd = self.bd
         n = len(bd.u)
         idx = np.arange(n)
-        n0 = int(math.floor(d_ms)); a = d_ms - n0
-        i0 = idx - n0; i1 = i0 - 1
+        n0 = int(math.floor(d_ms))
+        a = d_ms - n0
+        i0 = idx - n0
+        i1 = i0 - 1
         # before a segment's first sample the valves hold its first command state (exhaust closed)
         u0 = np.where(i0 >= bd.seg_first, bd.u[np.clip(i0, 0, None)], 5.0)
         u1 = np.where(i1 >= bd.seg_first, bd.u[np.clip(i1, 0, None)], 5.0)
@@ -435,39 +452,60 @@ class BenchModel:
         # measured initial state per window
         k0, k1 = np.maximum(s - 5, bd.seg_first[s]), s + 5
         om = (bd.phi[k1] - bd.phi[k0]) / ((k1 - k0) * DT)
-        pm = {o: np.array([bd.p[o][max(a - 2, f):a + 3].mean() for a, f in zip(s, bd.seg_first[s])]) for o in P_OUT}
+        pm = {o: np.array([bd.p[o][max(a - 2, f) : a + 3].mean() for a, f in zip(s, bd.seg_first[s])]) for o in P_OUT}
         # sign of the last motion (side of the coupling play, sealed chambers)
         last = np.zeros(W)
         for w, a in enumerate(s):
             f = bd.seg_first[a]
-            dd = np.diff(bd.phi[max(f, a - 500):a + 1])
+            dd = np.diff(bd.phi[max(f, a - 500) : a + 1])
             nz = np.nonzero(dd)[0]
             last[w] = np.sign(dd[nz[-1]]) if len(nz) else 0.0
         wheel0 = bd.phi[s] + 0.5 * Q_ENCODER
-        U = np.empty((R * W, L)); D = np.empty((R * W, L)); B = np.empty((R * W, L))
-        ue0 = np.empty(R * W); sa0 = np.empty(R * W); sb0 = np.empty(R * W); br0 = np.empty(R * W)
+        U = np.empty((R * W, L))
+        D = np.empty((R * W, L))
+        B = np.empty((R * W, L))
+        ue0 = np.empty(R * W)
+        sa0 = np.empty(R * W)
+        sb0 = np.empty(R * W)
+        br0 = np.empty(R * W)
         phi0 = np.empty(R * W)
         for r, (P, d_ms) in enumerate(rows):
             u, dr, br = self._delayed(d_ms)
             a = math.exp(-1e-3 / P[_m.P_TAU_SPOOL])
-            ueff = lfilter([1 - a], [1, -a], u - 5.0) + 5.0       # spool position after each sample
+            ueff = lfilter([1 - a], [1, -a], u - 5.0) + 5.0  # spool position after each sample
             rate = 1e-3 / P[_m.P_T_SWITCH]
             sl = slice(r * W, (r + 1) * W)
             ue0[sl] = np.where(s > bd.seg_first[s], ueff[s - 1], 5.0)
             # directional spools: ramp towards the command of the last few samples
-            ta = np.zeros(W); tb = np.zeros(W)
+            ta = np.zeros(W)
+            tb = np.zeros(W)
             for j in range(8, 0, -1):
                 kk = np.maximum(s - j, bd.seg_first[s])
                 ta = np.clip(ta + np.where(dr[kk] > 0.5, rate, -rate), 0, 1) if j < 8 else (dr[kk] > 0.5) * 1.0
                 tb = np.clip(tb + np.where(dr[kk] < -0.5, rate, -rate), 0, 1) if j < 8 else (dr[kk] < -0.5) * 1.0
-            sa0[sl] = ta; sb0[sl] = tb
+            sa0[sl] = ta
+            sb0[sl] = tb
             br0[sl] = br[s - 1]
             idx = s[:, None] + np.arange(L)[None, :]
-            U[sl] = u[idx]; D[sl] = dr[idx]; B[sl] = br[idx]
+            U[sl] = u[idx]
+            D[sl] = dr[idx]
+            B[sl] = br[idx]
             phi0[sl] = wheel0 + last * 0.5 * P[P_FX_BACKLASH]
         tile = lambda a: np.tile(a, R)  # noqa: E731
-        init_from_measurement(sim, phi0, tile(om), tile(pm["p_a"]), tile(pm["p_exhaust"]), tile(pm["p_b"]),
-                              sa0, sb0, ue0, br0, phi_wheel=tile(wheel0), direction=tile(last))
+        init_from_measurement(
+            sim,
+            phi0,
+            tile(om),
+            tile(pm["p_a"]),
+            tile(pm["p_exhaust"]),
+            tile(pm["p_b"]),
+            sa0,
+            sb0,
+            ue0,
+            br0,
+            phi_wheel=tile(wheel0),
+            direction=tile(last),
+        )
         out = {k: np.empty((R * W, L)) for k in ("phi_wheel",) + P_OUT}
         for k in range(L):
             o = sim.step(D[:, k], U[:, k], B[:, k])
@@ -529,7 +567,7 @@ class BenchModel:
         out = {"omega": np.diff(e, axis=-1) / (BLOCK * DT)}
         for o in P_OUT:
             out[o] = _blocks(pred[o][..., b:] - y[o][:, b:])
-        ea = pred["phi_wheel"][..., b - 1:] - y["phi_wheel"][:, b - 1:]
+        ea = pred["phi_wheel"][..., b - 1 :] - y["phi_wheel"][:, b - 1 :]
         out["phi"] = ea[..., 1:] - ea[..., :1]
         # break-away windows: predicted minus measured break-away time [s] (censored at the window end)
         tb = win.t_break
@@ -545,7 +583,10 @@ class BenchModel:
         # positions that repeat every pitch; which pitch a slip ends in is slip timing, already in 'omega')
         # and log-transformed (Cauchy) so that a mispredicted slip does not swamp the rest-position shifts
         rest = self.rest_mask(win, y)
-        er = np.mod(pred["phi_wheel"][..., edges[1:] - 1] - y["phi_wheel"][:, edges[1:] - 1] + PITCH / 2, PITCH) - PITCH / 2
+        er = (
+            np.mod(pred["phi_wheel"][..., edges[1:] - 1] - y["phi_wheel"][:, edges[1:] - 1] + PITCH / 2, PITCH)
+            - PITCH / 2
+        )
         S = REST_SCALE_RAD
         out["phi_rest"] = np.where(rest, cauchy(er, S), 0.0)
         return out
@@ -573,7 +614,7 @@ class BenchModel:
         b = self.bd.burn
         edges = np.arange(b, win.length + 1, BLOCK)
         ph = y["phi_wheel"]
-        blk = np.stack([ph[:, a - 1:c] for a, c in zip(edges[:-1], edges[1:])], axis=1)  # (W, n, BLOCK+1)
+        blk = np.stack([ph[:, a - 1 : c] for a, c in zip(edges[:-1], edges[1:])], axis=1)  # (W, n, BLOCK+1)
         return np.ptp(blk, axis=-1) == 0.0
 
     def weighted(self, res):
@@ -605,20 +646,36 @@ class BenchProblem:
     #: shooting cost is rough: a candidate must beat an equally well optimised base, not a stalled one)
     refit_base = True
     outputs = ("phi", "omega") + P_OUT + ("phi_rest", "t_break")
-    units = {"phi": "rad (angle error within a window, report only)", "omega": "rad/s (mean speed over 20 ms blocks)",
-             "p_a": "Pa", "p_b": "Pa", "p_exhaust": "Pa",
-             "phi_rest": "rad (rest-angle error modulo a vane pitch, log-transformed at 0.5°, at blocks where the "
-                         "measured shaft is still)",
-             "t_break": "s (break-away time after a rest, predicted minus measured, log-transformed at 10 ms)"}
+    units = {
+        "phi": "rad (angle error within a window, report only)",
+        "omega": "rad/s (mean speed over 20 ms blocks)",
+        "p_a": "Pa",
+        "p_b": "Pa",
+        "p_exhaust": "Pa",
+        "phi_rest": "rad (rest-angle error modulo a vane pitch, log-transformed at 0.5°, at blocks where the "
+        "measured shaft is still)",
+        "t_break": "s (break-away time after a rest, predicted minus measured, log-transformed at 10 ms)",
+    }
 
-    def __init__(self, prep, window_ms: int = 200, burn_ms: int = 20, est_fraction: float = 2 / 3,
-                 max_est: int = 30, max_val: int = 24, max_nfev: int = 10, cand_nfev: int = 8,
-                 max_break_est: int = 30, max_break_val: int = 24):
+    def __init__(
+        self,
+        prep,
+        window_ms: int = 200,
+        burn_ms: int = 20,
+        est_fraction: float = 2 / 3,
+        max_est: int = 30,
+        max_val: int = 24,
+        max_nfev: int = 10,
+        cand_nfev: int = 8,
+        max_break_est: int = 30,
+        max_break_val: int = 24,
+    ):
         missing = [c for c in P_OUT if c not in prep.trials[0].columns]
         if missing:
             raise CalibrationDataError(
                 f"missing signal(s) {', '.join(missing)}: full-bench calibration needs the three port pressures "
-                "'p_a', 'p_b' and 'p_exhaust' (motor end) besides 'phi', 'dir' and 'u_prop'")
+                "'p_a', 'p_b' and 'p_exhaust' (motor end) besides 'phi', 'dir' and 'u_prop'"
+            )
         cols = {k: [] for k in ("phi", "dir", "u_prop", "brake") + P_OUT}
         first, starts, brk, tbrk, n0 = [], [], [], [], 0
         for g in prep.trials:
@@ -629,34 +686,51 @@ class BenchProblem:
             # windows start 50 ms into the segment and leave 10 ms at its end
             starts.append(np.arange(n0 + 50, n0 + n - window_ms - 10, window_ms))
             bs, bt = breakaway_starts(cols["phi"][-1], 0, n, window_ms)
-            brk.append(bs + n0); tbrk.append(bt)
+            brk.append(bs + n0)
+            tbrk.append(bt)
             n0 += n
         c = {k: np.concatenate(v) for k, v in cols.items()}
         starts = np.concatenate(starts).astype(np.int64)
         if len(starts) < 6:
-            raise CalibrationDataError(f"too little data: {len(starts)} windows of {window_ms} ms; full-bench "
-                                       "calibration needs at least 6 (about 2 s of record)")
+            raise CalibrationDataError(
+                f"too little data: {len(starts)} windows of {window_ms} ms; full-bench "
+                "calibration needs at least 6 (about 2 s of record)"
+            )
         cut = int(round(est_fraction * n0))
         turns = turning(c["phi"], starts, window_ms)
         est = pick_windows(starts[starts < cut], turns[starts < cut], max_est)
         val = pick_windows(starts[starts >= cut], turns[starts >= cut], max_val)
         # break-away windows (each starts at rest, before the shaft moves again) join the grid windows of
         # their part of the record; a window fully in the estimation part goes there
-        brk = np.concatenate(brk); tbrk = np.concatenate(tbrk)
+        brk = np.concatenate(brk)
+        tbrk = np.concatenate(tbrk)
         be = even_subset(brk + window_ms < cut, max_break_est)
         bv = even_subset(brk >= cut, max_break_val)
+
         def wins(grid, bs, bt):
-            return Windows(np.concatenate([grid, bs]).astype(np.int64), window_ms,
-                           np.concatenate([np.full(len(grid), np.nan), bt]))
-        self.bd = BenchData(c["phi"], c["dir"], c["u_prop"], c["brake"], {o: c[o] for o in P_OUT},
-                            np.concatenate(first), wins(est, brk[be], tbrk[be]), wins(val, brk[bv], tbrk[bv]),
-                            burn_ms)
+            return Windows(
+                np.concatenate([grid, bs]).astype(np.int64), window_ms, np.concatenate([np.full(len(grid), np.nan), bt])
+            )
+
+        self.bd = BenchData(
+            c["phi"],
+            c["dir"],
+            c["u_prop"],
+            c["brake"],
+            {o: c[o] for o in P_OUT},
+            np.concatenate(first),
+            wins(est, brk[be], tbrk[be]),
+            wins(val, brk[bv], tbrk[bv]),
+            burn_ms,
+        )
         # excitation within the windows: the shaft must turn and the exhaust valve must open
         for name, w in (("estimation", self.bd.est.start), ("validation", self.bd.val.start)):
             moving = int(turning(self.bd.phi, w, window_ms).sum())
             if moving < 2:
-                raise CalibrationDataError(f"too little excitation: the shaft turns in only {moving} of the "
-                                           f"{len(w)} {name} windows; full-bench calibration needs motion")
+                raise CalibrationDataError(
+                    f"too little excitation: the shaft turns in only {moving} of the "
+                    f"{len(w)} {name} windows; full-bench calibration needs motion"
+                )
         self.model = BenchModel(self.bd, prep.setup)
         self.max_nfev, self.cand_nfev = max_nfev, cand_nfev
         self.formulation = (
@@ -666,9 +740,12 @@ class BenchProblem:
             f"first {burn_ms} ms of each window not scored; residuals: mean speed over 20 ms blocks and the three "
             f"port pressures as {PBLOCK} ms block means, weighted by their noise levels; bounded least squares (trf) of f, c, c_dir, c_prop "
             f"(+ effect parameters), standard errors from the Jacobian; estimation on {len(est)} windows of the "
-            f"first {est_fraction:.0%} of the record, validation on {len(val)} windows of the rest")
-        self.notes = ["full-bench data: the valve commands are replayed through the simulator; p_supply is not "
-                      "used (a real rig may not measure it)"]
+            f"first {est_fraction:.0%} of the record, validation on {len(val)} windows of the rest"
+        )
+        self.notes = [
+            "full-bench data: the valve commands are replayed through the simulator; p_supply is not "
+            "used (a real rig may not measure it)"
+        ]
         self._y = {}
 
     # ---------------------------------------------------------------- round-loop interface
@@ -676,7 +753,9 @@ class BenchProblem:
         return list(BENCH_EFFECTS)
 
     def not_applicable(self) -> dict[str, str]:
-        return {e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}" for e, p in MECH_ABSORBED.items()}
+        return {
+            e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}" for e, p in MECH_ABSORBED.items()
+        }
 
     def _cost_rows(self, thetas, effects, win):
         key = id(win)
@@ -720,8 +799,10 @@ class BenchProblem:
         fixed = dict(fixed or {})
         specs = self.model.specs(effects)
         p = len(specs)
-        lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
-        typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
+        lo = np.array([s.lo for s in specs])
+        hi = np.array([s.hi for s in specs])
+        typ = np.array([s.typ for s in specs])
+        h = np.array([s.step or 1e-2 * s.typ for s in specs])
         nb = len(NOMINAL)
         thesis = self.model.thesis()
         if start is None:
@@ -731,7 +812,7 @@ class BenchProblem:
             # the current fit has bent the nominal parameters to mimic the missing effect: also start the
             # new effect from the thesis values of the nominal parameters
             bases = [start["theta"], np.concatenate([thesis, start["theta"][nb:]])]
-        new = effects[len(base_eff):]
+        new = effects[len(base_eff) :]
         win = self.bd.est
         # starting points for the new effect parameters: the best of a few, by estimation cost (one call)
         cands = start_points(bases, new, STARTS, lower_f=0 not in fixed)
@@ -740,7 +821,7 @@ class BenchProblem:
         cands = np.unique(np.clip(cands, lo, hi), axis=0)
         if len(cands) > 1:
             W = self.model.weighted(self._cost_rows(cands, effects, win))
-            th0 = cands[int(np.argmin(np.sum(W ** 2, axis=1)))]
+            th0 = cands[int(np.argmin(np.sum(W**2, axis=1)))]
         else:
             th0 = cands[0]
         free = np.array([i for i in range(p) if i not in fixed], np.int64)
@@ -763,12 +844,21 @@ class BenchProblem:
             steps = np.where(th + h <= hi, h, -h)[free]
             T = np.vstack([th] + [th + np.eye(p)[i] * st for i, st in zip(free, steps)])
             Wr = self.model.weighted(self._cost_rows(T, effects, win))
-            cache.clear(); cache[z.tobytes()] = Wr[0]
+            cache.clear()
+            cache[z.tobytes()] = Wr[0]
             return ((Wr[1:] - Wr[0]) / steps[:, None]).T
 
-        res = least_squares(fun, th0[free], jac=jac, bounds=(lo[free], hi[free]), x_scale=typ[free], method="trf",
-                            max_nfev=self.max_nfev if not new and start is None else self.cand_nfev,
-                            xtol=1e-4, ftol=1e-6)
+        res = least_squares(
+            fun,
+            th0[free],
+            jac=jac,
+            bounds=(lo[free], hi[free]),
+            x_scale=typ[free],
+            method="trf",
+            max_nfev=self.max_nfev if not new and start is None else self.cand_nfev,
+            xtol=1e-4,
+            ftol=1e-6,
+        )
         th = full(res.x)
         Jm = jac(res.x)
         r = fun(res.x)
@@ -793,27 +883,54 @@ class BenchProblem:
         bmask = np.isfinite(self.bd.val.t_break)
         yv["t_break"] = self.bd.val.t_break[bmask] * DT
         scored = ("omega",) + P_OUT + ("phi_rest", "t_break")
-        params = {n.name: {"value": float(v), "se": float(s), "unit": UNITS[n.name]}
-                  for n, v, s in zip(NOMINAL, th, se)}
+        params = {
+            n.name: {"value": float(v), "se": float(s), "unit": UNITS[n.name]} for n, v, s in zip(NOMINAL, th, se)
+        }
         eff = {}
         j = len(NOMINAL)
         for e in effects:
             k = len(BENCH_EFFECTS[e])
-            eff[e] = effect_report(e, th[j:j + k], se[j:j + k])
+            eff[e] = effect_report(e, th[j : j + k], se[j : j + k])
             j += k
-        return {"effects": tuple(effects), "theta": th, "params": params, "effect_params": eff, "n_params": p,
-                "se_theta": np.asarray(se, float),
-                # estimation cost: the fit's objective at th
-                "cost_est": float(np.sum(self.model.weighted(rese) ** 2)),
-                "resid_val": {o: (resv[o][0][rest] if o == "phi_rest" else resv[o][0][bmask, 0] if o == "t_break"
-                                  else resv[o][0].ravel()) for o in scored},
-                "y_val": yv,
-                # the score sees the block speed through the same Cauchy transform as the fit
-                "resid_score": {o: (cauchy(resv[o][0].ravel(), OMEGA_SCALE) if o == "omega" else
-                                    (resv[o][0][rest] if o == "phi_rest" else resv[o][0][bmask, 0] if o == "t_break"
-                                     else resv[o][0].ravel())) for o in scored},
-                "phi_val": resv["phi"][0].ravel(),
-                "resid_val_full": self._full(resv, self.bd.val), "resid_est_full": self._full(rese, self.bd.est)}
+        return {
+            "effects": tuple(effects),
+            "theta": th,
+            "params": params,
+            "effect_params": eff,
+            "n_params": p,
+            "se_theta": np.asarray(se, float),
+            # estimation cost: the fit's objective at th
+            "cost_est": float(np.sum(self.model.weighted(rese) ** 2)),
+            "resid_val": {
+                o: (
+                    resv[o][0][rest]
+                    if o == "phi_rest"
+                    else resv[o][0][bmask, 0]
+                    if o == "t_break"
+                    else resv[o][0].ravel()
+                )
+                for o in scored
+            },
+            "y_val": yv,
+            # the score sees the block speed through the same Cauchy transform as the fit
+            "resid_score": {
+                o: (
+                    cauchy(resv[o][0].ravel(), OMEGA_SCALE)
+                    if o == "omega"
+                    else (
+                        resv[o][0][rest]
+                        if o == "phi_rest"
+                        else resv[o][0][bmask, 0]
+                        if o == "t_break"
+                        else resv[o][0].ravel()
+                    )
+                )
+                for o in scored
+            },
+            "phi_val": resv["phi"][0].ravel(),
+            "resid_val_full": self._full(resv, self.bd.val),
+            "resid_est_full": self._full(rese, self.bd.est),
+        }
 
     def _full(self, res, win: Windows) -> dict:
         n = len(self.bd.phi)
@@ -832,7 +949,7 @@ class BenchProblem:
                     r = self.model.rest_mask(win, self._y[id(win)])[w]
                     a[s + edges[1:][r]] = res[o][0, w][r]
                 elif o == "phi":
-                    a[s + 1 + b:s + 1 + win.length] = res[o][0, w]
+                    a[s + 1 + b : s + 1 + win.length] = res[o][0, w]
                 else:
                     a[s + b + PBLOCK * np.arange(1, res[o].shape[-1] + 1)] = res[o][0, w]
             out[o] = a
@@ -854,9 +971,10 @@ class BenchProblem:
             the window angle error and a fit % of NaN.
         """
         from analysis.calibration.rounds import error_summary
+
         es = error_summary(fr)
         e = fr["phi_val"]
-        es["rms"] = {"phi": float(np.sqrt(np.mean(e ** 2)))} | es["rms"]
+        es["rms"] = {"phi": float(np.sqrt(np.mean(e**2)))} | es["rms"]
         es["fit_pct"] = {"phi": float("nan")} | es["fit_pct"]
         return es
 
@@ -882,8 +1000,14 @@ class BenchProblem:
         om = np.gradient(sm, DT)
         dp = bd.p["p_a"] - bd.p["p_b"]
         flow = np.clip(bd.u - 5.0, 0, None) * np.sqrt(np.clip(bd.p["p_exhaust"] - _m.P_ATM, 0, None))
-        return {"mask": m, "omega": om[m], "phi": bd.phi[m], "dp": dp[m], "flow": flow[m],
-                "input": {"u_prop": bd.u[m], "dir": bd.dir[m]}}
+        return {
+            "mask": m,
+            "omega": om[m],
+            "phi": bd.phi[m],
+            "dp": dp[m],
+            "flow": flow[m],
+            "input": {"u_prop": bd.u[m], "dir": bd.dir[m]},
+        }
 
 
 def start_points(bases: list[np.ndarray], new: tuple[str, ...], grids: dict, lower_f: bool = True) -> np.ndarray:

@@ -17,6 +17,7 @@ Excitation (an identification experiment for the pneumatics *and* the friction):
 
 0.7 m tubes.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -56,14 +57,14 @@ def bench_inputs(seed: int, duration_s: float) -> dict[str, np.ndarray]:
     d = np.ones(n + 5000)
     k, s, phase = 100, 1.0, 0
     while k < n:
-        if phase % 2 == 0:          # fast staircase
+        if phase % 2 == 0:  # fast staircase
             end = k + int(rng.integers(1200, 2200))
             while k < end:
                 L = int(rng.integers(60, 250))
-                u[k:k + L] = 5.0 if rng.random() < 0.15 else rng.uniform(U_LO, U_HI)
-                d[k:k + L] = s
+                u[k : k + L] = 5.0 if rng.random() < 0.15 else rng.uniform(U_LO, U_HI)
+                d[k : k + L] = s
                 k += L
-        else:                       # two slow moves from rest
+        else:  # two slow moves from rest
             for m in range(2):
                 # the pair turns both ways (the second reverses): a load torque and a friction excess are
                 # told apart only by moves in both directions
@@ -71,10 +72,10 @@ def bench_inputs(seed: int, duration_s: float) -> dict[str, np.ndarray]:
                     s = -s
                 L0, Lr, Lh = int(rng.integers(150, 300)), int(rng.integers(300, 700)), int(rng.integers(200, 600))
                 top = rng.uniform(*U_SLOW)
-                d[k:k + L0 + Lr + Lh] = s
-                u[k:k + L0] = 5.0
-                u[k + L0:k + L0 + Lr] = np.linspace(5.0, top, Lr)
-                u[k + L0 + Lr:k + L0 + Lr + Lh] = top
+                d[k : k + L0 + Lr + Lh] = s
+                u[k : k + L0] = 5.0
+                u[k + L0 : k + L0 + Lr] = np.linspace(5.0, top, Lr)
+                u[k + L0 + Lr : k + L0 + Lr + Lh] = top
                 k += L0 + Lr + Lh
             if rng.random() < 0.5:
                 s = -s
@@ -96,8 +97,14 @@ class _Sink:
         pass
 
 
-def bench_run(effects: dict | None = None, seed: int = 3, duration_s: float = 24.0, tube_m: float = 0.7,
-              supply_bar: float = 4.0, inputs: dict | None = None) -> SynthRun:
+def bench_run(
+    effects: dict | None = None,
+    seed: int = 3,
+    duration_s: float = 24.0,
+    tube_m: float = 0.7,
+    supply_bar: float = 4.0,
+    inputs: dict | None = None,
+) -> SynthRun:
     """An open-loop bench record with ``effects`` on (a ``RunData``-like object); ``inputs`` replaces
     the excitation (:func:`bench_inputs`) with given command arrays.
 
@@ -128,17 +135,27 @@ def bench_run(effects: dict | None = None, seed: int = 3, duration_s: float = 24
     from benchctl.backends.sim import SimBackend
     from benchctl.plan import OpenLoopSequence
 
-    cfg = BenchConfig(supply_bar=supply_bar, tubes={"inlet_a_m": tube_m, "inlet_b_m": tube_m, "exhaust_m": tube_m},
-                      effects=effects or {})
+    cfg = BenchConfig(
+        supply_bar=supply_bar,
+        tubes={"inlet_a_m": tube_m, "inlet_b_m": tube_m, "exhaust_m": tube_m},
+        effects=effects or {},
+    )
     setup = cfg.to_setup()
     be = SimBackend(workers=1)
     be.configure(setup)
     sink = _Sink()
     inp = inputs if inputs is not None else bench_inputs(seed, duration_s)
-    be.run_open_loop(OpenLoopSequence("calibration excitation", inp, phi0_rad=0.3 * seed, seed=seed,
-                                      dir0=int(inp["dir"][0])), sink, lambda *_: None)
+    be.run_open_loop(
+        OpenLoopSequence("calibration excitation", inp, phi0_rad=0.3 * seed, seed=seed, dir0=int(inp["dir"][0])),
+        sink,
+        lambda *_: None,
+    )
     df = pd.concat(sink.parts, ignore_index=True)
     keep = ["trial", "t", "phi", "dir", "u_prop", "brake", "p_a", "p_b", "p_exhaust", "p_supply"]
-    manifest = {"run_id": f"synth-bench-{seed}", "status": "complete", "backend": "sim",
-                "protocol": {"experiment": "open_loop", "bench": cfg.model_dump(mode="json")}}
+    manifest = {
+        "run_id": f"synth-bench-{seed}",
+        "status": "complete",
+        "backend": "sim",
+        "protocol": {"experiment": "open_loop", "bench": cfg.model_dump(mode="json")},
+    }
     return SynthRun(Path("."), manifest, df[keep])

@@ -6,6 +6,7 @@ and the port pressures out). Imported data with gaps, NaNs, clipped sensors or
 too little excitation raise :class:`CalibrationDataError` naming what is missing
 (the CLI turns it into exit code 2).
 """
+
 from __future__ import annotations
 
 import math
@@ -78,10 +79,10 @@ class CalibrationDataError(ValueError):
 
 @dataclass
 class Prepared:
-    kind: str                       # "mechanics" | "bench"
+    kind: str  # "mechanics" | "bench"
     setup: BenchSetup
     bench_config: dict
-    trials: list[pd.DataFrame]      # one contiguous segment per trial, sorted by t
+    trials: list[pd.DataFrame]  # one contiguous segment per trial, sorted by t
     notes: list[str] = field(default_factory=list)
     #: the Prony brake's trial-to-trial friction scatter (relative, 1σ) of closed-loop trials; 0: one level
     brake_scatter_rel: float = 0.0
@@ -93,9 +94,11 @@ class Prepared:
     q_rad: float = 2 * math.pi / 2000
 
 
-HOW_TO_DECLARE = ("declare the set-up the record was measured on: `benchctl import FILE.csv --setup SETUP.yaml` (a "
-                  "bench: section as in a protocol; prony_brake: {static_mNm: ..., kinetic_mNm: ...} or null for a "
-                  "shaft without the brake) or `--set bench.prony_brake=null`; see docs/calibration.md, 'Set-up'")
+HOW_TO_DECLARE = (
+    "declare the set-up the record was measured on: `benchctl import FILE.csv --setup SETUP.yaml` (a "
+    "bench: section as in a protocol; prony_brake: {static_mNm: ..., kinetic_mNm: ...} or null for a "
+    "shaft without the brake) or `--set bench.prony_brake=null`; see docs/calibration.md, 'Set-up'"
+)
 
 
 def _bench_of(manifest: dict, notes: list[str]) -> tuple[BenchSetup, dict, str]:
@@ -112,8 +115,10 @@ def _bench_of(manifest: dict, notes: list[str]) -> tuple[BenchSetup, dict, str]:
     bench = proto.get("bench") if isinstance(proto, dict) else None
     imported = isinstance(proto, dict) and proto.get("experiment") == "imported"
     if not isinstance(bench, dict):
-        raise CalibrationDataError("the record declares no set-up, and the model depends on it (the Prony brake's "
-                                   "and the NPS load's friction act on the shaft): " + HOW_TO_DECLARE)
+        raise CalibrationDataError(
+            "the record declares no set-up, and the model depends on it (the Prony brake's "
+            "and the NPS load's friction act on the shaft): " + HOW_TO_DECLARE
+        )
     bench = dict(bench)
     if bench.get("effects") and not imported:
         # the effects a simulated run was made with are what calibration must find: never given to the model
@@ -194,16 +199,21 @@ def trial_setups(plan) -> dict[int, BenchSetup]:
 
     if plan is None:
         return {}
-    return {st.trial: st.setup for st in plan.steps
-            if isinstance(st, OpenLoopSequence) and st.setup is not None and st.setup != plan.setup}
+    return {
+        st.trial: st.setup
+        for st in plan.steps
+        if isinstance(st, OpenLoopSequence) and st.setup is not None and st.setup != plan.setup
+    }
 
 
 def _check_signal(df: pd.DataFrame, name: str, trial, problems: list[str]) -> None:
     a = df[name].to_numpy(float)
     bad = ~np.isfinite(a)
     if bad.any():
-        problems.append(f"trial {trial}: signal '{name}' has {int(bad.sum())} NaN/inf samples "
-                        f"(first at t = {df['t'].to_numpy()[np.argmax(bad)]:.3f} s)")
+        problems.append(
+            f"trial {trial}: signal '{name}' has {int(bad.sum())} NaN/inf samples "
+            f"(first at t = {df['t'].to_numpy()[np.argmax(bad)]:.3f} s)"
+        )
         return
     if len(a) > 100:
         for side, v in (("upper", a.max()), ("lower", a.min())):
@@ -211,8 +221,10 @@ def _check_signal(df: pd.DataFrame, name: str, trial, problems: list[str]) -> No
             run = _longest_run(at)
             # commands (dir, u_prop, brake) are set, not sensed: holding a level is not clipping
             if run >= 50 and name not in ("phi", "dir", "u_prop", "brake") and np.ptp(a) > 0:
-                problems.append(f"trial {trial}: signal '{name}' sits at its {side} limit {v:g} for {run} "
-                                "consecutive samples: the sensor looks clipped")
+                problems.append(
+                    f"trial {trial}: signal '{name}' sits at its {side} limit {v:g} for {run} "
+                    "consecutive samples: the sensor looks clipped"
+                )
 
 
 def _longest_run(mask: np.ndarray) -> int:
@@ -253,10 +265,16 @@ def prepare(run, kind: str | None = None) -> Prepared:
     for need in ("t", "phi"):
         if need not in df.columns:
             others = [c for c in df.columns if c not in ("t", "trial")]
-            raise CalibrationDataError(f"the run has no '{need}' signal; calibration needs the shaft angle 'phi' "
-                                       "and the time 't'" + (f" (its signals: {', '.join(others[:12])}; name a "
-                                       f"logger's column with `benchctl import FILE --column {need}=HEADER`)"
-                                       if others else ""))
+            raise CalibrationDataError(
+                f"the run has no '{need}' signal; calibration needs the shaft angle 'phi' "
+                "and the time 't'"
+                + (
+                    f" (its signals: {', '.join(others[:12])}; name a "
+                    f"logger's column with `benchctl import FILE --column {need}=HEADER`)"
+                    if others
+                    else ""
+                )
+            )
     has_drive = "torque_drive" in df.columns and np.nanstd(df["torque_drive"].to_numpy(float)) > 0
     if kind is None:
         valves_idle = "dir" not in df.columns or np.nanmax(np.abs(df["dir"].to_numpy(float))) < 0.5
@@ -267,8 +285,11 @@ def prepare(run, kind: str | None = None) -> Prepared:
         need = ["dir", "u_prop", "p_a", "p_b"]
     missing = [c for c in need if c not in df.columns]
     if missing:
-        what = ("mechanics-only data needs the drive torque 'torque_drive'" if kind == "mechanics" else
-                "full-bench data needs the valve commands 'dir', 'u_prop' and the port pressures 'p_a', 'p_b'")
+        what = (
+            "mechanics-only data needs the drive torque 'torque_drive'"
+            if kind == "mechanics"
+            else "full-bench data needs the valve commands 'dir', 'u_prop' and the port pressures 'p_a', 'p_b'"
+        )
         raise CalibrationDataError(f"missing signal(s) {', '.join(missing)}: {what}")
     setup, cfgd, source = _bench_of(getattr(run, "manifest", {}) or {}, notes)
     plan = _plan_of(getattr(run, "manifest", {}) or {})
@@ -282,14 +303,19 @@ def prepare(run, kind: str | None = None) -> Prepared:
             f"{(ex.p_supply_pa - P_ATM) / 1e5:.2f} bar gauge, Prony brake {ex.prony_kinetic_Nm * 1e3:.2f} mN m "
             f"kinetic, tubes {ex.tube_a_m:g}/{ex.tube_exhaust_m:g}/{ex.tube_b_m:g} m); calibration fits the model of "
             "one bench set-up: calibrate a run made at one set-up (a positioning, identification or "
-            "exhaust_downstream run, or imported data)")
+            "exhaust_downstream run, or imported data)"
+        )
     scatter = closed_loop_scatter(plan)
     if scatter > 0:
-        how = ("the shaft fit gives each trial its own brake level (a random effect with that scatter as its "
-               "prior)" if kind == "bench" else "the mechanics model has one level, so the fitted f takes up part "
-               "of the scatter")
-        notes.append(f"the trials are closed-loop trials, each at its own Prony brake friction ({scatter:.0%} 1σ "
-                     f"trial to trial): {how}; see docs/calibration.md, 'Positioning campaigns'")
+        how = (
+            "the shaft fit gives each trial its own brake level (a random effect with that scatter as its prior)"
+            if kind == "bench"
+            else "the mechanics model has one level, so the fitted f takes up part of the scatter"
+        )
+        notes.append(
+            f"the trials are closed-loop trials, each at its own Prony brake friction ({scatter:.0%} 1σ "
+            f"trial to trial): {how}; see docs/calibration.md, 'Positioning campaigns'"
+        )
     problems: list[str] = []
     trials = []
     steps: list[float] = []
@@ -312,10 +338,16 @@ def prepare(run, kind: str | None = None) -> Prepared:
             if not segs:
                 problems.append(f"trial {tr}: no segment of at least {SEGMENT_MIN_S:g} s without a long gap")
                 continue
-            med = grid.interval_s if grid.jitter_max_s > EXACT_FRACTION * grid.interval_s else float(np.median(np.diff(t)))
+            med = (
+                grid.interval_s
+                if grid.jitter_max_s > EXACT_FRACTION * grid.interval_s
+                else float(np.median(np.diff(t)))
+            )
             if not RATE_MIN_HZ * 0.999 <= 1.0 / med <= RATE_MAX_HZ * 1.001:
-                problems.append(f"trial {tr}: sampled at {1.0 / med:.4g} Hz (interval {med * 1e3:.3g} ms); "
-                                f"mechanics calibration takes uniform records of {RATE_MIN_HZ:g} Hz to {RATE_MAX_HZ:g} Hz")
+                problems.append(
+                    f"trial {tr}: sampled at {1.0 / med:.4g} Hz (interval {med * 1e3:.3g} ms); "
+                    f"mechanics calibration takes uniform records of {RATE_MIN_HZ:g} Hz to {RATE_MAX_HZ:g} Hz"
+                )
             else:
                 steps.append(med)
             for seg in segs:
@@ -329,11 +361,15 @@ def prepare(run, kind: str | None = None) -> Prepared:
         step = DT
         gaps = np.nonzero(dt > 1.5 * step)[0]
         if abs(med - DT) > 0.05 * DT:
-            problems.append(f"trial {tr}: sampled every {med * 1e3:.3g} ms (median); full-bench calibration replays "
-                            "records through the simulator at the PLC's 1 kHz cycle: record (or resample) at 1 ms")
+            problems.append(
+                f"trial {tr}: sampled every {med * 1e3:.3g} ms (median); full-bench calibration replays "
+                "records through the simulator at the PLC's 1 kHz cycle: record (or resample) at 1 ms"
+            )
         elif len(gaps):
-            problems.append(f"trial {tr}: {len(gaps)} gap(s) in time (the largest {dt.max() * 1e3:.3g} ms at "
-                            f"t = {t[gaps[np.argmax(dt[gaps])]]:.3f} s); calibration replays uniform records without gaps")
+            problems.append(
+                f"trial {tr}: {len(gaps)} gap(s) in time (the largest {dt.max() * 1e3:.3g} ms at "
+                f"t = {t[gaps[np.argmax(dt[gaps])]]:.3f} s); calibration replays uniform records without gaps"
+            )
         elif np.any(dt < 0.5 * step):
             problems.append(f"trial {tr}: samples closer than {step * 1e3:.3g} ms or repeated (t not uniform)")
         else:
@@ -345,29 +381,40 @@ def prepare(run, kind: str | None = None) -> Prepared:
         raise CalibrationDataError("the data cannot be calibrated:\n  " + "\n  ".join(problems))
     dt_s = float(np.median(steps)) if steps else DT
     if steps and (max(steps) - min(steps)) > 0.01 * dt_s:
-        raise CalibrationDataError(f"the trials are sampled at different rates ({1 / max(steps):.4g} to "
-                                   f"{1 / min(steps):.4g} Hz): calibration takes one uniform rate per record")
+        raise CalibrationDataError(
+            f"the trials are sampled at different rates ({1 / max(steps):.4g} to "
+            f"{1 / min(steps):.4g} Hz): calibration takes one uniform rate per record"
+        )
     n_total = sum(len(g) for g in trials)
     if n_total * dt_s < 3.0:
-        raise CalibrationDataError(f"only {n_total} samples ({n_total * dt_s:.2f} s): calibration needs at least 3 s "
-                                   "of data (an estimation and a validation part)")
+        raise CalibrationDataError(
+            f"only {n_total} samples ({n_total * dt_s:.2f} s): calibration needs at least 3 s "
+            "of data (an estimation and a validation part)"
+        )
     q_rad, quantised = encoder_quantum(np.concatenate([g["phi"].to_numpy(float) for g in trials]))
     if kind == "bench" and not (quantised and abs(q_rad / Q_ENCODER - 1.0) < 0.05):
         raise CalibrationDataError(
             f"the angle's quantum is {math.degrees(q_rad):.4g}° ({'quantised' if quantised else 'not quantised'}); "
-            "full-bench calibration models the bench's 2000-count encoder (0.18°)")
+            "full-bench calibration models the bench's 2000-count encoder (0.18°)"
+        )
     if not quantised:
-        notes.append(f"the angle is not quantised (no encoder counts): its noise, {math.degrees(q_rad):.3g}° from the "
-                     "second differences, is taken as its resolution")
+        notes.append(
+            f"the angle is not quantised (no encoder counts): its noise, {math.degrees(q_rad):.3g}° from the "
+            "second differences, is taken as its resolution"
+        )
     if kind == "bench" and setup.p_supply_pa <= P_ATM + 1.0:
-        raise CalibrationDataError("full-bench calibration needs the supply pressure: declare bench.supply_bar with "
-                                   "the record (`benchctl import ... --set bench.supply_bar=4`)")
+        raise CalibrationDataError(
+            "full-bench calibration needs the supply pressure: declare bench.supply_bar with "
+            "the record (`benchctl import ... --set bench.supply_bar=4`)"
+        )
     # excitation
     phi = np.concatenate([g["phi"].to_numpy(float) for g in trials])
     moves = sum(int(np.count_nonzero(np.diff(g["phi"].to_numpy(float)))) for g in trials)
     if moves < 200:
-        raise CalibrationDataError(f"too little excitation: the shaft angle changes in only {moves} samples "
-                                   f"(range {math.degrees(np.ptp(phi)):.2f}°); the shaft must move")
+        raise CalibrationDataError(
+            f"too little excitation: the shaft angle changes in only {moves} samples "
+            f"(range {math.degrees(np.ptp(phi)):.2f}°); the shaft must move"
+        )
     if kind == "mechanics":
         T = np.concatenate([g["torque_drive"].to_numpy(float) for g in trials])
         signs = 0
@@ -376,12 +423,25 @@ def prepare(run, kind: str | None = None) -> Prepared:
             sg = np.sign(d[d != 0])
             signs += int(np.count_nonzero(np.diff(sg)))
         if np.ptp(T) <= 0 or signs < 4:
-            raise CalibrationDataError("too little excitation: mechanics-only calibration needs the shaft driven in "
-                                       f"both directions several times (direction reversals seen: {signs})")
+            raise CalibrationDataError(
+                "too little excitation: mechanics-only calibration needs the shaft driven in "
+                f"both directions several times (direction reversals seen: {signs})"
+            )
     else:
         u = np.concatenate([g["u_prop"].to_numpy(float) for g in trials])
         if np.count_nonzero(u > 5.05) < 200:
-            raise CalibrationDataError("too little excitation: the exhaust valve command 'u_prop' is above 5 V "
-                                       "(open) in fewer than 200 samples; the valves must be exercised")
-    return Prepared(kind, setup, cfgd, trials, notes, brake_scatter_rel=scatter if kind == "bench" else 0.0,
-                    setup_source=source, dt_s=dt_s, q_rad=q_rad)
+            raise CalibrationDataError(
+                "too little excitation: the exhaust valve command 'u_prop' is above 5 V "
+                "(open) in fewer than 200 samples; the valves must be exercised"
+            )
+    return Prepared(
+        kind,
+        setup,
+        cfgd,
+        trials,
+        notes,
+        brake_scatter_rel=scatter if kind == "bench" else 0.0,
+        setup_source=source,
+        dt_s=dt_s,
+        q_rad=q_rad,
+    )

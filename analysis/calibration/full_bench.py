@@ -27,6 +27,7 @@ Once an effect is added, the next round (and the final result) evaluates the who
 A record without rests (no shaft windows: a chirp that never stops) falls back to judging the
 mechanical effects by the shooting windows, with a note.
 """
+
 from __future__ import annotations
 
 import copy
@@ -45,8 +46,11 @@ from benchctl.sim.effects import EFFECTS as LIBRARY
 
 #: the parameter that sizes each mechanical effect and its unit (compared with the data's resolution:
 #: the torque of one sample of pressure noise, or one encoder count of play)
-SIZE = {n: (c.size_param, "deg" if c.size_param.endswith("_deg") else "N m")
-        for n, c in LIBRARY.items() if c.size_param and n in BENCH_EFFECTS}
+SIZE = {
+    n: (c.size_param, "deg" if c.size_param.endswith("_deg") else "N m")
+    for n, c in LIBRARY.items()
+    if c.size_param and n in BENCH_EFFECTS
+}
 #: the value of each effect's fitted parameters at which it is absent (a Stribeck excess of 0 makes its
 #: speed irrelevant, as a droop resistance of 0 its time constant; the ripple's sine and cosine parts)
 NULL = {n: c.null for n, c in LIBRARY.items() if n in BENCH_EFFECTS}
@@ -75,9 +79,11 @@ class FullBenchProblem(ShaftFit):
     kind = "bench"
     refit_base = True
     outputs = BenchProblem.outputs + ("phi_shaft", "omega_shaft")
-    units = {**BenchProblem.units,
-             "phi_shaft": "rad (angle error of the shaft driven by the measured port pressures, slow moves from rest)",
-             "omega_shaft": "rad/s (mean speed error over 20 ms blocks of the shaft windows)"}
+    units = {
+        **BenchProblem.units,
+        "phi_shaft": "rad (angle error of the shaft driven by the measured port pressures, slow moves from rest)",
+        "omega_shaft": "rad/s (mean speed error over 20 ms blocks of the shaft windows)",
+    }
 
     def __init__(self, prep, est_fraction: float = 2 / 3, **kw):
         self.pneu = BenchProblem(prep, est_fraction=est_fraction, **kw)
@@ -94,16 +100,20 @@ class FullBenchProblem(ShaftFit):
                 f"30 rad/s), angle error Cauchy-transformed at 1°; bounded least squares of f, c and the mechanical "
                 f"effects. Pneumatics: " + self.pneu.formulation + ", with f, c and the mechanical effects held at "
                 "the shaft fit; a mechanical candidate is judged on the shaft windows, a pneumatic one on the "
-                "shooting windows")
+                "shooting windows"
+            )
             if self.n_re:
                 self.formulation += (
                     f"; each closed-loop trial's Prony brake level is a random effect of the shaft fit "
                     f"({self.n_slots['est']} estimation and {self.n_slots['val']} validation trials, prior "
-                    f"N(1, {self.scatter:.0%}), centred on the set-up's level)")
+                    f"N(1, {self.scatter:.0%}), centred on the set-up's level)"
+                )
         else:
             self.formulation = self.pneu.formulation
-            self.notes.append(f"only {int(e.sum())} + {int(v.sum())} slow moves from rest: the mechanics are fitted "
-                              "and judged by the shooting windows alone (weak for the mechanical effects)")
+            self.notes.append(
+                f"only {int(e.sum())} + {int(v.sum())} slow moves from rest: the mechanics are fitted "
+                "and judged by the shooting windows alone (weak for the mechanical effects)"
+            )
 
     # ---------------------------------------------------------------- round-loop interface
     def candidates(self) -> list[str]:
@@ -221,7 +231,7 @@ class FullBenchProblem(ShaftFit):
         if effect in MECH and self.split:
             e, out, j = sc["phi_shaft"], [], 0
             for L in self.sh["val"][1]:
-                out.append(np.mean(e[j:j + L] ** 2) / scale["phi_shaft"] ** 2)
+                out.append(np.mean(e[j : j + L] ** 2) / scale["phi_shaft"] ** 2)
                 j += L
             return np.array(out)
         W = self.bd.val.n
@@ -343,7 +353,7 @@ class FullBenchProblem(ShaftFit):
         effects = tuple(effects)
         if not self.split:
             return self.pneu.fit(effects, start)
-        new = effects[len(start["effects"]):] if start is not None else effects
+        new = effects[len(start["effects"]) :] if start is not None else effects
         if start is not None and new and all(e in MECH for e in new):
             cands = self._shaft_cands(effects, start)
             u_start = start.get("brake_u")
@@ -359,33 +369,43 @@ class FullBenchProblem(ShaftFit):
             th1 = th.copy()
             for i, v in null.items():
                 th1[i] = v
-            cost1 = float(np.sum(self._weighted(self.shaft_error(th1, effects, "est", self.brake_scale(u, "est")))
-                                 ** 2) + (np.sum(u ** 2) if u is not None else 0.0))
+            cost1 = float(
+                np.sum(self._weighted(self.shaft_error(th1, effects, "est", self.brake_scale(u, "est"))) ** 2)
+                + (np.sum(u**2) if u is not None else 0.0)
+            )
             if cost1 < cost0:
                 th0, cost0, u0 = th1, cost1, u
             fr["twin"] = self._mech_candidate(effects, start, th0, se0, cost0, u0)
             return fr
         if start is not None and new:
             # a pneumatic candidate: the mechanics as they are, the pneumatics fitted by shooting
-            mi = self._mech_index(effects[:len(start["effects"])])
+            mi = self._mech_index(effects[: len(start["effects"])])
             fixed = {int(i): float(start["theta"][i]) for i in mi}
             pf = self.pneu.fit(effects, start, fixed=fixed)
             se_mech = np.full(len(pf["theta"]), np.nan)
             se_mech[mi] = self._se_of(start, len(pf["theta"]))[mi]
-            fr = self._merge(pf, effects, se_mech, start.get("cost_shaft", 0.0), start.get("brake_u"),
-                             start.get("brake_v"))
+            fr = self._merge(
+                pf, effects, se_mech, start.get("cost_shaft", 0.0), start.get("brake_u"), start.get("brake_v")
+            )
             # its twin: the candidate's parameters with the new effect removed (see baseline())
             th1 = fr["theta"].copy()
             j0 = len(start["theta"])
             for i, v in enumerate(v for e in new for v in NULL[e]):
                 th1[j0 + i] = v
-            tw = self._merge(self.pneu._result(effects, th1, fr["se_theta"], len(th1)), effects, se_mech,
-                             start.get("cost_shaft", 0.0), start.get("brake_u"), start.get("brake_v"))
+            tw = self._merge(
+                self.pneu._result(effects, th1, fr["se_theta"], len(th1)),
+                effects,
+                se_mech,
+                start.get("cost_shaft", 0.0),
+                start.get("brake_u"),
+                start.get("brake_v"),
+            )
             fr["twin"] = tw
             return fr
         # the nominal model, or a refit of the current one: shaft first, then the pneumatics around it
-        th, se, cost, u = self._shaft_fit(effects, self._shaft_cands(effects, start),
-                                          u0=None if start is None else start.get("brake_u"))
+        th, se, cost, u = self._shaft_fit(
+            effects, self._shaft_cands(effects, start), u0=None if start is None else start.get("brake_u")
+        )
         mi = self._mech_index(effects)
         fixed = {int(i): float(th[i]) for i in mi}
         pf = self.pneu.fit(effects, start, fixed=fixed)
@@ -396,7 +416,7 @@ class FullBenchProblem(ShaftFit):
         se = np.full(p, np.nan)
         s = fr.get("se_theta")
         if s is not None:
-            se[:len(s)] = s
+            se[: len(s)] = s
         return se
 
     def _merge(self, pf: dict, effects, se_mech, cost_shaft, u=None, v0=None) -> dict:
@@ -411,17 +431,21 @@ class FullBenchProblem(ShaftFit):
         return fr
 
     def _report_params(self, fr, effects, th, se) -> None:
-        fr["params"] = {q.name: {"value": float(v), "se": float(s), "unit": _b.UNITS[q.name]}
-                        for q, v, s in zip(NOMINAL, th, se)}
+        fr["params"] = {
+            q.name: {"value": float(v), "se": float(s), "unit": _b.UNITS[q.name]} for q, v, s in zip(NOMINAL, th, se)
+        }
         specs = list(NOMINAL) + [q for e in effects for q in BENCH_EFFECTS[e]]
-        fr["on_bound"] = on_bound(specs, np.asarray(th, float)[:len(specs)],
-                                  [q.name for q in NOMINAL] + [f"{e}.{q.name}" for e in effects for q in BENCH_EFFECTS[e]])
+        fr["on_bound"] = on_bound(
+            specs,
+            np.asarray(th, float)[: len(specs)],
+            [q.name for q in NOMINAL] + [f"{e}.{q.name}" for e in effects for q in BENCH_EFFECTS[e]],
+        )
         j = len(NOMINAL)
         eff = {}
         for e in effects:
             k = len(BENCH_EFFECTS[e])
             if e in MECH or e not in fr["effect_params"]:
-                eff[e] = effect_report(e, th[j:j + k], se[j:j + k])
+                eff[e] = effect_report(e, th[j : j + k], se[j : j + k])
             else:
                 eff[e] = fr["effect_params"][e]
             j += k
@@ -473,8 +497,11 @@ class FullBenchProblem(ShaftFit):
         from analysis.calibration.rounds import error_summary
 
         fit = error_summary(fr)["fit_pct"]
-        return [f"{o} {fit[o]:.0f} %" for o in self.FIT_OUTPUTS if o in fit and math.isfinite(fit[o])
-                and fit[o] < min_fit_pct]
+        return [
+            f"{o} {fit[o]:.0f} %"
+            for o in self.FIT_OUTPUTS
+            if o in fit and math.isfinite(fit[o]) and fit[o] < min_fit_pct
+        ]
 
     def finalize(self, fr: dict) -> dict:
         """The whole model evaluated at ``fr``'s parameters (a mechanical candidate carries the shooting
@@ -494,5 +521,11 @@ class FullBenchProblem(ShaftFit):
         if not fr.get("stale"):
             return fr
         effects = tuple(fr["effects"])
-        return self._merge(self.pneu._result(effects, fr["theta"], fr["se_theta"], len(fr["theta"])), effects,
-                           fr["se_theta"], fr["cost_shaft"], fr.get("brake_u"), fr.get("brake_v"))
+        return self._merge(
+            self.pneu._result(effects, fr["theta"], fr["se_theta"], len(fr["theta"])),
+            effects,
+            fr["se_theta"],
+            fr["cost_shaft"],
+            fr.get("brake_u"),
+            fr.get("brake_v"),
+        )

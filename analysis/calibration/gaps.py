@@ -15,6 +15,7 @@ least squares, so a logger clock a little off its nominal rate is followed), the
 A sample whose angle or drive torque is not finite counts as missing. Everything done is counted in
 :class:`GridReport`, which the calibration's notes print.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -76,26 +77,37 @@ class GridReport:
         """
         out = []
         if self.not_finite:
-            out.append(f"trial {trial}: {self.not_finite} sample(s) with a non-finite angle or drive torque "
-                       "taken as missing")
+            out.append(
+                f"trial {trial}: {self.not_finite} sample(s) with a non-finite angle or drive torque taken as missing"
+            )
         if self.filled:
-            out.append(f"trial {trial}: {self.filled} missing sample(s) in {self.filled_gaps} gap(s) of at most "
-                       f"{FILL_MAX_SAMPLES} interpolated (torque linear, angle rounded to its encoder count)")
+            out.append(
+                f"trial {trial}: {self.filled} missing sample(s) in {self.filled_gaps} gap(s) of at most "
+                f"{FILL_MAX_SAMPLES} interpolated (torque linear, angle rounded to its encoder count)"
+            )
         if self.cuts:
-            out.append(f"trial {trial}: cut into segments at {self.cuts} longer gap(s); each is replayed from its "
-                       "own start")
+            out.append(
+                f"trial {trial}: cut into segments at {self.cuts} longer gap(s); each is replayed from its own start"
+            )
         if self.dropped:
             out.append(f"trial {trial}: {self.dropped} sample(s) in segments shorter than {SEGMENT_MIN_S:g} s left out")
         if self.interval_s and self.jitter_max_s > 0.02 * self.interval_s:
-            out.append(f"trial {trial}: time stamps jitter about the {self.interval_s * 1e3:.4g} ms grid by "
-                       f"{self.jitter_rms_s * 1e6:.3g} µs RMS (at most {self.jitter_max_s * 1e6:.3g} µs); the fit "
-                       "takes them on the grid")
+            out.append(
+                f"trial {trial}: time stamps jitter about the {self.interval_s * 1e3:.4g} ms grid by "
+                f"{self.jitter_rms_s * 1e6:.3g} µs RMS (at most {self.jitter_max_s * 1e6:.3g} µs); the fit "
+                "takes them on the grid"
+            )
         return out
 
 
-def uniform_segments(g: pd.DataFrame, need: list[str], q_rad: float, quantised: bool,
-                     fill_max: int = FILL_MAX_SAMPLES, segment_min_s: float = SEGMENT_MIN_S
-                     ) -> tuple[list[pd.DataFrame], GridReport]:
+def uniform_segments(
+    g: pd.DataFrame,
+    need: list[str],
+    q_rad: float,
+    quantised: bool,
+    fill_max: int = FILL_MAX_SAMPLES,
+    segment_min_s: float = SEGMENT_MIN_S,
+) -> tuple[list[pd.DataFrame], GridReport]:
     """One trial of a record as segments on a uniform time grid.
 
     Parameters
@@ -143,20 +155,24 @@ def uniform_segments(g: pd.DataFrame, need: list[str], q_rad: float, quantised: 
     k = np.rint(dt / med).astype(np.int64)
     if np.any(k == 0):
         i = int(np.argmax(k == 0))
-        rep.problem = (f"samples {dt[i] * 1e3:.3g} ms apart at t = {t[i]:.4f} s, under half the median interval "
-                       f"{med * 1e3:.3g} ms (t not uniform)")
+        rep.problem = (
+            f"samples {dt[i] * 1e3:.3g} ms apart at t = {t[i]:.4f} s, under half the median interval "
+            f"{med * 1e3:.3g} ms (t not uniform)"
+        )
         return [], rep
     n = np.concatenate([[0], np.cumsum(k)])
     A = np.column_stack([np.ones_like(t), n.astype(float)])
     (t0, step), *_ = np.linalg.lstsq(A, t, rcond=None)
     dev = t - (t0 + step * n)
     rep.interval_s = float(step)
-    rep.jitter_rms_s = float(np.sqrt(np.mean(dev ** 2)))
+    rep.jitter_rms_s = float(np.sqrt(np.mean(dev**2)))
     rep.jitter_max_s = float(np.max(np.abs(dev)))
     if rep.jitter_max_s > JITTER_MAX_FRACTION * step:
         i = int(np.argmax(np.abs(dev)))
-        rep.problem = (f"time stamps do not sit on a uniform grid: t = {t[i]:.4f} s is {abs(dev[i]) * 1e3:.3g} ms off "
-                       f"its slot of the {step * 1e3:.4g} ms grid (more than {JITTER_MAX_FRACTION:.0%} of it)")
+        rep.problem = (
+            f"time stamps do not sit on a uniform grid: t = {t[i]:.4f} s is {abs(dev[i]) * 1e3:.3g} ms off "
+            f"its slot of the {step * 1e3:.4g} ms grid (more than {JITTER_MAX_FRACTION:.0%} of it)"
+        )
         return [], rep
     cut_at = np.nonzero(k > fill_max + 1)[0]
     rep.cuts = len(cut_at)
@@ -174,7 +190,7 @@ def uniform_segments(g: pd.DataFrame, need: list[str], q_rad: float, quantised: 
             segments.append(g.iloc[a:b].reset_index(drop=True))  # already on its grid: the samples as recorded
             continue
         rep.filled += int(len(grid) - len(have))
-        rep.filled_gaps += int(np.count_nonzero(k[a:b - 1] > 1))
+        rep.filled_gaps += int(np.count_nonzero(k[a : b - 1] > 1))
         out = {"t": t0 + step * grid}
         for c in cols:
             v = g[c].to_numpy(float)[a:b]

@@ -20,6 +20,7 @@ J, c, f are 10⁻² … 10⁴ times the thesis' values. The estimate is biased b
 effects the equation lacks; the shooting fit (:mod:`.mechanics`) refines it, within bounds set
 relative to it (:func:`fit_scales`).
 """
+
 from __future__ import annotations
 
 import math
@@ -49,17 +50,17 @@ class Idim:
     J: float
     c: float
     f: float
-    se: np.ndarray                  # 1σ of (J, c, f, offset) (white-noise least-squares formula)
-    mask: np.ndarray                # sliding samples used
-    omega: np.ndarray               # filtered speed [rad/s], whole record
-    alpha: np.ndarray               # filtered acceleration [rad/s²], whole record
-    torque: np.ndarray              # filtered drive torque minus the declared load [N m], whole record
-    residual: np.ndarray            # equation error on the sliding samples [N m]
-    omega_ref: float                # median |φ̇| while sliding [rad/s]
-    torque_ref: float               # the record's torque unit [N m] (see :func:`torque_reference`)
-    offset: float = 0.0             # a constant torque on the shaft [N m] (an asymmetry of the dry friction)
-    slides: int = 0                 # slides from rest the estimate used
-    lag_s: float = 0.0              # the drive torque acts this long after its samples [s]
+    se: np.ndarray  # 1σ of (J, c, f, offset) (white-noise least-squares formula)
+    mask: np.ndarray  # sliding samples used
+    omega: np.ndarray  # filtered speed [rad/s], whole record
+    alpha: np.ndarray  # filtered acceleration [rad/s²], whole record
+    torque: np.ndarray  # filtered drive torque minus the declared load [N m], whole record
+    residual: np.ndarray  # equation error on the sliding samples [N m]
+    omega_ref: float  # median |φ̇| while sliding [rad/s]
+    torque_ref: float  # the record's torque unit [N m] (see :func:`torque_reference`)
+    offset: float = 0.0  # a constant torque on the shaft [N m] (an asymmetry of the dry friction)
+    slides: int = 0  # slides from rest the estimate used
+    lag_s: float = 0.0  # the drive torque acts this long after its samples [s]
 
     @property
     def theta(self) -> np.ndarray:
@@ -128,8 +129,9 @@ def lowpass(x: np.ndarray, dt: float, cutoff_s: float = CUTOFF_S) -> np.ndarray:
     return signal.sosfiltfilt(sos, x) if len(x) > 30 else np.asarray(x, float)
 
 
-def sliding_mask(omega: np.ndarray, dt: float, q: float, guard_s: float = GUARD_S,
-                 cutoff_s: float = CUTOFF_S) -> np.ndarray:
+def sliding_mask(
+    omega: np.ndarray, dt: float, q: float, guard_s: float = GUARD_S, cutoff_s: float = CUTOFF_S
+) -> np.ndarray:
     """Samples well inside sliding phases: the filtered speed above the encoder's resolution of a speed
     (a few counts per filter time constant) and of one sign over ± ``guard_s``.
 
@@ -201,8 +203,9 @@ SPEED_HALF_S = 0.002
 """Half-width of the central difference that gives the speed at the end of each interval [s]."""
 
 
-def slide_episodes(phi: np.ndarray, dt: float, segments: list[tuple[int, int]], rest_s: float = REST_S,
-                   min_s: float = MIN_EPISODE_S) -> list[tuple[int, int]]:
+def slide_episodes(
+    phi: np.ndarray, dt: float, segments: list[tuple[int, int]], rest_s: float = REST_S, min_s: float = MIN_EPISODE_S
+) -> list[tuple[int, int]]:
     """Slides that start from rest: ``(j0, j1)`` sample ranges, ``j0`` the last sample of a rest (the
     encoder still for ``rest_s``), ``j1`` the last encoder change before the shaft next stops or turns
     back. While the shaft slides in one direction the equation of motion holds with one sign of friction.
@@ -243,7 +246,11 @@ def slide_episodes(phi: np.ndarray, dt: float, segments: list[tuple[int, int]], 
             sign = np.sign(d[j])
             pos = np.searchsorted(moving, j)
             end = pos
-            while end + 1 < len(moving) and moving[end + 1] - moving[end] <= k_rest and np.sign(d[moving[end + 1]]) == sign:
+            while (
+                end + 1 < len(moving)
+                and moving[end + 1] - moving[end] <= k_rest
+                and np.sign(d[moving[end + 1]]) == sign
+            ):
                 end += 1
             j1 = int(moving[end]) + 1
             if j1 - j >= k_min:
@@ -251,8 +258,14 @@ def slide_episodes(phi: np.ndarray, dt: float, segments: list[tuple[int, int]], 
     return out
 
 
-def idim_ls(phi: np.ndarray, torque: np.ndarray, dt: float, q: float, load: dict | None = None,
-            segments: list[tuple[int, int]] | None = None) -> Idim:
+def idim_ls(
+    phi: np.ndarray,
+    torque: np.ndarray,
+    dt: float,
+    q: float,
+    load: dict | None = None,
+    segments: list[tuple[int, int]] | None = None,
+) -> Idim:
     """IDIM-LS estimate of (J, c, f) from an encoder angle and a drive torque record, integral form.
 
     Every slide from rest is a run of equations: integrated from the rest at t₀ to each sample t of
@@ -315,7 +328,9 @@ def idim_ls(phi: np.ndarray, torque: np.ndarray, dt: float, q: float, load: dict
     torque = np.asarray(torque, float)
     segments = segments or [(0, n)]
     h = max(1, int(round(SPEED_HALF_S / dt)))
-    w = np.zeros(n); a = np.zeros(n); Tf = np.zeros(n)
+    w = np.zeros(n)
+    a = np.zeros(n)
+    Tf = np.zeros(n)
     for s0, s1 in segments:
         _, w[s0:s1], a[s0:s1] = zero_phase_derivatives(phi[s0:s1], dt)
         Tf[s0:s1] = lowpass(torque[s0:s1], dt)
@@ -331,7 +346,7 @@ def idim_ls(phi: np.ndarray, torque: np.ndarray, dt: float, q: float, load: dict
         om = (phi[hi] - phi[lo]) / ((hi - lo) * dt)
         s = float(np.sign(phi[j1] - phi[j0]))
         tt = (idx - j0) * dt
-        Tint = np.concatenate([[0.0], np.cumsum(0.5 * (torque[j0:j1] + torque[j0 + 1:j1 + 1]) * dt)])[1:]
+        Tint = np.concatenate([[0.0], np.cumsum(0.5 * (torque[j0:j1] + torque[j0 + 1 : j1 + 1]) * dt)])[1:]
         block = np.zeros((len(idx), NCOL + len(episodes)))
         block[:, 0], block[:, 1], block[:, 2], block[:, 3] = om, phi[idx] - phi[j0], s * tt, -tt
         block[:, 4] = torque[idx] - torque[j0]
@@ -341,11 +356,25 @@ def idim_ls(phi: np.ndarray, torque: np.ndarray, dt: float, q: float, load: dict
         used[idx] = True
     T_ref0 = torque_reference(0.0, torque)
     if not rows or sum(len(r) for r in rows) < 20:
-        return Idim(float("nan"), float("nan"), float("nan"), np.full(NCOL, np.nan), used, w, a,
-                    Tf - kin * np.sign(w) - spring, np.zeros(0), 0.0, T_ref0, float("nan"), 0, 0.0)
+        return Idim(
+            float("nan"),
+            float("nan"),
+            float("nan"),
+            np.full(NCOL, np.nan),
+            used,
+            w,
+            a,
+            Tf - kin * np.sign(w) - spring,
+            np.zeros(0),
+            0.0,
+            T_ref0,
+            float("nan"),
+            0,
+            0.0,
+        )
     A = np.concatenate(rows)
     y = np.concatenate(rhs)
-    scale = np.sqrt(np.mean(A ** 2, axis=0))
+    scale = np.sqrt(np.mean(A**2, axis=0))
     scale[scale == 0] = 1.0
     lo = np.r_[np.zeros(3), np.full(NCOL - 3 + len(episodes), -np.inf)]
     sol = lsq_linear(A / scale, y, bounds=(lo, np.inf), method="trf", lsmr_tol="auto")
@@ -358,6 +387,19 @@ def idim_ls(phi: np.ndarray, torque: np.ndarray, dt: float, q: float, load: dict
     except np.linalg.LinAlgError:
         se = np.full(NCOL, np.nan)
     om_ref = float(np.median(np.abs(A[:, 0])))
-    return Idim(float(theta[0]), float(theta[1]), float(theta[2]), se, used, w, a,
-                Tf - kin * np.sign(w) - spring, r, om_ref, torque_reference(float(theta[2]), torque),
-                float(theta[3]), len(episodes), float(theta[4]))
+    return Idim(
+        float(theta[0]),
+        float(theta[1]),
+        float(theta[2]),
+        se,
+        used,
+        w,
+        a,
+        Tf - kin * np.sign(w) - spring,
+        r,
+        om_ref,
+        torque_reference(float(theta[2]), torque),
+        float(theta[3]),
+        len(episodes),
+        float(theta[4]),
+    )

@@ -18,6 +18,7 @@ of all initial speeds come from **one** perturbed simulation row.
 Parameter vector of the kernel (one row per candidate / Jacobian column), see
 :data:`KP`.
 """
+
 from __future__ import annotations
 
 import math
@@ -34,9 +35,33 @@ import numpy as np
 from scipy import sparse
 from scipy.optimize import least_squares
 
-_KNAMES = ["J", "c", "f", "offset", "coul_s", "coul_k", "str_s", "str_k", "str_v", "visc",
-           "rip_s", "rip_c", "backlash", "prony_s", "prony_k", "nps_s", "nps_k", "nps_spring",
-           "per_s", "per_c", "per_n", "pf_s", "pf_c", "pf_n", "asym"]
+_KNAMES = [
+    "J",
+    "c",
+    "f",
+    "offset",
+    "coul_s",
+    "coul_k",
+    "str_s",
+    "str_k",
+    "str_v",
+    "visc",
+    "rip_s",
+    "rip_c",
+    "backlash",
+    "prony_s",
+    "prony_k",
+    "nps_s",
+    "nps_k",
+    "nps_spring",
+    "per_s",
+    "per_c",
+    "per_n",
+    "pf_s",
+    "pf_c",
+    "pf_n",
+    "asym",
+]
 KP = {n: i for i, n in enumerate(_KNAMES)}
 NKP = len(_KNAMES)
 NV = 5
@@ -61,16 +86,23 @@ def _simulate(P, Tin, wstart, wlen, wheel0, sdir0, omega0, stuck0, nsub, dt_samp
     N = Tin.shape[0]
     dt = dt_sample / nsub
     for r in range(R):
-        J = P[r, 0]; c = P[r, 1] + P[r, 9]; f = P[r, 2]
+        J = P[r, 0]
+        c = P[r, 1] + P[r, 9]
+        f = P[r, 2]
         Ts = f + P[r, 4] + P[r, 6] + P[r, 13] + P[r, 15]
         Tk0 = f + P[r, 5] + P[r, 7] + P[r, 14] + P[r, 16]
         dstr = P[r, 6] - P[r, 7]
         vs = P[r, 8]
         gap = P[r, 12]
         off = P[r, 3] - P[r, 17]
-        rs = P[r, 10]; rc = P[r, 11]
-        ps = P[r, 18]; pc = P[r, 19]; pn = P[r, 20]
-        fs_ = P[r, 21]; fc_ = P[r, 22]; fn = P[r, 23]
+        rs = P[r, 10]
+        rc = P[r, 11]
+        ps = P[r, 18]
+        pc = P[r, 19]
+        pn = P[r, 20]
+        fs_ = P[r, 21]
+        fc_ = P[r, 22]
+        fn = P[r, 23]
         # a dry friction stronger towards +φ: every dry level times (1 + asym/Tk0) in that direction
         arel = P[r, 24] / Tk0 if Tk0 > 0.0 else 0.0
         for w in range(W):
@@ -123,7 +155,6 @@ bounds, steps and start grids of :data:`MECH_EFFECTS` are written for it; a reco
 THESIS_SPEED_RAD_S = 7.0
 """The speed unit of the thesis shaft's calibration records [rad/s]: the median sliding speed of the
 mechanics excitation (6.3–8.6 rad/s over its seeds), the scale of the Stribeck speed's bounds."""
-
 
 
 #: the library's mechanical effects on mechanics-only data and their fitted parameters
@@ -185,8 +216,9 @@ def effect_guess(name: str, torque: float = 1.0, speed: float = 1.0) -> list[flo
     return [0.0] * len(ALL_EFFECTS[name])
 
 
-def kernel_rows(theta: np.ndarray, effects: tuple[str, ...], setup_friction: dict,
-                harmonics: dict | None = None) -> np.ndarray:
+def kernel_rows(
+    theta: np.ndarray, effects: tuple[str, ...], setup_friction: dict, harmonics: dict | None = None
+) -> np.ndarray:
     """Kernel parameter rows from fit vectors ``theta`` (R, p) = [J, c, f, effect params...];
     ``harmonics``: the per-revolution harmonic of each generic effect (:data:`GENERIC_EFFECTS`).
 
@@ -275,8 +307,11 @@ def effect_report(name: str, values: np.ndarray, se: np.ndarray, harmonic: int |
     """
     if name in GENERIC_EFFECTS and name not in UNHARMONIC:
         rep = sin_cos_report(values, se)
-        rep["harmonic_per_rev"] = {"value": int(harmonic or 1), "se": None,
-                                   "note": "from the spectrum over angle of the residual (not fitted)"}
+        rep["harmonic_per_rev"] = {
+            "value": int(harmonic or 1),
+            "se": None,
+            "note": "from the spectrum over angle of the residual (not fitted)",
+        }
         return rep
     if name in LIBRARY:
         return LIBRARY[name].report(values, se)
@@ -289,11 +324,11 @@ def effect_report(name: str, values: np.ndarray, se: np.ndarray, harmonic: int |
 class Windows:
     """Shooting windows over one or more contiguous segments of a record."""
 
-    start: np.ndarray      # sample index of the window start (input index)
-    length: np.ndarray     # samples predicted
-    wheel0: np.ndarray     # initial wheel angle [rad] (measured + half a count)
-    sdir0: np.ndarray      # side of the coupling play at the start (sign of the last motion)
-    rest: np.ndarray       # True: starts at rest (speed 0, stuck, not fitted)
+    start: np.ndarray  # sample index of the window start (input index)
+    length: np.ndarray  # samples predicted
+    wheel0: np.ndarray  # initial wheel angle [rad] (measured + half a count)
+    sdir0: np.ndarray  # side of the coupling play at the start (sign of the last motion)
+    rest: np.ndarray  # True: starts at rest (speed 0, stuck, not fitted)
     omega_guess: np.ndarray
 
     @property
@@ -325,8 +360,16 @@ such window carried 12.8 of the estimation cost of 12.9 *at the true parameters*
 fitted at 0.48°)."""
 
 
-def make_windows(phi: np.ndarray, seg_bounds: list[tuple[int, int]], q: float, window_ms: int = 250,
-                 rest_ms: int = 40, max_ms: int = 1500, ahead_ms: int = REST_AHEAD_MS, dt: float = 1e-3) -> Windows:
+def make_windows(
+    phi: np.ndarray,
+    seg_bounds: list[tuple[int, int]],
+    q: float,
+    window_ms: int = 250,
+    rest_ms: int = 40,
+    max_ms: int = 1500,
+    ahead_ms: int = REST_AHEAD_MS,
+    dt: float = 1e-3,
+) -> Windows:
     """Cut segments [a, b) into shooting windows of at least ``window_ms``.
 
     A window ends (and the next starts) preferably where the shaft is at rest —
@@ -378,7 +421,7 @@ def make_windows(phi: np.ndarray, seg_bounds: list[tuple[int, int]], q: float, w
         lo = np.maximum(a, idx - rest_ms + 1)
         hi = np.minimum(b, idx + 1 + ahead_ms)
         still = (cm[hi] - cm[lo + 1] == 0) & (idx - a >= rest_ms)
-        still[0] = not moving[a + 1:a + rest_ms].any()
+        still[0] = not moving[a + 1 : a + rest_ms].any()
         s = a
         while s < b - k20:
             at_rest = bool(still[s - a])
@@ -386,20 +429,25 @@ def make_windows(phi: np.ndarray, seg_bounds: list[tuple[int, int]], q: float, w
             if e >= b - k20:
                 e = b - 1
             else:
-                cand = np.nonzero(still[e - a:min(b - a, s - a + max_ms)])[0]
+                cand = np.nonzero(still[e - a : min(b - a, s - a + max_ms)])[0]
                 e = e + int(cand[0]) if len(cand) else min(s + window_ms, b - 1)
             L = e - s
             if L < k20:
                 break
-            mv = np.nonzero(dphi[a:s + 1])[0]
+            mv = np.nonzero(dphi[a : s + 1])[0]
             sdir = float(np.sign(dphi[a + mv[-1]])) if len(mv) else 0.0
             k0, k1 = max(a, s - k10), min(b - 1, s + k10)
             om = (phi[k1] - phi[k0]) / ((k1 - k0) * dt) if k1 > k0 else 0.0
-            st.append(s); ln.append(L); w0.append(phi[s] + 0.5 * q); sd.append(sdir)
-            rest.append(at_rest); og.append(0.0 if at_rest else om)
+            st.append(s)
+            ln.append(L)
+            w0.append(phi[s] + 0.5 * q)
+            sd.append(sdir)
+            rest.append(at_rest)
+            og.append(0.0 if at_rest else om)
             s = e
-    return Windows(np.array(st, np.int64), np.array(ln, np.int64), np.array(w0), np.array(sd),
-                   np.array(rest, bool), np.array(og))
+    return Windows(
+        np.array(st, np.int64), np.array(ln, np.int64), np.array(w0), np.array(sd), np.array(rest, bool), np.array(og)
+    )
 
 
 SUBSTEP_S = 1e-4
@@ -415,8 +463,8 @@ class Scales:
     J: float
     c: float
     f: float
-    torque: float        # [N m]
-    speed: float         # [rad/s]
+    torque: float  # [N m]
+    speed: float  # [rad/s]
 
     @classmethod
     def thesis(cls) -> "Scales":
@@ -432,9 +480,11 @@ class Scales:
     def nominal(self) -> tuple[FitParam, ...]:
         """Bounds of J, c, f relative to the estimate: J within a factor :data:`J_RANGE`, c up to 100
         of its unit, f up to 50 torque units (the thesis shaft: 50 mN m)."""
-        return (FitParam("J", self.J / J_RANGE, self.J * J_RANGE, self.J, 0.0, "J"),
-                FitParam("c", 0.0, 100.0 * self.c_ref, self.c_ref, 0.0, "c"),
-                FitParam("f", 0.0, 50.0 * self.torque, self.torque, 0.2 * self.torque))
+        return (
+            FitParam("J", self.J / J_RANGE, self.J * J_RANGE, self.J, 0.0, "J"),
+            FitParam("c", 0.0, 100.0 * self.c_ref, self.c_ref, 0.0, "c"),
+            FitParam("f", 0.0, 50.0 * self.torque, self.torque, 0.2 * self.torque),
+        )
 
     def effect(self, name: str) -> tuple[FitParam, ...]:
         """An effect's fitted parameters with bounds, steps and typical sizes in the record's units.
@@ -551,22 +601,35 @@ class MechData:
 
 def _predict(md: MechData, P: np.ndarray, win: Windows, omega: np.ndarray) -> np.ndarray:
     out = np.full((P.shape[0], len(md.phi)), np.nan)
-    _simulate(P, md.torque, win.start, win.length, win.wheel0, win.sdir0,
-              np.ascontiguousarray(omega), win.rest.astype(np.float64), md.nsub, md.dt, md.lag_s / md.dt, md.zoh, out)
+    _simulate(
+        P,
+        md.torque,
+        win.start,
+        win.length,
+        win.wheel0,
+        win.sdir0,
+        np.ascontiguousarray(omega),
+        win.rest.astype(np.float64),
+        md.nsub,
+        md.dt,
+        md.lag_s / md.dt,
+        md.zoh,
+        out,
+    )
     return out
 
 
 def _mask(md: MechData, win: Windows) -> np.ndarray:
     m = np.zeros(len(md.phi), bool)
     for s, L in zip(win.start, win.length):
-        m[s + 1:s + L + 1] = True
+        m[s + 1 : s + L + 1] = True
     return m
 
 
 def _win_index(md: MechData, win: Windows) -> np.ndarray:
     idx = np.full(len(md.phi), -1)
     for w, (s, L) in enumerate(zip(win.start, win.length)):
-        idx[s + 1:s + L + 1] = w
+        idx[s + 1 : s + L + 1] = w
     return idx
 
 
@@ -577,15 +640,14 @@ class MechFit:
     se: np.ndarray
     names: list[str]
     omega_est: np.ndarray
-    resid_est: np.ndarray      # full length, NaN outside estimation windows
-    resid_val: np.ndarray      # full length, NaN outside validation windows
+    resid_est: np.ndarray  # full length, NaN outside estimation windows
+    resid_val: np.ndarray  # full length, NaN outside validation windows
     pred_val: np.ndarray
     n_params: int
     cost: float
 
 
-def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None = None,
-        max_nfev: int = 40) -> MechFit:
+def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None = None, max_nfev: int = 40) -> MechFit:
     """Bounded least squares of [J, c, f, effect params] + free initial speeds on the estimation windows.
 
     Parameters
@@ -611,7 +673,8 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
     """
     specs = md.specs(effects)
     p = len(specs)
-    lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
+    lo = np.array([s.lo for s in specs])
+    hi = np.array([s.hi for s in specs])
     typ = np.array([s.typ for s in specs])
     fd = np.array([s.step or 1e-2 * s.typ for s in specs])
     if theta0 is None:
@@ -644,8 +707,10 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
                 ths.append(tt)
         oms = [om] * len(ths)
         if with_jac and len(free):
-            om2 = om.copy(); om2[free] += 1e-2
-            ths.append(th); oms.append(om2)
+            om2 = om.copy()
+            om2[free] += 1e-2
+            ths.append(th)
+            oms.append(om2)
         P = md.rows(np.array(ths), effects)
         out = _predict(md, P, win, np.array(oms))[:, m] - y
         return out, ths
@@ -671,20 +736,32 @@ def fit(md: MechData, effects: tuple[str, ...] = (), theta0: np.ndarray | None =
             d = (out[-1] - r0) / 1e-2
             cols = free_pos[widx]
             ok = np.nonzero(cols >= 0)[0]
-            ri = np.concatenate([ri, ok]); ci = np.concatenate([ci, p + cols[ok]])
+            ri = np.concatenate([ri, ok])
+            ci = np.concatenate([ci, p + cols[ok]])
             vals.append(d[ok])
         if not len(free):
             return dense
         return sparse.csr_matrix((np.concatenate(vals), (ri, ci)), shape=(nr, len(z)))
 
-    res = least_squares(fun, z0, jac=jac, bounds=(z_lo, z_hi), x_scale=zs, max_nfev=max_nfev,
-                        method="trf", tr_solver="lsmr" if len(free) else "exact", xtol=1e-6, ftol=1e-8)
+    res = least_squares(
+        fun,
+        z0,
+        jac=jac,
+        bounds=(z_lo, z_hi),
+        x_scale=zs,
+        max_nfev=max_nfev,
+        method="trf",
+        tr_solver="lsmr" if len(free) else "exact",
+        xtol=1e-6,
+        ftol=1e-8,
+    )
     z = res.x
     Jm = jac(z)
     r = fun(z)
     se = window_robust_se(Jm, r, widx)[:p]
     th = z[:p]
-    om = np.zeros(win.n); om[free] = z[p:]
+    om = np.zeros(win.n)
+    om[free] = z[p:]
     P = md.rows(th, effects)
     full = _predict(md, P, win, om[None])[0]
     resid_est = full - md.phi_mid
@@ -752,12 +829,12 @@ def window_robust_se(Jm, r: np.ndarray, groups: np.ndarray) -> np.ndarray:
         except np.linalg.LinAlgError:
             return np.full(Jd.shape[1], np.nan)
         return np.sqrt(np.clip(np.diag(B) * float(r @ r) / dof, 0, None))
-    key = np.where(ok, groups, G)                     # rows of no window sort last and are left out
+    key = np.where(ok, groups, G)  # rows of no window sort last and are left out
     order = np.argsort(key, kind="stable")
     bounds = np.searchsorted(key[order], np.arange(G + 1))
     d = np.zeros((G, Jd.shape[1]))
     for g in range(G):
-        rows = order[bounds[g]:bounds[g + 1]]
+        rows = order[bounds[g] : bounds[g + 1]]
         if not len(rows):
             continue
         Jg = Jd[rows]
@@ -769,8 +846,7 @@ def window_robust_se(Jm, r: np.ndarray, groups: np.ndarray) -> np.ndarray:
     return np.sqrt((G - 1.0) / G * np.einsum("gi,gi->i", d, d))
 
 
-def on_bound(specs: list[FitParam], theta: np.ndarray, labels: list[str] | None = None,
-             rel: float = 1e-3) -> list[str]:
+def on_bound(specs: list[FitParam], theta: np.ndarray, labels: list[str] | None = None, rel: float = 1e-3) -> list[str]:
     """The parameters of ``theta`` that ended on a bound of their ``specs`` (within ``rel`` of the range).
     A lower bound of zero is a physical null (no viscous friction, no excess, no play), not a bound the
     fit ran into: only the nominal J and the upper bounds count, and the lower bounds that are not zero
@@ -870,24 +946,32 @@ def validate(md: MechData, theta: np.ndarray, effects: tuple[str, ...]) -> tuple
     widx = _win_index(md, win)[m]
     y = md.phi_mid[m]
     P = md.rows(theta, effects)
-    free_pos = np.full(win.n, -1); free_pos[free] = np.arange(len(free))
+    free_pos = np.full(win.n, -1)
+    free_pos[free] = np.arange(len(free))
 
     def sim(oms):
         return _predict(md, np.repeat(P, len(oms), 0), win, np.array(oms))[:, m] - y
 
-    om = np.zeros(win.n); om[free] = win.omega_guess[free]
+    om = np.zeros(win.n)
+    om[free] = win.omega_guess[free]
     if len(free):
+
         def fun(x):
-            o = om.copy(); o[free] = x
+            o = om.copy()
+            o[free] = x
             return sim([o])[0]
 
         def jac(x):
-            o = om.copy(); o[free] = x
-            o2 = o.copy(); o2[free] += 1e-2
+            o = om.copy()
+            o[free] = x
+            o2 = o.copy()
+            o2[free] += 1e-2
             out = sim([o, o2])
             d = (out[1] - out[0]) / 1e-2
-            cols = free_pos[widx]; ok = np.nonzero(cols >= 0)[0]
+            cols = free_pos[widx]
+            ok = np.nonzero(cols >= 0)[0]
             return sparse.csr_matrix((d[ok], (ok, cols[ok])), shape=(len(d), len(free)))
+
         om[free] = sparse_least_squares(fun, om[free], jac, max_nfev=20).x
     pred = _predict(md, P, win, om[None])[0]
     return pred - md.phi_mid, pred

@@ -5,6 +5,7 @@ It holds a record cut into shooting windows (:mod:`.mechanics`), the data's own 
 which candidates, a fit of a set of effects, whether a candidate is consistent with the data and called
 for by its structure, and what the sensors resolve.
 """
+
 from __future__ import annotations
 
 import math
@@ -12,9 +13,22 @@ import math
 import numpy as np
 
 from benchctl.sim.effects import EFFECTS as LIBRARY
-from analysis.calibration.mechanics import (ALL_EFFECTS, GENERIC_EFFECTS, KP, MECH_ABSORBED, MECH_EFFECTS,
-                                            MECH_NOT_APPLICABLE, SUBSTEP_S, THESIS_SPEED_RAD_S, MechData, Scales,
-                                            effect_report, fit, make_windows, on_bound)
+from analysis.calibration.mechanics import (
+    ALL_EFFECTS,
+    GENERIC_EFFECTS,
+    KP,
+    MECH_ABSORBED,
+    MECH_EFFECTS,
+    MECH_NOT_APPLICABLE,
+    SUBSTEP_S,
+    THESIS_SPEED_RAD_S,
+    MechData,
+    Scales,
+    effect_report,
+    fit,
+    make_windows,
+    on_bound,
+)
 
 ZOH_TOLERANCE = 0.15
 """A record whose drive lags its samples by half a sample within this many samples is taken as held
@@ -138,10 +152,12 @@ def estimation_bic(fr: dict, base: dict) -> float:
 
 
 # ------------------------------------------------------------------ adapter for the round loop
-FORMULATION = ("multiple shooting: windows of at least {w} ms, cut where the shaft is at rest, re-initialised "
-               "from the measured angle; a window that starts at rest starts stuck (true-stick Karnopp model, so stick phases are predicted as stick), "
-               "one that starts in motion gets its initial speed as a nuisance parameter; "
-               "estimation on the first {e:.0%} of the record, validation on the rest")
+FORMULATION = (
+    "multiple shooting: windows of at least {w} ms, cut where the shaft is at rest, re-initialised "
+    "from the measured angle; a window that starts at rest starts stuck (true-stick Karnopp model, so stick phases are predicted as stick), "
+    "one that starts in motion gets its initial speed as a nuisance parameter; "
+    "estimation on the first {e:.0%} of the record, validation on the rest"
+)
 
 
 J_AGREEMENT = 0.05
@@ -238,7 +254,7 @@ def noise_growth_time(J: float, sigma_T_Nm: float, dt: float, q: float) -> float
     """
     if not (sigma_T_Nm > 0 and J > 0):
         return math.inf
-    return (3.0 * J ** 2 * (q ** 2 / 12.0) / (sigma_T_Nm ** 2 * dt)) ** (1.0 / 3.0)
+    return (3.0 * J**2 * (q**2 / 12.0) / (sigma_T_Nm**2 * dt)) ** (1.0 / 3.0)
 
 
 def score_weights(phi: np.ndarray, win, t_star: float, dt: float) -> np.ndarray:
@@ -274,7 +290,7 @@ def score_weights(phi: np.ndarray, win, t_star: float, dt: float) -> np.ndarray:
         k = np.arange(s + 1, s + L + 1)
         k0 = s
         if rest:
-            mv = np.nonzero(moved[s + 1:s + L + 1])[0]
+            mv = np.nonzero(moved[s + 1 : s + L + 1])[0]
             k0 = s + 1 + int(mv[0]) if len(mv) else s + L + 1
         t = np.maximum(0.0, (k - k0) * dt)
         w[k] = 1.0 / np.sqrt(1.0 + (t / t_star) ** 3) if math.isfinite(t_star) else 1.0
@@ -316,7 +332,8 @@ def _check_sign_convention(as_recorded, negated) -> None:
             f"the drive torque turns the shaft against the sense its angle is counted in: with torque_drive negated "
             f"eq. (3.15) fits the slides with J {negated.J:.4g} kg m2 and an equation error of {r_neg:.3g} N m RMS, "
             f"as recorded only with J {as_recorded.J:.3g} kg m2 and {r_rec:.3g} N m. benchctl counts torque_drive "
-            "positive where phi increases: import the record again with `--negate torque_drive` (or `--negate phi`)")
+            "positive where phi increases: import the record again with `--negate torque_drive` (or `--negate phi`)"
+        )
 
 
 class MechanicsProblem:
@@ -344,23 +361,32 @@ class MechanicsProblem:
         for g in prep.trials:
             n = len(g)
             Tr = g["torque_drive"].to_numpy(float)
-            Traw.append(Tr); phi.append(g["phi"].to_numpy(float))
+            Traw.append(Tr)
+            phi.append(g["phi"].to_numpy(float))
             t.append(g["t"].to_numpy(float))
-            segs.append((n0, n0 + n)); n0 += n
-        phi = np.concatenate(phi); Traw = np.concatenate(Traw)
+            segs.append((n0, n0 + n))
+            n0 += n
+        phi = np.concatenate(phi)
+        Traw = np.concatenate(Traw)
         self._Traw, self._nmed, self._dt, self.segments = Traw, nmed, dt, segs
         wins = make_windows(phi, segs, q, window_ms, dt=dt)
         cut = int(round(est_fraction * n0))
         s = prep.setup
         nps = s.nps_load or {}
-        fr = {"prony_s": s.prony_static_Nm, "prony_k": s.prony_kinetic_Nm, "nps_s": nps.get("static_Nm", 0.0),
-              "nps_k": nps.get("kinetic_Nm", 0.0), "nps_spring": nps.get("spring_preload_Nm", 0.0)}
+        fr = {
+            "prony_s": s.prony_static_Nm,
+            "prony_k": s.prony_kinetic_Nm,
+            "nps_s": nps.get("static_Nm", 0.0),
+            "nps_k": nps.get("kinetic_Nm", 0.0),
+            "nps_spring": nps.get("spring_preload_Nm", 0.0),
+        }
         est = idim.idim_ls(phi, Traw, dt, q, fr, segs)
         _check_sign_convention(est, idim.idim_ls(phi, -Traw, dt, q, fr, segs))
         if not (np.isfinite(est.J) and est.J > 0):
             raise CalibrationDataError(
                 f"the record has {est.slides} slide(s) from rest to estimate the shaft's inertia from: the drive "
-                "must start the shaft from rest several times (pulses or ramps through break-away, both ways)")
+                "must start the shaft from rest several times (pulses or ramps through break-away, both ways)"
+            )
         self.idim = est
         self.scales = Scales(est.J, est.c, est.f, est.torque_ref, max(est.omega_ref, 1e-9))
         nsub = max(1, int(math.ceil(dt / SUBSTEP_S - 1e-9)))
@@ -370,21 +396,37 @@ class MechanicsProblem:
             self.lag_s = 0.0
         else:
             self.lag_s = float(np.clip(est.lag_s, -MAX_LAG_SAMPLES * dt, MAX_LAG_SAMPLES * dt))
-        self.md = MechData(np.concatenate(t), self.model_torque(Traw), phi, q, fr, wins.take(wins.start < cut),
-                           wins.take(wins.start >= cut), nsub=nsub, dt=dt, scales=self.scales, harmonics={},
-                           lag_s=self.lag_s, zoh=bool(abs(self.lag_s / dt - 0.5) < ZOH_TOLERANCE))
+        self.md = MechData(
+            np.concatenate(t),
+            self.model_torque(Traw),
+            phi,
+            q,
+            fr,
+            wins.take(wins.start < cut),
+            wins.take(wins.start >= cut),
+            nsub=nsub,
+            dt=dt,
+            scales=self.scales,
+            harmonics={},
+            lag_s=self.lag_s,
+            zoh=bool(abs(self.lag_s / dt - 0.5) < ZOH_TOLERANCE),
+        )
         self.formulation = FORMULATION.format(w=window_ms, e=est_fraction)
-        self.notes = [f"start values from the data (IDIM-LS on {est.slides} slides from rest): J {est.J:.4g} kg m2, "
-                      f"c {est.c:.4g} N m s, f {est.f:.4g} N m; bounds relative to them",
-                      f"the drive torque acts {self.lag_s * 1e3:.3g} ms after its samples (estimated with J, c, f: "
-                      f"{self.lag_s / dt:.2f} samples): " + ("held between samples (zero-order hold)"
-                                                              if self.md.zoh else "interpolated between samples")]
+        self.notes = [
+            f"start values from the data (IDIM-LS on {est.slides} slides from rest): J {est.J:.4g} kg m2, "
+            f"c {est.c:.4g} N m s, f {est.f:.4g} N m; bounds relative to them",
+            f"the drive torque acts {self.lag_s * 1e3:.3g} ms after its samples (estimated with J, c, f: "
+            f"{self.lag_s / dt:.2f} samples): "
+            + ("held between samples (zero-order hold)" if self.md.zoh else "interpolated between samples"),
+        ]
         if self.sensor_tau_s:
-            self.notes[-1] = (f"the recorded drive torque lags the shaft by {-est.lag_s * 1e3:.3g} ms (IDIM-LS, "
-                              f"{-est.lag_s / dt:.2f} samples, beyond the {MAX_LAG_SAMPLES:g} samples of a sampling "
-                              f"offset): taken for the torque sensor's low-pass filter, time constant "
-                              f"{self.sensor_tau_s * 1e3:.3g} ms, and compensated (T + τ dT/dt; a pure delay of the "
-                              f"torque is compensated by the same term to first order)")
+            self.notes[-1] = (
+                f"the recorded drive torque lags the shaft by {-est.lag_s * 1e3:.3g} ms (IDIM-LS, "
+                f"{-est.lag_s / dt:.2f} samples, beyond the {MAX_LAG_SAMPLES:g} samples of a sampling "
+                f"offset): taken for the torque sensor's low-pass filter, time constant "
+                f"{self.sensor_tau_s * 1e3:.3g} ms, and compensated (T + τ dT/dt; a pure delay of the "
+                f"torque is compensated by the same term to first order)"
+            )
         if s.prony_static_Nm or s.prony_kinetic_Nm or nps:
             self.notes.append("the Prony brake / NPS load of the set-up is part of the model (known, not fitted)")
         if self.md.est.n < 5 or self.md.val.n < 3:
@@ -396,7 +438,9 @@ class MechanicsProblem:
         # count —, before the running median: the median keeps the noise's low frequencies, which are what
         # the shaft integrates, and takes the high ones the differences would see)
         d2 = np.diff(Traw, 2)
-        self.torque_noise_Nm = float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) if len(d2) > 10 else 0.0
+        self.torque_noise_Nm = (
+            float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) if len(d2) > 10 else 0.0
+        )
         self.t_star_s = noise_growth_time(est.J, self.torque_noise_Nm, dt, q)
         self._w_est = score_weights(phi, self.md.est, self.t_star_s, dt)
         self._w_val = score_weights(phi, self.md.val, self.t_star_s, dt)
@@ -416,13 +460,19 @@ class MechanicsProblem:
 
     def not_applicable(self) -> dict[str, str]:
         out = {e: "acts on the pneumatics: not visible on mechanics-only data" for e in MECH_NOT_APPLICABLE}
-        out.update({e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}"
-                    for e, p in MECH_ABSORBED.items()})
+        out.update(
+            {
+                e: f"same term as {p} of (3.15) on this data: absorbed by the fit of {p}"
+                for e, p in MECH_ABSORBED.items()
+            }
+        )
         if not self._load_has_static_excess():
             # f scales by 1 + a one way: f(1 + a/2) both ways and a constant torque −a f/2, at rest and sliding
-            out["asymmetric_friction"] = ("same model as torque_offset on this set-up (no load whose static level "
-                                          "exceeds its sliding one): a friction stronger one way is an offset plus "
-                                          "a symmetric friction, at rest and sliding")
+            out["asymmetric_friction"] = (
+                "same model as torque_offset on this set-up (no load whose static level "
+                "exceeds its sliding one): a friction stronger one way is an offset plus "
+                "a symmetric friction, at rest and sliding"
+            )
         return out
 
     def fit(self, effects: tuple[str, ...], start=None) -> dict:
@@ -454,62 +504,83 @@ class MechanicsProblem:
         md = self.md
         theta0 = None
         if start is not None:
-            theta0 = np.concatenate([start["theta"][:3 + sum(len(ALL_EFFECTS[e]) for e in start["effects"])],
-                                     [g for e in effects[len(start["effects"]):] for g in self._guess(e, start)]])
+            theta0 = np.concatenate(
+                [
+                    start["theta"][: 3 + sum(len(ALL_EFFECTS[e]) for e in start["effects"])],
+                    [g for e in effects[len(start["effects"]) :] for g in self._guess(e, start)],
+                ]
+            )
         f = fit(md, tuple(effects), theta0)
         if theta0 is not None:
             # also from the data's own J, c, f: an effect the current model lacks may have pulled its J and f
             # into a local optimum the candidate's fit cannot leave from there (offset + ripple, seed 5:
             # J at half its value, f 2.5x, and neither candidate significant from that start)
-            t1 = theta0.copy(); t1[:3] = [self.scales.J, self.scales.c, self.scales.f]
+            t1 = theta0.copy()
+            t1[:3] = [self.scales.J, self.scales.c, self.scales.f]
             g = fit(md, tuple(effects), t1)
             if g.cost < f.cost:
                 f = g
-        if "stribeck_friction" in effects[len(start["effects"]) if start else 0:]:
+        if "stribeck_friction" in effects[len(start["effects"]) if start else 0 :]:
             # the Stribeck speed makes the cost multi-modal: try a slow and a fast start as well
-            j = 3 + sum(len(ALL_EFFECTS[e]) for e in effects[:effects.index("stribeck_friction")])
+            j = 3 + sum(len(ALL_EFFECTS[e]) for e in effects[: effects.index("stribeck_friction")])
             ks = self.scales.speed / THESIS_SPEED_RAD_S
             for vs in (1.0 * ks, 20.0 * ks):
-                t0 = f.theta.copy(); t0[j + 1] = vs
+                t0 = f.theta.copy()
+                t0[j + 1] = vs
                 g = fit(md, tuple(effects), t0)
                 if g.cost < f.cost:
                     f = g
-        if "backlash" in effects[len(start["effects"]) if start else 0:]:
+        if "backlash" in effects[len(start["effects"]) if start else 0 :]:
             # the play's cost is flat in the gap over the encoder counts the shaft turns within it: a start
             # settles wherever the nearest count edge leaves it; the starts are a search over the width,
             # judged where the play shows (BACKLASH_START_COUNTS)
-            j = 3 + sum(len(ALL_EFFECTS[e]) for e in effects[:effects.index("backlash")])
+            j = 3 + sum(len(ALL_EFFECTS[e]) for e in effects[: effects.index("backlash")])
             base = f
             best = self._weighted_est_cost(f)
             for counts in BACKLASH_START_COUNTS:
-                t0 = base.theta.copy(); t0[j] = math.degrees(counts * md.q)
+                t0 = base.theta.copy()
+                t0[j] = math.degrees(counts * md.q)
                 g = fit(md, tuple(effects), t0)
                 wg = self._weighted_est_cost(g)
                 if wg < best:
                     f, best = g, wg
         th, se = f.theta, f.se
-        params = {"J": {"value": th[0], "se": se[0], "unit": "kg m2"},
-                  "c": {"value": th[1], "se": se[1], "unit": "N m s"},
-                  "f": {"value": th[2], "se": se[2], "unit": "N m"}}
+        params = {
+            "J": {"value": th[0], "se": se[0], "unit": "kg m2"},
+            "c": {"value": th[1], "se": se[1], "unit": "N m s"},
+            "f": {"value": th[2], "se": se[2], "unit": "N m"},
+        }
         eff = {}
         j = 3
         for e in effects:
             k = len(ALL_EFFECTS[e])
-            eff[e] = effect_report(e, th[j:j + k], se[j:j + k], md.harmonics.get(e))
+            eff[e] = effect_report(e, th[j : j + k], se[j : j + k], md.harmonics.get(e))
             j += k
         vm = np.isfinite(f.resid_val)
         y = md.phi_mid
         # fit % on the angle increment within each window (the absolute angle would flatter the fit)
         start_val = np.full(len(y), np.nan)
         for s, L in zip(md.val.start, md.val.length):
-            start_val[s + 1:s + L + 1] = y[s]
-        return {"effects": tuple(effects), "theta": th, "params": params, "effect_params": eff,
-                "n_params": f.n_params, "cost_est": f.cost, "on_bound": on_bound(md.specs(tuple(effects)), th, ["J", "c", "f"] + [
-                    f"{e}.{q.name}" for e in effects for q in ALL_EFFECTS[e]]),
-                "resid_val": {"phi": f.resid_val[vm]}, "y_val": {"phi": (y - start_val)[vm]},
-                "resid_score": {"phi": (f.resid_val * self._w_val)[vm]},
-                "resid_est_score": {"phi": f.resid_est * self._w_est},
-                "resid_est_full": {"phi": f.resid_est}, "resid_val_full": {"phi": f.resid_val}}
+            start_val[s + 1 : s + L + 1] = y[s]
+        return {
+            "effects": tuple(effects),
+            "theta": th,
+            "params": params,
+            "effect_params": eff,
+            "n_params": f.n_params,
+            "cost_est": f.cost,
+            "on_bound": on_bound(
+                md.specs(tuple(effects)),
+                th,
+                ["J", "c", "f"] + [f"{e}.{q.name}" for e in effects for q in ALL_EFFECTS[e]],
+            ),
+            "resid_val": {"phi": f.resid_val[vm]},
+            "y_val": {"phi": (y - start_val)[vm]},
+            "resid_score": {"phi": (f.resid_val * self._w_val)[vm]},
+            "resid_est_score": {"phi": f.resid_est * self._w_est},
+            "resid_est_full": {"phi": f.resid_est},
+            "resid_val_full": {"phi": f.resid_val},
+        }
 
     def _weighted_est_cost(self, f) -> float:
         """Sum of squares of a low-level fit's estimation residual weighted by :func:`score_weights` [rad²]."""
@@ -594,13 +665,19 @@ class MechanicsProblem:
         cm = np.concatenate([[0], np.cumsum(d)])
         idx = np.arange(n)
         still = (cm[np.minimum(n, idx + ka + 1)] - cm[np.maximum(0, idx - kb) + 1] == 0) & (idx >= kb)
-        P = md.rows(fit["theta"] if fit else np.array([self.scales.J, self.scales.c, self.scales.f]),
-                    tuple(fit["effects"]) if fit else ())[0]
+        P = md.rows(
+            fit["theta"] if fit else np.array([self.scales.J, self.scales.c, self.scales.f]),
+            tuple(fit["effects"]) if fit else (),
+        )[0]
         from analysis.calibration.signatures import model_torque
 
         if not still.any():
-            return {"held_Nm": float("nan"), "static_model_Nm": float("nan"), "excess_Nm": float("nan"),
-                    "noise_Nm": 0.0}
+            return {
+                "held_Nm": float("nan"),
+                "static_model_Nm": float("nan"),
+                "excess_Nm": float("nan"),
+                "noise_Nm": 0.0,
+            }
         ph = md.phi[still]
         # the fit's torques at the rest angle (offset, ripple, periodic torque) act on the held shaft too
         net = md.torque[still] + model_torque(self, fit, ph, np.zeros_like(ph)) - P[KP["nps_spring"]]
@@ -611,16 +688,26 @@ class MechanicsProblem:
         f_slide = self.idim.f
         if fit is not None and fit.get("effects"):
             f_slide = self._signatures(fit).get("baseline", {}).get("f", f_slide)
-        ts = f_slide + P[KP["coul_s"]] + P[KP["str_s"]] + P[KP["prony_s"]] + P[KP["nps_s"]] + (
-            P[KP["pf_s"]] * np.sin(P[KP["pf_n"]] * ph) + P[KP["pf_c"]] * np.cos(P[KP["pf_n"]] * ph))
+        ts = (
+            f_slide
+            + P[KP["coul_s"]]
+            + P[KP["str_s"]]
+            + P[KP["prony_s"]]
+            + P[KP["nps_s"]]
+            + (P[KP["pf_s"]] * np.sin(P[KP["pf_n"]] * ph) + P[KP["pf_c"]] * np.cos(P[KP["pf_n"]] * ph))
+        )
         # a dry friction stronger towards +φ holds more torque pushing that way
         tk0 = P[KP["f"]] + P[KP["coul_k"]] + P[KP["str_k"]] + P[KP["prony_k"]] + P[KP["nps_k"]]
         if P[KP["asym"]] and tk0 > 0:
             ts = ts * np.where(net > 0, 1.0 + P[KP["asym"]] / tk0, 1.0)
         ts = np.broadcast_to(ts, net.shape)
         k = int(np.argmax(np.abs(net) - ts))
-        return {"held_Nm": float(abs(net[k])), "static_model_Nm": float(ts[k]),
-                "excess_Nm": float(abs(net[k]) - ts[k]), "noise_Nm": self._held_noise(still)}
+        return {
+            "held_Nm": float(abs(net[k])),
+            "static_model_Nm": float(ts[k]),
+            "excess_Nm": float(abs(net[k]) - ts[k]),
+            "noise_Nm": self._held_noise(still),
+        }
 
     def _held_noise(self, still: np.ndarray) -> float:
         """The noise of the (median-filtered) drive torque while the shaft is held: the torque less its
@@ -667,24 +754,34 @@ class MechanicsProblem:
             wanted = list(lib.families) if evidence == "family" else None
         else:  # the generic candidates: each is called for by its own family
             evidence = "family"
-            wanted = {"asymmetric_friction": ["constant"], "periodic_torque": [f"harmonic {h}"],
-                      "position_friction": [f"friction harmonic {h}"]}.get(effect)
+            wanted = {
+                "asymmetric_friction": ["constant"],
+                "periodic_torque": [f"harmonic {h}"],
+                "position_friction": [f"friction harmonic {h}"],
+            }.get(effect)
         if wanted is not None:
             hit = [k for k in wanted if fam.get(k, {}).get("significant")]
             if hit:
                 v = fam[hit[0]]
-                return {"supported": True, "evidence": f"{hit[0]}: {100 * v['share']:.0f} % of the equation error, "
-                                                        f"p {v['p']:.1g}"}
+                return {
+                    "supported": True,
+                    "evidence": f"{hit[0]}: {100 * v['share']:.0f} % of the equation error, p {v['p']:.1g}",
+                }
             v = fam.get(wanted[0], {})
-            return {"supported": False, "evidence": f"{wanted[0]} not in the equation error (share "
-                                                     f"{100 * v.get('share', 0.0):.1f} %, p {v.get('p', 1.0):.2g})"}
+            return {
+                "supported": False,
+                "evidence": f"{wanted[0]} not in the equation error (share "
+                f"{100 * v.get('share', 0.0):.1f} %, p {v.get('p', 1.0):.2g})",
+            }
         if evidence == "held_torque":
             ht = self.held_torque(base)
             need = STATIC_EVIDENCE * self.scales.torque + HELD_NOISE_SIGMAS * ht["noise_Nm"]
             ok = ht["excess_Nm"] > need
-            txt = (f"held torque {ht['held_Nm']:.4g} N m against a static level of {ht['static_model_Nm']:.4g} N m "
-                   f"({ht['excess_Nm'] / self.scales.torque:+.2f} torque units; needs {need / self.scales.torque:.2f}: "
-                   f"{HELD_NOISE_SIGMAS:g} σ of the held torque's noise and {STATIC_EVIDENCE:g})")
+            txt = (
+                f"held torque {ht['held_Nm']:.4g} N m against a static level of {ht['static_model_Nm']:.4g} N m "
+                f"({ht['excess_Nm'] / self.scales.torque:+.2f} torque units; needs {need / self.scales.torque:.2f}: "
+                f"{HELD_NOISE_SIGMAS:g} σ of the held torque's noise and {STATIC_EVIDENCE:g})"
+            )
             # a friction excess that decays with speed shows in the slides as the low-speed family; a friction
             # growing as |φ̇|^½ (the speed^0.5 family) is the opposite curvature and calls for no Stribeck term
             if effect == "stribeck_friction" and not ok and fam.get("low speed", {}).get("significant"):
@@ -706,17 +803,20 @@ class MechanicsProblem:
             One note, or an empty list when they agree or either J is not finite (or the IDIM-LS J not
             positive).
         """
-        J = fit["params"]["J"]["value"]; se = fit["params"]["J"].get("se") or 0.0
+        J = fit["params"]["J"]["value"]
+        se = fit["params"]["J"].get("se") or 0.0
         Ji = self.idim.J
         if not (np.isfinite(J) and np.isfinite(Ji) and Ji > 0):
             return []
         d = J / Ji - 1.0
         if abs(d) < J_AGREEMENT or abs(J - Ji) < 2.0 * se:
             return []
-        return [f"J from the shooting fit ({J:.4g} kg m2) is {100 * abs(d):.0f} % {'below' if d < 0 else 'above'} the "
-                f"equation-error estimate ({Ji:.4g} kg m2), more than twice its σ ({se:.2g}): where the drive torque "
-                f"changes faster than the {self.md.dt * 1e3:.3g} ms between its samples, its course between them is "
-                "not in the record and the shooting fit's J errs; record faster, or read J from both"]
+        return [
+            f"J from the shooting fit ({J:.4g} kg m2) is {100 * abs(d):.0f} % {'below' if d < 0 else 'above'} the "
+            f"equation-error estimate ({Ji:.4g} kg m2), more than twice its σ ({se:.2g}): where the drive torque "
+            f"changes faster than the {self.md.dt * 1e3:.3g} ms between its samples, its course between them is "
+            "not in the record and the shooting fit's J errs; record faster, or read J from both"
+        ]
 
     def model_torque(self, T_raw: np.ndarray) -> np.ndarray:
         """The torque the shaft model is driven by, from a recorded one: the running median of each segment
@@ -782,11 +882,17 @@ class MechanicsProblem:
                 mdk = dataclasses.replace(md, torque=self.model_torque(self._Traw + noise))
                 _, pk = validate(mdk, fit["theta"], tuple(fit["effects"]))
                 d = (pk - pred0)[np.isfinite(pk) & np.isfinite(pred0)]
-                sq += float(np.sum(d ** 2)); n += len(d)
+                sq += float(np.sum(d**2))
+                n += len(d)
             spread = math.sqrt(sq / n) if n else float("nan")
         floor = max(md.q / math.sqrt(12.0), from_torque, spread if math.isfinite(spread) else 0.0)
-        return {"angle_rad": floor, "quantisation_rad": md.q / math.sqrt(12.0), "random_walk_rad": from_torque,
-                "noise_spread_rad": spread, "torque_noise_Nm": sig_T}
+        return {
+            "angle_rad": floor,
+            "quantisation_rad": md.q / math.sqrt(12.0),
+            "random_walk_rad": from_torque,
+            "noise_spread_rad": spread,
+            "torque_noise_Nm": sig_T,
+        }
 
     def consistent(self, fr: dict, current: dict, effect: str, scale: dict) -> dict:
         """Tests besides the validation score, all required:
@@ -827,7 +933,10 @@ class MechanicsProblem:
 
         def costs(f):
             e = f["resid_val_full"]["phi"]
-            return np.array([np.nansum(e[a + 1:a + L + 1] ** 2) for a, L in zip(self.md.val.start, self.md.val.length)])
+            return np.array(
+                [np.nansum(e[a + 1 : a + L + 1] ** 2) for a, L in zip(self.md.val.start, self.md.val.length)]
+            )
+
         out = window_verdict(costs(fr), costs(current))
         d = estimation_bic(fr, current)
         out.update({"delta_score_est": d, "consistent": out["consistent"] and d < -DELTA_MIN})

@@ -5,6 +5,7 @@ Written into the run folder: ``calibration.json``, ``calibration/candidates.csv`
 before and after). :func:`render_section` is the section ``benchctl report``
 shows for a run that has a ``calibration.json``.
 """
+
 from __future__ import annotations
 
 import csv
@@ -75,7 +76,9 @@ def random_effect_rows(result: dict) -> list[list[str]]:
         cells = []
         for tag in ("nominal", "final"):
             r = (result[tag].get("random_effects") or {}).get(name)
-            cells.append("-" if not r else f"{r['trials']} trials, sd {100 * r['sd']:.1f} % (prior {100 * r['prior_sd']:.0f} %)")
+            cells.append(
+                "-" if not r else f"{r['trials']} trials, sd {100 * r['sd']:.1f} % (prior {100 * r['prior_sd']:.0f} %)"
+            )
         rows.append([f"{name} (per trial)"] + cells)
     return rows
 
@@ -110,14 +113,29 @@ def write_outputs(run_dir: Path, result: dict, problem, res: dict) -> list[Path]
         w.writerow(["round", "rank", "effect", "score", "delta_score", "improvement_pct", "significant", "params"])
         for rd in result["rounds"]:
             for i, c in enumerate(rd["candidates"]):
-                w.writerow([rd["round"], i + 1, c["effect"], f"{c['score']:.2f}", f"{c['delta_score']:.2f}",
-                            f"{c['improvement_pct']:.2f}", c["significant"],
-                            json.dumps(stats.json_safe(c["params"].get(c["effect"], {})))])
+                w.writerow(
+                    [
+                        rd["round"],
+                        i + 1,
+                        c["effect"],
+                        f"{c['score']:.2f}",
+                        f"{c['delta_score']:.2f}",
+                        f"{c['improvement_pct']:.2f}",
+                        c["significant"],
+                        json.dumps(stats.json_safe(c["params"].get(c["effect"], {}))),
+                    ]
+                )
     files.append(d / "candidates.csv")
     for tag, fr in (("nominal", res["nominal"]), ("final", res["final"])):
-        files.append(residual_figure(d / f"residuals_{tag}.png", problem, fr,
-                                     f"validation residual, {tag} model ({', '.join(fr['effects']) or 'thesis model'})",
-                                     dt_s=1.0 / float(result["setup"]["sample_rate_hz"])))
+        files.append(
+            residual_figure(
+                d / f"residuals_{tag}.png",
+                problem,
+                fr,
+                f"validation residual, {tag} model ({', '.join(fr['effects']) or 'thesis model'})",
+                dt_s=1.0 / float(result["setup"]["sample_rate_hz"]),
+            )
+        )
     p = Path(run_dir) / JSON_NAME
     p.write_text(json.dumps(stats.json_safe(result), indent=2, allow_nan=False) + "\n")
     files.insert(0, p)
@@ -154,11 +172,15 @@ def residual_figure(path: Path, problem, fr: dict, title: str, dt_s: float) -> P
         e = fr["resid_val_full"][o]
         m = np.isfinite(e)
         t = np.nonzero(m)[0] * dt_s
-        scale, unit = (math.degrees(1), "°") if o.startswith("phi") else ((1.0, "rad/s") if o == "omega" else
-                                                                      ((1e3, "ms") if o == "t_break" else (1e-5, "bar")))
+        scale, unit = (
+            (math.degrees(1), "°")
+            if o.startswith("phi")
+            else ((1.0, "rad/s") if o == "omega" else ((1e3, "ms") if o == "t_break" else (1e-5, "bar")))
+        )
         ax = axes[i][0]
         ax.plot(F.decimate(t, 5), F.decimate(e[m] * scale, 5), lw=0.6)
-        ax.set_xlabel("sample time in record [s]"); ax.set_ylabel(f"{o} residual [{unit}]")
+        ax.set_xlabel("sample time in record [s]")
+        ax.set_ylabel(f"{o} residual [{unit}]")
         ax.set_title(title, fontsize=8)
         ax = axes[i][1]
         if o in ("phi", "omega") and "phi" in reg and "mask" in reg and len(reg["mask"]) == len(e):
@@ -195,11 +217,16 @@ def render_section(ctx) -> str:
         return ctx.paragraph(f"(calibration.json unreadable: {exc})", css="missing")
     out = [ctx.heading("Calibration", 3)]
     verdict = ("added: " + ", ".join(r["added"])) if r.get("added") else "no significant deficiency: nothing added"
-    out.append(ctx.paragraph(f"Data: {r.get('kind')}. Formulation: {r.get('formulation')}. Result: {verdict}. "
-                             f"Validation error improvement: {r.get('improvement_pct', 0):.1f} %."))
+    out.append(
+        ctx.paragraph(
+            f"Data: {r.get('kind')}. Formulation: {r.get('formulation')}. Result: {verdict}. "
+            f"Validation error improvement: {r.get('improvement_pct', 0):.1f} %."
+        )
+    )
     rows = []
     for name in sorted(set(r["nominal"]["params"]) | set(r["final"]["params"])):
-        a = r["nominal"]["params"].get(name); b = r["final"]["params"].get(name)
+        a = r["nominal"]["params"].get(name)
+        b = r["final"]["params"].get(name)
         rows.append([name, fmt_param(a) if a else "-", fmt_param(b) if b else "-"])
     for e, ps in (r["final"].get("effects") or {}).items():
         for k, v in ps.items():
@@ -208,11 +235,27 @@ def render_section(ctx) -> str:
     out.append(ctx.table(rows, header=["parameter", "nominal (thesis model)", "final"]))
     erows = []
     for o in r["nominal"]["validation_error"]["rms"]:
-        erows.append([o, f"{r['nominal']['validation_error']['rms'][o]:.4g}", f"{r['final']['validation_error']['rms'][o]:.4g}",
-                      f"{r['nominal']['validation_error']['fit_pct'][o]:.1f}", f"{r['final']['validation_error']['fit_pct'][o]:.1f}"])
+        erows.append(
+            [
+                o,
+                f"{r['nominal']['validation_error']['rms'][o]:.4g}",
+                f"{r['final']['validation_error']['rms'][o]:.4g}",
+                f"{r['nominal']['validation_error']['fit_pct'][o]:.1f}",
+                f"{r['final']['validation_error']['fit_pct'][o]:.1f}",
+            ]
+        )
     out.append(ctx.table(erows, header=["output", "RMS before", "RMS after", "fit % before", "fit % after"]))
-    drows = [[i + 1, d["effect"], f"{d['score']:.1f}", f"{d['delta_score']:.1f}", f"{d['improvement_pct']:.1f}",
-              "yes" if d["significant"] else "no"] for i, d in enumerate(r.get("diagnosis", []))]
+    drows = [
+        [
+            i + 1,
+            d["effect"],
+            f"{d['score']:.1f}",
+            f"{d['delta_score']:.1f}",
+            f"{d['improvement_pct']:.1f}",
+            "yes" if d["significant"] else "no",
+        ]
+        for i, d in enumerate(r.get("diagnosis", []))
+    ]
     out.append(ctx.table(drows, header=["rank", "candidate", "BIC", "ΔBIC", "error drop %", "significant"]))
     for tag in ("nominal", "final"):
         out.append(ctx.figure(Path(ctx.run.path) / DIR_NAME / f"residuals_{tag}.png", f"validation residual, {tag}"))

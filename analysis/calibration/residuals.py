@@ -15,6 +15,7 @@ sample count divided by the residual's integrated correlation time.
   φ_εε(τ) = δ(τ), φ_uε(τ) = 0, φ_{u²'ε}(τ) = 0, φ_{u²'ε²}(τ) = 0,
   φ_{ε(εu)}(τ) = 0, with u²' = u² − mean(u²); bound 1.96/√N (95 %).
 """
+
 from __future__ import annotations
 
 import math
@@ -53,7 +54,7 @@ def correlation_time(e: np.ndarray, max_lag: int = 2000) -> float:
         return 1.0
     L = min(max_lag, n // 4)
     f = np.fft.rfft(e, 2 * n)
-    ac = np.fft.irfft(f * np.conj(f))[:L + 1]
+    ac = np.fft.irfft(f * np.conj(f))[: L + 1]
     ac /= ac[0]
     below = np.nonzero(ac[1:] < 0.05)[0]
     k = below[0] + 1 if len(below) else L
@@ -61,19 +62,21 @@ def correlation_time(e: np.ndarray, max_lag: int = 2000) -> float:
 
 
 def _corr(a, b) -> float:
-    a = a - a.mean(); b = b - b.mean()
+    a = a - a.mean()
+    b = b - b.mean()
     d = math.sqrt((a @ a) * (b @ b))
     return float(a @ b / d) if d > 0 else 0.0
 
 
 def _nccf(a, b, lags) -> np.ndarray:
     """Normalised cross-correlation E[a(t) b(t−τ)] for τ in lags (both demeaned)."""
-    a = a - a.mean(); b = b - b.mean()
+    a = a - a.mean()
+    b = b - b.mean()
     n = len(a)
     d = math.sqrt((a @ a) * (b @ b))
     if d == 0:
         return np.zeros(len(lags))
-    return np.array([(a[tau:] @ b[:n - tau]) / d if tau >= 0 else (a[:n + tau] @ b[-tau:]) / d for tau in lags])
+    return np.array([(a[tau:] @ b[: n - tau]) / d if tau >= 0 else (a[: n + tau] @ b[-tau:]) / d for tau in lags])
 
 
 def billings_voon(eps: np.ndarray, u: np.ndarray, max_lag: int = 20) -> dict:
@@ -98,17 +101,19 @@ def billings_voon(eps: np.ndarray, u: np.ndarray, max_lag: int = 20) -> dict:
     u = u - u.mean()
     n = len(eps)
     bound = 1.96 / math.sqrt(n)
-    u2 = u ** 2 - np.mean(u ** 2)
+    u2 = u**2 - np.mean(u**2)
     lags = np.arange(0, max_lag + 1)
     tests = {
         "phi_ee": _nccf(eps, eps, lags)[1:],
         "phi_ue": _nccf(eps, u, np.arange(-max_lag, max_lag + 1)),
         "phi_u2e": _nccf(eps, u2, np.arange(-max_lag, max_lag + 1)),
-        "phi_u2e2": _nccf(eps ** 2 - np.mean(eps ** 2), u2, np.arange(-max_lag, max_lag + 1)),
+        "phi_u2e2": _nccf(eps**2 - np.mean(eps**2), u2, np.arange(-max_lag, max_lag + 1)),
         "phi_e_eu": _nccf(eps, np.concatenate([[0.0], (eps * u)[:-1]]), lags),
     }
-    return {k: {"max_abs": float(np.max(np.abs(v))), "bound": bound, "passed": bool(np.max(np.abs(v)) <= bound)}
-            for k, v in tests.items()}
+    return {
+        k: {"max_abs": float(np.max(np.abs(v))), "bound": bound, "passed": bool(np.max(np.abs(v)) <= bound)}
+        for k, v in tests.items()
+    }
 
 
 def diagnose(resid_full: np.ndarray, reg: dict, decimate: int = 10, dt_s: float = SAMPLE_PERIOD_S) -> dict:
@@ -152,15 +157,24 @@ def diagnose(resid_full: np.ndarray, reg: dict, decimate: int = 10, dt_s: float 
     tau = correlation_time(de)
     neff = max(10.0, n / tau)
     bound = 2.576 / math.sqrt(neff)
-    out: dict = {"n": int(n), "n_eff": float(neff), "bound": float(bound),
-                 "resid_mean_deg": float(np.degrees(np.mean(e))), "resid_rms_deg": float(np.degrees(np.sqrt(np.mean(e ** 2))))}
+    out: dict = {
+        "n": int(n),
+        "n_eff": float(neff),
+        "bound": float(bound),
+        "resid_mean_deg": float(np.degrees(np.mean(e))),
+        "resid_rms_deg": float(np.degrees(np.sqrt(np.mean(e**2)))),
+    }
     tests = {}
     moving = np.abs(om) > 0.5
     tests["mean"] = float(np.mean(de) / (np.std(de) + 1e-300))
     tests["sign_speed"] = _corr(de, np.sign(om))
     tests["speed"] = _corr(de, om)
-    tests["low_speed"] = _corr(de, np.exp(-(om / 2.0) ** 2) * np.sign(om))
-    r72 = math.hypot(_corr(de[moving], np.sin(5 * ph[moving])), _corr(de[moving], np.cos(5 * ph[moving]))) if moving.sum() > 50 else 0.0
+    tests["low_speed"] = _corr(de, np.exp(-((om / 2.0) ** 2)) * np.sign(om))
+    r72 = (
+        math.hypot(_corr(de[moving], np.sin(5 * ph[moving])), _corr(de[moving], np.cos(5 * ph[moving])))
+        if moving.sum() > 50
+        else 0.0
+    )
     tests["ripple_72deg"] = r72
     dsign = np.abs(np.diff(np.sign(om), prepend=np.sign(om[:1])))
     rev = np.convolve((dsign > 0).astype(float), np.ones(max(1, int(round(0.050 / dt_s)))), mode="same") > 0

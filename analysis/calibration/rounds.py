@@ -24,6 +24,7 @@ fit a candidate is compared with instead of the current model (the current model
 candidate's own starting points); and ``finalize(fit)``: applied to the final model (a candidate fit
 may carry parts of the model before it).
 """
+
 from __future__ import annotations
 
 import math
@@ -59,7 +60,7 @@ def error_summary(fr: dict) -> dict:
         if not len(e):
             rms[o], fit[o] = float("nan"), float("nan")
             continue
-        rms[o] = float(np.sqrt(np.mean(e ** 2)))
+        rms[o] = float(np.sqrt(np.mean(e**2)))
         d = np.linalg.norm(y - y.mean())
         fit[o] = float(100.0 * (1.0 - np.linalg.norm(e) / d)) if d > 0 else float("nan")
     return {"rms": rms, "fit_pct": fit}
@@ -69,7 +70,7 @@ class Scorer:
     def __init__(self, nominal: dict):
         # the correlation time of the residual itself (not its increments) is what makes samples dependent
         self.tau = {o: correlation_time(e) for o, e in _scored(nominal).items()}
-        self.scale = {o: float(np.sqrt(np.mean(e ** 2))) or 1.0 for o, e in _scored(nominal).items()}
+        self.scale = {o: float(np.sqrt(np.mean(e**2))) or 1.0 for o, e in _scored(nominal).items()}
 
     def n_eff(self, o, n):
         """Effective sample count of output ``o``.
@@ -126,8 +127,17 @@ class Scorer:
             Dimensionless: the square root of the mean, over the outputs, of each output's mean squared
             scored residual over the nominal model's (1 for the nominal model itself).
         """
-        return float(np.sqrt(np.mean([np.mean(e ** 2) / self.scale[o] ** 2 for o, e in _scored(fr).items()
-                                      if outputs is None or o in outputs])))
+        return float(
+            np.sqrt(
+                np.mean(
+                    [
+                        np.mean(e**2) / self.scale[o] ** 2
+                        for o, e in _scored(fr).items()
+                        if outputs is None or o in outputs
+                    ]
+                )
+            )
+        )
 
 
 def window_verdict(costs: np.ndarray, base_costs: np.ndarray) -> dict:
@@ -150,8 +160,12 @@ def window_verdict(costs: np.ndarray, base_costs: np.ndarray) -> dict:
     """
     r = np.log(np.maximum(costs, 1e-300) / np.maximum(base_costs, 1e-300))
     ch = r[np.abs(r) > 0.01]
-    return {"consistent": bool(len(ch) and np.median(ch) < 0.0), "windows_better": int(np.sum(ch < 0)),
-            "windows_worse": int(np.sum(ch > 0)), "windows": int(len(r))}
+    return {
+        "consistent": bool(len(ch) and np.median(ch) < 0.0),
+        "windows_better": int(np.sum(ch < 0)),
+        "windows_worse": int(np.sum(ch > 0)),
+        "windows": int(len(r)),
+    }
 
 
 def _scored(fr: dict) -> dict:
@@ -232,9 +246,16 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         pair = None
         if not sig and getattr(problem, "pair_search", False):
             pair = _best_pair(problem, rows, added, current, s_cur, sc, log)
-        rounds.append({"round": r + 1, "base": list(added), "candidates": rows,
-                       "added": best["effect"] if sig else (" + ".join(pair["effects"]) if pair else None),
-                       "excluded": excluded, **({"pair": pair} if pair else {})})
+        rounds.append(
+            {
+                "round": r + 1,
+                "base": list(added),
+                "candidates": rows,
+                "added": best["effect"] if sig else (" + ".join(pair["effects"]) if pair else None),
+                "excluded": excluded,
+                **({"pair": pair} if pair else {}),
+            }
+        )
         if pair:
             added.extend(pair["effects"])
             current = pair["fit"]
@@ -250,8 +271,16 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         current = _eliminate(problem, sc, added, current, s_cur, eliminated, log)
     if hasattr(problem, "finalize"):
         current = problem.finalize(current)
-    return {"nominal": nominal, "final": current, "added": added, "rounds": rounds, "scorer": sc,
-            "skipped": skipped, "nominal_score": sc.score(nominal), "eliminated": eliminated}
+    return {
+        "nominal": nominal,
+        "final": current,
+        "added": added,
+        "rounds": rounds,
+        "scorer": sc,
+        "skipped": skipped,
+        "nominal_score": sc.score(nominal),
+        "eliminated": eliminated,
+    }
 
 
 DELTA_REMOVE = 6.0
@@ -296,7 +325,7 @@ def _best_pair(problem, rows: list[dict], added: list[str], current: dict, s_cur
     pair, better-scored single first, or None."""
     ranked = [x["effect"] for x in sorted(rows, key=lambda x: x["score"])]
     top = ranked[:PAIR_FROM]
-    pairs = [(a, b) for i, a in enumerate(top) for b in top[i + 1:]]
+    pairs = [(a, b) for i, a in enumerate(top) for b in top[i + 1 :]]
     # the best-scored single with every other one: a large effect the current model lacks can leave a
     # second one scoring badly alone (offset + ripple, seed 7: the ripple alone ranked fifth)
     pairs += [(ranked[0], b) for b in ranked[PAIR_FROM:]]
@@ -318,8 +347,12 @@ def _judge(problem, sc, fr: dict, base: dict, s_base: float, effect: str, output
     ``support(effect, base)``: the residual of ``base`` must show the structure the effect explains, see
     :mod:`.signatures`; every effect of a pair, ``also``), and whether all of them pass (``significant``)."""
     s = sc.score(fr)
-    row = {"fit": fr, "score": s, "delta_score": s - s_base,
-           "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr, outputs) / sc.combined_rms(base, outputs))}
+    row = {
+        "fit": fr,
+        "score": s,
+        "delta_score": s - s_base,
+        "improvement_pct": 100.0 * (1.0 - sc.combined_rms(fr, outputs) / sc.combined_rms(base, outputs)),
+    }
     cost = getattr(problem, "estimation_cost", None) or (lambda f, e: f.get("cost_est", math.nan))
     c_fr, c_base = cost(fr, effect), cost(base, effect)
     if c_base > 0 and math.isfinite(c_base):
@@ -332,8 +365,12 @@ def _judge(problem, sc, fr: dict, base: dict, s_base: float, effect: str, output
         row["support"] = "; ".join(x["evidence"] for x in sup)
         supported = all(x["supported"] for x in sup)
         row["supported"] = supported
-    row["significant"] = bool(row["delta_score"] < -DELTA_MIN and row["improvement_pct"] >= MIN_IMPROVEMENT_PCT
-                              and row.get("consistent", True) and supported)
+    row["significant"] = bool(
+        row["delta_score"] < -DELTA_MIN
+        and row["improvement_pct"] >= MIN_IMPROVEMENT_PCT
+        and row.get("consistent", True)
+        and supported
+    )
     return row
 
 
@@ -367,8 +404,9 @@ def _alternative_in(effect: str, added: list[str]) -> str | None:
 
 
 #: (general, special case, test on the general fit that says the data cannot tell them apart)
-NESTED = [("stribeck_friction", "coulomb_friction",
-           lambda p: (p.get("stribeck_speed_rad_s") or {}).get("value", 1e9) < 1.0)]
+NESTED = [
+    ("stribeck_friction", "coulomb_friction", lambda p: (p.get("stribeck_speed_rad_s") or {}).get("value", 1e9) < 1.0)
+]
 
 
 #: (library effect, generic effect that equals it on part of the data). A dry friction stronger towards
@@ -447,17 +485,22 @@ def _prefer_nested(rows: list[dict], sc, problem=None) -> list[dict]:
     names = [r["effect"] for r in rows]
     for big, small, same in NESTED:
         if names and names[0] == big and small in names:
-            b = rows[0]; s = rows[names.index(small)]
+            b = rows[0]
+            s = rows[names.index(small)]
             pen = math.log(sum(sc.n_eff(o, len(e)) for o, e in _scored(b["fit"]).items()))
             # the nested test: the general shape must score better than its significant special case by
             # more than the margin a candidate needs against the current model
             nested_gain = s["significant"] and b["significant"] and s["score"] - b["score"] <= DELTA_MIN
-            if nested_gain or (same(b["fit"]["effect_params"].get(big, {})) and s["significant"] == b["significant"]
-                               and (s["significant"] or s["score"] - b["score"] < 2 * pen)):
+            if nested_gain or (
+                same(b["fit"]["effect_params"].get(big, {}))
+                and s["significant"] == b["significant"]
+                and (s["significant"] or s["score"] - b["score"] < 2 * pen)
+            ):
                 rows.remove(s)
                 rows.insert(0, s)
         elif problem is not None and names and names[0] == small and big in names and rows[0]["significant"]:
-            s = rows[0]; b = rows[names.index(big)]
+            s = rows[0]
+            b = rows[names.index(big)]
             if b["significant"] or b["score"] >= s["score"] or same(b["fit"]["effect_params"].get(big, {})):
                 continue
             outs = problem.outputs_for(big) if hasattr(problem, "outputs_for") else None

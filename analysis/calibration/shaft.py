@@ -27,6 +27,7 @@ A window starts stuck at the measured angle; its sealed chamber's pressure is fo
 chamber model along the *measured* angle over the ``BURN_MS`` before the start (at rest it has relaxed
 to the mean of its two neighbours, the steady state of the clearance leakage).
 """
+
 from __future__ import annotations
 
 import math
@@ -146,9 +147,14 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
     R = P.shape[0]
     W = wstart.shape[0]
     dt = 1e-3 / nsub
-    V = np.empty(NV); dV = np.empty(NV); port = np.empty(NV, np.int64)
-    Vn = np.empty(NV); dVn = np.empty(NV); portn = np.empty(NV, np.int64)
-    ps = np.empty(NV); pp = np.empty(3)
+    V = np.empty(NV)
+    dV = np.empty(NV)
+    port = np.empty(NV, np.int64)
+    Vn = np.empty(NV)
+    dVn = np.empty(NV)
+    portn = np.empty(NV, np.int64)
+    ps = np.empty(NV)
+    pp = np.empty(3)
     for r in range(R):
         Pr = P[r]
         gap = Pr[P_FX_BACKLASH]
@@ -172,9 +178,11 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
                     s = 0.0
                     cnt = 0
                     if port[km] >= 0:
-                        s += pm[a, port[km]]; cnt += 1
+                        s += pm[a, port[km]]
+                        cnt += 1
                     if port[kp] >= 0:
-                        s += pm[a, port[kp]]; cnt += 1
+                        s += pm[a, port[kp]]
+                        cnt += 1
                     ps[k] = s / cnt if cnt > 0 else pm[a, 1]
             # burn-in along the measured angle (linear between samples)
             for j in range(a, s0):
@@ -213,8 +221,9 @@ def simulate_shaft(P, G, pm, phim, wstart, wlen, sdir0, burn, nsub, out, brake_s
                 out[r, j + 1] = wheel
 
 
-def shaft_windows(phi: np.ndarray, seg_first: np.ndarray, seg_end: np.ndarray, q: float, length: int,
-                  dt: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def shaft_windows(
+    phi: np.ndarray, seg_first: np.ndarray, seg_end: np.ndarray, q: float, length: int, dt: float = 1e-3
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Window starts, lengths and play sides for the shaft sub-model (see the module docstring).
 
     ``seg_first``/``seg_end`` give, per sample, the first and one-past-last sample of its segment.
@@ -266,13 +275,14 @@ def shaft_windows(phi: np.ndarray, seg_first: np.ndarray, seg_end: np.ndarray, q
             f0, e0 = seg_first[s], seg_end[s]
             if s - BURN_MS >= f0:
                 L = min(length, e0 - 2 - s)
-                fz = np.nonzero(fast[s + 1:s + 1 + L])[0]
+                fz = np.nonzero(fast[s + 1 : s + 1 + L])[0]
                 if len(fz):
                     L = int(fz[0])
                 if L >= 50:
-                    dd = np.diff(phi[max(f0, s - 500):s + 1])
+                    dd = np.diff(phi[max(f0, s - 500) : s + 1])
                     nz = np.nonzero(dd)[0]
-                    starts.append(s); lens.append(L)
+                    starts.append(s)
+                    lens.append(L)
                     sides.append(float(np.sign(dd[nz[-1]])) if len(nz) else 0.0)
         prev = k
     starts, lens = np.array(starts, np.int64), np.array(lens, np.int64)
@@ -307,7 +317,9 @@ def torque_resolution(p: dict, setup, params, G) -> float:
     """
     sig = np.mean([np.median(np.abs(np.diff(p[o]))) / (0.6745 * math.sqrt(2.0)) for o in ("p_a", "p_exhaust", "p_b")])
     Prow = _m.pack(setup, params)
-    V = np.empty(_m.NV); dV = np.empty(_m.NV); port = np.empty(_m.NV, np.int64)
+    V = np.empty(_m.NV)
+    dV = np.empty(_m.NV)
+    port = np.empty(_m.NV, np.int64)
     s2 = []
     for phi in np.linspace(0.0, 2 * math.pi / _m.NV, 361):
         _m.chamber_geometry(phi, Prow, G, V, dV, port)

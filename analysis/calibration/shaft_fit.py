@@ -10,6 +10,7 @@ search, and in a closed-loop campaign fits each trial's Prony brake level as a r
 (:meth:`ShaftFit._shaft_fit`, :meth:`ShaftFit._shaft_parts`). It needs ``self.model``
 (:class:`.bench.BenchModel`) before :meth:`ShaftFit._init_shaft` runs.
 """
+
 from __future__ import annotations
 
 import math
@@ -71,6 +72,7 @@ RE_GRID = np.linspace(-3.0, 3.0, 25)
 RE_REFINE = 1.0 / 8.0
 RE_STAGES = 3
 
+
 class ShaftFit:
     """The shaft windows of a full-bench record and their fits (see the module docstring)."""
 
@@ -83,7 +85,7 @@ class ShaftFit:
             m = bd.seg_first == f
             ends[m] = np.nonzero(m)[0][-1] + 1
         ss, sl, sd = shaft_windows(bd.phi, bd.seg_first, ends, Q_ENCODER, SHAFT_MS)
-        keep = np.array([not np.any(bd.brake[max(0, a - BURN_MS):a + L + 2] > 0.5) for a, L in zip(ss, sl)], bool)
+        keep = np.array([not np.any(bd.brake[max(0, a - BURN_MS) : a + L + 2] > 0.5) for a, L in zip(ss, sl)], bool)
         ss, sl, sd = ss[keep], sl[keep], sd[keep]
         cut = int(round(est_fraction * n))
         e, v = ss + sl < cut, ss >= cut
@@ -100,10 +102,17 @@ class ShaftFit:
             self.n_slots[k] = int(len(tr)) if self.scatter > 0 and self.split else 0
             self._res_win[k] = np.repeat(np.arange(len(self.sh[k][0])), self.sh[k][1])
         self.n_re = self.n_slots["est"]
-        self._idx = {k: (np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)]) if len(st)
-                         else np.zeros(0, np.int64)) for k, (st, ln, _) in self.sh.items()}
-        self.pm = np.ascontiguousarray(np.stack([smooth_pressure(bd.p[o], bd.seg_first)
-                                                 for o in ("p_a", "p_exhaust", "p_b")], axis=1))
+        self._idx = {
+            k: (
+                np.concatenate([np.arange(a + 1, a + L + 1) for a, L in zip(st, ln)])
+                if len(st)
+                else np.zeros(0, np.int64)
+            )
+            for k, (st, ln, _) in self.sh.items()
+        }
+        self.pm = np.ascontiguousarray(
+            np.stack([smooth_pressure(bd.p[o], bd.seg_first) for o in ("p_a", "p_exhaust", "p_b")], axis=1)
+        )
         self.phim = bd.phi + 0.5 * Q_ENCODER
         self.G = _m.geometry_table(self.model.params.geometry)
         self.sig = Q_ENCODER / math.sqrt(12.0)
@@ -147,8 +156,11 @@ class ShaftFit:
             return np.zeros((len(thetas), 0))
         P = np.ascontiguousarray(np.array([self.model.row(th, effects)[0] for th in thetas]))
         out = np.full((len(thetas), len(self.phim)), np.nan)
-        bs = np.ones((len(thetas), len(st))) if brake_scale is None else \
-            np.ascontiguousarray(np.broadcast_to(brake_scale, (len(thetas), len(st))), dtype=float)
+        bs = (
+            np.ones((len(thetas), len(st)))
+            if brake_scale is None
+            else np.ascontiguousarray(np.broadcast_to(brake_scale, (len(thetas), len(st))), dtype=float)
+        )
         simulate_shaft(P, self.G, self.pm, self.phim, st, ln, sd, BURN_MS, self.model.params.min_substeps, out, bs)
         idx = self._sh_index(part)
         return out[:, idx] - self.phim[idx][None, :]
@@ -163,9 +175,9 @@ class ShaftFit:
         are nearly independent)."""
         out, j = [], 0
         for L in self.sh[part][1]:
-            e = np.concatenate([[0.0], err[j:j + L]])
+            e = np.concatenate([[0.0], err[j : j + L]])
             nb_ = L // SHAFT_BLOCK
-            out.append(np.diff(e[::SHAFT_BLOCK][:nb_ + 1]) / (SHAFT_BLOCK * 1e-3))
+            out.append(np.diff(e[::SHAFT_BLOCK][: nb_ + 1]) / (SHAFT_BLOCK * 1e-3))
             j += L
         return np.concatenate(out) if out else np.zeros(0)
 
@@ -221,7 +233,8 @@ class ShaftFit:
         specs = self.model.specs(effects)
         fixed = fixed or {}
         mi = np.array([i for i in self._mech_index(effects) if int(i) not in fixed], np.int64)
-        lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
+        lo = np.array([s.lo for s in specs])
+        hi = np.array([s.hi for s in specs])
         cands = np.array(np.atleast_2d(cands), float)
         for i, v in fixed.items():
             cands[:, i] = v
@@ -229,7 +242,7 @@ class ShaftFit:
         nre = self.n_re
         u = (np.zeros(nre) if u0 is None or len(u0) != nre else np.asarray(u0, float).copy()) if nre else None
         W = self._weighted(self.shaft_error(cands, effects, "est", self.brake_scale(u, "est")))
-        c0 = np.sum(W ** 2, axis=1)
+        c0 = np.sum(W**2, axis=1)
         th = cands[int(np.argmin(c0))].copy()
         rounds = 1
         if nre and u0 is None:
@@ -253,8 +266,9 @@ class ShaftFit:
             th, se, cost = self._mech_fit(effects, th, mi, specs, u)
         return th, se, cost, u
 
-    def _brake_levels(self, th, effects, u, first: int = 0, last: int = None,
-                      part: str = "est") -> tuple[np.ndarray, float]:
+    def _brake_levels(
+        self, th, effects, u, first: int = 0, last: int = None, part: str = "est"
+    ) -> tuple[np.ndarray, float]:
         """Each trial's standardised brake level in ``part`` with the mechanics ``th`` held, centred to mean
         0, and the cost before centring (window costs summed per trial, plus the prior ``u²``).
 
@@ -267,12 +281,12 @@ class ShaftFit:
         u = np.asarray(u, float).copy()
         cost = math.nan
         for st in range(first, RE_STAGES if last is None else last):
-            grid = np.clip(u[None, :] + RE_GRID[:, None] * RE_REFINE ** st, -3.0, 3.0)     # (G, n)
-            bs = 1.0 + self.scatter * grid[:, slot]                                       # (G, windows)
+            grid = np.clip(u[None, :] + RE_GRID[:, None] * RE_REFINE**st, -3.0, 3.0)  # (G, n)
+            bs = 1.0 + self.scatter * grid[:, slot]  # (G, windows)
             W = self._weighted(self.shaft_error(np.repeat(th[None], len(grid), 0), effects, part, bs)) ** 2
             per_trial = np.zeros((len(grid), n))
             np.add.at(per_trial.T, slot[self._res_win[part]], W.T)
-            per_trial += grid ** 2
+            per_trial += grid**2
             k = np.argmin(per_trial, axis=0)
             u = grid[k, np.arange(n)]
             cost = float(per_trial[k, np.arange(n)].sum())
@@ -282,13 +296,16 @@ class ShaftFit:
         """Least squares then compass search of the mechanical components ``mi`` of theta from ``th0``, the
         trials' brake levels ``u`` held (None: one level). Returns theta, its standard errors and the cost
         (with the levels' prior ``Σ u²``)."""
-        lo = np.array([s.lo for s in specs]); hi = np.array([s.hi for s in specs])
-        typ = np.array([s.typ for s in specs]); h = np.array([s.step or 1e-2 * s.typ for s in specs])
+        lo = np.array([s.lo for s in specs])
+        hi = np.array([s.hi for s in specs])
+        typ = np.array([s.typ for s in specs])
+        h = np.array([s.step or 1e-2 * s.typ for s in specs])
         bs_est = self.brake_scale(u, "est")
         prior = float(np.sum(np.asarray(u) ** 2)) if u is not None else 0.0
 
         def full(z):
-            th = th0.copy(); th[mi] = z
+            th = th0.copy()
+            th[mi] = z
             return th
 
         def werr(Z):
@@ -306,11 +323,21 @@ class ShaftFit:
         def jac(z):
             steps = np.where(z + h[mi] <= hi[mi], h[mi], -h[mi])
             Wr = werr(np.vstack([z] + [z + np.eye(len(z))[i] * s for i, s in enumerate(steps)]))
-            cache.clear(); cache[z.tobytes()] = Wr[0]
+            cache.clear()
+            cache[z.tobytes()] = Wr[0]
             return ((Wr[1:] - Wr[0]) / steps[:, None]).T
 
-        res = least_squares(fun, th0[mi], jac=jac, bounds=(lo[mi], hi[mi]), x_scale=typ[mi], method="trf",
-                            max_nfev=SHAFT_NFEV, xtol=1e-4, ftol=1e-6)
+        res = least_squares(
+            fun,
+            th0[mi],
+            jac=jac,
+            bounds=(lo[mi], hi[mi]),
+            x_scale=typ[mi],
+            method="trf",
+            max_nfev=SHAFT_NFEV,
+            xtol=1e-4,
+            ftol=1e-6,
+        )
         z = self._compass(lambda Z: np.sum(werr(Z) ** 2, axis=1), res.x, lo[mi], hi[mi], typ[mi])
         th = full(z)
         r = fun(z)
@@ -335,7 +362,9 @@ class ShaftFit:
             Z = []
             for i in range(len(z)):
                 for sgn in (-1.0, 1.0):
-                    q = z.copy(); q[i] = np.clip(q[i] + sgn * d[i], lo[i], hi[i]); Z.append(q)
+                    q = z.copy()
+                    q[i] = np.clip(q[i] + sgn * d[i], lo[i], hi[i])
+                    Z.append(q)
             c = cost(np.array(Z))
             k = int(np.argmin(c))
             if c[k] < c0:
@@ -354,7 +383,7 @@ class ShaftFit:
         else:
             base_eff = tuple(start["effects"])
             bases = [start["theta"], np.concatenate([thesis[:2], start["theta"][2:]])]
-        return start_points(bases, effects[len(base_eff):], {**STARTS, **SHAFT_STARTS})
+        return start_points(bases, effects[len(base_eff) :], {**STARTS, **SHAFT_STARTS})
 
     def _shaft_parts(self, fr: dict, effects, th, u=None, v0=None) -> None:
         """Add the shaft outputs of parameter vector ``th`` (and the estimation trials' brake levels ``u``)
@@ -368,18 +397,25 @@ class ShaftFit:
         v = None
         if u is not None and self.n_slots["val"]:
             v0 = None if v0 is None or len(v0) != self.n_slots["val"] else np.asarray(v0, float)
-            v, _ = self._brake_levels(th, effects, np.zeros(self.n_slots["val"]) if v0 is None else v0,
-                                      0 if v0 is None else 1, part="val")
+            v, _ = self._brake_levels(
+                th, effects, np.zeros(self.n_slots["val"]) if v0 is None else v0, 0 if v0 is None else 1, part="val"
+            )
         ev = self.shaft_error(th, effects, "val", self.brake_scale(v, "val"))[0]
         ee = self.shaft_error(th, effects, "est", self.brake_scale(u, "est"))[0]
         fr["brake_u"] = None if u is None else np.asarray(u, float)
         fr["brake_v"] = v
         if u is not None:
             sc = 1.0 + self.scatter * np.asarray(u, float)
-            fr["random_effects"] = {"prony_brake_level": {
-                "trials": int(len(sc)), "mean": float(np.mean(sc)), "sd": float(np.std(sc, ddof=1)) if len(sc) > 1
-                else math.nan, "prior_sd": self.scatter, "validation_trials": self.n_slots["val"],
-                "unit": "x the set-up's Prony brake friction"}}
+            fr["random_effects"] = {
+                "prony_brake_level": {
+                    "trials": int(len(sc)),
+                    "mean": float(np.mean(sc)),
+                    "sd": float(np.std(sc, ddof=1)) if len(sc) > 1 else math.nan,
+                    "prior_sd": self.scatter,
+                    "validation_trials": self.n_slots["val"],
+                    "unit": "x the set-up's Prony brake friction",
+                }
+            }
         iv, ie = self._sh_index("val"), self._sh_index("est")
         st0 = np.concatenate([np.full(L, a) for a, L in zip(self.sh["val"][0], self.sh["val"][1])])
         fr["resid_val"]["phi_shaft"] = ev

@@ -29,6 +29,7 @@ slides' momenta): a Wald test with a cluster-robust covariance, each slide a clu
 size (torque amplitude of the fitted term, N m), the share of the error it explains and the p-value;
 significant when p < :data:`ALPHA` and the share ≥ :data:`MIN_SHARE`.
 """
+
 from __future__ import annotations
 
 import math
@@ -66,16 +67,19 @@ RIPPLE_HARMONIC = N_PER_REV
 def _families(phi: np.ndarray, om: np.ndarray, t: np.ndarray, T: np.ndarray, omega_ref: float) -> dict:
     s = np.sign(om)
     tm = t - np.mean(t)
-    fam = {"constant": ([np.ones_like(phi)], "a constant torque (an offset, or a dry friction stronger in one "
-                                              "direction)")}
+    fam = {
+        "constant": ([np.ones_like(phi)], "a constant torque (an offset, or a dry friction stronger in one direction)")
+    }
     for k in range(1, MAX_HARMONIC + 1):
         fam[f"harmonic {k}"] = ([np.sin(k * phi), np.cos(k * phi)], f"a torque periodic in the angle, {k} per rev")
-        fam[f"friction harmonic {k}"] = ([s * np.sin(k * phi), s * np.cos(k * phi)],
-                                         f"a dry friction varying with the angle, {k} per rev")
+        fam[f"friction harmonic {k}"] = (
+            [s * np.sin(k * phi), s * np.cos(k * phi)],
+            f"a dry friction varying with the angle, {k} per rev",
+        )
     v = max(omega_ref, 1e-9)
     fam["speed^0.5"] = ([s * np.sqrt(np.abs(om) / v) * v], "sign(φ̇)·|φ̇|^0.5")
     fam["speed^2"] = ([s * (om / v) ** 2 * v], "sign(φ̇)·φ̇²")
-    fam["low speed"] = ([s * np.exp(-(om / (0.25 * v)) ** 2)], "a friction excess at low speed (Stribeck)")
+    fam["low speed"] = ([s * np.exp(-((om / (0.25 * v)) ** 2))], "a friction excess at low speed (Stribeck)")
     fam["drift"] = ([tm], "a torque drifting over the record (time)")
     fam["friction drift"] = ([s * tm], "a dry friction drifting over the record (time)")
     return fam
@@ -115,7 +119,7 @@ def model_torque(problem, fit: dict | None, phi: np.ndarray, om: np.ndarray) -> 
     out -= s * (P[KP["pf_s"]] * np.sin(P[KP["pf_n"]] * phi) + P[KP["pf_c"]] * np.cos(P[KP["pf_n"]] * phi))
     vs = P[KP["str_v"]]
     if vs > 0:
-        out -= s * (P[KP["str_s"]] - P[KP["str_k"]]) * np.exp(-(om / vs) ** 2)
+        out -= s * (P[KP["str_s"]] - P[KP["str_k"]]) * np.exp(-((om / vs) ** 2))
     out -= s * P[KP["coul_k"]]
     out -= np.where(s > 0, P[KP["asym"]], 0.0)
     return out
@@ -154,7 +158,8 @@ def analyse(problem, fit: dict | None) -> dict:
     for s0, s1 in segs:
         seg = phi[s0:s1]
         idx = np.arange(len(seg))
-        lo = np.maximum(idx - h, 0); hi = np.minimum(idx + h, len(seg) - 1)
+        lo = np.maximum(idx - h, 0)
+        hi = np.minimum(idx + h, len(seg) - 1)
         om_all[s0:s1] = (seg[hi] - seg[lo]) / (np.maximum(hi - lo, 1) * dt)
     fr = md.setup_friction
     kin = fr.get("prony_k", 0.0) + fr.get("nps_k", 0.0)
@@ -171,14 +176,16 @@ def analyse(problem, fit: dict | None) -> dict:
     for e, (j0, j1) in enumerate(episodes):
         seg_end = next(s1 for s0, s1 in segs if s0 <= j0 < s1)
         idx = np.arange(j0 + 1, j1 + 1)
-        lo = np.maximum(idx - h, j0); hi = np.minimum(idx + h, seg_end - 1)
+        lo = np.maximum(idx - h, j0)
+        hi = np.minimum(idx + h, seg_end - 1)
         om = (phi[hi] - phi[lo]) / ((hi - lo) * dt)
         sgn = float(np.sign(phi[j1] - phi[j0]))
         tt = (idx - j0) * dt
 
         def run_int(g):
-            g = g[j0:j1 + 1]
+            g = g[j0 : j1 + 1]
             return np.cumsum(0.5 * (g[:-1] + g[1:]) * dt)
+
         b = np.zeros((len(idx), 3 + E))
         b[:, 0], b[:, 1], b[:, 2], b[:, 3 + e] = om, phi[idx] - phi[j0], sgn * tt, -1.0
         rows_b.append(b)
@@ -226,12 +233,18 @@ def analyse(problem, fit: dict | None) -> dict:
             pval = _cluster_wald_p(Xr, coef, r1, grp)
             share = drop / sse_nominal if sse_nominal > 0 else 0.0
             if k == "lagged input":
-                size, unit = float(coef[0]), "s"    # the lag τ: ∫T(t − τ) ≈ ∫T − τ (T(t) − T(t₀))
+                size, unit = float(coef[0]), "s"  # the lag τ: ∫T(t − τ) ≈ ∫T − τ (T(t) − T(t₀))
             else:
                 size = float(math.hypot(*coef)) if X.shape[1] == 2 else float(abs(coef[0]))
                 unit = "N m"
-            row = {"size": size, "unit": unit, "share": share, "p": pval,
-                   "significant": bool(pval < ALPHA and share >= MIN_SHARE), "what": what}
+            row = {
+                "size": size,
+                "unit": unit,
+                "share": share,
+                "p": pval,
+                "significant": bool(pval < ALPHA and share >= MIN_SHARE),
+                "what": what,
+            }
             if k not in out or not out[k].get("chosen"):
                 out[k] = row
             if row["significant"] and (best is None or row["share"] > out[best]["share"]):
@@ -241,8 +254,14 @@ def analyse(problem, fit: dict | None) -> dict:
         out[best]["chosen"] = True
         chosen.append(best)
         base = np.column_stack([base, np.concatenate(cols[best])])
-    return {"families": out, "significant": chosen, "n": int(N), "n_eff": float(max(10.0, N / tau)),
-            "slides": E, "baseline": {"J": float(base_theta[0]), "c": float(base_theta[1]), "f": float(base_theta[2])}}
+    return {
+        "families": out,
+        "significant": chosen,
+        "n": int(N),
+        "n_eff": float(max(10.0, N / tau)),
+        "slides": E,
+        "baseline": {"J": float(base_theta[0]), "c": float(base_theta[1]), "f": float(base_theta[2])},
+    }
 
 
 def _cluster_wald_p(X: np.ndarray, coef: np.ndarray, r: np.ndarray, grp: np.ndarray) -> float:
@@ -306,8 +325,7 @@ def harmonics_for(sig: dict) -> dict:
     """
     out = {}
     fam = sig.get("families", {})
-    tor = [k for k in sig.get("significant", []) if k.startswith("harmonic ")
-           and int(k.split()[-1]) != RIPPLE_HARMONIC]
+    tor = [k for k in sig.get("significant", []) if k.startswith("harmonic ") and int(k.split()[-1]) != RIPPLE_HARMONIC]
     fri = [k for k in sig.get("significant", []) if k.startswith("friction harmonic ")]
     if tor:
         out["periodic_torque"] = int(max(tor, key=lambda k: fam[k]["share"]).split()[-1])
@@ -319,9 +337,11 @@ def harmonics_for(sig: dict) -> dict:
 #: signatures that an effect of the model accounts for
 #: (the library effects' own :attr:`~benchctl.sim.effects.base.Effect.families`, and the generic
 #: candidates': an asymmetric friction is a constant torque while sliding, a periodic torque at 5 the ripple)
-EXPLAINED_BY = {fam: effects + {"constant": ("asymmetric_friction",),
-                                f"harmonic {RIPPLE_HARMONIC}": ("periodic_torque",)}.get(fam, ())
-                for fam, effects in signature_families().items()}
+EXPLAINED_BY = {
+    fam: effects
+    + {"constant": ("asymmetric_friction",), f"harmonic {RIPPLE_HARMONIC}": ("periodic_torque",)}.get(fam, ())
+    for fam, effects in signature_families().items()
+}
 
 
 def unexplained(sig: dict, effects: tuple[str, ...], harmonics: dict) -> list[dict]:
@@ -354,7 +374,15 @@ def unexplained(sig: dict, effects: tuple[str, ...], harmonics: dict) -> list[di
             by = by + ("position_friction",)
         if any(e in effects for e in by):
             continue
-        out.append({"signature": k, "what": v["what"], "share": v["share"], "size": v["size"], "unit": v["unit"],
-                    "p": v["p"], "text": f"residual correlates with {v['what']}, {100 * v['share']:.0f} % of the "
-                                         f"equation error"})
+        out.append(
+            {
+                "signature": k,
+                "what": v["what"],
+                "share": v["share"],
+                "size": v["size"],
+                "unit": v["unit"],
+                "p": v["p"],
+                "text": f"residual correlates with {v['what']}, {100 * v['share']:.0f} % of the equation error",
+            }
+        )
     return out

@@ -10,6 +10,7 @@ Full-bench data: open-loop valve sequences (``dir``, ``u_prop``) from the primed
 state, the ``transport_delay`` effect applied to the commands as the simulator
 backend does, pressure noise and encoder quantisation as the backend adds them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -72,14 +73,14 @@ def mechanics_torque(seed: int, duration_s: float = 30.0, level_Nm=(9e-3, 25e-3)
         if rng.random() < 0.4:
             # slow ramp through break-away: the shaft starts where |T| passes the static level
             L = int(rng.integers(150, 400))
-            T[k:k + L] = (sgn * np.linspace(0.0, level, L))[:len(T[k:k + L])]
-            ramp[k:k + L] = True
+            T[k : k + L] = (sgn * np.linspace(0.0, level, L))[: len(T[k : k + L])]
+            ramp[k : k + L] = True
         else:
             L = int(rng.integers(15, max(20, int(0.3e-3 / level * 1000))))  # impulse <= 0.3 mN m s
-            T[k:k + L] = sgn * level
+            T[k : k + L] = sgn * level
         k += L
         R = int(rng.integers(150, 400))
-        T[k:k + R] = rng.uniform(-rest_Nm, rest_Nm)
+        T[k : k + R] = rng.uniform(-rest_Nm, rest_Nm)
         k += R
     return T, ramp
 
@@ -105,8 +106,15 @@ def bench_config(kind: str, effects: dict | None = None, **kw) -> BenchConfig:
     return BenchConfig(supply_bar=kw.pop("supply_bar", 4.0), effects=effects or {}, **kw)
 
 
-def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: int = 20,
-                  ramp: np.ndarray | None = None, release_rad: float = 0.05) -> np.ndarray:
+def _shaft_record(
+    T: np.ndarray,
+    setup,
+    params: SimParams,
+    phi0: float,
+    nsub: int = 20,
+    ramp: np.ndarray | None = None,
+    release_rad: float = 0.05,
+) -> np.ndarray:
     """Encoder record of the shaft driven by ``T`` (1 ms ZOH): the simulator's shaft model
     (:func:`benchctl.sim.friction.karnopp_step`, 50 µs sub-steps) with the effects applied exactly as
     the compiled kernel applies them (``benchctl.sim.model._substep`` / ``_advance_one``)."""
@@ -123,14 +131,19 @@ def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: in
     if "torque_offset" in eff:
         off += eff["torque_offset"].torque_Nm
     if "coulomb_friction" in eff:
-        Ts += eff["coulomb_friction"].static_Nm; Tk0 += eff["coulomb_friction"].kinetic_Nm
+        Ts += eff["coulomb_friction"].static_Nm
+        Tk0 += eff["coulomb_friction"].kinetic_Nm
     if "stribeck_friction" in eff:
         e = eff["stribeck_friction"]
-        Ts += e.static_Nm; Tk0 += e.kinetic_Nm; vs = e.stribeck_speed_rad_s; dstr = e.static_Nm - e.kinetic_Nm
+        Ts += e.static_Nm
+        Tk0 += e.kinetic_Nm
+        vs = e.stribeck_speed_rad_s
+        dstr = e.static_Nm - e.kinetic_Nm
     if "viscous_friction" in eff:
         c += eff["viscous_friction"].coefficient_Nm_s
     if "torque_ripple" in eff:
-        rip_a = eff["torque_ripple"].amplitude_Nm; rip_ph = np.radians(eff["torque_ripple"].phase_deg)
+        rip_a = eff["torque_ripple"].amplitude_Nm
+        rip_ph = np.radians(eff["torque_ripple"].phase_deg)
     if "backlash" in eff:
         gap = np.radians(eff["backlash"].gap_deg)
     dt = 1e-3 / nsub
@@ -149,7 +162,7 @@ def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: in
                 T[k] = 0.0
         for _ in range(nsub):
             Td = T[k] + off + (rip_a * np.sin(5 * phi + rip_ph) if rip_a else 0.0)
-            Tk = Tk0 + (dstr * np.exp(-(omega / vs) ** 2) if vs > 0 else 0.0)
+            Tk = Tk0 + (dstr * np.exp(-((omega / vs) ** 2)) if vs > 0 else 0.0)
             omega, stuck = karnopp_step(omega, stuck, Td, Ts, Tk, c, J, dt)
             phi += dt * omega
         if gap > 0:
@@ -159,8 +172,9 @@ def _shaft_record(T: np.ndarray, setup, params: SimParams, phi0: float, nsub: in
     return out, T
 
 
-def mechanics_run(effects: dict | None = None, seed: int = 1, duration_s: float = 30.0,
-                  torque_noise_Nm: float | None = None, **kw) -> SynthRun:
+def mechanics_run(
+    effects: dict | None = None, seed: int = 1, duration_s: float = 30.0, torque_noise_Nm: float | None = None, **kw
+) -> SynthRun:
     """Mechanics-only run: drive torque in (with load-cell noise), encoder angle out, valves idle.
 
     The compiled kernel always integrates the vane chambers (a vented motor still pumps and its
@@ -200,14 +214,26 @@ def mechanics_run(effects: dict | None = None, seed: int = 1, duration_s: float 
     sens = params.sensors
     sig = sens.torque_noise_Nm if torque_noise_Nm is None else torque_noise_Nm
     noise = rng.normal(0, sens.pressure_noise_pa, (3, n))
-    df = pd.DataFrame({
-        "trial": np.zeros(n, np.int64), "t": np.arange(n) * 1e-3, "phi": phi,
-        "u_prop": np.full(n, 10.0), "dir": np.zeros(n), "brake": np.zeros(n),
-        "p_supply": setup.p_supply_pa + noise[0], "p_a": P_ATM + noise[1], "p_b": P_ATM + noise[2],
-        "torque_drive": T + rng.normal(0, sig, n),
-    })
-    manifest = {"run_id": f"synth-mech-{seed}", "status": "complete", "backend": "sim",
-                "protocol": {"experiment": "synthetic_mechanics", "bench": cfg.model_dump(mode="json")}}
+    df = pd.DataFrame(
+        {
+            "trial": np.zeros(n, np.int64),
+            "t": np.arange(n) * 1e-3,
+            "phi": phi,
+            "u_prop": np.full(n, 10.0),
+            "dir": np.zeros(n),
+            "brake": np.zeros(n),
+            "p_supply": setup.p_supply_pa + noise[0],
+            "p_a": P_ATM + noise[1],
+            "p_b": P_ATM + noise[2],
+            "torque_drive": T + rng.normal(0, sig, n),
+        }
+    )
+    manifest = {
+        "run_id": f"synth-mech-{seed}",
+        "status": "complete",
+        "backend": "sim",
+        "protocol": {"experiment": "synthetic_mechanics", "bench": cfg.model_dump(mode="json")},
+    }
     return SynthRun(Path("."), manifest, df)
 
 
@@ -242,14 +268,13 @@ def bench_inputs(seed: int, n_trials: int, trial_s: float) -> tuple[np.ndarray, 
         k = 50
         while k < n:
             L = int(rng.integers(40, 200))
-            U[i, k:k + L] = rng.choice([5.0, rng.uniform(5.2, 8.5)], p=[0.3, 0.7])
+            U[i, k : k + L] = rng.choice([5.0, rng.uniform(5.2, 8.5)], p=[0.3, 0.7])
             k += L
         D[i] = dirs[i]
     return D, U, dirs
 
 
-def bench_run(effects: dict | None = None, seed: int = 1, n_trials: int = 8, trial_s: float = 1.5,
-              **kw) -> SynthRun:
+def bench_run(effects: dict | None = None, seed: int = 1, n_trials: int = 8, trial_s: float = 1.5, **kw) -> SynthRun:
     """Full-bench run: the open-loop valve sequences of :func:`bench_inputs` through the simulator.
 
     Every trial starts primed (:func:`benchctl.backends.sim.prime`) at a random angle; the commands reach
@@ -300,11 +325,21 @@ def bench_run(effects: dict | None = None, seed: int = 1, n_trials: int = 8, tri
     sig = params.sensors.pressure_noise_pa
     frames = []
     for i in range(n_trials):
-        cols = {"trial": np.full(n, i, np.int64), "t": np.arange(n) * 1e-3, "phi": rec["phi"][i],
-                "u_prop": U[i], "dir": D[i], "brake": np.zeros(n)}
+        cols = {
+            "trial": np.full(n, i, np.int64),
+            "t": np.arange(n) * 1e-3,
+            "phi": rec["phi"][i],
+            "u_prop": U[i],
+            "dir": D[i],
+            "brake": np.zeros(n),
+        }
         for s in ("p_supply", "p_a", "p_b", "p_exhaust"):
             cols[s] = rec[s][i] + rng.normal(0, sig, n)
         frames.append(pd.DataFrame(cols))
-    manifest = {"run_id": f"synth-bench-{seed}", "status": "complete", "backend": "sim",
-                "protocol": {"experiment": "synthetic_bench", "bench": cfg.model_dump(mode="json")}}
+    manifest = {
+        "run_id": f"synth-bench-{seed}",
+        "status": "complete",
+        "backend": "sim",
+        "protocol": {"experiment": "synthetic_bench", "bench": cfg.model_dump(mode="json")},
+    }
     return SynthRun(Path("."), manifest, pd.concat(frames, ignore_index=True))

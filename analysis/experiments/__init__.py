@@ -12,6 +12,7 @@ Optional hooks a module may define (looked up by name, all optional):
     The run's section in a report (see :mod:`analysis.report`); the generic
     section is used when absent.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -41,8 +42,7 @@ def _discover() -> dict[str, ModuleType]:
         kind = getattr(mod, "KIND", None)
         if isinstance(kind, str) and callable(getattr(mod, "analyse", None)):
             if kind in found:
-                raise RuntimeError(f"experiment kind {kind!r} defined by both "
-                                   f"{found[kind].__name__} and {modname}")
+                raise RuntimeError(f"experiment kind {kind!r} defined by both {found[kind].__name__} and {modname}")
             found[kind] = mod
     _registry = found
     return found

@@ -1,5 +1,6 @@
 """Helpers shared by the thesis identification analyses (torque_angle, torque_speed, tube_fill,
 exhaust_downstream). Private: not an experiment kind itself."""
+
 from __future__ import annotations
 
 import math
@@ -215,8 +216,12 @@ def section(ctx, title: str, rows: list[list[str]], kind: str, figures: Iterable
     trows = targets.compare(kind, r)
     if trows:
         out.append(ctx.heading("Simulated figures against their targets", 4))
-        out.append(ctx.table([[t["figure"], t["source"], t["target"], t["value"], "pass" if t["passed"] else "FAIL"]
-                              for t in trows], header=["figure", "source", "target", "this run", "result"]))
+        out.append(
+            ctx.table(
+                [[t["figure"], t["source"], t["target"], t["value"], "pass" if t["passed"] else "FAIL"] for t in trows],
+                header=["figure", "source", "target", "this run", "result"],
+            )
+        )
     if r.get("thesis_reference"):
         out.append(ctx.paragraph(r["thesis_reference"]))
     out.append(ctx.notes_and_figures(r.get("notes"), figures))

@@ -26,6 +26,7 @@ the motor as a compressor: exhaust and inlet B rise above the supply for some
 tens of milliseconds until the shaft has slowed down. That is physics of a
 positive-displacement motor with a flywheel, not a fault of the model.
 """
+
 from __future__ import annotations
 
 import math
@@ -39,9 +40,11 @@ from analysis.experiments import _thesis as H
 
 KIND = "exhaust_downstream"
 FIGURES = ("figures/exhaust_downstream.png",)
-THESIS_REFERENCE = ("Thesis §4.2.3: if the exhaust and downstream pressures are equal, no work is done by "
-                    "compression between the exhaust and downstream ports; the extra tube of Fig. 3.10 is meant to "
-                    "make them so.")
+THESIS_REFERENCE = (
+    "Thesis §4.2.3: if the exhaust and downstream pressures are equal, no work is done by "
+    "compression between the exhaust and downstream ports; the extra tube of Fig. 3.10 is meant to "
+    "make them so."
+)
 
 
 N_POLY = 1.3
@@ -62,8 +65,16 @@ def land_compression_ratio() -> float:
 
     g = VaneMotorGeometry()
     gam = 2 * math.pi / g.n_vanes
-    vol = lambda th: float(np.diff(cumulative_volume(np.array([th, th + gam]), g.stator_radius_m,  # noqa: E731
-                                                    g.eccentricity_m, g.length_m))[0])
+    vol = lambda th: float(
+        np.diff(
+            cumulative_volume(
+                np.array([th, th + gam]),
+                g.stator_radius_m,  # noqa: E731
+                g.eccentricity_m,
+                g.length_m,
+            )
+        )[0]
+    )
     _, e_end = np.radians(g.exhaust_deg)
     b_start, _ = np.radians(g.inlet_b_deg)
     return vol(e_end) / vol(b_start - gam)
@@ -110,17 +121,22 @@ def compare(p_exh, p_down, fs: float, band: tuple[float, float]) -> dict[str, fl
     b, a = signal.butter(2, min(band[1], 0.45 * fs), fs=fs)
     d_band = signal.filtfilt(b, a, d) if len(d) > 12 else d
     e_c = land_compression_ratio()
-    sealed = float(np.mean(p_exh)) * (e_c ** N_POLY - 1.0)  # excess of a sealed downstream port, eq. (3.8)
+    sealed = float(np.mean(p_exh)) * (e_c**N_POLY - 1.0)  # excess of a sealed downstream port, eq. (3.8)
     excess = -float(np.mean(d))
-    return {"max_difference_bar": float(np.max(np.abs(d))) / 1e5, "rms_difference_bar": float(np.sqrt(np.mean(d * d))) / 1e5,
-            "mean_difference_bar": float(np.mean(d)) / 1e5, "exhaust_swing_bar": swing / 1e5,
-            "rms_difference_relative": float(np.sqrt(np.mean(d * d))) / swing if swing > 0 else math.nan,
-            "rms_difference_band_bar": float(np.sqrt(np.mean(d_band * d_band))) / 1e5,
-            "downstream_excess_bar": excess / 1e5, "sealed_port_excess_bar": sealed / 1e5,
-            "land_compression_ratio": e_c,
-            "excess_fraction": excess / sealed if sealed > 0 else math.nan,
-            "coherence_mean": float(np.mean(coh[sel])) if sel.any() else math.nan,
-            "coherence_min": float(np.min(coh[sel])) if sel.any() else math.nan}
+    return {
+        "max_difference_bar": float(np.max(np.abs(d))) / 1e5,
+        "rms_difference_bar": float(np.sqrt(np.mean(d * d))) / 1e5,
+        "mean_difference_bar": float(np.mean(d)) / 1e5,
+        "exhaust_swing_bar": swing / 1e5,
+        "rms_difference_relative": float(np.sqrt(np.mean(d * d))) / swing if swing > 0 else math.nan,
+        "rms_difference_band_bar": float(np.sqrt(np.mean(d_band * d_band))) / 1e5,
+        "downstream_excess_bar": excess / 1e5,
+        "sealed_port_excess_bar": sealed / 1e5,
+        "land_compression_ratio": e_c,
+        "excess_fraction": excess / sealed if sealed > 0 else math.nan,
+        "coherence_mean": float(np.mean(coh[sel])) if sel.any() else math.nan,
+        "coherence_min": float(np.min(coh[sel])) if sel.any() else math.nan,
+    }
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
@@ -151,8 +167,12 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
     """
     proto = (run.manifest or {}).get("protocol") or {}
     ch = {"f0_Hz": 0.2, "f1_Hz": 10.0, "duration_s": 8.0, "lead_in_s": 0.5, **(proto.get("chirp") or {})}
-    acc = {"max_rms_difference_bar": None, "min_coherence": 0.9, "max_excess_fraction": 0.5,
-           **(proto.get("acceptance") or {})}
+    acc = {
+        "max_rms_difference_bar": None,
+        "min_coherence": 0.9,
+        "max_excess_fraction": 0.5,
+        **(proto.get("acceptance") or {}),
+    }
     tr = H.trials(run.samples)
     if 0 not in tr:
         raise ValueError("exhaust_downstream run has no samples")
@@ -160,13 +180,23 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
     sel = c["t"] >= ch["lead_in_s"]
     fs = H.sample_rate_hz(c["t"])
     m = compare(c["p_exhaust"][sel], c["p_b"][sel], fs, (ch["f0_Hz"], ch["f1_Hz"]))
-    crit = [H.criterion("coherence_mean", m["coherence_mean"], ">=", acc["min_coherence"]),
-            H.criterion("excess_fraction", m["excess_fraction"], "<=", acc["max_excess_fraction"])]
+    crit = [
+        H.criterion("coherence_mean", m["coherence_mean"], ">=", acc["min_coherence"]),
+        H.criterion("excess_fraction", m["excess_fraction"], "<=", acc["max_excess_fraction"]),
+    ]
     if acc.get("max_rms_difference_bar") is not None:
-        crit.append(H.criterion("rms_difference_bar", m["rms_difference_bar"], "<=", acc["max_rms_difference_bar"], "bar"))
-    results = {"experiment": KIND, "protocol": proto.get("name"), **m,
-               "speed_max_rpm": float(np.max(np.abs(np.gradient(c["phi"], c["t"])))) * 60 / (2 * math.pi),
-               "acceptance": H.acceptance(crit), "thesis_reference": THESIS_REFERENCE, "notes": []}
+        crit.append(
+            H.criterion("rms_difference_bar", m["rms_difference_bar"], "<=", acc["max_rms_difference_bar"], "bar")
+        )
+    results = {
+        "experiment": KIND,
+        "protocol": proto.get("name"),
+        **m,
+        "speed_max_rpm": float(np.max(np.abs(np.gradient(c["phi"], c["t"])))) * 60 / (2 * math.pi),
+        "acceptance": H.acceptance(crit),
+        "thesis_reference": THESIS_REFERENCE,
+        "notes": [],
+    }
     results["pressures_equal"] = results["acceptance"]["passed"]
     results = stats.json_safe(results)
     written = _plot(run.path, c, sel, results, fs) if figures else []
@@ -182,21 +212,21 @@ def _plot(run_path, c, sel, r, fs: float) -> list[str]:
     with F.styled():
         t = c["t"][sel]
         a1.plot(F.decimate(t, 5), (F.decimate(c["p_exhaust"][sel], 5) - P_ATM_PA) / 1e5, label="exhaust port")
-        a1.plot(F.decimate(t, 5), (F.decimate(c["p_b"][sel], 5) - P_ATM_PA) / 1e5, label="downstream inlet B", alpha=0.8)
+        a1.plot(
+            F.decimate(t, 5), (F.decimate(c["p_b"][sel], 5) - P_ATM_PA) / 1e5, label="downstream inlet B", alpha=0.8
+        )
         a1.set_ylabel("p [bar gauge]")
         a1.set_title("Exhaust and downstream pressures under the chirp")
         a1.legend()
         a2.plot(F.decimate(t, 5), (F.decimate(c["p_exhaust"][sel] - c["p_b"][sel], 5)) / 1e5, color=F.COLORS["limit"])
         a2.set_ylabel("p_exhaust − p_b [bar]")
         a2.set_xlabel("time [s]")
-        f, coh = signal.coherence(c["p_exhaust"][sel], c["p_b"][sel], fs=fs,
-                                   nperseg=int(min(sel.sum(), round(fs))))
+        f, coh = signal.coherence(c["p_exhaust"][sel], c["p_b"][sel], fs=fs, nperseg=int(min(sel.sum(), round(fs))))
         a3.semilogx(f[1:], coh[1:], color=F.COLORS["data"])
         a3.set_ylim(0, 1.05)
         a3.set_xlabel("frequency [Hz]")
         a3.set_ylabel("coherence")
     return [H.save(F, fig, run_path, FIGURES[0])]
-
 
 
 def render_section(ctx) -> str:
@@ -215,11 +245,18 @@ def render_section(ctx) -> str:
     """
     r = ctx.results or {}
     g = lambda k, d=3: "–" if r.get(k) is None else f"{r[k]:.{d}f}"  # noqa: E731
-    rows = [["max / RMS difference", f"{g('max_difference_bar')} / {g('rms_difference_bar')} bar "
-                                     f"(exhaust swing {g('exhaust_swing_bar')} bar)"],
-            ["RMS difference within the chirp band", f"{g('rms_difference_band_bar')} bar"],
-            ["coherence (mean / min over the band)", f"{g('coherence_mean')} / {g('coherence_min')}"],
-            ["downstream excess over the exhaust", f"{g('downstream_excess_bar')} bar = {g('excess_fraction', 2)} of a "
-                                                   f"sealed port's {g('sealed_port_excess_bar')} bar (eq. 3.8)"],
-            ["the extra tube removes the end-of-cycle compression", "yes" if r.get("pressures_equal") else "no"]]
+    rows = [
+        [
+            "max / RMS difference",
+            f"{g('max_difference_bar')} / {g('rms_difference_bar')} bar (exhaust swing {g('exhaust_swing_bar')} bar)",
+        ],
+        ["RMS difference within the chirp band", f"{g('rms_difference_band_bar')} bar"],
+        ["coherence (mean / min over the band)", f"{g('coherence_mean')} / {g('coherence_min')}"],
+        [
+            "downstream excess over the exhaust",
+            f"{g('downstream_excess_bar')} bar = {g('excess_fraction', 2)} of a "
+            f"sealed port's {g('sealed_port_excess_bar')} bar (eq. 3.8)",
+        ],
+        ["the extra tube removes the end-of-cycle compression", "yes" if r.get("pressures_equal") else "no"],
+    ]
     return H.section(ctx, "Exhaust and downstream pressures (§4.2.3)", rows, KIND, FIGURES)

@@ -29,6 +29,7 @@ Bandwidth (``bandwidth_hz``) is the -3 dB frequency of the rate model G_ω
 (for G = φ/u_p itself, which integrates, it is the corner of the low-pass in
 front of the integrator).
 """
+
 from __future__ import annotations
 
 import math
@@ -39,8 +40,21 @@ import numpy as np
 
 from analysis import stats
 from analysis.ident import (
-    IOData, ORDER_NAMES, PolyModel, SSModel, aic, average_periods, compare, d2c, delayest, estimate, etfe,
-    impulse_estimate, order_scan, resid, save_model,
+    IOData,
+    ORDER_NAMES,
+    PolyModel,
+    SSModel,
+    aic,
+    average_periods,
+    compare,
+    d2c,
+    delayest,
+    estimate,
+    etfe,
+    impulse_estimate,
+    order_scan,
+    resid,
+    save_model,
 )
 
 KIND = "identification"
@@ -64,6 +78,7 @@ FIGURES = ("figures/data.png", "figures/bode.png", "figures/compare.png", "figur
 
 
 # =========================================================================== data preparation
+
 
 def uniform(t, *cols) -> tuple[np.ndarray, list[np.ndarray], bool]:
     """Put signals sampled at times ``t`` on a uniform grid (median step), linearly interpolated.
@@ -105,8 +120,9 @@ def uniform(t, *cols) -> tuple[np.ndarray, list[np.ndarray], bool]:
     return tu, [np.interp(tu, t, np.asarray(c, dtype=float)) for c in cols], False
 
 
-def prepare(t, u, y, *, resample_hz: float | None = None, preprocess: str = "mean",
-            integrating: bool = False) -> tuple[IOData, dict]:
+def prepare(
+    t, u, y, *, resample_hz: float | None = None, preprocess: str = "mean", integrating: bool = False
+) -> tuple[IOData, dict]:
     """Uniform, resampled, pre-processed :class:`IOData` from raw columns.
 
     ``preprocess``: ``"mean"`` removes means, ``"linear"`` linear trends,
@@ -169,6 +185,7 @@ def prepare(t, u, y, *, resample_hz: float | None = None, preprocess: str = "mea
 
 # =========================================================================== models
 
+
 def parse_orders(structure: str, text: str) -> tuple[int, ...]:
     """``"2,2,1"`` → ``(2, 2, 1)``, checked against the MATLAB order vector of ``structure``.
 
@@ -198,11 +215,13 @@ def parse_orders(structure: str, text: str) -> tuple[int, ...]:
     try:
         vals = tuple(int(x) for x in str(text).replace(" ", "").split(",") if x != "")
     except ValueError:
-        raise ValueError(f"--orders {text!r}: comma-separated integers expected, "
-                         f"{structure} takes {','.join(names)}") from None
+        raise ValueError(
+            f"--orders {text!r}: comma-separated integers expected, {structure} takes {','.join(names)}"
+        ) from None
     if len(vals) != len(names):
-        raise ValueError(f"--orders {text!r}: {structure} takes {len(names)} orders ({','.join(names)}), "
-                         f"got {len(vals)}")
+        raise ValueError(
+            f"--orders {text!r}: {structure} takes {len(names)} orders ({','.join(names)}), got {len(vals)}"
+        )
     if any(v < 0 for v in vals):
         raise ValueError(f"--orders {text!r}: orders must be >= 0")
     if structure == "n4sid" and vals[0] < 1:
@@ -239,8 +258,12 @@ def delay_estimate(est: IOData, max_nk: int = MAX_DELAY_SAMPLES) -> dict:
         nk_cra = int(ie.delay)
     except (ValueError, np.linalg.LinAlgError):
         nk_cra = -1
-    return {"delay_samples": int(nk), "delay_s": nk * est.Ts, "delay_impulse_samples": nk_cra,
-            "delay_impulse_s": None if nk_cra < 0 else nk_cra * est.Ts}
+    return {
+        "delay_samples": int(nk),
+        "delay_s": nk * est.Ts,
+        "delay_impulse_samples": nk_cra,
+        "delay_impulse_s": None if nk_cra < 0 else nk_cra * est.Ts,
+    }
 
 
 def _delay_ss(m: SSModel, d: int) -> SSModel:
@@ -252,8 +275,8 @@ def _delay_ss(m: SSModel, d: int) -> SSModel:
     N = n + d
     Aa = np.zeros((N, N))
     Aa[:n, :n] = A
-    Aa[:n, N - 1:N] = B          # plant driven by the last register state
-    Aa[n + 1:, n:N - 1] = np.eye(d - 1) if d > 1 else Aa[n + 1:, n:N - 1]
+    Aa[:n, N - 1 : N] = B  # plant driven by the last register state
+    Aa[n + 1 :, n : N - 1] = np.eye(d - 1) if d > 1 else Aa[n + 1 :, n : N - 1]
     Ba = np.zeros((N, nu))
     Ba[n, 0] = 1.0
     Ca = np.zeros((1, N))
@@ -261,8 +284,16 @@ def _delay_ss(m: SSModel, d: int) -> SSModel:
     Ca[0, N - 1] = D[0, 0]
     Ka = np.zeros((N, 1))
     Ka[:n] = K
-    out = SSModel(Aa, Ba, Ca, np.zeros((1, nu)), Ka, Ts=m.Ts, noise_variance=m.noise_variance,
-                  report={**m.report, "input_delay_samples": int(d), "plant_states": int(n)})
+    out = SSModel(
+        Aa,
+        Ba,
+        Ca,
+        np.zeros((1, nu)),
+        Ka,
+        Ts=m.Ts,
+        noise_variance=m.noise_variance,
+        report={**m.report, "input_delay_samples": int(d), "plant_states": int(n)},
+    )
     out.orders = m.orders
     return out
 
@@ -335,9 +366,13 @@ def continuous(m, *, plant_states: int | None = None) -> dict:
         num, den = cm.tf_data()
         with np.errstate(all="ignore"):
             g0 = float(np.real(num[-1] / den[-1])) if den[-1] != 0 else math.inf
-        out.update(poles_rad_s=[[float(z.real), float(z.imag)] for z in p],
-                   dc_gain=g0, delay_s=float(cm.input_delay),
-                   num=[float(x) for x in np.real(num)], den=[float(x) for x in np.real(den)])
+        out.update(
+            poles_rad_s=[[float(z.real), float(z.imag)] for z in p],
+            dc_gain=g0,
+            delay_s=float(cm.input_delay),
+            num=[float(x) for x in np.real(num)],
+            den=[float(x) for x in np.real(den)],
+        )
     except (ValueError, np.linalg.LinAlgError) as e:
         out["error"] = str(e)
     return out
@@ -440,8 +475,15 @@ def summarize(m, est: IOData, val: IOData, *, max_lag: int = 25, confidence: flo
     return stats.json_safe(rec)
 
 
-def identify(est: IOData, val: IOData, specs: Iterable[tuple[str, Sequence[int]]] | None = None, *,
-             max_lag: int = 25, confidence: float = 0.99, scan: bool = True) -> dict:
+def identify(
+    est: IOData,
+    val: IOData,
+    specs: Iterable[tuple[str, Sequence[int]]] | None = None,
+    *,
+    max_lag: int = 25,
+    confidence: float = 0.99,
+    scan: bool = True,
+) -> dict:
     """Estimate models on ``est``, validate on ``val``, choose one.
 
     Parameters
@@ -493,15 +535,30 @@ def identify(est: IOData, val: IOData, specs: Iterable[tuple[str, Sequence[int]]
     if scan:
         try:
             df = order_scan(est, "arx", {"na": range(1, 5), "nb": range(1, 5), "nk": [nk]}, validation=val)
-            keep = [c for c in ("na", "nb", "nk", "n_params", "aic", "fit_1step_pct", "fit_sim_pct",
-                                "val_fit_sim_pct") if c in df]
-            scan_rows = [stats.json_safe({k: (int(v) if k in ("na", "nb", "nk", "n_params") else float(v))
-                                          for k, v in row.items()}) for row in df[keep].to_dict("records")]
+            keep = [
+                c
+                for c in ("na", "nb", "nk", "n_params", "aic", "fit_1step_pct", "fit_sim_pct", "val_fit_sim_pct")
+                if c in df
+            ]
+            scan_rows = [
+                stats.json_safe(
+                    {k: (int(v) if k in ("na", "nb", "nk", "n_params") else float(v)) for k, v in row.items()}
+                )
+                for row in df[keep].to_dict("records")
+            ]
         except (ValueError, np.linalg.LinAlgError):
             scan_rows = []
     chosen, reason = choose(records)
-    return {"models": records, "fitted": fitted, "errors": errors, "delay": delay, "nk": nk,
-            "order_scan": scan_rows, "chosen": chosen, "chosen_reason": reason}
+    return {
+        "models": records,
+        "fitted": fitted,
+        "errors": errors,
+        "delay": delay,
+        "nk": nk,
+        "order_scan": scan_rows,
+        "chosen": chosen,
+        "chosen_reason": reason,
+    }
 
 
 def choose(records: Sequence[Mapping]) -> tuple[int | None, str]:
@@ -520,6 +577,7 @@ def choose(records: Sequence[Mapping]) -> tuple[int | None, str]:
     reason : str
         Why it was chosen.
     """
+
     def fit(i):
         v = records[i].get("fit_sim_pct")
         return -math.inf if v is None else v
@@ -527,17 +585,24 @@ def choose(records: Sequence[Mapping]) -> tuple[int | None, str]:
     idx = list(range(len(records)))
     if not idx:
         return None, "no model could be estimated"
-    for pool, why in (([i for i in idx if records[i].get("adequate")], "best validation fit among the models "
-                       "passing the residual tests"),
-                      ([i for i in idx if records[i].get("stable")], "no model passed the residual tests: "
-                       "best validation fit among the stable models"),
-                      (idx, "no stable model: best validation fit")):
+    for pool, why in (
+        (
+            [i for i in idx if records[i].get("adequate")],
+            "best validation fit among the models passing the residual tests",
+        ),
+        (
+            [i for i in idx if records[i].get("stable")],
+            "no model passed the residual tests: best validation fit among the stable models",
+        ),
+        (idx, "no stable model: best validation fit"),
+    ):
         if pool:
             return max(pool, key=fit), why
     return None, "no model"  # pragma: no cover
 
 
 # =========================================================================== integration and saving
+
 
 def integrate(m, Ts: float | None = None):
     """φ model from a rate model: ``G = Ts/(1 - z⁻¹) G_ω`` (inverse of y ← Δy/Ts).
@@ -565,7 +630,7 @@ def integrate(m, Ts: float | None = None):
     if isinstance(m, PolyModel):
         o = dict(zip(ORDER_NAMES[m.structure], m.orders))
         A, B, C, D, F = m.A, m.B * Ts, m.C, m.D, m.F
-        nv = None if m.noise_variance is None else float(m.noise_variance) * Ts ** 2
+        nv = None if m.noise_variance is None else float(m.noise_variance) * Ts**2
         if m.structure in ("arx", "armax"):
             A = np.convolve(A, integ)
             o["na"] += 1
@@ -576,8 +641,18 @@ def integrate(m, Ts: float | None = None):
                 D = np.convolve(D, integ)
                 o["nd"] += 1
         orders = tuple(o[n] for n in ORDER_NAMES[m.structure])
-        return PolyModel(m.structure, orders, m.Ts, A=A, B=B, C=C, D=D, F=F, noise_variance=nv,
-                         report={**m.report, "integrated": True})
+        return PolyModel(
+            m.structure,
+            orders,
+            m.Ts,
+            A=A,
+            B=B,
+            C=C,
+            D=D,
+            F=F,
+            noise_variance=nv,
+            report={**m.report, "integrated": True},
+        )
     A, B, C, D, K = m.ss_data()
     n = A.shape[0]
     Aa = np.zeros((n + 1, n + 1))
@@ -587,9 +662,18 @@ def integrate(m, Ts: float | None = None):
     Ba = np.vstack([B, Ts * D])
     Ca = np.hstack([Ts * C, [[1.0]]])
     Ka = np.vstack([K / Ts, [[1.0]]])
-    nv = None if m.noise_variance is None else np.asarray(m.noise_variance, dtype=float) * Ts ** 2
-    out = SSModel(Aa, Ba, Ca, Ts * D, Ka, Ts=m.Ts, noise_variance=nv, report={**m.report, "integrated": True},
-                  structure=m.structure)
+    nv = None if m.noise_variance is None else np.asarray(m.noise_variance, dtype=float) * Ts**2
+    out = SSModel(
+        Aa,
+        Ba,
+        Ca,
+        Ts * D,
+        Ka,
+        Ts=m.Ts,
+        noise_variance=nv,
+        report={**m.report, "integrated": True},
+        structure=m.structure,
+    )
     return out
 
 
@@ -620,9 +704,19 @@ def save_chosen(path: Path | str, m, *, signals: Mapping[str, Any], integrated_f
 
 # =========================================================================== figures
 
-def write_figures(run_path: Path, est: IOData, val: IOData, out: Mapping, *, prefix: str = "",
-                  y_label: str = "y", u_label: str = "u", band_hz: tuple[float, float] | None = None,
-                  raw: Mapping[str, Any] | None = None) -> list[str]:
+
+def write_figures(
+    run_path: Path,
+    est: IOData,
+    val: IOData,
+    out: Mapping,
+    *,
+    prefix: str = "",
+    y_label: str = "y",
+    u_label: str = "u",
+    band_hz: tuple[float, float] | None = None,
+    raw: Mapping[str, Any] | None = None,
+) -> list[str]:
     """Bode (models vs ETFE of the estimation data), validation comparison, residual correlations,
     and (``raw``) an overview of the recorded signals. Returns paths relative to ``run_path``.
 
@@ -718,9 +812,11 @@ def write_figures(run_path: Path, est: IOData, val: IOData, out: Mapping, *, pre
         b1.axhline(rr.acf_bound, color=F.COLORS["limit"], ls="--")
         b1.axhline(-rr.acf_bound, color=F.COLORS["limit"], ls="--")
         b1.set_ylabel("ε autocorrelation")
-        b1.set_title(f"Residuals of {m.structure}{tuple(m.orders)} on validation data "
-                     f"({100 * rr.confidence:.0f} % bounds): whiteness {'passed' if rr.whiteness_passed else 'failed'}, "
-                     f"independence {'passed' if rr.independence_passed else 'failed'}")
+        b1.set_title(
+            f"Residuals of {m.structure}{tuple(m.orders)} on validation data "
+            f"({100 * rr.confidence:.0f} % bounds): whiteness {'passed' if rr.whiteness_passed else 'failed'}, "
+            f"independence {'passed' if rr.independence_passed else 'failed'}"
+        )
         b2.bar(rr.lags, rr.xcf, width=0.6, color=F.COLORS["secondary"])
         b2.axhline(rr.xcf_bound, color=F.COLORS["limit"], ls="--")
         b2.axhline(-rr.xcf_bound, color=F.COLORS["limit"], ls="--")
@@ -732,6 +828,7 @@ def write_figures(run_path: Path, est: IOData, val: IOData, out: Mapping, *, pre
 
 
 # =========================================================================== the experiment
+
 
 def _trial(samples, trial: int) -> dict[str, np.ndarray]:
     s = samples[samples["trial"] == trial]
@@ -783,8 +880,13 @@ def experiment_data(run, protocol) -> tuple[IOData, IOData, dict]:
     fs = protocol.sampling.resample_hz
     inp, outp = ident.input, ident.output
     diff = outp == "phi"
-    info: dict[str, Any] = {"input": inp, "output": outp, "resample_hz": fs,
-                            "preprocessing": "diff" if diff else "mean", "layout": lay}
+    info: dict[str, Any] = {
+        "input": inp,
+        "output": outp,
+        "resample_hz": fs,
+        "preprocessing": "diff" if diff else "mean",
+        "layout": lay,
+    }
     # chirps
     c = lay["chirp"]
     cols = _trial(run.samples, c["trial"])
@@ -799,7 +901,7 @@ def experiment_data(run, protocol) -> tuple[IOData, IOData, dict]:
     y = d.y1[k0:]
     u = d.u1[k0:]
     if diff:
-        y = np.diff(d.y1[k0 - 1:]) / d.Ts
+        y = np.diff(d.y1[k0 - 1 :]) / d.Ts
     n_avail = min(len(y) // period, c["count"])
     if n_avail <= c["discard"]:
         raise ValueError(f"only {n_avail} complete chirp period(s) recorded; {c['discard']} are to be discarded")
@@ -807,8 +909,7 @@ def experiment_data(run, protocol) -> tuple[IOData, IOData, dict]:
     est = average_periods(raw, period, discard=c["discard"])
     info["chirps_recorded"] = int(n_avail)
     info["chirps_averaged"] = int(n_avail - c["discard"])
-    info["speed_rad_s"] = {"mean": float(np.mean(y)) if diff else None,
-                           "min": float(np.min(y)) if diff else None}
+    info["speed_rad_s"] = {"mean": float(np.mean(y)) if diff else None, "min": float(np.min(y)) if diff else None}
     info["u_mean_V"] = float(np.mean(seg[inp]))
     info["stalled_fraction"] = float(np.mean(np.abs(y) < 1e-9)) if diff else None
     est = est.detrend("constant")
@@ -868,41 +969,76 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
     notes: list[str] = []
     diff = info["preprocessing"] == "diff"
     if diff:
-        notes.append("phi integrates the shaft speed (the motor turns): models are identified on the rate "
-                     "d(phi)/dt = (phi(t) - phi(t-1))/Ts with means removed; model.json holds the phi model "
-                     "G = Ts/(1 - z^-1) * G_rate")
+        notes.append(
+            "phi integrates the shaft speed (the motor turns): models are identified on the rate "
+            "d(phi)/dt = (phi(t) - phi(t-1))/Ts with means removed; model.json holds the phi model "
+            "G = Ts/(1 - z^-1) * G_rate"
+        )
         if info.get("stalled_fraction"):
-            notes.append(f"the shaft stood still in {100 * info['stalled_fraction']:.1f} % of the chirp samples: "
-                         "the operating point is too close to stalling")
+            notes.append(
+                f"the shaft stood still in {100 * info['stalled_fraction']:.1f} % of the chirp samples: "
+                "the operating point is too close to stalling"
+            )
     ci = out["chosen"]
     chosen = out["models"][ci] if ci is not None else None
     written: list[str] = []
     if ci is not None:
-        save_chosen(Path(run.path) / "model.json", out["fitted"][ci],
-                    signals={"input": ident.input, "output": ident.output, "input_unit": "V", "output_unit": "rad",
-                             "operating_point_u_V": protocol.operating_point.u_prop_V,
-                             "dir": protocol.operating_point.dir,
-                             "identified_on": "rate d(phi)/dt [rad/s], integrated" if diff else ident.output,
-                             "rate_model_dc_gain": chosen["continuous"].get("dc_gain"),
-                             "run_id": Path(run.path).name},
-                    integrated_from_rate=diff)
+        save_chosen(
+            Path(run.path) / "model.json",
+            out["fitted"][ci],
+            signals={
+                "input": ident.input,
+                "output": ident.output,
+                "input_unit": "V",
+                "output_unit": "rad",
+                "operating_point_u_V": protocol.operating_point.u_prop_V,
+                "dir": protocol.operating_point.dir,
+                "identified_on": "rate d(phi)/dt [rad/s], integrated" if diff else ident.output,
+                "rate_model_dc_gain": chosen["continuous"].get("dc_gain"),
+                "run_id": Path(run.path).name,
+            },
+            integrated_from_rate=diff,
+        )
     if figures:
         ylab = "dφ/dt [rad/s]" if diff else ident.output
-        written = write_figures(Path(run.path), est, val, out, y_label=ylab, u_label=ident.input,
-                                band_hz=(protocol.chirp.f0_hz, protocol.chirp.f1_hz), raw=info["raw"])
+        written = write_figures(
+            Path(run.path),
+            est,
+            val,
+            out,
+            y_label=ylab,
+            u_label=ident.input,
+            band_hz=(protocol.chirp.f0_hz, protocol.chirp.f1_hz),
+            raw=info["raw"],
+        )
     acc = protocol.acceptance
     criteria = []
     fit = chosen["fit_sim_pct"] if chosen else None
     if acc.min_fit_sim_pct is not None:
-        criteria.append({"name": "chosen_fit_sim_pct", "value": fit, "op": ">=", "threshold": acc.min_fit_sim_pct,
-                         "passed": bool(fit is not None and fit >= acc.min_fit_sim_pct)})
+        criteria.append(
+            {
+                "name": "chosen_fit_sim_pct",
+                "value": fit,
+                "op": ">=",
+                "threshold": acc.min_fit_sim_pct,
+                "passed": bool(fit is not None and fit >= acc.min_fit_sim_pct),
+            }
+        )
     if acc.require_residual_tests:
         ok = bool(chosen and chosen["independence_passed"])
-        criteria.append({"name": "chosen_independence_passed", "value": ok, "op": "==", "threshold": True,
-                         "passed": ok})
+        criteria.append(
+            {"name": "chosen_independence_passed", "value": ok, "op": "==", "threshold": True, "passed": ok}
+        )
     if not criteria:
-        criteria.append({"name": "model_chosen", "value": chosen is not None, "op": "==", "threshold": True,
-                         "passed": chosen is not None})
+        criteria.append(
+            {
+                "name": "model_chosen",
+                "value": chosen is not None,
+                "op": "==",
+                "threshold": True,
+                "passed": chosen is not None,
+            }
+        )
     results: dict[str, Any] = {
         "experiment": KIND,
         "protocol": proto_d.get("name"),
@@ -912,22 +1048,38 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         "preprocessing": info["preprocessing"],
         "Ts": est.Ts,
         "fs_hz": 1.0 / est.Ts,
-        "estimation": {"data": "chirps averaged", "chirps_recorded": info["chirps_recorded"],
-                       "chirps_averaged": info["chirps_averaged"], "samples": est.N},
+        "estimation": {
+            "data": "chirps averaged",
+            "chirps_recorded": info["chirps_recorded"],
+            "chirps_averaged": info["chirps_averaged"],
+            "samples": est.N,
+        },
         "validation": {"data": "PRBS", "samples": val.N},
-        "operating_point": {"u_prop_V": protocol.operating_point.u_prop_V, "dir": protocol.operating_point.dir,
-                            **({"speed_mean_rad_s": info["speed_rad_s"]["mean"],
-                                "speed_min_rad_s": info["speed_rad_s"]["min"]} if diff else {}),
-                            **info["pressures"]},
+        "operating_point": {
+            "u_prop_V": protocol.operating_point.u_prop_V,
+            "dir": protocol.operating_point.dir,
+            **(
+                {"speed_mean_rad_s": info["speed_rad_s"]["mean"], "speed_min_rad_s": info["speed_rad_s"]["min"]}
+                if diff
+                else {}
+            ),
+            **info["pressures"],
+        },
         **out["delay"],
         "models": out["models"],
         "model_errors": out["errors"],
         "order_scan": out["order_scan"],
         "chosen": ci,
         "chosen_reason": out["chosen_reason"],
-        "chosen_model": None if chosen is None else {
-            "structure": chosen["structure"], "orders": chosen["orders"], "fit_sim_pct": chosen["fit_sim_pct"],
-            "bandwidth_hz": chosen["bandwidth_hz"], "file": "model.json"},
+        "chosen_model": None
+        if chosen is None
+        else {
+            "structure": chosen["structure"],
+            "orders": chosen["orders"],
+            "fit_sim_pct": chosen["fit_sim_pct"],
+            "bandwidth_hz": chosen["bandwidth_hz"],
+            "file": "model.json",
+        },
         "bandwidth_hz": None if chosen is None else chosen["bandwidth_hz"],
         "fit_sim_pct": fit,
         "notes": notes,
@@ -937,6 +1089,7 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
 
 
 # =========================================================================== report section
+
 
 def _f(x, fmt="{:.1f}"):
     return "\u2013" if x is None else fmt.format(x)
@@ -959,10 +1112,18 @@ def models_table_rows(models: Sequence[Mapping], chosen: int | None) -> list[lis
     """
     rows = []
     for i, m in enumerate(models):
-        rows.append([("* " if i == chosen else "") + m["structure"], ",".join(str(o) for o in m["orders"]),
-                     _f(m.get("fit_sim_pct")), _f(m.get("fit_1step_pct")), _f(m.get("aic"), "{:.4g}"),
-                     "yes" if m.get("whiteness_passed") else "no", "yes" if m.get("independence_passed") else "no",
-                     _f(m.get("bandwidth_hz"), "{:.3g}")])
+        rows.append(
+            [
+                ("* " if i == chosen else "") + m["structure"],
+                ",".join(str(o) for o in m["orders"]),
+                _f(m.get("fit_sim_pct")),
+                _f(m.get("fit_1step_pct")),
+                _f(m.get("aic"), "{:.4g}"),
+                "yes" if m.get("whiteness_passed") else "no",
+                "yes" if m.get("independence_passed") else "no",
+                _f(m.get("bandwidth_hz"), "{:.3g}"),
+            ]
+        )
     return rows
 
 
@@ -987,24 +1148,37 @@ def render_section(ctx) -> str:
     out = [ctx.heading("Identification", 3)]
     if not r.get("models"):
         return "".join(out) + ctx.paragraph("No models in results.json.")
-    out.append(ctx.paragraph(
-        f"Input {r.get('input')}, output {r.get('output')} ({r.get('preprocessing')}), {r.get('fs_hz', 0):.0f} Hz; "
-        f"estimation: {r['estimation'].get('chirps_averaged')} averaged chirps, validation: PRBS. "
-        f"Delay {r.get('delay_samples')} samples = {_f(1e3 * (r.get('delay_s') or 0), '{:.0f}')} ms; "
-        f"chosen: {r.get('chosen_reason')}."))
+    out.append(
+        ctx.paragraph(
+            f"Input {r.get('input')}, output {r.get('output')} ({r.get('preprocessing')}), {r.get('fs_hz', 0):.0f} Hz; "
+            f"estimation: {r['estimation'].get('chirps_averaged')} averaged chirps, validation: PRBS. "
+            f"Delay {r.get('delay_samples')} samples = {_f(1e3 * (r.get('delay_s') or 0), '{:.0f}')} ms; "
+            f"chosen: {r.get('chosen_reason')}."
+        )
+    )
     out.append(ctx.table(models_table_rows(r["models"], r.get("chosen")), header=MODEL_HEADER))
     if r.get("order_scan"):
         out.append(ctx.heading("ARX order scan", 4))
-        out.append(ctx.table([[s.get("na"), s.get("nb"), s.get("nk"), _f(s.get("aic"), "{:.4g}"),
-                               _f(s.get("val_fit_sim_pct"))] for s in r["order_scan"]],
-                             header=["na", "nb", "nk", "AIC", "validation fit %"]))
+        out.append(
+            ctx.table(
+                [
+                    [s.get("na"), s.get("nb"), s.get("nk"), _f(s.get("aic"), "{:.4g}"), _f(s.get("val_fit_sim_pct"))]
+                    for s in r["order_scan"]
+                ],
+                header=["na", "nb", "nk", "AIC", "validation fit %"],
+            )
+        )
     ci = r.get("chosen")
     if ci is not None:
         c = r["models"][ci].get("continuous") or {}
         if "poles_rad_s" in c:
             poles = ", ".join(f"{p[0]:.3g}{p[1]:+.3g}j" for p in c["poles_rad_s"])
-            out.append(ctx.paragraph(f"Continuous-time equivalent of the chosen model: poles {poles} rad/s, "
-                                     f"DC gain {c.get('dc_gain', float('nan')):.4g}, delay {c.get('delay_s', 0):.4g} s."))
+            out.append(
+                ctx.paragraph(
+                    f"Continuous-time equivalent of the chosen model: poles {poles} rad/s, "
+                    f"DC gain {c.get('dc_gain', float('nan')):.4g}, delay {c.get('delay_s', 0):.4g} s."
+                )
+            )
     for note in r.get("notes") or []:
         out.append(ctx.paragraph("Note: " + note))
     for name in ("data.png", "bode.png", "compare.png", "resid.png"):

@@ -5,6 +5,7 @@ non-uniform steps and gaps (steps above 1.5× the median), and one plot of
 the signals against time (the first :data:`MAX_PLOTTED_SIGNALS`; a record of
 2000 columns would otherwise draw a figure 3200 inches tall).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -52,14 +53,23 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
     for c in names:
         v = s[c].to_numpy(dtype=float)
         fin = v[np.isfinite(v)]
-        sig[c] = {"samples": int(v.size), "nan": int(v.size - fin.size),
-                  "min": float(fin.min()) if fin.size else None, "mean": float(fin.mean()) if fin.size else None,
-                  "max": float(fin.max()) if fin.size else None}
+        sig[c] = {
+            "samples": int(v.size),
+            "nan": int(v.size - fin.size),
+            "min": float(fin.min()) if fin.size else None,
+            "mean": float(fin.mean()) if fin.size else None,
+            "max": float(fin.max()) if fin.size else None,
+        }
     results = {
-        "experiment": KIND, "protocol": proto.get("name"), "source_file": proto.get("source_file"),
-        "samples": int(t.size), "signals": sig, "signal_names": names,
+        "experiment": KIND,
+        "protocol": proto.get("name"),
+        "source_file": proto.get("source_file"),
+        "samples": int(t.size),
+        "signals": sig,
+        "signal_names": names,
         "duration_s": float(t[-1] - t[0]) if t.size else None,
-        "sample_period_median_s": med, "sample_rate_hz": (1.0 / med) if med else None,
+        "sample_period_median_s": med,
+        "sample_rate_hz": (1.0 / med) if med else None,
         "uniform": bool(len(dt) and np.all(np.abs(dt - med) <= 0.01 * med)),
         "gaps": int(len(gaps)),
         "largest_step_s": float(dt.max()) if len(dt) else None,
@@ -99,11 +109,19 @@ def render_section(ctx) -> str:
     """
     r = ctx.results or {}
     out = [ctx.heading("Imported data", 3)]
-    out.append(ctx.paragraph(f"{r.get('samples')} samples from {r.get('source_file')}; median sample rate "
-                             f"{(r.get('sample_rate_hz') or 0):.4g} Hz, {'uniform' if r.get('uniform') else 'non-uniform'}"
-                             f" time, {r.get('gaps')} gap(s)."))
+    out.append(
+        ctx.paragraph(
+            f"{r.get('samples')} samples from {r.get('source_file')}; median sample rate "
+            f"{(r.get('sample_rate_hz') or 0):.4g} Hz, {'uniform' if r.get('uniform') else 'non-uniform'}"
+            f" time, {r.get('gaps')} gap(s)."
+        )
+    )
     rows = [[k, v["samples"], v["nan"], v["min"], v["mean"], v["max"]] for k, v in (r.get("signals") or {}).items()]
-    out.append(ctx.table([[str(x) if not isinstance(x, float) else f"{x:.4g}" for x in row] for row in rows],
-                         header=["signal", "samples", "NaN", "min", "mean", "max"]))
+    out.append(
+        ctx.table(
+            [[str(x) if not isinstance(x, float) else f"{x:.4g}" for x in row] for row in rows],
+            header=["signal", "samples", "NaN", "min", "mean", "max"],
+        )
+    )
     out.append(ctx.figure("signals.png"))
     return "".join(out)

@@ -16,6 +16,7 @@ Public API
 ``analyse_and_write(run)``                                   also writes results.json, trials.csv
 ``render_section(ctx)``                                 report section
 """
+
 from __future__ import annotations
 
 import math
@@ -45,8 +46,10 @@ PLOT_DECIMATION = 10
 #: labels differ little from run to run (symlog degrees, volts up to 10, trial counts, fractions), and a
 #: fixed layout saves the constrained layout's extra drawing pass (the tests check that nothing drawn
 #: reaches outside the picture).
-MARGINS = {"trajectories": dict(left=0.095, right=0.91, bottom=0.075, top=0.955, hspace=0.1),
-           "small": dict(left=0.115, right=0.97, bottom=0.12, top=0.925)}
+MARGINS = {
+    "trajectories": dict(left=0.095, right=0.91, bottom=0.075, top=0.955, hspace=0.1),
+    "small": dict(left=0.115, right=0.97, bottom=0.12, top=0.925),
+}
 
 #: Trials whose control signals are drawn in the second panel of trajectories.png.
 N_CONTROL_TRACES = 3
@@ -58,19 +61,31 @@ _ACCEPTANCE = {
     "max_final_error_p95_deg": ("final_error_p95_deg", lambda r: r["final_error_deg"]["p95"], "<="),
 }
 
-ROW_COLUMNS = ("trial", "move_deg", "final_error_deg", "final_error_signed_deg", "t_first_in_s",
-               "t_settle_s", "overshoot_deg", "success", "complete", "n_samples")
+ROW_COLUMNS = (
+    "trial",
+    "move_deg",
+    "final_error_deg",
+    "final_error_signed_deg",
+    "t_first_in_s",
+    "t_settle_s",
+    "overshoot_deg",
+    "success",
+    "complete",
+    "n_samples",
+)
 
 
 def _sample_period_s() -> float:
     try:
         from benchctl.signals import SAMPLE_PERIOD_S
+
         return float(SAMPLE_PERIOD_S)
     except ImportError:  # analysis must work on a bare checkout of the analysis side
         return 1e-3
 
 
 # --------------------------------------------------------------------------- one trial
+
 
 def trial_metrics(t, phi, phi_ref, tolerance_rad: float, within_s: float) -> dict[str, Any]:
     """Positioning figures of merit of one trial.
@@ -159,6 +174,7 @@ def trial_metrics(t, phi, phi_ref, tolerance_rad: float, within_s: float) -> dic
 
 # --------------------------------------------------------------------------- a run
 
+
 def _split_trials(samples) -> list[tuple[Any, dict[str, np.ndarray]]]:
     """``[(trial_id, {column: array})]`` in trial order, without a pandas groupby per column."""
     if samples is None or len(samples) == 0:
@@ -188,8 +204,11 @@ def _criteria(acceptance: Mapping[str, Any] | None, results: dict, notes: list[s
             continue
         name, getter, op = _ACCEPTANCE[key]
         value = getter(results)
-        ok = value is not None and not (isinstance(value, float) and math.isnan(value)) and (
-            value >= threshold if op == ">=" else value <= threshold)
+        ok = (
+            value is not None
+            and not (isinstance(value, float) and math.isnan(value))
+            and (value >= threshold if op == ">=" else value <= threshold)
+        )
         criteria.append({"name": name, "value": value, "op": op, "threshold": threshold, "passed": bool(ok)})
     passed = all(c["passed"] for c in criteria) and results["trials"] > 0
     if results["trials"] == 0:
@@ -244,8 +263,13 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         m = trial_metrics(cols["t"], cols["phi"], cols["phi_ref"], math.radians(tol_deg), within_s)
         n = int(cols["t"].size)
         complete = min_samples is None or n >= min_samples
-        row = {"trial": tid, **{k: m[k] for k in ROW_COLUMNS if k in m},
-               "success": m["success"] if complete else None, "complete": bool(complete), "n_samples": n}
+        row = {
+            "trial": tid,
+            **{k: m[k] for k in ROW_COLUMNS if k in m},
+            "success": m["success"] if complete else None,
+            "complete": bool(complete),
+            "n_samples": n,
+        }
         rows.append({k: row[k] for k in ROW_COLUMNS})
         traces.append({"trial": tid, "cols": cols, "complete": complete, "success": m["success"] and complete})
 
@@ -261,8 +285,9 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
     notes: list[str] = []
     status = manifest.get("status")
     if n_excl:
-        notes.append(f"{n_excl} incomplete trial(s) (fewer samples than the {timeout_s} s timeout) "
-                     "excluded from the statistics")
+        notes.append(
+            f"{n_excl} incomplete trial(s) (fewer samples than the {timeout_s} s timeout) excluded from the statistics"
+        )
     if planned is not None and len(rows) < int(planned):
         notes.append(f"{len(rows)} of {planned} planned trials recorded")
     if status not in (None, "complete"):
@@ -320,6 +345,7 @@ def analyse_and_write(run) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- figures
 
+
 def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -> list[str]:
     from matplotlib.collections import LineCollection
 
@@ -330,8 +356,14 @@ def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -
     written = []
 
     # trajectories: error vs time, all trials; control signals of a few
-    fig, (ax, axu) = F.new_figure(2, 1, sharex=True, figsize=(8.0, 6.0), margins=MARGINS["trajectories"],
-                                  gridspec_kw={"height_ratios": [2.2, 1.0]})
+    fig, (ax, axu) = F.new_figure(
+        2,
+        1,
+        sharex=True,
+        figsize=(8.0, 6.0),
+        margins=MARGINS["trajectories"],
+        gridspec_kw={"height_ratios": [2.2, 1.0]},
+    )
     with F.styled():
         groups = {"success": [], "fail": [], "incomplete": []}
         for tr in traces:
@@ -343,8 +375,9 @@ def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -
         colours = {"success": F.COLORS["data"], "fail": F.COLORS["limit"], "incomplete": F.COLORS["muted"]}
         for key, segs in groups.items():
             if segs:
-                ax.add_collection(LineCollection(segs, colors=colours[key], linewidths=0.7, alpha=0.6,
-                                                 label=f"{key} ({len(segs)})"))
+                ax.add_collection(
+                    LineCollection(segs, colors=colours[key], linewidths=0.7, alpha=0.6, label=f"{key} ({len(segs)})")
+                )
         ax.autoscale_view()
         ax.set_yscale("symlog", linthresh=tol)
         ax.axhspan(-tol, tol, color=F.COLORS["tolerance"], alpha=0.15, lw=0, label=f"\u00b1{tol:g}\u00b0 tolerance")
@@ -358,11 +391,13 @@ def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -
             c = tr["cols"]
             tt = F.decimate(c["t"], PLOT_DECIMATION)
             if "u_prop" in c:
-                (line,) = axu.plot(tt, F.decimate(c["u_prop"], PLOT_DECIMATION), lw=0.8,
-                                   label=f"u_prop, trial {tr['trial']}")
+                (line,) = axu.plot(
+                    tt, F.decimate(c["u_prop"], PLOT_DECIMATION), lw=0.8, label=f"u_prop, trial {tr['trial']}"
+                )
                 if "dir" in c:
-                    axd.step(tt, F.decimate(c["dir"], PLOT_DECIMATION), where="post", lw=0.6, ls=":",
-                             color=line.get_color())
+                    axd.step(
+                        tt, F.decimate(c["dir"], PLOT_DECIMATION), where="post", lw=0.6, ls=":", color=line.get_color()
+                    )
         axu.axhline(5.0, color=F.COLORS["muted"], lw=0.6)
         axu.set_ylabel("u_prop [V] (5 V closed)")
         axd.set_ylabel("dir (dotted)")
@@ -382,8 +417,12 @@ def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -
         errs = np.array([r["final_error_deg"] for r in done], dtype=float)
         if errs.size:
             hi = max(float(errs.max()), 2 * tol)
-            ax.hist(errs, bins=np.linspace(0.0, hi, min(40, max(10, errs.size // 2)) + 1),
-                    color=F.COLORS["data"], edgecolor="white")
+            ax.hist(
+                errs,
+                bins=np.linspace(0.0, hi, min(40, max(10, errs.size // 2)) + 1),
+                color=F.COLORS["data"],
+                edgecolor="white",
+            )
         else:
             ax.text(0.5, 0.5, "no complete trial", ha="center", va="center", transform=ax.transAxes)
         ax.axvline(tol, color=F.COLORS["tolerance"], lw=1.2, label=f"tolerance {tol:g}\u00b0")
@@ -399,14 +438,23 @@ def _plot(run_path: Path, traces: list[dict], rows: list[dict], results: dict) -
         ts = np.array([np.nan if r["t_settle_s"] is None else r["t_settle_s"] for r in done], dtype=float)
         x, cdf = stats.empirical_cdf(ts, n_total=len(done))
         if x.size:
-            ax.step(np.concatenate([[0.0], x]), np.concatenate([[0.0], cdf]), where="post",
-                    color=F.COLORS["data"], label="settled (any time)")
+            ax.step(
+                np.concatenate([[0.0], x]),
+                np.concatenate([[0.0], cdf]),
+                where="post",
+                color=F.COLORS["data"],
+                label="settled (any time)",
+            )
         ax.axvline(within, color=F.COLORS["reference"], ls="--", lw=0.8, label=f"within {within:g} s")
         k, n = results["successes"], results["trials"]
         lo, hi = results["success_ci95"]
         if n:
-            ax.axhline(k / n, color=F.COLORS["limit"], lw=0.8,
-                       label=f"success {k}/{n} = {100 * k / n:.0f} % (95 % CI {100 * lo:.0f}\u2013{100 * hi:.0f} %)")
+            ax.axhline(
+                k / n,
+                color=F.COLORS["limit"],
+                lw=0.8,
+                label=f"success {k}/{n} = {100 * k / n:.0f} % (95 % CI {100 * lo:.0f}\u2013{100 * hi:.0f} %)",
+            )
             ax.axhspan(lo, hi, color=F.COLORS["limit"], alpha=0.1, lw=0)
         ax.set_ylim(0.0, 1.05)
         ax.set_xlim(left=0.0)
@@ -424,6 +472,7 @@ def _save(F, fig, run_path: Path, rel: str) -> str:
 
 
 # --------------------------------------------------------------------------- report section
+
 
 def _pct(x) -> str:
     return "\u2013" if x is None else f"{100 * x:.1f} %"
@@ -454,19 +503,26 @@ def render_section(ctx) -> str:
     out = [ctx.heading("Positioning", 3)]
     if r is None:
         return "".join(out)
-    lo, hi = (r.get("success_ci95") or [None, None])
+    lo, hi = r.get("success_ci95") or [None, None]
     ttt = r.get("time_to_tolerance_s") or {}
     fe = r.get("final_error_deg") or {}
     ov = r.get("overshoot_deg") or {}
     rows = [
         ["tolerance", f"\u00b1{_num(r.get('tolerance_deg'), 'deg')} within {_num(r.get('within_s'), 's')}"],
         ["trials analysed", f"{r.get('trials')} (excluded as incomplete: {r.get('trials_excluded', 0)})"],
-        ["success rate", f"{r.get('successes')}/{r.get('trials')} = {_pct(r.get('success_rate'))} "
-                         f"(95 % Wilson CI {_pct(lo)} \u2013 {_pct(hi)})"],
-        ["time to tolerance (successful trials)",
-         f"median {_num(ttt.get('median'), 's')}, p90 {_num(ttt.get('p90'), 's')}"],
-        ["|final error|", f"mean {_num(fe.get('mean'), 'deg')}, p95 {_num(fe.get('p95'), 'deg')}, "
-                          f"max {_num(fe.get('max'), 'deg')}"],
+        [
+            "success rate",
+            f"{r.get('successes')}/{r.get('trials')} = {_pct(r.get('success_rate'))} "
+            f"(95 % Wilson CI {_pct(lo)} \u2013 {_pct(hi)})",
+        ],
+        [
+            "time to tolerance (successful trials)",
+            f"median {_num(ttt.get('median'), 's')}, p90 {_num(ttt.get('p90'), 's')}",
+        ],
+        [
+            "|final error|",
+            f"mean {_num(fe.get('mean'), 'deg')}, p95 {_num(fe.get('p95'), 'deg')}, max {_num(fe.get('max'), 'deg')}",
+        ],
         ["overshoot", f"median {_num(ov.get('median'), 'deg')}, max {_num(ov.get('max'), 'deg')}"],
     ]
     out.append(ctx.table(rows, header=["key figure", "value"]))

@@ -10,6 +10,7 @@ autocorrelation. ``results.json``: ``period_deg``, ``torque_mean_Nm``,
 ``torque_min_Nm``, ``torque_max_Nm`` and the spectrum's amplitude at the vane
 frequency.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,8 +23,9 @@ from analysis.experiments import _thesis as H
 
 KIND = "torque_angle"
 FIGURES = ("figures/torque_angle_polar.png", "figures/torque_angle.png")
-THESIS_REFERENCE = ("Thesis §4.3.1 (Fig. 4.7): the torque drops sharply every 72°, the angle between two "
-                    "adjacent vanes (360°/5).")
+THESIS_REFERENCE = (
+    "Thesis §4.3.1 (Fig. 4.7): the torque drops sharply every 72°, the angle between two adjacent vanes (360°/5)."
+)
 
 
 def settled_points(t, phi, torque, *, pressurise_ms: int, dwell_ms: int, settle_ms: int, n_steps: int):
@@ -152,7 +154,7 @@ def detect_period(angle_deg, torque, *, pad: int = 32) -> dict[str, float]:
     idx = np.flatnonzero(band)
     k = idx[np.argmax(spec[idx])]
     if 0 < k < spec.size - 1:
-        l0, l1, l2 = np.log(spec[k - 1:k + 2] + 1e-300)
+        l0, l1, l2 = np.log(spec[k - 1 : k + 2] + 1e-300)
         delta = 0.5 * (l0 - l2) / (l0 - 2 * l1 + l2) if (l0 - 2 * l1 + l2) != 0 else 0.0
     else:
         delta = 0.0
@@ -160,17 +162,21 @@ def detect_period(angle_deg, torque, *, pad: int = 32) -> dict[str, float]:
     # amplitude of that component (Hann window: coherent gain 0.5)
     amp = float(2.0 * spec[k] / (0.5 * n))
     # autocorrelation cross-check: first local maximum after the first zero crossing
-    ac = np.correlate(yg, yg, "full")[n - 1:]
+    ac = np.correlate(yg, yg, "full")[n - 1 :]
     ac = ac / ac[0] if ac[0] > 0 else ac
     zero = np.flatnonzero(ac < 0)
     per_acf = math.nan
     if zero.size:
         j0 = zero[0]
-        seg = ac[j0:n // 2]
+        seg = ac[j0 : n // 2]
         if seg.size > 2:
             per_acf = float((j0 + int(np.argmax(seg))) * step)
-    return {"period_deg": float(1.0 / fpk), "period_acf_deg": per_acf,
-            "cycles_per_rev": float(360.0 * fpk), "amplitude_Nm": amp}
+    return {
+        "period_deg": float(1.0 / fpk),
+        "period_acf_deg": per_acf,
+        "cycles_per_rev": float(360.0 * fpk),
+        "amplitude_Nm": amp,
+    }
 
 
 def harmonic_amplitude(angle_deg, torque, cycles_per_rev: float) -> float:
@@ -229,8 +235,11 @@ def sharp_drops(angle_deg, torque, period_deg: float) -> dict[str, float]:
             j = m[np.argmin(d[m])]
             locs.append((0.5 * (a[j] + a[j + 1]), float(d[j])))
     spacing = np.diff([x for x, _ in locs])
-    return {"drop_angles_deg": [x for x, _ in locs], "drop_size_Nm": [-s for _, s in locs],
-            "drop_spacing_deg": float(np.median(spacing)) if spacing.size else math.nan}
+    return {
+        "drop_angles_deg": [x for x, _ in locs],
+        "drop_size_Nm": [-s for _, s in locs],
+        "drop_spacing_deg": float(np.median(spacing)) if spacing.size else math.nan,
+    }
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
@@ -260,22 +269,43 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         The run has no samples of trial 0.
     """
     proto = (run.manifest or {}).get("protocol") or {}
-    cfg = {"turns": 2.0, "step_deg": 1.0, "dwell_ms": 40, "settle_ms": 20, "pressurise_ms": 500,
-           **(proto.get("torque_angle") or {})}
-    acc = {"period_deg": 72.0, "period_tolerance_deg": 5.0, "min_torque_mean_mNm": 7.32, **(proto.get("acceptance") or {})}
+    cfg = {
+        "turns": 2.0,
+        "step_deg": 1.0,
+        "dwell_ms": 40,
+        "settle_ms": 20,
+        "pressurise_ms": 500,
+        **(proto.get("torque_angle") or {}),
+    }
+    acc = {
+        "period_deg": 72.0,
+        "period_tolerance_deg": 5.0,
+        "min_torque_mean_mNm": 7.32,
+        **(proto.get("acceptance") or {}),
+    }
     tr = H.trials(run.samples)
     notes: list[str] = []
     n_steps = int(round(cfg["turns"] * 360.0 / cfg["step_deg"])) + 1
     if 0 not in tr:
         raise ValueError("torque_angle run has no samples")
     c = tr[0]
-    ang, tq = settled_points(c["t"], c["phi"], c["torque"], pressurise_ms=int(cfg["pressurise_ms"]),
-                             dwell_ms=int(cfg["dwell_ms"]), settle_ms=int(cfg["settle_ms"]), n_steps=n_steps)
+    ang, tq = settled_points(
+        c["t"],
+        c["phi"],
+        c["torque"],
+        pressurise_ms=int(cfg["pressurise_ms"]),
+        dwell_ms=int(cfg["dwell_ms"]),
+        settle_ms=int(cfg["settle_ms"]),
+        n_steps=n_steps,
+    )
     if ang.size < n_steps:
         notes.append(f"{ang.size} of {n_steps} angle steps recorded")
     deg = np.degrees(ang - ang[0]) if ang.size else ang
-    per = detect_period(deg, tq) if ang.size > 8 else {"period_deg": math.nan, "period_acf_deg": math.nan,
-                                                        "cycles_per_rev": math.nan, "amplitude_Nm": math.nan}
+    per = (
+        detect_period(deg, tq)
+        if ang.size > 8
+        else {"period_deg": math.nan, "period_acf_deg": math.nan, "cycles_per_rev": math.nan, "amplitude_Nm": math.nan}
+    )
     drops = sharp_drops(deg, tq, per["period_deg"]) if ang.size > 8 and math.isfinite(per["period_deg"]) else {}
     results: dict[str, Any] = {
         "experiment": KIND,
@@ -295,10 +325,14 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         "drop_angles_deg": drops.get("drop_angles_deg", []),
     }
     p0, tol = float(acc["period_deg"]), float(acc["period_tolerance_deg"])
-    results["acceptance"] = H.acceptance([
-        H.criterion("period_deg", results["period_deg"], "within", [p0 - tol, p0 + tol], "deg"),
-        H.criterion("torque_mean_mNm", results["torque_mean_Nm"] * 1e3, ">=", float(acc["min_torque_mean_mNm"]), "mN m"),
-    ])
+    results["acceptance"] = H.acceptance(
+        [
+            H.criterion("period_deg", results["period_deg"], "within", [p0 - tol, p0 + tol], "deg"),
+            H.criterion(
+                "torque_mean_mNm", results["torque_mean_Nm"] * 1e3, ">=", float(acc["min_torque_mean_mNm"]), "mN m"
+            ),
+        ]
+    )
     results["thesis_reference"] = THESIS_REFERENCE
     results["notes"] = notes
     results = stats.json_safe(results)
@@ -314,8 +348,10 @@ def _plot(run_path, deg, tq, r) -> list[str]:
     fig, ax = F.new_figure(figsize=(5.5, 5.5), subplot_kw={"projection": "polar"})
     with F.styled():
         ax.plot(np.radians(deg % 360.0), tq, ".", ms=2.5, color=F.COLORS["data"], label="settled load-cell torque")
-        ax.set_title(f"Torque against angle (2 turns folded onto 0–360°), radial axis N·m\n"
-                     f"detected period {r['period_deg']:.1f}°")
+        ax.set_title(
+            f"Torque against angle (2 turns folded onto 0–360°), radial axis N·m\n"
+            f"detected period {r['period_deg']:.1f}°"
+        )
         ax.legend(loc="lower left", bbox_to_anchor=(0.0, -0.12))
     out.append(H.save(F, fig, run_path, FIGURES[0]))
 
@@ -333,14 +369,17 @@ def _plot(run_path, deg, tq, r) -> list[str]:
         f = f * 360.0  # cycles per revolution
         m = f <= 30
         ax2.plot(f[m], spec[m] / spec[m].max(), color=F.COLORS["data"])
-        ax2.axvline(r["spectrum_peak_cycles_per_rev"], color=F.COLORS["limit"], lw=0.8,
-                    label=f"peak {r['spectrum_peak_cycles_per_rev']:.2f} /rev = {r['period_deg']:.1f}°")
+        ax2.axvline(
+            r["spectrum_peak_cycles_per_rev"],
+            color=F.COLORS["limit"],
+            lw=0.8,
+            label=f"peak {r['spectrum_peak_cycles_per_rev']:.2f} /rev = {r['period_deg']:.1f}°",
+        )
         ax2.set_xlabel("cycles per revolution")
         ax2.set_ylabel("relative amplitude")
         ax2.legend()
     out.append(H.save(F, fig, run_path, FIGURES[1]))
     return out
-
 
 
 def render_section(ctx) -> str:
@@ -359,10 +398,16 @@ def render_section(ctx) -> str:
     """
     r = ctx.results or {}
     f = lambda v, k=1e3, d=1: "–" if v is None else f"{v * k:.{d}f}"  # noqa: E731
-    rows = [["detected period (spectrum / autocorrelation)",
-             f"{f(r.get('period_deg'), 1)}° / {f(r.get('period_acf_deg'), 1)}°"],
-            ["torque min / mean / max", f"{f(r.get('torque_min_Nm'))} / {f(r.get('torque_mean_Nm'))} / "
-                                        f"{f(r.get('torque_max_Nm'))} mN·m"],
-            ["5/rev amplitude", f"{f(r.get('harmonic_5_per_rev_Nm'), 1e3, 2)} mN·m"],
-            ["angles read", str(r.get("n_angles"))]]
+    rows = [
+        [
+            "detected period (spectrum / autocorrelation)",
+            f"{f(r.get('period_deg'), 1)}° / {f(r.get('period_acf_deg'), 1)}°",
+        ],
+        [
+            "torque min / mean / max",
+            f"{f(r.get('torque_min_Nm'))} / {f(r.get('torque_mean_Nm'))} / {f(r.get('torque_max_Nm'))} mN·m",
+        ],
+        ["5/rev amplitude", f"{f(r.get('harmonic_5_per_rev_Nm'), 1e3, 2)} mN·m"],
+        ["angles read", str(r.get("n_angles"))],
+    ]
     return H.section(ctx, "Torque–angle relation (§4.2.1)", rows, KIND, FIGURES)

@@ -8,6 +8,7 @@ supply pressure a straight line torque = T_stall + slope · speed is fitted
 totaliser ``m_supply_cum`` over the same window, in NL/min at the ISO 6358
 reference density ρ₀ = 1.185 kg/m³.
 """
+
 from __future__ import annotations
 
 import math
@@ -21,9 +22,11 @@ from analysis.experiments import _thesis as H
 
 KIND = "torque_speed"
 FIGURES = ("figures/torque_speed.png", "figures/free_running.png")
-THESIS_REFERENCE = ("Thesis §4.3.2 (Fig. 4.8): torque against speed at 3 and 4 bar is roughly linear, with "
-                    "scattered data. NSK EX-203c datasheet: 22 000 rpm and 42 NL/min at 0.25 MPa, "
-                    "27 000 rpm and 72 NL/min at 0.4 MPa.")
+THESIS_REFERENCE = (
+    "Thesis §4.3.2 (Fig. 4.8): torque against speed at 3 and 4 bar is roughly linear, with "
+    "scattered data. NSK EX-203c datasheet: 22 000 rpm and 42 NL/min at 0.25 MPa, "
+    "27 000 rpm and 72 NL/min at 0.4 MPa."
+)
 RPM = 60.0 / (2.0 * math.pi)
 RHO0 = 1.185  # ISO 6358 reference density [kg/m^3] (benchctl.sim.gas.RHO0)
 
@@ -52,9 +55,12 @@ def linear_fit(speed_rpm, torque_Nm) -> dict[str, float]:
     slope, icpt = np.polyfit(x, y, 1)
     res = y - (icpt + slope * x)
     ss = float(np.sum((y - y.mean()) ** 2))
-    return {"stall_torque_Nm": float(icpt), "slope": float(slope),
-            "no_load_speed_rpm": float(-icpt / slope) if slope != 0 else math.nan,
-            "r2": 1.0 - float(np.sum(res ** 2)) / ss if ss > 0 else math.nan}
+    return {
+        "stall_torque_Nm": float(icpt),
+        "slope": float(slope),
+        "no_load_speed_rpm": float(-icpt / slope) if slope != 0 else math.nan,
+        "r2": 1.0 - float(np.sum(res**2)) / ss if ss > 0 else math.nan,
+    }
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
@@ -86,8 +92,13 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         relative to ``run.path``).
     """
     proto = (run.manifest or {}).get("protocol") or {}
-    ts = {"supplies_bar": [3.0, 4.0], "brake_kinetic_mNm": [0.5, 6, 12, 18, 24], "repeats": 5, "average_ms": 800,
-          **(proto.get("torque_speed") or {})}
+    ts = {
+        "supplies_bar": [3.0, 4.0],
+        "brake_kinetic_mNm": [0.5, 6, 12, 18, 24],
+        "repeats": 5,
+        "average_ms": 800,
+        **(proto.get("torque_speed") or {}),
+    }
     fr = {"supplies_MPa": [0.25, 0.4], "average_ms": 1000, **(proto.get("free_running") or {})}
     acc = proto.get("acceptance") or {}
     tr = H.trials(run.samples)
@@ -100,9 +111,18 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
                 c = tr.get(i)
                 if c is not None:
                     w = slice(max(0, c["t"].size - H.samples_in(ts["average_ms"], H.sample_rate_hz(c["t"]))), None)
-                    rows.append({"trial": i, "kind": "loaded", "supply_bar": p, "setting": j, "repeat": r,
-                                 "brake_nominal_mNm": k, "speed_rpm": H.speed_rad_s(c["t"][w], c["phi"][w]) * RPM,
-                                 "torque_Nm": float(np.mean(c["torque"][w]))})
+                    rows.append(
+                        {
+                            "trial": i,
+                            "kind": "loaded",
+                            "supply_bar": p,
+                            "setting": j,
+                            "repeat": r,
+                            "brake_nominal_mNm": k,
+                            "speed_rpm": H.speed_rad_s(c["t"][w], c["phi"][w]) * RPM,
+                            "torque_Nm": float(np.mean(c["torque"][w])),
+                        }
+                    )
                 i += 1
     n_loaded = i
     fits = []
@@ -124,9 +144,14 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
             air = mdot / RHO0 * 1000.0 * 60.0
         else:
             notes.append("no m_supply_cum signal (supply flow totaliser): air consumption unknown")
-        row = {"trial": n_loaded + j, "kind": "free", "supply_MPa": pm,
-               "speed_rpm": H.speed_rad_s(tt, c["phi"][w]) * RPM, "air_NL_min": air,
-               "p_supply_bar": float((np.mean(c["p_supply"][w]) - P_ATM_PA) / 1e5)}
+        row = {
+            "trial": n_loaded + j,
+            "kind": "free",
+            "supply_MPa": pm,
+            "speed_rpm": H.speed_rad_s(tt, c["phi"][w]) * RPM,
+            "air_NL_min": air,
+            "p_supply_bar": float((np.mean(c["p_supply"][w]) - P_ATM_PA) / 1e5),
+        }
         free.append({k: row[k] for k in ("supply_MPa", "speed_rpm", "air_NL_min", "p_supply_bar")})
         rows.append(row)
     crit = []
@@ -135,20 +160,43 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
             crit.append(H.criterion(f"slope_{f['supply_bar']:g}bar", f["slope"], "<", 0.0, "N m/rpm"))
     targets = acc.get("free_running")
     if targets is None:
-        targets = [{"supply_MPa": 0.25, "speed_rpm": 22000, "speed_tolerance": 0.15, "air_NL_min": 42, "air_tolerance": 0.2},
-                   {"supply_MPa": 0.4, "speed_rpm": 27000, "speed_tolerance": 0.15, "air_NL_min": 72, "air_tolerance": 0.2}]
+        targets = [
+            {"supply_MPa": 0.25, "speed_rpm": 22000, "speed_tolerance": 0.15, "air_NL_min": 42, "air_tolerance": 0.2},
+            {"supply_MPa": 0.4, "speed_rpm": 27000, "speed_tolerance": 0.15, "air_NL_min": 72, "air_tolerance": 0.2},
+        ]
     for tg in targets:
         got = next((f for f in free if abs(f["supply_MPa"] - tg["supply_MPa"]) < 1e-9), None)
         sp = got["speed_rpm"] if got else math.nan
         ai = got["air_NL_min"] if got else math.nan
         st, at = tg.get("speed_tolerance", 0.15), tg.get("air_tolerance", 0.2)
-        crit.append(H.criterion(f"free_speed_{tg['supply_MPa']:g}MPa_rpm", sp, "within",
-                                [tg["speed_rpm"] * (1 - st), tg["speed_rpm"] * (1 + st)], "rpm"))
-        crit.append(H.criterion(f"free_air_{tg['supply_MPa']:g}MPa_NL_min", ai, "within",
-                                [tg["air_NL_min"] * (1 - at), tg["air_NL_min"] * (1 + at)], "NL/min"))
-    results = {"experiment": KIND, "protocol": proto.get("name"), "points": len([r for r in rows if r["kind"] == "loaded"]),
-               "fits": fits, "free_running": free, "acceptance": H.acceptance(crit),
-               "thesis_reference": THESIS_REFERENCE, "notes": notes}
+        crit.append(
+            H.criterion(
+                f"free_speed_{tg['supply_MPa']:g}MPa_rpm",
+                sp,
+                "within",
+                [tg["speed_rpm"] * (1 - st), tg["speed_rpm"] * (1 + st)],
+                "rpm",
+            )
+        )
+        crit.append(
+            H.criterion(
+                f"free_air_{tg['supply_MPa']:g}MPa_NL_min",
+                ai,
+                "within",
+                [tg["air_NL_min"] * (1 - at), tg["air_NL_min"] * (1 + at)],
+                "NL/min",
+            )
+        )
+    results = {
+        "experiment": KIND,
+        "protocol": proto.get("name"),
+        "points": len([r for r in rows if r["kind"] == "loaded"]),
+        "fits": fits,
+        "free_running": free,
+        "acceptance": H.acceptance(crit),
+        "thesis_reference": THESIS_REFERENCE,
+        "notes": notes,
+    }
     results = stats.json_safe(results)
     rows = [stats.json_safe(r) for r in rows]
     written = _plot(run.path, rows, results) if figures and rows else []
@@ -170,9 +218,15 @@ def _plot(run_path, rows, r) -> list[str]:
             ax.plot(sp, tq * 1e3, "o", ms=3.5, color=col, label=f"{f['supply_bar']:g} bar")
             if f["slope"] is not None:
                 xx = np.linspace(0, max(sp.max(), f["no_load_speed_rpm"] or sp.max()), 50)
-                ax.plot(xx, (f["stall_torque_Nm"] + f["slope"] * xx) * 1e3, "-", color=col, lw=0.9,
-                        label=f"fit: {f['stall_torque_Nm'] * 1e3:.1f} mN·m stall, {f['no_load_speed_rpm']:.0f} rpm, "
-                              f"r²={f['r2']:.2f}")
+                ax.plot(
+                    xx,
+                    (f["stall_torque_Nm"] + f["slope"] * xx) * 1e3,
+                    "-",
+                    color=col,
+                    lw=0.9,
+                    label=f"fit: {f['stall_torque_Nm'] * 1e3:.1f} mN·m stall, {f['no_load_speed_rpm']:.0f} rpm, "
+                    f"r²={f['r2']:.2f}",
+                )
         ax.set_xlabel("steady speed [rpm]")
         ax.set_ylabel("Prony-brake torque [mN·m]")
         ax.set_title("Torque against speed (markers: runs, lines: linear fit per pressure)")
@@ -186,10 +240,19 @@ def _plot(run_path, rows, r) -> list[str]:
         x = [f["supply_MPa"] for f in fr]
         a1.plot(x, [f["speed_rpm"] for f in fr], "o-", color=F.COLORS["data"], label="simulated")
         a2.plot(x, [f["air_NL_min"] for f in fr], "o-", color=F.COLORS["data"], label="simulated")
-        for tgt, ax, key, tol in ((((0.25, 22000), (0.4, 27000)), a1, "speed", 0.15),
-                                  (((0.25, 42), (0.4, 72)), a2, "air", 0.2)):
-            ax.errorbar([p for p, _ in tgt], [v for _, v in tgt], yerr=[v * tol for _, v in tgt], fmt="s",
-                        color=F.COLORS["reference"], capsize=3, label=f"datasheet ±{tol * 100:.0f} %")
+        for tgt, ax, key, tol in (
+            (((0.25, 22000), (0.4, 27000)), a1, "speed", 0.15),
+            (((0.25, 42), (0.4, 72)), a2, "air", 0.2),
+        ):
+            ax.errorbar(
+                [p for p, _ in tgt],
+                [v for _, v in tgt],
+                yerr=[v * tol for _, v in tgt],
+                fmt="s",
+                color=F.COLORS["reference"],
+                capsize=3,
+                label=f"datasheet ±{tol * 100:.0f} %",
+            )
             ax.set_xlabel("drive pressure [MPa gauge]")
             ax.legend()
         a1.set_ylabel("free-running speed [rpm]")
@@ -216,11 +279,20 @@ def render_section(ctx) -> str:
     rows = []
     for f in r.get("fits") or []:
         g = lambda k, s=1.0, d=1: "–" if f.get(k) is None else f"{f[k] * s:.{d}f}"  # noqa: E731
-        rows.append([f"fit at {f['supply_bar']:g} bar",
-                     f"stall {g('stall_torque_Nm', 1e3)} mN·m, no-load {g('no_load_speed_rpm', 1, 0)} rpm, "
-                     f"slope {g('slope', 1e6, 3)} µN·m/rpm, r² {g('r2', 1, 2)}"])
+        rows.append(
+            [
+                f"fit at {f['supply_bar']:g} bar",
+                f"stall {g('stall_torque_Nm', 1e3)} mN·m, no-load {g('no_load_speed_rpm', 1, 0)} rpm, "
+                f"slope {g('slope', 1e6, 3)} µN·m/rpm, r² {g('r2', 1, 2)}",
+            ]
+        )
     for f in r.get("free_running") or []:
-        rows.append([f"free running at {f['supply_MPa']:g} MPa",
-                     f"{f['speed_rpm']:.0f} rpm, {f['air_NL_min']:.1f} NL/min" if f.get("air_NL_min") is not None
-                     else f"{f['speed_rpm']:.0f} rpm"])
+        rows.append(
+            [
+                f"free running at {f['supply_MPa']:g} MPa",
+                f"{f['speed_rpm']:.0f} rpm, {f['air_NL_min']:.1f} NL/min"
+                if f.get("air_NL_min") is not None
+                else f"{f['speed_rpm']:.0f} rpm",
+            ]
+        )
     return H.section(ctx, "Motor speed and torque (§4.2.2)", rows, KIND, FIGURES)

@@ -21,6 +21,7 @@ doubles the incident step, so its 5 % of its own step is the incident wave's
 2.5 %, reached earlier on the near end's ramp than the near end's own 5 %. A rig
 measured the same way shows the same offset.
 """
+
 from __future__ import annotations
 
 import math
@@ -36,8 +37,10 @@ from analysis.experiments import _thesis as H
 
 KIND = "tube_fill"
 FIGURES = ("figures/tube_fill.png",)
-THESIS_REFERENCE = ("Thesis §3.2.3: the far end follows after the acoustic delay L/c and attenuated by "
-                    "ψ = exp(−R_t R T L/(2 P c)); §4.3.3 (Fig. 4.9, 5 m): delay and attenuation grow with length.")
+THESIS_REFERENCE = (
+    "Thesis §3.2.3: the far end follows after the acoustic delay L/c and attenuated by "
+    "ψ = exp(−R_t R T L/(2 P c)); §4.3.3 (Fig. 4.9, 5 m): delay and attenuation grow with length."
+)
 
 
 def onset(t, p, p_from: float, p_to: float, frac: float, t_min: float = -math.inf) -> float:
@@ -79,8 +82,9 @@ def onset(t, p, p_from: float, p_to: float, frac: float, t_min: float = -math.in
     return float(t[i - 1] + w * (t[i] - t[i - 1]))
 
 
-def tube_metrics(t, near, far, *, t_fill: float, t_release: float, frac: float, length_m: float,
-                 diameter_m: float) -> dict[str, float]:
+def tube_metrics(
+    t, near, far, *, t_fill: float, t_release: float, frac: float, length_m: float, diameter_m: float
+) -> dict[str, float]:
     """Delay, t90, attenuation and fill delay of one tube against the theory of §3.2.3.
 
     Levels are the means over the 20 ms before the fill, the 20 ms before
@@ -135,11 +139,18 @@ def tube_metrics(t, near, far, *, t_fill: float, t_release: float, frac: float, 
     Rt = laminar_resistance(diameter_m)
     psi = math.exp(-Rt * R_AIR * T0 * length_m / (2.0 * p0n * SPEED_OF_SOUND)) if p0n > 0 else math.nan
     delay = (tf - tn) * 1e3
-    return {"length_m": length_m, "delay_ms": delay, "delay_theory_ms": theory * 1e3,
-            "delay_rel_error": delay / (theory * 1e3) - 1.0,
-            "t90_ms": (t90 - t_release) * 1e3, "near_t90_ms": (onset(t, near, p0n, p1n, 0.9, t_release) - t_release) * 1e3,
-            "attenuation": att, "attenuation_theory_psi": psi,
-            "fill_delay_ms": (ff - fn) * 1e3, "p_initial_bar": (p0n - P_ATM_PA) / 1e5}
+    return {
+        "length_m": length_m,
+        "delay_ms": delay,
+        "delay_theory_ms": theory * 1e3,
+        "delay_rel_error": delay / (theory * 1e3) - 1.0,
+        "t90_ms": (t90 - t_release) * 1e3,
+        "near_t90_ms": (onset(t, near, p0n, p1n, 0.9, t_release) - t_release) * 1e3,
+        "attenuation": att,
+        "attenuation_theory_psi": psi,
+        "fill_delay_ms": (ff - fn) * 1e3,
+        "p_initial_bar": (p0n - P_ATM_PA) / 1e5,
+    }
 
 
 def analyse(run, *, figures: bool = True) -> dict[str, Any]:
@@ -165,10 +176,20 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         ``run.path``).
     """
     proto = (run.manifest or {}).get("protocol") or {}
-    cfg = {"lengths_m": [1.0, 2.0, 5.0], "brake_ms": 50, "pressurise_ms": 400, "release_ms": 300, "threshold": 0.05,
-           **(proto.get("tube_fill") or {})}
-    acc = {"delay_tolerance": 0.15, "check_lengths_m": [1.0, 2.0, 5.0], "delay_increases_with_length": True,
-           **(proto.get("acceptance") or {})}
+    cfg = {
+        "lengths_m": [1.0, 2.0, 5.0],
+        "brake_ms": 50,
+        "pressurise_ms": 400,
+        "release_ms": 300,
+        "threshold": 0.05,
+        **(proto.get("tube_fill") or {}),
+    }
+    acc = {
+        "delay_tolerance": 0.15,
+        "check_lengths_m": [1.0, 2.0, 5.0],
+        "delay_increases_with_length": True,
+        **(proto.get("acceptance") or {}),
+    }
     D = float(((proto.get("bench") or {}).get("tubes") or {}).get("inner_diameter_mm", 2.5)) / 1e3
     tr = H.trials(run.samples)
     t_fill = cfg["brake_ms"] * 1e-3
@@ -179,23 +200,44 @@ def analyse(run, *, figures: bool = True) -> dict[str, Any]:
         if c is None or "p_a_valve" not in c:
             notes.append(f"tube {L:g} m: no record with near-end pressure p_a_valve")
             continue
-        m = tube_metrics(c["t"], c["p_a_valve"], c["p_a"], t_fill=t_fill, t_release=t_rel,
-                         frac=float(cfg["threshold"]), length_m=float(L), diameter_m=D)
+        m = tube_metrics(
+            c["t"],
+            c["p_a_valve"],
+            c["p_a"],
+            t_fill=t_fill,
+            t_release=t_rel,
+            frac=float(cfg["threshold"]),
+            length_m=float(L),
+            diameter_m=D,
+        )
         tubes.append(m)
         traces.append((L, c))
     crit = []
     for L in acc["check_lengths_m"]:
         m = next((x for x in tubes if abs(x["length_m"] - L) < 1e-9), None)
         th = L / SPEED_OF_SOUND * 1e3
-        crit.append(H.criterion(f"delay_{L:g}m_ms", m["delay_ms"] if m else math.nan, "within",
-                                [th * (1 - acc["delay_tolerance"]), th * (1 + acc["delay_tolerance"])], "ms"))
+        crit.append(
+            H.criterion(
+                f"delay_{L:g}m_ms",
+                m["delay_ms"] if m else math.nan,
+                "within",
+                [th * (1 - acc["delay_tolerance"]), th * (1 + acc["delay_tolerance"])],
+                "ms",
+            )
+        )
     if acc["delay_increases_with_length"] and len(tubes) > 1:
         srt = sorted(tubes, key=lambda x: x["length_m"])
         inc = all(b["delay_ms"] > a["delay_ms"] for a, b in zip(srt, srt[1:]))
         crit.append(H.criterion("delay_increases_with_length", bool(inc), "is", True))
-    results = {"experiment": KIND, "protocol": proto.get("name"), "tubes": tubes,
-               "speed_of_sound_m_s": SPEED_OF_SOUND, "acceptance": H.acceptance(crit),
-               "thesis_reference": THESIS_REFERENCE, "notes": notes}
+    results = {
+        "experiment": KIND,
+        "protocol": proto.get("name"),
+        "tubes": tubes,
+        "speed_of_sound_m_s": SPEED_OF_SOUND,
+        "acceptance": H.acceptance(crit),
+        "thesis_reference": THESIS_REFERENCE,
+        "notes": notes,
+    }
     results = stats.json_safe(results)
     written = _plot(run.path, traces, t_rel, results) if figures and traces else []
     return {"results": results, "rows": [stats.json_safe(x) for x in tubes], "figures": written}
@@ -213,8 +255,10 @@ def _plot(run_path, traces, t_rel, r) -> list[str]:
             ax.plot(tt, (c["p_a"][sel] - P_ATM_PA) / 1e5, color=F.COLORS["data"], label="far end (motor)")
             ax.axvline(m["delay_theory_ms"], color=F.COLORS["limit"], ls="--", lw=0.8, label="L/c after release")
             ax.set_ylabel("p [bar gauge]")
-            ax.set_title(f"L = {L:g} m: delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), "
-                         f"t90 {m['t90_ms']:.0f} ms, attenuation {m['attenuation']:.2f}")
+            ax.set_title(
+                f"L = {L:g} m: delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), "
+                f"t90 {m['t90_ms']:.0f} ms, attenuation {m['attenuation']:.2f}"
+            )
             ax.legend(loc="upper right")
         axes[-1, 0].set_xlabel("time since release at the inlet [ms]")
     return [H.save(F, fig, run_path, FIGURES[0])]
@@ -235,8 +279,12 @@ def render_section(ctx) -> str:
         The section in ``ctx``'s format (see :func:`analysis.experiments._thesis.section`).
     """
     r = ctx.results or {}
-    rows = [[f"{m['length_m']:g} m tube",
-             f"delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), t90 {m['t90_ms']:.0f} ms, "
-             f"attenuation {m['attenuation']:.2f} (ψ {m['attenuation_theory_psi']:.2f}), fill delay {m['fill_delay_ms']:.1f} ms"]
-            for m in r.get("tubes") or []]
+    rows = [
+        [
+            f"{m['length_m']:g} m tube",
+            f"delay {m['delay_ms']:.1f} ms (L/c {m['delay_theory_ms']:.1f} ms), t90 {m['t90_ms']:.0f} ms, "
+            f"attenuation {m['attenuation']:.2f} (ψ {m['attenuation_theory_psi']:.2f}), fill delay {m['fill_delay_ms']:.1f} ms",
+        ]
+        for m in r.get("tubes") or []
+    ]
     return H.section(ctx, "Pressure dynamics of the tubes (§4.2.3)", rows, KIND, FIGURES)

@@ -22,6 +22,7 @@ prediction and PEM residuals use zero initial conditions; ARX least squares
 uses only fully measured regressors; n4sid estimates x0 (kept in
 ``model.x0``) but simulation starts from zero unless given.
 """
+
 from .compare import compare, fit_percent
 from benchctl.models.convert import ContinuousModel, bode, c2d, d2c
 from .criteria import aic, bic, fpe, loss, order_scan
@@ -41,14 +42,48 @@ from benchctl.models.statespace import SSModel
 from .subspace import n4sid
 
 __all__ = [
-    "IOData", "average_periods", "IdModel", "PolyModel", "SSModel",
-    "arx", "armax", "oe", "bj", "pem", "n4sid", "estimate", "ORDER_NAMES",
-    "arx_regressor", "stabilize",
-    "fit_percent", "compare", "resid", "resid_test", "ResidResult",
-    "loss", "aic", "bic", "fpe", "order_scan",
-    "delayest", "impulse_estimate", "ImpulseEstimate",
-    "spa", "welch_tf", "etfe", "FreqEstimate",
-    "d2c", "c2d", "bode", "ContinuousModel",
-    "prbs", "mls", "chirp", "multisine",
-    "save_model", "load_model", "model_to_dict", "model_from_dict",
+    "IOData",
+    "average_periods",
+    "IdModel",
+    "PolyModel",
+    "SSModel",
+    "arx",
+    "armax",
+    "oe",
+    "bj",
+    "pem",
+    "n4sid",
+    "estimate",
+    "ORDER_NAMES",
+    "arx_regressor",
+    "stabilize",
+    "fit_percent",
+    "compare",
+    "resid",
+    "resid_test",
+    "ResidResult",
+    "loss",
+    "aic",
+    "bic",
+    "fpe",
+    "order_scan",
+    "delayest",
+    "impulse_estimate",
+    "ImpulseEstimate",
+    "spa",
+    "welch_tf",
+    "etfe",
+    "FreqEstimate",
+    "d2c",
+    "c2d",
+    "bode",
+    "ContinuousModel",
+    "prbs",
+    "mls",
+    "chirp",
+    "multisine",
+    "save_model",
+    "load_model",
+    "model_to_dict",
+    "model_from_dict",
 ]

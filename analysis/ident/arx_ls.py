@@ -4,6 +4,7 @@ The ARX least-squares estimator uses only samples ``t >= max(na, nk+nb-1)`` for
 which the whole regressor is measured (no assumption on the past), as MATLAB
 ``arx``. The model class is :class:`benchctl.models.polynomial.PolyModel`.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -103,7 +104,13 @@ def arx(data: IOData, na: int, nb: int, nk: int = 1) -> PolyModel:
     V = float(eps @ eps / N0)
     sigma2 = float(eps @ eps / max(N0 - d, 1))
     cov = sigma2 * np.linalg.pinv(Phi.T @ Phi)
-    m = PolyModel.from_theta("arx", (na, nb, nk), data.Ts, theta, cov=cov,
-                             noise_variance=sigma2,
-                             report={"method": "arx-lstsq", "loss": V, "N": N0})
+    m = PolyModel.from_theta(
+        "arx",
+        (na, nb, nk),
+        data.Ts,
+        theta,
+        cov=cov,
+        noise_variance=sigma2,
+        report={"method": "arx-lstsq", "loss": V, "N": N0},
+    )
     return m

@@ -9,6 +9,7 @@ where it has one, the time of the problem, so that ``benchctl identify``
 refuses the record with exit 2 instead of failing inside a least-squares
 solver (``LinAlgError``) or allocating a grid for a gap.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -35,8 +36,7 @@ def _first(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])
 
 
-def check_record(t, u, y, *, input_name: str = "u", output_name: str = "y",
-                 resample_hz: float | None = None) -> None:
+def check_record(t, u, y, *, input_name: str = "u", output_name: str = "y", resample_hz: float | None = None) -> None:
     """Refuse a record that cannot be identified (raises :class:`RecordProblem`).
 
     Parameters
@@ -66,14 +66,20 @@ def check_record(t, u, y, *, input_name: str = "u", output_name: str = "y",
         bad = ~np.isfinite(v)
         if bad.any():
             k = _first(bad)
-            raise RecordProblem(f"{name} is {v[k]} at sample {k} (t = {t[k]:.6g} s): identification needs finite values")
+            raise RecordProblem(
+                f"{name} is {v[k]} at sample {k} (t = {t[k]:.6g} s): identification needs finite values"
+            )
         big = np.abs(v) > MAX_ABS_VALUE
         if big.any():
             k = _first(big)
-            raise RecordProblem(f"{name} is {v[k]:.3g} at sample {k} (t = {t[k]:.6g} s): values beyond "
-                                f"{MAX_ABS_VALUE:g} overflow when squared; rescale the signal")
-    for name, v, what in ((input_name, u, "a constant input excites no dynamics"),
-                          (output_name, y, "a constant output shows no response")):
+            raise RecordProblem(
+                f"{name} is {v[k]:.3g} at sample {k} (t = {t[k]:.6g} s): values beyond "
+                f"{MAX_ABS_VALUE:g} overflow when squared; rescale the signal"
+            )
+    for name, v, what in (
+        (input_name, u, "a constant input excites no dynamics"),
+        (output_name, y, "a constant output shows no response"),
+    ):
         v = np.asarray(v, dtype=float)
         if np.ptp(v) == 0:
             raise RecordProblem(f"{name} is constant ({v[0]:g}): {what}; nothing to identify")
@@ -84,9 +90,13 @@ def check_record(t, u, y, *, input_name: str = "u", output_name: str = "y",
     med = float(np.median(dt))
     k = int(np.argmax(dt))
     if dt[k] > MAX_GAP_STEPS * med:
-        raise RecordProblem(f"a gap of {dt[k]:.6g} s ({dt[k] / med:.3g} sample steps of {med:.3g} s) after "
-                            f"t = {t[k]:.6g} s: identification needs one sampling interval for the whole record; "
-                            f"identify the parts before and after the gap separately")
+        raise RecordProblem(
+            f"a gap of {dt[k]:.6g} s ({dt[k] / med:.3g} sample steps of {med:.3g} s) after "
+            f"t = {t[k]:.6g} s: identification needs one sampling interval for the whole record; "
+            f"identify the parts before and after the gap separately"
+        )
     if resample_hz is not None and resample_hz * med > MAX_UPSAMPLING:
-        raise RecordProblem(f"--resample {resample_hz:g} Hz is {resample_hz * med:.3g} times the record's "
-                            f"{1 / med:.4g} Hz; at most {MAX_UPSAMPLING:g} times (resampling adds no information)")
+        raise RecordProblem(
+            f"--resample {resample_hz:g} Hz is {resample_hz * med:.3g} times the record's "
+            f"{1 / med:.4g} Hz; at most {MAX_UPSAMPLING:g} times (resampling adds no information)"
+        )

@@ -12,6 +12,7 @@ integrating plants (an angle output starting away from zero);
 ``initial='zero'`` starts from rest.  ``skip`` samples at the start may be
 excluded from the fit to discount the initial transient.
 """
+
 from __future__ import annotations
 
 from typing import Dict, Sequence
@@ -124,8 +125,7 @@ def fit_percent(y, yhat) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
 
 
-def compare(model, data: IOData, k: Sequence = (np.inf, 1), skip: int = 0,
-            initial: str = "estimate") -> Dict:
+def compare(model, data: IOData, k: Sequence = (np.inf, 1), skip: int = 0, initial: str = "estimate") -> Dict:
     """Simulated / predicted output and fit % on ``data``.
 
     Parameters

@@ -13,6 +13,7 @@ MATLAB ``aic`` documentation)::
 The constant ``N ny (log 2π + 1)`` (Gaussian likelihood) does not change
 rankings; it is included to match MATLAB numbers.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -142,8 +143,9 @@ def fpe(model, data: Optional[IOData] = None) -> float:
     return float(V * (1 + d / N) / (1 - d / N))
 
 
-def order_scan(data: IOData, structure: str, ranges: Dict[str, Iterable[int]],
-               validation: Optional[IOData] = None, **kw) -> pd.DataFrame:
+def order_scan(
+    data: IOData, structure: str, ranges: Dict[str, Iterable[int]], validation: Optional[IOData] = None, **kw
+) -> pd.DataFrame:
     """Estimate every order combination and tabulate criteria (MATLAB ``arxstruc``
     / ``selstruc`` generalised to all structures).
 
@@ -204,10 +206,14 @@ def order_scan(data: IOData, structure: str, ranges: Dict[str, Iterable[int]],
         y = data.y1
         row = {**dict(zip(names, combo)), "n_params": m.n_params}
         row["loss"], _ = loss(m, data)
-        row.update(aic=aic(m, data), naic=aic(m, data, "naic"), bic=bic(m, data),
-                   fpe=fpe(m, data),
-                   fit_1step_pct=fit_percent(y, m.predict(y, data.u, 1)),
-                   fit_sim_pct=fit_percent(y, m.simulate(data.u)))
+        row.update(
+            aic=aic(m, data),
+            naic=aic(m, data, "naic"),
+            bic=bic(m, data),
+            fpe=fpe(m, data),
+            fit_1step_pct=fit_percent(y, m.predict(y, data.u, 1)),
+            fit_sim_pct=fit_percent(y, m.simulate(data.u)),
+        )
         if validation is not None:
             row["val_loss"], _ = loss(m, validation)
             row["val_fit_sim_pct"] = fit_percent(validation.y1, m.simulate(validation.u))

@@ -5,6 +5,7 @@ and decimation): remove means/linear trends, low-pass and decimate to the
 band of interest (the thesis resamples 1 kHz → 500 Hz, §4.2.4), and keep a
 separate validation set for cross-validation (§16.4).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -134,8 +135,9 @@ class IOData:
         off = dict(self.offsets)
         off.setdefault("y", self.y.mean(axis=0).tolist())
         off.setdefault("u", self.u.mean(axis=0).tolist())
-        return IOData(signal.detrend(self.y, axis=0, type=kind),
-                      signal.detrend(self.u, axis=0, type=kind), self.Ts, off)
+        return IOData(
+            signal.detrend(self.y, axis=0, type=kind), signal.detrend(self.u, axis=0, type=kind), self.Ts, off
+        )
 
     def resample(self, fs_new: float, padtype: str = "line") -> "IOData":
         """Resample to ``fs_new`` Hz with a polyphase anti-alias FIR.
@@ -243,8 +245,7 @@ class IOData:
         return IOData(self.y[nk:], self.u[:-nk], self.Ts, dict(self.offsets))
 
 
-def average_periods(data: IOData, period: int, discard: int = 0,
-                    n_periods: Optional[int] = None) -> IOData:
+def average_periods(data: IOData, period: int, discard: int = 0, n_periods: Optional[int] = None) -> IOData:
     """Average consecutive periods of a periodic experiment.
 
     As in the thesis (§4.2.4): ten chirps with rests are run, the first two

@@ -8,6 +8,7 @@
   (Ljung 1999, §6.1, eq. 6.11); the delay is the first lag whose impulse
   coefficient exceeds its confidence bound.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -57,7 +58,7 @@ def delayest(data: IOData, na: int = 2, nb: int = 2, nk_range: Iterable[int] = r
     best, best_v = None, np.inf
     for nk in nks:
         t0 = max(na, nk + nb - 1, 0)
-        d = data[T0 - t0:]
+        d = data[T0 - t0 :]
         Phi, tgt = arx_regressor(d.y1, d.u1, na, nb, nk)
         th, *_ = np.linalg.lstsq(Phi, tgt, rcond=None)
         r = tgt - Phi @ th
@@ -78,8 +79,7 @@ class ImpulseEstimate:
     delay: int
 
 
-def impulse_estimate(data: IOData, n: int = 50, prewhiten: int = 10,
-                     confidence: float = 0.99) -> ImpulseEstimate:
+def impulse_estimate(data: IOData, n: int = 50, prewhiten: int = 10, confidence: float = 0.99) -> ImpulseEstimate:
     """Impulse response by prewhitened correlation analysis (MATLAB ``cra``).
 
     Parameters

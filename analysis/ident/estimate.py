@@ -1,4 +1,5 @@
 """Dispatch by structure name (``estimate(data, 'oe', (nb, nf, nk))``)."""
+
 from __future__ import annotations
 
 from typing import Sequence

@@ -9,6 +9,7 @@
   periods between repetitions (thesis §4.2.4: ten chirps with 5 s rests).
 * Multisine — sum of sines with Schroeder phases for a low crest factor.
 """
+
 from __future__ import annotations
 
 from typing import Sequence, Tuple
@@ -21,12 +22,37 @@ __all__ = ["prbs", "mls", "chirp", "multisine", "LFSR_TAPS"]
 #: feedback taps (1-based register positions) of primitive polynomials
 #: x^n + ... (Xilinx XAPP 052 table), giving maximal period 2^n - 1.
 LFSR_TAPS = {
-    2: (2, 1), 3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4),
-    9: (9, 5), 10: (10, 7), 11: (11, 9), 12: (12, 6, 4, 1), 13: (13, 4, 3, 1),
-    14: (14, 5, 3, 1), 15: (15, 14), 16: (16, 15, 13, 4), 17: (17, 14), 18: (18, 11),
-    19: (19, 6, 2, 1), 20: (20, 17), 21: (21, 19), 22: (22, 21), 23: (23, 18),
-    24: (24, 23, 22, 17), 25: (25, 22), 26: (26, 6, 2, 1), 27: (27, 5, 2, 1),
-    28: (28, 25), 29: (29, 27), 30: (30, 6, 4, 1), 31: (31, 28), 32: (32, 22, 2, 1),
+    2: (2, 1),
+    3: (3, 2),
+    4: (4, 3),
+    5: (5, 3),
+    6: (6, 5),
+    7: (7, 6),
+    8: (8, 6, 5, 4),
+    9: (9, 5),
+    10: (10, 7),
+    11: (11, 9),
+    12: (12, 6, 4, 1),
+    13: (13, 4, 3, 1),
+    14: (14, 5, 3, 1),
+    15: (15, 14),
+    16: (16, 15, 13, 4),
+    17: (17, 14),
+    18: (18, 11),
+    19: (19, 6, 2, 1),
+    20: (20, 17),
+    21: (21, 19),
+    22: (22, 21),
+    23: (23, 18),
+    24: (24, 23, 22, 17),
+    25: (25, 22),
+    26: (26, 6, 2, 1),
+    27: (27, 5, 2, 1),
+    28: (28, 25),
+    29: (29, 27),
+    30: (30, 6, 4, 1),
+    31: (31, 28),
+    32: (32, 22, 2, 1),
 }
 
 
@@ -77,8 +103,9 @@ def mls(n_bits: int, state: int = 1) -> np.ndarray:
     return out
 
 
-def prbs(n_bits: int, clock: int = 1, amplitude: float = 1.0, offset: float = 0.0,
-         n_periods: int = 1, state: int = 1) -> np.ndarray:
+def prbs(
+    n_bits: int, clock: int = 1, amplitude: float = 1.0, offset: float = 0.0, n_periods: int = 1, state: int = 1
+) -> np.ndarray:
     """PRBS with levels ``offset ± amplitude`` (MATLAB ``idinput(.., 'prbs')``).
 
     Parameters
@@ -110,9 +137,17 @@ def prbs(n_bits: int, clock: int = 1, amplitude: float = 1.0, offset: float = 0.
     return offset + amplitude * np.tile(u, int(n_periods))
 
 
-def chirp(f0: float, f1: float, duration: float, Ts: float, method: str = "linear",
-          amplitude: float = 1.0, offset: float = 0.0, rest: float = 0.0,
-          repeats: int = 1) -> Tuple[np.ndarray, np.ndarray]:
+def chirp(
+    f0: float,
+    f1: float,
+    duration: float,
+    Ts: float,
+    method: str = "linear",
+    amplitude: float = 1.0,
+    offset: float = 0.0,
+    rest: float = 0.0,
+    repeats: int = 1,
+) -> Tuple[np.ndarray, np.ndarray]:
     """Swept sine from ``f0`` to ``f1`` Hz, optional rests and repetitions.
 
     Parameters
@@ -164,8 +199,14 @@ def chirp(f0: float, f1: float, duration: float, Ts: float, method: str = "linea
     return np.arange(len(u)) * Ts, u
 
 
-def multisine(freqs: Sequence[float], duration: float, Ts: float, amplitude: float = 1.0,
-              offset: float = 0.0, phases: str = "schroeder") -> Tuple[np.ndarray, np.ndarray]:
+def multisine(
+    freqs: Sequence[float],
+    duration: float,
+    Ts: float,
+    amplitude: float = 1.0,
+    offset: float = 0.0,
+    phases: str = "schroeder",
+) -> Tuple[np.ndarray, np.ndarray]:
     """Sum of equal-amplitude sines at ``freqs`` Hz (Schroeder or zero phases),
     scaled so the peak is ``amplitude``.
 

@@ -26,6 +26,7 @@ Covariance: ``cov = σ² (JᵀJ)⁻¹`` with ``σ² = ε'ε/(N-d)`` (Ljung 1999,
 that stays valid when the residual is coloured (e.g. OE with coloured noise,
 Ljung 1999 §9.3 eq. 9.42).  Initial conditions are zero.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -62,17 +63,17 @@ class _Spec:
 
     def polys(self, th, stab=True):
         i = self.idx
-        A = np.r_[1.0, th[i[0]:i[1]]]
-        B = np.r_[np.zeros(self.nk), th[i[1]:i[2]]]
-        C = np.r_[1.0, th[i[2]:i[3]]]
-        D = np.r_[1.0, th[i[3]:i[4]]]
-        F = np.r_[1.0, th[i[4]:i[5]]]
+        A = np.r_[1.0, th[i[0] : i[1]]]
+        B = np.r_[np.zeros(self.nk), th[i[1] : i[2]]]
+        C = np.r_[1.0, th[i[2] : i[3]]]
+        D = np.r_[1.0, th[i[3] : i[4]]]
+        F = np.r_[1.0, th[i[4] : i[5]]]
         if stab:
             C, D, F = stabilize(C), stabilize(D), stabilize(F)
         return A, B, C, D, F
 
     def theta(self, A, B, C, D, F):
-        return np.r_[A[1:], B[self.nk:self.nk + self.nb], C[1:], D[1:], F[1:]]
+        return np.r_[A[1:], B[self.nk : self.nk + self.nb], C[1:], D[1:], F[1:]]
 
 
 def _res_jac(th, spec: _Spec, y, u, want_jac=True):
@@ -114,8 +115,7 @@ def _hac(J, e, lags: Optional[int] = None):
     return Om
 
 
-def pem(data: IOData, init: PolyModel, maxiter: int = 100, tol: float = 1e-10,
-        cov_type: str = "white") -> PolyModel:
+def pem(data: IOData, init: PolyModel, maxiter: int = 100, tol: float = 1e-10, cov_type: str = "white") -> PolyModel:
     """Refine a polynomial model by prediction-error minimisation.
 
     Parameters
@@ -182,8 +182,9 @@ def pem(data: IOData, init: PolyModel, maxiter: int = 100, tol: float = 1e-10,
 
         th = th0
         for _ in range(3):  # re-polish after reflecting unstable roots
-            sol = least_squares(fun, th, jac=jac, method="lm", ftol=tol, xtol=tol,
-                                gtol=tol, max_nfev=maxiter * (d + 1), x_scale="jac")
+            sol = least_squares(
+                fun, th, jac=jac, method="lm", ftol=tol, xtol=tol, gtol=tol, max_nfev=maxiter * (d + 1), x_scale="jac"
+            )
             nfev_total += sol.nfev
             th_new = spec.theta(*spec.polys(sol.x, stab=True))
             if np.allclose(th_new, sol.x, rtol=0, atol=1e-12):
@@ -209,10 +210,19 @@ def pem(data: IOData, init: PolyModel, maxiter: int = 100, tol: float = 1e-10,
     if status <= 0:
         warnings.warn(f"PEM did not converge (status {status})", RuntimeWarning)
     A, B, C, D, F = spec.polys(th)
-    return PolyModel(init.structure, init.orders, data.Ts, A=A, B=B, C=C, D=D, F=F, cov=cov,
-                     noise_variance=sigma2,
-                     report={"method": "pem-lm", "loss": V, "N": N, "nfev": nfev_total,
-                             "status": int(status), "cov_type": cov_type})
+    return PolyModel(
+        init.structure,
+        init.orders,
+        data.Ts,
+        A=A,
+        B=B,
+        C=C,
+        D=D,
+        F=F,
+        cov=cov,
+        noise_variance=sigma2,
+        report={"method": "pem-lm", "loss": V, "N": N, "nfev": nfev_total, "status": int(status), "cov_type": cov_type},
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -227,7 +237,7 @@ def _hannan_rissanen(v, u, na, nb, nc, nk, L=None):
         Phi, tgt = arx_regressor(v, u, L, L, nk)
     th, *_ = np.linalg.lstsq(Phi, tgt, rcond=None)
     ehat = np.zeros(N)
-    ehat[N - len(tgt):] = tgt - Phi @ th
+    ehat[N - len(tgt) :] = tgt - Phi @ th
     t0 = max(L, na, nc, nk + nb - 1)
     t = np.arange(t0, N)
     cols = [-v[t - i] for i in range(1, na + 1)]
@@ -236,8 +246,8 @@ def _hannan_rissanen(v, u, na, nb, nc, nk, L=None):
     cols += [ehat[t - i] for i in range(1, nc + 1)]
     th2, *_ = np.linalg.lstsq(np.column_stack(cols), v[t], rcond=None)
     a = np.r_[1.0, th2[:na]]
-    b = th2[na:na + (nb if u is not None else 0)]
-    c = stabilize(np.r_[1.0, th2[len(th2) - nc:]] if nc else np.r_[1.0])
+    b = th2[na : na + (nb if u is not None else 0)]
+    c = stabilize(np.r_[1.0, th2[len(th2) - nc :]] if nc else np.r_[1.0])
     return a, b, c
 
 
@@ -391,6 +401,5 @@ def bj(data: IOData, nb: int, nc: int, nd: int, nf: int, nk: int = 1, **kw) -> P
     m0 = oe(data, nb, nf, nk, maxiter=30)
     v = data.y1 - m0.simulate(data.u1)
     dpoly, _, c = _hannan_rissanen(v, None, nd, 0, nc, 1)
-    init = PolyModel("bj", (nb, nc, nd, nf, nk), data.Ts, B=m0.B, F=m0.F, C=c,
-                     D=stabilize(dpoly))
+    init = PolyModel("bj", (nb, nc, nd, nf, nk), data.Ts, B=m0.B, F=m0.F, C=c, D=stabilize(dpoly))
     return pem(data, init, **kw)

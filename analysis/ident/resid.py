@@ -17,6 +17,7 @@ For prediction errors ``ε(t)`` of length N:
 Pointwise "all lags inside the bounds" flags are also returned; with 25 lags
 at 99 % they fail by chance ≈ 22 % of the time, hence the χ² verdicts.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -114,29 +115,41 @@ def resid_test(eps, u, max_lag: int = 25, confidence: float = 0.99) -> ResidResu
     lags = np.arange(-M, M + 1)
     Re = xcorr(eps, eps, M)
     Ru2 = xcorr(u, u, 2 * M)
-    Ru = Ru2[M:3 * M + 1]
+    Ru = Ru2[M : 3 * M + 1]
     acf = Re / Re[M]
     rho_u = Ru / Ru[M]
     xcf = xcorr(eps, u, M) / np.sqrt(Re[M] * Ru[M])
     acf_bound = z / np.sqrt(N)
     Pn = max(float(np.sum(acf * rho_u)), 1.0 / N)
     xcf_bound = z * np.sqrt(Pn) / np.sqrt(N)
-    Qw = float(N * np.sum(acf[M + 1:] ** 2))
+    Qw = float(N * np.sum(acf[M + 1 :] ** 2))
     pw = float(stats.chi2.sf(Qw, M))
-    T = linalg.toeplitz(Ru2[2 * M:] / Ru2[2 * M])
+    T = linalg.toeplitz(Ru2[2 * M :] / Ru2[2 * M])
     sol = np.linalg.lstsq(T, xcf, rcond=1e-8)
     Qi = float(N * xcf @ sol[0])
     dof = int(np.linalg.matrix_rank(T, tol=1e-8 * np.linalg.norm(T, 2)))
     pi = float(stats.chi2.sf(Qi, dof))
     alpha = 1.0 - confidence
-    return ResidResult(lags, acf, float(acf_bound), xcf, float(xcf_bound),
-                       bool(pw > alpha), bool(pi > alpha), Qw, pw, Qi, pi,
-                       bool(np.all(np.abs(acf[M + 1:]) <= acf_bound)),
-                       bool(np.all(np.abs(xcf) <= xcf_bound)), N, float(confidence))
+    return ResidResult(
+        lags,
+        acf,
+        float(acf_bound),
+        xcf,
+        float(xcf_bound),
+        bool(pw > alpha),
+        bool(pi > alpha),
+        Qw,
+        pw,
+        Qi,
+        pi,
+        bool(np.all(np.abs(acf[M + 1 :]) <= acf_bound)),
+        bool(np.all(np.abs(xcf) <= xcf_bound)),
+        N,
+        float(confidence),
+    )
 
 
-def resid(model, data: IOData, max_lag: int = 25, confidence: float = 0.99,
-          initial: str = "estimate") -> ResidResult:
+def resid(model, data: IOData, max_lag: int = 25, confidence: float = 0.99, initial: str = "estimate") -> ResidResult:
     """Residual analysis of ``model`` on ``data`` (one-step prediction errors),
     as MATLAB ``resid``.  The initial state is estimated by default
     (``initial='zero'`` to start from rest), see

@@ -11,6 +11,7 @@
 All return ``(w, G, coherence)`` with ``w`` in rad/s on ``(0, π/Ts]`` and
 the squared coherence ``|Φ_yu|²/(Φ_u Φ_y)``.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple, Optional
@@ -24,8 +25,8 @@ __all__ = ["FreqEstimate", "spa", "welch_tf", "etfe"]
 
 
 class FreqEstimate(NamedTuple):
-    w: np.ndarray          #: frequencies, rad/s
-    G: np.ndarray          #: complex frequency response estimate
+    w: np.ndarray  #: frequencies, rad/s
+    G: np.ndarray  #: complex frequency response estimate
     coherence: np.ndarray  #: squared coherence in [0, 1]
 
 
@@ -66,8 +67,7 @@ def spa(data: IOData, M: Optional[int] = None, w=None) -> FreqEstimate:
     y, u = data.y1 - data.y1.mean(), data.u1 - data.u1.mean()
     N = len(y)
     M = int(M or min(30, N // 10))
-    w = np.linspace(np.pi / data.Ts / 128, np.pi / data.Ts, 128) if w is None else \
-        np.asarray(w, dtype=float)
+    w = np.linspace(np.pi / data.Ts / 128, np.pi / data.Ts, 128) if w is None else np.asarray(w, dtype=float)
     k = np.arange(M + 1)
     win = 0.5 * (1 + np.cos(np.pi * k / M))
     Ruu, Ryy = _cov(u, u, M), _cov(y, y, M)

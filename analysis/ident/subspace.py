@@ -19,6 +19,7 @@ Fig. 4.8; Ljung 1999 §10.6):
    residual covariances ``[Q S; Sᵀ R]`` of ``[X_{i+1}; Y_i] - [A B; C D][X_i; U_i]``,
    then the filter Riccati equation (VODM 1996, §4.3.2, eq. 4.27).
 """
+
 from __future__ import annotations
 
 import warnings
@@ -75,8 +76,14 @@ def _perp(M, Uf):
     return M - (Uf.T @ X).T
 
 
-def n4sid(data: IOData, nx: int, horizon: Optional[int] = None, feedthrough: bool = False,
-          weighting: str = "moesp", estimate_x0: bool = True) -> SSModel:
+def n4sid(
+    data: IOData,
+    nx: int,
+    horizon: Optional[int] = None,
+    feedthrough: bool = False,
+    weighting: str = "moesp",
+    estimate_x0: bool = True,
+) -> SSModel:
     """Subspace state-space estimate of order ``nx`` (MATLAB ``n4sid``).
 
     Parameters
@@ -202,9 +209,17 @@ def n4sid(data: IOData, nx: int, horizon: Optional[int] = None, feedthrough: boo
         warnings.warn(f"n4sid: Kalman gain set to zero ({exc})", RuntimeWarning)
         K = np.zeros((n, l))
 
-    model = SSModel(A, B, C, D, K, Ts=data.Ts, x0=x0, feedthrough=feedthrough,
-                    report={"method": f"n4sid-{weighting}", "horizon": i,
-                            "singular_values": s.tolist(), "N": N})
+    model = SSModel(
+        A,
+        B,
+        C,
+        D,
+        K,
+        Ts=data.Ts,
+        x0=x0,
+        feedthrough=feedthrough,
+        report={"method": f"n4sid-{weighting}", "horizon": i, "singular_values": s.tolist(), "N": N},
+    )
     eps = y - np.atleast_2d(model.predict(y, u, 1)).reshape(N, l)
     lam = eps.T @ eps / N
     model.noise_variance = float(lam[0, 0]) if l == 1 else lam

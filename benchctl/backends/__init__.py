@@ -5,6 +5,7 @@ Bluesky describes devices): configure the physical set-up, execute the steps of
 a :class:`~benchctl.plan.Plan`, and deliver sampled signals on the fixed 1 kHz
 clock to a :class:`Sink`. An experiment never knows which backend it runs on.
 """
+
 from __future__ import annotations
 
 from typing import Callable, Mapping, Protocol, runtime_checkable

@@ -20,6 +20,7 @@ Local worker processes — the pool's and a ``LocalCluster``'s — end with the
 process that started them, also when it is killed with SIGKILL
 (:func:`benchctl.backends.lifeline.exit_with_parent`).
 """
+
 from __future__ import annotations
 
 import logging
@@ -69,8 +70,9 @@ class LocalExecutor:
     def __init__(self, workers: int = 1):
         self.workers = max(1, int(workers))
 
-    def map(self, fn: Callable, args: Sequence[tuple], started: Callable[[], None] | None = None
-            ) -> Iterator[tuple[int, Any]]:
+    def map(
+        self, fn: Callable, args: Sequence[tuple], started: Callable[[], None] | None = None
+    ) -> Iterator[tuple[int, Any]]:
         """``(position, fn(*a))`` as results arrive; ``started()`` is called once every task is
         submitted (the worker processes exist: the caller may start threads without a fork after them).
 
@@ -97,8 +99,11 @@ class LocalExecutor:
             for i, a in enumerate(args):
                 yield i, fn(*a)
             return
-        ex = ProcessPoolExecutor(max_workers=min(self.workers, len(args)), initializer=exit_with_parent,
-                                 initargs=(os.getpid(), signal.SIGKILL))
+        ex = ProcessPoolExecutor(
+            max_workers=min(self.workers, len(args)),
+            initializer=exit_with_parent,
+            initargs=(os.getpid(), signal.SIGKILL),
+        )
         futs = {ex.submit(fn, *a): i for i, a in enumerate(args)}
         if started is not None:
             started()
@@ -140,15 +145,17 @@ class DaskExecutor:
             if self.address:
                 self._client = Client(self.address)
             else:
-                self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                             dashboard_address=None)
+                self._cluster = LocalCluster(
+                    n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None
+                )
                 self._client = Client(self._cluster)
                 self._client.wait_for_workers(self.workers)
                 self._client.run(exit_with_parent, os.getpid(), int(signal.SIGKILL))
         return self._client
 
-    def map(self, fn: Callable, args: Sequence[tuple], started: Callable[[], None] | None = None
-            ) -> Iterator[tuple[int, Any]]:
+    def map(
+        self, fn: Callable, args: Sequence[tuple], started: Callable[[], None] | None = None
+    ) -> Iterator[tuple[int, Any]]:
         """``(position, fn(*a))`` as results arrive from the cluster, which is connected (or started) on
         first use. Leaving the iteration early cancels the tasks not yet done.
 
@@ -170,6 +177,7 @@ class DaskExecutor:
         """
         client = self._connect()  # without dask[distributed]: the RuntimeError that says how to install it
         from dask.distributed import as_completed
+
         futs = [client.submit(fn, *a, pure=False) for a in args]
         if started is not None:
             started()

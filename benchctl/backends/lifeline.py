@@ -8,6 +8,7 @@ helper a signal when its parent dies (Linux ``prctl(PR_SET_PDEATHSIG)`` through
 ctypes), and starts a thread that also checks every :data:`POLL_S` that the parent
 is still alive (other systems, and a parent that died before the call).
 """
+
 from __future__ import annotations
 
 import ctypes

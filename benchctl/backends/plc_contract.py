@@ -6,6 +6,7 @@ the emulator (:mod:`benchctl.backends.plc_emulator`), the Structured Text under
 ``plc/`` and the document all follow it; ``tests/test_rig_contract.py`` checks
 that the ST global variable list declares the same symbols.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,22 +33,22 @@ LOG_BLOCKS = 50
 LOG_CAPACITY = BLOCK_LEN * LOG_BLOCKS
 #: Columns of one logged sample (``aLog[b].aVal[i, c]``), in order. Every value is an LREAL.
 LOG_COLUMNS: tuple[str, ...] = (
-    "n",            # global sample index since RESET_LOG (identifies the sample)
-    "trial",        # trial / sequence index written in nTrialIndex
-    "t",            # time since the start of the trial or sequence [s]
-    "phi",          # encoder angle [rad]
-    "phi_ref",      # set-point [rad] (NaN in open loop)
-    "u_prop",       # proportional valve command [V]
-    "dir",          # directional valves: +1 A, -1 B, 0 both off
-    "brake",        # 1 engaged, 0 released
-    "p_supply",     # [Pa] absolute
-    "p_a",          # [Pa] absolute, motor inlet A
-    "p_b",          # [Pa] absolute, motor inlet B
-    "p_exhaust",    # [Pa] absolute, motor exhaust
-    "torque",       # load cell [N m]
-    "torque_drive",     # external drive torque command [N m] (open loop; 0 otherwise)
-    "p_a_valve",        # [Pa] absolute, valve end of tube A (NaN where no sensor is fitted)
-    "p_b_valve",        # [Pa] absolute, valve end of tube B
+    "n",  # global sample index since RESET_LOG (identifies the sample)
+    "trial",  # trial / sequence index written in nTrialIndex
+    "t",  # time since the start of the trial or sequence [s]
+    "phi",  # encoder angle [rad]
+    "phi_ref",  # set-point [rad] (NaN in open loop)
+    "u_prop",  # proportional valve command [V]
+    "dir",  # directional valves: +1 A, -1 B, 0 both off
+    "brake",  # 1 engaged, 0 released
+    "p_supply",  # [Pa] absolute
+    "p_a",  # [Pa] absolute, motor inlet A
+    "p_b",  # [Pa] absolute, motor inlet B
+    "p_exhaust",  # [Pa] absolute, motor exhaust
+    "torque",  # load cell [N m]
+    "torque_drive",  # external drive torque command [N m] (open loop; 0 otherwise)
+    "p_a_valve",  # [Pa] absolute, valve end of tube A (NaN where no sensor is fitted)
+    "p_b_valve",  # [Pa] absolute, valve end of tube B
     "p_exhaust_valve",  # [Pa] absolute, valve end of the exhaust tube
 )
 LOG_COL = {name: i for i, name in enumerate(LOG_COLUMNS)}
@@ -61,8 +62,21 @@ N_OL_COLS = len(OL_COLUMNS)
 
 #: Signals delivered to the recorder per step kind (same sets as the simulator backend).
 CLOSED_LOOP_SIGNALS = ("phi", "phi_ref", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque")
-OPEN_LOOP_SIGNALS = ("phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque",
-                     "torque_drive", "p_a_valve", "p_b_valve", "p_exhaust_valve")
+OPEN_LOOP_SIGNALS = (
+    "phi",
+    "u_prop",
+    "dir",
+    "brake",
+    "p_supply",
+    "p_a",
+    "p_b",
+    "p_exhaust",
+    "torque",
+    "torque_drive",
+    "p_a_valve",
+    "p_b_valve",
+    "p_exhaust_valve",
+)
 
 
 def log_block(b: int) -> str:
@@ -101,40 +115,40 @@ def ol_block(b: int) -> str:
 class State(IntEnum):
     """``nState`` (E_BenchState)."""
 
-    IDLE = 0        # outputs safe, waiting for a command
-    PRIMING = 1     # trial start: lines vented, encoder preset, inlet filling until the shaft stalls
-    RUNNING = 2     # closed-loop trial: controller FB at 1 kHz, samples logged
-    OPEN_LOOP = 3   # open-loop sequence: inputs from aOlIn at 1 kHz, samples logged
-    HOLD = 4        # trial / sequence finished: last outputs held (for start: previous)
-    FAULT = 5       # safe state forced; nError says why; RESET_FAULT leaves it
+    IDLE = 0  # outputs safe, waiting for a command
+    PRIMING = 1  # trial start: lines vented, encoder preset, inlet filling until the shaft stalls
+    RUNNING = 2  # closed-loop trial: controller FB at 1 kHz, samples logged
+    OPEN_LOOP = 3  # open-loop sequence: inputs from aOlIn at 1 kHz, samples logged
+    HOLD = 4  # trial / sequence finished: last outputs held (for start: previous)
+    FAULT = 5  # safe state forced; nError says why; RESET_FAULT leaves it
 
 
 class Command(IntEnum):
     """``nCommand`` (E_BenchCommand); executed when ``nCommandSeq`` changes."""
 
     NONE = 0
-    CONFIGURE = 1        # latch set-up and controller parameters, check limits
-    START_TRIAL = 2      # closed-loop trial with the nTrial* parameters
+    CONFIGURE = 1  # latch set-up and controller parameters, check limits
+    START_TRIAL = 2  # closed-loop trial with the nTrial* parameters
     START_OPEN_LOOP = 3  # open-loop sequence with the nOl* parameters and aOlIn
-    STOP = 4             # end any trial, outputs safe, state IDLE
-    RESET_FAULT = 5      # FAULT -> IDLE if the cause is gone (bHostSafe FALSE, E-stop released)
-    RESET_LOG = 6        # nWriteIdx := 0 (only in IDLE / HOLD)
+    STOP = 4  # end any trial, outputs safe, state IDLE
+    RESET_FAULT = 5  # FAULT -> IDLE if the cause is gone (bHostSafe FALSE, E-stop released)
+    RESET_LOG = 6  # nWriteIdx := 0 (only in IDLE / HOLD)
 
 
 class Error(IntEnum):
     """``nError`` / ``nCommandResult`` (E_BenchError)."""
 
     NONE = 0
-    WATCHDOG = 1             # benchctl's heartbeat stale for nWatchdogMs
+    WATCHDOG = 1  # benchctl's heartbeat stale for nWatchdogMs
     SUPPLY_OVERPRESSURE = 2  # measured supply above SUPPLY_TRIP_BAR gauge
-    LIMIT_REJECTED = 3       # a parameter or input outside its limits (command refused)
-    RING_OVERRUN = 4         # the log lapped nReadIdx: samples would be lost
-    OL_UNDERRUN = 5          # open-loop input not written in time
-    ESTOP = 6                # emergency stop pressed
-    IO_FAULT = 7             # an EtherCAT terminal left OP / sensor out of range
-    BAD_COMMAND = 8          # command not allowed in this state, or unknown
-    HOST_SAFE = 9            # benchctl set bHostSafe
-    NOT_CONFIGURED = 10      # START before CONFIGURE
+    LIMIT_REJECTED = 3  # a parameter or input outside its limits (command refused)
+    RING_OVERRUN = 4  # the log lapped nReadIdx: samples would be lost
+    OL_UNDERRUN = 5  # open-loop input not written in time
+    ESTOP = 6  # emergency stop pressed
+    IO_FAULT = 7  # an EtherCAT terminal left OP / sensor out of range
+    BAD_COMMAND = 8  # command not allowed in this state, or unknown
+    HOST_SAFE = 9  # benchctl set bHostSafe
+    NOT_CONFIGURED = 10  # START before CONFIGURE
 
 
 ERROR_TEXT = {
@@ -173,8 +187,8 @@ def error_text(code: int) -> str:
 
 
 # ---------------------------------------------------------------------------- limits and safe state
-SUPPLY_MAX_BAR = 6.0     # set-point limit, gauge
-SUPPLY_TRIP_BAR = 6.5    # measured supply above this (gauge) trips SUPPLY_OVERPRESSURE
+SUPPLY_MAX_BAR = 6.0  # set-point limit, gauge
+SUPPLY_TRIP_BAR = 6.5  # measured supply above this (gauge) trips SUPPLY_OVERPRESSURE
 U_MIN_V, U_MAX_V = 0.0, 10.0
 WATCHDOG_MS_DEFAULT = 1000
 WATCHDOG_MS_MIN, WATCHDOG_MS_MAX = 50, 5000
@@ -199,9 +213,9 @@ REF_ABSOLUTE, REF_RELATIVE = 0, 1
 # ---------------------------------------------------------------------------- symbol table
 @dataclass(frozen=True)
 class Sym:
-    name: str            # without the GVL prefix
-    iec: str             # IEC 61131-3 type
-    direction: str       # "plc->host" (status, benchctl only reads) or "host->plc" (benchctl writes)
+    name: str  # without the GVL prefix
+    iec: str  # IEC 61131-3 type
+    direction: str  # "plc->host" (status, benchctl only reads) or "host->plc" (benchctl writes)
     unit: str
     doc: str
     default: float | int | str = 0
@@ -221,7 +235,13 @@ SYMBOLS: tuple[Sym, ...] = (
     Sym("nPlcHeartbeat", "UDINT", _R, "cycles", "+1 every 1 ms PLC cycle"),
     Sym("nCommandAck", "UDINT", _R, "-", "nCommandSeq of the last command executed"),
     Sym("nCommandResult", "UDINT", _R, "-", "E_BenchError of that command (0: accepted)"),
-    Sym("nWriteIdx", "UDINT", _R, "samples", "samples logged since RESET_LOG; sample n is in aLog[(n/100) MOD 50].aVal[n MOD 100, *]"),
+    Sym(
+        "nWriteIdx",
+        "UDINT",
+        _R,
+        "samples",
+        "samples logged since RESET_LOG; sample n is in aLog[(n/100) MOD 50].aVal[n MOD 100, *]",
+    ),
     Sym("nTrialFirstSample", "UDINT", _R, "samples", "nWriteIdx when the current trial / sequence started logging"),
     Sym("fPrimingS", "LREAL", _R, "s", "duration of the last priming"),
     Sym("nOlReadIdx", "UDINT", _R, "samples", "open-loop input samples consumed"),
@@ -238,7 +258,14 @@ SYMBOLS: tuple[Sym, ...] = (
     Sym("nReadIdx", "UDINT", _W, "samples", "benchctl has read every sample below this index"),
     # set-up (latched by CONFIGURE)
     Sym("fSupplyBar", "LREAL", _W, "bar gauge", "supply pressure of the run (0 < p <= 6)"),
-    Sym("sSetupJson", "STRING(2047)", _W, "-", "the run's BenchSetup as JSON (SI), kept with the PLC log; the emulator builds its plant from it", ""),
+    Sym(
+        "sSetupJson",
+        "STRING(2047)",
+        _W,
+        "-",
+        "the run's BenchSetup as JSON (SI), kept with the PLC log; the emulator builds its plant from it",
+        "",
+    ),
     # PID (latched by CONFIGURE), benchctl.control.pid.PidConfig
     Sym("fPidKp", "LREAL", _W, "V/deg", "kp_V_per_deg"),
     Sym("fPidKi", "LREAL", _W, "V/(deg s)", "ki_V_per_deg_s"),
@@ -251,8 +278,14 @@ SYMBOLS: tuple[Sym, ...] = (
     Sym("fPidHystDeg", "LREAL", _W, "deg", "hysteresis_deg", 0.1),
     Sym("fPidDeadbandDeg", "LREAL", _W, "deg", "deadband_deg"),
     # controller selector (latched by CONFIGURE)
-    Sym("nCtrlKind", "INT", _W, "-", "closed-loop controller: 0 PID (FB_Pid), 1 brake (FB_Brake), "
-        "2 state feedback (FB_StateFeedback)", CTRL_PID),
+    Sym(
+        "nCtrlKind",
+        "INT",
+        _W,
+        "-",
+        "closed-loop controller: 0 PID (FB_Pid), 1 brake (FB_Brake), 2 state feedback (FB_StateFeedback)",
+        CTRL_PID,
+    ),
     # brake controller (latched by CONFIGURE), benchctl.control.brake.BrakeConfig
     Sym("fBrkTolDeg", "LREAL", _W, "deg", "tolerance_deg", 0.5),
     Sym("fBrkUFastV", "LREAL", _W, "V", "u_fast_V", 5.3),
@@ -268,9 +301,13 @@ SYMBOLS: tuple[Sym, ...] = (
     Sym("nBrkAfterMs", "UDINT", _W, "ms", "brake_after_ms"),
     Sym("nBrkReapproachMs", "UDINT", _W, "ms", "reapproach_timeout_ms", 3000),
     Sym("bBrkLearnDelay", "BOOL", _W, "-", "learn_delay: time the brake at every stop from speed, predict with it"),
-    Sym("nBrkStallMs", "UDINT", _W, "ms", "stall_ms: approach without an encoder count this long opens further (0 off)"),
+    Sym(
+        "nBrkStallMs", "UDINT", _W, "ms", "stall_ms: approach without an encoder count this long opens further (0 off)"
+    ),
     Sym("fBrkStallRampVps", "LREAL", _W, "V/s", "stall_ramp_V_per_s"),
-    Sym("nBrkStillMs", "UDINT", _W, "ms", "still_ms: judge a stop only after this long without an encoder count (0 off)"),
+    Sym(
+        "nBrkStillMs", "UDINT", _W, "ms", "still_ms: judge a stop only after this long without an encoder count (0 off)"
+    ),
     # state-feedback controller (latched by CONFIGURE), benchctl.control.state_feedback: designed on the
     # host (runtime_gains); N = nSfStates, entries beyond N are written as 0 and ignored
     Sym("nSfStates", "UDINT", _W, "-", "N, observer states (1..8)"),
@@ -304,34 +341,77 @@ SYMBOLS: tuple[Sym, ...] = (
 SYM = {s.name: s for s in SYMBOLS}
 
 #: Read every poll, in one sum read.
-STATUS_NAMES = ("nState", "nError", "nPlcHeartbeat", "nCommandAck", "nCommandResult", "nWriteIdx",
-                "nTrialFirstSample", "fPrimingS", "nOlReadIdx", "nOutDir", "fOutUProp", "bOutBrake", "bSafe")
+STATUS_NAMES = (
+    "nState",
+    "nError",
+    "nPlcHeartbeat",
+    "nCommandAck",
+    "nCommandResult",
+    "nWriteIdx",
+    "nTrialFirstSample",
+    "fPrimingS",
+    "nOlReadIdx",
+    "nOutDir",
+    "fOutUProp",
+    "bOutBrake",
+    "bSafe",
+)
 
 
 #: BrakeConfig field -> contract symbol (benchctl.control.brake.BrakeConfig).
 BRAKE_FIELDS = {
-    "tolerance_deg": "fBrkTolDeg", "u_fast_V": "fBrkUFastV", "u_slow_V": "fBrkUSlowV",
-    "approach_deg": "fBrkApproachDeg", "brake_delay_s": "fBrkDelayS", "brake_decel_rad_s2": "fBrkDecelRadS2",
-    "speed_window_ms": "nBrkSpeedWinMs", "stop_margin_deg": "fBrkStopMarginDeg", "settle_ms": "nBrkSettleMs",
-    "u_creep_V": "fBrkUCreepV", "catch_ms": "nBrkCatchMs", "brake_after_ms": "nBrkAfterMs",
-    "reapproach_timeout_ms": "nBrkReapproachMs", "learn_delay": "bBrkLearnDelay", "stall_ms": "nBrkStallMs",
-    "stall_ramp_V_per_s": "fBrkStallRampVps", "still_ms": "nBrkStillMs",
+    "tolerance_deg": "fBrkTolDeg",
+    "u_fast_V": "fBrkUFastV",
+    "u_slow_V": "fBrkUSlowV",
+    "approach_deg": "fBrkApproachDeg",
+    "brake_delay_s": "fBrkDelayS",
+    "brake_decel_rad_s2": "fBrkDecelRadS2",
+    "speed_window_ms": "nBrkSpeedWinMs",
+    "stop_margin_deg": "fBrkStopMarginDeg",
+    "settle_ms": "nBrkSettleMs",
+    "u_creep_V": "fBrkUCreepV",
+    "catch_ms": "nBrkCatchMs",
+    "brake_after_ms": "nBrkAfterMs",
+    "reapproach_timeout_ms": "nBrkReapproachMs",
+    "learn_delay": "bBrkLearnDelay",
+    "stall_ms": "nBrkStallMs",
+    "stall_ramp_V_per_s": "fBrkStallRampVps",
+    "still_ms": "nBrkStillMs",
 }
 #: PidConfig field -> contract symbol (benchctl.control.pid.PidConfig).
 PID_FIELDS = {
-    "kp_V_per_deg": "fPidKp", "ki_V_per_deg_s": "fPidKi", "kd_V_s_per_deg": "fPidKd",
-    "derivative_filter_hz": "fPidDFilterHz", "integral_limit_V": "fPidILimitV",
-    "integral_zone_deg": "fPidIZoneDeg", "u_open_V": "fPidUOpenV", "u_max_V": "fPidUMaxV",
-    "hysteresis_deg": "fPidHystDeg", "deadband_deg": "fPidDeadbandDeg",
+    "kp_V_per_deg": "fPidKp",
+    "ki_V_per_deg_s": "fPidKi",
+    "kd_V_s_per_deg": "fPidKd",
+    "derivative_filter_hz": "fPidDFilterHz",
+    "integral_limit_V": "fPidILimitV",
+    "integral_zone_deg": "fPidIZoneDeg",
+    "u_open_V": "fPidUOpenV",
+    "u_max_V": "fPidUMaxV",
+    "hysteresis_deg": "fPidHystDeg",
+    "deadband_deg": "fPidDeadbandDeg",
 }
 #: StateFeedbackConfig run-time field -> contract symbol (benchctl.control.state_feedback).
 SF_FIELDS = {
-    "integral_zone_deg": "fSfIZoneDeg", "integral_limit_V": "fSfILimitV", "u_open_V": "fSfUOpenV",
-    "u_max_V": "fSfUMaxV", "hysteresis_deg": "fSfHystDeg", "deadband_deg": "fSfDeadbandDeg",
+    "integral_zone_deg": "fSfIZoneDeg",
+    "integral_limit_V": "fSfILimitV",
+    "u_open_V": "fSfUOpenV",
+    "u_max_V": "fSfUMaxV",
+    "hysteresis_deg": "fSfHystDeg",
+    "deadband_deg": "fSfDeadbandDeg",
 }
 #: StateFeedbackConfig fields used only by the host-side design; they reach the PLC as the matrices.
-SF_DESIGN_FIELDS = ("model_file", "design", "q_angle", "q_speed", "q_integral", "r_input", "poles_hz",
-                    "process_noise", "input_delay_ms")
+SF_DESIGN_FIELDS = (
+    "model_file",
+    "design",
+    "q_angle",
+    "q_speed",
+    "q_integral",
+    "r_input",
+    "poles_hz",
+    "process_noise",
+    "input_delay_ms",
+)
 #: Matrix symbol -> key of benchctl.control.state_feedback.runtime_gains (flattened row-major).
 SF_MATRICES = {"aSfA": "A", "aSfB": "B", "aSfC": "C", "aSfL": "L", "aSfK": "K", "aSfNx": "nx"}
 
@@ -353,5 +433,5 @@ def array_shape(iec: str) -> tuple[int, ...] | None:
     """
     if not iec.startswith("ARRAY"):
         return None
-    dims = iec[iec.index("[") + 1:iec.index("]")].split(",")
+    dims = iec[iec.index("[") + 1 : iec.index("]")].split(",")
     return tuple(int(d.split("..")[1]) - int(d.split("..")[0]) + 1 for d in dims)

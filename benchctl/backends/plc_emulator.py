@@ -45,6 +45,7 @@ runs a 1 s trial faster than the host polls (1 run in 4 then keeps all 2000 samp
 runtime leaves RUN). ``record`` (a JSON-lines file) receives every control write
 and every safe-state transition, flushed line by line.
 """
+
 from __future__ import annotations
 
 import json
@@ -71,8 +72,11 @@ from benchctl.sim.gas import P_ATM
 from benchctl.sim.model import transport_delay_ms
 
 _TYPES = {  # IEC type -> (ADS type, struct format)
-    "UDINT": (C.ADST_UINT32, "<I"), "DINT": (C.ADST_INT32, "<i"), "INT": (C.ADST_INT16, "<h"),
-    "LREAL": (C.ADST_REAL64, "<d"), "BOOL": (C.ADST_BIT, "<?"),
+    "UDINT": (C.ADST_UINT32, "<I"),
+    "DINT": (C.ADST_INT32, "<i"),
+    "INT": (C.ADST_INT16, "<h"),
+    "LREAL": (C.ADST_REAL64, "<d"),
+    "BOOL": (C.ADST_BIT, "<?"),
 }
 _QUIET_WRITES = {"nHostHeartbeat", "nReadIdx", "nOlInWriteIdx"}  # too chatty for the record
 ADSERR_SYMBOLNOTFOUND = 0x710
@@ -133,7 +137,7 @@ class _Connection(AdsClientConnection):
                 n = struct.unpack_from("<I", buf, 2)[0]
                 if len(buf) < 6 + n:
                     break
-                frame, buf = buf[: 6 + n], buf[6 + n:]
+                frame, buf = buf[: 6 + n], buf[6 + n :]
                 while time.monotonic() < emu.frozen_until:  # injected link freeze: answer nothing meanwhile
                     time.sleep(0.01)
                 request = self.construct_request(frame)
@@ -202,8 +206,16 @@ def setup_from_json(text: str) -> BenchSetup:
 class PlcEmulator:
     """The emulated PLC. ``start()`` serves ADS on ``ip:port`` and runs the 1 kHz task in a thread."""
 
-    def __init__(self, port: int = K.ADS_TCP_PORT, ip: str = "127.0.0.1", ams_port: int = K.PLC_AMS_PORT,
-                 speed: float = 1.0, record: str | None = None, faults=(), params: SimParams | None = None):
+    def __init__(
+        self,
+        port: int = K.ADS_TCP_PORT,
+        ip: str = "127.0.0.1",
+        ams_port: int = K.PLC_AMS_PORT,
+        speed: float = 1.0,
+        record: str | None = None,
+        faults=(),
+        params: SimParams | None = None,
+    ):
         if ip != "127.0.0.1":
             raise ValueError("the emulator serves on 127.0.0.1 only")
         self.ip, self.port, self.ams_port, self.speed = ip, port, ams_port, float(speed)
@@ -244,11 +256,19 @@ class PlcEmulator:
                 at, fmt = _TYPES[s.iec]
                 self._add(s.path, struct.pack(fmt, s.default), at, s.iec)
         for b in range(K.LOG_BLOCKS):
-            self._add(K.log_block(b), self.log[b].tobytes(), C.ADST_REAL64,
-                      f"ARRAY [0..{K.BLOCK_LEN - 1},0..{K.N_LOG_COLS - 1}] OF LREAL")
+            self._add(
+                K.log_block(b),
+                self.log[b].tobytes(),
+                C.ADST_REAL64,
+                f"ARRAY [0..{K.BLOCK_LEN - 1},0..{K.N_LOG_COLS - 1}] OF LREAL",
+            )
         for b in range(K.OL_BLOCKS):
-            self._add(K.ol_block(b), self.ol_in[b].tobytes(), C.ADST_REAL64,
-                      f"ARRAY [0..{K.BLOCK_LEN - 1},0..{K.N_OL_COLS - 1}] OF LREAL")
+            self._add(
+                K.ol_block(b),
+                self.ol_in[b].tobytes(),
+                C.ADST_REAL64,
+                f"ARRAY [0..{K.BLOCK_LEN - 1},0..{K.N_OL_COLS - 1}] OF LREAL",
+            )
         self._server: _Server | None = None
         self._thread: threading.Thread | None = None
         self._publish()
@@ -311,9 +331,9 @@ class PlcEmulator:
         self._vars[s.path].value = struct.pack(fmt, value)
 
     def _on_write(self, var: _Var) -> None:  # called under self.lock from a server thread
-        name = var.name[len(K.GVL) + 1:]
+        name = var.name[len(K.GVL) + 1 :]
         if name.startswith("aOlIn["):
-            b = int(name[6:name.index("]")])
+            b = int(name[6 : name.index("]")])
             self.ol_in[b] = np.frombuffer(var.value, dtype="<f8").reshape(K.BLOCK_LEN, K.N_OL_COLS)
             return
         if name == "nHostHeartbeat":
@@ -350,8 +370,9 @@ class PlcEmulator:
         self._warm_up()
         self._thread = threading.Thread(target=self._task, name="plc-task", daemon=True)
         self._thread.start()
-        self.record("start", port=self.port, ams_port=self.ams_port, speed=self.speed,
-                    contract_version=K.CONTRACT_VERSION)
+        self.record(
+            "start", port=self.port, ams_port=self.ams_port, speed=self.speed, contract_version=K.CONTRACT_VERSION
+        )
         return self
 
     def _warm_up(self) -> None:
@@ -430,8 +451,12 @@ class PlcEmulator:
             self._t_hb += time.monotonic() - t_cmd
             self.set("nCommandResult", int(res))
             self.set("nCommandAck", seq)
-            self.record("command", command=Command(cmd).name if cmd in Command._value2member_map_ else cmd,
-                        seq=seq, result=Error(res).name)
+            self.record(
+                "command",
+                command=Command(cmd).name if cmd in Command._value2member_map_ else cmd,
+                seq=seq,
+                result=Error(res).name,
+            )
         wd = min(max(self.get("nWatchdogMs"), K.WATCHDOG_MS_MIN), K.WATCHDOG_MS_MAX) / 1000
         if self.state not in (State.IDLE, State.FAULT) and now - self._t_hb > wd:
             self._fault(Error.WATCHDOG, f"host heartbeat unchanged for {now - self._t_hb:.3f} s")
@@ -485,8 +510,13 @@ class PlcEmulator:
         if self.error == Error.NONE:
             self.error = err
         self.out = (K.SAFE_DIR, K.SAFE_U_PROP_V, K.SAFE_BRAKE)
-        self.record("safe_state", cause=err.name, why=why, from_state=prev.name,
-                    outputs={"dir": self.out[0], "u_prop": self.out[1], "brake": self.out[2]})
+        self.record(
+            "safe_state",
+            cause=err.name,
+            why=why,
+            from_state=prev.name,
+            outputs={"dir": self.out[0], "u_prop": self.out[1], "brake": self.out[2]},
+        )
 
     def _safe_idle(self) -> None:
         self.state = State.IDLE
@@ -566,9 +596,15 @@ class PlcEmulator:
         if not 1 <= N <= K.SF_MAX_STATES:
             raise ValueError(f"nSfStates {N} outside 1..{K.SF_MAX_STATES}")
         p = {f: self.get(n) for f, n in K.SF_FIELDS.items()}
-        if not (p["integral_zone_deg"] > 0 and 0 <= p["integral_limit_V"] <= 5 and 0 <= p["u_open_V"] <= 5
-                and 5 < p["u_max_V"] <= K.U_MAX_V and 5 + p["u_open_V"] <= p["u_max_V"]
-                and 0 <= p["hysteresis_deg"] <= 10 and 0 <= p["deadband_deg"] <= 10):
+        if not (
+            p["integral_zone_deg"] > 0
+            and 0 <= p["integral_limit_V"] <= 5
+            and 0 <= p["u_open_V"] <= 5
+            and 5 < p["u_max_V"] <= K.U_MAX_V
+            and 5 + p["u_open_V"] <= p["u_max_V"]
+            and 0 <= p["hysteresis_deg"] <= 10
+            and 0 <= p["deadband_deg"] <= 10
+        ):
             raise ValueError(f"state-feedback parameters outside their limits: {p}")
         g = {"A": self.get("aSfA")[:N, :N], "Ki": self.get("fSfKi")}
         for name, key in K.SF_MATRICES.items():
@@ -594,6 +630,7 @@ class PlcEmulator:
         if closed:
             if self.ctrl_gains is not None:  # state feedback: rebuilt from the matrices read back over ADS
                 from benchctl.control.state_feedback import StateFeedbackController
+
                 self.ctrl = StateFeedbackController(self.ctrl_cfg, 1, gains=self.ctrl_gains)
             else:
                 self.ctrl = make_controller(self.ctrl_cfg, 1)  # the same class the simulator backend runs
@@ -691,10 +728,25 @@ class PlcEmulator:
         tn = rng.normal(0.0, sens.torque_noise_Nm) if sens.torque_noise_Nm > 0 else 0.0
         blk = (self.W // K.BLOCK_LEN) % K.LOG_BLOCKS
         r = self.log[blk, self.W % K.BLOCK_LEN]
-        r[:] = (self.W, self.trial, self.k * 1e-3, enc[0], ref, u, d, b,
-                last["p_supply"][0] + pn[0], last["p_a"][0] + pn[1], last["p_b"][0] + pn[2],
-                last["p_exhaust"][0] + pn[3], self.torque + tn, tq,
-                last["p_a_valve"][0] + pn[4], last["p_b_valve"][0] + pn[5], last["p_exhaust_valve"][0] + pn[6])
+        r[:] = (
+            self.W,
+            self.trial,
+            self.k * 1e-3,
+            enc[0],
+            ref,
+            u,
+            d,
+            b,
+            last["p_supply"][0] + pn[0],
+            last["p_a"][0] + pn[1],
+            last["p_b"][0] + pn[2],
+            last["p_exhaust"][0] + pn[3],
+            self.torque + tn,
+            tq,
+            last["p_a_valve"][0] + pn[4],
+            last["p_b_valve"][0] + pn[5],
+            last["p_exhaust_valve"][0] + pn[6],
+        )
         self._dirty.add(blk)
         if self.delay:
             self.pending.append((d, u, b))

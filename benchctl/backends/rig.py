@@ -31,6 +31,7 @@ defaults (127.0.0.1, 127.0.0.1.1.1, AMS port 851, TCP port 48898, 2 s). ``port``
 is the AMS port of the PLC runtime; ``tcp_port`` the ADS router's TCP port
 (only the emulator uses another one).
 """
+
 from __future__ import annotations
 
 import getpass
@@ -88,10 +89,20 @@ def settings(options: Mapping[str, Any] | None = None, rig: Mapping[str, Any] | 
         AMS Net ID, or ``timeout_s`` is outside (0, 60] s.
     """
     options, rig = dict(options or {}), dict(rig or {})
-    env = {"ip": "BENCHCTL_RIG_IP", "ams_net_id": "BENCHCTL_RIG_AMS_NET_ID", "port": "BENCHCTL_RIG_PORT",
-           "tcp_port": "BENCHCTL_RIG_TCP_PORT", "timeout_s": "BENCHCTL_RIG_TIMEOUT_S"}
-    defaults = {"ip": "127.0.0.1", "ams_net_id": "127.0.0.1.1.1", "port": K.PLC_AMS_PORT,
-                "tcp_port": K.ADS_TCP_PORT, "timeout_s": 2.0}
+    env = {
+        "ip": "BENCHCTL_RIG_IP",
+        "ams_net_id": "BENCHCTL_RIG_AMS_NET_ID",
+        "port": "BENCHCTL_RIG_PORT",
+        "tcp_port": "BENCHCTL_RIG_TCP_PORT",
+        "timeout_s": "BENCHCTL_RIG_TIMEOUT_S",
+    }
+    defaults = {
+        "ip": "127.0.0.1",
+        "ams_net_id": "127.0.0.1.1.1",
+        "port": K.PLC_AMS_PORT,
+        "tcp_port": K.ADS_TCP_PORT,
+        "timeout_s": 2.0,
+    }
     out = {}
     for key, d in defaults.items():
         v = options.get(key)
@@ -129,7 +140,9 @@ def check_setup(setup: BenchSetup) -> None:
     """
     bar = (setup.p_supply_pa - P_ATM_PA) / 1e5
     if not (0 < bar <= K.SUPPLY_MAX_BAR + 1e-9):
-        raise BackendFault(f"supply {bar:g} bar gauge is outside 0-{K.SUPPLY_MAX_BAR:g} bar: refused before anything moved")
+        raise BackendFault(
+            f"supply {bar:g} bar gauge is outside 0-{K.SUPPLY_MAX_BAR:g} bar: refused before anything moved"
+        )
 
 
 def check_controller(controller: Mapping[str, Any]):
@@ -162,16 +175,24 @@ def check_controller(controller: Mapping[str, Any]):
     kind = controller.get("kind", "pid")
     model = {"pid": PidConfig, "brake": BrakeConfig, "state_feedback": StateFeedbackConfig}.get(kind)
     if model is None:
-        raise BackendFault(f"the PLC implements the {', '.join(K.CTRL_KIND)} controllers (contract version "
-                           f"{K.CONTRACT_VERSION}), not {kind!r}")
+        raise BackendFault(
+            f"the PLC implements the {', '.join(K.CTRL_KIND)} controllers (contract version "
+            f"{K.CONTRACT_VERSION}), not {kind!r}"
+        )
     try:
         cfg = model.model_validate(dict(controller))
     except pydantic.ValidationError as e:
         raise BackendFault(f"controller parameters outside their limits: {e}") from None
     mapped = _FIELDS[kind]
     host_side = K.SF_DESIGN_FIELDS if kind == "state_feedback" else ()
-    extra = [f for f in type(cfg).model_fields if f != "kind" and f not in mapped and f not in host_side
-             and getattr(cfg, f) != type(cfg).model_fields[f].default]
+    extra = [
+        f
+        for f in type(cfg).model_fields
+        if f != "kind"
+        and f not in mapped
+        and f not in host_side
+        and getattr(cfg, f) != type(cfg).model_fields[f].default
+    ]
     if extra:  # a parameter the PLC has no symbol for would be silently dropped: refuse instead
         raise BackendFault(f"{kind} parameters {extra} are not in PLC contract version {K.CONTRACT_VERSION}")
     for name in ("u_max_V", "u_fast_V", "u_slow_V", "u_creep_V"):
@@ -196,8 +217,10 @@ def _sf_gains(cfg) -> dict:
         raise BackendFault(f"state-feedback design failed: {e}") from None
     N = g["A"].shape[0]
     if not 1 <= N <= K.SF_MAX_STATES:
-        raise BackendFault(f"state-feedback model has {N} states (model + input_delay_ms); the PLC holds at most "
-                           f"{K.SF_MAX_STATES} (contract version {K.CONTRACT_VERSION})")
+        raise BackendFault(
+            f"state-feedback model has {N} states (model + input_delay_ms); the PLC holds at most "
+            f"{K.SF_MAX_STATES} (contract version {K.CONTRACT_VERSION})"
+        )
     if not all(np.isfinite(np.asarray(g[k], float)).all() for k in (*K.SF_MATRICES.values(), "Ki")):
         raise BackendFault("state-feedback design gave non-finite gains: refused")
     return g
@@ -295,10 +318,22 @@ class RigBackend:
 
     name = "rig"
 
-    def __init__(self, rig: Mapping[str, Any] | None = None, *, ip: str | None = None, ams_net_id: str | None = None,
-                 port: int | None = None, tcp_port: int | None = None, timeout_s: float | None = None,
-                 poll_s: float = 0.02, watchdog_ms: int = K.WATCHDOG_MS_DEFAULT, heartbeat_stale_s: float | None = None,
-                 stall_s: float = 10.0, confirm: Callable[[str], bool] | None = None, **_ignored):
+    def __init__(
+        self,
+        rig: Mapping[str, Any] | None = None,
+        *,
+        ip: str | None = None,
+        ams_net_id: str | None = None,
+        port: int | None = None,
+        tcp_port: int | None = None,
+        timeout_s: float | None = None,
+        poll_s: float = 0.02,
+        watchdog_ms: int = K.WATCHDOG_MS_DEFAULT,
+        heartbeat_stale_s: float | None = None,
+        stall_s: float = 10.0,
+        confirm: Callable[[str], bool] | None = None,
+        **_ignored,
+    ):
         self.cfg = settings(dict(ip=ip, ams_net_id=ams_net_id, port=port, tcp_port=tcp_port, timeout_s=timeout_s), rig)
         self.poll_s, self.watchdog_ms = poll_s, int(watchdog_ms)
         self.heartbeat_stale_s = heartbeat_stale_s or max(1.0, self.cfg["timeout_s"])
@@ -409,8 +444,10 @@ class RigBackend:
         if st["nPlcHeartbeat"] != self._plc_hb:
             self._plc_hb, self._plc_hb_t = st["nPlcHeartbeat"], now
         elif now - self._plc_hb_t > self.heartbeat_stale_s:
-            raise _Fault(f"PLC heartbeat stale: nPlcHeartbeat stuck at {self._plc_hb} for "
-                         f"{now - self._plc_hb_t:.2f} s (PLC task not running)")
+            raise _Fault(
+                f"PLC heartbeat stale: nPlcHeartbeat stuck at {self._plc_hb} for "
+                f"{now - self._plc_hb_t:.2f} s (PLC task not running)"
+            )
         if now - self._state_t > 0.25:
             self._state_t = now
             ads_state = self._ads(self.conn.read_state)[0]
@@ -453,8 +490,11 @@ class RigBackend:
                 except _Link as e:  # try again, then report
                     err = e
         self._safe_done = True
-        detail = {"reason": reason, "written": ok, "outputs": {"dir": K.SAFE_DIR, "u_prop": K.SAFE_U_PROP_V,
-                                                             "brake": K.SAFE_BRAKE}}
+        detail = {
+            "reason": reason,
+            "written": ok,
+            "outputs": {"dir": K.SAFE_DIR, "u_prop": K.SAFE_U_PROP_V, "brake": K.SAFE_BRAKE},
+        }
         if not ok:
             detail["error"] = str(err) if err else "not connected"
         try:
@@ -485,9 +525,12 @@ class RigBackend:
             ok = self._go_safe(sink, f"{kind}: {e}")
             if ok and self._cur is not None:
                 self._drain()
-            tail = ("safe state commanded" if ok else
-                    f"safe state could not be written ({self._where()} unreachable); the PLC watchdog forces it "
-                    f"after {self.watchdog_ms} ms without heartbeat")
+            tail = (
+                "safe state commanded"
+                if ok
+                else f"safe state could not be written ({self._where()} unreachable); the PLC watchdog forces it "
+                f"after {self.watchdog_ms} ms without heartbeat"
+            )
             raise BackendFault(f"{kind} ({self._where()}): {e}; {tail}") from None
 
     # ------------------------------------------------------------------ Backend protocol
@@ -526,8 +569,10 @@ class RigBackend:
             raise _Fault(f"PLC is not in RUN (ADS state {_ads_state_name(ads_state)}); start the PLC first")
         ver = self._ads(self.conn.read_by_name, K.SYM["nContractVersion"].path, pyads.PLCTYPE_UDINT)
         if ver != K.CONTRACT_VERSION:
-            raise _Fault(f"PLC implements contract version {ver}, benchctl needs {K.CONTRACT_VERSION}: "
-                         f"load the matching PLC program (plc/)")
+            raise _Fault(
+                f"PLC implements contract version {ver}, benchctl needs {K.CONTRACT_VERSION}: "
+                f"load the matching PLC program (plc/)"
+            )
         st = self._status()
         self._seq = st["nCommandAck"]
         hb0 = st["nPlcHeartbeat"]
@@ -553,8 +598,11 @@ class RigBackend:
         import json
 
         check_setup(setup)
-        self._wr(fSupplyBar=(setup.p_supply_pa - P_ATM_PA) / 1e5, sSetupJson=json.dumps(dataclasses.asdict(setup)),
-                 **controller_symbols(ctrl))
+        self._wr(
+            fSupplyBar=(setup.p_supply_pa - P_ATM_PA) / 1e5,
+            sSetupJson=json.dumps(dataclasses.asdict(setup)),
+            **controller_symbols(ctrl),
+        )
         self._command(Command.CONFIGURE)
 
     # ------------------------------------------------------------------ reading the log
@@ -576,7 +624,7 @@ class RigBackend:
         rows = np.concatenate([np.asarray(res[nm], float).reshape(K.BLOCK_LEN, K.N_LOG_COLS) for nm in names])
         self.stats["bytes"] += rows.nbytes
         i0 = R - b0 * K.BLOCK_LEN
-        rows = rows[i0:i0 + n]
+        rows = rows[i0 : i0 + n]
         idx = rows[:, 0]
         if not np.array_equal(idx, np.arange(R, R + n, dtype=float)):
             bad = int(np.argmax(idx != np.arange(R, R + n)))
@@ -664,11 +712,17 @@ class RigBackend:
             n = int(round(spec.timeout_s / SAMPLE_PERIOD_S))
             move = spec.move_rad or 0.0
             absolute = spec.phi_ref_rad is not None
-            self._wr(nTrialIndex=spec.index, nTrialSamples=n,
-                     nStartMode=K.START_RANDOM if spec.start == "random" else K.START_PREVIOUS,
-                     fPhi0Rad=float(spec.phi0_rad or 0.0), nRefMode=K.REF_ABSOLUTE if absolute else K.REF_RELATIVE,
-                     fPhiRefRad=float(spec.phi_ref_rad or 0.0), fMoveRad=float(move),
-                     nDir0=1 if move >= 0 else -1, nSeed=int(spec.seed) & 0xFFFFFFFF)
+            self._wr(
+                nTrialIndex=spec.index,
+                nTrialSamples=n,
+                nStartMode=K.START_RANDOM if spec.start == "random" else K.START_PREVIOUS,
+                fPhi0Rad=float(spec.phi0_rad or 0.0),
+                nRefMode=K.REF_ABSOLUTE if absolute else K.REF_RELATIVE,
+                fPhiRefRad=float(spec.phi_ref_rad or 0.0),
+                fMoveRad=float(move),
+                nDir0=1 if move >= 0 else -1,
+                nSeed=int(spec.seed) & 0xFFFFFFFF,
+            )
             self._command(Command.START_TRIAL)
             first = [True]
             off = offset
@@ -730,8 +784,15 @@ class RigBackend:
             initial = K.OL_CONTINUE
         else:
             initial = K.OL_VENTED if step.initial == "vented" else K.OL_PRIMED
-        self._wr(nTrialIndex=step.trial, nOlLength=n, nOlInitial=initial, fPhi0Rad=float(step.phi0_rad),
-                 nDir0=1 if step.dir0 >= 0 else -1, nSeed=int(step.seed) & 0xFFFFFFFF, nOlInWriteIdx=0)
+        self._wr(
+            nTrialIndex=step.trial,
+            nOlLength=n,
+            nOlInitial=initial,
+            fPhi0Rad=float(step.phi0_rad),
+            nDir0=1 if step.dir0 >= 0 else -1,
+            nSeed=int(step.seed) & 0xFFFFFFFF,
+            nOlInWriteIdx=0,
+        )
         written = [0]
 
         def top_up(read_idx: int) -> None:
@@ -739,8 +800,8 @@ class RigBackend:
             blocks = {}
             while w < n and w + K.BLOCK_LEN - read_idx <= K.OL_CAPACITY and len(blocks) < 8:
                 blk = np.tile(np.array(_OL_PAD), (K.BLOCK_LEN, 1))
-                chunk = m[w:w + K.BLOCK_LEN]
-                blk[:len(chunk)] = chunk
+                chunk = m[w : w + K.BLOCK_LEN]
+                blk[: len(chunk)] = chunk
                 blocks[K.ol_block((w // K.BLOCK_LEN) % K.OL_BLOCKS)] = blk.ravel().tolist()
                 w += len(chunk)
             if blocks:
@@ -803,15 +864,28 @@ class RigBackend:
             ok = False
         if not ok:
             raise BackendFault(f"operator did not confirm the manual step: {step.message}")
-        sink.event("operator_step", 0.0, None, message=step.message, confirmed_by="operator",
-                   user=_user(), confirmed_at=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+        sink.event(
+            "operator_step",
+            0.0,
+            None,
+            message=step.message,
+            confirmed_by="operator",
+            user=_user(),
+            confirmed_at=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        )
 
     # ------------------------------------------------------------------ end
     def _stats_event(self, sink) -> None:
         s = self.stats
         rate = s["samples"] / s["read_s"] if s["read_s"] > 0 else float("nan")
-        sink.event("rig_stats", samples=s["samples"], sum_reads=s["sum_reads"], read_s=round(s["read_s"], 4),
-                   bytes=s["bytes"], samples_per_s_read=round(rate, 1) if math.isfinite(rate) else None)
+        sink.event(
+            "rig_stats",
+            samples=s["samples"],
+            sum_reads=s["sum_reads"],
+            read_s=round(s["read_s"], 4),
+            bytes=s["bytes"],
+            samples_per_s_read=round(rate, 1) if math.isfinite(rate) else None,
+        )
 
     def close(self) -> None:
         if self.conn is None:
@@ -823,8 +897,11 @@ class RigBackend:
             try:
                 self._wr(bHostSafe=True)
             except _Link as e:  # unreachable: the PLC watchdog forces the safe state without heartbeat
-                print(f"warning: safe state not written at close ({self._where()}): {e}; the PLC watchdog "
-                      f"forces it after {self.watchdog_ms} ms", file=sys.stderr)
+                print(
+                    f"warning: safe state not written at close ({self._where()}): {e}; the PLC watchdog "
+                    f"forces it after {self.watchdog_ms} ms",
+                    file=sys.stderr,
+                )
         finally:
             try:
                 self._ads(self.conn.close)
@@ -846,8 +923,10 @@ def _unattended(flag: bool) -> bool:
 
 
 def _unattended_msg(step: OperatorStep) -> str:
-    return (f"this protocol needs a person at the rig ({step.message!r}); an unattended run (--yes, --quiet, CI "
-            f"or no terminal) cannot confirm it, so nothing was moved: run it at the rig without --yes")
+    return (
+        f"this protocol needs a person at the rig ({step.message!r}); an unattended run (--yes, --quiet, CI "
+        f"or no terminal) cannot confirm it, so nothing was moved: run it at the rig without --yes"
+    )
 
 
 def _ask(message: str) -> bool:

@@ -13,6 +13,7 @@ Signals are delivered to the sink in chunks of ``chunk_ms`` bench milliseconds
 so that the recorder holds everything up to the last chunk when a run is
 interrupted.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -121,8 +122,9 @@ def trial_setup(setup: BenchSetup, seed: int) -> BenchSetup:
         return setup
     z = float(np.random.default_rng(np.random.SeedSequence([int(seed), TRIAL_SCATTER_STREAM])).standard_normal())
     f = max(0.0, 1.0 + sig * min(3.0, max(-3.0, z)))
-    return dataclasses.replace(setup, prony_static_Nm=setup.prony_static_Nm * f,
-                               prony_kinetic_Nm=setup.prony_kinetic_Nm * f)
+    return dataclasses.replace(
+        setup, prony_static_Nm=setup.prony_static_Nm * f, prony_kinetic_Nm=setup.prony_kinetic_Nm * f
+    )
 
 
 SIGNALS = ("phi", "phi_ref", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque")
@@ -208,10 +210,12 @@ def simulate_trials(
         prime(sim, sgn, priming)
     enc = sim.encoder()
     phi_start = enc.copy()
-    ref = np.array([
-        t.phi_ref_rad if t.phi_ref_rad is not None else phi_start[i] + (t.move_rad or 0.0)
-        for i, t in enumerate(trials)
-    ])
+    ref = np.array(
+        [
+            t.phi_ref_rad if t.phi_ref_rad is not None else phi_start[i] + (t.move_rad or 0.0)
+            for i, t in enumerate(trials)
+        ]
+    )
     ctrl = make_controller(controller_cfg, n)
     ctrl.reset(np.ones(n, dtype=bool), enc)
     delay = transport_delay_ms(setup)
@@ -393,7 +397,7 @@ def _batch_worker(setup, controller_cfg, trials, params, chunk_ms, spill_dir=Non
     off = 0
     for (_, c), (_, m) in zip(chunks, layout):
         for j, k in enumerate(keys):
-            data[j, off:off + m] = c[k]
+            data[j, off : off + m] = c[k]
         off += m
     path = None
     try:
@@ -439,8 +443,16 @@ def _encoded_batch_worker(setup, controller_cfg, trials, params, chunk_ms, encod
             first[idx] = float(s["phi_ref"][0])
         last[idx] = float(s["t"][-1])
         streams[idx].add(offsets[idx], s)
-    return [EncodedTrial(t.index, streams[t.index].samples, last.get(t.index, -1.0), first.get(t.index, math.nan),
-                         streams[t.index].finish()) for t in trials]
+    return [
+        EncodedTrial(
+            t.index,
+            streams[t.index].samples,
+            last.get(t.index, -1.0),
+            first.get(t.index, math.nan),
+            streams[t.index].finish(),
+        )
+        for t in trials
+    ]
 
 
 @dataclass(frozen=True)
@@ -478,8 +490,9 @@ def unspill(result) -> list:
         os.remove(result.path)
     out, off = [], 0
     for idx, m in result.layout:
-        out.append((idx, {k: data[j, off:off + m].astype(result.dtypes[j], copy=False)
-                          for j, k in enumerate(result.keys)}))
+        out.append(
+            (idx, {k: data[j, off : off + m].astype(result.dtypes[j], copy=False) for j, k in enumerate(result.keys)})
+        )
         off += m
     return out
 
@@ -528,7 +541,7 @@ def remove_stale_spill_directories(bases=None) -> list[str]:
         for name in names:
             if not name.startswith(SPILL_PREFIX):
                 continue
-            pid = name[len(SPILL_PREFIX):].split("-", 1)[0]
+            pid = name[len(SPILL_PREFIX) :].split("-", 1)[0]
             if pid.isdigit() and not _pid_alive(int(pid)):
                 path = os.path.join(base, name)
                 shutil.rmtree(path, ignore_errors=True)
@@ -592,8 +605,14 @@ class SimBackend:
 
     name = "sim"
 
-    def __init__(self, workers: int | None = 1, batch_size: int | None = None, params: SimParams | None = None,
-                 chunk_ms: int = 1000, executor: str | None = None):
+    def __init__(
+        self,
+        workers: int | None = 1,
+        batch_size: int | None = None,
+        params: SimParams | None = None,
+        chunk_ms: int = 1000,
+        executor: str | None = None,
+    ):
         self.executor = resolve_kind(executor)
         self.workers = max(1, workers or (os.cpu_count() or 1))
         self.batch_size = batch_size
@@ -680,8 +699,10 @@ class SimBackend:
                         break
                     deliver(idx, s, float(s["t"][0]))
             return
-        size = self.batch_size or auto_batch_size(len(trials), self.workers if self.executor == "local" else 4 * self.workers)
-        batches = [trials[i:i + size] for i in range(0, len(trials), size)]
+        size = self.batch_size or auto_batch_size(
+            len(trials), self.workers if self.executor == "local" else 4 * self.workers
+        )
+        batches = [trials[i : i + size] for i in range(0, len(trials), size)]
         if self.executor == "local" and (self.workers == 1 or len(batches) == 1):
             for b in batches:  # in this process, streaming chunk by chunk
                 for idx, s in simulate_trials(self.setup, step.controller, b, self.params, self.chunk_ms):
@@ -692,8 +713,18 @@ class SimBackend:
         spill = None
         if make_encoder is not None:  # workers encode for the recorder (see _encoded_batch_worker)
             encoder = make_encoder(SIGNALS)
-            args = [(self.setup, dict(step.controller), b, self.params, self.chunk_ms, encoder,
-                     {t.index: float(off[t.index]) for t in b}) for b in batches]
+            args = [
+                (
+                    self.setup,
+                    dict(step.controller),
+                    b,
+                    self.params,
+                    self.chunk_ms,
+                    encoder,
+                    {t.index: float(off[t.index]) for t in b},
+                )
+                for b in batches
+            ]
             results = ex.map(_encoded_batch_worker, args, started=getattr(sink, "workers_started", None))
         else:
             # local workers hand their samples over through files (see _batch_worker); a Dask cluster may be remote
@@ -752,8 +783,11 @@ class SimBackend:
         else:
             sim = Simulator(setup, 1, self.params)
             vented = step.initial == "vented"
-            sim.reset(np.array([step.phi0_rad]), p_init=P_ATM if vented else priming_pressure(setup, Priming()),
-                      dir0=np.array([step.dir0]))
+            sim.reset(
+                np.array([step.phi0_rad]),
+                p_init=P_ATM if vented else priming_pressure(setup, Priming()),
+                dir0=np.array([step.dir0]),
+            )
             if step.initial != "vented":
                 t_prime = prime(sim, np.array([step.dir0]))
                 sink.event("primed", 0.0, step.trial, duration_s=float(t_prime[0]))
@@ -766,8 +800,22 @@ class SimBackend:
         brakes = inputs.get("brake", zeros)
         tq = inputs.get("torque_drive", zeros)
         phid = inputs.get("phi_drive", np.full(n_ms, np.nan))
-        keys = ("phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque", "torque_drive",
-                "p_a_valve", "p_b_valve", "p_exhaust_valve", "m_supply_cum")
+        keys = (
+            "phi",
+            "u_prop",
+            "dir",
+            "brake",
+            "p_supply",
+            "p_a",
+            "p_b",
+            "p_exhaust",
+            "torque",
+            "torque_drive",
+            "p_a_valve",
+            "p_b_valve",
+            "p_exhaust_valve",
+            "m_supply_cum",
+        )
         rec = {k: np.empty(n_ms) for k in keys}
         last = sim.state_signals()
         # supply air delivered since the sequence started (a flow-meter totaliser), kg
@@ -785,19 +833,27 @@ class SimBackend:
         k0 = 0
         for k in range(n_ms):
             rec["phi"][k] = sim.encoder()[0]
-            rec["u_prop"][k] = us[k]; rec["dir"][k] = dirs[k]; rec["brake"][k] = brakes[k]; rec["torque_drive"][k] = tq[k]
+            rec["u_prop"][k] = us[k]
+            rec["dir"][k] = dirs[k]
+            rec["brake"][k] = brakes[k]
+            rec["torque_drive"][k] = tq[k]
             for p in ("p_supply", "p_a", "p_b", "p_exhaust", "p_a_valve", "p_b_valve", "p_exhaust_valve"):
                 rec[p][k] = last[p][0]
             rec["m_supply_cum"][k] = last["m_supply_cum"][0] - m_sup0
             rec["torque"][k] = torque
-            out = sim.step(np.array([dirs_eff[k]]), np.array([us_eff[k]]), np.array([brakes_eff[k]]),
-                           np.array([tq[k]]), np.array([phid[k]]))
+            out = sim.step(
+                np.array([dirs_eff[k]]),
+                np.array([us_eff[k]]),
+                np.array([brakes_eff[k]]),
+                np.array([tq[k]]),
+                np.array([phid[k]]),
+            )
             last = out
             torque = out["torque"][0]
             if (k + 1) % self.chunk_ms == 0 or k + 1 == n_ms:
                 s = {"t": np.arange(k0, k + 1) * SAMPLE_PERIOD_S}
                 for key, a in rec.items():
-                    v = a[k0:k + 1].copy()
+                    v = a[k0 : k + 1].copy()
                     if key.startswith("p_"):
                         v += _noise(rng, len(v), sens.pressure_noise_pa)
                     elif key == "torque":

@@ -4,6 +4,7 @@ Every module in this package that is imported by :func:`register_all` adds its
 commands to :data:`benchctl.commands.common.app` with ``@app.command()``; adding a command
 family needs no edit to ``cli.py``.
 """
+
 from __future__ import annotations
 
 import importlib

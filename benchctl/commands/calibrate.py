@@ -1,4 +1,5 @@
 """``benchctl calibrate RUN``: fit the thesis model, find the effect it lacks, add it, report before/after."""
+
 from __future__ import annotations
 
 import json
@@ -17,7 +18,9 @@ from benchctl.commands.common import RUNS_ROOT, bad_input, resolve_run_or_exit, 
 @app.command()
 def calibrate(
     run: str = typer.Argument("latest", help="run folder, run id or 'latest'"),
-    effects: Optional[str] = typer.Option(None, "--effects", help="candidate effects, comma-separated (default: all that apply)"),
+    effects: Optional[str] = typer.Option(
+        None, "--effects", help="candidate effects, comma-separated (default: all that apply)"
+    ),
     fmt: str = typer.Option("table", "--format", help="table | json"),
     runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
 ):
@@ -51,12 +54,18 @@ def calibrate(
     su = result.get("setup") or {}
     b = su.get("bench") or {}
     pb = b.get("prony_brake")
-    brake = (f"Prony brake {pb['static_mNm']:g}/{pb['kinetic_mNm']:g} mN m static/kinetic" if pb else "no Prony brake")
+    brake = f"Prony brake {pb['static_mNm']:g}/{pb['kinetic_mNm']:g} mN m static/kinetic" if pb else "no Prony brake"
     nps = b.get("nps_load")
-    load = (f", NPS load {nps['spring_preload_mNm']:g} mN m pre-load, {nps['static_mNm']:g}/{nps['kinetic_mNm']:g} mN m"
-            if nps else ", no NPS load")
-    console.print(f"set-up: {brake}{load}; {su.get('sample_rate_hz', 0):.4g} Hz, angle resolution "
-                  f"{su.get('angle_resolution_deg', 0):.3g}°; from {su.get('source')}", markup=False)
+    load = (
+        f", NPS load {nps['spring_preload_mNm']:g} mN m pre-load, {nps['static_mNm']:g}/{nps['kinetic_mNm']:g} mN m"
+        if nps
+        else ", no NPS load"
+    )
+    console.print(
+        f"set-up: {brake}{load}; {su.get('sample_rate_hz', 0):.4g} Hz, angle resolution "
+        f"{su.get('angle_resolution_deg', 0):.3g}°; from {su.get('source')}",
+        markup=False,
+    )
     for w in result.get("warnings") or []:
         console.print(f"[bold red]warning: {escape(w)}[/bold red]")
     for n in result["notes"]:
@@ -73,44 +82,80 @@ def calibrate(
         t.add_row(*row)
     console.print(t)
     t = Table(title="candidates (round 1, ranked by BIC on the validation part)")
-    for c in ("rank", "effect", "ΔBIC", "error drop %", "windows better/worse", "called for by the data", "significant"):
+    for c in (
+        "rank",
+        "effect",
+        "ΔBIC",
+        "error drop %",
+        "windows better/worse",
+        "called for by the data",
+        "significant",
+    ):
         t.add_column(c)
     for i, c in enumerate(result["diagnosis"]):
         wins = f"{c['windows_better']}/{c['windows_worse']}" if "windows_better" in c else "-"
         sup = "-" if "supported" not in c else ("yes" if c["supported"] else "no")
-        t.add_row(str(i + 1), c["effect"], f"{c['delta_score']:.1f}", f"{c['improvement_pct']:.1f}", wins, sup,
-                  "yes" if c["significant"] else "no")
+        t.add_row(
+            str(i + 1),
+            c["effect"],
+            f"{c['delta_score']:.1f}",
+            f"{c['improvement_pct']:.1f}",
+            wins,
+            sup,
+            "yes" if c["significant"] else "no",
+        )
     console.print(t)
     t = Table(title="validation error")
     for c in ("output", "RMS before", "RMS after", "fit % before", "fit % after"):
         t.add_column(c)
     for o, v in result["nominal"]["validation_error"]["rms"].items():
         after = result["final"]["validation_error"]
-        conv, unit = (math.degrees(1), "°") if o.startswith("phi") else ((1.0, "rad/s") if o.startswith("omega") else
-                                                                     ((1e3, "ms") if o == "t_break" else (1e-5, "bar")))
-        t.add_row(o, _rms(v, conv, unit), _rms(after["rms"][o], conv, unit),
-                  _pct(result['nominal']['validation_error']['fit_pct'][o]), _pct(after['fit_pct'][o]))
+        conv, unit = (
+            (math.degrees(1), "°")
+            if o.startswith("phi")
+            else ((1.0, "rad/s") if o.startswith("omega") else ((1e3, "ms") if o == "t_break" else (1e-5, "bar")))
+        )
+        t.add_row(
+            o,
+            _rms(v, conv, unit),
+            _rms(after["rms"][o], conv, unit),
+            _pct(result["nominal"]["validation_error"]["fit_pct"][o]),
+            _pct(after["fit_pct"][o]),
+        )
     console.print(t)
     sig = (result.get("signatures") or {}).get("nominal") or {}
     if sig.get("significant"):
         fam = sig["families"]
-        console.print("signatures of the nominal model's equation error: " + "; ".join(
-            f"{k} ({fam[k]['size']:.3g} {fam[k]['unit']}, {100 * fam[k]['share']:.0f} %)" for k in sig["significant"]),
-            markup=False)
+        console.print(
+            "signatures of the nominal model's equation error: "
+            + "; ".join(
+                f"{k} ({fam[k]['size']:.3g} {fam[k]['unit']}, {100 * fam[k]['share']:.0f} %)"
+                for k in sig["significant"]
+            ),
+            markup=False,
+        )
     for u in result.get("unexplained") or []:
         console.print(f"unexplained: {u['text']}", markup=False)
     for e in result.get("eliminated") or []:
-        console.print(f"removed in the final check: {e['effect']} (the final model without it scores "
-                      f"ΔBIC {e['delta_score']:+.1f}: no longer needed once the later effects are in)", markup=False)
+        console.print(
+            f"removed in the final check: {e['effect']} (the final model without it scores "
+            f"ΔBIC {e['delta_score']:+.1f}: no longer needed once the later effects are in)",
+            markup=False,
+        )
     if result.get("warnings"):
-        verdict = "no conclusion" + (f" (the rounds would add {', '.join(result['tentative_added'])})"
-                                     if result.get("tentative_added") else "")
+        verdict = "no conclusion" + (
+            f" (the rounds would add {', '.join(result['tentative_added'])})" if result.get("tentative_added") else ""
+        )
     else:
-        verdict = ("added: " + ", ".join(result["added"])) if result["added"] else "no significant deficiency: nothing added"
+        verdict = (
+            ("added: " + ", ".join(result["added"])) if result["added"] else "no significant deficiency: nothing added"
+        )
     by = result.get("improvement_pct_by_subsystem") or {}
     sub = "".join(f"; {k} {v:.1f} %" for k, v in by.items())
-    console.print(f"result: {verdict}; improvement {result['improvement_pct']:.1f} % (validation error, judged "
-                  f"outputs){sub}", markup=False)
+    console.print(
+        f"result: {verdict}; improvement {result['improvement_pct']:.1f} % (validation error, judged outputs){sub}",
+        markup=False,
+    )
 
 
 def _absent(v) -> bool:

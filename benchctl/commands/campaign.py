@@ -10,6 +10,7 @@ rate of each controller (rows) in each bench scenario (columns).
 ``benchctl report CAMPAIGN`` shows the table, the heat map and the scenarios'
 full sections side by side.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,8 +28,9 @@ from benchctl.commands.common import RUNS_ROOT, app, console, err
 THESIS = {0.7: "0.5 deg in 100 % (most scenarios)", 5.0: "1 deg within 10 s in 90 %"}
 
 
-def campaign_row(name: str, model, results: dict, controller_label: str | None = None,
-                 bench_label: str | None = None) -> dict:
+def campaign_row(
+    name: str, model, results: dict, controller_label: str | None = None, bench_label: str | None = None
+) -> dict:
     """One row of the campaign table from a scenario's protocol model and results.
 
     Parameters
@@ -63,13 +65,23 @@ def campaign_row(name: str, model, results: dict, controller_label: str | None =
     ttt = results.get("time_to_tolerance_s") or {}
     fe = results.get("final_error_deg") or {}
     return {
-        "scenario": name, "bench_label": bench_label or name, "controller_label": controller_label or model.controller.kind,
-        "tube_m": L, "supply_bar": b.supply_bar,
-        "prony_static_mNm": b.prony_brake.static_mNm, "effects": sorted(b.effects), "controller": model.controller.kind,
-        "tolerance_deg": model.positioning.tolerance_deg, "within_s": model.positioning.within_s,
-        "n": results.get("trials_recorded"), "successes": results.get("successes"),
-        "success_rate": results.get("success_rate"), "ci95": list(ci) if ci else None,
-        "median_s": ttt.get("median"), "p90_s": ttt.get("p90"), "final_error_p95_deg": fe.get("p95"),
+        "scenario": name,
+        "bench_label": bench_label or name,
+        "controller_label": controller_label or model.controller.kind,
+        "tube_m": L,
+        "supply_bar": b.supply_bar,
+        "prony_static_mNm": b.prony_brake.static_mNm,
+        "effects": sorted(b.effects),
+        "controller": model.controller.kind,
+        "tolerance_deg": model.positioning.tolerance_deg,
+        "within_s": model.positioning.within_s,
+        "n": results.get("trials_recorded"),
+        "successes": results.get("successes"),
+        "success_rate": results.get("success_rate"),
+        "ci95": list(ci) if ci else None,
+        "median_s": ttt.get("median"),
+        "p90_s": ttt.get("p90"),
+        "final_error_p95_deg": fe.get("p95"),
         "thesis": THESIS.get(round(L, 1), "-"),
     }
 
@@ -163,9 +175,17 @@ def campaign(
     stopped: str | None = None
     for name, m in scs:
         data = m.model_dump(mode="json", exclude_none=True)
-        outcome = execute(plan(m), protocol=data, protocol_path=str(protocol), backend=m.backend,
-                          backend_options={"workers": workers} if m.backend == "sim" else {},
-                          runs_root=folder, seed=m.seed, argv=["benchctl"] + sys.argv[1:], unattended=True)
+        outcome = execute(
+            plan(m),
+            protocol=data,
+            protocol_path=str(protocol),
+            backend=m.backend,
+            backend_options={"workers": workers} if m.backend == "sim" else {},
+            runs_root=folder,
+            seed=m.seed,
+            argv=["benchctl"] + sys.argv[1:],
+            unattended=True,
+        )
         res = analyse_run(outcome.run_dir)
         res = res.get("results", res) if isinstance(res, dict) else {}
         row = campaign_row(name, m, res, *labels(model, name))
@@ -174,13 +194,20 @@ def campaign(
         acc = res.get("acceptance") if isinstance(res, dict) else None
         row["acceptance_passed"] = acc.get("passed") if isinstance(acc, dict) else None
         rows.append(row)
-        console.print(f"{name}: {row['successes']}/{row['n']}  CI {row['ci95']}  median {row['median_s']}  "
-                      f"p90 {row['p90_s']}  final error p95 {row['final_error_p95_deg']}", markup=False)
+        console.print(
+            f"{name}: {row['successes']}/{row['n']}  CI {row['ci95']}  median {row['median_s']}  "
+            f"p90 {row['p90_s']}  final error p95 {row['final_error_p95_deg']}",
+            markup=False,
+        )
         if outcome.status != "complete":  # Ctrl-C, SIGTERM or a backend fault: the later scenarios are not run
             stopped = f"scenario {name} {outcome.status}: {outcome.reason}"
             break
-    summary = {"protocol": str(protocol), "status": "complete" if stopped is None else "incomplete",
-               "scenarios_planned": len(scs), "scenarios": rows}
+    summary = {
+        "protocol": str(protocol),
+        "status": "complete" if stopped is None else "incomplete",
+        "scenarios_planned": len(scs),
+        "scenarios": rows,
+    }
     if stopped is not None:
         summary["reason"] = stopped
     (folder / "campaign.json").write_text(json.dumps(summary, indent=2))

@@ -7,6 +7,7 @@ Lab loggers write the unit beside the name (``phi [deg]``, ``torque_drive (mN·m
 when there is no ``t``. :func:`unwrap_angle` undoes a single-turn angle reading (an absolute encoder,
 or a counter reset every revolution): a step of more than half a turn between two samples is a wrap.
 """
+
 from __future__ import annotations
 
 import math
@@ -14,23 +15,69 @@ import re
 
 import numpy as np
 
-__all__ = ["header_units", "normalise_unit", "unwrap_angle", "column_map", "count_column", "TIME_ALIASES",
-           "COUNT_UNITS"]
+__all__ = [
+    "header_units",
+    "normalise_unit",
+    "unwrap_angle",
+    "column_map",
+    "count_column",
+    "TIME_ALIASES",
+    "COUNT_UNITS",
+]
 
 #: Header names read as the time column ``t`` when the file has no ``t`` (compared in lower case).
 TIME_ALIASES = ("time", "timestamp", "zeit")
 #: A unit written after the name: ``name [unit]``, ``name (unit)``, ``name {unit}`` or ``name / unit``.
-_UNIT_RE = re.compile(r"^(?P<name>.*?)\s*(?:\[(?P<b>[^\]]*)\]|\((?P<p>[^)]*)\)|\{(?P<c>[^}]*)\}|\s/\s*(?P<s>\S+))\s*$",
-                      re.S)
+_UNIT_RE = re.compile(
+    r"^(?P<name>.*?)\s*(?:\[(?P<b>[^\]]*)\]|\((?P<p>[^)]*)\)|\{(?P<c>[^}]*)\}|\s/\s*(?P<s>\S+))\s*$", re.S
+)
 #: Spellings of a unit, after :func:`normalise_unit` has removed separators, mapped to benchctl's name.
-_SPELLINGS = {"°": "deg", "degree": "deg", "degrees": "deg", "Deg": "deg", "DEG": "deg",
-              "rad": "rad", "RAD": "rad", "revolutions": "rev", "revs": "rev", "turns": "rev", "turn": "rev",
-              "Nm": "N*m", "mNm": "mNm", "Nmm": "Nmm", "Ncm": "Ncm", "kNm": "kNm",
-              "PA": "Pa", "kpa": "kPa", "KPa": "kPa", "Bar": "bar", "BAR": "bar",
-              "mBar": "mbar", "bara": "bar", "bar_a": "bar", "barabs": "bar", "barg": "barg", "bar_g": "barg",
-              "barü": "barg", "PSI": "psi", "psia": "psi", "PSIG": "psig", "kPag": "kPag",
-              "sec": "s", "secs": "s", "S": "s", "msec": "ms", "µs": "us", "μs": "us", "usec": "us",
-              "nsec": "ns", "volt": "V", "Volt": "V", "v": "V", "mv": "mV"}
+_SPELLINGS = {
+    "°": "deg",
+    "degree": "deg",
+    "degrees": "deg",
+    "Deg": "deg",
+    "DEG": "deg",
+    "rad": "rad",
+    "RAD": "rad",
+    "revolutions": "rev",
+    "revs": "rev",
+    "turns": "rev",
+    "turn": "rev",
+    "Nm": "N*m",
+    "mNm": "mNm",
+    "Nmm": "Nmm",
+    "Ncm": "Ncm",
+    "kNm": "kNm",
+    "PA": "Pa",
+    "kpa": "kPa",
+    "KPa": "kPa",
+    "Bar": "bar",
+    "BAR": "bar",
+    "mBar": "mbar",
+    "bara": "bar",
+    "bar_a": "bar",
+    "barabs": "bar",
+    "barg": "barg",
+    "bar_g": "barg",
+    "barü": "barg",
+    "PSI": "psi",
+    "psia": "psi",
+    "PSIG": "psig",
+    "kPag": "kPag",
+    "sec": "s",
+    "secs": "s",
+    "S": "s",
+    "msec": "ms",
+    "µs": "us",
+    "μs": "us",
+    "usec": "us",
+    "nsec": "ns",
+    "volt": "V",
+    "Volt": "V",
+    "v": "V",
+    "mv": "mV",
+}
 
 
 def normalise_unit(unit: str) -> str:
@@ -60,9 +107,12 @@ def normalise_unit(unit: str) -> str:
     return _SPELLINGS.get(u, u)
 
 
-def header_units(header: list[str], signals: dict[str, tuple[str, str]],
-                 suffixes: dict[str, dict[str, tuple[float, float]]],
-                 time_units: dict[str, float]) -> tuple[list[str], dict[str, str], str | None]:
+def header_units(
+    header: list[str],
+    signals: dict[str, tuple[str, str]],
+    suffixes: dict[str, dict[str, tuple[float, float]]],
+    time_units: dict[str, float],
+) -> tuple[list[str], dict[str, str], str | None]:
     """Column names with a unit written beside them, renamed to benchctl's convention.
 
     ``phi [rad]`` becomes ``phi`` (the signal's SI unit), ``phi [deg]`` becomes ``phi_deg`` (a unit
@@ -127,8 +177,12 @@ def header_units(header: list[str], signals: dict[str, tuple[str, str]],
     return out, renamed, time_unit
 
 
-def column_map(header: list[str], names: dict[str, str], signals: dict[str, tuple[str, str]],
-               suffixes: dict[str, dict[str, tuple[float, float]]]) -> tuple[list[str], dict[str, str]]:
+def column_map(
+    header: list[str],
+    names: dict[str, str],
+    signals: dict[str, tuple[str, str]],
+    suffixes: dict[str, dict[str, tuple[float, float]]],
+) -> tuple[list[str], dict[str, str]]:
     """A logger's own column names given benchctl's signal names (``import --column phi="Angle [deg]"``).
 
     Each header named in ``names`` (exactly, else ignoring case and surrounding blanks) is renamed to its
@@ -171,17 +225,23 @@ def column_map(header: list[str], names: dict[str, str], signals: dict[str, tupl
     renamed: dict[str, str] = {}
     for sig, col in names.items():
         base, _, suffix = sig.rpartition("_")
-        with_unit = base in signals and (suffix in suffixes.get(signals[base][0], {})
-                                         or (base == "phi" and suffix.lower() in COUNT_UNITS))
+        with_unit = base in signals and (
+            suffix in suffixes.get(signals[base][0], {}) or (base == "phi" and suffix.lower() in COUNT_UNITS)
+        )
         if sig != "t" and sig not in signals and not with_unit:
-            raise ValueError(f"--column {sig}={col}: {sig!r} is not a signal benchctl knows (t, "
-                             f"{', '.join(k for k in signals if k != 't')}, or one with a unit suffix such as phi_deg)")
-        hits = [i for i, h in enumerate(header) if h == col.strip()] or \
-               [i for i, h in enumerate(header) if h.lower() == col.strip().lower()]
+            raise ValueError(
+                f"--column {sig}={col}: {sig!r} is not a signal benchctl knows (t, "
+                f"{', '.join(k for k in signals if k != 't')}, or one with a unit suffix such as phi_deg)"
+            )
+        hits = [i for i, h in enumerate(header) if h == col.strip()] or [
+            i for i, h in enumerate(header) if h.lower() == col.strip().lower()
+        ]
         if len(hits) != 1:
             what = "no column" if not hits else f"{len(hits)} columns"
-            raise ValueError(f"--column {sig}={col}: the header has {what} {col.strip()!r} (columns: "
-                             f"{', '.join(repr(h) for h in header[:20])})")
+            raise ValueError(
+                f"--column {sig}={col}: the header has {what} {col.strip()!r} (columns: "
+                f"{', '.join(repr(h) for h in header[:20])})"
+            )
         i = hits[0]
         if header[i] in renamed:
             raise ValueError(f"--column: column {header[i]!r} is named twice")

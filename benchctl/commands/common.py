@@ -3,6 +3,7 @@ checks that turn bad input into exit 2 with a message naming the file, option or
 
 The command modules (``benchctl.cli`` and this package's modules) import from here; none imports another.
 """
+
 from __future__ import annotations
 
 import os
@@ -14,8 +15,20 @@ from rich.console import Console
 
 from benchctl.exitcodes import ExitCode
 
-__all__ = ["app", "console", "err", "RUNS_ROOT", "PIPE_WIDTH", "bad_input", "check_out_dir", "check_out_file",
-           "write_text", "dask_available", "load_protocol_or_exit", "resolve_run_or_exit"]
+__all__ = [
+    "app",
+    "console",
+    "err",
+    "RUNS_ROOT",
+    "PIPE_WIDTH",
+    "bad_input",
+    "check_out_dir",
+    "check_out_file",
+    "write_text",
+    "dask_available",
+    "load_protocol_or_exit",
+    "resolve_run_or_exit",
+]
 
 
 def _stderr_is_terminal() -> bool:

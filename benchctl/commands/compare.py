@@ -1,4 +1,5 @@
 """``benchctl compare BASELINE CURRENT``: metric changes with confidence intervals; exit 1 on a regression."""
+
 from __future__ import annotations
 
 import json
@@ -16,8 +17,12 @@ from benchctl.commands.common import app, console, err
 def compare(
     baseline: Path = typer.Argument(..., help="run folder, nightly report folder, runs folder or benchmark.json"),
     current: Path = typer.Argument(..., help="the same kinds of input"),
-    speed_threshold: float = typer.Option(0.2, "--speed-threshold", help="relative slow-down that counts as a regression (0.2 = 20 %)"),
-    precision_floor_deg: float = typer.Option(0.05, "--precision-floor-deg", help="smallest growth of the mean final error that can count [deg]"),
+    speed_threshold: float = typer.Option(
+        0.2, "--speed-threshold", help="relative slow-down that counts as a regression (0.2 = 20 %)"
+    ),
+    precision_floor_deg: float = typer.Option(
+        0.05, "--precision-floor-deg", help="smallest growth of the mean final error that can count [deg]"
+    ),
     fmt: str = typer.Option("table", "--format", help="table | json"),
 ):
     """Compare metrics (exit 0 no regression, 1 a metric got significantly worse, 2 bad input).
@@ -46,10 +51,18 @@ def compare(
         err.print(f"no metric in common between {baseline} and {current}", markup=False)
         raise typer.Exit(ExitCode.BAD_INPUT)
     if fmt == "json":
-        sys.stdout.write(json.dumps({
-            "changes": [dict(vars(ch), delta=ch.delta) for ch in res.changes],
-            "only_baseline": res.only_baseline, "only_current": res.only_current,
-            "regressions": [ch.name for ch in res.regressions]}, indent=2) + "\n")
+        sys.stdout.write(
+            json.dumps(
+                {
+                    "changes": [dict(vars(ch), delta=ch.delta) for ch in res.changes],
+                    "only_baseline": res.only_baseline,
+                    "only_current": res.only_current,
+                    "regressions": [ch.name for ch in res.regressions],
+                },
+                indent=2,
+            )
+            + "\n"
+        )
     else:
         t = Table(title=f"{baseline} -> {current}")
         t.add_column("metric", no_wrap=True)
@@ -64,8 +77,9 @@ def compare(
         for name in res.only_current:
             console.print(f"new: {name}", markup=False)
         if res.regressions:
-            console.print(f"{len(res.regressions)} regression(s): " + ", ".join(ch.name for ch in res.regressions),
-                          markup=False)
+            console.print(
+                f"{len(res.regressions)} regression(s): " + ", ".join(ch.name for ch in res.regressions), markup=False
+            )
         else:
             console.print("no significant regression", markup=False)
     raise typer.Exit(ExitCode.verdict(not res.regressions))

@@ -18,6 +18,7 @@ is of kind ``imported`` (trial 0), so ``benchctl report`` and
 Bad files exit 2 with ``file:line: message`` (no ``t`` column, non-monotonic
 time, a non-numeric cell, a ragged row, an empty file).
 """
+
 from __future__ import annotations
 
 import csv
@@ -148,17 +149,21 @@ def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[st
         except ValueError as e:
             raise CsvProblem(f"{name}:{hline}: {e}") from None
     header, renamed, time_unit = header_units(header, SIGNALS, UNIT_SUFFIXES, TIME_UNITS)
-    renamed = {orig: renamed.get(new, new) for orig, new in mapped.items()} | \
-              {k: v for k, v in renamed.items() if k not in mapped.values()}
+    renamed = {orig: renamed.get(new, new) for orig, new in mapped.items()} | {
+        k: v for k, v in renamed.items() if k not in mapped.values()
+    }
     if "t" not in header:
-        shown = ", ".join(_short(h, 30) for h in header[:20]) + (f", ... ({len(header)} columns)" if len(header) > 20 else "")
+        shown = ", ".join(_short(h, 30) for h in header[:20]) + (
+            f", ... ({len(header)} columns)" if len(header) > 20 else ""
+        )
         raise CsvProblem(f"{name}:{hline}: no 't' column (time [s] is required); columns: {shown}")
     for h in header:
         if not h:
             raise CsvProblem(f"{name}:{hline}: empty column name in the header")
         if h in RESERVED_COLUMNS:
-            raise CsvProblem(f"{name}:{hline}: column '{h}' is reserved ({RESERVED_COLUMNS[h]}); rename it, "
-                             f"e.g. to '{h}_measured'")
+            raise CsvProblem(
+                f"{name}:{hline}: column '{h}' is reserved ({RESERVED_COLUMNS[h]}); rename it, e.g. to '{h}_measured'"
+            )
     seen: set[str] = set()
     dup = sorted({h for h in header if h in seen or seen.add(h)})
     if dup:
@@ -183,11 +188,13 @@ def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[st
             stamps = pd.to_datetime(cells, format="ISO8601", utc=True)
         except (ValueError, TypeError) as e:
             bad_at = next((k for k, c in enumerate(cells) if not ISO_TIME.match(c)), 0)
-            raise CsvProblem(f"{name}:{data[bad_at][0]}: column 't': {_short(repr(cells[bad_at]))} is not a date-time "
-                             f"like the first one ({e})") from None
+            raise CsvProblem(
+                f"{name}:{data[bad_at][0]}: column 't': {_short(repr(cells[bad_at]))} is not a date-time "
+                f"like the first one ({e})"
+            ) from None
         ns = np.asarray(stamps.tz_convert(None).values.astype("datetime64[ns]").astype(np.int64))
         t_iso = (stamps[0].isoformat(), (ns - ns[0]) * 1e-9)
-        data = [(ln, row[:ti] + ["0"] + row[ti + 1:]) for ln, row in data]
+        data = [(ln, row[:ti] + ["0"] + row[ti + 1 :]) for ln, row in data]
     try:  # fast path: every cell a number (2000 columns x 200 rows in ~0.1 s)
         vals = np.array([row for _, row in data], dtype=float)
     except ValueError:
@@ -201,8 +208,9 @@ def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[st
                 try:
                     vals[r, c] = float(cell)
                 except ValueError:
-                    raise CsvProblem(f"{name}:{ln}: column '{_short(header[c], 30)}': {_short(repr(cell))} "
-                                     f"is not a number") from None
+                    raise CsvProblem(
+                        f"{name}:{ln}: column '{_short(header[c], 30)}': {_short(repr(cell))} is not a number"
+                    ) from None
     if t_iso is not None:
         vals[:, ti] = t_iso[1]
     t = vals[:, ti]
@@ -214,12 +222,20 @@ def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[st
     if len(bad):
         k = int(bad[0]) + 1
         what = "a repeated time stamp" if t[k] == t[k - 1] else "time goes back"
-        raise CsvProblem(f"{name}:{data[k][0]}: time does not increase ({what}): t = {t[k]:.10g} after "
-                         f"t = {t[k - 1]:.10g} (line {data[k - 1][0]}); sort the rows or drop the duplicates")
+        raise CsvProblem(
+            f"{name}:{data[k][0]}: time does not increase ({what}): t = {t[k]:.10g} after "
+            f"t = {t[k - 1]:.10g} (line {data[k - 1][0]}); sort the rows or drop the duplicates"
+        )
     if t_iso is not None:
         time_unit = "s"
-    dialect = {"delimiter": delimiter, "decimal": decimal, "comment_lines": comments, "renamed": renamed,
-               "time_unit": time_unit, **({"time_start_iso": t_iso[0]} if t_iso is not None else {})}
+    dialect = {
+        "delimiter": delimiter,
+        "decimal": decimal,
+        "comment_lines": comments,
+        "renamed": renamed,
+        "time_unit": time_unit,
+        **({"time_start_iso": t_iso[0]} if t_iso is not None else {}),
+    }
     return header, {h: vals[:, i] for i, h in enumerate(header)}, dialect
 
 
@@ -271,15 +287,19 @@ def si_columns(header: list[str], cols: dict[str, np.ndarray], where: str) -> tu
     for h in header:
         sig, _, suffix = h.rpartition("_")
         if h in SIGNALS or not sig or sig not in SIGNALS or sig == "t":
-            out_h.append(h); out_c[h] = cols[h]
+            out_h.append(h)
+            out_c[h] = cols[h]
             continue
         unit = SIGNALS[sig][0]
         table = UNIT_SUFFIXES.get(unit, {})
         if suffix not in table:
             if table:
-                notes.append(f"column '{h}' kept as it is: '{suffix}' is not a unit of {sig} "
-                             f"(converted from {', '.join(table)} to {unit})")
-            out_h.append(h); out_c[h] = cols[h]
+                notes.append(
+                    f"column '{h}' kept as it is: '{suffix}' is not a unit of {sig} "
+                    f"(converted from {', '.join(table)} to {unit})"
+                )
+            out_h.append(h)
+            out_c[h] = cols[h]
             continue
         if sig in header or sig in out_c:
             raise CsvProblem(f"{where}: columns '{sig}' and '{h}' both give {sig}; keep one")
@@ -340,8 +360,10 @@ def time_base(t: np.ndarray, unit: str = "auto", where: str = "t") -> tuple[np.n
         raise CsvProblem(f"--time-unit {unit}: choose auto, {', '.join(TIME_UNITS)}")
     rel = (t - t[0]) * TIME_UNITS[unit]
     if len(rel) > 1 and not np.all(np.diff(rel) > 0):
-        raise CsvProblem(f"{where}: the time stamps (start {t[0]:.17g} {unit}) are too large for their steps to be "
-                         f"told apart in double precision")
+        raise CsvProblem(
+            f"{where}: the time stamps (start {t[0]:.17g} {unit}) are too large for their steps to be "
+            f"told apart in double precision"
+        )
     if len(rel) and rel[-1] > 1e9:
         raise CsvProblem(f"{where}: the record spans {rel[-1]:.3g} s (more than 30 years): is --time-unit right?")
     return rel, {"unit": unit, "unit_guessed": guessed, "t0": float(t[0])}
@@ -353,18 +375,37 @@ def import_(
     name: Optional[str] = typer.Option(None, "--name", help="run name (default: the file name)"),
     out: Path = typer.Option(RUNS_ROOT, "--out", help="folder the run folder is written into"),
     setup: Optional[Path] = typer.Option(
-        None, "--setup", help="the set-up the record was measured on: a YAML file with a bench: section as in a "
-                              "protocol (prony_brake required: its levels, or null for none)"),
+        None,
+        "--setup",
+        help="the set-up the record was measured on: a YAML file with a bench: section as in a "
+        "protocol (prony_brake required: its levels, or null for none)",
+    ),
     sets: list[str] = typer.Option([], "--set", help="override a set-up key, e.g. --set bench.prony_brake=null"),
-    time_unit: str = typer.Option("auto", "--time-unit", help="unit of the t column: s | ms | us | ns | auto "
-                                  "(seconds, or epoch ms/us/ns recognised by their size); t is re-based to start at 0"),
-    column: list[str] = typer.Option([], "--column", help="SIGNAL=HEADER: the file's column HEADER holds SIGNAL, "
-                                     "e.g. --column phi='Angle [deg]' (a unit beside the name is read) or "
-                                     "--column torque_drive_mNm=M2"),
-    counts_per_rev: Optional[int] = typer.Option(None, "--counts-per-rev", min=1, help="encoder counts per revolution, "
-                                                 "for an angle logged in counts (phi [counts], phi_cnt)"),
-    negate: list[str] = typer.Option([], "--negate", help="a signal counted the other way round (e.g. --negate "
-                                     "torque_drive when the load cell's positive turns the shaft towards -phi)"),
+    time_unit: str = typer.Option(
+        "auto",
+        "--time-unit",
+        help="unit of the t column: s | ms | us | ns | auto "
+        "(seconds, or epoch ms/us/ns recognised by their size); t is re-based to start at 0",
+    ),
+    column: list[str] = typer.Option(
+        [],
+        "--column",
+        help="SIGNAL=HEADER: the file's column HEADER holds SIGNAL, "
+        "e.g. --column phi='Angle [deg]' (a unit beside the name is read) or "
+        "--column torque_drive_mNm=M2",
+    ),
+    counts_per_rev: Optional[int] = typer.Option(
+        None,
+        "--counts-per-rev",
+        min=1,
+        help="encoder counts per revolution, for an angle logged in counts (phi [counts], phi_cnt)",
+    ),
+    negate: list[str] = typer.Option(
+        [],
+        "--negate",
+        help="a signal counted the other way round (e.g. --negate "
+        "torque_drive when the load cell's positive turns the shaft towards -phi)",
+    ),
 ):
     """Turn a measured-data CSV into a run folder (exit 0 ok, 2 bad file).
 
@@ -397,8 +438,9 @@ def import_(
         header, cols, dialect = read_csv(file, names)
         if dialect["time_unit"] is not None:
             if time_unit not in ("auto", dialect["time_unit"]):
-                raise CsvProblem(f"{file}:1: the header gives t in {dialect['time_unit']}, --time-unit says "
-                                 f"{time_unit}: drop one")
+                raise CsvProblem(
+                    f"{file}:1: the header gives t in {dialect['time_unit']}, --time-unit says {time_unit}: drop one"
+                )
             time_unit = dialect["time_unit"]
         cols["t"], tbase = time_base(cols["t"], time_unit, where=f"{file}: column 't'")
         counted = count_column(header)
@@ -406,8 +448,10 @@ def import_(
         if counted is not None:
             i, unit = counted
             if counts_per_rev is None:
-                raise CsvProblem(f"{file}:1: column '{header[i]}' gives the angle in encoder {unit}: say how many "
-                                 "make a revolution with --counts-per-rev N")
+                raise CsvProblem(
+                    f"{file}:1: column '{header[i]}' gives the angle in encoder {unit}: say how many "
+                    "make a revolution with --counts-per-rev N"
+                )
             if "phi" in header:
                 raise CsvProblem(f"{file}:1: columns 'phi' and '{header[i]}' both give phi; keep one")
             cols["phi"] = cols.pop(header[i]) * (2 * math.pi / counts_per_rev)
@@ -420,8 +464,9 @@ def import_(
         raise bad_input(str(e))
     for sig in negate:
         if sig not in cols or sig == "t":
-            raise bad_input(f"--negate {sig}: the file has no signal {sig!r} (signals: "
-                            f"{', '.join(h for h in header if h != 't')})")
+            raise bad_input(
+                f"--negate {sig}: the file has no signal {sig!r} (signals: {', '.join(h for h in header if h != 't')})"
+            )
         cols[sig] = -cols[sig]
         converted[f"{sig} (negated)"] = f"{sig} = -({sig} as logged): counted the other way round (--negate)"
     read_notes = []
@@ -439,8 +484,10 @@ def import_(
     if "phi" in cols:
         cols["phi"], unwrapped = unwrap_angle(cols["phi"])
         if unwrapped:
-            converted["phi (unwrapped)"] = (f"phi read modulo one revolution: {unwrapped} step(s) of more than half "
-                                            "a turn between two samples taken for wraps and undone")
+            converted["phi (unwrapped)"] = (
+                f"phi read modulo one revolution: {unwrapped} step(s) of more than half "
+                "a turn between two samples taken for wraps and undone"
+            )
     from benchctl.commands.common import check_out_dir
 
     check_out_dir(out)
@@ -449,32 +496,55 @@ def import_(
         raise bad_input(f"--name {run_name!r}: use letters, digits, '_', '.', '-' (it names the run folder)")
     t = cols["t"]
     dt = np.diff(t)
-    protocol = {"name": run_name, "experiment": "imported", "source_file": str(file.resolve()),
-                "columns": header,
-                "known_signals": [h for h in header if h in SIGNALS and h != "t"],
-                "other_signals": [h for h in header if h not in SIGNALS], "time_base": tbase,
-                "dialect": dialect,
-                **({"converted": converted} if converted else {})}
+    protocol = {
+        "name": run_name,
+        "experiment": "imported",
+        "source_file": str(file.resolve()),
+        "columns": header,
+        "known_signals": [h for h in header if h in SIGNALS and h != "t"],
+        "other_signals": [h for h in header if h not in SIGNALS],
+        "time_base": tbase,
+        "dialect": dialect,
+        **({"converted": converted} if converted else {}),
+    }
     if measured is not None:
         protocol["bench"] = measured.data
         protocol["setup_source"] = measured.source
     run_dir = new_run_dir(out, run_name)
-    start_manifest(run_dir, protocol=protocol, protocol_path=None, backend="import", seed=0,
-                   argv=["benchctl", "import", str(file)] + (["--name", name] if name else [])
-                   + (["--setup", str(setup)] if setup else []) + [a for o in sets for a in ("--set", o)]
-                   + [a for o in column for a in ("--column", o)]
-                   + (["--counts-per-rev", str(counts_per_rev)] if counts_per_rev else []) + [a for o in negate for a in ("--negate", o)])
+    start_manifest(
+        run_dir,
+        protocol=protocol,
+        protocol_path=None,
+        backend="import",
+        seed=0,
+        argv=["benchctl", "import", str(file)]
+        + (["--name", name] if name else [])
+        + (["--setup", str(setup)] if setup else [])
+        + [a for o in sets for a in ("--set", o)]
+        + [a for o in column for a in ("--column", o)]
+        + (["--counts-per-rev", str(counts_per_rev)] if counts_per_rev else [])
+        + [a for o in negate for a in ("--negate", o)],
+    )
     try:
-        with Recorder(run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": run_name,
-                                                       "source_file": str(file)}) as rec:
+        with Recorder(
+            run_dir / "run.mcap", metadata={"run_id": run_dir.name, "protocol": run_name, "source_file": str(file)}
+        ) as rec:
             n = rec.write_samples(0, {h: cols[h] for h in header}, 0.0)
     except Exception as e:  # a folder is never left at 'running'
         finish_manifest(run_dir, "failed", reason=f"{type(e).__name__}: {e}")
-        err.print(f"import failed while recording: {type(e).__name__}: {e} (run folder {run_dir} marked failed)",
-                  markup=False, soft_wrap=True)
+        err.print(
+            f"import failed while recording: {type(e).__name__}: {e} (run folder {run_dir} marked failed)",
+            markup=False,
+            soft_wrap=True,
+        )
         raise typer.Exit(ExitCode.INCOMPLETE)
-    finish_manifest(run_dir, "complete", samples=n, duration_s=float(t[-1] - t[0]),
-                    sample_period_median_s=float(np.median(dt)) if len(dt) else None)
+    finish_manifest(
+        run_dir,
+        "complete",
+        samples=n,
+        duration_s=float(t[-1] - t[0]),
+        sample_period_median_s=float(np.median(dt)) if len(dt) else None,
+    )
     try:
         from analysis.pipeline import analyse_run
 
@@ -487,15 +557,23 @@ def import_(
         console.print(f"converted: {c}", markup=False)
     for note in unit_notes:
         console.print(f"note: {note}", markup=False)
-    console.print(f"imported {n} samples of {len(header) - 1} signal(s) ({', '.join(h for h in header if h != 't')})",
-                  markup=False)
+    console.print(
+        f"imported {n} samples of {len(header) - 1} signal(s) ({', '.join(h for h in header if h != 't')})",
+        markup=False,
+    )
     if "phi" not in header:
-        console.print("note: no column is the shaft angle phi (calibrate and the analyses need it; the signals are "
-                      "tabled in docs/architecture.md): import again naming the logger's columns, e.g. "
-                      "--column phi='Angle [deg]' --column torque_drive='Torque [N*m]'", markup=False)
+        console.print(
+            "note: no column is the shaft angle phi (calibrate and the analyses need it; the signals are "
+            "tabled in docs/architecture.md): import again naming the logger's columns, e.g. "
+            "--column phi='Angle [deg]' --column torque_drive='Torque [N*m]'",
+            markup=False,
+        )
     if measured is None:
-        console.print("no set-up declared: `benchctl calibrate` needs one (import again with --setup SETUP.yaml "
-                      "or --set bench.prony_brake=null ...)", markup=False)
+        console.print(
+            "no set-up declared: `benchctl calibrate` needs one (import again with --setup SETUP.yaml "
+            "or --set bench.prony_brake=null ...)",
+            markup=False,
+        )
     else:
         console.print(f"set-up: {measured.source}", markup=False)
     console.print(f"run folder: {run_dir}", markup=False)

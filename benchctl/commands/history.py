@@ -1,4 +1,5 @@
 """``benchctl history [PROTOCOL]``: a metric over the runs in runs/, as a table and a PNG plot."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -14,9 +15,15 @@ from benchctl.commands.common import RUNS_ROOT, app, console, err
 @app.command()
 def history(
     protocol: Optional[str] = typer.Argument(None, help="protocol name (default: every run)"),
-    metric: str = typer.Option("success_rate", "--metric", help="results.json key (dots for nested, e.g. time_to_tolerance_s.median) or realtime_factor"),
+    metric: str = typer.Option(
+        "success_rate",
+        "--metric",
+        help="results.json key (dots for nested, e.g. time_to_tolerance_s.median) or realtime_factor",
+    ),
     runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
-    plot: Optional[Path] = typer.Option(None, "--plot", help="PNG to write (default: <runs>/history-<protocol>-<metric>.png)"),
+    plot: Optional[Path] = typer.Option(
+        None, "--plot", help="PNG to write (default: <runs>/history-<protocol>-<metric>.png)"
+    ),
     no_plot: bool = typer.Option(False, "--no-plot", help="table only"),
 ):
     """Show a metric over the runs (oldest first) and plot it."""

@@ -8,6 +8,7 @@ protocol's ``sampling.resample_hz``. Pre-processing ``auto``: an angle output
 saved model is integrated back), anything else has its mean removed. First
 ``--split`` of the samples estimates, the rest validates.
 """
+
 from __future__ import annotations
 
 import json
@@ -30,14 +31,21 @@ def identify(
     run: str = typer.Argument("latest", help="run folder, run id or 'latest'"),
     input_: str = typer.Option("u_prop", "--input", help="input column"),
     output: str = typer.Option("phi", "--output", help="output column"),
-    model: Optional[str] = typer.Option(None, "--model", help="arx | armax | oe | bj | n4sid (default: the default set)"),
-    orders: Optional[str] = typer.Option(None, "--orders", help="MATLAB orders, e.g. arx 2,2,1; armax na,nb,nc,nk; "
-                                                              "oe nb,nf,nk; bj nb,nc,nd,nf,nk; n4sid nx"),
+    model: Optional[str] = typer.Option(
+        None, "--model", help="arx | armax | oe | bj | n4sid (default: the default set)"
+    ),
+    orders: Optional[str] = typer.Option(
+        None,
+        "--orders",
+        help="MATLAB orders, e.g. arx 2,2,1; armax na,nb,nc,nk; oe nb,nf,nk; bj nb,nc,nd,nf,nk; n4sid nx",
+    ),
     split: float = typer.Option(0.5, "--split", help="fraction of the samples used for estimation (0-1)"),
     trial: Optional[int] = typer.Option(None, "--trial", help="trial to use (default: the first)"),
     preprocess: str = typer.Option("auto", "--preprocess", help="auto | mean | linear | diff"),
     resample: Optional[float] = typer.Option(None, "--resample", help="resample to this rate [Hz]"),
-    save: Optional[Path] = typer.Option(None, "--save", help="where to write the chosen model (default: RUN/model.json)"),
+    save: Optional[Path] = typer.Option(
+        None, "--save", help="where to write the chosen model (default: RUN/model.json)"
+    ),
     fmt: str = typer.Option("table", "--format", help="table | json"),
     no_figures: bool = typer.Option(False, "--no-figures", help="do not write figures"),
     runs: Path = typer.Option(RUNS_ROOT, "--runs", help="runs folder"),
@@ -89,7 +97,7 @@ def identify(
             names = [x for x in cols if x != "t"]
             avail = ", ".join(names[:20]) + (f", ... ({len(names)} columns)" if len(names) > 20 else "")
             raise bad_input(f"{opt} {c}: no such column in {d.name} (trial {tr}); available: {avail}")
-    proto = (r.manifest.get("protocol") or {})
+    proto = r.manifest.get("protocol") or {}
     if resample is None and proto.get("experiment") == "identification":
         resample = (proto.get("sampling") or {}).get("resample_hz")
     pp = preprocess if preprocess != "auto" else ("diff" if output == "phi" else "mean")
@@ -107,10 +115,17 @@ def identify(
     from analysis.ident.checks import RecordProblem, check_record
 
     try:
-        check_record(sub["t"].to_numpy(), sub[input_].to_numpy(), sub[output].to_numpy(),
-                     input_name=input_, output_name=output, resample_hz=resample)
-        data, info = I.prepare(sub["t"].to_numpy(), sub[input_].to_numpy(), sub[output].to_numpy(),
-                               resample_hz=resample, preprocess=pp)
+        check_record(
+            sub["t"].to_numpy(),
+            sub[input_].to_numpy(),
+            sub[output].to_numpy(),
+            input_name=input_,
+            output_name=output,
+            resample_hz=resample,
+        )
+        data, info = I.prepare(
+            sub["t"].to_numpy(), sub[input_].to_numpy(), sub[output].to_numpy(), resample_hz=resample, preprocess=pp
+        )
         if np.ptp(data.y1) == 0:
             raise RecordProblem(f"{output} after the '{pp}' pre-processing is constant: nothing to identify")
         est, val = data.split(split)
@@ -129,24 +144,57 @@ def identify(
     figs = []
     if not no_figures and out["fitted"]:
         try:
-            figs = I.write_figures(d, est, val, out, prefix="identify_", y_label=output if pp != "diff" else f"d{output}/dt",
-                                   u_label=input_)
+            figs = I.write_figures(
+                d,
+                est,
+                val,
+                out,
+                prefix="identify_",
+                y_label=output if pp != "diff" else f"d{output}/dt",
+                u_label=input_,
+            )
         except Exception as e:  # figures are a convenience
             err.print(f"figures failed: {type(e).__name__}: {e}", markup=False)
     ci = out["chosen"]
     saved = None
     if ci is not None:
         saved = save or (d / "model.json")
-        I.save_chosen(saved, out["fitted"][ci], integrated_from_rate=(pp == "diff"),
-                      signals={"input": input_, "output": output, "trial": tr, "run_id": d.name,
-                               "preprocessing": pp, "identified_on": f"d{output}/dt, integrated" if pp == "diff"
-                               else output, "input_mean": info["u_mean"], "output_mean": info["y_mean"]})
-    doc = {"run_id": d.name, "trial": tr, "input": input_, "output": output, "preprocessing": pp,
-           "Ts": est.Ts, "fs_hz": 1.0 / est.Ts, "uniform_input": info["uniform_input"],
-           "estimation_samples": est.N, "validation_samples": val.N, "split": split,
-           "models": out["models"], "model_errors": out["errors"], **out["delay"],
-           "order_scan": out["order_scan"], "chosen": ci, "chosen_reason": out["chosen_reason"],
-           "model_file": None if saved is None else str(saved), "figures": figs}
+        I.save_chosen(
+            saved,
+            out["fitted"][ci],
+            integrated_from_rate=(pp == "diff"),
+            signals={
+                "input": input_,
+                "output": output,
+                "trial": tr,
+                "run_id": d.name,
+                "preprocessing": pp,
+                "identified_on": f"d{output}/dt, integrated" if pp == "diff" else output,
+                "input_mean": info["u_mean"],
+                "output_mean": info["y_mean"],
+            },
+        )
+    doc = {
+        "run_id": d.name,
+        "trial": tr,
+        "input": input_,
+        "output": output,
+        "preprocessing": pp,
+        "Ts": est.Ts,
+        "fs_hz": 1.0 / est.Ts,
+        "uniform_input": info["uniform_input"],
+        "estimation_samples": est.N,
+        "validation_samples": val.N,
+        "split": split,
+        "models": out["models"],
+        "model_errors": out["errors"],
+        **out["delay"],
+        "order_scan": out["order_scan"],
+        "chosen": ci,
+        "chosen_reason": out["chosen_reason"],
+        "model_file": None if saved is None else str(saved),
+        "figures": figs,
+    }
     if fmt == "json":
         from analysis.stats import json_safe
 
@@ -158,8 +206,11 @@ def identify(
         for row in I.models_table_rows(out["models"], ci):
             t.add_row(*row)
         console.print(t)
-        console.print(f"delay: {out['delay']['delay_samples']} samples = {out['delay']['delay_s']:.4g} s "
-                      f"(impulse response: {out['delay']['delay_impulse_samples']} samples)", markup=False)
+        console.print(
+            f"delay: {out['delay']['delay_samples']} samples = {out['delay']['delay_s']:.4g} s "
+            f"(impulse response: {out['delay']['delay_impulse_samples']} samples)",
+            markup=False,
+        )
         for e in out["errors"]:
             console.print(f"{e['structure']}{tuple(e['orders'])}: failed: {e['error']}", markup=False)
         console.print(f"chosen: {out['chosen_reason']}" + (f"; saved to {saved}" if saved else ""), markup=False)

@@ -14,6 +14,7 @@ fault is not followed by more unattended runs). Acceptance verdicts of the
 shortened campaigns are in the report; regressions are ``benchctl compare``'s
 job.
 """
+
 from __future__ import annotations
 
 import sys
@@ -77,8 +78,10 @@ def nightly(
     from benchctl.commands.common import bad_input, check_out_dir, dask_available
 
     if resolve_kind(executor) == "dask" and not dask_available():
-        raise bad_input('--executor dask: dask.distributed is not installed; install it with pip install -e ".[dask]" '
-                         '(or run with --executor local)')
+        raise bad_input(
+            '--executor dask: dask.distributed is not installed; install it with pip install -e ".[dask]" '
+            "(or run with --executor local)"
+        )
     check_out_dir(runs, "--runs")
     check_out_dir(report_dir, "--report-dir")
     files = campaign_set(protocols)
@@ -105,9 +108,17 @@ def nightly(
     for f, loaded in loaded_set:
         model = loaded.model
         plan = experiments.get(model.experiment).plan(model)
-        outcome = execute(plan, protocol=loaded.data, protocol_path=str(f), backend="sim",
-                          backend_options={"workers": workers, "executor": executor}, runs_root=runs,
-                          seed=model.seed, argv=["benchctl"] + sys.argv[1:], unattended=True)
+        outcome = execute(
+            plan,
+            protocol=loaded.data,
+            protocol_path=str(f),
+            backend="sim",
+            backend_options={"workers": workers, "executor": executor},
+            runs_root=runs,
+            seed=model.seed,
+            argv=["benchctl"] + sys.argv[1:],
+            unattended=True,
+        )
         verdict = ""
         try:
             res = analyse_run(outcome.run_dir)

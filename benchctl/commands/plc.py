@@ -1,4 +1,5 @@
 """``benchctl emulate-plc``: the bench PLC's ADS contract on loopback, backed by the simulator."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -16,12 +17,20 @@ def emulate_plc(
     ams_port: int = typer.Option(851, "--ams-port", help="AMS port of the emulated PLC runtime (rig.port)"),
     speed: float = typer.Option(1.0, "--speed", help="pace of the 1 kHz PLC cycle relative to real time"),
     fast: bool = typer.Option(False, "--fast", help="as fast as the simulator runs, with back-pressure on the log"),
-    record: Optional[str] = typer.Option(None, "--record", help="append every control write and safe-state change here (JSON lines)"),
-    fault: List[str] = typer.Option([], "--fault", help="testing: inject KIND[=ARG] once the host has read SECONDS of bench log "
-                                                       "(kill, freeze=S, error=CODE, stale, stop)"),
-    exit_with_parent: bool = typer.Option(False, "--exit-with-parent",
-                                          help="end when the process that started it ends, even by SIGKILL "
-                                               "(for test harnesses and scripts)"),
+    record: Optional[str] = typer.Option(
+        None, "--record", help="append every control write and safe-state change here (JSON lines)"
+    ),
+    fault: List[str] = typer.Option(
+        [],
+        "--fault",
+        help="testing: inject KIND[=ARG] once the host has read SECONDS of bench log "
+        "(kill, freeze=S, error=CODE, stale, stop)",
+    ),
+    exit_with_parent: bool = typer.Option(
+        False,
+        "--exit-with-parent",
+        help="end when the process that started it ends, even by SIGKILL (for test harnesses and scripts)",
+    ),
 ):
     """Serve the PLC contract (docs/plc-contract.md) over ADS on 127.0.0.1, backed by the simulator (Ctrl-C stops)."""
     from benchctl.backends.plc_emulator import PlcEmulator, parse_fault

@@ -11,6 +11,7 @@ state_feedback :mod:`benchctl.control.state_feedback`  §5.2.2 state feedback + 
 brake     :mod:`benchctl.control.brake`    §5.2.3 brake control (+ brake-pulse re-approach)
 ========  ===============================  =========================================
 """
+
 from __future__ import annotations
 
 from typing import Annotated, Union

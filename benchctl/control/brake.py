@@ -67,6 +67,7 @@ brake make the steps longer and the walk slower.
 
 Vectorised over ``n`` trials; one 1 ms tick per :meth:`BrakeController.step`.
 """
+
 from __future__ import annotations
 
 import math
@@ -96,19 +97,40 @@ class BrakeConfig(BaseModel):
     brake_delay_s: float = Field(0.015, ge=0, le=0.2, description="brake engage delay used in the prediction [s]")
     brake_decel_rad_s2: float = Field(4.0e4, gt=0, le=1e7, description="deceleration once engaged [rad/s^2]")
     speed_window_ms: int = Field(5, ge=1, le=100, description="window of the encoder speed estimate [ms]")
-    stop_margin_deg: float = Field(2.0, ge=0, le=90, description="aim the coarse stop this far short of the set-point [deg]")
-    settle_ms: int = Field(30, ge=1, le=2000, description="wait after commanding the brake before judging the stop [ms]")
+    stop_margin_deg: float = Field(
+        2.0, ge=0, le=90, description="aim the coarse stop this far short of the set-point [deg]"
+    )
+    settle_ms: int = Field(
+        30, ge=1, le=2000, description="wait after commanding the brake before judging the stop [ms]"
+    )
     u_creep_V: float = Field(6.0, gt=5, le=10, description="exhaust command of a re-approach from rest [V]")
-    catch_ms: int = Field(0, ge=0, le=500, description="re-approach: supply the other side this long once the shaft breaks away [ms]")
-    brake_after_ms: int = Field(0, ge=0, le=500, description="re-approach: command the brake this long after the break-away [ms]")
-    reapproach_timeout_ms: int = Field(3000, ge=10, le=60000, description="restart a re-approach that has not broken away after this [ms]")
+    catch_ms: int = Field(
+        0, ge=0, le=500, description="re-approach: supply the other side this long once the shaft breaks away [ms]"
+    )
+    brake_after_ms: int = Field(
+        0, ge=0, le=500, description="re-approach: command the brake this long after the break-away [ms]"
+    )
+    reapproach_timeout_ms: int = Field(
+        3000, ge=10, le=60000, description="restart a re-approach that has not broken away after this [ms]"
+    )
     # ---- online learning (off by default: the controller as tuned for the thesis model)
-    learn_delay: bool = Field(False, description="measure the brake's delay at every stop from speed and use it in the predictions")
-    stall_ms: int = Field(0, ge=0, le=2000, description="coarse approach: without an encoder count for this long, "
-                                                        "open the exhaust further (0: off) [ms]")
+    learn_delay: bool = Field(
+        False, description="measure the brake's delay at every stop from speed and use it in the predictions"
+    )
+    stall_ms: int = Field(
+        0,
+        ge=0,
+        le=2000,
+        description="coarse approach: without an encoder count for this long, open the exhaust further (0: off) [ms]",
+    )
     stall_ramp_V_per_s: float = Field(0.0, ge=0, le=100, description="rate of that opening while stalled [V/s]")
-    still_ms: int = Field(0, ge=0, le=100, description="judge a stop only once the encoder has not changed for this long, "
-                                                       "so a brake slower than settle_ms has gripped (0: off) [ms]")
+    still_ms: int = Field(
+        0,
+        ge=0,
+        le=100,
+        description="judge a stop only once the encoder has not changed for this long, "
+        "so a brake slower than settle_ms has gripped (0: off) [ms]",
+    )
 
     @model_validator(mode="after")
     def _slow_below_fast(self) -> "BrakeConfig":
@@ -144,11 +166,11 @@ class BrakeController:
         self._phi_start = np.zeros(n)
         self._primed = np.zeros(n, dtype=bool)
         # online learning (BrakeConfig.learn_delay, stall_ms)
-        self._delay = np.zeros(n)              # brake delay in use [s]
+        self._delay = np.zeros(n)  # brake delay in use [s]
         self._delay_n = np.zeros(n, dtype=int)  # the same in whole periods (the judging wait)
         self._watch = np.zeros(n, dtype=bool)  # a stop from speed is being timed
-        self._boost = np.zeros(n)              # extra opening of the coarse approach [V]
-        self._still = np.zeros(n, dtype=int)   # periods since the encoder last changed
+        self._boost = np.zeros(n)  # extra opening of the coarse approach [V]
+        self._still = np.zeros(n, dtype=int)  # periods since the encoder last changed
         self.reset(np.ones(n, dtype=bool))
 
     def reset(self, mask: np.ndarray, phi_meas: np.ndarray | None = None) -> None:
@@ -228,9 +250,11 @@ class BrakeController:
             fire = ap & ((ae <= d_stop + math.radians(c.stop_margin_deg)) | (ae <= tol))
             drive = ap & ~fire
             if c.stall_ms > 0:  # a valve that does not open at the planned command (dead band): open it further
-                self._boost = np.where(drive & (self._still >= c.stall_ms),
-                                       np.minimum(self._boost + c.stall_ramp_V_per_s * self.dt, 10.0 - c.u_fast_V),
-                                       self._boost)
+                self._boost = np.where(
+                    drive & (self._still >= c.stall_ms),
+                    np.minimum(self._boost + c.stall_ramp_V_per_s * self.dt, 10.0 - c.u_fast_V),
+                    self._boost,
+                )
             self._dir = np.where(drive, sgn, self._dir).astype(np.int8)
             dir_out = np.where(ap, self._dir, dir_out)
             u = np.where(drive, np.where(ae > math.radians(c.approach_deg), c.u_fast_V, c.u_slow_V) + self._boost, u)
@@ -250,7 +274,9 @@ class BrakeController:
             dir_out = np.where(creeping, self._dir, np.where(catching, -self._dir, dir_out))
             u = np.where(creeping, c.u_creep_V, u)
             brake = np.where(cr & (since >= c.brake_after_ms), 1, brake)
-            stop = cr & (((since >= c.catch_ms) & (since >= c.brake_after_ms)) | (self._timer >= c.reapproach_timeout_ms))
+            stop = cr & (
+                ((since >= c.catch_ms) & (since >= c.brake_after_ms)) | (self._timer >= c.reapproach_timeout_ms)
+            )
             mode[stop] = SETTLE
             self._timer[stop] = 0
         # ---- settle under the brake, then judge

@@ -18,6 +18,7 @@ the thesis' PLC does:
 The same parameters are written to the PLC by the rig backend, so the loop is
 identical on both backends.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,18 +46,25 @@ class PidConfig(BaseModel):
     derivative_filter_hz: float = Field(50.0, gt=0, le=500, description="first-order filter on the derivative [Hz]")
     integral_limit_V: float = Field(1.0, ge=0, le=5, description="anti-windup clamp on the integral term [V]")
     integral_zone_deg: float = Field(
-        1e9, gt=0, le=1e9, description="integrate only while |error| is below this [deg]; the integrator is cleared outside (conditional integration); 1e9: always")
+        1e9,
+        gt=0,
+        le=1e9,
+        description="integrate only while |error| is below this [deg]; the integrator is cleared outside (conditional integration); 1e9: always",
+    )
     u_open_V: float = Field(0.0, ge=0, le=5, description="offset above 5 V applied while moving [V]")
     u_max_V: float = Field(10.0, gt=5, le=10, description="upper limit of the valve command [V]")
-    hysteresis_deg: float = Field(0.1, ge=0, le=10, description="band of the PID output, in degrees of error, before the directional valves switch side")
+    hysteresis_deg: float = Field(
+        0.1,
+        ge=0,
+        le=10,
+        description="band of the PID output, in degrees of error, before the directional valves switch side",
+    )
     deadband_deg: float = Field(0.0, ge=0, le=10, description="|error| below which the valves are closed")
 
     @model_validator(mode="after")
     def _offset_below_max(self) -> "PidConfig":
         if U_CLOSED_V + self.u_open_V > self.u_max_V:
-            raise ValueError(
-                f"u_open_V={self.u_open_V} puts the moving command above u_max_V={self.u_max_V}"
-            )
+            raise ValueError(f"u_open_V={self.u_open_V} puts the moving command above u_max_V={self.u_max_V}")
         return self
 
 
@@ -135,15 +143,31 @@ class PidController:
         a = self.dt * 2 * np.pi * c.derivative_filter_hz
         a = a / (1.0 + a)
         u = np.empty(self.n)
-        _pid_tick(e_deg, phi_deg, self._phi_prev, self._d, self._i, self._dir, u, self.dt, a,
-                  c.kp_V_per_deg, c.ki_V_per_deg_s, c.kd_V_s_per_deg, c.integral_limit_V, c.integral_zone_deg,
-                  c.u_open_V, c.u_max_V, c.kp_V_per_deg * c.hysteresis_deg, c.deadband_deg)
+        _pid_tick(
+            e_deg,
+            phi_deg,
+            self._phi_prev,
+            self._d,
+            self._i,
+            self._dir,
+            u,
+            self.dt,
+            a,
+            c.kp_V_per_deg,
+            c.ki_V_per_deg_s,
+            c.kd_V_s_per_deg,
+            c.integral_limit_V,
+            c.integral_zone_deg,
+            c.u_open_V,
+            c.u_max_V,
+            c.kp_V_per_deg * c.hysteresis_deg,
+            c.deadband_deg,
+        )
         return self._dir.copy(), u, np.zeros(self.n, dtype=np.int8)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _pid_tick(e_deg, phi_deg, phi_prev, d, i, dirs, u, dt, a, kp, ki, kd, i_lim, i_zone, u_open, u_max, band,
-              deadband):
+def _pid_tick(e_deg, phi_deg, phi_prev, d, i, dirs, u, dt, a, kp, ki, kd, i_lim, i_zone, u_open, u_max, band, deadband):
     """The PID law of :meth:`PidController.step` for every trial, updating its state arrays in place.
 
     A compiled loop over the trials (the same expressions, in the same order, as the array form it

@@ -34,6 +34,7 @@ integrator only runs inside ``integral_zone_deg`` and is clamped to
 ``integral_limit_V``; the observer is fed the *applied* (saturated) command so
 it does not wind up.
 """
+
 from __future__ import annotations
 
 import math
@@ -56,17 +57,23 @@ class StateFeedbackConfig(BaseModel):
 
     kind: Literal["state_feedback"] = "state_feedback"
     model_file: str = Field(
-        ..., description="identified model (model.json written by benchctl identify RUN --save FILE)")
+        ..., description="identified model (model.json written by benchctl identify RUN --save FILE)"
+    )
     design: Literal["lqr", "place"] = Field("lqr", description="gain design: 'lqr' (dlqr) or 'place' (pole placement)")
     q_angle: float = Field(1.0, ge=0, le=1e12, description="LQR weight on the angle [1/rad^2]")
     q_speed: float = Field(0.0, ge=0, le=1e12, description="LQR weight on the other model states")
     q_integral: float = Field(10.0, ge=0, le=1e12, description="LQR weight on the integral of the error")
     r_input: float = Field(1.0, ge=1e-12, le=1e12, description="LQR weight on the valve command [1/V^2]")
     poles_hz: Optional[list[Annotated[float, Field(gt=0, le=500)]]] = Field(
-        None, description="closed-loop poles for design: place, as bandwidths [Hz] (one per augmented state)")
+        None, description="closed-loop poles for design: place, as bandwidths [Hz] (one per augmented state)"
+    )
     process_noise: float = Field(1.0, ge=1e-12, le=1e6, description="Kalman: input-noise variance [V^2]")
     input_delay_ms: Optional[int] = Field(
-        0, ge=0, le=200, description="input dead time compensated by prediction [ms]; null: the model's identified delay")
+        0,
+        ge=0,
+        le=200,
+        description="input dead time compensated by prediction [ms]; null: the model's identified delay",
+    )
     integral_zone_deg: float = Field(5.0, gt=0, le=1e9, description="integrate only while |error| is below this [deg]")
     integral_limit_V: float = Field(0.3, ge=0, le=5, description="clamp on the integral term [V]")
     u_open_V: float = Field(0.0, ge=0, le=5, description="offset above 5 V applied while moving [V]")
@@ -142,7 +149,7 @@ def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
         # x+ = A x + B z_d ; z_1+ = u ; z_j+ = z_{j-1}
         Aa = np.zeros((n + d, n + d))
         Aa[:n, :n] = A
-        Aa[:n, n + d - 1:n + d] = B
+        Aa[:n, n + d - 1 : n + d] = B
         for j in range(1, d):
             Aa[n + j, n + j - 1] = 1.0
         Ba = np.zeros((n + d, 1))
@@ -164,11 +171,11 @@ def design(cfg: StateFeedbackConfig, dt: float = SAMPLE_PERIOD_S) -> dict:
         poles = list(cfg.poles_hz)
         if len(poles) < N + 1:
             poles = poles + [poles[-1] * (1.0 + 0.05 * (i + 1)) for i in range(N + 1 - len(poles))]
-        zp = [math.exp(-2 * math.pi * f * dt) for f in poles[:N + 1]]
+        zp = [math.exp(-2 * math.pi * f * dt) for f in poles[: N + 1]]
         zp = [z * (1 - 1e-3 * i) for i, z in enumerate(zp)]  # distinct for place
         K = control.place(Ai, Bi, zp)
     K = np.asarray(K, float).reshape(1, -1)
-    Rn = ENCODER_Q_RAD ** 2 / 12.0
+    Rn = ENCODER_Q_RAD**2 / 12.0
     Lk, _, _ = control.dlqe(A, B, C, np.array([[cfg.process_noise]]), np.array([[Rn]]))
     return {"A": A, "B": B, "C": C, "K": K[:, :N], "Ki": float(K[0, N]), "L": np.asarray(Lk, float)}
 
@@ -242,8 +249,7 @@ class StateFeedbackController:
     only the run-time scalars of ``cfg`` are used then.
     """
 
-    def __init__(self, cfg: StateFeedbackConfig, n: int, dt_s: float = SAMPLE_PERIOD_S,
-                 gains: Optional[dict] = None):
+    def __init__(self, cfg: StateFeedbackConfig, n: int, dt_s: float = SAMPLE_PERIOD_S, gains: Optional[dict] = None):
         self.cfg = cfg
         self.n = n
         self.dt = dt_s
@@ -254,8 +260,11 @@ class StateFeedbackController:
         # angle gain [V/rad] of the law, used to express the hysteresis band in volts
         self._kp = None
         N = self.A.shape[0]
-        self._nx = (equilibrium_direction(self.A, self.B, self.C) if g.get("nx") is None
-                    else np.ascontiguousarray(g["nx"], dtype=float).reshape(N))
+        self._nx = (
+            equilibrium_direction(self.A, self.B, self.C)
+            if g.get("nx") is None
+            else np.ascontiguousarray(g["nx"], dtype=float).reshape(N)
+        )
         self._x = np.zeros((n, N))
         self._xi = np.zeros(n)
         self._u_prev = np.zeros(n)

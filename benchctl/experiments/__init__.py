@@ -14,6 +14,7 @@ True
 >>> experiments.get("positioning").KIND
 'positioning'
 """
+
 from __future__ import annotations
 
 import importlib
@@ -34,7 +35,8 @@ def _discover() -> dict[str, ModuleType]:
             continue
         if kind in found:
             raise RuntimeError(
-                f"experiment kind {kind!r} is defined twice: in {found[kind].__name__} and {module.__name__}")
+                f"experiment kind {kind!r} is defined twice: in {found[kind].__name__} and {module.__name__}"
+            )
         found[kind] = module
     return found
 

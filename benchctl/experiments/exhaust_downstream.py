@@ -7,6 +7,7 @@ with inlet A supplied and a chirp on the exhaust valve command, and the
 pressures at the exhaust port (``p_exhaust``) and the downstream inlet B
 (``p_b``) are recorded for comparison.
 """
+
 from __future__ import annotations
 
 from typing import Literal, Optional
@@ -59,12 +60,19 @@ class ExhaustDownstreamAcceptance(StrictModel):
 
     min_coherence: float = Field(0.9, ge=0, le=1, description="mean coherence over the chirp band at least this")
     max_excess_fraction: float = Field(
-        0.5, gt=0, le=1,
+        0.5,
+        gt=0,
+        le=1,
         description="mean (p_b − p_exhaust) at most this fraction of the sealed-port compression p_e (e_c^n − 1) "
-                    "(eq. 3.8): the tube removes at least the rest")
+        "(eq. 3.8): the tube removes at least the rest",
+    )
     max_rms_difference_bar: Optional[float] = Field(
-        None, gt=0, le=10, description="optional: RMS of the raw p_exhaust − p_b at most this [bar] (not judged by default: "
-                                "it measures the vane pulsation and the flow-driven drop, see above)")
+        None,
+        gt=0,
+        le=10,
+        description="optional: RMS of the raw p_exhaust − p_b at most this [bar] (not judged by default: "
+        "it measures the vane pulsation and the flow-driven drop, see above)",
+    )
 
 
 class ProtocolModel(ProtocolBase):
@@ -120,7 +128,16 @@ def plan(protocol: ProtocolModel) -> Plan:
     """
     u = chirp_command(protocol.chirp)
     n = u.size
-    seq = OpenLoopSequence(name="chirp", inputs={"dir": np.ones(n), "u_prop": u, "brake": np.zeros(n)},
-                           seed=protocol.seed, trial=0, initial="vented", dir0=1)
-    return Plan(experiment=KIND, setup=protocol.bench.to_setup(),
-                steps=(OperatorStep("Pressure sensors on the exhaust port and on the downstream inlet B"), seq))
+    seq = OpenLoopSequence(
+        name="chirp",
+        inputs={"dir": np.ones(n), "u_prop": u, "brake": np.zeros(n)},
+        seed=protocol.seed,
+        trial=0,
+        initial="vented",
+        dir0=1,
+    )
+    return Plan(
+        experiment=KIND,
+        setup=protocol.bench.to_setup(),
+        steps=(OperatorStep("Pressure sensors on the exhaust port and on the downstream inlet B"), seq),
+    )

@@ -22,6 +22,7 @@ Sequences (all 1 kHz, zero-order hold, as the PLC logs them):
 
 The analysis resamples to ``sampling.resample_hz`` (thesis: 500 Hz).
 """
+
 from __future__ import annotations
 
 from typing import Annotated, Literal, Optional
@@ -54,25 +55,34 @@ class StartConfig(StrictModel):
     """
 
     reverse_s: Annotated[float, Hint(unit="s")] = Field(
-        0.1, ge=0, le=2, description="time with the directional valve reversed at the start [s] (0: none)")
+        0.1, ge=0, le=2, description="time with the directional valve reversed at the start [s] (0: none)"
+    )
     kick_V: Annotated[float, _VOLT] = Field(
-        8.0, gt=U_CLOSED_V, le=U_MAX_V, description="exhaust valve command of the kick [V], 5 < u <= 10")
+        8.0, gt=U_CLOSED_V, le=U_MAX_V, description="exhaust valve command of the kick [V], 5 < u <= 10"
+    )
     kick_s: Annotated[float, Hint(unit="s")] = Field(
-        0.5, ge=0, le=10, description="duration of the kick after the reversal [s]")
+        0.5, ge=0, le=10, description="duration of the kick after the reversal [s]"
+    )
 
 
 class OperatingPointConfig(StrictModel):
     """Section ``operating_point``: the steady motion the excitation is superposed on."""
 
     dir: Literal[1, -1] = Field(
-        1, description="directional valve held during the experiment: +1 inlet A supplied, -1 inlet B "
-                       "(0 vents both inlets: the motor cannot turn)")
+        1,
+        description="directional valve held during the experiment: +1 inlet A supplied, -1 inlet B "
+        "(0 vents both inlets: the motor cannot turn)",
+    )
     u_prop_V: Annotated[float, _VOLT] = Field(
-        ..., gt=U_CLOSED_V, le=U_MAX_V,
+        ...,
+        gt=U_CLOSED_V,
+        le=U_MAX_V,
         description="constant exhaust valve command of the operating point [V], 5 < u <= 10; "
-                    "pick one at which the shaft turns steadily but not near its rated speed")
+        "pick one at which the shaft turns steadily but not near its rated speed",
+    )
     settle_s: Annotated[float, Hint(unit="s")] = Field(
-        3.0, ge=0, le=60, description="time at the operating point before the chirps start [s]")
+        3.0, ge=0, le=60, description="time at the operating point before the chirps start [s]"
+    )
     start: StartConfig = Field(default_factory=StartConfig, description="start-up from the primed bench")
 
 
@@ -81,30 +91,45 @@ class ChirpConfig(StrictModel):
 
     f0_hz: Annotated[float, Hint(unit="Hz")] = Field(..., gt=0, le=500, description="start frequency [Hz]")
     f1_hz: Annotated[float, Hint(unit="Hz")] = Field(
-        ..., gt=0, le=500, description="end frequency [Hz], above f0_hz and below the Nyquist frequency of the resampled data")
+        ...,
+        gt=0,
+        le=500,
+        description="end frequency [Hz], above f0_hz and below the Nyquist frequency of the resampled data",
+    )
     duration_s: Annotated[float, Hint(unit="s")] = Field(
-        ..., gt=0, le=600, description="duration of one sweep [s]; at least one period of f0_hz")
+        ..., gt=0, le=600, description="duration of one sweep [s]; at least one period of f0_hz"
+    )
     method: Literal["linear", "logarithmic"] = Field(
-        "logarithmic", description="frequency law of the sweep: 'logarithmic' (equal time per decade) or 'linear'")
+        "logarithmic", description="frequency law of the sweep: 'logarithmic' (equal time per decade) or 'linear'"
+    )
     amplitude_V: Annotated[float, Hint(unit="V")] = Field(
-        ..., gt=0, le=5, description="sweep amplitude around the operating point [V]")
+        ..., gt=0, le=5, description="sweep amplitude around the operating point [V]"
+    )
     rest_s: Annotated[float, Hint(unit="s")] = Field(
-        5.0, ge=0, le=600, description="rest at the operating point after each sweep [s] (thesis: 5 s)")
+        5.0, ge=0, le=600, description="rest at the operating point after each sweep [s] (thesis: 5 s)"
+    )
     repeats: int = Field(10, ge=1, le=1000, description="number of consecutive sweeps (thesis: 10)")
-    discard: int = Field(2, ge=0, le=1000, description="leading sweeps dropped as transient before averaging (thesis: 2)")
+    discard: int = Field(
+        2, ge=0, le=1000, description="leading sweeps dropped as transient before averaging (thesis: 2)"
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> "ChirpConfig":
         if self.f1_hz <= self.f0_hz:
-            raise cross_field_error("f1_hz", f"{self.f1_hz:g} Hz is not above f0_hz = {self.f0_hz:g} Hz: "
-                                             "the sweep must rise from f0_hz to f1_hz")
+            raise cross_field_error(
+                "f1_hz",
+                f"{self.f1_hz:g} Hz is not above f0_hz = {self.f0_hz:g} Hz: the sweep must rise from f0_hz to f1_hz",
+            )
         if self.duration_s * self.f0_hz < 1.0:
             raise cross_field_error(
-                "duration_s", f"{self.duration_s:g} s is shorter than one period of f0_hz = {self.f0_hz:g} Hz "
-                              f"({1.0 / self.f0_hz:g} s): the lowest frequency would not be excited")
+                "duration_s",
+                f"{self.duration_s:g} s is shorter than one period of f0_hz = {self.f0_hz:g} Hz "
+                f"({1.0 / self.f0_hz:g} s): the lowest frequency would not be excited",
+            )
         if self.discard >= self.repeats:
             raise cross_field_error(
-                "discard", f"discarding {self.discard} of {self.repeats} sweeps leaves none to average")
+                "discard", f"discarding {self.discard} of {self.repeats} sweeps leaves none to average"
+            )
         return self
 
     @property
@@ -117,14 +142,19 @@ class PrbsConfig(StrictModel):
 
     n_bits: int = Field(9, ge=3, le=20, description="shift-register length; one period has 2^n_bits - 1 bits")
     bit_ms: int = Field(
-        20, ge=1, le=10_000,
-        description="duration of one bit [ms] (whole PLC periods); its spectrum is flat to about 1/(2 bit)")
+        20,
+        ge=1,
+        le=10_000,
+        description="duration of one bit [ms] (whole PLC periods); its spectrum is flat to about 1/(2 bit)",
+    )
     amplitude_V: Annotated[float, Hint(unit="V")] = Field(
-        ..., gt=0, le=5, description="levels are operating point ± amplitude [V]")
+        ..., gt=0, le=5, description="levels are operating point ± amplitude [V]"
+    )
     periods: int = Field(3, ge=1, le=100, description="number of PRBS periods")
     discard: int = Field(1, ge=0, le=100, description="leading periods dropped as transient")
     settle_s: Annotated[float, Hint(unit="s")] = Field(
-        2.0, ge=0, le=60, description="time at the operating point before the PRBS [s]")
+        2.0, ge=0, le=60, description="time at the operating point before the PRBS [s]"
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> "PrbsConfig":
@@ -134,21 +164,22 @@ class PrbsConfig(StrictModel):
 
     @property
     def period_s(self) -> float:
-        return (2 ** self.n_bits - 1) * self.bit_ms / 1000.0
+        return (2**self.n_bits - 1) * self.bit_ms / 1000.0
 
 
 class SamplingConfig(StrictModel):
     """Section ``sampling``: logged at the PLC rate, resampled for identification (thesis: 1 kHz → 500 Hz)."""
 
     log_hz: Literal[1000] = Field(1000, description="logging rate [Hz]: the PLC's 1 kHz")
-    resample_hz: Annotated[float, Hint(
-        unit="Hz", range="the identification rate must be above 0 Hz and at most the 1000 Hz logging rate")] = Field(
-        500.0, gt=0, le=LOG_HZ, description="rate the analysis resamples to [Hz] (thesis: 500)")
+    resample_hz: Annotated[
+        float, Hint(unit="Hz", range="the identification rate must be above 0 Hz and at most the 1000 Hz logging rate")
+    ] = Field(500.0, gt=0, le=LOG_HZ, description="rate the analysis resamples to [Hz] (thesis: 500)")
 
 
 #: The signals an identification run records (:data:`benchctl.signals.SIGNALS` but time and the set-point).
-RecordedSignal = Literal["phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque",
-                         "torque_drive"]
+RecordedSignal = Literal[
+    "phi", "u_prop", "dir", "brake", "p_supply", "p_a", "p_b", "p_exhaust", "torque", "torque_drive"
+]
 
 
 class IdentificationSettings(StrictModel):
@@ -164,9 +195,12 @@ class IdentificationAcceptance(StrictModel):
     """Section ``acceptance``: the run's verdict."""
 
     min_fit_sim_pct: Optional[Annotated[float, Hint(unit="%")]] = Field(
-        None, ge=-100, le=100, description="the chosen model's simulation fit on the validation data must reach this [%]")
-    require_residual_tests: bool = Field(
-        False, description="the chosen model must pass the residual independence test")
+        None,
+        ge=-100,
+        le=100,
+        description="the chosen model's simulation fit on the validation data must reach this [%]",
+    )
+    require_residual_tests: bool = Field(False, description="the chosen model must pass the residual independence test")
 
 
 class ProtocolModel(ProtocolBase):
@@ -178,9 +212,11 @@ class ProtocolModel(ProtocolBase):
     prbs: PrbsConfig = Field(..., description="PRBS run (validation data)")
     sampling: SamplingConfig = Field(default_factory=SamplingConfig, description="logging and resampling rates")
     identification: IdentificationSettings = Field(
-        default_factory=IdentificationSettings, description="signals and residual tests of the analysis")
+        default_factory=IdentificationSettings, description="signals and residual tests of the analysis"
+    )
     acceptance: IdentificationAcceptance = Field(
-        default_factory=IdentificationAcceptance, description="acceptance criterion of the run")
+        default_factory=IdentificationAcceptance, description="acceptance criterion of the run"
+    )
 
     @model_validator(mode="after")
     def _physical(self) -> "ProtocolModel":
@@ -192,22 +228,28 @@ class ProtocolModel(ProtocolBase):
                     f"{sec}.amplitude_V",
                     f"operating point {u0:g} V - amplitude {amp:g} V = {u0 - amp:g} V is not above 5 V: "
                     "at 5 V and below the proportional valve is closed and the motor stops "
-                    "(the thesis commands 5-10 V)")
+                    "(the thesis commands 5-10 V)",
+                )
             if u0 + amp > U_MAX_V:
                 raise cross_field_error(
                     f"{sec}.amplitude_V",
                     f"operating point {u0:g} V + amplitude {amp:g} V = {u0 + amp:g} V is above the "
-                    "10 V limit of the proportional valve")
+                    "10 V limit of the proportional valve",
+                )
         if self.chirp.f1_hz >= nyq:
             raise cross_field_error(
-                "chirp.f1_hz", f"{self.chirp.f1_hz:g} Hz is not below the Nyquist frequency {nyq:g} Hz of the "
-                               f"data resampled to sampling.resample_hz = {self.sampling.resample_hz:g} Hz")
+                "chirp.f1_hz",
+                f"{self.chirp.f1_hz:g} Hz is not below the Nyquist frequency {nyq:g} Hz of the "
+                f"data resampled to sampling.resample_hz = {self.sampling.resample_hz:g} Hz",
+            )
         band = 1000.0 / (2.0 * self.prbs.bit_ms)
         if band > nyq:
             raise cross_field_error(
-                "prbs.bit_ms", f"{self.prbs.bit_ms} ms bits excite up to {band:g} Hz, above the Nyquist "
-                               f"frequency {nyq:g} Hz of the resampled data: use bits of at least "
-                               f"{1000.0 / self.sampling.resample_hz:g} ms")
+                "prbs.bit_ms",
+                f"{self.prbs.bit_ms} ms bits excite up to {band:g} Hz, above the Nyquist "
+                f"frequency {nyq:g} Hz of the resampled data: use bits of at least "
+                f"{1000.0 / self.sampling.resample_hz:g} ms",
+            )
         return self
 
 
@@ -240,10 +282,21 @@ def layout(protocol: ProtocolModel) -> dict:
     c, p = protocol.chirp, protocol.prbs
     start = (_ms(op.start.reverse_s) + _ms(op.start.kick_s) + _ms(op.settle_s)) / LOG_HZ
     return {
-        "chirp": {"trial": 0, "start_s": start, "period_s": _ms(c.period_s) / LOG_HZ, "sweep_s": c.duration_s,
-                  "count": c.repeats, "discard": c.discard},
-        "prbs": {"trial": 1, "start_s": _ms(p.settle_s) / LOG_HZ, "period_s": p.period_s,
-                 "count": p.periods, "discard": p.discard},
+        "chirp": {
+            "trial": 0,
+            "start_s": start,
+            "period_s": _ms(c.period_s) / LOG_HZ,
+            "sweep_s": c.duration_s,
+            "count": c.repeats,
+            "discard": c.discard,
+        },
+        "prbs": {
+            "trial": 1,
+            "start_s": _ms(p.settle_s) / LOG_HZ,
+            "period_s": p.period_s,
+            "count": p.periods,
+            "discard": p.discard,
+        },
     }
 
 
@@ -331,9 +384,11 @@ def plan(protocol: ProtocolModel) -> Plan:
     seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(protocol.seed).spawn(2)]
     dir0 = protocol.operating_point.dir
     steps = (
-        OpenLoopSequence(name="chirp_train", inputs={"u_prop": u0, "dir": d0}, seed=seeds[0], trial=0,
-                         initial="primed", dir0=dir0),
-        OpenLoopSequence(name="prbs", inputs={"u_prop": u1, "dir": d1}, seed=seeds[1], trial=1,
-                         initial="continue", dir0=dir0),
+        OpenLoopSequence(
+            name="chirp_train", inputs={"u_prop": u0, "dir": d0}, seed=seeds[0], trial=0, initial="primed", dir0=dir0
+        ),
+        OpenLoopSequence(
+            name="prbs", inputs={"u_prop": u1, "dir": d1}, seed=seeds[1], trial=1, initial="continue", dir0=dir0
+        ),
     )
     return Plan(experiment=KIND, setup=protocol.bench.to_setup(), steps=steps)

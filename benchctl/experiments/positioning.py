@@ -9,6 +9,7 @@ with 5 m tubes 1 deg within 10 s in 90 % of cases.
 This module has two parts: the protocol model (what a positioning YAML file
 may say) and the plan (how it drives the bench).
 """
+
 from __future__ import annotations
 
 import math
@@ -20,8 +21,14 @@ from pydantic import ConfigDict, Field, model_validator
 
 from benchctl.control import ControllerConfig
 from benchctl.plan import ClosedLoopTrials, Plan, TrialSpec
-from benchctl.protocol.common import (ANGLE_MAX_DEG, Hint, ProtocolBase, StrictModel, cross_field_error,
-                                      effects_json_schema)
+from benchctl.protocol.common import (
+    ANGLE_MAX_DEG,
+    Hint,
+    ProtocolBase,
+    StrictModel,
+    cross_field_error,
+    effects_json_schema,
+)
 
 KIND = "positioning"
 
@@ -66,51 +73,68 @@ class TrialsConfig(StrictModel):
 
     count: int = Field(..., ge=1, le=100_000, description="number of trials")
     start: Literal["random", "previous"] = Field(
-        "random", description="'random': at rest at a random angle, lines vented; "
-                              "'previous': continue from where the previous trial ended")
-    move_deg: Optional[RangeDeg] = Field(
-        None, description="range of move sizes [deg]; exclusive with setpoints_deg")
+        "random",
+        description="'random': at rest at a random angle, lines vented; "
+        "'previous': continue from where the previous trial ended",
+    )
+    move_deg: Optional[RangeDeg] = Field(None, description="range of move sizes [deg]; exclusive with setpoints_deg")
     setpoints_deg: Optional[list[Annotated[float, _DEG, Field(ge=-ANGLE_MAX_DEG, le=ANGLE_MAX_DEG)]]] = Field(
-        None, min_length=1, description="explicit set-points (shaft angles) [deg], used in turn; exclusive with move_deg")
+        None,
+        min_length=1,
+        description="explicit set-points (shaft angles) [deg], used in turn; exclusive with move_deg",
+    )
     direction: Literal["both", "positive", "negative"] = Field(
-        "both", description="sense of the moves drawn from move_deg: 'both' (random sign), 'positive' or 'negative'")
-    timeout_s: Annotated[float, Hint(
-        unit="s", range="a trial's timeout must be greater than 0 s and at most 600 s")] = Field(
-        ..., gt=0, le=600, description="duration of each trial [s]; the trial ends after this time")
+        "both", description="sense of the moves drawn from move_deg: 'both' (random sign), 'positive' or 'negative'"
+    )
+    timeout_s: Annotated[
+        float, Hint(unit="s", range="a trial's timeout must be greater than 0 s and at most 600 s")
+    ] = Field(..., gt=0, le=600, description="duration of each trial [s]; the trial ends after this time")
 
     @model_validator(mode="after")
     def _one_target(self) -> "TrialsConfig":
         if self.move_deg is None and self.setpoints_deg is None:
             raise cross_field_error(
-                "", "needs one of 'move_deg' (range of move sizes) or 'setpoints_deg' (list of set-points)")
+                "", "needs one of 'move_deg' (range of move sizes) or 'setpoints_deg' (list of set-points)"
+            )
         if self.move_deg is not None and self.setpoints_deg is not None:
-            raise cross_field_error(
-                "setpoints_deg", "give either 'move_deg' or 'setpoints_deg', not both")
+            raise cross_field_error("setpoints_deg", "give either 'move_deg' or 'setpoints_deg', not both")
         return self
 
 
 class PositioningSettings(StrictModel):
     """Section ``positioning``: what counts as a successful trial."""
 
-    tolerance_deg: Annotated[float, Hint(
-        unit="deg",
-        below="{value} deg: the positioning tolerance must be at least {limit} deg (the encoder resolves 0.18 deg)",
-        above="{value} deg: the positioning tolerance must be at most {limit} deg",
-    )] = Field(..., ge=0.01, le=45, description="allowed |final error| [deg], 0.01 <= tol <= 45 (thesis: 0.5 and 1)")
+    tolerance_deg: Annotated[
+        float,
+        Hint(
+            unit="deg",
+            below="{value} deg: the positioning tolerance must be at least {limit} deg (the encoder resolves 0.18 deg)",
+            above="{value} deg: the positioning tolerance must be at most {limit} deg",
+        ),
+    ] = Field(..., ge=0.01, le=45, description="allowed |final error| [deg], 0.01 <= tol <= 45 (thesis: 0.5 and 1)")
     within_s: Annotated[float, Hint(unit="s")] = Field(
-        ..., gt=0, le=600, description="time by which the error must be within tolerance [s], at most trials.timeout_s")
+        ..., gt=0, le=600, description="time by which the error must be within tolerance [s], at most trials.timeout_s"
+    )
 
 
 class PositioningAcceptance(StrictModel):
     """Section ``acceptance``: the run's verdict (exit code 0 if met, 1 if not)."""
 
-    min_success_rate: Annotated[float, Hint(
-        unit="", range="a success rate is a fraction between 0 and 1 (0.9 means 90 %)")] = Field(
-        ..., ge=0, le=1, description="fraction of trials that must succeed, 0-1 (0.9 = 90 %)")
+    min_success_rate: Annotated[
+        float, Hint(unit="", range="a success rate is a fraction between 0 and 1 (0.9 means 90 %)")
+    ] = Field(..., ge=0, le=1, description="fraction of trials that must succeed, 0-1 (0.9 = 90 %)")
     max_time_to_tolerance_p90_s: Optional[Annotated[float, Hint(unit="s")]] = Field(
-        None, gt=0, le=600, description="optional: 90th percentile of the time to reach tolerance must not exceed this [s]")
+        None,
+        gt=0,
+        le=600,
+        description="optional: 90th percentile of the time to reach tolerance must not exceed this [s]",
+    )
     max_final_error_p95_deg: Optional[Annotated[float, Hint(unit="deg")]] = Field(
-        None, gt=0, le=ANGLE_MAX_DEG, description="optional: 95th percentile of |final error| must not exceed this [deg]")
+        None,
+        gt=0,
+        le=ANGLE_MAX_DEG,
+        description="optional: 95th percentile of |final error| must not exceed this [deg]",
+    )
 
 
 class PronySetting(StrictModel):
@@ -128,12 +152,15 @@ class BenchVariation(StrictModel):
 
     name: str = Field(..., pattern=r"^[A-Za-z][A-Za-z0-9_.+]*$", description="scenario label (letters, digits, _ . +)")
     tube_length_m: Optional[Annotated[float, Field(gt=0, le=20)]] = Field(
-        None, description="tube length [m], applied to the three tubes")
+        None, description="tube length [m], applied to the three tubes"
+    )
     supply_bar: Optional[Annotated[float, Field(gt=0, le=6)]] = Field(None, description="supply pressure [bar gauge]")
     prony_brake: Optional[PronySetting] = Field(None, description="Prony brake setting")
     effects: dict[str, dict[str, float]] = Field(
-        default_factory=dict, description="simulator effects switched on in this scenario, name -> {parameter: value}",
-        json_schema_extra=lambda schema: effects_json_schema(schema))
+        default_factory=dict,
+        description="simulator effects switched on in this scenario, name -> {parameter: value}",
+        json_schema_extra=lambda schema: effects_json_schema(schema),
+    )
 
     @model_validator(mode="after")
     def _known_effects(self) -> "BenchVariation":
@@ -160,24 +187,33 @@ class SweepConfig(StrictModel):
     """
 
     tube_length_m: Optional[list[Annotated[float, Field(gt=0, le=20)]]] = Field(
-        None, min_length=1, description="tube lengths [m], applied to the three tubes")
+        None, min_length=1, description="tube lengths [m], applied to the three tubes"
+    )
     supply_bar: Optional[list[Annotated[float, Field(gt=0, le=6)]]] = Field(
-        None, min_length=1, description="supply pressures [bar gauge]")
+        None, min_length=1, description="supply pressures [bar gauge]"
+    )
     prony_brake: Optional[list[PronySetting]] = Field(None, min_length=1, description="Prony brake settings")
     variations: Optional[list[BenchVariation]] = Field(
-        None, min_length=1, description="named benches, each the protocol's bench with the keys given changed")
+        None, min_length=1, description="named benches, each the protocol's bench with the keys given changed"
+    )
     controller: Optional[list[ControllerConfig]] = Field(
-        None, min_length=1, description="controllers (each a full controller section)")
+        None, min_length=1, description="controllers (each a full controller section)"
+    )
     controller_names: Optional[list[Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_.+]*$")]]] = Field(
-        None, description="labels of the controllers in the scenario names, one per entry of 'controller' "
-                          "(default: the kind, numbered when a kind appears twice)")
+        None,
+        description="labels of the controllers in the scenario names, one per entry of 'controller' "
+        "(default: the kind, numbered when a kind appears twice)",
+    )
 
     @model_validator(mode="after")
     def _labels(self) -> "SweepConfig":
         if self.controller_names is not None:
             if self.controller is None or len(self.controller_names) != len(self.controller):
-                raise cross_field_error("controller_names", f"{len(self.controller_names)} names for "
-                                        f"{len(self.controller or [])} controllers: give one name per controller")
+                raise cross_field_error(
+                    "controller_names",
+                    f"{len(self.controller_names)} names for "
+                    f"{len(self.controller or [])} controllers: give one name per controller",
+                )
             if len(set(self.controller_names)) != len(self.controller_names):
                 raise cross_field_error("controller_names", "controller names must differ")
         if self.variations is not None:
@@ -260,8 +296,9 @@ def scenarios(protocol: ProtocolModel) -> list[tuple[str, ProtocolModel]]:
         axes.append([(v.name, ("variation", v)) for v in sw.variations])
     if sw.controller:
         kinds = [c.kind for c in sw.controller]
-        labels = sw.controller_names or [c.kind if kinds.count(c.kind) == 1 else f"{c.kind}{i}"
-                                         for i, c in enumerate(sw.controller)]
+        labels = sw.controller_names or [
+            c.kind if kinds.count(c.kind) == 1 else f"{c.kind}{i}" for i, c in enumerate(sw.controller)
+        ]
         axes.append([(label, ("controller", c)) for label, c in zip(labels, sw.controller)])
     out = []
     for combo in itertools.product(*axes):
@@ -279,19 +316,30 @@ def scenarios(protocol: ProtocolModel) -> list[tuple[str, ProtocolModel]]:
             else:
                 ctrl = v
         name = "-".join(label for label, _ in combo)
-        out.append((name, base.model_copy(update={"bench": bench, "controller": ctrl,
-                                                  "name": f"{protocol.name}-{name}"})))
+        out.append(
+            (name, base.model_copy(update={"bench": bench, "controller": ctrl, "name": f"{protocol.name}-{name}"}))
+        )
     return out
 
 
 def _with_tubes(bench, length_m: float):
-    return bench.model_copy(update={"tubes": bench.tubes.model_copy(
-        update={"inlet_a_m": length_m, "inlet_b_m": length_m, "exhaust_m": length_m})})
+    return bench.model_copy(
+        update={
+            "tubes": bench.tubes.model_copy(
+                update={"inlet_a_m": length_m, "inlet_b_m": length_m, "exhaust_m": length_m}
+            )
+        }
+    )
 
 
 def _with_prony(bench, p: PronySetting):
-    return bench.model_copy(update={"prony_brake": bench.prony_brake.model_copy(
-        update={"static_mNm": p.static_mNm, "kinetic_mNm": p.kinetic_mNm})})
+    return bench.model_copy(
+        update={
+            "prony_brake": bench.prony_brake.model_copy(
+                update={"static_mNm": p.static_mNm, "kinetic_mNm": p.kinetic_mNm}
+            )
+        }
+    )
 
 
 def _with_variation(bench, v: BenchVariation):
@@ -340,7 +388,7 @@ def plan(protocol: ProtocolModel) -> Plan:
     True
     """
     tr = protocol.trials
-    rng = np.random.default_rng(np.random.SeedSequence([protocol.seed, 0x5e7]))
+    rng = np.random.default_rng(np.random.SeedSequence([protocol.seed, 0x5E7]))
     seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(protocol.seed).spawn(tr.count)]
     specs = []
     for i in range(tr.count):
@@ -355,8 +403,20 @@ def plan(protocol: ProtocolModel) -> Plan:
             move = math.radians(size) * sign
             ref = None
         start = tr.start if i > 0 else "random"
-        specs.append(TrialSpec(index=i, start=start, timeout_s=tr.timeout_s, phi0_rad=phi0,
-                               phi_ref_rad=ref, move_rad=move, seed=seeds[i]))
+        specs.append(
+            TrialSpec(
+                index=i,
+                start=start,
+                timeout_s=tr.timeout_s,
+                phi0_rad=phi0,
+                phi_ref_rad=ref,
+                move_rad=move,
+                seed=seeds[i],
+            )
+        )
     controller = protocol.controller.model_dump(mode="json")
-    return Plan(experiment=KIND, setup=protocol.bench.to_setup(),
-                steps=(ClosedLoopTrials(trials=tuple(specs), controller=controller),))
+    return Plan(
+        experiment=KIND,
+        setup=protocol.bench.to_setup(),
+        steps=(ClosedLoopTrials(trials=tuple(specs), controller=controller),),
+    )

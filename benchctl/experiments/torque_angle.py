@@ -6,6 +6,7 @@ by hand through two full turns; the load-cell torque is read at every step once
 it has settled. On the simulator the hand is the ``phi_drive`` input (the shaft
 is positioned, the chambers follow); on the rig it is an operator step.
 """
+
 from __future__ import annotations
 
 import math
@@ -26,15 +27,23 @@ MIN_BRAKE_ABOVE_STALL_MNM = 50.0
 class TorqueAngleSettings(StrictModel):
     """Section ``torque_angle``: how the shaft is stepped and read."""
 
-    turns: Annotated[float, Hint(unit="rev")] = Field(2.0, gt=0, le=10, description="full turns stepped through (thesis: 2)")
-    step_deg: Annotated[float, Hint(unit="deg", range="the angle step must be between 0.18 deg (encoder) and 1 deg")] = Field(
-        1.0, ge=0.18, le=1.0, description="angle step [deg], 1 deg or finer")
+    turns: Annotated[float, Hint(unit="rev")] = Field(
+        2.0, gt=0, le=10, description="full turns stepped through (thesis: 2)"
+    )
+    step_deg: Annotated[
+        float, Hint(unit="deg", range="the angle step must be between 0.18 deg (encoder) and 1 deg")
+    ] = Field(1.0, ge=0.18, le=1.0, description="angle step [deg], 1 deg or finer")
     dwell_ms: int = Field(40, ge=4, le=5000, description="time at each angle [ms]")
-    settle_ms: int = Field(20, ge=1, le=5000, description="last part of each dwell averaged for the settled torque [ms], <= dwell_ms")
+    settle_ms: int = Field(
+        20, ge=1, le=5000, description="last part of each dwell averaged for the settled torque [ms], <= dwell_ms"
+    )
     pressurise_ms: int = Field(500, ge=10, le=10000, description="time with supply on before the first reading [ms]")
-    exhaust_u_V: Annotated[float, Hint(unit="V")] = Field(10.0, gt=5.0, le=10.0, description="exhaust valve command (open, > 5 V)")
+    exhaust_u_V: Annotated[float, Hint(unit="V")] = Field(
+        10.0, gt=5.0, le=10.0, description="exhaust valve command (open, > 5 V)"
+    )
     phi0_deg: Annotated[float, Hint(unit="deg")] = Field(
-        0.0, ge=-ANGLE_MAX_DEG, le=ANGLE_MAX_DEG, description="starting shaft angle [deg]")
+        0.0, ge=-ANGLE_MAX_DEG, le=ANGLE_MAX_DEG, description="starting shaft angle [deg]"
+    )
 
     @model_validator(mode="after")
     def _settle_in_dwell(self) -> "TorqueAngleSettings":
@@ -48,7 +57,9 @@ class TorqueAngleAcceptance(StrictModel):
 
     period_deg: float = Field(72.0, gt=0, le=360, description="expected period [deg] (360°/5 vanes = 72°)")
     period_tolerance_deg: float = Field(5.0, gt=0, le=90, description="allowed |detected − expected| [deg]")
-    min_torque_mean_mNm: float = Field(7.32, ge=0, le=2000, description="mean stall torque must exceed this [mN m] (Prony break-away 7.32)")
+    min_torque_mean_mNm: float = Field(
+        7.32, ge=0, le=2000, description="mean stall torque must exceed this [mN m] (Prony break-away 7.32)"
+    )
 
 
 class ProtocolModel(ProtocolBase):
@@ -64,7 +75,8 @@ class ProtocolModel(ProtocolBase):
             raise cross_field_error(
                 "bench.prony_brake.static_mNm",
                 f"{self.bench.prony_brake.static_mNm:g} mN·m: the torque–angle experiment needs the Prony brake "
-                f"tightened above the motor's stall torque (at least {MIN_BRAKE_ABOVE_STALL_MNM:g} mN·m)")
+                f"tightened above the motor's stall torque (at least {MIN_BRAKE_ABOVE_STALL_MNM:g} mN·m)",
+            )
         return self
 
 
@@ -119,10 +131,13 @@ def plan(protocol: ProtocolModel) -> Plan:
     T = phi.size
     inputs = {"dir": np.ones(T), "u_prop": np.full(T, cfg.exhaust_u_V), "brake": np.zeros(T), "phi_drive": phi}
     steps = (
-        OperatorStep(f"Tighten the Prony brake above stall torque "
-                     f"({protocol.bench.prony_brake.static_mNm:g} mN·m), supply {protocol.bench.supply_bar:g} bar, "
-                     f"exhaust open; step the shaft by hand {cfg.step_deg:g}° at a time through {cfg.turns:g} turns"),
-        OpenLoopSequence(name="torque_angle", inputs=inputs, phi0_rad=phi0, seed=protocol.seed, trial=0,
-                         initial="vented", dir0=1),
+        OperatorStep(
+            f"Tighten the Prony brake above stall torque "
+            f"({protocol.bench.prony_brake.static_mNm:g} mN·m), supply {protocol.bench.supply_bar:g} bar, "
+            f"exhaust open; step the shaft by hand {cfg.step_deg:g}° at a time through {cfg.turns:g} turns"
+        ),
+        OpenLoopSequence(
+            name="torque_angle", inputs=inputs, phi0_rad=phi0, seed=protocol.seed, trial=0, initial="vented", dir0=1
+        ),
     )
     return Plan(experiment=KIND, setup=protocol.bench.to_setup(), steps=steps)

@@ -13,6 +13,7 @@ supply air is totalised (``m_supply_cum``) for the air consumption.
 Trial numbering: loaded runs ``0 … P·S·R − 1`` (pressure, setting, repeat),
 free-running runs follow.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -32,15 +33,23 @@ class TorqueSpeedSettings(StrictModel):
     """Section ``torque_speed``: the loaded runs."""
 
     supplies_bar: list[Annotated[float, Field(gt=0, le=SUPPLY_MAX_BAR)]] = Field(
-        [3.0, 4.0], min_length=1, description="supply pressures, gauge [bar] (thesis: 3 and 4)")
+        [3.0, 4.0], min_length=1, description="supply pressures, gauge [bar] (thesis: 3 and 4)"
+    )
     brake_kinetic_mNm: list[Annotated[float, Field(ge=0, le=2000)]] = Field(
-        [0.5, 6.0, 12.0, 18.0, 24.0], min_length=2,
-        description="Prony brake settings from loose to tight, sliding torque [mN m] (thesis: 5 settings)")
-    static_to_kinetic: float = Field(7.32 / 5.37, ge=1.0, le=3.0,
-                                     description="break-away / sliding torque of the brake (thesis brake: 7.32/5.37)")
+        [0.5, 6.0, 12.0, 18.0, 24.0],
+        min_length=2,
+        description="Prony brake settings from loose to tight, sliding torque [mN m] (thesis: 5 settings)",
+    )
+    static_to_kinetic: float = Field(
+        7.32 / 5.37, ge=1.0, le=3.0, description="break-away / sliding torque of the brake (thesis brake: 7.32/5.37)"
+    )
     repeats: int = Field(5, ge=1, le=100, description="repeats per setting (thesis: 5)")
-    repeat_scatter: float = Field(0.08, ge=0, le=0.5,
-                                  description="relative 1σ of the brake torque from repeat to repeat (bolts re-tightened by hand)")
+    repeat_scatter: float = Field(
+        0.08,
+        ge=0,
+        le=0.5,
+        description="relative 1σ of the brake torque from repeat to repeat (bolts re-tightened by hand)",
+    )
     run_ms: int = Field(3000, ge=200, le=60000, description="duration of one loaded run [ms]")
     average_ms: int = Field(800, ge=50, le=60000, description="last part of a run averaged for speed and torque [ms]")
     exhaust_u_V: float = Field(10.0, gt=5.0, le=10.0, description="exhaust valve command, open [V]")
@@ -58,7 +67,8 @@ class FreeRunningSettings(StrictModel):
     """Section ``free_running``: brake off, datasheet drive pressures, air consumption."""
 
     supplies_MPa: list[Annotated[float, Field(gt=0, le=SUPPLY_MAX_BAR / 10)]] = Field(
-        [0.25, 0.4], description="drive pressures, gauge [MPa] (NSK EX-203c datasheet: 0.25 and 0.4)")
+        [0.25, 0.4], description="drive pressures, gauge [MPa] (NSK EX-203c datasheet: 0.25 and 0.4)"
+    )
     run_ms: int = Field(4000, ge=200, le=60000, description="duration of one free run [ms]")
     average_ms: int = Field(1000, ge=50, le=60000, description="last part averaged for speed and air flow [ms]")
 
@@ -70,7 +80,9 @@ class FreeRunningSettings(StrictModel):
 
 
 class FreeRunningTarget(StrictModel):
-    supply_MPa: float = Field(..., gt=0, le=SUPPLY_MAX_BAR / 10, description="drive pressure the target belongs to [MPa gauge]")
+    supply_MPa: float = Field(
+        ..., gt=0, le=SUPPLY_MAX_BAR / 10, description="drive pressure the target belongs to [MPa gauge]"
+    )
     speed_rpm: float = Field(..., gt=0, le=1e5, description="rated speed [rpm]")
     speed_tolerance: float = Field(0.15, gt=0, le=1, description="relative tolerance on speed")
     air_NL_min: float = Field(..., gt=0, le=1e4, description="rated air consumption [NL/min]")
@@ -82,9 +94,12 @@ class TorqueSpeedAcceptance(StrictModel):
 
     negative_slope: bool = Field(True, description="every torque–speed fit must fall with speed")
     free_running: list[FreeRunningTarget] = Field(
-        default_factory=lambda: [FreeRunningTarget(supply_MPa=0.25, speed_rpm=22000, air_NL_min=42),
-                                 FreeRunningTarget(supply_MPa=0.4, speed_rpm=27000, air_NL_min=72)],
-        description="datasheet free-running figures and tolerances")
+        default_factory=lambda: [
+            FreeRunningTarget(supply_MPa=0.25, speed_rpm=22000, air_NL_min=42),
+            FreeRunningTarget(supply_MPa=0.4, speed_rpm=27000, air_NL_min=72),
+        ],
+        description="datasheet free-running figures and tolerances",
+    )
 
 
 class ProtocolModel(ProtocolBase):
@@ -119,9 +134,18 @@ def loaded_runs(protocol: ProtocolModel) -> list[dict]:
         for j, k in enumerate(ts.brake_kinetic_mNm):
             for r in range(ts.repeats):
                 f = max(0.0, 1.0 + ts.repeat_scatter * float(rng.standard_normal()))
-                out.append({"supply_bar": p, "setting": j, "repeat": r, "nominal_kinetic_mNm": k,
-                            "kinetic_mNm": k * f, "static_mNm": k * f * ts.static_to_kinetic,
-                            "phi0_rad": float(rng.uniform(0, 2 * math.pi)), "seed": int(rng.integers(2**31))})
+                out.append(
+                    {
+                        "supply_bar": p,
+                        "setting": j,
+                        "repeat": r,
+                        "nominal_kinetic_mNm": k,
+                        "kinetic_mNm": k * f,
+                        "static_mNm": k * f * ts.static_to_kinetic,
+                        "phi0_rad": float(rng.uniform(0, 2 * math.pi)),
+                        "seed": int(rng.integers(2**31)),
+                    }
+                )
     return out
 
 
@@ -157,19 +181,45 @@ def plan(protocol: ProtocolModel) -> Plan:
     for i, r in enumerate(runs):
         key = (r["supply_bar"], r["setting"])
         if key != last:
-            steps.append(OperatorStep(f"Supply {r['supply_bar']:g} bar; set the Prony brake to about "
-                                      f"{r['nominal_kinetic_mNm']:g} mN·m sliding torque; exhaust open"))
+            steps.append(
+                OperatorStep(
+                    f"Supply {r['supply_bar']:g} bar; set the Prony brake to about "
+                    f"{r['nominal_kinetic_mNm']:g} mN·m sliding torque; exhaust open"
+                )
+            )
             last = key
-        setup = dataclasses.replace(base, p_supply_pa=r["supply_bar"] * 1e5 + P_ATM_PA,
-                                    prony_static_Nm=r["static_mNm"] / 1e3, prony_kinetic_Nm=r["kinetic_mNm"] / 1e3)
-        steps.append(OpenLoopSequence(name=f"loaded_{r['supply_bar']:g}bar_s{r['setting']}_r{r['repeat']}",
-                                      inputs=loaded_in, phi0_rad=r["phi0_rad"], seed=r["seed"], trial=i,
-                                      initial="vented", dir0=1, setup=setup))
+        setup = dataclasses.replace(
+            base,
+            p_supply_pa=r["supply_bar"] * 1e5 + P_ATM_PA,
+            prony_static_Nm=r["static_mNm"] / 1e3,
+            prony_kinetic_Nm=r["kinetic_mNm"] / 1e3,
+        )
+        steps.append(
+            OpenLoopSequence(
+                name=f"loaded_{r['supply_bar']:g}bar_s{r['setting']}_r{r['repeat']}",
+                inputs=loaded_in,
+                phi0_rad=r["phi0_rad"],
+                seed=r["seed"],
+                trial=i,
+                initial="vented",
+                dir0=1,
+                setup=setup,
+            )
+        )
     steps.append(OperatorStep("Take the Prony brake off (free running); supply air through the flow meter"))
     m = fr.run_ms
     free_in = {"dir": np.ones(m), "u_prop": np.full(m, 10.0), "brake": np.zeros(m)}
     for j, p in enumerate(fr.supplies_MPa):
         setup = dataclasses.replace(base, p_supply_pa=p * 1e6 + P_ATM_PA, prony_static_Nm=0.0, prony_kinetic_Nm=0.0)
-        steps.append(OpenLoopSequence(name=f"free_{p:g}MPa", inputs=free_in, seed=protocol.seed + 1000 + j,
-                                      trial=len(runs) + j, initial="vented", dir0=1, setup=setup))
+        steps.append(
+            OpenLoopSequence(
+                name=f"free_{p:g}MPa",
+                inputs=free_in,
+                seed=protocol.seed + 1000 + j,
+                trial=len(runs) + j,
+                initial="vented",
+                dir0=1,
+                setup=setup,
+            )
+        )
     return Plan(experiment=KIND, setup=base, steps=tuple(steps))

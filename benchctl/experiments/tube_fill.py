@@ -7,6 +7,7 @@ de-energised, venting the tube's near end into the exhaust line, and the
 exhaust valve is opened. Near end = ``p_a_valve`` (valve end of the tube),
 far end = ``p_a`` (motor inlet).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -25,18 +26,23 @@ class TubeFillSettings(StrictModel):
     """Section ``tube_fill``."""
 
     lengths_m: list[Annotated[float, Field(gt=0, le=TUBE_MAX_M)]] = Field(
-        [1.0, 2.0, 5.0], min_length=1, description="tube lengths [m] (thesis: 1, 2, 5)")
+        [1.0, 2.0, 5.0], min_length=1, description="tube lengths [m] (thesis: 1, 2, 5)"
+    )
     brake_ms: int = Field(50, ge=20, le=1000, description="disc brake engaged before the supply opens [ms]")
     pressurise_ms: int = Field(400, ge=50, le=10000, description="supply on, exhaust closed [ms]")
     release_ms: int = Field(300, ge=50, le=10000, description="after the release at the inlet [ms]")
-    threshold: float = Field(0.05, gt=0, lt=0.5, description="fraction of the pressure step that marks a response's onset")
+    threshold: float = Field(
+        0.05, gt=0, lt=0.5, description="fraction of the pressure step that marks a response's onset"
+    )
 
 
 class TubeFillAcceptance(StrictModel):
     """Section ``acceptance``: the far-end delay near L/c (§3.2.3) and growing with length."""
 
     delay_tolerance: float = Field(0.15, gt=0, le=1, description="allowed |delay − L/c| / (L/c)")
-    check_lengths_m: list[Annotated[float, Field(gt=0, le=20)]] = Field([1.0, 2.0, 5.0], description="lengths whose delay is held to the tolerance")
+    check_lengths_m: list[Annotated[float, Field(gt=0, le=20)]] = Field(
+        [1.0, 2.0, 5.0], description="lengths whose delay is held to the tolerance"
+    )
     delay_increases_with_length: bool = Field(True, description="delay must grow with tube length")
 
 
@@ -75,12 +81,23 @@ def plan(protocol: ProtocolModel) -> Plan:
     base = protocol.bench.to_setup()
     k1, k2 = cfg.brake_ms, cfg.brake_ms + cfg.pressurise_ms
     n = k2 + cfg.release_ms
-    d = np.zeros(n); d[k1:k2] = 1.0
-    u = np.full(n, 5.0); u[k2:] = 10.0
+    d = np.zeros(n)
+    d[k1:k2] = 1.0
+    u = np.full(n, 5.0)
+    u[k2:] = 10.0
     inputs = {"dir": d, "u_prop": u, "brake": np.ones(n)}
     steps: list = []
     for i, L in enumerate(cfg.lengths_m):
         steps.append(OperatorStep(f"Fit a {L:g} m tube between valve A and motor inlet A"))
-        steps.append(OpenLoopSequence(name=f"tube_{L:g}m", inputs=inputs, seed=protocol.seed + i, trial=i,
-                                      initial="vented", dir0=0, setup=dataclasses.replace(base, tube_a_m=L)))
+        steps.append(
+            OpenLoopSequence(
+                name=f"tube_{L:g}m",
+                inputs=inputs,
+                seed=protocol.seed + i,
+                trial=i,
+                initial="vented",
+                dir0=0,
+                setup=dataclasses.replace(base, tube_a_m=L),
+            )
+        )
     return Plan(experiment=KIND, setup=base, steps=tuple(steps))

@@ -15,11 +15,24 @@ Public API
 :func:`~benchctl.models.io.save_model`, :func:`~benchctl.models.io.load_model`
     A model as a JSON file (``model.json`` of a run folder).
 """
+
 from .convert import ContinuousModel, bode, c2d, d2c
 from .io import load_model, model_from_dict, model_to_dict, save_model
 from .lti import IdModel
 from .polynomial import PolyModel, stabilize
 from .statespace import SSModel
 
-__all__ = ["IdModel", "PolyModel", "SSModel", "ContinuousModel", "bode", "c2d", "d2c", "load_model", "save_model",
-           "model_from_dict", "model_to_dict", "stabilize"]
+__all__ = [
+    "IdModel",
+    "PolyModel",
+    "SSModel",
+    "ContinuousModel",
+    "bode",
+    "c2d",
+    "d2c",
+    "load_model",
+    "save_model",
+    "model_from_dict",
+    "model_to_dict",
+    "stabilize",
+]

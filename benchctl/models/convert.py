@@ -8,6 +8,7 @@ and is real only if A has no eigenvalues on the closed negative real axis.
 A polynomial model's pure delay of ``nk - 1`` samples (the one-sample delay
 is inherent in ZOH) is returned as ``input_delay = (nk - 1)·Ts``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -152,8 +153,7 @@ def d2c(model, Ts: float = None) -> ContinuousModel:
     n, m = A.shape[0], B.shape[1]
     ev = np.linalg.eigvals(A)
     if np.any((np.abs(ev.imag) < 1e-12) & (ev.real <= 0)):
-        raise ValueError("A has eigenvalues on the negative real axis (or zero): "
-                         "no real ZOH continuous equivalent")
+        raise ValueError("A has eigenvalues on the negative real axis (or zero): no real ZOH continuous equivalent")
     M = np.zeros((n + m, n + m))
     M[:n, :n], M[:n, n:], M[n:, n:] = A, B, np.eye(m)
     from scipy import linalg

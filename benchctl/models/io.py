@@ -10,6 +10,7 @@ Schema (``format: "benchctl-idmodel"``, ``version: 1``)::
 Floats are written with Python's shortest round-trip repr, so a loaded model
 reproduces the saved one's simulation bit for bit.
 """
+
 from __future__ import annotations
 
 import json
@@ -60,16 +61,25 @@ def model_to_dict(model: IdModel) -> dict:
     TypeError
         If ``model`` is of another kind.
     """
-    d = {"format": FORMAT, "version": VERSION, "structure": model.structure,
-         "orders": list(model.orders), "Ts": model.Ts,
-         "cov": None if model.cov is None else model.cov,
-         "noise_variance": model.noise_variance, "param_names": model.param_names(),
-         "params": model.params, "std": model.std, "report": model.report}
+    d = {
+        "format": FORMAT,
+        "version": VERSION,
+        "structure": model.structure,
+        "orders": list(model.orders),
+        "Ts": model.Ts,
+        "cov": None if model.cov is None else model.cov,
+        "noise_variance": model.noise_variance,
+        "param_names": model.param_names(),
+        "params": model.params,
+        "std": model.std,
+        "report": model.report,
+    }
     if isinstance(model, PolyModel):
         d.update(kind="poly", A=model.A, B=model.B, C=model.C, D=model.D, F=model.F)
     elif isinstance(model, SSModel):
-        d.update(kind="ss", A=model.A, B=model.B, C=model.C, D=model.D, K=model.K,
-                 x0=model.x0, feedthrough=model.feedthrough)
+        d.update(
+            kind="ss", A=model.A, B=model.B, C=model.C, D=model.D, K=model.K, x0=model.x0, feedthrough=model.feedthrough
+        )
     else:
         raise TypeError(f"cannot serialise {type(model).__name__}")
     return _clean(d)
@@ -105,12 +115,34 @@ def model_from_dict(d: dict) -> IdModel:
     nv = np.asarray(nv) if isinstance(nv, list) else nv
     cov = None if d.get("cov") is None else np.asarray(d["cov"], dtype=float)
     if d["kind"] == "poly":
-        return PolyModel(d["structure"], d["orders"], d["Ts"], A=d["A"], B=d["B"], C=d["C"],
-                         D=d["D"], F=d["F"], cov=cov, noise_variance=nv, report=d.get("report"))
+        return PolyModel(
+            d["structure"],
+            d["orders"],
+            d["Ts"],
+            A=d["A"],
+            B=d["B"],
+            C=d["C"],
+            D=d["D"],
+            F=d["F"],
+            cov=cov,
+            noise_variance=nv,
+            report=d.get("report"),
+        )
     if d["kind"] == "ss":
-        return SSModel(d["A"], d["B"], d["C"], d["D"], d["K"], Ts=d["Ts"], x0=d.get("x0"),
-                       cov=cov, noise_variance=nv, report=d.get("report"),
-                       feedthrough=d.get("feedthrough", False), structure=d["structure"])
+        return SSModel(
+            d["A"],
+            d["B"],
+            d["C"],
+            d["D"],
+            d["K"],
+            Ts=d["Ts"],
+            x0=d.get("x0"),
+            cov=cov,
+            noise_variance=nv,
+            report=d.get("report"),
+            feedthrough=d.get("feedthrough", False),
+            structure=d["structure"],
+        )
     raise ValueError(f"unknown model kind {d['kind']!r}")
 
 

@@ -16,6 +16,7 @@ References
 L. Ljung, *System Identification: Theory for the User*, 2nd ed., Prentice
 Hall, 1999 (§3.2 prediction, §4.3 state-space forms).
 """
+
 from __future__ import annotations
 
 from typing import Any, Dict, Optional, Sequence, Tuple
@@ -235,8 +236,9 @@ class IdModel:
 
     structure: str = ""
 
-    def __init__(self, orders: Tuple[int, ...], Ts: float, cov=None,
-                 noise_variance=None, report: Optional[Dict[str, Any]] = None):
+    def __init__(
+        self, orders: Tuple[int, ...], Ts: float, cov=None, noise_variance=None, report: Optional[Dict[str, Any]] = None
+    ):
         self.orders = tuple(int(o) for o in orders)
         self.Ts = float(Ts)
         self.cov = None if cov is None else np.asarray(cov, dtype=float)

@@ -18,6 +18,7 @@ are monic.
 Initial conditions: all filters (simulation, prediction, PEM residuals) start
 from **zero initial conditions**. The estimators are in :mod:`analysis.ident`.
 """
+
 from __future__ import annotations
 
 from typing import Optional
@@ -80,7 +81,7 @@ def stabilize(p: np.ndarray, radius: float = 1.0) -> np.ndarray:
     bad = np.abs(r) > radius
     if not bad.any():
         return p.copy()
-    r[bad] = radius ** 2 / np.conj(r[bad])  # the mirror image in the circle of ``radius``
+    r[bad] = radius**2 / np.conj(r[bad])  # the mirror image in the circle of ``radius``
     return np.real(np.poly(r)) * p[0]
 
 
@@ -110,9 +111,20 @@ class PolyModel(IdModel):
     [0.9]
     """
 
-    def __init__(self, structure: str, orders, Ts: float, A=(1.0,), B=(0.0,), C=(1.0,),
-                 D=(1.0,), F=(1.0,), cov=None, noise_variance: Optional[float] = None,
-                 report=None):
+    def __init__(
+        self,
+        structure: str,
+        orders,
+        Ts: float,
+        A=(1.0,),
+        B=(0.0,),
+        C=(1.0,),
+        D=(1.0,),
+        F=(1.0,),
+        cov=None,
+        noise_variance: Optional[float] = None,
+        report=None,
+    ):
         structure = structure.lower()
         if structure not in STRUCTURES:
             raise ValueError(f"unknown polynomial structure {structure!r}")
@@ -129,8 +141,10 @@ class PolyModel(IdModel):
         self.F = np.asarray(F, dtype=float)
         self.B = np.asarray(B, dtype=float)
         if len(self.B) != self.nk + self.nb or np.any(self.B[: self.nk] != 0):
-            raise ValueError(f"B must have nk={self.nk} leading zeros then nb={self.nb} "
-                             f"coefficients (length {self.nk + self.nb}), got {self.B.tolist()}")
+            raise ValueError(
+                f"B must have nk={self.nk} leading zeros then nb={self.nb} "
+                f"coefficients (length {self.nk + self.nb}), got {self.B.tolist()}"
+            )
         for name, n in (("A", self.na), ("C", self.nc), ("D", self.nd), ("F", self.nf)):
             p = getattr(self, name)
             if len(p) != n + 1 or p[0] != 1.0:
@@ -173,12 +187,20 @@ class PolyModel(IdModel):
         nd, nf, nk = o.get("nd", 0), o.get("nf", 0), o["nk"]
         th = np.asarray(theta, dtype=float)
         i = np.cumsum([0, na, nb, nc, nd, nf])
-        return cls(structure, orders, Ts, A=_full(na, th[i[0]:i[1]]),
-                   B=np.r_[np.zeros(nk), th[i[1]:i[2]]], C=_full(nc, th[i[2]:i[3]]),
-                   D=_full(nd, th[i[3]:i[4]]), F=_full(nf, th[i[4]:i[5]]), **kw)
+        return cls(
+            structure,
+            orders,
+            Ts,
+            A=_full(na, th[i[0] : i[1]]),
+            B=np.r_[np.zeros(nk), th[i[1] : i[2]]],
+            C=_full(nc, th[i[2] : i[3]]),
+            D=_full(nd, th[i[3] : i[4]]),
+            F=_full(nf, th[i[4] : i[5]]),
+            **kw,
+        )
 
     def theta(self) -> np.ndarray:
-        return np.r_[self.A[1:], self.B[self.nk:], self.C[1:], self.D[1:], self.F[1:]]
+        return np.r_[self.A[1:], self.B[self.nk :], self.C[1:], self.D[1:], self.F[1:]]
 
     def param_names(self) -> list:
         names = [f"A[{i}]" for i in range(1, self.na + 1)]

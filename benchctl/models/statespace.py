@@ -8,6 +8,7 @@
 (Ljung 1999, §4.3, eq. 4.84.)  Simulation and prediction start from a zero
 state unless ``x0`` is given.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,16 +39,34 @@ class SSModel(IdModel):
 
     structure = "n4sid"
 
-    def __init__(self, A, B, C, D=None, K=None, Ts: float = 1.0, x0=None, cov=None,
-                 noise_variance=None, report=None, feedthrough: bool = False,
-                 structure: str = "n4sid"):
+    def __init__(
+        self,
+        A,
+        B,
+        C,
+        D=None,
+        K=None,
+        Ts: float = 1.0,
+        x0=None,
+        cov=None,
+        noise_variance=None,
+        report=None,
+        feedthrough: bool = False,
+        structure: str = "n4sid",
+    ):
         A = np.atleast_2d(np.asarray(A, dtype=float))
         B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
         C = np.asarray(C, dtype=float).reshape(-1, A.shape[0])
-        D = np.zeros((C.shape[0], B.shape[1])) if D is None else \
-            np.asarray(D, dtype=float).reshape(C.shape[0], B.shape[1])
-        K = np.zeros((A.shape[0], C.shape[0])) if K is None else \
-            np.asarray(K, dtype=float).reshape(A.shape[0], C.shape[0])
+        D = (
+            np.zeros((C.shape[0], B.shape[1]))
+            if D is None
+            else np.asarray(D, dtype=float).reshape(C.shape[0], B.shape[1])
+        )
+        K = (
+            np.zeros((A.shape[0], C.shape[0]))
+            if K is None
+            else np.asarray(K, dtype=float).reshape(A.shape[0], C.shape[0])
+        )
         super().__init__((A.shape[0],), Ts, cov, noise_variance, report)
         self.structure = structure
         self.A, self.B, self.C, self.D, self.K = A, B, C, D, K

@@ -10,6 +10,7 @@ validate_files(paths) -> list[Problem]
 json_schema() -> dict
     Draft-07 JSON Schema of every registered experiment kind, for editors and CI.
 """
+
 from benchctl.protocol.common import (
     BenchConfig,
     Hint,
@@ -25,7 +26,20 @@ from benchctl.protocol.loader import LoadedProtocol, load_protocol, parse_overri
 from benchctl.protocol.schema import json_schema
 
 __all__ = [
-    "BenchConfig", "Hint", "NpsLoadConfig", "ProtocolBase", "PronyBrakeConfig", "RigConfig", "TubesConfig",
-    "cross_field_error", "OVERRIDE_FILE", "Problem", "ProtocolError", "LoadedProtocol", "load_protocol",
-    "parse_override", "validate_files", "json_schema",
+    "BenchConfig",
+    "Hint",
+    "NpsLoadConfig",
+    "ProtocolBase",
+    "PronyBrakeConfig",
+    "RigConfig",
+    "TubesConfig",
+    "cross_field_error",
+    "OVERRIDE_FILE",
+    "Problem",
+    "ProtocolError",
+    "LoadedProtocol",
+    "load_protocol",
+    "parse_override",
+    "validate_files",
+    "json_schema",
 ]

@@ -12,6 +12,7 @@ Two helpers let models give the loader physical wording for their errors:
 * :func:`cross_field_error`, raised from a ``model_validator``, pins an error
   that involves several fields to the one field the user should change.
 """
+
 from __future__ import annotations
 
 import ipaddress
@@ -111,15 +112,23 @@ class TubesConfig(StrictModel):
     """
 
     inlet_a_m: Annotated[float, _TUBE] = Field(
-        0.7, ge=0, le=TUBE_MAX_M, description="length of the tube from directional valve A to motor inlet A [m]")
+        0.7, ge=0, le=TUBE_MAX_M, description="length of the tube from directional valve A to motor inlet A [m]"
+    )
     inlet_b_m: Annotated[float, _TUBE] = Field(
-        0.7, ge=0, le=TUBE_MAX_M, description="length of the tube from directional valve B to motor inlet B [m]")
+        0.7, ge=0, le=TUBE_MAX_M, description="length of the tube from directional valve B to motor inlet B [m]"
+    )
     exhaust_m: Annotated[float, _TUBE] = Field(
-        0.7, ge=0, le=TUBE_MAX_M,
-        description="length of the tube from the motor exhaust to the proportional valve [m]")
-    inner_diameter_mm: Annotated[float, Hint(
-        unit="mm", range="tube inner diameter must be between 0.5 and 10 mm (the bench's 4 mm tubes are about 2.5 mm inside)",
-    )] = Field(2.5, ge=0.5, le=10, description="inner diameter shared by the three tubes [mm] (estimate for 4 mm OD tube: 2.5)")
+        0.7, ge=0, le=TUBE_MAX_M, description="length of the tube from the motor exhaust to the proportional valve [m]"
+    )
+    inner_diameter_mm: Annotated[
+        float,
+        Hint(
+            unit="mm",
+            range="tube inner diameter must be between 0.5 and 10 mm (the bench's 4 mm tubes are about 2.5 mm inside)",
+        ),
+    ] = Field(
+        2.5, ge=0.5, le=10, description="inner diameter shared by the three tubes [mm] (estimate for 4 mm OD tube: 2.5)"
+    )
 
 
 def _check_kinetic_not_above_static(static: float, kinetic: float, what: str) -> None:
@@ -159,14 +168,19 @@ class PronyBrakeConfig(StrictModel):
     """
 
     static_mNm: Annotated[float, _TORQUE] = Field(
-        7.32, ge=0, le=2000, description="break-away (static) friction torque of the brake [mN m]")
+        7.32, ge=0, le=2000, description="break-away (static) friction torque of the brake [mN m]"
+    )
     kinetic_mNm: Annotated[float, _TORQUE] = Field(
-        5.37, ge=0, le=2000, description="sliding (kinetic) friction torque of the brake, at most static_mNm [mN m]")
+        5.37, ge=0, le=2000, description="sliding (kinetic) friction torque of the brake, at most static_mNm [mN m]"
+    )
     trial_scatter_rel: float = Field(
-        PRONY_TRIAL_SCATTER_REL, ge=0, le=0.5,
+        PRONY_TRIAL_SCATTER_REL,
+        ge=0,
+        le=0.5,
         description="relative 1 sigma of the brake friction (static and kinetic together) from one independent "
-                    "positioning trial to the next; the simulator draws it from each trial's seed, the rig has its "
-                    "own (0: the same friction in every trial)")
+        "positioning trial to the next; the simulator draws it from each trial's seed, the rig has its "
+        "own (0: the same friction in every trial)",
+    )
 
     @model_validator(mode="after")
     def _kinetic_below_static(self) -> "PronyBrakeConfig":
@@ -183,11 +197,14 @@ class NpsLoadConfig(StrictModel):
     """
 
     spring_preload_mNm: Annotated[float, _TORQUE] = Field(
-        3.0, ge=0, le=2000, description="torsion-spring pre-load torque at the motor [mN m]")
+        3.0, ge=0, le=2000, description="torsion-spring pre-load torque at the motor [mN m]"
+    )
     static_mNm: Annotated[float, _TORQUE] = Field(
-        7.32, ge=0, le=2000, description="break-away friction torque of the worm at the motor [mN m]")
+        7.32, ge=0, le=2000, description="break-away friction torque of the worm at the motor [mN m]"
+    )
     kinetic_mNm: Annotated[float, _TORQUE] = Field(
-        5.5, ge=0, le=2000, description="sliding friction torque of the worm at the motor, at most static_mNm [mN m]")
+        5.5, ge=0, le=2000, description="sliding friction torque of the worm at the motor, at most static_mNm [mN m]"
+    )
 
     @model_validator(mode="after")
     def _kinetic_below_static(self) -> "NpsLoadConfig":
@@ -195,8 +212,11 @@ class NpsLoadConfig(StrictModel):
         return self
 
 
-EffectName = Annotated[str, Field(pattern=IDENTIFIER_PATTERN), Hint(
-    pattern="effect names are lower-case identifiers such as 'coulomb_friction' (letters, digits, '_')")]
+EffectName = Annotated[
+    str,
+    Field(pattern=IDENTIFIER_PATTERN),
+    Hint(pattern="effect names are lower-case identifiers such as 'coulomb_friction' (letters, digits, '_')"),
+]
 
 
 def effects_json_schema(schema: dict) -> None:
@@ -223,10 +243,19 @@ def effects_json_schema(schema: dict) -> None:
         default = cls()
         for k in fx.effect_parameters(name):
             b = fx.BOUNDS[(name, k)]
-            params[k] = {"type": "number", "minimum": b.lo, "maximum": b.hi, "default": getattr(default, k),
-                         "description": f"[{b.unit}] {b.why}"}
-        props[name] = {"type": "object", "description": (cls.__doc__ or "").strip().splitlines()[0],
-                       "properties": params, "additionalProperties": False}
+            params[k] = {
+                "type": "number",
+                "minimum": b.lo,
+                "maximum": b.hi,
+                "default": getattr(default, k),
+                "description": f"[{b.unit}] {b.why}",
+            }
+        props[name] = {
+            "type": "object",
+            "description": (cls.__doc__ or "").strip().splitlines()[0],
+            "properties": params,
+            "additionalProperties": False,
+        }
     schema.pop("propertyNames", None)
     schema.pop("patternProperties", None)
     schema["properties"] = props
@@ -236,22 +265,31 @@ def effects_json_schema(schema: dict) -> None:
 class BenchConfig(StrictModel):
     """Section ``bench``: the physical set-up for the run (supply pressure, tubes, loads, simulator effects)."""
 
-    supply_bar: Annotated[float, Hint(
-        unit="bar gauge",
-        above="{value} bar gauge is above the {limit} bar limit of the bench (the regulator and valves are rated for 6 bar gauge)",
-        below="{value} bar gauge: the supply must be above atmospheric pressure, at least {limit} bar gauge "
-              "(the bench runs at 2-6 bar gauge)",
-    )] = Field(..., ge=SUPPLY_MIN_BAR, le=SUPPLY_MAX_BAR,
-               description="regulated supply pressure, GAUGE (relative to atmosphere) [bar]; 0.5 <= p <= 6")
+    supply_bar: Annotated[
+        float,
+        Hint(
+            unit="bar gauge",
+            above="{value} bar gauge is above the {limit} bar limit of the bench (the regulator and valves are rated for 6 bar gauge)",
+            below="{value} bar gauge: the supply must be above atmospheric pressure, at least {limit} bar gauge "
+            "(the bench runs at 2-6 bar gauge)",
+        ),
+    ] = Field(
+        ...,
+        ge=SUPPLY_MIN_BAR,
+        le=SUPPLY_MAX_BAR,
+        description="regulated supply pressure, GAUGE (relative to atmosphere) [bar]; 0.5 <= p <= 6",
+    )
     tubes: TubesConfig = Field(default_factory=TubesConfig, description="tubes between valves and motor")
     prony_brake: PronyBrakeConfig = Field(
-        default_factory=PronyBrakeConfig, description="Prony brake friction on the shaft")
+        default_factory=PronyBrakeConfig, description="Prony brake friction on the shaft"
+    )
     nps_load: Optional[NpsLoadConfig] = Field(
-        None, description="optional NPS load (spring pre-load and worm friction) at the motor; absent: no NPS attached")
+        None, description="optional NPS load (spring pre-load and worm friction) at the motor; absent: no NPS attached"
+    )
     effects: dict[EffectName, dict[str, float]] = Field(
         default_factory=dict,
         description="simulator effects beyond the thesis model, name -> {parameter: value} "
-                    "(e.g. coulomb_friction, torque_ripple; see docs/model.md); empty: thesis model",
+        "(e.g. coulomb_friction, torque_ripple; see docs/model.md); empty: thesis model",
         json_schema_extra=lambda schema: effects_json_schema(schema),
     )
 
@@ -273,8 +311,10 @@ class BenchConfig(StrictModel):
                     close = difflib.get_close_matches(key, fx.effect_parameters(name), n=1)
                     hint = f" (did you mean '{close[0]}'?)" if close else ""
                     raise cross_field_error(
-                        f"{name}.{key}", f"effect '{name}' has no parameter '{key}'; it has "
-                                         f"{', '.join(fx.effect_parameters(name))}{hint}")
+                        f"{name}.{key}",
+                        f"effect '{name}' has no parameter '{key}'; it has "
+                        f"{', '.join(fx.effect_parameters(name))}{hint}",
+                    )
                 try:
                     fx.resolve_effects({name: {key: params[key]}})
                 except ValueError as exc:
@@ -317,17 +357,21 @@ class BenchConfig(StrictModel):
 
 # ----------------------------------------------------------------------------- rig
 
+
 class RigConfig(StrictModel):
     """Section ``rig``: how the rig backend reaches the Beckhoff PLC over ADS (defaults: local emulator)."""
 
     ip: str = Field("127.0.0.1", description="IP address of the PLC (or of `benchctl emulate-plc`)")
-    ams_net_id: Annotated[str, Hint(
-        pattern="an AMS Net ID is six numbers 0-255 separated by dots, e.g. '5.12.34.56.1.1'")] = Field(
-        "127.0.0.1.1.1", pattern=r"^\d{1,3}(\.\d{1,3}){5}$", description="AMS Net ID of the PLC's ADS router")
+    ams_net_id: Annotated[
+        str, Hint(pattern="an AMS Net ID is six numbers 0-255 separated by dots, e.g. '5.12.34.56.1.1'")
+    ] = Field("127.0.0.1.1.1", pattern=r"^\d{1,3}(\.\d{1,3}){5}$", description="AMS Net ID of the PLC's ADS router")
     port: int = Field(851, ge=1, le=65535, description="ADS port of the PLC runtime (TwinCAT 3: 851)")
     tcp_port: Optional[int] = Field(
-        None, ge=1, le=65535,
-        description="TCP port of the ADS router; default $BENCHCTL_RIG_TCP_PORT or 48898 (`benchctl emulate-plc --port`)")
+        None,
+        ge=1,
+        le=65535,
+        description="TCP port of the ADS router; default $BENCHCTL_RIG_TCP_PORT or 48898 (`benchctl emulate-plc --port`)",
+    )
     timeout_s: float = Field(2.0, gt=0, le=60, description="timeout of one ADS request [s]")
 
     @field_validator("ip")
@@ -349,6 +393,7 @@ class RigConfig(StrictModel):
 
 # ----------------------------------------------------------------------------- base
 
+
 class ProtocolBase(StrictModel):
     """Keys every protocol has, whatever its experiment kind.
 
@@ -356,16 +401,25 @@ class ProtocolBase(StrictModel):
     ``experiment`` to ``Literal[KIND]`` and adds its own sections.
     """
 
-    name: Annotated[str, Hint(
-        pattern="a protocol name starts with a letter or digit and contains only letters, digits, '_', '.' and '-' "
-                "(it becomes part of the run folder name)")] = Field(
-        ..., pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=80,
-        description="short name, used in the run folder name (letters, digits, '_', '.', '-')")
+    name: Annotated[
+        str,
+        Hint(
+            pattern="a protocol name starts with a letter or digit and contains only letters, digits, '_', '.' and '-' "
+            "(it becomes part of the run folder name)"
+        ),
+    ] = Field(
+        ...,
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$",
+        max_length=80,
+        description="short name, used in the run folder name (letters, digits, '_', '.', '-')",
+    )
     experiment: str = Field(..., description="experiment kind; selects the remaining sections")
     description: str = Field("", description="free text: what the protocol is for")
     backend: Literal["sim", "rig"] = Field(
-        "sim", description="where to run: 'sim' (simulator) or 'rig' (the PLC); `benchctl run --backend` overrides")
-    seed: Annotated[int, Hint(range=f"a seed is an integer from 0 to {SEED_MAX} (32 bits, as the PLC stores it)")] = Field(
-        0, ge=0, le=SEED_MAX, description="random seed; the same seed gives the same trials on both backends")
+        "sim", description="where to run: 'sim' (simulator) or 'rig' (the PLC); `benchctl run --backend` overrides"
+    )
+    seed: Annotated[int, Hint(range=f"a seed is an integer from 0 to {SEED_MAX} (32 bits, as the PLC stores it)")] = (
+        Field(0, ge=0, le=SEED_MAX, description="random seed; the same seed gives the same trials on both backends")
+    )
     bench: BenchConfig = Field(..., description="physical set-up of the bench")
     rig: Optional[RigConfig] = Field(None, description="PLC connection for the rig backend (defaults if absent)")

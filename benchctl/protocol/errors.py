@@ -5,6 +5,7 @@ Every problem found while loading a protocol is a :class:`Problem` pinned to a
 it. A :class:`ProtocolError` carries *all* problems of a file at once; callers
 print ``str(problem)`` one per line and exit with code 2.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

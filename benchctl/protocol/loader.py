@@ -15,6 +15,7 @@ which also catches duplicate keys); apply ``--set KEY=VALUE`` overrides; read
 (strictly: YAML already types its values, so ``count: "10"`` or ``count: yes`` is
 an error, not a silent conversion); map each pydantic error back to a position.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -56,6 +57,7 @@ class LoadedProtocol:
 
 
 # ============================================================================ public API
+
 
 def load_protocol(path: str | os.PathLike, overrides: Sequence[str] = ()) -> LoadedProtocol:
     """Load, override and validate one protocol file.
@@ -160,6 +162,7 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
 
 # ============================================================================ formatting helpers
 
+
 def _dotted(path: Sequence[Any]) -> str:
     out = ""
     for part in path:
@@ -201,7 +204,7 @@ def _fmt_value(v: Any) -> str:
         return "a list"
     if isinstance(v, str):
         return repr(v) if len(v) <= MAX_ECHO_CHARS else repr(v[:MAX_ECHO_CHARS]) + f"...({len(v)} characters)"
-    if isinstance(v, int) and abs(v) >= 10 ** 15:  # a float() of it may overflow: cut the digits instead
+    if isinstance(v, int) and abs(v) >= 10**15:  # a float() of it may overflow: cut the digits instead
         digits = str(v)
         return f"{digits[:7]}...({len(digits.lstrip('-'))} digits)" if len(digits) > 20 else digits
     return _short(repr(v))
@@ -230,9 +233,20 @@ def _did_you_mean(word: str | None, choices: Iterable[str]) -> str | None:
 
 #: unit printed after numbers, from the field name's suffix (longest first)
 _UNIT_SUFFIXES = (
-    ("_V_s_per_deg", "V·s/deg"), ("_V_per_deg_s", "V/(deg·s)"), ("_V_per_deg", "V/deg"),
-    ("_mNm", "mN·m"), ("_Nm", "N·m"), ("_mm", "mm"), ("_m", "m"), ("_bar", "bar"), ("_pa", "Pa"),
-    ("_deg", "deg"), ("_hz", "Hz"), ("_Hz", "Hz"), ("_V", "V"), ("_s", "s"),
+    ("_V_s_per_deg", "V·s/deg"),
+    ("_V_per_deg_s", "V/(deg·s)"),
+    ("_V_per_deg", "V/deg"),
+    ("_mNm", "mN·m"),
+    ("_Nm", "N·m"),
+    ("_mm", "mm"),
+    ("_m", "m"),
+    ("_bar", "bar"),
+    ("_pa", "Pa"),
+    ("_deg", "deg"),
+    ("_hz", "Hz"),
+    ("_Hz", "Hz"),
+    ("_V", "V"),
+    ("_s", "s"),
 )
 
 
@@ -247,16 +261,17 @@ def _unit_from_name(name: Any) -> str:
 
 # ============================================================================ type walking
 
+
 @dataclass
 class _Target:
     """Where a pydantic error points, in the data and in the models."""
 
-    path: tuple                      # path into the data (keys and list indices), for positions
-    owner: type[BaseModel] | None    # model holding the last path part as a field (or lacking it)
-    field: FieldInfo | None          # that field, if it exists
-    tp: Any                          # type expected at the path (Annotated/Optional stripped)
+    path: tuple  # path into the data (keys and list indices), for positions
+    owner: type[BaseModel] | None  # model holding the last path part as a field (or lacking it)
+    field: FieldInfo | None  # that field, if it exists
+    tp: Any  # type expected at the path (Annotated/Optional stripped)
     hints: list[Hint]
-    at_key: bool = False             # the error concerns the key itself (dict-key validation)
+    at_key: bool = False  # the error concerns the key itself (dict-key validation)
 
 
 def _strip(tp: Any, hints: list[Hint]) -> tuple[Any, str | None]:
@@ -390,6 +405,7 @@ def _unshared(v: Any) -> Any:
 
 # ============================================================================ the loader
 
+
 class _Loader:
     def __init__(self, file: str, overrides: Sequence[str]):
         self.file = file
@@ -440,8 +456,9 @@ class _Loader:
                 return pos.key_line, pos.key_col
         return 1, 1
 
-    def _report(self, path: tuple, message: str, *, at_key: bool = False, parent: bool = False,
-                prefix_path: bool = True) -> None:
+    def _report(
+        self, path: tuple, message: str, *, at_key: bool = False, parent: bool = False, prefix_path: bool = True
+    ) -> None:
         """Report ``message`` about ``path``.
 
         ``parent``: the problem is located at the mapping that holds ``path``
@@ -489,8 +506,12 @@ class _Loader:
             self._at(1, 1, f"cannot read the file: {exc.strerror or exc}")
             return None
         if len(raw) > 4 * MAX_DOCUMENT_CHARS:
-            self._at(1, 1, f"the file is larger than {4 * MAX_DOCUMENT_CHARS // 1_000_000} MB; a protocol is a few "
-                           f"kB of text (is this the right file?)")
+            self._at(
+                1,
+                1,
+                f"the file is larger than {4 * MAX_DOCUMENT_CHARS // 1_000_000} MB; a protocol is a few "
+                f"kB of text (is this the right file?)",
+            )
             return None
         try:
             text = raw.decode("utf-8")
@@ -509,13 +530,16 @@ class _Loader:
         for line, col, message in doc.problems:
             self._at(line, col, message)
         if doc.data is None:
-            self._at(1, 1, "the file is empty; a protocol is a mapping with keys such as "
-                           "name:, experiment:, bench:")
+            self._at(1, 1, "the file is empty; a protocol is a mapping with keys such as name:, experiment:, bench:")
             return None
         if not isinstance(doc.data, dict):
             line, col = self._position((), at_key=False)
-            self._at(line, col, f"the top level of a protocol must be a mapping (name:, experiment:, bench:, ...), "
-                                f"got {_fmt_value(doc.data)}")
+            self._at(
+                line,
+                col,
+                f"the top level of a protocol must be a mapping (name:, experiment:, bench:, ...), "
+                f"got {_fmt_value(doc.data)}",
+            )
             return None
         return _unshared(doc.data)
 
@@ -545,13 +569,15 @@ class _Loader:
                     if cur.get(key) is not None:
                         raise OverrideError(
                             f"cannot set {'.'.join(parts)}: {_dotted(path + [key])} is not a mapping "
-                            f"(it is {_fmt_value(cur[key])})")
+                            f"(it is {_fmt_value(cur[key])})"
+                        )
                     cur[key] = {}
             elif isinstance(cur, list):
                 if not part.lstrip("-").isdigit() or not -len(cur) <= int(part) < len(cur):
                     raise OverrideError(
                         f"cannot set {'.'.join(parts)}: {_dotted(path)} is a list of {len(cur)} items "
-                        f"and {part!r} is not an index into it")
+                        f"and {part!r} is not an index into it"
+                    )
                 key = int(part) % len(cur)
                 if last:
                     cur[key] = value
@@ -572,8 +598,12 @@ class _Loader:
             return None
         known = ", ".join(repr(k) for k in registry)
         if "experiment" not in data:
-            self._report(("experiment",), f"missing required key 'experiment' at top level (one of: {known})",
-                         parent=True, prefix_path=False)
+            self._report(
+                ("experiment",),
+                f"missing required key 'experiment' at top level (one of: {known})",
+                parent=True,
+                prefix_path=False,
+            )
             return None
         kind = data["experiment"]
         if not isinstance(kind, str) or kind not in registry:
@@ -611,8 +641,9 @@ class _Loader:
 
         if etype == "missing":
             desc = f": {target.field.description}" if target.field is not None and target.field.description else ""
-            self._report(path, f"missing required key {name!r} {_where(path[:-1])}{desc}",
-                         parent=True, prefix_path=False)
+            self._report(
+                path, f"missing required key {name!r} {_where(path[:-1])}{desc}", parent=True, prefix_path=False
+            )
             return
         if etype == "extra_forbidden":
             valid = _field_names(target.owner)
@@ -621,14 +652,22 @@ class _Loader:
             self._report(path, f"unknown key {name!r} {_where(path[:-1])}{tail}", at_key=True, prefix_path=False)
             return
         if etype == "invalid_key":
-            self._report(path, f"key {_fmt_value(name)} {_where(path[:-1])} is not a name: keys must be text",
-                         at_key=True, prefix_path=False)
+            self._report(
+                path,
+                f"key {_fmt_value(name)} {_where(path[:-1])} is not a name: keys must be text",
+                at_key=True,
+                prefix_path=False,
+            )
             return
         if etype == "union_tag_not_found":
             disc = str(ctx.get("discriminator", "kind")).strip("'\"")
             tags = self._tags(target, disc)
-            self._report(path + (disc,), f"missing required key {disc!r} {_where(path)} (one of: {tags})",
-                         parent=True, prefix_path=False)
+            self._report(
+                path + (disc,),
+                f"missing required key {disc!r} {_where(path)} (one of: {tags})",
+                parent=True,
+                prefix_path=False,
+            )
             return
         if etype == "union_tag_invalid":
             disc = str(ctx.get("discriminator", "kind")).strip("'\"")
@@ -648,13 +687,13 @@ class _Loader:
             elif full in self.positions or self._override_of(full) is not None:
                 self._report(full, message)
             else:  # the field was left at its default: point at the section
-                self._report(full, f"{message} ({at[-1]} is not given, so its default applies)",
-                             parent=True)
+                self._report(full, f"{message} ({at[-1]} is not given, so its default applies)", parent=True)
             return
         message = self._describe(etype, err, ctx, value, target)
         if target.at_key and path:  # a bad mapping key: name the mapping, the message quotes the key
-            self._report(path, f"{_dotted(path[:-1])}: {message}" if path[:-1] else message,
-                         at_key=True, prefix_path=False)
+            self._report(
+                path, f"{_dotted(path[:-1])}: {message}" if path[:-1] else message, at_key=True, prefix_path=False
+            )
         else:
             self._report(path, message)
 
@@ -705,7 +744,7 @@ class _Loader:
         msg = str(err.get("msg", etype))
         for prefix in ("Value error, ", "Assertion failed, "):
             if msg.startswith(prefix):
-                msg = msg[len(prefix):]
+                msg = msg[len(prefix) :]
         return msg
 
     @staticmethod

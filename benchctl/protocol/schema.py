@@ -14,6 +14,7 @@ so :func:`json_schema` converts:
 Write it to a file with ``python -m benchctl.protocol.schema OUT.json`` and point
 editors at it with a first line ``# yaml-language-server: $schema=OUT.json``.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,11 +32,13 @@ def _rename_refs(node: Any, rename: dict[str, str]) -> Any:
         out: dict[str, Any] = {}
         for k, v in node.items():
             if k == "$ref" and isinstance(v, str) and v.startswith(_DEFS_PREFIX):
-                name = v[len(_DEFS_PREFIX):]
+                name = v[len(_DEFS_PREFIX) :]
                 out[k] = _DEFINITIONS_PREFIX + rename.get(name, name)
             elif k == "discriminator" and isinstance(v, dict) and "mapping" in v:
-                out[k] = {**v, "mapping": {t: _rename_refs({"$ref": r}, rename)["$ref"]
-                                           for t, r in v["mapping"].items()}}
+                out[k] = {
+                    **v,
+                    "mapping": {t: _rename_refs({"$ref": r}, rename)["$ref"] for t, r in v["mapping"].items()},
+                }
             else:
                 out[k] = _rename_refs(v, rename)
         return out
@@ -113,17 +116,19 @@ def json_schema() -> dict:
         top = _to_draft7(_rename_refs(raw, rename))
         top["title"] = f"{kind} protocol"
         definitions[f"protocol.{kind}"] = top
-        branches.append({
-            "if": {"properties": {"experiment": {"const": kind}}, "required": ["experiment"]},
-            "then": {"$ref": f"{_DEFINITIONS_PREFIX}protocol.{kind}"},
-        })
+        branches.append(
+            {
+                "if": {"properties": {"experiment": {"const": kind}}, "required": ["experiment"]},
+                "then": {"$ref": f"{_DEFINITIONS_PREFIX}protocol.{kind}"},
+            }
+        )
     kinds = list(registry)
     return {
         "$schema": DRAFT7,
         "title": "benchctl protocol",
         "description": "A benchctl experiment protocol for the pneumatic vane-motor servo bench. "
-                       "The 'experiment' key selects the kind and with it the remaining sections. "
-                       "Units are in the key names (supply_bar is GAUGE pressure).",
+        "The 'experiment' key selects the kind and with it the remaining sections. "
+        "Units are in the key names (supply_bar is GAUGE pressure).",
         "type": "object",
         "required": ["experiment"],
         "properties": {

@@ -28,6 +28,7 @@ Examples
 >>> s.config.to_setup().prony_static_Nm
 0.0
 """
+
 from __future__ import annotations
 
 import os
@@ -37,8 +38,15 @@ from typing import Annotated, Optional, Sequence
 from pydantic import Field, field_validator
 
 from benchctl.plan import BenchSetup
-from benchctl.protocol.common import (P_ATM_PA, SUPPLY_MAX_BAR, BenchConfig, Hint, NpsLoadConfig, PronyBrakeConfig,
-                                      StrictModel)
+from benchctl.protocol.common import (
+    P_ATM_PA,
+    SUPPLY_MAX_BAR,
+    BenchConfig,
+    Hint,
+    NpsLoadConfig,
+    PronyBrakeConfig,
+    StrictModel,
+)
 from benchctl.protocol.errors import Problem, ProtocolError
 
 __all__ = ["MeasuredBenchConfig", "MeasuredSetup", "load_setup", "MEASURED_TORQUE_MAX_MNM"]
@@ -55,39 +63,58 @@ class MeasuredPronyBrake(PronyBrakeConfig):
     """``bench.prony_brake`` of a measured set-up: the brake's levels (thesis §3.3.1), any scale."""
 
     static_mNm: Annotated[float, _MTORQUE] = Field(
-        ..., ge=0, le=MEASURED_TORQUE_MAX_MNM, description="break-away (static) friction torque of the brake [mN m]")
+        ..., ge=0, le=MEASURED_TORQUE_MAX_MNM, description="break-away (static) friction torque of the brake [mN m]"
+    )
     kinetic_mNm: Annotated[float, _MTORQUE] = Field(
-        ..., ge=0, le=MEASURED_TORQUE_MAX_MNM,
-        description="sliding (kinetic) friction torque of the brake, at most static_mNm [mN m]")
+        ...,
+        ge=0,
+        le=MEASURED_TORQUE_MAX_MNM,
+        description="sliding (kinetic) friction torque of the brake, at most static_mNm [mN m]",
+    )
     trial_scatter_rel: float = Field(
-        0.0, ge=0, le=0.5, description="relative 1 sigma of the brake friction from one trial to the next "
-                                       "(0: one level for the whole record)")
+        0.0,
+        ge=0,
+        le=0.5,
+        description="relative 1 sigma of the brake friction from one trial to the next "
+        "(0: one level for the whole record)",
+    )
 
 
 class MeasuredNpsLoad(NpsLoadConfig):
     """``bench.nps_load`` of a measured set-up: spring pre-load and worm friction at the motor, any scale."""
 
     spring_preload_mNm: Annotated[float, _MTORQUE] = Field(
-        ..., ge=0, le=MEASURED_TORQUE_MAX_MNM, description="torsion-spring pre-load torque at the motor [mN m]")
+        ..., ge=0, le=MEASURED_TORQUE_MAX_MNM, description="torsion-spring pre-load torque at the motor [mN m]"
+    )
     static_mNm: Annotated[float, _MTORQUE] = Field(
-        ..., ge=0, le=MEASURED_TORQUE_MAX_MNM, description="break-away friction torque of the load at the motor [mN m]")
+        ..., ge=0, le=MEASURED_TORQUE_MAX_MNM, description="break-away friction torque of the load at the motor [mN m]"
+    )
     kinetic_mNm: Annotated[float, _MTORQUE] = Field(
-        ..., ge=0, le=MEASURED_TORQUE_MAX_MNM,
-        description="sliding friction torque of the load at the motor, at most static_mNm [mN m]")
+        ...,
+        ge=0,
+        le=MEASURED_TORQUE_MAX_MNM,
+        description="sliding friction torque of the load at the motor, at most static_mNm [mN m]",
+    )
 
 
 class MeasuredBenchConfig(BenchConfig):
     """Section ``bench`` of a set-up declared with a measured record (see the module docstring)."""
 
     # a measured set-up widens two of the protocol's fields: the supply may be unknown, the brake absent
-    supply_bar: Annotated[Optional[float], Hint(
-        unit="bar gauge", range=f"the supply must be between 0 and {SUPPLY_MAX_BAR:g} bar gauge")] = Field(  # type: ignore[assignment]
-        None, gt=0, le=SUPPLY_MAX_BAR,
-        description="regulated supply pressure, GAUGE [bar]; may be left out for a record without air")
+    supply_bar: Annotated[
+        Optional[float], Hint(unit="bar gauge", range=f"the supply must be between 0 and {SUPPLY_MAX_BAR:g} bar gauge")
+    ] = Field(  # type: ignore[assignment]
+        None,
+        gt=0,
+        le=SUPPLY_MAX_BAR,
+        description="regulated supply pressure, GAUGE [bar]; may be left out for a record without air",
+    )
     prony_brake: Optional[MeasuredPronyBrake] = Field(  # type: ignore[assignment]
-        ..., description="the Prony brake on the shaft: {static_mNm, kinetic_mNm}, or null for no brake (required)")
+        ..., description="the Prony brake on the shaft: {static_mNm, kinetic_mNm}, or null for no brake (required)"
+    )
     nps_load: Optional[MeasuredNpsLoad] = Field(
-        None, description="NPS load (spring pre-load and friction) at the motor; absent or null: none attached")
+        None, description="NPS load (spring pre-load and friction) at the motor; absent or null: none attached"
+    )
 
     @field_validator("prony_brake", "nps_load", mode="before")
     @classmethod
@@ -101,24 +128,34 @@ class MeasuredBenchConfig(BenchConfig):
     @classmethod
     def _no_effects(cls, v: dict) -> dict:
         if v:
-            raise ValueError("a measured set-up declares no simulator effects (the record has whatever effects the "
-                             "machine has; calibration finds them): remove bench.effects")
+            raise ValueError(
+                "a measured set-up declares no simulator effects (the record has whatever effects the "
+                "machine has; calibration finds them): remove bench.effects"
+            )
         return v
 
     def to_setup(self) -> BenchSetup:
         """The set-up in SI units (no brake: zero brake friction; no supply declared: atmospheric)."""
         nps = None
         if self.nps_load is not None:
-            nps = {"spring_preload_Nm": self.nps_load.spring_preload_mNm / 1e3,
-                   "static_Nm": self.nps_load.static_mNm / 1e3, "kinetic_Nm": self.nps_load.kinetic_mNm / 1e3}
+            nps = {
+                "spring_preload_Nm": self.nps_load.spring_preload_mNm / 1e3,
+                "static_Nm": self.nps_load.static_mNm / 1e3,
+                "kinetic_Nm": self.nps_load.kinetic_mNm / 1e3,
+            }
         pb = self.prony_brake
         return BenchSetup(
             p_supply_pa=(self.supply_bar or 0.0) * 1e5 + P_ATM_PA,
-            tube_a_m=self.tubes.inlet_a_m, tube_b_m=self.tubes.inlet_b_m, tube_exhaust_m=self.tubes.exhaust_m,
+            tube_a_m=self.tubes.inlet_a_m,
+            tube_b_m=self.tubes.inlet_b_m,
+            tube_exhaust_m=self.tubes.exhaust_m,
             tube_inner_diameter_m=self.tubes.inner_diameter_mm / 1e3,
             prony_static_Nm=pb.static_mNm / 1e3 if pb else 0.0,
             prony_kinetic_Nm=pb.kinetic_mNm / 1e3 if pb else 0.0,
-            nps_load=nps, effects={}, prony_scatter_rel=pb.trial_scatter_rel if pb else 0.0)
+            nps_load=nps,
+            effects={},
+            prony_scatter_rel=pb.trial_scatter_rel if pb else 0.0,
+        )
 
 
 class SetupDocument(StrictModel):
@@ -164,8 +201,16 @@ def load_setup(path: str | os.PathLike | None, overrides: Sequence[str] = ()) ->
     for o in overrides:
         key = o.partition("=")[0].strip()
         if not key.startswith("bench."):
-            raise ProtocolError([Problem("--set", 1, 1, f"--set {o}: a measured set-up has only a bench: section "
-                                                        "(keys start with 'bench.')")])
+            raise ProtocolError(
+                [
+                    Problem(
+                        "--set",
+                        1,
+                        1,
+                        f"--set {o}: a measured set-up has only a bench: section (keys start with 'bench.')",
+                    )
+                ]
+            )
 
     class _SetupLoader(_Loader):
         def _read(self):

@@ -24,6 +24,7 @@ The loader is a safe one with limits, so that no text makes it crash or hang:
 * positions are recorded once per node of the text, never for the paths an
   alias expands to: a value reached through an alias is located at the alias.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -75,7 +76,7 @@ ALLOWED_TAGS = {
 _MERGE_TAG = "tag:yaml.org,2002:merge"
 
 #: Characters YAML does not allow in a stream (the complement of its printable set).
-_NON_PRINTABLE = re.compile("[^\x09\x0A\x0D\x20-\x7E\x85\xA0-\uD7FF\uE000-\uFFFD\U00010000-\U0010FFFF]")
+_NON_PRINTABLE = re.compile("[^\x09\x0a\x0d\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 _CONTROL_NAMES = {0x00: "NUL", 0x07: "BEL", 0x08: "BS", 0x0B: "VT", 0x0C: "FF", 0x1B: "ESC", 0x7F: "DEL"}
 #: Control characters reported one by one; the rest are counted.
 _MAX_CONTROL_REPORTS = 10
@@ -116,8 +117,9 @@ def _control_characters(text: str) -> list[tuple[int, int, str]]:
         found.append((line, col, f"{what} is not allowed in YAML text; remove it"))
     if len(matches) > _MAX_CONTROL_REPORTS:
         line, col = _line_col(text, matches[_MAX_CONTROL_REPORTS].start())
-        found.append((line, col, f"and {len(matches) - _MAX_CONTROL_REPORTS} more control characters "
-                                 f"(is this a text file?)"))
+        found.append(
+            (line, col, f"and {len(matches) - _MAX_CONTROL_REPORTS} more control characters (is this a text file?)")
+        )
     return found
 
 
@@ -135,12 +137,15 @@ def _where(path: Path_) -> str:
 
 
 #: YAML 1.2 core-schema floats: PyYAML (YAML 1.1) reads ``1e-5`` and ``2E3`` as *strings*; a protocol means numbers.
-_FLOAT_RE = re.compile(r"""^(?:
+_FLOAT_RE = re.compile(
+    r"""^(?:
      [-+]?(?:[0-9]+)\.[0-9]*(?:[eE][-+]?[0-9]+)?
     |[-+]?(?:[0-9]+)(?:[eE][-+]?[0-9]+)
     |[-+]?\.[0-9]+(?:[eE][-+]?[0-9]+)?
     |[-+]?\.(?:inf|Inf|INF)
-    |\.(?:nan|NaN|NAN))$""", re.X)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
 #: YAML 1.2 core-schema integers (no YAML 1.1 ``0777`` octal, ``0b1`` binary or ``1:30`` base 60).
 _INT_RE = re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$")
 _BOOL_RE = re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$")
@@ -192,8 +197,11 @@ class PositionLoader(yaml.SafeLoader):
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
             if event.anchor in self._open_anchors:
-                raise _marked_error(event.start_mark, f"recursive alias *{_short(event.anchor)}: it refers to the "
-                                                      f"mapping or list that contains it, which would never end")
+                raise _marked_error(
+                    event.start_mark,
+                    f"recursive alias *{_short(event.anchor)}: it refers to the "
+                    f"mapping or list that contains it, which would never end",
+                )
             node = super().compose_node(parent, index)
             key = index if isinstance(index, int) or index is None else id(index)
             self._alias_marks[(id(parent), key)] = event.start_mark
@@ -201,8 +209,9 @@ class PositionLoader(yaml.SafeLoader):
         event = self.peek_event()
         self._depth += 1
         if self._depth > MAX_DEPTH:
-            raise _marked_error(event.start_mark, f"nested more than {MAX_DEPTH} levels deep "
-                                                  f"(a protocol needs at most a handful)")
+            raise _marked_error(
+                event.start_mark, f"nested more than {MAX_DEPTH} levels deep (a protocol needs at most a handful)"
+            )
         anchor = getattr(event, "anchor", None)
         if anchor is not None:
             self._open_anchors.add(anchor)
@@ -234,8 +243,11 @@ class PositionLoader(yaml.SafeLoader):
 
         added = size(root) - len(memo)
         if added > MAX_ALIAS_NODES:
-            raise _marked_error(root, f"the aliases (*name) of this document expand to {added:.3g} more values "
-                                      f"than it spells out; at most {MAX_ALIAS_NODES} are accepted (an alias bomb?)")
+            raise _marked_error(
+                root,
+                f"the aliases (*name) of this document expand to {added:.3g} more values "
+                f"than it spells out; at most {MAX_ALIAS_NODES} are accepted (an alias bomb?)",
+            )
 
     def _check_tag(self, node: yaml.Node) -> None:
         kind = node.id
@@ -244,11 +256,14 @@ class PositionLoader(yaml.SafeLoader):
         if node.tag not in ALLOWED_TAGS[kind]:
             tag = node.tag.replace("tag:yaml.org,2002:", "!!")
             allowed = ", ".join(t.replace("tag:yaml.org,2002:", "!!") for t in sorted(ALLOWED_TAGS[kind]))
-            raise _marked_error(node, f"tag {_short(tag)} is not allowed on a {kind} in a protocol (allowed: {allowed})")
+            raise _marked_error(
+                node, f"tag {_short(tag)} is not allowed on a {kind} in a protocol (allowed: {allowed})"
+            )
 
     # -- walking the node tree -------------------------------------------------
-    def _record(self, node: yaml.Node, path: Path_, key_node: yaml.Node | None = None,
-                alias_mark: yaml.Mark | None = None) -> None:
+    def _record(
+        self, node: yaml.Node, path: Path_, key_node: yaml.Node | None = None, alias_mark: yaml.Mark | None = None
+    ) -> None:
         if alias_mark is not None:
             line, col = alias_mark.line + 1, alias_mark.column + 1
         else:
@@ -275,19 +290,23 @@ class PositionLoader(yaml.SafeLoader):
             if key in seen:
                 first_line, _ = _mark(seen[key])
                 line, col = _mark(key_node)
-                self.problems.append((
-                    line, col,
-                    f"duplicate key {_short(repr(key))} {_where(path)} (first given on line {first_line}; "
-                    f"YAML would silently keep only the last one)",
-                ))
+                self.problems.append(
+                    (
+                        line,
+                        col,
+                        f"duplicate key {_short(repr(key))} {_where(path)} (first given on line {first_line}; "
+                        f"YAML would silently keep only the last one)",
+                    )
+                )
             else:
                 seen[key] = key_node
         # resolve '<<' merge keys the way the constructor will, then record positions
         self.flatten_mapping(node)
         for key_node, value_node in node.value:
             key = self._key_of(key_node)
-            self._record(value_node, path + (key,), key_node,
-                         alias_mark=self._alias_marks.get((id(node), id(key_node))))
+            self._record(
+                value_node, path + (key,), key_node, alias_mark=self._alias_marks.get((id(node), id(key_node)))
+            )
 
     def _key_of(self, key_node: yaml.Node) -> Any:
         if isinstance(key_node, yaml.ScalarNode):
@@ -425,7 +444,8 @@ for _tag, _regexp, _first in (
 ):
     PositionLoader.add_implicit_resolver(_tag, _regexp, _first)
 PositionLoader.yaml_constructors = {
-    tag: constructor for tag, constructor in yaml.SafeLoader.yaml_constructors.items()
+    tag: constructor
+    for tag, constructor in yaml.SafeLoader.yaml_constructors.items()
     if tag is None or tag in ALLOWED_TAGS["scalar"] | ALLOWED_TAGS["mapping"] | ALLOWED_TAGS["sequence"]
 }
 for _name in ("int", "float", "bool", "null"):
@@ -482,8 +502,12 @@ def load_with_positions(text: str) -> YamlDoc:
     ({'a': {'b': 1}}, Pos(key_line=2, key_col=3, line=2, col=6))
     """
     if len(text) > MAX_DOCUMENT_CHARS:
-        raise YamlSyntaxError(1, 1, f"the text has {len(text)} characters; at most {MAX_DOCUMENT_CHARS} are "
-                                    f"accepted (a protocol is a few thousand)")
+        raise YamlSyntaxError(
+            1,
+            1,
+            f"the text has {len(text)} characters; at most {MAX_DOCUMENT_CHARS} are "
+            f"accepted (a protocol is a few thousand)",
+        )
     control = _control_characters(text)
     if control:
         raise YamlSyntaxError(*control[0], problems=control)
@@ -509,7 +533,8 @@ def load_with_positions(text: str) -> YamlDoc:
     except yaml.YAMLError as exc:  # pragma: no cover - other PyYAML errors
         raise YamlSyntaxError(1, 1, f"YAML error: {_short(str(exc), 200)}") from None
     except (RecursionError, MemoryError) as exc:  # pragma: no cover - the limits above come first
-        raise YamlSyntaxError(1, 1, f"the document is too large or too deeply nested to read "
-                                    f"({type(exc).__name__})") from None
+        raise YamlSyntaxError(
+            1, 1, f"the document is too large or too deeply nested to read ({type(exc).__name__})"
+        ) from None
     finally:
         loader.dispose()

@@ -2,6 +2,7 @@
 
 Reading run folders back is :mod:`analysis.runs`.
 """
+
 from benchctl.recording.recorder import (
     EVENT_SCHEMA_NAME,
     METADATA_NAME,
@@ -30,9 +31,26 @@ from benchctl.recording.runfolder import (
 )
 
 __all__ = [
-    "Recorder", "StateEncoder", "jsonable", "STATE_SCHEMA_NAME", "EVENT_SCHEMA_NAME", "METADATA_NAME",
-    "MANIFEST_NAME", "MCAP_NAME", "RESULTS_NAME", "TRIALS_NAME", "FIGURES_DIR",
-    "RUN_STATUSES", "FINAL_STATUSES", "RUN_ID_RE",
-    "new_run_dir", "write_manifest", "read_manifest", "start_manifest", "finish_manifest",
-    "write_json_atomic", "git_commit", "utc_now_iso",
+    "Recorder",
+    "StateEncoder",
+    "jsonable",
+    "STATE_SCHEMA_NAME",
+    "EVENT_SCHEMA_NAME",
+    "METADATA_NAME",
+    "MANIFEST_NAME",
+    "MCAP_NAME",
+    "RESULTS_NAME",
+    "TRIALS_NAME",
+    "FIGURES_DIR",
+    "RUN_STATUSES",
+    "FINAL_STATUSES",
+    "RUN_ID_RE",
+    "new_run_dir",
+    "write_manifest",
+    "read_manifest",
+    "start_manifest",
+    "finish_manifest",
+    "write_json_atomic",
+    "git_commit",
+    "utc_now_iso",
 ]

@@ -29,6 +29,7 @@ imported CSV's ``Pressure A [bar]``) gets a sanitised field name
 (:func:`field_names`), and the channel's ``signals`` metadata keeps the names as
 recorded, which is what the reader returns.
 """
+
 from __future__ import annotations
 
 import json
@@ -36,8 +37,16 @@ import re
 
 import numpy as np
 
-__all__ = ["StateLayout", "field_names", "parse_ros2msg", "SCHEMA_ENCODING", "MESSAGE_ENCODING",
-           "STATE_SCHEMA_NAME", "CDR_LE_HEADER", "RECORD_HEADER_BYTES"]
+__all__ = [
+    "StateLayout",
+    "field_names",
+    "parse_ros2msg",
+    "SCHEMA_ENCODING",
+    "MESSAGE_ENCODING",
+    "STATE_SCHEMA_NAME",
+    "CDR_LE_HEADER",
+    "RECORD_HEADER_BYTES",
+]
 
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
@@ -48,8 +57,18 @@ RECORD_HEADER_BYTES = 31
 """MCAP message record in front of the payload: opcode, record length, channel id, sequence, log and publish time."""
 _OP_MESSAGE = 0x05
 
-_CDR_TYPES = {"float64": "<f8", "float32": "<f4", "int32": "<i4", "uint32": "<u4", "int64": "<i8",
-              "uint64": "<u8", "int16": "<i2", "uint16": "<u2", "int8": "i1", "uint8": "u1"}
+_CDR_TYPES = {
+    "float64": "<f8",
+    "float32": "<f4",
+    "int32": "<i4",
+    "uint32": "<u4",
+    "int64": "<i8",
+    "uint64": "<u8",
+    "int16": "<i2",
+    "uint16": "<u2",
+    "int8": "i1",
+    "uint8": "u1",
+}
 
 
 def field_names(names: tuple[str, ...]) -> tuple[str, ...]:
@@ -121,10 +140,12 @@ class StateLayout:
         body, self.payload_size = _payload_fields(types, 0)
         self.payload_dtype = np.dtype({**body, "itemsize": self.payload_size})
         rec, _ = _payload_fields(types, RECORD_HEADER_BYTES)
-        rec = {"names": ["op", "length", "channel", "seq", "log_time", "publish_time"] + rec["names"],
-               "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"] + rec["formats"],
-               "offsets": [0, 1, 9, 11, 15, 23] + rec["offsets"],
-               "itemsize": RECORD_HEADER_BYTES + self.payload_size}
+        rec = {
+            "names": ["op", "length", "channel", "seq", "log_time", "publish_time"] + rec["names"],
+            "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"] + rec["formats"],
+            "offsets": [0, 1, 9, 11, 15, 23] + rec["offsets"],
+            "itemsize": RECORD_HEADER_BYTES + self.payload_size,
+        }
         #: one MCAP message record (header + CDR payload) per element
         self.record_dtype = np.dtype(rec)
 
@@ -133,8 +154,11 @@ class StateLayout:
         """The ``ros2msg`` definition, one commented field per line (unit and meaning of standard signals)."""
         from benchctl.signals import SIGNALS
 
-        lines = ["# one bench sample (benchctl); field values in SI units",
-                 "int32 trial  # trial index", "float64 t  # [s] time since the start of the trial"]
+        lines = [
+            "# one bench sample (benchctl); field values in SI units",
+            "int32 trial  # trial index",
+            "float64 t  # [s] time since the start of the trial",
+        ]
         for name, f in zip(self.names, self.fields):
             unit, meaning = SIGNALS.get(name, ("", "recorded signal"))
             note = f"[{unit}] {meaning}" if unit else meaning
@@ -143,8 +167,9 @@ class StateLayout:
             lines.append(f"float64 {f}  # {note}")
         return ("\n".join(lines) + "\n").encode()
 
-    def records(self, channel_id: int, trial: int, t: np.ndarray, cols: list[np.ndarray],
-                log_time: np.ndarray, seq0: int = 0) -> np.ndarray:
+    def records(
+        self, channel_id: int, trial: int, t: np.ndarray, cols: list[np.ndarray], log_time: np.ndarray, seq0: int = 0
+    ) -> np.ndarray:
         """Message records of one trial's samples (``cols`` in the order of :attr:`names`) as a structured array.
 
         Parameters
@@ -181,7 +206,7 @@ class StateLayout:
         for f, c in zip(self.fields, cols):
             r[f] = c
         # the alignment gap between `trial` and `t` is part of the message: zero, not left-over memory
-        r.view(np.uint8).reshape(n, -1)[:, RECORD_HEADER_BYTES + 8:RECORD_HEADER_BYTES + 12] = 0
+        r.view(np.uint8).reshape(n, -1)[:, RECORD_HEADER_BYTES + 8 : RECORD_HEADER_BYTES + 12] = 0
         return r
 
 

@@ -12,6 +12,7 @@ Nothing is published on a channel no client subscribes to (``Channel.has_sinks``
 so a live view nobody watches costs a check per write; without ``--live`` there is
 no server at all.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,7 +33,7 @@ class LiveServer:
         try:
             import foxglove
         except ImportError as e:  # pragma: no cover - optional dependency
-            raise RuntimeError("--live needs foxglove-sdk (pip install -e \".[live]\")") from e
+            raise RuntimeError('--live needs foxglove-sdk (pip install -e ".[live]")') from e
         self._fg = foxglove
         self._ctx = foxglove.Context()
         self._server = foxglove.start_server(host=host, port=port, context=self._ctx, name=name)
@@ -47,8 +48,9 @@ class LiveServer:
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}"
 
-    def add_channel(self, cid: int, topic: str, message_encoding: str, schema_name: str, schema_encoding: str,
-                    schema_data: bytes) -> None:
+    def add_channel(
+        self, cid: int, topic: str, message_encoding: str, schema_name: str, schema_encoding: str, schema_data: bytes
+    ) -> None:
         """Advertise the recorder's channel ``cid``.
 
         Parameters
@@ -67,8 +69,9 @@ class LiveServer:
             The schema text.
         """
         schema = self._fg.Schema(name=schema_name, encoding=schema_encoding, data=schema_data)
-        self._channels[cid] = self._fg.Channel(topic, message_encoding=message_encoding, schema=schema,
-                                               context=self._ctx)
+        self._channels[cid] = self._fg.Channel(
+            topic, message_encoding=message_encoding, schema=schema, context=self._ctx
+        )
 
     def log(self, cid: int, data: bytes, log_time: int) -> None:
         """Publish one message of channel ``cid``.

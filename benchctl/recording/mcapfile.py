@@ -8,6 +8,7 @@ indexes by :class:`McapFile`, which writes the rest of the file (header, schemas
 channels, metadata, summary with statistics and chunk indexes, footer) with the
 ``mcap`` package's record classes. The result is a standard indexed MCAP file.
 """
+
 from __future__ import annotations
 
 import struct
@@ -20,7 +21,16 @@ import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
-    Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset,
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
 )
 
 __all__ = ["EncodedChunk", "ChunkBuilder", "McapFile", "ZSTD_LEVEL", "MAGIC"]
@@ -87,8 +97,7 @@ class ChunkBuilder:
             return
         item = records.dtype.itemsize
         offs = self.size + np.arange(n, dtype=np.uint64) * np.uint64(item)
-        self._index.setdefault(channel_id, []).append(
-            np.stack([np.asarray(log_time, dtype=np.uint64), offs], axis=1))
+        self._index.setdefault(channel_id, []).append(np.stack([np.asarray(log_time, dtype=np.uint64), offs], axis=1))
         self._parts.append(records)
         self.size += n * item
         self.count += n
@@ -107,8 +116,9 @@ class ChunkBuilder:
         data : bytes
             The message payload.
         """
-        rec = _MSG_HDR.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF,
-                            log_time, log_time) + data
+        rec = (
+            _MSG_HDR.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF, log_time, log_time) + data
+        )
         self._index.setdefault(channel_id, []).append(np.array([[log_time, self.size]], dtype=np.uint64))
         self._parts.append(rec)
         self.size += len(rec)
@@ -210,8 +220,13 @@ class McapFile:
         int
             The channel id, 1 for the first channel, then counting up.
         """
-        c = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
-                    schema_id=schema_id, metadata=dict(metadata or {}))
+        c = Channel(
+            id=len(self._channels) + 1,
+            topic=topic,
+            message_encoding=message_encoding,
+            schema_id=schema_id,
+            metadata=dict(metadata or {}),
+        )
         self._channels.append(c)
         self._counts.setdefault(c.id, 0)
         c.write(self._b)
@@ -243,8 +258,15 @@ class McapFile:
         """
         start = self._pos
         comp = c.compression.encode()
-        head = struct.pack("<BQQQQI", Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + len(comp) + 8 + len(c.data),
-                           c.start_ns, c.end_ns, c.uncompressed_size, c.uncompressed_crc)
+        head = struct.pack(
+            "<BQQQQI",
+            Opcode.CHUNK,
+            8 + 8 + 8 + 4 + 4 + len(comp) + 8 + len(c.data),
+            c.start_ns,
+            c.end_ns,
+            c.uncompressed_size,
+            c.uncompressed_crc,
+        )
         self._write(head + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(c.data)))
         self._write(c.data)
         chunk_len = self._pos - start
@@ -260,10 +282,19 @@ class McapFile:
             parts.append(rec)
             self._counts[cid] = self._counts.get(cid, 0) + len(ix)
         self._write(b"".join(parts))
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=c.start_ns, message_end_time=c.end_ns, chunk_start_offset=start,
-            chunk_length=chunk_len, message_index_offsets=offsets, message_index_length=self._pos - start - chunk_len,
-            compression=c.compression, compressed_size=len(c.data), uncompressed_size=c.uncompressed_size))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=c.start_ns,
+                message_end_time=c.end_ns,
+                chunk_start_offset=start,
+                chunk_length=chunk_len,
+                message_index_offsets=offsets,
+                message_index_length=self._pos - start - chunk_len,
+                compression=c.compression,
+                compressed_size=len(c.data),
+                uncompressed_size=c.uncompressed_size,
+            )
+        )
         self._start = c.start_ns if self._start is None else min(self._start, c.start_ns)
         self._end = max(self._end, c.end_ns)
 
@@ -274,17 +305,21 @@ class McapFile:
         summary_start = self._pos
         groups = []
         sb = RecordBuilder()
-        for opcode, records in ((Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
-                                (Opcode.STATISTICS, [self._statistics()]),
-                                (Opcode.CHUNK_INDEX, self._chunk_indexes),
-                                (Opcode.METADATA_INDEX, self._metadata_indexes)):
+        for opcode, records in (
+            (Opcode.SCHEMA, self._schemas),
+            (Opcode.CHANNEL, self._channels),
+            (Opcode.STATISTICS, [self._statistics()]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ):
             if not records:
                 continue
             g0 = sb.count
             for r in records:
                 r.write(sb)
-            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + g0,
-                                        group_length=sb.count - g0))
+            groups.append(
+                SummaryOffset(group_opcode=opcode, group_start=summary_start + g0, group_length=sb.count - g0)
+            )
         offsets_start = summary_start + sb.count
         for g in groups:
             g.write(sb)
@@ -298,7 +333,13 @@ class McapFile:
 
     def _statistics(self) -> Statistics:
         return Statistics(
-            message_count=sum(self._counts.values()), schema_count=len(self._schemas),
-            channel_count=len(self._channels), attachment_count=0, metadata_count=len(self._metadata_indexes),
-            chunk_count=len(self._chunk_indexes), message_start_time=self._start or 0, message_end_time=self._end,
-            channel_message_counts=dict(self._counts))
+            message_count=sum(self._counts.values()),
+            schema_count=len(self._schemas),
+            channel_count=len(self._channels),
+            attachment_count=0,
+            metadata_count=len(self._metadata_indexes),
+            chunk_count=len(self._chunk_indexes),
+            message_start_time=self._start or 0,
+            message_end_time=self._end,
+            channel_message_counts=dict(self._counts),
+        )

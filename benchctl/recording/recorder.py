@@ -21,6 +21,7 @@ everything before the cut.
 A live view (:mod:`benchctl.recording.live`) can be attached: every message written
 is also published to it.
 """
+
 from __future__ import annotations
 
 import json
@@ -42,7 +43,15 @@ from benchctl.recording.cdr import MESSAGE_ENCODING, SCHEMA_ENCODING, STATE_SCHE
 from benchctl.recording.mcapfile import ZSTD_LEVEL, ChunkBuilder, EncodedChunk, McapFile
 from benchctl.signals import EVENT_TOPIC, STATE_TOPIC
 
-__all__ = ["Recorder", "StateEncoder", "TrialStream", "STATE_SCHEMA_NAME", "EVENT_SCHEMA_NAME", "METADATA_NAME", "jsonable"]
+__all__ = [
+    "Recorder",
+    "StateEncoder",
+    "TrialStream",
+    "STATE_SCHEMA_NAME",
+    "EVENT_SCHEMA_NAME",
+    "METADATA_NAME",
+    "jsonable",
+]
 
 EVENT_SCHEMA_NAME = "benchctl.BenchEvent"
 #: Name of the MCAP metadata record holding ``start_time_ns`` and the caller's metadata.
@@ -90,20 +99,20 @@ def jsonable(obj: Any) -> Any:
     return str(obj)
 
 
-_EVENT_SCHEMA = json.dumps({
-    "title": EVENT_SCHEMA_NAME,
-    "description": "a discrete bench event",
-    "type": "object",
-    "properties": {
-        "trial": {"type": ["integer", "null"], "description": "trial index, null outside trials"},
-        "t": {"type": "number", "description": "[s] time since start of the trial or sequence"},
-        "kind": {"type": "string", "description": "event kind"},
-        "detail": {"type": "object", "description": "event-specific data"},
-    },
-    "required": ["t", "kind"],
-}).encode()
-
-
+_EVENT_SCHEMA = json.dumps(
+    {
+        "title": EVENT_SCHEMA_NAME,
+        "description": "a discrete bench event",
+        "type": "object",
+        "properties": {
+            "trial": {"type": ["integer", "null"], "description": "trial index, null outside trials"},
+            "t": {"type": "number", "description": "[s] time since start of the trial or sequence"},
+            "kind": {"type": "string", "description": "event kind"},
+            "detail": {"type": "object", "description": "event-specific data"},
+        },
+        "required": ["t", "kind"],
+    }
+).encode()
 
 
 def _log_times(start_time_ns: int, t_offset_s: float, t: np.ndarray) -> np.ndarray:
@@ -209,8 +218,9 @@ class TrialStream:
         lt = _log_times(self.encoder.start_time_ns, t_offset_s, t)
         raw = self.layout.records(cid, self.trial, t, cols, lt, self.samples).view(np.uint8)
         item = self.layout.record_dtype.itemsize
-        self._index.append(np.stack([lt.astype(np.uint64),
-                                     self._size + np.arange(n, dtype=np.uint64) * np.uint64(item)], axis=1))
+        self._index.append(
+            np.stack([lt.astype(np.uint64), self._size + np.arange(n, dtype=np.uint64) * np.uint64(item)], axis=1)
+        )
         self._crc = zlib.crc32(raw, self._crc)
         self._out.append(self._z.compress(raw))
         self._size += raw.nbytes
@@ -225,8 +235,16 @@ class TrialStream:
         ix = np.concatenate(self._index)
         if len(ix) > 1 and np.any(ix[1:, 0] < ix[:-1, 0]):
             ix = ix[np.argsort(ix[:, 0], kind="stable")]
-        self._chunks.append(EncodedChunk(b"".join(self._out), self._size, self._crc, int(ix[:, 0].min()),
-                                         int(ix[:, 0].max()), {self.encoder.channel_id: ix}))
+        self._chunks.append(
+            EncodedChunk(
+                b"".join(self._out),
+                self._size,
+                self._crc,
+                int(ix[:, 0].min()),
+                int(ix[:, 0].max()),
+                {self.encoder.channel_id: ix},
+            )
+        )
         self._open()
 
     def finish(self) -> list[EncodedChunk]:
@@ -251,8 +269,15 @@ class Recorder:
     that, the file is still readable up to the last flush.
     """
 
-    def __init__(self, path: Path | str, *, flush_interval_s: float = 0.5,
-                 metadata: dict | None = None, chunk_size: int = CHUNK_BYTES, live=None):
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        flush_interval_s: float = 0.5,
+        metadata: dict | None = None,
+        chunk_size: int = CHUNK_BYTES,
+        live=None,
+    ):
         if not flush_interval_s > 0:
             raise ValueError("flush_interval_s must be > 0")
         self.path = Path(path)
@@ -292,8 +317,7 @@ class Recorder:
         self.flush(fsync=True)  # header, metadata reach the disk right away
 
         self._stop = threading.Event()
-        self._flusher = threading.Thread(target=self._flush_loop, name="benchctl-recorder-flush",
-                                         daemon=True)
+        self._flusher = threading.Thread(target=self._flush_loop, name="benchctl-recorder-flush", daemon=True)
         self._flusher.start()
 
     # ------------------------------------------------------------------ context
@@ -322,8 +346,9 @@ class Recorder:
             self._state_channels[frozenset(names)] = cid
             self._layouts[cid] = layout
             if self._live is not None:
-                self._live.add_channel(cid, STATE_TOPIC, MESSAGE_ENCODING, STATE_SCHEMA_NAME, SCHEMA_ENCODING,
-                                       layout.schema)
+                self._live.add_channel(
+                    cid, STATE_TOPIC, MESSAGE_ENCODING, STATE_SCHEMA_NAME, SCHEMA_ENCODING, layout.schema
+                )
         return cid
 
     def state_encoder(self, names: tuple[str, ...]) -> StateEncoder:
@@ -438,8 +463,9 @@ class Recorder:
             self._maybe_flush()
         return int(samples)
 
-    def write_event(self, kind: str, t: float = 0.0, trial: int | None = None,
-                    t_offset_s: float = 0.0, **detail: Any) -> None:
+    def write_event(
+        self, kind: str, t: float = 0.0, trial: int | None = None, t_offset_s: float = 0.0, **detail: Any
+    ) -> None:
         """Record one event on ``/bench/events``: ``{"trial", "t", "kind", "detail"}``.
 
         Parameters
@@ -461,8 +487,12 @@ class Recorder:
         ValueError
             If ``t`` is not finite or the recorder is closed.
         """
-        msg = {"trial": None if trial is None else int(trial), "t": float(t), "kind": str(kind),
-               "detail": jsonable(detail)}
+        msg = {
+            "trial": None if trial is None else int(trial),
+            "t": float(t),
+            "kind": str(kind),
+            "detail": jsonable(detail),
+        }
         if not math.isfinite(msg["t"]):
             raise ValueError("event t must be finite")
         data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
@@ -479,7 +509,7 @@ class Recorder:
 
     # ------------------------------------------------------------------ flushing
     def _write_pending(self, cid: int | None = None) -> None:
-        for c in ([cid] if cid is not None else list(self._pending)):
+        for c in [cid] if cid is not None else list(self._pending):
             chunk = self._pending[c].finish()
             if chunk is not None:
                 self._mcap.chunk(chunk)

@@ -12,6 +12,7 @@ The contract (``docs/architecture.md``, "Run folder")::
 The manifest is always replaced atomically (temporary file + ``os.replace``), so a
 crash leaves either the old or the new manifest, never a partial one.
 """
+
 from __future__ import annotations
 
 import json
@@ -30,10 +31,22 @@ from benchctl import __version__
 from benchctl.recording.recorder import jsonable
 
 __all__ = [
-    "MANIFEST_NAME", "MCAP_NAME", "RESULTS_NAME", "TRIALS_NAME", "FIGURES_DIR",
-    "RUN_STATUSES", "FINAL_STATUSES", "RUN_ID_RE",
-    "new_run_dir", "write_manifest", "read_manifest", "start_manifest", "finish_manifest",
-    "write_json_atomic", "git_commit", "utc_now_iso",
+    "MANIFEST_NAME",
+    "MCAP_NAME",
+    "RESULTS_NAME",
+    "TRIALS_NAME",
+    "FIGURES_DIR",
+    "RUN_STATUSES",
+    "FINAL_STATUSES",
+    "RUN_ID_RE",
+    "new_run_dir",
+    "write_manifest",
+    "read_manifest",
+    "start_manifest",
+    "finish_manifest",
+    "write_json_atomic",
+    "git_commit",
+    "utc_now_iso",
 ]
 
 MANIFEST_NAME = "manifest.json"
@@ -209,16 +222,18 @@ def git_commit(start: Path | str | None = None) -> str | None:
             where = where.parent
         while not where.exists():
             where = where.parent
-        out = subprocess.run(["git", "-C", str(where), "rev-parse", "--verify", "-q", "HEAD"],
-                             capture_output=True, text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "-C", str(where), "rev-parse", "--verify", "-q", "HEAD"], capture_output=True, text=True, timeout=5
+        )
         commit = out.stdout.strip()
         return commit if out.returncode == 0 and commit else None
     except (OSError, subprocess.SubprocessError):  # no git, not executable, timed out
         return None
 
 
-def start_manifest(run_dir: Path | str, *, protocol: dict, protocol_path: str | None,
-                   backend: str, seed: int, argv: list[str] | None) -> dict:
+def start_manifest(
+    run_dir: Path | str, *, protocol: dict, protocol_path: str | None, backend: str, seed: int, argv: list[str] | None
+) -> dict:
     """Write the initial manifest (``status: "running"``) and return it.
 
     Parameters

@@ -14,6 +14,7 @@ the compiled kernel and :mod:`reference` integrates the same equations with
 :class:`Simulator` is the Python face of the kernel: ``n`` trials advanced
 together in 1 ms controller periods with zero-order-hold commands.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -126,7 +127,9 @@ class Simulator:
         """
         rows = np.arange(self.n) if rows is None else np.asarray(rows)
         phi0 = np.broadcast_to(np.asarray(phi0, float), (self.n,)) if np.ndim(phi0) == 0 else np.asarray(phi0, float)
-        p_init = np.broadcast_to(np.asarray(p_init, float), (self.n,)) if np.ndim(p_init) == 0 else np.asarray(p_init, float)
+        p_init = (
+            np.broadcast_to(np.asarray(p_init, float), (self.n,)) if np.ndim(p_init) == 0 else np.asarray(p_init, float)
+        )
         dir0 = np.broadcast_to(np.asarray(dir0), (self.n,)) if np.ndim(dir0) == 0 else np.asarray(dir0)
         for j, i in enumerate(rows):
             k = i if len(phi0) == self.n else j

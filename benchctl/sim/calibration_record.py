@@ -36,6 +36,7 @@ whatever it gives. (Exploratory runs, 60 trials, no scatter, all trials at one
 level: break-away +10 % gave 50/60, −10 % 60/60 — the rate is steep in the
 break-away level, which is why its scatter matters.)
 """
+
 from __future__ import annotations
 
 CALIBRATION: list[dict[str, object]] = [
@@ -66,11 +67,11 @@ CALIBRATION: list[dict[str, object]] = [
         "new": 2e-11,
         "unit": "kg/(s Pa)",
         "figure": "positioning at all (0.7 m: 0.5° in ≥ 95 %; 5 m: 1° within 10 s): without clearance leakage a chamber "
-                  "sealed at supply pressure between exhaust and downstream inlet locks the shaft below the Prony "
-                  "break-away at some angles for ever",
+        "sealed at supply pressure between exhaust and downstream inlet locks the shaft below the Prony "
+        "break-away at some angles for ever",
         "protocol": "protocols/positioning_0.7m.yaml, protocols/positioning_5m.yaml",
         "achieved": "0.7 m: 50/50 at 0.5° (Wilson [0.93, 1]); 5 m: 50/50 at 1° within 10 s ([0.93, 1]) with the "
-                    "protocols' PID gains at the time, before the brake scatter below; ≈ 1 NL/min of the rated 42 NL/min",
+        "protocols' PID gains at the time, before the brake scatter below; ≈ 1 NL/min of the rated 42 NL/min",
     },
     {
         "parameter": "PronyBrakeConfig.trial_scatter_rel (bench.prony_brake.trial_scatter_rel)",
@@ -79,13 +80,13 @@ CALIBRATION: list[dict[str, object]] = [
         "new": 0.08,
         "unit": "relative 1σ",
         "figure": "positioning, PID, 5 m: 1° within 10 s in 80–97 % of the trials (thesis abstract: 90 %); "
-                  "source of the value: the torque_speed repeat scatter of the same brake (estimate), not this figure",
+        "source of the value: the torque_speed repeat scatter of the same brake (estimate), not this figure",
         "protocol": "protocols/positioning_5m.yaml (200 trials)",
         "achieved": "5 m PID: 196/200 = 98.0 %, Wilson [0.950, 0.992] (seed 0; 199/200 without the scatter on "
-                    "the kernel of 2026-12-12); seed 1: 193/200 = 96.5 %; "
-                    "0.7 m PID 97/100 at 0.5° within 5 s ([0.915, 0.990]; "
-                    "one miss is a ±60° limit cycle on a brake 19 % loose, two are stalls 0.3-1° off); "
-                    "5 m brake controller 100/100 at 0.5° within 3 s ([0.963, 1], p90 1.07 s)",
+        "the kernel of 2026-12-12); seed 1: 193/200 = 96.5 %; "
+        "0.7 m PID 97/100 at 0.5° within 5 s ([0.915, 0.990]; "
+        "one miss is a ±60° limit cycle on a brake 19 % loose, two are stalls 0.3-1° off); "
+        "5 m brake controller 100/100 at 0.5° within 3 s ([0.963, 1], p90 1.07 s)",
     },
     {
         "parameter": "TubeDiscretisation.min_segments (with min_segment_length_m = 0.0875 m)",
@@ -96,8 +97,8 @@ CALIBRATION: list[dict[str, object]] = [
         "figure": "far-end delay of the 1 m and 2 m tubes within ±15 % of L/c (2.91 and 5.83 ms), as the 5 m tube's",
         "protocol": "protocols/tube_fill.yaml",
         "achieved": "seed 0: 1 m 2.523 ms (−13.4 %, 11 segments), 2 m 5.417 ms (−7.0 %, 16), 5 m 14.05 ms (−3.5 %, "
-                    "unchanged: 20); seeds 1, 2 within 0.03 ms; before: 2.18 ms (−25 %) and 5.13 ms (−12 %) with 4 "
-                    "and 8 segments",
+        "unchanged: 20); seeds 1, 2 within 0.03 ms; before: 2.18 ms (−25 %) and 5.13 ms (−12 %) with 4 "
+        "and 8 segments",
     },
     {
         "parameter": "(none)",
@@ -115,6 +116,14 @@ CALIBRATION: list[dict[str, object]] = [
 
 def as_rows() -> list[list[str]]:
     """The table as text rows (for reports)."""
-    return [[str(r["parameter"]), "" if r["old"] is None else f"{r['old']:g}",
-             "" if r["new"] is None else f"{r['new']:g}", str(r["unit"]), str(r["figure"]), str(r["achieved"])]
-            for r in CALIBRATION]
+    return [
+        [
+            str(r["parameter"]),
+            "" if r["old"] is None else f"{r['old']:g}",
+            "" if r["new"] is None else f"{r['new']:g}",
+            str(r["unit"]),
+            str(r["figure"]),
+            str(r["achieved"]),
+        ]
+        for r in CALIBRATION
+    ]

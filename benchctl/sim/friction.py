@@ -8,6 +8,7 @@ below the break-away torque; once moving, the kinetic level opposes the motion,
 and a velocity that would cross zero inside a step is stopped at zero and the
 stick test is made again.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -6,6 +6,7 @@ polytropic index of the vane chambers is the thesis' value (§3.2.2, eq. 3.7); t
 tube gas follows the isentropic index so that pressure waves travel at the
 speed of sound, as §3.2.3 assumes for the tube delay L/c.
 """
+
 from __future__ import annotations
 
 import math

@@ -7,6 +7,7 @@ the direction the shaft turns when inlet A is supplied (``dir = +1``).
 The functions use only numpy ufuncs so that they work on scalars and arrays and
 compile unchanged inside the numba kernel of :mod:`benchctl.sim.model`.
 """
+
 from __future__ import annotations
 
 from numba import njit

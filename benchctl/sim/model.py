@@ -25,6 +25,7 @@ valve-end nodes); sealed chambers follow p Vⁿ = const
 exactly. Every mass exchange is written once with opposite signs, so the
 total mass is conserved to rounding (see ``tests/test_physics_*``).
 """
+
 from __future__ import annotations
 
 import math
@@ -83,8 +84,11 @@ S_CALM_DP = S_TUBE + 3 * 3 * NMAX  # the larger of the last two periods' bends
 S_CALM_BEND = S_CALM_DP + 1  # the last period's
 S_CMD_PREV = S_CALM_BEND + 1  # C_DIR, C_U, C_BRAKE, C_TEXT
 N_STATE = S_CMD_PREV + 4
-PRESSURE_IDX = np.array(list(range(S_CH_P, S_CH_P + NV)) + list(range(S_ND_P, S_ND_P + 3))
-                        + [S_TUBE + t * 3 * NMAX + i for t in range(3) for i in range(NMAX)])
+PRESSURE_IDX = np.array(
+    list(range(S_CH_P, S_CH_P + NV))
+    + list(range(S_ND_P, S_ND_P + 3))
+    + [S_TUBE + t * 3 * NMAX + i for t in range(3) for i in range(NMAX)]
+)
 """State slots of every pressure: the chambers (a chamber open to a port keeps its last sealed value),
 the motor nodes, and every tube's segments (the unused ones stay 0)."""
 N_PRESSURES = len(PRESSURE_IDX)
@@ -155,16 +159,55 @@ P_CALM_DP = 60
 P_CALM_SUB = 61
 P_CALM_DU = 62
 _BASE_NAMES = {
-    "stator_r": P_STATOR_R, "ecc": P_ECC, "motor_l": P_MOTOR_L, "gamma": P_GAMMA, "wa0": P_WA0, "wa1": P_WA1,
-    "we0": P_WE0, "we1": P_WE1, "wb0": P_WB0, "wb1": P_WB1, "vport_a": P_VPORT_A, "vport_e": P_VPORT_E,
-    "vport_b": P_VPORT_B, "J": P_J, "f_motor": P_F_MOTOR, "c_visc": P_C_VISC, "prony_s": P_PRONY_S,
-    "prony_k": P_PRONY_K, "nps_s": P_NPS_S, "nps_k": P_NPS_K, "nps_spring": P_NPS_SPRING,
-    "brake_delay": P_BRAKE_DELAY, "brake_hold": P_BRAKE_HOLD, "p_set": P_P_SET, "p_atm": P_P_ATM,
-    "c_dir": P_C_DIR, "b_dir": P_B_DIR, "t_switch": P_T_SWITCH, "c_prop": P_C_PROP, "b_prop": P_B_PROP,
-    "poly0": P_POLY0, "poly1": P_POLY1, "poly2": P_POLY2, "tau_spool": P_TAU_SPOOL, "u_closed": P_U_CLOSED,
-    "tube_d": P_TUBE_D, "area": P_AREA, "nseg_a": P_NSEG_A, "nseg_e": P_NSEG_E, "nseg_b": P_NSEG_B,
-    "dx_a": P_DX_A, "dx_e": P_DX_E, "dx_b": P_DX_B, "n_poly": P_N_POLY, "kappa": P_KAPPA, "RT": P_RT,
-    "calm_dp": P_CALM_DP, "calm_sub": P_CALM_SUB, "calm_du": P_CALM_DU,
+    "stator_r": P_STATOR_R,
+    "ecc": P_ECC,
+    "motor_l": P_MOTOR_L,
+    "gamma": P_GAMMA,
+    "wa0": P_WA0,
+    "wa1": P_WA1,
+    "we0": P_WE0,
+    "we1": P_WE1,
+    "wb0": P_WB0,
+    "wb1": P_WB1,
+    "vport_a": P_VPORT_A,
+    "vport_e": P_VPORT_E,
+    "vport_b": P_VPORT_B,
+    "J": P_J,
+    "f_motor": P_F_MOTOR,
+    "c_visc": P_C_VISC,
+    "prony_s": P_PRONY_S,
+    "prony_k": P_PRONY_K,
+    "nps_s": P_NPS_S,
+    "nps_k": P_NPS_K,
+    "nps_spring": P_NPS_SPRING,
+    "brake_delay": P_BRAKE_DELAY,
+    "brake_hold": P_BRAKE_HOLD,
+    "p_set": P_P_SET,
+    "p_atm": P_P_ATM,
+    "c_dir": P_C_DIR,
+    "b_dir": P_B_DIR,
+    "t_switch": P_T_SWITCH,
+    "c_prop": P_C_PROP,
+    "b_prop": P_B_PROP,
+    "poly0": P_POLY0,
+    "poly1": P_POLY1,
+    "poly2": P_POLY2,
+    "tau_spool": P_TAU_SPOOL,
+    "u_closed": P_U_CLOSED,
+    "tube_d": P_TUBE_D,
+    "area": P_AREA,
+    "nseg_a": P_NSEG_A,
+    "nseg_e": P_NSEG_E,
+    "nseg_b": P_NSEG_B,
+    "dx_a": P_DX_A,
+    "dx_e": P_DX_E,
+    "dx_b": P_DX_B,
+    "n_poly": P_N_POLY,
+    "kappa": P_KAPPA,
+    "RT": P_RT,
+    "calm_dp": P_CALM_DP,
+    "calm_sub": P_CALM_SUB,
+    "calm_du": P_CALM_DU,
 }
 
 
@@ -263,44 +306,73 @@ def pack(setup: BenchSetup, params: SimParams | None = None) -> np.ndarray:
     g.check()
     wa, we, wb = g.windows_rad()
     P = np.zeros(N_PARAM)
+
     def s(name, v):
         P[PIDX[name]] = float(v)
-    s("stator_r", g.stator_radius_m); s("ecc", g.eccentricity_m); s("motor_l", g.length_m)
+
+    s("stator_r", g.stator_radius_m)
+    s("ecc", g.eccentricity_m)
+    s("motor_l", g.length_m)
     s("gamma", 2 * math.pi / g.n_vanes)
     if g.n_vanes != NV:
         raise ValueError("the compiled model is built for 5 vanes")
-    s("wa0", wa[0]); s("wa1", wa[1]); s("we0", we[0]); s("we1", we[1]); s("wb0", wb[0]); s("wb1", wb[1])
-    s("vport_a", g.port_volume_inlet_m3); s("vport_b", g.port_volume_inlet_m3)
+    s("wa0", wa[0])
+    s("wa1", wa[1])
+    s("we0", we[0])
+    s("we1", we[1])
+    s("wb0", wb[0])
+    s("wb1", wb[1])
+    s("vport_a", g.port_volume_inlet_m3)
+    s("vport_b", g.port_volume_inlet_m3)
     s("vport_e", g.port_volume_exhaust_m3)
     m = p.mechanics
-    s("J", m.inertia_kgm2); s("f_motor", m.dry_friction_Nm); s("c_visc", m.viscous_Nm_s)
-    s("prony_s", setup.prony_static_Nm); s("prony_k", setup.prony_kinetic_Nm)
+    s("J", m.inertia_kgm2)
+    s("f_motor", m.dry_friction_Nm)
+    s("c_visc", m.viscous_Nm_s)
+    s("prony_s", setup.prony_static_Nm)
+    s("prony_k", setup.prony_kinetic_Nm)
     nps = setup.nps_load or {}
-    s("nps_s", nps.get("static_Nm", 0.0)); s("nps_k", nps.get("kinetic_Nm", 0.0))
+    s("nps_s", nps.get("static_Nm", 0.0))
+    s("nps_k", nps.get("kinetic_Nm", 0.0))
     s("nps_spring", nps.get("spring_preload_Nm", 0.0))
-    s("brake_delay", p.brake.delay_s); s("brake_hold", p.brake.holding_Nm)
-    s("p_set", setup.p_supply_pa); s("p_atm", P_ATM)
+    s("brake_delay", p.brake.delay_s)
+    s("brake_hold", p.brake.holding_Nm)
+    s("p_set", setup.p_supply_pa)
+    s("p_atm", P_ATM)
     dv = p.directional
-    s("c_dir", dv.conductance_dm3_s_bar * DM3_S_BAR); s("b_dir", dv.critical_ratio); s("t_switch", dv.switching_time_s)
+    s("c_dir", dv.conductance_dm3_s_bar * DM3_S_BAR)
+    s("b_dir", dv.critical_ratio)
+    s("t_switch", dv.switching_time_s)
     pv = p.proportional
-    s("c_prop", pv.conductance_dm3_s_bar * DM3_S_BAR); s("b_prop", pv.critical_ratio)
-    s("poly0", pv.poly[0]); s("poly1", pv.poly[1]); s("poly2", pv.poly[2])
-    s("tau_spool", pv.spool_time_constant_s); s("u_closed", pv.u_closed_V)
+    s("c_prop", pv.conductance_dm3_s_bar * DM3_S_BAR)
+    s("b_prop", pv.critical_ratio)
+    s("poly0", pv.poly[0])
+    s("poly1", pv.poly[1])
+    s("poly2", pv.poly[2])
+    s("tau_spool", pv.spool_time_constant_s)
+    s("u_closed", pv.u_closed_V)
     D = setup.tube_inner_diameter_m
-    s("tube_d", D); s("area", 0.25 * math.pi * D * D)
+    s("tube_d", D)
+    s("area", 0.25 * math.pi * D * D)
     for key, L in (("a", setup.tube_a_m), ("e", setup.tube_exhaust_m), ("b", setup.tube_b_m)):
         n = n_segments(L, p.tubes)
         if n > NMAX:
-            raise ValueError(f"{n} segments for a {L:g} m tube, but the kernel's state holds at most NMAX = {NMAX} "
-                             f"per tube (TubeDiscretisation.max_segments = {p.tubes.max_segments})")
+            raise ValueError(
+                f"{n} segments for a {L:g} m tube, but the kernel's state holds at most NMAX = {NMAX} "
+                f"per tube (TubeDiscretisation.max_segments = {p.tubes.max_segments})"
+            )
         s("nseg_" + key, n)
         s("dx_" + key, max(L, p.tubes.min_length_m) / n)
-    s("n_poly", N_POLY); s("kappa", KAPPA); s("RT", R_AIR * T0)
+    s("n_poly", N_POLY)
+    s("kappa", KAPPA)
+    s("RT", R_AIR * T0)
     s("fx_leak", g.clearance_leakage_kg_s_Pa)
     for e in fx.resolve_effects(setup.effects).values():
         e.write(P, PIDX)
     n_calm, dp_calm = calm_substeps(P, p)
-    s("calm_sub", n_calm); s("calm_dp", dp_calm); s("calm_du", p.calm_du_V)
+    s("calm_sub", n_calm)
+    s("calm_dp", dp_calm)
+    s("calm_du", p.calm_du_V)
     return P
 
 
@@ -393,8 +465,10 @@ def calm_substeps(P: np.ndarray, params: SimParams) -> tuple[int, float]:
     if params.calm_dp_pa <= 0.0 or params.calm_omega_dt <= 0.0:
         return 0, 0.0
     if params.calm_omega_dt >= 2.0:
-        raise ValueError(f"SimParams.calm_omega_dt = {params.calm_omega_dt:g}: a calm period's sub-step would be "
-                         "unstable for the lines' highest mode (symplectic Euler needs omega dt < 2)")
+        raise ValueError(
+            f"SimParams.calm_omega_dt = {params.calm_omega_dt:g}: a calm period's sub-step would be "
+            "unstable for the lines' highest mode (symplectic Euler needs omega dt < 2)"
+        )
     w = highest_mode_rad_s(P)
     if w / (2.0 * math.pi) >= CALM_ALIAS_HZ:
         return 0, 0.0
@@ -526,7 +600,12 @@ def chamber_geometry(phi, P, G, V, dVdphi, port):
     g = P[P_GAMMA]
     two_pi = 2.0 * math.pi
     scale = NTAB / two_pi
-    wa0 = P[P_WA0]; wa1 = P[P_WA1]; we0 = P[P_WE0]; we1 = P[P_WE1]; wb0 = P[P_WB0]; wb1 = P[P_WB1]
+    wa0 = P[P_WA0]
+    wa1 = P[P_WA1]
+    we0 = P[P_WE0]
+    we1 = P[P_WE1]
+    wb0 = P[P_WB0]
+    wb1 = P[P_WB1]
     for k in range(NV):
         th = phi + g * k
         a = th - two_pi * math.floor(th / two_pi)  # θ mod 2π in [0, 2π)
@@ -605,7 +684,9 @@ def init_state(X, P, G, phi0, p_init, dir0):
         X[S_CMD_PREV + j] = math.nan
     RT = P[P_RT]
     pa = p_init
-    V = np.zeros(NV); dV = np.zeros(NV); port = np.zeros(NV, np.int64)
+    V = np.zeros(NV)
+    dV = np.zeros(NV)
+    port = np.zeros(NV, np.int64)
     chamber_geometry(phi0, P, G, V, dV, port)
     vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
     for j in range(3):
@@ -815,7 +896,9 @@ stands still); likewise the volumes of the three motor nodes (``K_VEN``, valid w
 def _period_constants(P, dt, K):
     """What a sub-step of ``dt`` uses that depends on the parameters and ``dt`` alone (the same expressions
     the sub-step evaluated before, computed once per 1 ms period)."""
-    RT = P[P_RT]; kap = P[P_KAPPA]; area = P[P_AREA]
+    RT = P[P_RT]
+    kap = P[P_KAPPA]
+    area = P[P_AREA]
     K[K_RATE] = dt / P[P_T_SWITCH]
     K[K_SPOOL] = 1.0 - math.exp(-dt / P[P_TAU_SPOOL])
     dxs = (P[P_DX_A], P[P_DX_E], P[P_DX_B])
@@ -916,8 +999,11 @@ def _tubes_stage(X, P, dt, K, open_frac, node_in):
     bA = S_TUBE
     bE = S_TUBE + 3 * NMAX
     bB = S_TUBE + 6 * NMAX
-    pA0 = X[bA]; pE0 = X[bE]; pB0 = X[bB]
-    cdir = P[P_C_DIR]; bdir = P[P_B_DIR]
+    pA0 = X[bA]
+    pE0 = X[bE]
+    pB0 = X[bB]
+    cdir = P[P_C_DIR]
+    bdir = P[P_B_DIR]
     # orifice flows (positive in the direction named) and slopes |dm/dΔp|
     # (the vent slopes are taken at the exhaust end: the 3x3 solve couples A0-E0 and B0-E0
     # through them, symmetric in the two nodes to first order)
@@ -940,17 +1026,18 @@ def _tubes_stage(X, P, dt, K, open_frac, node_in):
         ca = K[K_CA + t]
         # interface flows: i -> i+1 for i < ns-1 (length dx), and ns-1 -> motor node (dx/2);
         # q <- (q + dt A dp / l) / (1 + dt R_t / rho) with rho = (pl + pr) / (2 R T)
-        m_turb = _n_not_laminar(X[qb:qb + NMAX], ns - 1, q_lam)
+        m_turb = _n_not_laminar(X[qb : qb + NMAX], ns - 1, q_lam)
         if m_turb == 0:
-            _interfaces_laminar(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt * r_lam)
+            _interfaces_laminar(X[base : base + NMAX], X[qb : qb + NMAX], ns - 1, ca, two_dt_rt * r_lam)
         elif TURBULENT_PACKED * m_turb >= ns - 1:
-            _interfaces_general(X[base:base + NMAX], X[qb:qb + NMAX], ns - 1, ca, two_dt_rt, q_lam, r_lam, D)
+            _interfaces_general(X[base : base + NMAX], X[qb : qb + NMAX], ns - 1, ca, two_dt_rt, q_lam, r_lam, D)
         else:  # a few non-laminar interfaces: one at a time, the square roots only where needed
             for i in range(ns - 1):
                 X[qb + i] = _interface_flow(X[qb + i], X[base + i], X[base + i + 1], ca, two_dt_rt, q_lam, r_lam, D)
         # the motor-end half interface (length dx/2) into the motor node
-        X[qb + ns - 1] = _interface_flow(X[qb + ns - 1], X[base + ns - 1], X[S_ND_P + t], 2.0 * ca, two_dt_rt,
-                                         q_lam, r_lam, D)
+        X[qb + ns - 1] = _interface_flow(
+            X[qb + ns - 1], X[base + ns - 1], X[S_ND_P + t], 2.0 * ca, two_dt_rt, q_lam, r_lam, D
+        )
     # Linearly implicit (Rosenbrock-Euler) step of the three valve-end nodes A0, E0, B0 and
     # the five orifices between them, the supply and the atmosphere: solve
     # (I - dt diag(a) dm/dp) dp = dt a (m_dot(p) - q0), then use the linearised flows
@@ -1000,7 +1087,7 @@ def _tubes_stage(X, P, dt, K, open_frac, node_in):
         X[base + NMAX] += dm
         pnew = X[base] + a_seg * dm
         X[base] = pnew if pnew >= 1.0 else 1.0
-        _segment_masses(X[base:base + NMAX], X[base + NMAX:base + 2 * NMAX], X[qb:qb + NMAX], ns, dt, a_seg)
+        _segment_masses(X[base : base + NMAX], X[base + NMAX : base + 2 * NMAX], X[qb : qb + NMAX], ns, dt, a_seg)
         node_in[t] = X[qb + ns - 1]
 
 
@@ -1008,7 +1095,8 @@ def _tubes_stage(X, P, dt, K, open_frac, node_in):
 def _leakage_stage(X, P, dt, K, V, port, pch, leak_node, leak_ch):
     """Vane leakage between neighbouring chambers (effect): the mass flows into the motor nodes
     (``leak_node``) and into the sealed chambers (``leak_ch``)."""
-    RT = P[P_RT]; n = P[P_N_POLY]
+    RT = P[P_RT]
+    n = P[P_N_POLY]
     vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
     if K[K_VEN_OK] == 0.0:
         # volumes of the three motor nodes, summed once while the shaft stands still
@@ -1050,7 +1138,8 @@ def _leakage_stage(X, P, dt, K, V, port, pch, leak_node, leak_ch):
 def _chambers_stage(X, P, G, dt, K, phi, V, dV, port, Vn, dVn, portn, node_in, leak_node, leak_ch):
     """Chambers and motor nodes with the new angle: the nodes' and sealed chambers' masses and
     pressures (polytropic compression, eq. 3.9), and the chambers that leave or reach a port."""
-    RT = P[P_RT]; n = P[P_N_POLY]
+    RT = P[P_RT]
+    n = P[P_N_POLY]
     vport = (P[P_VPORT_A], P[P_VPORT_E], P[P_VPORT_B])
     if X[S_PHI] == phi:
         # shaft did not move (stuck): same volumes and ports, (V/V)^n = 1 exactly
@@ -1174,8 +1263,9 @@ def _held_calm(X, P, cmd):
 
 
 @_jit_sub
-def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node,
-                 leak_ch, ps):
+def _advance_one(
+    X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch, ps
+):
     chamber_geometry(X[S_PHI], P, G, V, dV, port)
     for k in range(NV):
         port[k] = int(X[S_CH_O + k])
@@ -1222,11 +1312,31 @@ def _advance_one(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, d
 
 
 @_jit_sub
-def _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node,
-                  leak_ch, ps):
+def _advance_rows(
+    X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch, ps
+):
     for i in range(X.shape[0]):
-        _advance_one(X[i], P[i], G, cmd[i], min_sub, max_step_rad, out[i], K,
-                     V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch, ps)
+        _advance_one(
+            X[i],
+            P[i],
+            G,
+            cmd[i],
+            min_sub,
+            max_step_rad,
+            out[i],
+            K,
+            V,
+            dV,
+            port,
+            Vn,
+            dVn,
+            portn,
+            pch,
+            node_in,
+            leak_node,
+            leak_ch,
+            ps,
+        )
 
 
 @_jit
@@ -1263,12 +1373,21 @@ def advance_ms(X, P, G, cmd, min_sub, max_step_rad, out):
         (angles in rad, speed in rad/s, pressures in Pa absolute, torques in N m, cumulative masses in
         kg, the valve command in V); written in place.
     """
-    V = np.empty(NV); dV = np.empty(NV); port = np.empty(NV, np.int64)
-    Vn = np.empty(NV); dVn = np.empty(NV); portn = np.empty(NV, np.int64)
-    pch = np.empty(NV); node_in = np.empty(3); leak_node = np.empty(3); leak_ch = np.empty(NV)
-    K = np.empty(N_K); ps = np.empty(2 * N_PRESSURES)
-    _advance_rows(X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node,
-                  leak_ch, ps)
+    V = np.empty(NV)
+    dV = np.empty(NV)
+    port = np.empty(NV, np.int64)
+    Vn = np.empty(NV)
+    dVn = np.empty(NV)
+    portn = np.empty(NV, np.int64)
+    pch = np.empty(NV)
+    node_in = np.empty(3)
+    leak_node = np.empty(3)
+    leak_ch = np.empty(NV)
+    K = np.empty(N_K)
+    ps = np.empty(2 * N_PRESSURES)
+    _advance_rows(
+        X, P, G, cmd, min_sub, max_step_rad, out, K, V, dV, port, Vn, dVn, portn, pch, node_in, leak_node, leak_ch, ps
+    )
 
 
 @_jit

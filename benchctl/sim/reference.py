@@ -34,6 +34,7 @@ integrated separately. The parameter vector is the kernel's
 closed-loop code can drive it (``simulate_trials(..., sim_factory=ReferenceSimulator)``).
 It is slow by design — a few trials, for checks.
 """
+
 from __future__ import annotations
 
 import math
@@ -125,13 +126,18 @@ class _Trial:
     # ------------------------------------------------------------------ set-up
     def _atol_vector(self):
         a = np.empty(self.ny)
-        a[Y_PHI] = 1e-9; a[Y_OMEGA] = 1e-7; a[Y_UEFF] = 1e-7; a[Y_PSUP] = 1e-2
+        a[Y_PHI] = 1e-9
+        a[Y_OMEGA] = 1e-7
+        a[Y_UEFF] = 1e-7
+        a[Y_PSUP] = 1e-2
         a[Y_MSUP] = a[Y_MEXH] = 1e-12
-        a[Y_CH_P:Y_CH_P + NV] = 1e-2; a[Y_CH_M:Y_CH_M + NV] = 1e-14
-        a[Y_ND_P:Y_ND_P + 3] = 1e-2; a[Y_ND_M:Y_ND_M + 3] = 1e-14
+        a[Y_CH_P : Y_CH_P + NV] = 1e-2
+        a[Y_CH_M : Y_CH_M + NV] = 1e-14
+        a[Y_ND_P : Y_ND_P + 3] = 1e-2
+        a[Y_ND_M : Y_ND_M + 3] = 1e-14
         for t in range(3):
-            a[self.tp[t]:self.tp[t] + self.nseg[t]] = 1e-2
-            a[self.tq[t]:self.tq[t] + self.nseg[t]] = 1e-10
+            a[self.tp[t] : self.tp[t] + self.nseg[t]] = 1e-2
+            a[self.tq[t] : self.tq[t] + self.nseg[t]] = 1e-10
         return a
 
     def _jac_sparsity(self):
@@ -187,20 +193,24 @@ class _Trial:
         G = _m.geometry_table(_geom_from_P(self.P))  # only init_state's sizes use it
         _m.init_state(X, self.P, G, float(phi0), float(p_init), int(dir0))
         y = np.zeros(self.ny)
-        y[Y_PHI] = X[_m.S_PHI]; y[Y_OMEGA] = 0.0; y[Y_UEFF] = X[_m.S_UEFF]; y[Y_PSUP] = X[_m.S_PSUP]
+        y[Y_PHI] = X[_m.S_PHI]
+        y[Y_OMEGA] = 0.0
+        y[Y_UEFF] = X[_m.S_UEFF]
+        y[Y_PSUP] = X[_m.S_PSUP]
         V, _ = self.geometry(float(phi0))
         self.port = self.ports_at(float(phi0))
         for k in range(NV):
             y[Y_CH_P + k] = p_init
             y[Y_CH_M + k] = p_init * V[k] / self.RT
-        y[Y_ND_P:Y_ND_P + 3] = X[_m.S_ND_P:_m.S_ND_P + 3]
+        y[Y_ND_P : Y_ND_P + 3] = X[_m.S_ND_P : _m.S_ND_P + 3]
         # node masses from the exact volumes
         for j in range(3):
             y[Y_ND_M + j] = p_init * (self.vport[j] + V[self.port == j].sum()) / self.RT
         for t in range(3):
-            y[self.tp[t]:self.tp[t] + self.nseg[t]] = X[_m.S_TUBE + t * 3 * _m.NMAX:][:self.nseg[t]]
+            y[self.tp[t] : self.tp[t] + self.nseg[t]] = X[_m.S_TUBE + t * 3 * _m.NMAX :][: self.nseg[t]]
         self.y = y
-        self.sA = X[_m.S_SA]; self.sB = X[_m.S_SB]
+        self.sA = X[_m.S_SA]
+        self.sB = X[_m.S_SB]
         self.stuck = True
         self.slip = 1.0
         self.bcmd = 0.0
@@ -233,18 +243,19 @@ class _Trial:
         y[Y_MSUP] = X[_m.S_MSUP_CUM]
         y[Y_MEXH] = X[_m.S_MEXH_CUM]
         V, _ = self.geometry(phi)
-        self.port = X[_m.S_CH_O:_m.S_CH_O + NV].astype(np.int64)
-        y[Y_CH_P:Y_CH_P + NV] = X[_m.S_CH_P:_m.S_CH_P + NV]
-        y[Y_CH_M:Y_CH_M + NV] = X[_m.S_CH_P:_m.S_CH_P + NV] * V / self.RT
-        y[Y_ND_P:Y_ND_P + 3] = X[_m.S_ND_P:_m.S_ND_P + 3]
+        self.port = X[_m.S_CH_O : _m.S_CH_O + NV].astype(np.int64)
+        y[Y_CH_P : Y_CH_P + NV] = X[_m.S_CH_P : _m.S_CH_P + NV]
+        y[Y_CH_M : Y_CH_M + NV] = X[_m.S_CH_P : _m.S_CH_P + NV] * V / self.RT
+        y[Y_ND_P : Y_ND_P + 3] = X[_m.S_ND_P : _m.S_ND_P + 3]
         for j in range(3):
             y[Y_ND_M + j] = X[_m.S_ND_P + j] * (self.vport[j] + V[self.port == j].sum()) / self.RT
         for t in range(3):
             b = _m.S_TUBE + t * 3 * _m.NMAX
-            y[self.tp[t]:self.tp[t] + self.nseg[t]] = X[b:b + self.nseg[t]]
-            y[self.tq[t]:self.tq[t] + self.nseg[t]] = X[b + 2 * _m.NMAX:b + 2 * _m.NMAX + self.nseg[t]]
+            y[self.tp[t] : self.tp[t] + self.nseg[t]] = X[b : b + self.nseg[t]]
+            y[self.tq[t] : self.tq[t] + self.nseg[t]] = X[b + 2 * _m.NMAX : b + 2 * _m.NMAX + self.nseg[t]]
         self.y = y
-        self.sA = float(X[_m.S_SA]); self.sB = float(X[_m.S_SB])
+        self.sA = float(X[_m.S_SA])
+        self.sB = float(X[_m.S_SB])
         self.stuck = bool(X[_m.S_STUCK] > 0.5)
         self.slip = 1.0 if X[_m.S_OMEGA] >= 0.0 else -1.0
         self.bcmd = float(X[_m.S_BCMD])
@@ -264,8 +275,8 @@ class _Trial:
     def _drive(self, y, cmd, V, dV):
         """Pneumatic torque, total drive torque (all but dry/viscous friction), chamber pressures."""
         P = self.P
-        ndp = y[Y_ND_P:Y_ND_P + 3]
-        pch = np.where(self.port >= 0, ndp[np.maximum(self.port, 0)], y[Y_CH_P:Y_CH_P + NV])
+        ndp = y[Y_ND_P : Y_ND_P + 3]
+        pch = np.where(self.port >= 0, ndp[np.maximum(self.port, 0)], y[Y_CH_P : Y_CH_P + NV])
         Tp = float(pch @ dV)
         Text = cmd[_m.C_TEXT] + offset_torque(P) - P[_m.P_NPS_SPRING]
         Text += ripple_torque(P, y[Y_PHI])
@@ -307,10 +318,12 @@ class _Trial:
         psup = y[Y_PSUP]
         pA0, pE0, pB0 = y[self.tp[0]], y[self.tp[1]], y[self.tp[2]]
         cd, bd = P[_m.P_C_DIR], P[_m.P_B_DIR]
-        f = _iso_vec(np.array([psup, psup, pA0, pB0, pE0]),
-                     np.array([pA0, pB0, pE0, pE0, P[_m.P_P_ATM]]),
-                     np.array([cd * sA, cd * sB, cd * (1.0 - sA), cd * (1.0 - sB), P[_m.P_C_PROP] * open_frac]),
-                     np.array([bd, bd, bd, bd, P[_m.P_B_PROP]]))
+        f = _iso_vec(
+            np.array([psup, psup, pA0, pB0, pE0]),
+            np.array([pA0, pB0, pE0, pE0, P[_m.P_P_ATM]]),
+            np.array([cd * sA, cd * sB, cd * (1.0 - sA), cd * (1.0 - sB), P[_m.P_C_PROP] * open_frac]),
+            np.array([bd, bd, bd, bd, P[_m.P_B_PROP]]),
+        )
         f_sa, f_sb, f_ve_a, f_ve_b, f_ex = f
         msup = f_sa + f_sb
         target, tau = droop(P, P[_m.P_P_SET], msup)
@@ -323,18 +336,18 @@ class _Trial:
         node_in = np.empty(3)
         for t_ in range(3):
             ns, p0, q0 = self.nseg[t_], self.tp[t_], self.tq[t_]
-            p = y[p0:p0 + ns]
-            q = y[q0:q0 + ns]
+            p = y[p0 : p0 + ns]
+            q = y[q0 : q0 + ns]
             pr = np.empty(ns)
             pr[:-1] = p[1:]
             pr[-1] = y[Y_ND_P + t_]
             rho = 0.5 * (p + pr) / RT
             Rt = _rt_vec(q, D)
-            dy[q0:q0 + ns] = area * (p - pr) / self.lx[t_] - Rt / rho * q
+            dy[q0 : q0 + ns] = area * (p - pr) / self.lx[t_] - Rt / rho * q
             qin = np.empty(ns)
             qin[0] = ext_in[t_]
             qin[1:] = q[:-1]
-            dy[p0:p0 + ns] = kap * RT * (qin - q) / (area * self.dx[t_])
+            dy[p0 : p0 + ns] = kap * RT * (qin - q) / (area * self.dx[t_])
             node_in[t_] = q[-1]
         # vane leakage (effect)
         leak_node = np.zeros(3)
@@ -369,27 +382,35 @@ class _Trial:
     def _events(self):
         ev = []
         if self.stuck:
+
             def breakaway(t, y):
                 V, dV = self.geometry(y[Y_PHI])
                 _, Td, _ = self._drive(y, self.cmd, V, dV)
                 Ts, _ = self._friction(0.0, self.brake_on)
                 return abs(Td) - Ts
+
             breakaway.terminal = True
             breakaway.direction = 1
             ev.append(("breakaway", breakaway))
         else:
+
             def stop(t, y):
                 return self.slip * y[Y_OMEGA]
+
             stop.terminal = True
             stop.direction = -1
             ev.append(("stop", stop))
             lo, hi = self._lo, self._hi
+
             def up(t, y):
                 return y[Y_PHI] - hi
+
             up.terminal = True
             up.direction = 1
+
             def down(t, y):
                 return y[Y_PHI] - lo
+
             down.terminal = True
             down.direction = -1
             ev.append(("up", up))
@@ -455,8 +476,9 @@ class _Trial:
             self._jac_fresh_needed = True
             return self._jac_cache
         f0 = self.rhs(t, y)
-        J = approx_derivative(lambda z: self.rhs(t, z), y, method="2-point", f0=f0,
-                              sparsity=(self._sparsity, self._groups))
+        J = approx_derivative(
+            lambda z: self.rhs(t, z), y, method="2-point", f0=f0, sparsity=(self._sparsity, self._groups)
+        )
         self._jac_cache = J.tocsc()
         self._jac_fresh_needed = True
         return self._jac_cache
@@ -473,9 +495,17 @@ class _Trial:
             names, evs = zip(*self._events())
             implicit = self.method in ("BDF", "Radau")
             self._jac_fresh_needed = False
-            sol = solve_ivp(self.rhs, (t, t1), y, method=self.method, events=list(evs), rtol=self.rtol,
-                            atol=self._atol, jac=self._jac if implicit else None,
-                            first_step=min(self.first_step, t1 - t))
+            sol = solve_ivp(
+                self.rhs,
+                (t, t1),
+                y,
+                method=self.method,
+                events=list(evs),
+                rtol=self.rtol,
+                atol=self._atol,
+                jac=self._jac if implicit else None,
+                first_step=min(self.first_step, t1 - t),
+            )
             if sol.status == -1:
                 raise RuntimeError(f"reference integrator failed: {sol.message}")
             if sol.status == 0:
@@ -565,17 +595,26 @@ class _Trial:
     def signals(self):
         y = self.y
         return {
-            "phi_true": y[Y_PHI], "omega": 0.0 if self.stuck else y[Y_OMEGA], "phi_wheel": self.phiw,
-            "p_a": y[Y_ND_P], "p_b": y[Y_ND_P + 2], "p_exhaust": y[Y_ND_P + 1], "p_supply": y[Y_PSUP],
-            "torque": self.torque, "torque_pneumatic": self.tpneu,
-            "m_supply_cum": y[Y_MSUP], "m_exhaust_cum": y[Y_MEXH],
-            "p_a_valve": y[self.tp[0]], "p_b_valve": y[self.tp[2]], "p_exhaust_valve": y[self.tp[1]],
+            "phi_true": y[Y_PHI],
+            "omega": 0.0 if self.stuck else y[Y_OMEGA],
+            "phi_wheel": self.phiw,
+            "p_a": y[Y_ND_P],
+            "p_b": y[Y_ND_P + 2],
+            "p_exhaust": y[Y_ND_P + 1],
+            "p_supply": y[Y_PSUP],
+            "torque": self.torque,
+            "torque_pneumatic": self.tpneu,
+            "m_supply_cum": y[Y_MSUP],
+            "m_exhaust_cum": y[Y_MEXH],
+            "p_a_valve": y[self.tp[0]],
+            "p_b_valve": y[self.tp[2]],
+            "p_exhaust_valve": y[self.tp[1]],
         }
 
     def total_mass(self):
         """Air in the nodes and sealed chambers [kg] (tube masses are not states here)."""
         y = self.y
-        return float(y[Y_ND_M:Y_ND_M + 3].sum() + y[Y_CH_M:Y_CH_M + NV][self.port < 0].sum())
+        return float(y[Y_ND_M : Y_ND_M + 3].sum() + y[Y_CH_M : Y_CH_M + NV][self.port < 0].sum())
 
 
 def _geom_from_P(P):
@@ -688,8 +727,10 @@ class ReferenceSimulator:
 
     def state_signals(self) -> dict[str, np.ndarray]:
         s = self.signals()
-        return {k: s[k] for k in ("phi_wheel", "p_a", "p_exhaust", "p_b", "p_supply",
-                                  "p_a_valve", "p_exhaust_valve", "p_b_valve")}
+        return {
+            k: s[k]
+            for k in ("phi_wheel", "p_a", "p_exhaust", "p_b", "p_supply", "p_a_valve", "p_exhaust_valve", "p_b_valve")
+        }
 
     @property
     def rhs_calls(self) -> int:

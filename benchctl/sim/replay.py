@@ -15,6 +15,7 @@ simulator, consistent with the kernel's state layout (:mod:`benchctl.sim.model`)
 * shaft at rest and stuck when the measured speed is zero;
 * directional spools, proportional spool position and brake as given.
 """
+
 from __future__ import annotations
 
 import math
@@ -37,8 +38,23 @@ def _sealed_source(phi: float, k: int, P: np.ndarray, back: float) -> int:
     return -1
 
 
-def init_from_measurement(sim, phi, omega, p_a, p_exhaust, p_b, spool_a, spool_b, u_eff, brake=None,
-                          phi_wheel=None, direction=None, p_valve=None, p_supply=None, rows=None) -> None:
+def init_from_measurement(
+    sim,
+    phi,
+    omega,
+    p_a,
+    p_exhaust,
+    p_b,
+    spool_a,
+    spool_b,
+    u_eff,
+    brake=None,
+    phi_wheel=None,
+    direction=None,
+    p_valve=None,
+    p_supply=None,
+    rows=None,
+) -> None:
     """Write a measured state into rows of ``sim`` (all rows, or ``rows``); every argument has one value per row.
 
     ``phi`` motor shaft angle [rad]; ``phi_wheel`` encoder-wheel angle (default ``phi``; differs only with
@@ -95,8 +111,15 @@ def init_from_measurement(sim, phi, omega, p_a, p_exhaust, p_b, spool_a, spool_b
             return None if default is None else np.broadcast_to(np.asarray(default, float), (n,))
         return np.broadcast_to(np.asarray(a, float), (n,))
 
-    phi = col(phi); omega = col(omega); pa = col(p_a); pe = col(p_exhaust); pb = col(p_b)
-    sa = col(spool_a); sb = col(spool_b); ue = col(u_eff); br = col(brake, 0.0)
+    phi = col(phi)
+    omega = col(omega)
+    pa = col(p_a)
+    pe = col(p_exhaust)
+    pb = col(p_b)
+    sa = col(spool_a)
+    sb = col(spool_b)
+    ue = col(u_eff)
+    br = col(brake, 0.0)
     phw = col(phi_wheel) if phi_wheel is not None else phi
     dirn = col(direction) if direction is not None else np.sign(omega)
     X, P, G = sim.X, sim.P, sim.G
@@ -137,10 +160,13 @@ def init_from_measurement(sim, phi, omega, p_a, p_exhaust, p_b, spool_a, spool_b
         x[_m.S_OMEGA] = float(omega[j])
         x[_m.S_STUCK] = 1.0 if omega[j] == 0.0 else 0.0
         x[_m.S_PHIW] = float(phw[j])
-        x[_m.S_SA] = float(sa[j]); x[_m.S_SB] = float(sb[j])
+        x[_m.S_SA] = float(sa[j])
+        x[_m.S_SB] = float(sb[j])
         x[_m.S_UEFF] = float(ue[j])
         b = 1.0 if br[j] > 0.5 else 0.0
-        x[_m.S_BRAKE] = b; x[_m.S_BCMD] = b; x[_m.S_BTIMER] = 1.0
+        x[_m.S_BRAKE] = b
+        x[_m.S_BCMD] = b
+        x[_m.S_BTIMER] = 1.0
         x[_m.S_PSUP] = float(p_supply[j]) if p_supply is not None else Pi[_m.P_P_SET]
-    if math.isnan(float(np.sum(X[rows, :_m.S_TUBE]))):
+    if math.isnan(float(np.sum(X[rows, : _m.S_TUBE]))):
         raise ValueError("non-finite measured state")

@@ -5,6 +5,7 @@ per revolution in quadrature: 0.18° resolution. Analogue channels (pressure
 sensors, load cell) get seeded white Gaussian noise; the levels are *estimates*
 of a 12-bit EtherCAT terminal's noise floor (ES3064).
 """
+
 from __future__ import annotations
 
 import math

@@ -14,6 +14,7 @@ far end responds after ≈ L/c, and the flow attenuation ψ = exp(−R_t R T L /
 (2 P c)) of eq. (3.19) emerges from the resistance instead of being imposed.
 The segments hold the tube volume, whose filling is the low-pass of §4.2.4.
 """
+
 from __future__ import annotations
 
 from numba import njit

@@ -7,6 +7,7 @@ characteristics of components using compressible fluids*: sonic conductance C,
 critical pressure ratio b, and the laminar linearisation close to equal pressures.
 Thesis §3.2.4 and §3.3.1 for the valve topology and datasheet figures.
 """
+
 from __future__ import annotations
 
 from numba import njit

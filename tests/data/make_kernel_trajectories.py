@@ -6,6 +6,7 @@ script only when a change of the physics is intended, and say so in the commit.
 
 Usage: ``python tests/data/make_kernel_trajectories.py``
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,8 +20,16 @@ from benchctl.sim.gas import P_ATM
 OUT = Path(__file__).with_name("kernel_trajectories.npz")
 KEYS = ("phi_true", "omega", "p_a", "p_b", "p_exhaust", "p_a_valve", "p_b_valve", "p_exhaust_valve")
 #: every effect that acts on the kernel at a size that shows, so that each effect's slots are exercised
-EFFECTS = {"torque_offset": {}, "coulomb_friction": {}, "stribeck_friction": {}, "torque_ripple": {},
-           "valve_deadband": {}, "vane_leakage": {}, "supply_droop": {}, "backlash": {}}
+EFFECTS = {
+    "torque_offset": {},
+    "coulomb_friction": {},
+    "stribeck_friction": {},
+    "torque_ripple": {},
+    "valve_deadband": {},
+    "vane_leakage": {},
+    "supply_droop": {},
+    "backlash": {},
+}
 
 
 def cases() -> dict[str, tuple[BenchSetup, np.ndarray, np.ndarray, np.ndarray, float]]:
@@ -37,8 +46,11 @@ def cases() -> dict[str, tuple[BenchSetup, np.ndarray, np.ndarray, np.ndarray, f
     d2 = np.r_[np.ones(150), np.zeros(100), -np.ones(150)]
     u2 = np.r_[np.full(30, 5.0), np.full(n - 30, 6.5)]
     b2 = np.r_[np.zeros(150), np.ones(100), np.zeros(150)]
-    return {"closed_0.7m": (short, d1, u1, np.zeros(n), P_ATM), "throttled_5m": (long_, d2, u2, b2, ps),
-            "effects_5m": (fx, d2, u2, b2, ps)}
+    return {
+        "closed_0.7m": (short, d1, u1, np.zeros(n), P_ATM),
+        "throttled_5m": (long_, d2, u2, b2, ps),
+        "effects_5m": (fx, d2, u2, b2, ps),
+    }
 
 
 def run(setup, dirs, us, brake, p_init) -> dict[str, np.ndarray]:

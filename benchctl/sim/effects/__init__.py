@@ -20,6 +20,7 @@ Examples
 >>> resolve_effects({"torque_ripple": {"amplitude_Nm": 2e-3}})["torque_ripple"]
 TorqueRipple(amplitude_Nm=0.002, phase_deg=0.0)
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -39,17 +40,49 @@ from benchctl.sim.effects.vane_leakage import VaneLeakage
 from benchctl.sim.effects.viscous_friction import ViscousFriction
 
 __all__ = [
-    "EFFECTS", "BOUNDS", "EFFECT_SLOTS", "Bound", "Effect", "FitParam", "TORQUE_MAX_NM", "DELAY_MAX_S",
-    "effect_parameters", "resolve_effects", "mechanical_effects", "calibration_effects", "residual_signatures",
+    "EFFECTS",
+    "BOUNDS",
+    "EFFECT_SLOTS",
+    "Bound",
+    "Effect",
+    "FitParam",
+    "TORQUE_MAX_NM",
+    "DELAY_MAX_S",
+    "effect_parameters",
+    "resolve_effects",
+    "mechanical_effects",
+    "calibration_effects",
+    "residual_signatures",
     "signature_families",
-    "Backlash", "BrakeDelay", "CoulombFriction", "StribeckFriction", "SupplyDroop", "TorqueOffset",
-    "TorqueRipple", "TransportDelay", "ValveDeadband", "VaneLeakage", "ViscousFriction",
+    "Backlash",
+    "BrakeDelay",
+    "CoulombFriction",
+    "StribeckFriction",
+    "SupplyDroop",
+    "TorqueOffset",
+    "TorqueRipple",
+    "TransportDelay",
+    "ValveDeadband",
+    "VaneLeakage",
+    "ViscousFriction",
 ]
 
-EFFECTS: dict[str, type[Effect]] = {cls.name: cls for cls in (
-    TorqueOffset, CoulombFriction, StribeckFriction, ViscousFriction, TorqueRipple, ValveDeadband,
-    TransportDelay, VaneLeakage, SupplyDroop, Backlash, BrakeDelay,
-)}
+EFFECTS: dict[str, type[Effect]] = {
+    cls.name: cls
+    for cls in (
+        TorqueOffset,
+        CoulombFriction,
+        StribeckFriction,
+        ViscousFriction,
+        TorqueRipple,
+        ValveDeadband,
+        TransportDelay,
+        VaneLeakage,
+        SupplyDroop,
+        Backlash,
+        BrakeDelay,
+    )
+}
 """Stable effect names → parameter dataclass (an :class:`Effect`), in the order tables list them."""
 
 BOUNDS: dict[tuple[str, str], Bound] = {(name, k): b for name, cls in EFFECTS.items() for k, b in cls.bounds.items()}
@@ -118,8 +151,10 @@ def _check(name: str, params: Mapping[str, float]) -> None:
             raise ValueError(f"{v:g} {b.unit} is outside {b.lo:g} to {b.hi:g} {b.unit}: {b.why}")
     levels = [k for k in ("static_Nm", "kinetic_Nm") if k in params]
     if len(levels) == 2 and params["kinetic_Nm"] > params["static_Nm"]:
-        raise ValueError(f"kinetic_Nm = {params['kinetic_Nm']:g} N·m is above static_Nm = {params['static_Nm']:g} N·m: "
-                         f"the sliding friction of '{name}' cannot exceed its break-away friction")
+        raise ValueError(
+            f"kinetic_Nm = {params['kinetic_Nm']:g} N·m is above static_Nm = {params['static_Nm']:g} N·m: "
+            f"the sliding friction of '{name}' cannot exceed its break-away friction"
+        )
 
 
 def resolve_effects(spec: Mapping[str, Mapping[str, float]] | None) -> dict[str, object]:

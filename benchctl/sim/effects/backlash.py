@@ -1,5 +1,6 @@
 """Backlash: play in the coupling between the motor shaft and the encoder wheel, a dead band in the
 measured angle at every reversal; its residual signature is an error concentrated after reversals."""
+
 from __future__ import annotations
 
 import math

@@ -8,6 +8,7 @@ the same module, compiled with :data:`kernel_term` so that the compiled kernel
 calibration's shaft model inline the same code. ``docs/internals.md`` ("Adding an effect") walks
 through one.
 """
+
 from __future__ import annotations
 
 import math
@@ -245,5 +246,5 @@ def sin_cos_report(values, se) -> dict:
     ph = math.degrees(math.atan2(b, a))
     # A sin(kφ + ph) = A cos(ph) sin kφ + A sin(ph) cos kφ
     s_amp = math.hypot(a * se[0], b * se[1]) / amp if amp > 0 else float(np.hypot(*se))
-    s_ph = math.degrees(math.hypot(b * se[0], a * se[1]) / amp ** 2) if amp > 0 else float("nan")
+    s_ph = math.degrees(math.hypot(b * se[0], a * se[1]) / amp**2) if amp > 0 else float("nan")
     return {"amplitude_Nm": {"value": amp, "se": s_amp}, "phase_deg": {"value": ph, "se": s_ph}}

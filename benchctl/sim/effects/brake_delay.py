@@ -1,6 +1,7 @@
 """Brake delay: the disc brake engages and releases later than its nominal delay (a lower coil
 voltage, a wider air gap, wear). It replaces the thesis model's brake delay slot; the brake
 controller's stops come late."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,7 +19,9 @@ class BrakeDelay(Effect):
     delay_s: float = 30e-3
 
     name: ClassVar[str] = "brake_delay"
-    bounds: ClassVar = {"delay_s": Bound(0.0, DELAY_MAX_S, "s", "a delay is not negative and at most 1 s (1000 control periods)")}
+    bounds: ClassVar = {
+        "delay_s": Bound(0.0, DELAY_MAX_S, "s", "a delay is not negative and at most 1 s (1000 control periods)")
+    }
 
     def write(self, P, pidx=None) -> None:
         """Replace the thesis model's brake delay.

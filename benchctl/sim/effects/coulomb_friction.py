@@ -1,5 +1,6 @@
 """Coulomb friction: extra dry friction with separate static (break-away) and kinetic (sliding)
 levels, as a seal or a bearing adds; its residual signature is the equation error ∝ sign(φ̇)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -72,8 +73,10 @@ class CoulombFriction(Effect):
         dict
             ``static_Nm`` and ``kinetic_Nm``, each ``{"value", "se"}``.
         """
-        return {"static_Nm": {"value": float(values[0]), "se": float(se[0])},
-                "kinetic_Nm": {"value": 0.0, "se": None, "note": KINETIC_NOTE}}
+        return {
+            "static_Nm": {"value": float(values[0]), "se": float(se[0])},
+            "kinetic_Nm": {"value": 0.0, "se": None, "note": KINETIC_NOTE},
+        }
 
     @classmethod
     def guess(cls, torque: float = 1.0, speed: float = 1.0) -> list[float]:

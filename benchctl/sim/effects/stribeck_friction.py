@@ -2,6 +2,7 @@
 F(ω) = F_c + (F_s − F_c) exp(−(ω/v_s)²) (Armstrong-Hélouvry, Dupont & Canudas de Wit, "A survey of
 models, analysis tools and compensation methods for the control of machines with friction",
 Automatica 30(7), 1994); its residual signature is an equation error concentrated at low speed."""
+
 from __future__ import annotations
 
 import math
@@ -32,13 +33,17 @@ class StribeckFriction(Effect):
 
     name: ClassVar[str] = "stribeck_friction"
     bounds: ClassVar = {
-        "static_Nm": FRICTION_LEVEL, "kinetic_Nm": FRICTION_LEVEL,
-        "stribeck_speed_rad_s": Bound(1e-3, 1e4, "rad/s",
-                                      "the Stribeck speed is positive and below the motor's free-running speed scale"),
+        "static_Nm": FRICTION_LEVEL,
+        "kinetic_Nm": FRICTION_LEVEL,
+        "stribeck_speed_rad_s": Bound(
+            1e-3, 1e4, "rad/s", "the Stribeck speed is positive and below the motor's free-running speed scale"
+        ),
     }
     slots: ClassVar = {"fx_str_s": P_FX_STR_S, "fx_str_k": P_FX_STR_K, "fx_str_v": P_FX_STR_V}
-    fit: ClassVar = (FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),
-                     FitParam("stribeck_speed_rad_s", 0.05, 200.0, 5.0, 0.2, "speed"))
+    fit: ClassVar = (
+        FitParam("static_Nm", 0.0, 0.05, 1e-3, 2e-4),
+        FitParam("stribeck_speed_rad_s", 0.05, 200.0, 5.0, 0.2, "speed"),
+    )
     starts: ClassVar = tuple((x, v) for x in (2e-3, 4e-3) for v in (2.0, 5.0, 20.0))
     null: ClassVar = (0.0, 5.0)
     size_param: ClassVar = "static_Nm"
@@ -79,9 +84,11 @@ class StribeckFriction(Effect):
         dict
             ``static_Nm``, ``kinetic_Nm``, ``stribeck_speed_rad_s``, each ``{"value", "se"}``.
         """
-        return {"static_Nm": {"value": float(values[0]), "se": float(se[0])},
-                "kinetic_Nm": {"value": 0.0, "se": None, "note": KINETIC_NOTE},
-                "stribeck_speed_rad_s": {"value": float(values[1]), "se": float(se[1])}}
+        return {
+            "static_Nm": {"value": float(values[0]), "se": float(se[0])},
+            "kinetic_Nm": {"value": 0.0, "se": None, "note": KINETIC_NOTE},
+            "stribeck_speed_rad_s": {"value": float(values[1]), "se": float(se[1])},
+        }
 
     @classmethod
     def guess(cls, torque: float = 1.0, speed: float = 1.0) -> list[float]:

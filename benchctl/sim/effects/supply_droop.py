@@ -1,5 +1,6 @@
 """Supply droop: the supply pressure sags with the flow drawn (regulator droop, line resistance) and
 recovers with a first-order time constant; its residual signature is an error that grows with the flow."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,12 +26,16 @@ class SupplyDroop(Effect):
 
     name: ClassVar[str] = "supply_droop"
     bounds: ClassVar = {
-        "resistance_Pa_s_kg": Bound(0.0, 1e10, "Pa·s/kg", "a line resistance is not negative; 1e10 drops 10 bar at 1 g/s"),
+        "resistance_Pa_s_kg": Bound(
+            0.0, 1e10, "Pa·s/kg", "a line resistance is not negative; 1e10 drops 10 bar at 1 g/s"
+        ),
         "time_constant_s": Bound(1e-3, 100.0, "s", "a recovery time of at least one 1 ms control period"),
     }
     slots: ClassVar = {"fx_droop_r": P_FX_DROOP_R, "fx_droop_tau": P_FX_DROOP_TAU}
-    fit: ClassVar = (FitParam("resistance_Pa_s_kg", 0.0, 2e9, 1e8, 5e6),
-                     FitParam("time_constant_s", 1e-3, 0.5, 0.02, 2e-3))
+    fit: ClassVar = (
+        FitParam("resistance_Pa_s_kg", 0.0, 2e9, 1e8, 5e6),
+        FitParam("time_constant_s", 1e-3, 0.5, 0.02, 2e-3),
+    )
     starts: ClassVar = tuple((r, tau) for r in (2e7, 6e7, 1.8e8, 5.4e8) for tau in (0.01, 0.04))
     null: ClassVar = (0.0, 0.02)
     signatures: ClassVar = {"flow": 1}

@@ -1,5 +1,6 @@
 """Torque offset: a constant load torque on the shaft (spring pre-load, gravity on an unbalanced
 load, a load-cell bias); its residual signature is the equation error's mean."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,8 +22,11 @@ class TorqueOffset(Effect):
     torque_Nm: float = 2e-3
 
     name: ClassVar[str] = "torque_offset"
-    bounds: ClassVar = {"torque_Nm": Bound(-TORQUE_MAX_NM, TORQUE_MAX_NM, "N·m",
-                                           "a load torque of either sign within the bench's 2 N·m")}
+    bounds: ClassVar = {
+        "torque_Nm": Bound(
+            -TORQUE_MAX_NM, TORQUE_MAX_NM, "N·m", "a load torque of either sign within the bench's 2 N·m"
+        )
+    }
     slots: ClassVar = {"fx_offset": P_FX_OFFSET}
     fit: ClassVar = (FitParam("torque_Nm", -0.05, 0.05, 1e-3, 2e-4),)
     starts: ClassVar = ((-2e-3,), (1e-3,), (2e-3,))

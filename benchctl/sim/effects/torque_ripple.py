@@ -1,6 +1,7 @@
 """Torque ripple: an extra angle-periodic torque A sin(N_v φ + phase) at the vane count N_v = 5 per
 revolution (vane wear, cogging: the motor's chambers repeat every 72°, thesis §3.2.1); its residual
 signature is the equation error's harmonic 5 over angle."""
+
 from __future__ import annotations
 
 import math
@@ -36,8 +37,11 @@ class TorqueRipple(Effect):
     slots: ClassVar = {"fx_ripple_a": P_FX_RIPPLE_A, "fx_ripple_ph": P_FX_RIPPLE_PH}
     # fitted as a sin 5φ + b cos 5φ: linear in the torque, no phase wrap
     fit: ClassVar = (FitParam("sin_Nm", -0.05, 0.05, 1e-3, 1e-4), FitParam("cos_Nm", -0.05, 0.05, 1e-3, 1e-4))
-    starts: ClassVar = ((0.0, 0.0),) + tuple((a * math.cos(ph), a * math.sin(ph)) for a in (1e-3, 2e-3, 4e-3)
-                                             for ph in (0.0, math.pi / 2, math.pi, 3 * math.pi / 2))
+    starts: ClassVar = ((0.0, 0.0),) + tuple(
+        (a * math.cos(ph), a * math.sin(ph))
+        for a in (1e-3, 2e-3, 4e-3)
+        for ph in (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
+    )
     null: ClassVar = (0.0, 0.0)
     size_param: ClassVar = "amplitude_Nm"
     signatures: ClassVar = {"ripple_72deg": 1}
@@ -69,8 +73,10 @@ class TorqueRipple(Effect):
         dict of str to float
             ``amplitude_Nm`` [N m] and ``phase_deg`` [deg] of A sin(5φ + phase).
         """
-        return {"amplitude_Nm": math.hypot(values[0], values[1]),
-                "phase_deg": math.degrees(math.atan2(values[1], values[0]))}
+        return {
+            "amplitude_Nm": math.hypot(values[0], values[1]),
+            "phase_deg": math.degrees(math.atan2(values[1], values[0])),
+        }
 
     @classmethod
     def report(cls, values, se) -> dict:

@@ -1,6 +1,7 @@
 """Valve dead band: the proportional valve stays shut for commands up to a threshold above its closed
 point and opens over the rest of its range (a spool overlap); its residual signature is an error
 correlated with the input at a lag (small commands move nothing)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -23,10 +24,12 @@ class ValveDeadband(Effect):
     threshold_V: float = 0.4
 
     name: ClassVar[str] = "valve_deadband"
-    bounds: ClassVar = {"threshold_V": Bound(0.0, 5.0, "V", "a dead band around the 5 V centre of the 0-10 V valve command")}
+    bounds: ClassVar = {
+        "threshold_V": Bound(0.0, 5.0, "V", "a dead band around the 5 V centre of the 0-10 V valve command")
+    }
     slots: ClassVar = {"fx_deadband": P_FX_DEADBAND}
     fit: ClassVar = (FitParam("threshold_V", 0.0, 2.0, 0.3, 0.02),)
-    starts: ClassVar = tuple((0.1 * 1.5 ** k,) for k in range(7))                 # 0.1 … 1.14 V
+    starts: ClassVar = tuple((0.1 * 1.5**k,) for k in range(7))  # 0.1 … 1.14 V
     null: ClassVar = (0.0,)
     signatures: ClassVar = {"input_lag": 2}
 

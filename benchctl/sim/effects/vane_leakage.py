@@ -1,6 +1,7 @@
 """Vane leakage: wear leakage g·Δp across each vane tip and the rotor ends, between neighbouring
 chambers, added to the clearance leakage of the thesis model; its residual signatures are errors that
 grow with the pressure difference across the vanes and with the flow."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -23,11 +24,17 @@ class VaneLeakage(Effect):
     conductance_kg_s_Pa: float = 2e-10
 
     name: ClassVar[str] = "vane_leakage"
-    bounds: ClassVar = {"conductance_kg_s_Pa": Bound(0.0, 1e-6, "kg/(s·Pa)",
-                                                     "a leak conducts (not negative); 1e-6 leaks 0.1 kg/s at 1 bar, far above what the supply delivers")}
+    bounds: ClassVar = {
+        "conductance_kg_s_Pa": Bound(
+            0.0,
+            1e-6,
+            "kg/(s·Pa)",
+            "a leak conducts (not negative); 1e-6 leaks 0.1 kg/s at 1 bar, far above what the supply delivers",
+        )
+    }
     slots: ClassVar = {"fx_leak": P_FX_LEAK}
     fit: ClassVar = (FitParam("conductance_kg_s_Pa", 0.0, 1e-8, 2e-10, 2e-11),)
-    starts: ClassVar = tuple((3e-11 * 2.5 ** k,) for k in range(5))              # 3e-11 … 1.2e-9 kg/(s Pa)
+    starts: ClassVar = tuple((3e-11 * 2.5**k,) for k in range(5))  # 3e-11 … 1.2e-9 kg/(s Pa)
     null: ClassVar = (0.0,)
     signatures: ClassVar = {"pressure_difference": 1, "flow": 2}
 

@@ -1,5 +1,6 @@
 """Viscous friction: extra friction ∝ φ̇ (a grease film, a seal); its residual signature is the
 equation error ∝ φ̇. On mechanics-only records it is the same term as the nominal ``c``."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,8 +22,11 @@ class ViscousFriction(Effect):
     coefficient_Nm_s: float = 1e-5
 
     name: ClassVar[str] = "viscous_friction"
-    bounds: ClassVar = {"coefficient_Nm_s": Bound(0.0, 0.01, "N·m·s",
-                                                  "viscous friction dissipates (not negative); 0.01 N·m·s is already 2 N·m at 200 rad/s")}
+    bounds: ClassVar = {
+        "coefficient_Nm_s": Bound(
+            0.0, 0.01, "N·m·s", "viscous friction dissipates (not negative); 0.01 N·m·s is already 2 N·m at 200 rad/s"
+        )
+    }
     slots: ClassVar = {"fx_visc": P_FX_VISC}
     signatures: ClassVar = {"speed": 1}
     mechanical: ClassVar = True
