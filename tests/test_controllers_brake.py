@@ -110,3 +110,30 @@ def test_learning_brake_controller_times_a_slow_brake(monkeypatch):
         pass
     (ctrl,) = made
     assert np.all((ctrl._delay > 0.028) & (ctrl._delay < 0.033)), ctrl._delay
+
+
+def _periods_until_release(dt_s: float, **cfg) -> int:
+    """Loop periods from the coarse stop's brake command until a stop 1° short is released again."""
+    from benchctl.control.brake import BrakeConfig, BrakeController
+
+    c = BrakeController(BrakeConfig(**cfg), n=1, dt_s=dt_s)
+    ref = np.radians([90.0])
+    c.reset(np.ones(1, dtype=bool), np.radians([89.0]))
+    _, _, b = c.step(np.radians([89.0]), ref)  # 1° short and at rest: inside the stop margin, fire
+    assert b[0] == 1
+    for k in range(1, 10_000):
+        _, _, b = c.step(np.radians([89.0]), ref)
+        if b[0] == 0:
+            return k
+    raise AssertionError("the stop was never judged")
+
+
+def test_settle_and_still_times_are_durations_at_any_loop_period():
+    # the brake grips after a delay in seconds, so the wait before a stop is judged is a time: 20 ms is
+    # 20 periods of 1 ms and 10 periods of 2 ms (counted as periods it would be 40 ms at 2 ms)
+    assert _periods_until_release(1e-3, settle_ms=20) == 20
+    assert _periods_until_release(2e-3, settle_ms=20) == 10
+    # the stillness required before judging counts in time as well: 8 ms still, the period of the
+    # command included, is 7 periods after it at 1 ms and 3 at 2 ms
+    assert _periods_until_release(1e-3, settle_ms=1, still_ms=8) == 7
+    assert _periods_until_release(2e-3, settle_ms=1, still_ms=8) == 3

@@ -65,7 +65,8 @@ twelve in ±0.25° (recorded thesis-model trials, ``benchmarks/controller_robust
 --stops``). Friction with a wider static–kinetic gap, extra command delay and a slower
 brake make the steps longer and the walk slower.
 
-Vectorised over ``n`` trials; one 1 ms tick per :meth:`BrakeController.step`.
+Vectorised over ``n`` trials; one loop period (``dt_s``, 1 ms by default) per :meth:`BrakeController.step`.
+The ``*_ms`` settings are durations: the controller counts them in whole loop periods.
 """
 
 from __future__ import annotations
@@ -82,6 +83,14 @@ U_CLOSED_V = 5.0
 ENCODER_Q = 2 * math.pi / 2000
 
 APPROACH, SETTLE, CREEP, DONE = 0, 1, 2, 3
+
+JUDGE_AFTER_DELAY_MS = 5
+"""With ``learn_delay``: a stop is judged no sooner than this long after the learnt brake delay [ms]
+(the shaft stops within about a millisecond of the grip, 0.4 N m / 9.6e-6 kg m²)."""
+WATCH_GRACE_MS = 200
+"""With ``learn_delay``: a stop being timed is judged at the latest this long after ``settle_ms`` [ms]."""
+WATCH_MAX_MS = 1000
+"""With ``learn_delay``: a stop not timed within this long is not timed [ms]."""
 
 
 class BrakeConfig(BaseModel):
@@ -158,7 +167,18 @@ class BrakeController:
         self.cfg = cfg
         self.n = n
         self.dt = dt_s
-        self._hist = np.zeros((cfg.speed_window_ms + 1, n))
+        # the *_ms settings in whole loop periods (at the default 1 ms period, the settings themselves)
+        self._w = self._periods(cfg.speed_window_ms, at_least=1)
+        self._settle_n = self._periods(cfg.settle_ms)
+        self._catch_n = self._periods(cfg.catch_ms)
+        self._after_n = self._periods(cfg.brake_after_ms)
+        self._timeout_n = self._periods(cfg.reapproach_timeout_ms)
+        self._stall_n = self._periods(cfg.stall_ms)
+        self._still_n = self._periods(cfg.still_ms)
+        self._judge_n = self._periods(JUDGE_AFTER_DELAY_MS)
+        self._grace_n = self._periods(WATCH_GRACE_MS)
+        self._watch_max_n = self._periods(WATCH_MAX_MS)
+        self._hist = np.zeros((self._w + 1, n))
         self._mode = np.zeros(n, dtype=np.int8)
         self._timer = np.zeros(n, dtype=int)
         self._dir = np.ones(n, dtype=np.int8)
@@ -172,6 +192,10 @@ class BrakeController:
         self._boost = np.zeros(n)  # extra opening of the coarse approach [V]
         self._still = np.zeros(n, dtype=int)  # periods since the encoder last changed
         self.reset(np.ones(n, dtype=bool))
+
+    def _periods(self, ms: float, at_least: int = 0) -> int:
+        """A duration in milliseconds as a whole number of loop periods (at least ``at_least``)."""
+        return max(int(round(ms * 1e-3 / self.dt)), at_least)
 
     def reset(self, mask: np.ndarray, phi_meas: np.ndarray | None = None) -> None:
         """Restart the trials in ``mask`` at the coarse approach, with the learnt delay and stall opening cleared.
@@ -201,7 +225,7 @@ class BrakeController:
             self._primed[mask] = True
 
     def step(self, phi_meas: np.ndarray, phi_ref: np.ndarray):
-        """One 1 ms tick. Returns ``(dir, u_prop_V, brake)`` arrays.
+        """One loop period. Returns ``(dir, u_prop_V, brake)`` arrays.
 
         Parameters
         ----------
@@ -228,7 +252,7 @@ class BrakeController:
             self._primed |= fresh
         self._hist = np.roll(self._hist, 1, axis=0)
         self._hist[0] = phi
-        w = c.speed_window_ms
+        w = self._w
         omega = (self._hist[0] - self._hist[w]) / (w * self.dt)
         moved1 = np.abs(self._hist[0] - self._hist[1]) > 0.5 * ENCODER_Q  # an encoder count in the last period
         self._still = np.where(moved1, 0, self._still + 1)
@@ -249,9 +273,9 @@ class BrakeController:
             d_stop = v * (self._delay + 0.5 * self.dt) + v * v / (2 * c.brake_decel_rad_s2)
             fire = ap & ((ae <= d_stop + math.radians(c.stop_margin_deg)) | (ae <= tol))
             drive = ap & ~fire
-            if c.stall_ms > 0:  # a valve that does not open at the planned command (dead band): open it further
+            if self._stall_n > 0:  # a valve that does not open at the planned command (dead band): open it further
                 self._boost = np.where(
-                    drive & (self._still >= c.stall_ms),
+                    drive & (self._still >= self._stall_n),
                     np.minimum(self._boost + c.stall_ramp_V_per_s * self.dt, 10.0 - c.u_fast_V),
                     self._boost,
                 )
@@ -270,13 +294,11 @@ class BrakeController:
             self._t_break = np.where(moved & (self._t_break < 0), self._timer, self._t_break)
             since = np.where(self._t_break >= 0, self._timer - self._t_break, -1)
             creeping = cr & (self._t_break < 0)
-            catching = cr & (since >= 0) & (since < c.catch_ms)
+            catching = cr & (since >= 0) & (since < self._catch_n)
             dir_out = np.where(creeping, self._dir, np.where(catching, -self._dir, dir_out))
             u = np.where(creeping, c.u_creep_V, u)
-            brake = np.where(cr & (since >= c.brake_after_ms), 1, brake)
-            stop = cr & (
-                ((since >= c.catch_ms) & (since >= c.brake_after_ms)) | (self._timer >= c.reapproach_timeout_ms)
-            )
+            brake = np.where(cr & (since >= self._after_n), 1, brake)
+            stop = cr & (((since >= self._catch_n) & (since >= self._after_n)) | (self._timer >= self._timeout_n))
             mode[stop] = SETTLE
             self._timer[stop] = 0
         # ---- settle under the brake, then judge
@@ -288,13 +310,13 @@ class BrakeController:
                 # stopped within the last period: the brake acted (timer - 1) periods after its command
                 self._delay = np.where(stopped, np.maximum(self._timer - 1.5, 0.0) * self.dt, self._delay)
                 self._delay_n = np.where(stopped, self._timer - 1, self._delay_n)
-                self._watch &= ~stopped & (self._timer < 1000)
-            settle = c.settle_ms
+                self._watch &= ~stopped & (self._timer < self._watch_max_n)
+            settle = self._settle_n
             if c.learn_delay:  # judge a stop only once the brake can have acted, and once it was timed
-                settle = np.maximum(c.settle_ms, self._delay_n + 5)
-            judge = st & (self._timer >= settle) & ~(self._watch & (self._timer < c.settle_ms + 200))
-            if c.still_ms > 0:  # judged before the brake grips, the stop would be released again: it never grips
-                judge &= self._still >= c.still_ms
+                settle = np.maximum(self._settle_n, self._delay_n + self._judge_n)
+            judge = st & (self._timer >= settle) & ~(self._watch & (self._timer < self._settle_n + self._grace_n))
+            if self._still_n > 0:  # judged before the brake grips, the stop would be released again: it never grips
+                judge &= self._still >= self._still_n
             ok = judge & (ae <= tol)
             mode[ok] = DONE
             redo = judge & ~ok
