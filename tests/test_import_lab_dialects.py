@@ -95,6 +95,27 @@ def test_empty_cells_are_missing_samples_counted_at_import(tmp_path):
     assert int(load_run(run).samples["torque_drive"].isna().sum()) == 2
 
 
+def test_a_loggers_status_and_comment_columns_are_left_out_and_named(tmp_path):
+    # a logger writes its state beside the samples ("OK", "ALARM", a free comment): such a column is not a
+    # signal, so the record imports without it and the note says where its first text cell was
+    t, phi, torque = _record(300)
+    f = tmp_path / "status.csv"
+    lines = ["t,status,phi,temp_C,comment,torque_drive"] + [
+        f"{a:.6f},{'ALARM' if i == 50 else 'OK'},{b:.9f},{22.0 if i != 9 else 'n/a'},{'' if i else 'start'},{c:.6e}"
+        for i, (a, b, c) in enumerate(zip(t, phi, torque))
+    ]
+    f.write_text("\n".join(lines) + "\n")
+    run, out = _import(tmp_path, f)
+    assert "column 'status' holds text (line 2: 'OK') and is not a signal: not imported" in out
+    assert "column 'temp_C' holds text (line 11: 'n/a')" in out
+    assert "column 'comment' holds text (line 2: 'start')" in out
+    samples = load_run(run).samples
+    assert "status" not in samples and "comment" not in samples and "temp_C" not in samples
+    np.testing.assert_allclose(samples["phi"].to_numpy(), phi, atol=1e-9)
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert set(manifest["protocol"]["dialect"]["text_columns"]) == {"status", "temp_C", "comment"}
+
+
 def test_a_time_unit_in_the_header_that_contradicts_the_option_is_refused(tmp_path):
     f = tmp_path / "ms.csv"
     f.write_text("t [ms],phi\n0,0\n1,0.1\n")

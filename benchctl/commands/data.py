@@ -65,7 +65,7 @@ def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[st
 
     Every problem is ``file:line: message``: an unreadable, empty or binary
     file, a header without ``t``, an empty, duplicate or reserved
-    (:data:`RESERVED_COLUMNS`) column name, a ragged row, a cell that is not a
+    (:data:`RESERVED_COLUMNS`) column name, a ragged row, a cell of the time or a signal that is not a
     number, a non-finite or repeated or decreasing time. Other columns may
     hold ``nan`` or an empty cell (a missing sample).
 
@@ -195,12 +195,15 @@ def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[st
         ns = np.asarray(stamps.tz_convert(None).values.astype("datetime64[ns]").astype(np.int64))
         t_iso = (stamps[0].isoformat(), (ns - ns[0]) * 1e-9)
         data = [(ln, row[:ti] + ["0"] + row[ti + 1 :]) for ln, row in data]
+    text_columns: dict[str, str] = {}
     try:  # fast path: every cell a number (2000 columns x 200 rows in ~0.1 s)
         vals = np.array([row for _, row in data], dtype=float)
     except ValueError:
         vals = np.empty((len(data), len(header)))
         for r, (ln, row) in enumerate(data):
             for c, cell in enumerate(row):
+                if header[c] in text_columns:
+                    continue
                 cell = cell.strip()
                 if not cell and header[c] != "t":  # an empty cell: a sample the logger did not take
                     vals[r, c] = np.nan
@@ -208,6 +211,9 @@ def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[st
                 try:
                     vals[r, c] = float(cell)
                 except ValueError:
+                    if not _is_signal_column(header[c], SIGNALS):  # a logger's status or comment column
+                        text_columns[header[c]] = f"line {ln}: {_short(repr(cell))}"
+                        continue
                     raise CsvProblem(
                         f"{name}:{ln}: column '{_short(header[c], 30)}': {_short(repr(cell))} is not a number"
                     ) from None
@@ -236,7 +242,15 @@ def read_csv(path: Path, columns: dict[str, str] | None = None) -> tuple[list[st
         "time_unit": time_unit,
         **({"time_start_iso": t_iso[0]} if t_iso is not None else {}),
     }
-    return header, {h: vals[:, i] for i, h in enumerate(header)}, dialect
+    if text_columns:
+        dialect["text_columns"] = text_columns
+    keep = [i for i, h in enumerate(header) if h not in text_columns]
+    return [header[i] for i in keep], {header[i]: vals[:, i] for i in keep}, dialect
+
+
+def _is_signal_column(column: str, signals) -> bool:
+    """Whether a column names the time or a signal, in its SI unit or with a unit suffix (``phi_deg``)."""
+    return column == "t" or column in signals or column.rpartition("_")[0] in signals
 
 
 def si_columns(header: list[str], cols: dict[str, np.ndarray], where: str) -> tuple[list[str], dict, dict, list[str]]:
@@ -476,6 +490,8 @@ def import_(
         read_notes.append(f"read with delimiter {dialect['delimiter']!r} and decimal {dialect['decimal']!r}")
     for old_name, new_name in dialect["renamed"].items():
         read_notes.append(f"column '{old_name}' read as '{new_name}'")
+    for col, where in dialect.get("text_columns", {}).items():
+        read_notes.append(f"column '{col}' holds text ({where}) and is not a signal: not imported")
     for h in header:
         missing = int(np.count_nonzero(~np.isfinite(cols[h]))) if h != "t" else 0
         if missing:
