@@ -65,6 +65,24 @@ twelve in ±0.25° (recorded thesis-model trials, ``benchmarks/controller_robust
 --stops``). Friction with a wider static–kinetic gap, extra command delay and a slower
 brake make the steps longer and the walk slower.
 
+Why the step does not shrink (thesis model, 5 m, simulator, learning controller)
+-------------------------------------------------------------------------------
+* Not by the creep command: the median step is 2.5° at ``u_creep_V`` 5.5–5.7 V, 3.2° at 6 V,
+  4.7° at 6.5 V and 7.4° at 7 V, while the break-away takes longer at the low commands
+  (median 38 ms at 5.7 V, 18 ms at 7 V). At ±0.25°, 5.7 V and 6.5 V both succeed in 533/600
+  trials against 569/600 at 6 V (``protocols/robustness_5m.yaml``'s own controller, plan
+  seeds 100–102).
+* Not by timing the brake from the port pressures: the torque also comes from the chamber
+  sealed between the ports, which relaxes through the vane clearances while the shaft is held
+  and which the port sensors do not see. A creep often breaks away while ``p_a − p_b`` is
+  flat (in a quarter of the creeps it rises by less than 10 bar/s over the 3 ms before the
+  first encoder count), and within one trial and direction the pressure difference at the
+  break-away scatters by 0.23 bar (median), about 10 ms of its typical 23 bar/s rise; landing
+  in ±0.25° needs the grip within about 2 ms of the planned instant.
+* The failed trials are not short of attempts: at ±0.25° (plan seed 300, 200 trials) they made
+  32–54 steps in their 3 s against a median of 8 in the successful ones, and their steps kept
+  jumping the band.
+
 Vectorised over ``n`` trials; one loop period (``dt_s``, 1 ms by default) per :meth:`BrakeController.step`.
 The ``*_ms`` settings are durations: the controller counts them in whole loop periods.
 """
