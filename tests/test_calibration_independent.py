@@ -441,3 +441,29 @@ def test_a_slow_sinusoid_through_break_away_is_judged_by_the_spread_its_noise_ca
         )
         assert r["warnings"] == [] and r["added"] == ["coulomb_friction"], (seed, r["verdict"])
         assert abs(_rel(r, truth, "J")) < 0.05, seed
+
+
+@pytest.mark.parametrize(
+    "effect,seed,drive",
+    [
+        ("torque_ripple", 41, "multisine"),
+        ("torque_ripple", 42, "friction_test"),
+        ("periodic_torque", 43, "friction_test"),
+    ],
+)
+def test_a_periodic_torque_candidate_starts_at_the_amplitude_and_phase_the_equation_error_holds(
+    tmp_path, effect, seed, drive
+):
+    # the shooting fit of a sine/cosine pair started at zero amplitude has every phase equally near, and the
+    # stick-slip cost leads it into the basin of a wrong one; the equation error's linear estimate of the
+    # harmonic is the start, so it must be near the truth: amplitude within 25 %, phase within 25 degrees
+    import math
+
+    pb = _problem(tmp_path, f"{effect}_{seed}", effect=effect, seed=seed, prony=False, drive=drive, duration_s=20.0)
+    assert effect in pb.candidates()
+    nominal = pb.fit(())
+    g_sin, g_cos = pb._guess(effect, nominal)
+    truth = make_record(effect=effect, seed=seed, prony=False, drive=drive, duration_s=20.0)[2]["effect_params"]
+    assert abs(math.hypot(g_sin, g_cos) / truth["amplitude_Nm"] - 1) < 0.25
+    miss = (math.degrees(math.atan2(g_cos, g_sin)) - truth["phase_deg"] + 180) % 360 - 180
+    assert abs(miss) < 25

@@ -614,11 +614,38 @@ class MechanicsProblem:
     def _guess(self, effect: str, base: dict | None) -> list[float]:
         """Start values of an effect's parameters: the scaled library guess, and for a static friction
         excess the excess the data show at rest over ``base`` (:meth:`held_torque`; a ramp's last 20 ms
-        make it err low), at least a tenth of the torque unit."""
+        make it err low), at least a tenth of the torque unit. A harmonic effect (the ripple, a periodic
+        torque, a friction varying with the angle) starts at the sine/cosine pair the equation error of
+        ``base`` shows at its harmonic (:func:`.signatures.analyse`: a linear least-squares estimate, so
+        the shooting fit starts in the basin of the phase the data hold rather than at zero amplitude,
+        where every phase is equally near and the stick–slip cost leads the fit to the wrong one)."""
         g = list(self.scales.guess(effect))
         if effect in ("coulomb_friction", "stribeck_friction"):
             g[0] = max(self.held_torque(base)["excess_Nm"], 0.1 * self.scales.torque)
+        fam = self._signature_family(effect)
+        if fam is not None:
+            row = self._signatures(base)["families"].get(fam)
+            if row and len(row.get("coef", ())) == 2:
+                # a torque periodic in the angle is missing as -coef (the family's columns enter the
+                # equation error with the sign of the drive's impulse); a dry friction varying with it
+                # opposes the motion, so its sine/cosine pair is +coef
+                sign = 1.0 if effect == "position_friction" else -1.0
+                g = [sign * row["coef"][0], sign * row["coef"][1]]
         return g
+
+    def _signature_family(self, effect: str) -> str | None:
+        """The signature family whose equation-error coefficients estimate a harmonic effect's sine and
+        cosine pair (the start of its shooting fit), or None for the other effects."""
+        from analysis.calibration.signatures import RIPPLE_HARMONIC
+
+        if effect == "torque_ripple":
+            return f"harmonic {RIPPLE_HARMONIC}"
+        k = (self.md.harmonics or {}).get(effect)
+        if effect == "periodic_torque" and k:
+            return f"harmonic {k}"
+        if effect == "position_friction" and k:
+            return f"friction harmonic {k}"
+        return None
 
     def _signatures(self, fit: dict | None) -> dict:
         """:func:`.signatures.analyse` of a fit's equation error (cached per fitted model)."""

@@ -141,8 +141,10 @@ def analyse(problem, fit: dict | None) -> dict:
     Returns
     -------
     dict
-        ``families``: name -> {size, unit, share, p, significant, what} (each family's test against the
-        baseline of the step it was last judged in); ``significant``: the families taken in, in order;
+        ``families``: name -> {size, unit, coef, share, p, significant, what} (each family's test against
+        the baseline of the step it was last judged in; ``coef`` the least-squares coefficients of its
+        columns' running integrals in the equation error, in N m, which are minus the missing torque's
+        coefficients: a missing ``a sin kφ + b cos kφ`` gives ``coef`` ``[-a, -b]``); ``significant``: the families taken in, in order;
         ``n``, ``n_eff``, ``slides``; ``baseline``: the baseline's own J [kg m²], c [N m s], f [N m]. With
         fewer than five slides from rest, ``families`` and ``significant`` are empty and ``baseline``
         is absent.
@@ -240,6 +242,7 @@ def analyse(problem, fit: dict | None) -> dict:
             row = {
                 "size": size,
                 "unit": unit,
+                "coef": [float(c) for c in coef],
                 "share": share,
                 "p": pval,
                 "significant": bool(pval < ALPHA and share >= MIN_SHARE),
