@@ -54,7 +54,7 @@ def test_import_keeps_known_and_unknown_columns_and_non_uniform_time_as_recorded
     [
         ("u,phi\n1,2\n", 1, "no 't' column"),
         ("t,u\n0,1\n0.002,1\n0.001,2\n", 4, "time does not increase"),
-        ("t,u\n0,1\n0.001,abc\n", 3, "not a number"),
+        ("t,u_prop\n0,1\n0.001,abc\n", 3, "not a number"),
         ("t,u\n0,1\n0.001,2,3\n", 3, "cells"),
         ("", 1, "empty file"),
     ],
