@@ -141,13 +141,18 @@ def test_the_wrong_set_up_gives_no_conclusion_instead_of_an_effect(tmp_path):
     assert r["verdict"].startswith("no conclusion") and r["added"] == []
 
 
-def _problem(tmp_path, name, **kw):
+def _problem_and_truth(tmp_path, name, **kw):
+    """An independent record imported as a user would, as the mechanics calibration's problem, and its truth."""
     from analysis.calibration.data import prepare
     from analysis.calibration.mechanics_problem import MechanicsProblem
     from analysis.runs import load_run
 
-    run, _ = _imported(tmp_path, name, **kw)
-    return MechanicsProblem(prepare(load_run(run)))
+    run, truth = _imported(tmp_path, name, **kw)
+    return MechanicsProblem(prepare(load_run(run))), truth
+
+
+def _problem(tmp_path, name, **kw):
+    return _problem_and_truth(tmp_path, name, **kw)[0]
 
 
 def test_a_friction_stronger_one_way_is_a_candidate_only_where_break_away_tells_it_from_an_offset(tmp_path):
@@ -459,11 +464,13 @@ def test_a_periodic_torque_candidate_starts_at_the_amplitude_and_phase_the_equat
     # harmonic is the start, so it must be near the truth: amplitude within 25 %, phase within 25 degrees
     import math
 
-    pb = _problem(tmp_path, f"{effect}_{seed}", effect=effect, seed=seed, prony=False, drive=drive, duration_s=20.0)
+    pb, truth = _problem_and_truth(
+        tmp_path, f"{effect}_{seed}", effect=effect, seed=seed, prony=False, drive=drive, duration_s=20.0
+    )
     assert effect in pb.candidates()
     nominal = pb.fit(())
     g_sin, g_cos = pb._guess(effect, nominal)
-    truth = make_record(effect=effect, seed=seed, prony=False, drive=drive, duration_s=20.0)[2]["effect_params"]
+    truth = truth["effect_params"]
     assert abs(math.hypot(g_sin, g_cos) / truth["amplitude_Nm"] - 1) < 0.25
     miss = (math.degrees(math.atan2(g_cos, g_sin)) - truth["phase_deg"] + 180) % 360 - 180
     assert abs(miss) < 25

@@ -629,23 +629,23 @@ class MechanicsProblem:
                 # a torque periodic in the angle is missing as -coef (the family's columns enter the
                 # equation error with the sign of the drive's impulse); a dry friction varying with it
                 # opposes the motion, so its sine/cosine pair is +coef
-                sign = 1.0 if effect == "position_friction" else -1.0
+                sign = 1.0 if fam.startswith("friction harmonic ") else -1.0
                 g = [sign * row["coef"][0], sign * row["coef"][1]]
         return g
 
     def _signature_family(self, effect: str) -> str | None:
-        """The signature family whose equation-error coefficients estimate a harmonic effect's sine and
-        cosine pair (the start of its shooting fit), or None for the other effects."""
-        from analysis.calibration.signatures import RIPPLE_HARMONIC
-
-        if effect == "torque_ripple":
-            return f"harmonic {RIPPLE_HARMONIC}"
+        """The sine/cosine signature family whose equation-error coefficients estimate a harmonic effect's
+        pair (the start of its shooting fit): a library effect's own harmonic family
+        (:attr:`~benchctl.sim.effects.base.Effect.families`, ``harmonic 5`` for the ripple), a generic
+        one's at the harmonic the signatures found (``periodic_torque``, ``position_friction``); None for
+        the other effects."""
+        if effect in LIBRARY:
+            fams = [f for f in LIBRARY[effect].families if f.startswith(("harmonic ", "friction harmonic "))]
+            return fams[0] if len(fams) == 1 else None
         k = (self.md.harmonics or {}).get(effect)
-        if effect == "periodic_torque" and k:
-            return f"harmonic {k}"
-        if effect == "position_friction" and k:
-            return f"friction harmonic {k}"
-        return None
+        if not k:
+            return None
+        return {"periodic_torque": f"harmonic {k}", "position_friction": f"friction harmonic {k}"}.get(effect)
 
     def _signatures(self, fit: dict | None) -> dict:
         """:func:`.signatures.analyse` of a fit's equation error (cached per fitted model)."""
