@@ -20,12 +20,18 @@ and judges the JSON against the truth:
 Usage::
 
     python benchmarks/calibration_independent.py [--quick] [--seeds 5] [--cases clean,backlash] [--jobs 2]
-        [--write] [--benchctl PATH] [--legacy-setup] [--out TABLE.md] [--setups]
+        [--write] [--benchctl PATH] [--legacy-setup] [--out TABLE.md] [--setups] [--perturb K]
 
 (``python benchmarks/calibration_detection.py --independent ...`` runs this). ``--legacy-setup``
 measures a benchctl without ``import --setup``: the record is imported bare and the set-up written
 into the run's ``manifest.json`` under ``protocol.bench`` (no brake: levels 0). The per-case table
 goes to stdout, then the summary; the last line is the summary as JSON.
+
+``--perturb K`` measures how much a verdict depends on the record's last digits: every case is
+also calibrated on ``K`` copies whose drive torque is multiplied by ``1 + PERTURB_REL · N(0, 1)``
+(one noise draw per copy and sample), far below the sensor noise. A copy *agrees* when it adds the
+same effects as the unperturbed record; the summary gives the share of cases on which every copy
+agrees and the spread of the fitted ``J``.
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ import time
 from collections import Counter, defaultdict
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -65,6 +73,9 @@ SIGNAL_RETRIES = 2
 TARGETS = {"J": 0.05, "c": 0.10, "f": 0.10}
 #: an error within this many of the reported standard errors is one the user was told to expect
 COVERAGE_SIGMAS = 2.0
+#: relative size of ``--perturb``'s change to the drive torque: ``1e-6`` is the last of the seven
+#: digits the generator writes and four orders below the torque sensors' noise (0.1 mN m on a few mN m)
+PERTURB_REL = 1e-6
 
 
 def matrix(
@@ -196,6 +207,12 @@ def run_case(case: dict, benchctl: str, legacy: bool, keep: Path | None = None) 
             **case.get("options", {}),
         )
         out["truth"] = truth
+        if case.get("perturb"):
+            rng = np.random.default_rng(case["perturb"])
+            td = np.asarray(cols["torque_drive"], dtype=float)
+            cols["torque_drive"] = td * (1.0 + PERTURB_REL * rng.standard_normal(td.size))
+            name += f"_p{case['perturb']}"
+            out["name"] = name
         paths = write_record(keep or tmp, name, cols, setup, truth)
         runs = tmp / "runs"
         cmd = [
@@ -495,6 +512,43 @@ def summary_lines(s: dict) -> list[str]:
     return out
 
 
+def perturb_summary(rows: list[tuple[dict, dict]]) -> tuple[list[str], dict]:
+    """Per record, the verdicts of its perturbed copies against its own: lines and a JSON summary.
+
+    A copy agrees when it adds the same effects in the same order as copy 0 (the record as written);
+    a record is stable when every copy agrees. The ``J`` spread is the range of the copies' fitted
+    ``J`` relative to the truth.
+    """
+    groups: dict[str, list[tuple[dict, dict]]] = defaultdict(list)
+    for r, j in rows:
+        key = json.dumps({k: v for k, v in r["case"].items() if k != "perturb"}, sort_keys=True, default=str)
+        groups[key].append((r, j))
+    lines = ["| record | copies | verdicts (added) | agree | J error range |", "|---|---|---|---|---|"]
+    stable = 0
+    spreads = []
+    for members in groups.values():
+        members.sort(key=lambda rj: rj[0]["case"].get("perturb", 0))
+        ref = members[0][1]
+        verdicts = Counter(" + ".join(j["added"]) or ("-" if "result" in r else "failed") for r, j in members)
+        agree = sum(j["added"] == ref["added"] for _r, j in members)
+        stable += agree == len(members)
+        jerr = [j["param_err"]["J"] for _r, j in members if (j.get("param_err") or {}).get("J") is not None]
+        if jerr:
+            spreads.append(max(jerr) - min(jerr))
+        rng = f"{100 * min(jerr):+.1f} … {100 * max(jerr):+.1f} %" if jerr else "-"
+        name = re.sub(r"_p0$", "", members[0][0]["name"])
+        vtxt = ", ".join(f"{v} ×{n}" for v, n in verdicts.most_common())
+        lines.append(f"| {name} | {len(members)} | {vtxt} | {agree}/{len(members)} | {rng} |")
+    n = len(groups)
+    lines.append("")
+    lines.append(
+        f"records whose copies all agree: {stable}/{n}; median J spread "
+        f"{100 * float(np.median(spreads)) if spreads else float('nan'):.2f} %, max "
+        f"{100 * max(spreads) if spreads else float('nan'):.2f} %"
+    )
+    return lines, {"records": n, "stable": stable, "J_spread_max": max(spreads) if spreads else None}
+
+
 def _measured_line(argv, n: int, cpu_s: float, wall_s: float | None) -> str:
     args = " ".join(sys.argv[1:] if argv is None else argv)
     wall = f", {wall_s / 60:.0f} min wall" if wall_s else ""
@@ -594,6 +648,14 @@ def main(argv=None) -> int:
         action="store_true",
         help="import without --setup and write the set-up into manifest.json (a benchctl without it)",
     )
+    ap.add_argument(
+        "--perturb",
+        type=int,
+        default=0,
+        metavar="K",
+        help="also calibrate K copies of each record whose drive torque differs in the last digit "
+        "(PERTURB_REL) and report whether the verdicts agree",
+    )
     ap.add_argument("--out", type=Path, default=None, help="also write the tables (markdown) to this file")
     ap.add_argument("--keep", type=Path, default=None, help="keep the records in this folder")
     ap.add_argument(
@@ -632,6 +694,10 @@ def main(argv=None) -> int:
     cases = setup_cases(a.duration_s) if a.setups else matrix(a.seeds, a.quick, only, sizes, escales, a.duration_s)
     if a.setups and only:
         cases = [c for c in cases if c["effect"] in only]
+    if a.perturb < 0:
+        ap.error("--perturb must be >= 0")
+    if a.perturb:
+        cases = [dict(c, perturb=k) for c in cases for k in range(a.perturb + 1)]
     print(
         f"{len(cases)} cases, benchctl {benchctl}{' (legacy set-up in the manifest)' if a.legacy_setup else ''}",
         flush=True,
@@ -650,6 +716,12 @@ def main(argv=None) -> int:
                 with a.results.open("a") as fh:
                     slim = {k: v for k, v in r.items() if k != "result"}
                     fh.write(json.dumps({"run": slim, "judged": j}, default=float) + "\n")
+    if a.perturb:
+        plines, pstats = perturb_summary(rows)
+        print()
+        print("\n".join(plines))
+        print(json.dumps(pstats, default=float))
+        return 0
     s = summary(rows)
     s["wall_s"] = time.time() - t0
     if a.setups:
