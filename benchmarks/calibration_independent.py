@@ -124,7 +124,8 @@ def matrix(
 
 #: Set-ups and records outside the matrix (``--setups``): the NPS-like load instead of the brake, a
 #: load-cell column, other encoders, five times the sensor noise, a longer record, a smaller scale,
-#: other harmonics, other rates with an effect; one seed each, seeds the matrix does not use.
+#: other harmonics, other rates with an effect, LuGre bristle friction instead of true stick
+#: (:mod:`independent.lugre`); one seed each, seeds the matrix does not use.
 #: ``(label, case fields, generator options)``
 SETUPS = [
     ("NPS load", dict(effect="clean", size=0.0, scale=1.0, seed=11, prony=False), dict(nps=True)),
@@ -171,6 +172,16 @@ SETUPS = [
     ("3-level drive", dict(effect="clean", size=0.0, scale=1.0, seed=58, prony=True), dict(drive="prbs")),
     ("3-level drive", dict(effect="coulomb_friction", size=1.0, scale=1.0, seed=59, prony=True), dict(drive="prbs")),
     ("3-level drive", dict(effect="torque_ripple", size=1.0, scale=1.0, seed=60, prony=False), dict(drive="prbs")),
+    ("LuGre friction", dict(effect="clean", size=0.0, scale=1.0, seed=61, prony=True), dict(friction="lugre")),
+    ("LuGre friction", dict(effect="clean", size=0.0, scale=100.0, seed=62, prony=False), dict(friction="lugre")),
+    ("LuGre friction", dict(effect="clean", size=0.0, scale=1.0, seed=63, prony=False), dict(friction="lugre")),
+    (
+        "LuGre friction",
+        dict(effect="coulomb_friction", size=1.0, scale=1.0, seed=64, prony=True),
+        dict(friction="lugre"),
+    ),
+    ("LuGre friction", dict(effect="torque_offset", size=1.0, scale=1.0, seed=65, prony=True), dict(friction="lugre")),
+    ("LuGre friction", dict(effect="torque_ripple", size=1.0, scale=1.0, seed=66, prony=False), dict(friction="lugre")),
 ]
 
 
@@ -638,6 +649,11 @@ def main(argv=None) -> int:
         help="instead of the matrix, the set-ups and records outside it (SETUPS: an NPS load, a load "
         "cell, other encoders, more noise, other drives, ...), one record each",
     )
+    ap.add_argument(
+        "--label",
+        default=None,
+        help="with --setups: only the set-ups whose label contains this text (e.g. LuGre)",
+    )
     ap.add_argument("--sizes", default=None, help="effect sizes, comma-separated (default 0.5,1)")
     ap.add_argument("--effect-scales", default=None, help="scales the effect cases cycle through (default 1,100,1e4)")
     ap.add_argument("--duration-s", type=float, default=DURATION_S, help="record length (20 … 40 s)")
@@ -694,6 +710,10 @@ def main(argv=None) -> int:
     cases = setup_cases(a.duration_s) if a.setups else matrix(a.seeds, a.quick, only, sizes, escales, a.duration_s)
     if a.setups and only:
         cases = [c for c in cases if c["effect"] in only]
+    if a.label:
+        if not a.setups:
+            ap.error("--label selects set-ups: use it with --setups")
+        cases = [c for c in cases if a.label.lower() in c["setup"].lower()]
     if a.perturb < 0:
         ap.error("--perturb must be >= 0")
     if a.perturb:

@@ -8,6 +8,7 @@ Usage::
 
     python -m independent.mechanics --out DIR --effect coulomb_friction --size 1.0 --scale 100 \\
         --seed 3 --rate-hz 1000 [--no-prony] [--nps] [--load-cell] [--harmonic 7] [--drive sine]
+        [--friction lugre]
 
 writes ``DIR/<name>.csv`` (``t`` [s], ``phi`` [rad], ``torque_drive`` [N m], with ``--load-cell``
 also ``torque``, the Prony brake's load cell [N m]), ``DIR/<name>.setup.yaml`` (a ``bench:``
@@ -35,6 +36,7 @@ import numpy as np
 import yaml
 
 from independent import drive as _drive
+from independent import lugre as _lugre
 from independent import sensors
 from independent.shaft import Effects, Shaft, simulate, wheel_angle
 
@@ -52,6 +54,9 @@ PERIODIC_HARMONIC = 3
 POS_FRICTION_HARMONIC = 2
 #: reference speed of the √-friction's size [rad/s] (a typical sliding speed in these records)
 SQRT_REF_SPEED = 4.0
+#: a LuGre shaft faster than this counts as sliding in the truth's slip fraction and break-aways [rad/s]
+#: (the bristles' presliding creep at rest is far slower)
+LUGRE_MOVING_RAD_S = 1e-2
 #: nominal size of each effect (size 1), relative to T_ref (torques) or absolute (angles, speeds)
 EFFECTS = {
     "clean": "nothing beyond J φ̈ = T − F − c φ̇",
@@ -127,12 +132,15 @@ def make_record(
     load_cell: bool = False,
     harmonic: int | None = None,
     drive: str = "friction_test",
+    friction: str = "switch",
 ) -> tuple[dict, dict, dict]:
     """One record: ``(columns, setup, truth)``; ``columns`` maps CSV column names to arrays.
 
     ``sigma_Nm`` is the torque sensors' white noise at scale 1 (scaled with ``scale``); ``drive`` names the
     drive programme (:data:`independent.drive.PROGRAMMES`: the friction test, a sine, a sum of sines, a
-    random three-level sequence).
+    random three-level sequence); ``friction`` the friction law and integrator: ``switch`` (true stick,
+    :mod:`independent.shaft`) or ``lugre`` (bristles, :mod:`independent.lugre`; the effects of
+    :data:`independent.lugre.SUPPORTED`, no load-cell column).
     """
     if not (SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]):
         raise ValueError(f"scale {scale:g} outside {SCALE_RANGE[0]:g} … {SCALE_RANGE[1]:g}")
@@ -142,6 +150,10 @@ def make_record(
         raise ValueError(f"duration {duration_s:g} s outside 20 … 40 s")
     if size < 0:
         raise ValueError(f"size {size:g} must be >= 0")
+    if friction not in ("switch", "lugre"):
+        raise ValueError(f"unknown friction law {friction!r}; choose switch or lugre")
+    if friction == "lugre" and (effect not in _lugre.SUPPORTED or load_cell):
+        raise ValueError(f"the LuGre generator makes {', '.join(_lugre.SUPPORTED)} records without a load-cell column")
     if drive not in _drive.PROGRAMMES:
         raise ValueError(f"unknown drive {drive!r}; choose one of {', '.join(_drive.PROGRAMMES)}")
     ss = np.random.SeedSequence(seed)
@@ -163,8 +175,19 @@ def make_record(
     n = int(math.floor(duration_s * rate_hz + 1e-9)) + 1
     t = np.arange(n) / rate_hz
     t_end = float(t[-1]) + 1e-9
-    phases = simulate(shaft, eff, prog, t_end, phi0)
-    wheel = wheel_angle(phases, t, eff.backlash_rad)
+    if friction == "lugre":
+        lg = _lugre.simulate_lugre(shaft, eff, prog, t, phi0)
+        wheel = lg["phi"]
+        moving = np.abs(lg["omega"]) > LUGRE_MOVING_RAD_S
+        slip_fraction = float(np.mean(moving))
+        breakaways = int(np.sum(moving[1:] & ~moving[:-1]))
+        n_phases = 2 * breakaways + 1
+    else:
+        phases = simulate(shaft, eff, prog, t_end, phi0)
+        wheel = wheel_angle(phases, t, eff.backlash_rad)
+        slip_fraction = sum(p.t1 - p.t0 for p in phases if p.kind == "slip") / t_end
+        breakaways = sum(1 for a, b in zip(phases, phases[1:]) if a.kind == "stick")
+        n_phases = len(phases)
     sig = sigma_Nm * scale
     cols = {
         "t": t,
@@ -198,7 +221,6 @@ def make_record(
             ),
         }
     }
-    slip = sum(p.t1 - p.t0 for p in phases if p.kind == "slip")
     truth = {
         "generator": "independent.mechanics",
         "effect": effect,
@@ -220,9 +242,10 @@ def make_record(
         "encoder_cpr": cpr,
         "torque_sigma_Nm": sig,
         "colored_rel": colored_rel,
-        "phases": len(phases),
-        "breakaways": sum(1 for a, b in zip(phases, phases[1:]) if a.kind == "stick"),
-        "slip_fraction": slip / t_end,
+        "friction": friction,
+        "phases": n_phases,
+        "breakaways": breakaways,
+        "slip_fraction": slip_fraction,
         "travel_rad": float(np.sum(np.abs(np.diff(wheel)))),
         "expected": expected_fit(effect, eff_truth, shaft, prony or nps),
     }
@@ -330,6 +353,12 @@ def main(argv=None) -> int:
         help="drive programme: the friction test (pulses, ramps, rests), a sine, a sum of sines or a "
         "random three-level sequence",
     )
+    ap.add_argument(
+        "--friction",
+        default="switch",
+        choices=["switch", "lugre"],
+        help="friction law: true stick, integrated phase by phase (switch), or LuGre bristles (lugre)",
+    )
     ap.add_argument("--name", default=None, help="file name stem (default from the parameters)")
     a = ap.parse_args(argv)
     if a.harmonic is not None and a.effect == "periodic_torque" and a.harmonic == RIPPLE_HARMONIC:
@@ -351,6 +380,7 @@ def main(argv=None) -> int:
             load_cell=a.load_cell,
             harmonic=a.harmonic,
             drive=a.drive,
+            friction=a.friction,
         )
     except ValueError as e:
         ap.error(str(e))
