@@ -21,6 +21,7 @@ Usage::
 
     python benchmarks/calibration_independent.py [--quick] [--seeds 5] [--cases clean,backlash] [--jobs 2]
         [--write] [--benchctl PATH] [--legacy-setup] [--out TABLE.md] [--setups] [--perturb K]
+        [--friction lugre]
 
 (``python benchmarks/calibration_detection.py --independent ...`` runs this). ``--legacy-setup``
 measures a benchctl without ``import --setup``: the record is imported bare and the set-up written
@@ -56,6 +57,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from independent.lugre import SUPPORTED as LUGRE_EFFECTS  # noqa: E402
 from independent.mechanics import EFFECTS, make_record, record_name, write_record  # noqa: E402
 
 DOC = ROOT / "docs" / "calibration.md"
@@ -650,6 +652,13 @@ def main(argv=None) -> int:
         "cell, other encoders, more noise, other drives, ...), one record each",
     )
     ap.add_argument(
+        "--friction",
+        default="switch",
+        choices=["switch", "lugre"],
+        help="the generator's friction law for the matrix: true stick (switch) or LuGre bristles (lugre: "
+        "the effects it carries only)",
+    )
+    ap.add_argument(
         "--label",
         default=None,
         help="with --setups: only the set-ups whose label contains this text (e.g. LuGre)",
@@ -714,6 +723,10 @@ def main(argv=None) -> int:
         if not a.setups:
             ap.error("--label selects set-ups: use it with --setups")
         cases = [c for c in cases if a.label.lower() in c["setup"].lower()]
+    if a.friction != "switch":
+        if a.setups:
+            ap.error("--friction applies to the matrix; the set-ups name their own (--label LuGre)")
+        cases = [dict(c, options={"friction": a.friction}) for c in cases if c["effect"] in LUGRE_EFFECTS]
     if a.perturb < 0:
         ap.error("--perturb must be >= 0")
     if a.perturb:
