@@ -175,6 +175,48 @@ def test_the_final_check_keeps_every_effect_the_data_need():
     assert set(res["added"]) == {"torque_offset", "torque_ripple"} and res["eliminated"] == []
 
 
+class RefitLosesIt(WithBackwardStep):
+    """A torque offset that fits well from the nominal model's start and, restarted from its own fit in
+    the next round (``refit_base``), ends in a basin that fits the estimation part better and the
+    validation part no better than the nominal model (a stick–slip cost's other basin)."""
+
+    refit_base = True
+
+    def __init__(self):
+        super().__init__(self._error)
+        self._refit = False
+
+    def _error(self, eff):
+        return (1.0 if (self._refit or "torque_offset" not in eff) else 0.5) * STRUCTURE
+
+    def fit(self, effects, start=None):
+        # a restart of the same model lands in the other basin, and fits started there stay in it
+        restart = bool(effects) and start is not None and tuple(start["effects"]) == tuple(effects)
+        self._refit = restart or bool(start and start.get("other_basin") and "torque_offset" in effects)
+        out = super().fit(effects, start)
+        if self._refit:
+            out["cost_est"] *= 0.1
+            out["other_basin"] = True
+        return out
+
+
+def test_a_lone_effect_that_its_refit_made_no_better_than_the_nominal_model_is_removed():
+    res = rounds.run_rounds(RefitLosesIt())
+    assert res["rounds"][0]["added"] == "torque_offset"  # it entered on its first fit
+    assert res["added"] == [] and res["final"]["effects"] == ()
+    (gone,) = res["eliminated"]
+    assert gone["effect"] == "torque_offset" and gone["against_nominal"]
+    assert gone["delta_score"] < 0  # the nominal model scores better: the same error, fewer parameters
+
+
+def test_a_lone_effect_the_data_need_survives_the_check_against_the_nominal_model():
+    def error(eff):
+        return (0.5 if "torque_offset" in eff else 1.0) * STRUCTURE
+
+    res = rounds.run_rounds(WithBackwardStep(error))
+    assert res["added"] == ["torque_offset"] and res["eliminated"] == []
+
+
 def _equivalent_rows(offset_val, offset_est, asym_val, asym_est):
     """Candidate rows of a torque offset and an asymmetric friction, both significant, sorted as the round
     loop sorts them (by validation score)."""

@@ -268,7 +268,7 @@ def run_rounds(problem, allowed: list[str] | None = None, max_rounds: int = MAX_
         s_cur = best["score"]
     eliminated: list[dict] = []
     if hasattr(problem, "fit_without"):
-        current = _eliminate(problem, sc, added, current, s_cur, eliminated, log)
+        current = _eliminate(problem, sc, added, current, s_cur, eliminated, log, nominal)
     if hasattr(problem, "finalize"):
         current = problem.finalize(current)
     return {
@@ -289,14 +289,22 @@ by at least this much (ΔBIC 6: the lower edge of "strong" evidence on Kass & Ra
 ``DELTA_MIN`` a candidate needs to enter, so that an effect is not added and removed by the same margin)."""
 
 
-def _eliminate(problem, sc, added: list[str], current: dict, s_cur: float, eliminated: list[dict], log) -> dict:
+def _eliminate(
+    problem, sc, added: list[str], current: dict, s_cur: float, eliminated: list[dict], log, nominal: dict
+) -> dict:
     """Backward elimination after the forward rounds (Efroymson's stepwise regression, 1960): with two or
     more effects in the model, refit it without each one (:meth:`fit_without`, from the current fit's
     other parameters) and remove the one whose removal costs least if that is under ``DELTA_REMOVE``;
     repeat. A term added early can be made redundant by a later one that describes the data better
     (simulator record, offset + ripple at seed 5: a Coulomb excess added first, for the held torque the
-    offset leaves at rest, shrank to 2 % of its size once the offset and the ripple were in). Returns the
-    final fit; ``added`` and ``eliminated`` are updated in place."""
+    offset leaves at rest, shrank to 2 % of its size once the offset and the ripple were in).
+
+    The last effect is checked against the nominal model itself (the model without it needs no refit):
+    the refits of later rounds start the current model from its own and the data's starting points,
+    and the one effect left can end where it no longer earns its place (independent record, a 0.5°
+    play at 100× without the brake: the play entered at ΔBIC −10.8, a Stribeck friction after it was
+    removed in this check, and the play left refitted to 1.4·10⁻⁴° with a validation error 0.6 % above
+    the nominal model's). Returns the final fit; ``added`` and ``eliminated`` are updated in place."""
     while len(added) >= 2:
         trials = []
         for e in added:
@@ -309,6 +317,12 @@ def _eliminate(problem, sc, added: list[str], current: dict, s_cur: float, elimi
         eliminated.append({"effect": e, "delta_score": float(d)})
         added.remove(e)
         current, s_cur = fr, s_cur + d
+    if len(added) == 1:
+        log(f"final check: without {added[0]}")
+        d = sc.score(nominal) - s_cur
+        if d < DELTA_REMOVE:
+            eliminated.append({"effect": added.pop(), "delta_score": float(d), "against_nominal": True})
+            current = nominal
     return current
 
 

@@ -139,7 +139,12 @@ def calibrate(
     for e in result.get("eliminated") or []:
         console.print(
             f"removed in the final check: {e['effect']} (the final model without it scores "
-            f"ΔBIC {e['delta_score']:+.1f}: no longer needed once the later effects are in)",
+            f"ΔBIC {e['delta_score']:+.1f}: "
+            + (
+                "no better than the nominal model)"
+                if e.get("against_nominal")
+                else "no longer needed once the later effects are in)"
+            ),
             markup=False,
         )
     if result.get("warnings"):
