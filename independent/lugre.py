@@ -22,10 +22,10 @@ is one the calibration's model describes, up to the bristles' dynamics. Under a 
 shaft moves a few bristle deflections (z is at most :data:`PRESLIDING_RAD`; part of LuGre's presliding
 motion is plastic) and rests, well within one encoder count.
 
-Integration: ``scipy.integrate.solve_ivp`` with the implicit Radau method on the whole record
-(the bristle equation is stiff while sliding: its rate σ₀|φ̇|/g is about 10⁵ s⁻¹ at 10 rad/s),
-with an analytic Jacobian; the samples are read off the dense output. Nothing here is imported
-from ``benchctl`` or ``analysis``.
+Integration: ``scipy.integrate.solve_ivp`` with the implicit Radau method on the whole record (the
+bristle equation is stiff while sliding: its rate σ₀|φ̇|/g ≈ |φ̇|/:data:`PRESLIDING_RAD` is about
+3·10⁴ s⁻¹ at 10 rad/s), with an analytic Jacobian; the samples are read at the sample instants.
+Nothing here is imported from ``benchctl`` or ``analysis``.
 """
 
 from __future__ import annotations
@@ -146,7 +146,7 @@ def simulate_lugre(shaft: Shaft, effects: Effects, drive, t: np.ndarray, phi0: f
     -------
     dict
         ``phi`` [rad] and ``omega`` [rad/s] at ``t``, the bristle deflection ``z`` [rad], the model's
-        ``sigma0_Nm_per_rad`` and ``sigma1_Nm_s_per_rad``, and the integrator's ``steps``.
+        ``sigma0_Nm_per_rad`` and ``sigma1_Nm_s_per_rad``, and the right-hand side's evaluations ``nfev``.
     """
     m = LuGre(shaft, effects, drive)
     sol = solve_ivp(
@@ -168,6 +168,5 @@ def simulate_lugre(shaft: Shaft, effects: Effects, drive, t: np.ndarray, phi0: f
         "z": sol.y[2],
         "sigma0_Nm_per_rad": m.sigma0,
         "sigma1_Nm_s_per_rad": m.sigma1,
-        "steps": int(sol.t.size if sol.t_events is None else len(sol.t)),
         "nfev": int(sol.nfev),
     }

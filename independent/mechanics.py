@@ -1,7 +1,7 @@
 """Mechanics records of a rotary shaft as a measuring lab logs them: CSV + set-up YAML + truth JSON.
 
 An independent judge of ``benchctl calibrate``: its own physics (:mod:`independent.shaft`, an
-event-driven stick–slip integrator), its own drive (:mod:`independent.drive`), its own sensors
+event-driven stick–slip integrator, or :mod:`independent.lugre`, LuGre bristle friction), its own drive (:mod:`independent.drive`), its own sensors
 (:mod:`independent.sensors`); nothing is imported from ``benchctl`` or ``analysis``.
 
 Usage::
