@@ -58,7 +58,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from independent.lugre import SUPPORTED as LUGRE_EFFECTS  # noqa: E402
-from independent.mechanics import EFFECTS, make_record, record_name, write_record  # noqa: E402
+from independent.mechanics import EFFECTS, FRICTION_LAWS, make_record, record_name, write_record  # noqa: E402
 
 DOC = ROOT / "docs" / "calibration.md"
 BEGIN, END = "<!-- independent-table:begin -->", "<!-- independent-table:end -->"
@@ -549,7 +549,7 @@ def perturb_summary(rows: list[tuple[dict, dict]]) -> tuple[list[str], dict]:
         if jerr:
             spreads.append(max(jerr) - min(jerr))
         rng = f"{100 * min(jerr):+.1f} … {100 * max(jerr):+.1f} %" if jerr else "-"
-        name = re.sub(r"_p0$", "", members[0][0]["name"])
+        name = members[0][0]["name"]
         vtxt = ", ".join(f"{v} ×{n}" for v, n in verdicts.most_common())
         lines.append(f"| {name} | {len(members)} | {vtxt} | {agree}/{len(members)} | {rng} |")
     n = len(groups)
@@ -654,7 +654,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--friction",
         default="switch",
-        choices=["switch", "lugre"],
+        choices=list(FRICTION_LAWS),
         help="the generator's friction law for the matrix: true stick (switch) or LuGre bristles (lugre: "
         "the effects it carries only)",
     )

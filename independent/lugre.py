@@ -77,7 +77,7 @@ class LuGre:
             raise ValueError(
                 "the LuGre generator models a torque offset, a static or Stribeck excess and periodic torques only"
             )
-        self.s, self.e, self.drive = shaft, effects, drive
+        self.s, self.drive = shaft, drive
         self._pos = Model(shaft, effects, drive)
         self.Fk = shaft.kinetic_Nm
         excess = shaft.static_Nm - shaft.kinetic_Nm + effects.static_excess_Nm

@@ -1,8 +1,8 @@
 """Mechanics records of a rotary shaft as a measuring lab logs them: CSV + set-up YAML + truth JSON.
 
 An independent judge of ``benchctl calibrate``: its own physics (:mod:`independent.shaft`, an
-event-driven stick–slip integrator, or :mod:`independent.lugre`, LuGre bristle friction), its own drive (:mod:`independent.drive`), its own sensors
-(:mod:`independent.sensors`); nothing is imported from ``benchctl`` or ``analysis``.
+event-driven stick–slip integrator, or :mod:`independent.lugre`, LuGre bristle friction), its own
+drive (:mod:`independent.drive`), its own sensors (:mod:`independent.sensors`); nothing is imported from ``benchctl`` or ``analysis``.
 
 Usage::
 
@@ -54,6 +54,8 @@ PERIODIC_HARMONIC = 3
 POS_FRICTION_HARMONIC = 2
 #: reference speed of the √-friction's size [rad/s] (a typical sliding speed in these records)
 SQRT_REF_SPEED = 4.0
+#: the friction laws of the generator: true stick integrated phase by phase, or LuGre bristles
+FRICTION_LAWS = ("switch", "lugre")
 #: a LuGre shaft faster than this counts as sliding in the truth's slip fraction and break-aways [rad/s]
 #: (the bristles' presliding creep at rest is far slower)
 LUGRE_MOVING_RAD_S = 1e-2
@@ -150,8 +152,8 @@ def make_record(
         raise ValueError(f"duration {duration_s:g} s outside 20 … 40 s")
     if size < 0:
         raise ValueError(f"size {size:g} must be >= 0")
-    if friction not in ("switch", "lugre"):
-        raise ValueError(f"unknown friction law {friction!r}; choose switch or lugre")
+    if friction not in FRICTION_LAWS:
+        raise ValueError(f"unknown friction law {friction!r}; choose one of {', '.join(FRICTION_LAWS)}")
     if friction == "lugre" and (effect not in _lugre.SUPPORTED or load_cell):
         raise ValueError(f"the LuGre generator makes {', '.join(_lugre.SUPPORTED)} records without a load-cell column")
     if drive not in _drive.PROGRAMMES:
@@ -181,7 +183,7 @@ def make_record(
         moving = np.abs(lg["omega"]) > LUGRE_MOVING_RAD_S
         slip_fraction = float(np.mean(moving))
         breakaways = int(np.sum(moving[1:] & ~moving[:-1]))
-        n_phases = 2 * breakaways + 1
+        n_phases = int(np.sum(moving[1:] != moving[:-1])) + 1
     else:
         phases = simulate(shaft, eff, prog, t_end, phi0)
         wheel = wheel_angle(phases, t, eff.backlash_rad)
@@ -356,7 +358,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--friction",
         default="switch",
-        choices=["switch", "lugre"],
+        choices=list(FRICTION_LAWS),
         help="friction law: true stick, integrated phase by phase (switch), or LuGre bristles (lugre)",
     )
     ap.add_argument("--name", default=None, help="file name stem (default from the parameters)")

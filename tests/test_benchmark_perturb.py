@@ -23,7 +23,8 @@ def _bench():
 
 def _row(effect, seed, copy, added, J_err):
     case = dict(effect=effect, size=1.0, scale=1.0, seed=seed, rate_hz=1000.0, prony=True, duration_s=20.0)
-    run = {"case": dict(case, perturb=copy), "name": f"{effect}_s{seed}_p{copy}", "result": {}}
+    name = f"{effect}_s{seed}" + (f"_p{copy}" if copy else "")  # as run_case names the copies
+    run = {"case": dict(case, perturb=copy), "name": name, "result": {}}
     return run, {"added": added, "param_err": {"J": J_err, "c": 0.0, "f": 0.0}}
 
 
@@ -40,7 +41,7 @@ def test_a_record_is_stable_only_when_every_perturbed_copy_adds_the_same_effects
     lines, stats = ci.perturb_summary(rows)
     assert stats["records"] == 2 and stats["stable"] == 1
     assert stats["J_spread_max"] == pytest.approx(0.04)
-    ripple = next(x for x in lines if x.startswith("| torque_ripple_s1"))
+    ripple = next(x for x in lines if x.startswith("| torque_ripple_s1 |"))
     assert "2/3" in ripple and "torque_ripple + coulomb_friction ×1" in ripple
 
 
